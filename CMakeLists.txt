@@ -1,0 +1,80 @@
+cmake_minimum_required(VERSION 3.18)
+project(osteomap VERSION 0.1.0 DESCRIPTION "Bone surfaces and texture mapping from CT/MRI" LANGUAGES CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(OSTEOMAP_BUILD_TESTS "Build the Catch2 test suite" ON)
+option(OSTEOMAP_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(OSTEOMAP_WERROR "Treat warnings as errors" OFF)
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(TBB REQUIRED)
+find_package(CGAL REQUIRED)
+include(CGAL_TBB_support)
+include(cmake/osteomapNifti.cmake)
+find_package(nlohmann_json REQUIRED)
+find_package(CLI11 REQUIRED)
+
+# Warnings for our own targets only (no global flags).
+function(osteomap_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wno-unused-parameter)
+  if(OSTEOMAP_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+# One library per module; sources are every .cpp of the module's src/ folder.
+function(osteomap_module name)
+  cmake_parse_arguments(M "" "" "PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
+  file(GLOB_RECURSE srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/src/*.cpp)
+  add_library(osteomap_${name} ${srcs})
+  add_library(osteomap::${name} ALIAS osteomap_${name})
+  set_target_properties(osteomap_${name} PROPERTIES EXPORT_NAME ${name} POSITION_INDEPENDENT_CODE ON)
+  target_compile_features(osteomap_${name} PUBLIC cxx_std_17)
+  target_include_directories(osteomap_${name} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/${name}/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+    PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/${name}/src)
+  target_link_libraries(osteomap_${name} PUBLIC ${M_PUBLIC_DEPS} PRIVATE ${M_PRIVATE_DEPS})
+  osteomap_warnings(osteomap_${name})
+  install(DIRECTORY ${name}/include/osteomap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+endfunction()
+
+osteomap_module(core PUBLIC_DEPS Eigen3::Eigen PRIVATE_DEPS TBB::tbb)
+osteomap_module(io PUBLIC_DEPS osteomap::core
+  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json)
+osteomap_module(algorithms PUBLIC_DEPS osteomap::core
+  PRIVATE_DEPS osteomap::io CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json)
+target_compile_definitions(osteomap_core PUBLIC OSTEOMAP_VERSION="${PROJECT_VERSION}")
+
+# Command-line program.
+file(GLOB cli_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+add_executable(osteomap ${cli_srcs})
+target_link_libraries(osteomap PRIVATE osteomap::algorithms osteomap::io osteomap::core CLI11::CLI11
+  nlohmann_json::nlohmann_json TBB::tbb)
+osteomap_warnings(osteomap)
+
+# Installable package: find_package(osteomap) gives osteomap::core, osteomap::io, osteomap::algorithms.
+install(TARGETS osteomap_core osteomap_io osteomap_algorithms EXPORT osteomapTargets
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS osteomap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(EXPORT osteomapTargets NAMESPACE osteomap:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/osteomap)
+configure_package_config_file(cmake/osteomapConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/osteomap)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/osteomapConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES cmake/osteomapNifti.cmake ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/osteomap)
+
+if(OSTEOMAP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(OSTEOMAP_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,427 @@
+#include "osteomap/algorithms/extract_surfaces.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+
+#include <CGAL/Polygon_mesh_processing/remesh.h>
+#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Count_ratio_stop_predicate.h>
+#include <CGAL/Surface_mesh_simplification/edge_collapse.h>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <numeric>
+#include <stdexcept>
+
+#include "internal/mc_table.h"
+#include "internal/union_find.h"
+#include "osteomap/core/errors.h"
+#include "osteomap/core/mesh.h"
+
+namespace osteomap {
+
+namespace {
+
+// ---------------------------------------------------------------------------------------------------------
+// Bounding boxes and voxel counts of every label, in one pass over the volume (parallel over slices).
+struct LabelBox {
+  Index3 lo{std::numeric_limits<std::int64_t>::max(), std::numeric_limits<std::int64_t>::max(),
+            std::numeric_limits<std::int64_t>::max()};
+  Index3 hi{-1, -1, -1};  // inclusive
+  std::int64_t count = 0;
+  void add_run(std::int64_t i0, std::int64_t i1, std::int64_t j, std::int64_t k) {  // voxels i0..i1-1
+    lo = {std::min(lo[0], i0), std::min(lo[1], j), std::min(lo[2], k)};
+    hi = {std::max(hi[0], i1 - 1), std::max(hi[1], j), std::max(hi[2], k)};
+    count += i1 - i0;
+  }
+  void merge(const LabelBox& o) {
+    for (int d = 0; d < 3; ++d) {
+      lo[std::size_t(d)] = std::min(lo[std::size_t(d)], o.lo[std::size_t(d)]);
+      hi[std::size_t(d)] = std::max(hi[std::size_t(d)], o.hi[std::size_t(d)]);
+    }
+    count += o.count;
+  }
+};
+
+std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
+  const auto nx = v.grid.nx(), ny = v.grid.ny(), nz = v.grid.nz();
+  tbb::enumerable_thread_specific<std::map<int, LabelBox>> local;
+  tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, nz), [&](const tbb::blocked_range<std::int64_t>& r) {
+    auto& boxes = local.local();
+    for (std::int64_t k = r.begin(); k < r.end(); ++k)
+      for (std::int64_t j = 0; j < ny; ++j) {
+        const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(0, j, k))];
+        std::int64_t i = 0;
+        while (i < nx) {
+          const std::int32_t l = row[i];
+          if (l == 0) {
+            ++i;
+            continue;
+          }
+          std::int64_t e = i + 1;
+          while (e < nx && row[e] == l) ++e;
+          boxes[l].add_run(i, e, j, k);
+          i = e;
+        }
+      }
+  });
+  std::map<int, LabelBox> all;
+  for (const auto& boxes : local)
+    for (const auto& [l, b] : boxes) all[l].merge(b);
+  return all;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// The clamped scalar field of one label on its padded crop.
+struct Field {
+  Index3 lo;                    // volume index of crop voxel (0,0,0); may be negative (virtual padding)
+  Index3 n;                     // crop size
+  std::vector<float> f;         // field value, ≥ ½+m inside, ≤ ½−m outside
+  std::vector<std::uint8_t> in;  // 1 where the voxel belongs to the label
+  std::int64_t lin(std::int64_t i, std::int64_t j, std::int64_t k) const { return i + n[0] * (j + n[1] * k); }
+};
+
+std::vector<float> gaussian_kernel(double sigma) {
+  const int r = int(std::ceil(3.0 * sigma));
+  std::vector<float> w(std::size_t(2 * r + 1));
+  double sum = 0.0;
+  for (int t = -r; t <= r; ++t) sum += std::exp(-0.5 * t * t / (sigma * sigma));
+  for (int t = -r; t <= r; ++t) w[std::size_t(t + r)] = float(std::exp(-0.5 * t * t / (sigma * sigma)) / sum);
+  return w;
+}
+
+// Convolves along one axis, treating values beyond the crop as zero.
+void blur_axis(std::vector<float>& data, const Index3& n, int axis, const std::vector<float>& w) {
+  const int r = int(w.size() / 2);
+  const std::int64_t len = n[std::size_t(axis)];
+  const std::int64_t stride = axis == 0 ? 1 : axis == 1 ? n[0] : n[0] * n[1];
+  const std::int64_t lines = n[0] * n[1] * n[2] / len;
+  std::vector<float> line(static_cast<std::size_t>(len));
+  for (std::int64_t l = 0; l < lines; ++l) {
+    // Start of line l: enumerate the two other axes.
+    std::int64_t base;
+    if (axis == 0) base = l * n[0];
+    else if (axis == 1) base = (l % n[0]) + (l / n[0]) * n[0] * n[1];
+    else base = l;
+    for (std::int64_t t = 0; t < len; ++t) line[std::size_t(t)] = data[std::size_t(base + t * stride)];
+    for (std::int64_t t = 0; t < len; ++t) {
+      float s = 0.f;
+      const std::int64_t a = std::max<std::int64_t>(0, t - r), b = std::min<std::int64_t>(len - 1, t + r);
+      for (std::int64_t u = a; u <= b; ++u) s += w[std::size_t(u - t + r)] * line[std::size_t(u)];
+      data[std::size_t(base + t * stride)] = s;
+    }
+  }
+}
+
+Field make_field(const LabelVolume& v, int label, const LabelBox& box, const ExtractSurfacesOptions& o) {
+  const std::int64_t pad = 1 + (o.smoothing_sigma_vox > 0 ? std::int64_t(std::ceil(3.0 * o.smoothing_sigma_vox)) : 0);
+  Field fd;
+  for (int d = 0; d < 3; ++d) {
+    fd.lo[std::size_t(d)] = box.lo[std::size_t(d)] - pad;
+    fd.n[std::size_t(d)] = box.hi[std::size_t(d)] - box.lo[std::size_t(d)] + 1 + 2 * pad;
+  }
+  const std::size_t total = std::size_t(fd.n[0] * fd.n[1] * fd.n[2]);
+  fd.in.assign(total, 0);
+  fd.f.assign(total, 0.f);
+  for (std::int64_t k = pad; k < fd.n[2] - pad; ++k)
+    for (std::int64_t j = pad; j < fd.n[1] - pad; ++j) {
+      const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(fd.lo[0] + pad, fd.lo[1] + j, fd.lo[2] + k))];
+      const std::int64_t base = fd.lin(0, j, k);
+      for (std::int64_t i = pad; i < fd.n[0] - pad; ++i)
+        if (row[i - pad] == label) {
+          fd.in[std::size_t(base + i)] = 1;
+          fd.f[std::size_t(base + i)] = 1.f;
+        }
+    }
+  if (o.smoothing_sigma_vox > 0) {
+    const auto w = gaussian_kernel(o.smoothing_sigma_vox);
+    for (int axis = 0; axis < 3; ++axis) blur_axis(fd.f, fd.n, axis, w);
+  }
+  const float hi = float(0.5 + o.clamp_margin), lo = float(0.5 - o.clamp_margin);
+  for (std::size_t t = 0; t < total; ++t) fd.f[t] = fd.in[t] ? std::max(fd.f[t], hi) : std::min(std::max(fd.f[t], 0.f), lo);
+  return fd;
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Marching cubes on the field → triangle soup in world mm.
+struct Soup {
+  std::vector<Vec3> points;
+  std::vector<std::array<std::uint32_t, 3>> triangles;
+};
+
+// Vertex positions as affine functions of the iso-level c: point(c) = base + c · slope (world mm). The
+// connectivity does not depend on c as long as c stays strictly between the clamp bounds ½ ± m.
+struct IsoSoup {
+  std::vector<Vec3> base, slope;
+  std::vector<std::array<std::uint32_t, 3>> triangles;
+  Soup at(double c) const {
+    Soup s;
+    s.points.resize(base.size());
+    for (std::size_t i = 0; i < base.size(); ++i) s.points[i] = base[i] + c * slope[i];
+    s.triangles = triangles;
+    return s;
+  }
+};
+
+IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
+  const auto& table = internal::mc_table();
+  const Index3& n = fd.n;
+  const std::size_t total = std::size_t(n[0] * n[1] * n[2]);
+  IsoSoup s;
+  const Mat3 lin = grid.linear();
+  std::array<std::vector<std::int32_t>, 3> edge_vertex;
+  const std::int64_t step[3] = {1, n[0], n[0] * n[1]};
+  // Vertices: one per grid edge whose end voxels differ.
+  for (int axis = 0; axis < 3; ++axis) {
+    auto& ev = edge_vertex[std::size_t(axis)];
+    ev.assign(total, -1);
+    for (std::int64_t k = 0; k < n[2] - (axis == 2); ++k)
+      for (std::int64_t j = 0; j < n[1] - (axis == 1); ++j)
+        for (std::int64_t i = 0; i < n[0] - (axis == 0); ++i) {
+          const std::int64_t a = fd.lin(i, j, k), b = a + step[axis];
+          if (fd.in[std::size_t(a)] == fd.in[std::size_t(b)]) continue;
+          // t(c) = (c − fa) / (fb − fa) along the edge, strictly inside (0, 1) thanks to the clamp.
+          const double fa = fd.f[std::size_t(a)], fb = fd.f[std::size_t(b)];
+          Vec3 idx(double(fd.lo[0] + i), double(fd.lo[1] + j), double(fd.lo[2] + k));
+          Vec3 dir = Vec3::Zero();
+          dir[axis] = 1.0 / (fb - fa);
+          ev[std::size_t(a)] = std::int32_t(s.base.size());
+          s.base.push_back(grid.to_world(Vec3(idx - fa * dir)));
+          s.slope.push_back(lin * dir);
+        }
+  }
+  const bool reflect = grid.linear().determinant() < 0;
+  auto emit = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
+    if (reflect) std::swap(b, c);
+    s.triangles.push_back({a, b, c});
+  };
+  std::vector<std::uint32_t> ids;
+  for (std::int64_t k = 0; k + 1 < n[2]; ++k)
+    for (std::int64_t j = 0; j + 1 < n[1]; ++j)
+      for (std::int64_t i = 0; i + 1 < n[0]; ++i) {
+        const std::int64_t base = fd.lin(i, j, k);
+        int config = 0;
+        for (int c = 0; c < 8; ++c)
+          if (fd.in[std::size_t(base + (c & 1) * step[0] + ((c >> 1) & 1) * step[1] + ((c >> 2) & 1) * step[2])])
+            config |= 1 << c;
+        if (config == 0 || config == 255) continue;
+        for (const auto& loop : table[std::size_t(config)].loops) {
+          ids.clear();
+          for (std::uint8_t e : loop) {
+            const int a = internal::kEdgeCorners[e][0];
+            const int axis = e / 4;
+            const std::int64_t corner = base + (a & 1) * step[0] + ((a >> 1) & 1) * step[1] + ((a >> 2) & 1) * step[2];
+            ids.push_back(std::uint32_t(edge_vertex[std::size_t(axis)][std::size_t(corner)]));
+          }
+          if (ids.size() == 3) {
+            emit(ids[0], ids[1], ids[2]);
+          } else if (ids.size() == 4) {
+            // Split along the shorter diagonal at c = ½ (either split is valid: no three vertices are
+            // collinear, since they lie strictly inside distinct edges of a convex cube).
+            auto mid = [&](std::uint32_t id) { return Vec3(s.base[id] + 0.5 * s.slope[id]); };
+            const double d02 = (mid(ids[0]) - mid(ids[2])).squaredNorm();
+            const double d13 = (mid(ids[1]) - mid(ids[3])).squaredNorm();
+            if (d02 <= d13) {
+              emit(ids[0], ids[1], ids[2]);
+              emit(ids[0], ids[2], ids[3]);
+            } else {
+              emit(ids[1], ids[2], ids[3]);
+              emit(ids[1], ids[3], ids[0]);
+            }
+          } else {
+            // Fan around the loop's centroid, which lies strictly inside the cube.
+            Vec3 cb = Vec3::Zero(), cs = Vec3::Zero();
+            for (auto id : ids) {
+              cb += s.base[id];
+              cs += s.slope[id];
+            }
+            const auto cid = std::uint32_t(s.base.size());
+            s.base.push_back(cb / double(ids.size()));
+            s.slope.push_back(cs / double(ids.size()));
+            for (std::size_t t = 0; t < ids.size(); ++t) emit(cid, ids[t], ids[(t + 1) % ids.size()]);
+          }
+        }
+      }
+  return s;
+}
+
+double signed_volume6(const Vec3& a, const Vec3& b, const Vec3& c) { return a.dot(b.cross(c)); }
+
+// The iso-level c in [lo, hi] at which the enclosed volume equals `target` (mm³), or the bound nearest to it.
+// 6·V(c) = Σ det(p1(c), p2(c), p3(c)) is a cubic polynomial in c (each p is affine in c): its coefficients
+// are accumulated in one pass, then the root is found by bisection (V decreases as c grows).
+double volume_preserving_iso(const IsoSoup& s, double target, double lo, double hi) {
+  if (s.triangles.empty()) return 0.5;
+  const Vec3 ref = s.base[s.triangles[0][0]] + 0.5 * s.slope[s.triangles[0][0]];  // for conditioning
+  double k[4] = {0, 0, 0, 0};
+  auto det = [](const Vec3& a, const Vec3& b, const Vec3& c) { return a.dot(b.cross(c)); };
+  for (const auto& t : s.triangles) {
+    const Vec3 a1 = s.base[t[0]] - ref, a2 = s.base[t[1]] - ref, a3 = s.base[t[2]] - ref;
+    const Vec3 &b1 = s.slope[t[0]], &b2 = s.slope[t[1]], &b3 = s.slope[t[2]];
+    k[0] += det(a1, a2, a3);
+    k[1] += det(b1, a2, a3) + det(a1, b2, a3) + det(a1, a2, b3);
+    k[2] += det(b1, b2, a3) + det(b1, a2, b3) + det(a1, b2, b3);
+    k[3] += det(b1, b2, b3);
+  }
+  auto vol = [&](double c) { return (k[0] + c * (k[1] + c * (k[2] + c * k[3]))) / 6.0; };
+  if (vol(lo) <= target) return lo;
+  if (vol(hi) >= target) return hi;
+  for (int it = 0; it < 60; ++it) {
+    const double m = 0.5 * (lo + hi);
+    (vol(m) > target ? lo : hi) = m;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// Keeps the triangles of the component of largest enclosed volume; drops unused points.
+void keep_largest_component(Soup& s) {
+  internal::UnionFind uf(s.points.size());
+  for (const auto& t : s.triangles) {
+    uf.unite(t[0], t[1]);
+    uf.unite(t[0], t[2]);
+  }
+  std::map<std::size_t, double> vol;
+  for (const auto& t : s.triangles) vol[uf.find(t[0])] += signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
+  if (vol.size() <= 1) return;
+  const auto best = std::max_element(vol.begin(), vol.end(), [](auto& a, auto& b) { return a.second < b.second; })->first;
+  std::vector<std::int64_t> remap(s.points.size(), -1);
+  Soup out;
+  for (const auto& t : s.triangles) {
+    if (uf.find(t[0]) != best) continue;
+    std::array<std::uint32_t, 3> nt;
+    for (int c = 0; c < 3; ++c) {
+      auto& r = remap[t[std::size_t(c)]];
+      if (r < 0) {
+        r = std::int64_t(out.points.size());
+        out.points.push_back(s.points[t[std::size_t(c)]]);
+      }
+      nt[std::size_t(c)] = std::uint32_t(r);
+    }
+    out.triangles.push_back(nt);
+  }
+  s = std::move(out);
+}
+
+std::shared_ptr<Mesh> to_mesh(const Soup& s, int label) {
+  auto mesh = std::make_shared<Mesh>();
+  mesh->reserve(Mesh::size_type(s.points.size()), Mesh::size_type(s.triangles.size() * 3 / 2),
+                Mesh::size_type(s.triangles.size()));
+  for (const auto& p : s.points) mesh->add_vertex(Point3(p[0], p[1], p[2]));
+  for (const auto& t : s.triangles) {
+    const auto f = mesh->add_face(VertexIndex(t[0]), VertexIndex(t[1]), VertexIndex(t[2]));
+    if (f == Mesh::null_face())
+      throw std::logic_error("label " + std::to_string(label) + ": marching cubes produced a non-manifold face");
+  }
+  return mesh;
+}
+
+void postprocess(Mesh& mesh, const ExtractSurfacesOptions& o) {
+  namespace SMS = CGAL::Surface_mesh_simplification;
+  if (o.decimate_ratio < 1.0) {
+    SMS::Count_ratio_stop_predicate<Mesh> stop(o.decimate_ratio);
+    SMS::edge_collapse(mesh, stop);
+    mesh.collect_garbage();
+  }
+  if (o.remesh_edge_mm > 0.0) {
+    CGAL::Polygon_mesh_processing::isotropic_remeshing(faces(mesh), o.remesh_edge_mm, mesh);
+    mesh.collect_garbage();
+  }
+}
+
+void validate(const ExtractSurfacesOptions& o) {
+  if (!(o.smoothing_sigma_vox >= 0.0 && o.smoothing_sigma_vox <= 5.0))
+    throw InvalidInput("smoothing sigma must be in [0, 5] voxels, got " + std::to_string(o.smoothing_sigma_vox));
+  if (!(o.clamp_margin > 0.0 && o.clamp_margin < 0.5))
+    throw InvalidInput("clamp margin must be in (0, 0.5), got " + std::to_string(o.clamp_margin));
+  if (!(o.decimate_ratio > 0.0 && o.decimate_ratio <= 1.0))
+    throw InvalidInput("decimation ratio must be in (0, 1], got " + std::to_string(o.decimate_ratio));
+  if (!(o.remesh_edge_mm >= 0.0 && std::isfinite(o.remesh_edge_mm)))
+    throw InvalidInput("remeshing edge length must be ≥ 0 mm");
+}
+
+}  // namespace
+
+// -----------------------------------------------------------------------------------------------------------
+std::vector<int> labels_present(const LabelVolume& labels) {
+  std::vector<int> out;
+  for (const auto& [l, b] : label_boxes(labels)) out.push_back(l);
+  return out;
+}
+
+SurfaceStats surface_stats(const Mesh& mesh) {
+  SurfaceStats st;
+  st.vertices = std::int64_t(mesh.number_of_vertices());
+  st.faces = std::int64_t(mesh.number_of_faces());
+  internal::UnionFind uf(mesh.num_vertices());
+  double area = 0.0, vol6 = 0.0;
+  for (auto f : mesh.faces()) {
+    std::array<Vec3, 3> p;
+    std::array<std::size_t, 3> id;
+    int c = 0;
+    for (auto v : vertices_around_face(mesh.halfedge(f), mesh)) {
+      const auto& q = mesh.point(v);
+      id[std::size_t(c)] = std::size_t(v);
+      p[std::size_t(c++)] = Vec3(q.x(), q.y(), q.z());
+    }
+    uf.unite(id[0], id[1]);
+    uf.unite(id[0], id[2]);
+    area += 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).norm();
+    vol6 += signed_volume6(p[0], p[1], p[2]);
+  }
+  std::map<std::size_t, int> comps;
+  for (auto v : mesh.vertices()) comps.emplace(uf.find(std::size_t(v)), 0);
+  st.area_mm2 = area;
+  st.volume_mm3 = vol6 / 6.0;
+  st.components = int(comps.size());
+  const std::int64_t edges = std::int64_t(mesh.number_of_edges());
+  const std::int64_t chi = st.vertices - edges + st.faces;
+  st.genus = int((2 * std::int64_t(st.components) - chi) / 2);
+  return st;
+}
+
+ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractSurfacesOptions& options) {
+  validate(options);
+  if (labels.grid.size() == 0 || labels.data.size() != std::size_t(labels.grid.size()))
+    throw InvalidInput("label map is empty or its data does not match its grid");
+  const auto boxes = label_boxes(labels);
+  std::vector<int> wanted = options.labels;
+  if (wanted.empty()) {
+    for (const auto& [l, b] : boxes) wanted.push_back(l);
+    if (wanted.empty()) throw InvalidInput("label map contains no non-zero label");
+  }
+  std::sort(wanted.begin(), wanted.end());
+  wanted.erase(std::unique(wanted.begin(), wanted.end()), wanted.end());
+  for (int l : wanted)
+    if (!boxes.count(l)) throw InvalidInput("label " + std::to_string(l) + " is absent from the label map");
+
+  ExtractSurfacesResult result;
+  result.surfaces.resize(wanted.size());
+  auto work = [&](std::size_t idx) {
+    const int l = wanted[idx];
+    const LabelBox& box = boxes.at(l);
+    const IsoSoup iso = marching_cubes(make_field(labels, l, box, options), labels.grid);
+    const double voxel_volume = double(box.count) * labels.grid.voxel_volume();
+    const double c = options.preserve_volume
+                         ? volume_preserving_iso(iso, voxel_volume, 0.5 - 0.5 * options.clamp_margin,
+                                                 0.5 + 0.5 * options.clamp_margin)
+                         : 0.5;
+    Soup soup = iso.at(c);
+    if (options.largest_component_only) keep_largest_component(soup);
+    LabelSurface& out = result.surfaces[idx];
+    out.label = l;
+    out.mesh = to_mesh(soup, l);
+    postprocess(*out.mesh, options);
+    out.stats = surface_stats(*out.mesh);
+    out.stats.voxels = box.count;
+    out.stats.voxel_volume_mm3 = voxel_volume;
+    out.iso_level = c;
+  };
+  if (options.parallel)
+    tbb::parallel_for(std::size_t(0), wanted.size(), work);
+  else
+    for (std::size_t i = 0; i < wanted.size(); ++i) work(i);
+  return result;
+}
+
+}  // namespace osteomap

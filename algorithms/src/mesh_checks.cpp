@@ -1,0 +1,66 @@
+#include "osteomap/algorithms/mesh_checks.h"
+
+#include <CGAL/Polygon_mesh_processing/manifoldness.h>
+#include <CGAL/Polygon_mesh_processing/self_intersections.h>
+#include <CGAL/Polygon_mesh_processing/shape_predicates.h>
+#include <CGAL/tags.h>
+#include <iterator>
+#include <sstream>
+#include <vector>
+
+#include "osteomap/core/mesh.h"
+
+namespace osteomap {
+
+namespace PMP = CGAL::Polygon_mesh_processing;
+
+std::string MeshCheckReport::describe() const {
+  if (valid()) return "valid";
+  std::ostringstream s;
+  const char* sep = "";
+  auto item = [&](bool bad, const std::string& what) {
+    if (!bad) return;
+    s << sep << what;
+    sep = ", ";
+  };
+  item(!triangle_mesh, "not a triangle mesh");
+  item(border_edges > 0, std::to_string(border_edges) + " border edges");
+  item(non_manifold_vertices > 0, std::to_string(non_manifold_vertices) + " non-manifold vertices");
+  item(degenerate_faces > 0, std::to_string(degenerate_faces) + " degenerate faces");
+  item(self_intersecting, "self-intersecting");
+  item(!outward, "inward-oriented");
+  return s.str();
+}
+
+MeshCheckReport check_mesh(const Mesh& mesh, const MeshCheckOptions& options) {
+  MeshCheckReport r;
+  for (auto h : mesh.halfedges())
+    if (mesh.is_border(h)) ++r.border_edges;
+  for (auto f : mesh.faces()) {
+    if (mesh.degree(f) != 3) {
+      r.triangle_mesh = false;
+      continue;
+    }
+    if (PMP::is_degenerate_triangle_face(f, mesh)) ++r.degenerate_faces;
+  }
+  std::vector<HalfedgeIndex> nm;
+  PMP::non_manifold_vertices(mesh, std::back_inserter(nm));
+  r.non_manifold_vertices = std::int64_t(nm.size());
+  if (options.self_intersections && r.triangle_mesh)
+    r.self_intersecting = PMP::does_self_intersect<CGAL::Parallel_if_available_tag>(mesh);
+  if (r.closed() && r.triangle_mesh) {
+    // Signed enclosed volume (divergence theorem), positive for outward faces.
+    double v6 = 0.0;
+    for (auto f : mesh.faces()) {
+      auto h = mesh.halfedge(f);
+      const auto& a = mesh.point(mesh.source(h));
+      const auto& b = mesh.point(mesh.target(h));
+      const auto& c = mesh.point(mesh.target(mesh.next(h)));
+      v6 += CGAL::determinant(a - CGAL::ORIGIN, b - CGAL::ORIGIN, c - CGAL::ORIGIN);
+    }
+    r.outward = v6 > 0.0;
+  }
+  return r;
+}
+
+}  // namespace osteomap

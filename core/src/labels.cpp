@@ -1,0 +1,80 @@
+#include "osteomap/core/labels.h"
+
+#include "osteomap/core/errors.h"
+
+namespace osteomap {
+
+LabelConvention parse_label_convention(const std::string& s) {
+  if (s == "verse") return LabelConvention::Verse;
+  if (s == "totalseg") return LabelConvention::TotalSeg;
+  if (s == "none") return LabelConvention::None;
+  throw InvalidInput("unknown label convention '" + s + "' (expected verse, totalseg or none)");
+}
+
+namespace {
+
+// VerSe: 1–7 C1–C7, 8–19 T1–T12, 20–25 L1–L6, 26 sacrum, 28 T13.
+std::optional<std::string> verse_name(int l) {
+  if (l >= 1 && l <= 7) return "C" + std::to_string(l);
+  if (l >= 8 && l <= 19) return "T" + std::to_string(l - 7);
+  if (l >= 20 && l <= 25) return "L" + std::to_string(l - 19);
+  if (l == 26) return std::string("sacrum");
+  if (l == 28) return std::string("T13");
+  return std::nullopt;
+}
+
+// TotalSegmentator v2 `total` task: 25 sacrum, 26 S1, 27 L5 … 31 L1, 32 T12 … 43 T1, 44 C7 … 50 C1,
+// 69/70 humerus, 71/72 scapula, 73/74 clavicle, 75/76 femur, 77/78 hip, 92–103 left ribs 1–12,
+// 104–115 right ribs 1–12, 116 sternum, 117 costal cartilages.
+std::optional<std::string> totalseg_name(int l) {
+  if (l == 25) return std::string("sacrum");
+  if (l == 26) return std::string("S1");
+  if (l >= 27 && l <= 31) return "L" + std::to_string(32 - l);
+  if (l >= 32 && l <= 43) return "T" + std::to_string(44 - l);
+  if (l >= 44 && l <= 50) return "C" + std::to_string(51 - l);
+  switch (l) {
+    case 69: return std::string("humerus_left");
+    case 70: return std::string("humerus_right");
+    case 71: return std::string("scapula_left");
+    case 72: return std::string("scapula_right");
+    case 73: return std::string("clavicula_left");
+    case 74: return std::string("clavicula_right");
+    case 75: return std::string("femur_left");
+    case 76: return std::string("femur_right");
+    case 77: return std::string("hip_left");
+    case 78: return std::string("hip_right");
+    case 116: return std::string("sternum");
+    case 117: return std::string("costal_cartilages");
+    default: break;
+  }
+  if (l >= 92 && l <= 103) return "rib_left_" + std::to_string(l - 91);
+  if (l >= 104 && l <= 115) return "rib_right_" + std::to_string(l - 103);
+  return std::nullopt;
+}
+
+}  // namespace
+
+std::optional<std::string> label_name(int label, LabelConvention c) {
+  switch (c) {
+    case LabelConvention::Verse: return verse_name(label);
+    case LabelConvention::TotalSeg: return totalseg_name(label);
+    case LabelConvention::None: break;
+  }
+  return std::nullopt;
+}
+
+bool is_vertebra(int label, LabelConvention c) {
+  switch (c) {
+    case LabelConvention::Verse: return (label >= 1 && label <= 25) || label == 28;
+    case LabelConvention::TotalSeg: return label >= 26 && label <= 50;
+    case LabelConvention::None: break;
+  }
+  return false;
+}
+
+std::string label_stem(int label, LabelConvention c) {
+  const auto n = label_name(label, c);
+  return n ? *n : "label_" + std::to_string(label);
+}
+
+}  // namespace osteomap
