@@ -54,6 +54,10 @@ std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
         const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(0, j, k))];
         std::int64_t i = 0;
         while (i < nx) {
+          while (i + 8 <= nx && (row[i] | row[i + 1] | row[i + 2] | row[i + 3] | row[i + 4] | row[i + 5] | row[i + 6] |
+                                 row[i + 7]) == 0)
+            i += 8;
+          if (i == nx) break;
           const std::int32_t l = row[i];
           if (l == 0) {
             ++i;
@@ -91,27 +95,30 @@ std::vector<float> gaussian_kernel(double sigma) {
   return w;
 }
 
-// Convolves along one axis, treating values beyond the crop as zero.
-void blur_axis(std::vector<float>& data, const Index3& n, int axis, const std::vector<float>& w) {
-  const int r = int(w.size() / 2);
+// Convolves along one axis, treating values beyond the crop as zero. The data are seen as
+// [outer][len][inner] with inner = the axis stride; for y and z the inner loop runs over contiguous rows
+// or planes (vectorised), for x over one line at a time.
+void blur_axis(std::vector<float>& data, std::vector<float>& tmp, const Index3& n, int axis,
+               const std::vector<float>& w) {
+  const std::int64_t r = std::int64_t(w.size() / 2);
   const std::int64_t len = n[std::size_t(axis)];
-  const std::int64_t stride = axis == 0 ? 1 : axis == 1 ? n[0] : n[0] * n[1];
-  const std::int64_t lines = n[0] * n[1] * n[2] / len;
-  std::vector<float> line(static_cast<std::size_t>(len));
-  for (std::int64_t l = 0; l < lines; ++l) {
-    // Start of line l: enumerate the two other axes.
-    std::int64_t base;
-    if (axis == 0) base = l * n[0];
-    else if (axis == 1) base = (l % n[0]) + (l / n[0]) * n[0] * n[1];
-    else base = l;
-    for (std::int64_t t = 0; t < len; ++t) line[std::size_t(t)] = data[std::size_t(base + t * stride)];
+  const std::int64_t inner = axis == 0 ? 1 : axis == 1 ? n[0] : n[0] * n[1];
+  const std::int64_t outer = n[0] * n[1] * n[2] / (len * inner);
+  tmp.assign(data.size(), 0.f);
+  for (std::int64_t o = 0; o < outer; ++o) {
+    const float* in = data.data() + o * len * inner;
+    float* out = tmp.data() + o * len * inner;
     for (std::int64_t t = 0; t < len; ++t) {
-      float s = 0.f;
       const std::int64_t a = std::max<std::int64_t>(0, t - r), b = std::min<std::int64_t>(len - 1, t + r);
-      for (std::int64_t u = a; u <= b; ++u) s += w[std::size_t(u - t + r)] * line[std::size_t(u)];
-      data[std::size_t(base + t * stride)] = s;
+      float* dst = out + t * inner;
+      for (std::int64_t u = a; u <= b; ++u) {
+        const float wu = w[std::size_t(u - t + r)];
+        const float* src = in + u * inner;
+        for (std::int64_t q = 0; q < inner; ++q) dst[q] += wu * src[q];
+      }
     }
   }
+  data.swap(tmp);
 }
 
 Field make_field(const LabelVolume& v, int label, const LabelBox& box, const ExtractSurfacesOptions& o) {
@@ -136,7 +143,8 @@ Field make_field(const LabelVolume& v, int label, const LabelBox& box, const Ext
     }
   if (o.smoothing_sigma_vox > 0) {
     const auto w = gaussian_kernel(o.smoothing_sigma_vox);
-    for (int axis = 0; axis < 3; ++axis) blur_axis(fd.f, fd.n, axis, w);
+    std::vector<float> tmp;
+    for (int axis = 0; axis < 3; ++axis) blur_axis(fd.f, tmp, fd.n, axis, w);
   }
   const float hi = float(0.5 + o.clamp_margin), lo = float(0.5 - o.clamp_margin);
   for (std::size_t t = 0; t < total; ++t) fd.f[t] = fd.in[t] ? std::max(fd.f[t], hi) : std::min(std::max(fd.f[t], 0.f), lo);
@@ -197,14 +205,26 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
     s.triangles.push_back({a, b, c});
   };
   std::vector<std::uint32_t> ids;
+  // col[i]: the cell corners of column i of the current cell row, at bits 0, 2, 4, 6 (corners with x offset
+  // 0); the corners with x offset 1 are col[i + 1] << 1.
+  std::vector<std::uint8_t> col(static_cast<std::size_t>(n[0]));
+  const std::uint8_t* in = fd.in.data();
   for (std::int64_t k = 0; k + 1 < n[2]; ++k)
-    for (std::int64_t j = 0; j + 1 < n[1]; ++j)
+    for (std::int64_t j = 0; j + 1 < n[1]; ++j) {
+      const std::int64_t row = fd.lin(0, j, k);
+      bool any = false, all = true;
+      for (std::int64_t i = 0; i < n[0]; ++i) {
+        const std::int64_t a = row + i;
+        const std::uint8_t c = std::uint8_t(in[a] | (in[a + step[1]] << 2) | (in[a + step[2]] << 4) |
+                                            (in[a + step[1] + step[2]] << 6));
+        col[std::size_t(i)] = c;
+        any |= c != 0;
+        all &= c == 0x55;
+      }
+      if (!any || all) continue;
       for (std::int64_t i = 0; i + 1 < n[0]; ++i) {
         const std::int64_t base = fd.lin(i, j, k);
-        int config = 0;
-        for (int c = 0; c < 8; ++c)
-          if (fd.in[std::size_t(base + (c & 1) * step[0] + ((c >> 1) & 1) * step[1] + ((c >> 2) & 1) * step[2])])
-            config |= 1 << c;
+        const int config = int(col[std::size_t(i)] | (col[std::size_t(i + 1)] << 1));
         if (config == 0 || config == 255) continue;
         for (const auto& loop : table[std::size_t(config)].loops) {
           ids.clear();
@@ -243,6 +263,7 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
           }
         }
       }
+    }
   return s;
 }
 
@@ -303,15 +324,58 @@ void keep_largest_component(Soup& s) {
   s = std::move(out);
 }
 
+// Builds the halfedge structure directly (linear time): every directed edge a→b of a closed 2-manifold soup
+// has exactly one twin b→a, found in b's short list of outgoing edges (vertex-indexed CSR arrays).
 std::shared_ptr<Mesh> to_mesh(const Soup& s, int label) {
+  const std::size_t nv = s.points.size(), nf = s.triangles.size();
+  auto fail = [label](const char* what) {
+    return std::logic_error("label " + std::to_string(label) + ": marching cubes produced " + what);
+  };
+  std::vector<std::uint32_t> offset(nv + 1, 0);
+  for (const auto& t : s.triangles)
+    for (int c = 0; c < 3; ++c) ++offset[t[std::size_t(c)] + 1];
+  for (std::size_t v = 0; v < nv; ++v) offset[v + 1] += offset[v];
+  std::vector<std::uint32_t> fill(offset.begin(), offset.end() - 1);
+  std::vector<std::uint32_t> out_slot(3 * nf);  // CSR position → directed edge slot 3f + c (edge t[c]→t[c+1])
+  for (std::size_t f = 0; f < nf; ++f)
+    for (int c = 0; c < 3; ++c) out_slot[fill[s.triangles[f][std::size_t(c)]]++] = std::uint32_t(3 * f + std::size_t(c));
+  auto target = [&](std::uint32_t slot) { return s.triangles[slot / 3][(slot % 3 + 1) % 3]; };
+  auto source = [&](std::uint32_t slot) { return s.triangles[slot / 3][slot % 3]; };
+
+  if (nf % 2) throw fail("an odd number of faces");
   auto mesh = std::make_shared<Mesh>();
-  mesh->reserve(Mesh::size_type(s.points.size()), Mesh::size_type(s.triangles.size() * 3 / 2),
-                Mesh::size_type(s.triangles.size()));
-  for (const auto& p : s.points) mesh->add_vertex(Point3(p[0], p[1], p[2]));
-  for (const auto& t : s.triangles) {
-    const auto f = mesh->add_face(VertexIndex(t[0]), VertexIndex(t[1]), VertexIndex(t[2]));
-    if (f == Mesh::null_face())
-      throw std::logic_error("label " + std::to_string(label) + ": marching cubes produced a non-manifold face");
+  mesh->resize(Mesh::size_type(nv), Mesh::size_type(3 * nf / 2), Mesh::size_type(nf));
+  for (std::size_t v = 0; v < nv; ++v)
+    mesh->point(VertexIndex(Mesh::size_type(v))) = Point3(s.points[v][0], s.points[v][1], s.points[v][2]);
+  std::vector<HalfedgeIndex> he(3 * nf, HalfedgeIndex());
+  Mesh::size_type next_edge = 0;
+  for (std::uint32_t slot = 0; slot < 3 * nf; ++slot) {
+    if (he[slot] != HalfedgeIndex()) continue;
+    const std::uint32_t a = source(slot), b = target(slot);
+    std::uint32_t twin = std::uint32_t(-1);
+    for (std::uint32_t q = offset[b]; q < offset[b + 1]; ++q)
+      if (target(out_slot[q]) == a) {
+        if (twin != std::uint32_t(-1)) throw fail("a non-manifold edge");
+        twin = out_slot[q];
+      }
+    if (twin == std::uint32_t(-1)) throw fail("a border edge");
+    if (he[twin] != HalfedgeIndex()) throw fail("a doubly used edge");
+    if (next_edge == 3 * nf / 2) throw fail("too many edges");
+    const HalfedgeIndex h(2 * next_edge++);  // h: a→b, its opposite b→a
+    mesh->set_target(h, VertexIndex(b));
+    mesh->set_target(mesh->opposite(h), VertexIndex(a));
+    he[slot] = h;
+    he[twin] = mesh->opposite(h);
+  }
+  for (std::size_t f = 0; f < nf; ++f) {
+    const FaceIndex fi(static_cast<Mesh::size_type>(f));
+    for (int c = 0; c < 3; ++c) {
+      const HalfedgeIndex h = he[3 * f + std::size_t(c)];
+      mesh->set_face(h, fi);
+      mesh->set_next(h, he[3 * f + std::size_t((c + 1) % 3)]);
+      mesh->set_halfedge(mesh->target(h), h);
+    }
+    mesh->set_halfedge(fi, he[3 * f]);
   }
   return mesh;
 }

@@ -13,6 +13,12 @@ namespace {
 // Largest voxel count we accept: 2^34 (16 Gi voxels) keeps every byte count within 64 bits for any
 // datatype and rejects headers whose dimensions are absurd before anything is allocated.
 constexpr std::int64_t kMaxVoxels = std::int64_t(1) << 34;
+
+std::string vec_str(const Vec3& v) {
+  std::ostringstream s;
+  s << "(" << v[0] << ", " << v[1] << ", " << v[2] << ")";
+  return s.str();
+}
 }  // namespace
 
 Grid::Grid() : dims_{0, 0, 0}, a_(Mat4::Identity()), a_inv_(Mat4::Identity()) {}
@@ -91,9 +97,9 @@ std::string Grid::describe_difference(const Grid& o, double tol_mm) const {
   }
   if (worst > tol_mm) {
     if (s.tellp() > 0) s << "; ";
-    s << "affines differ by up to " << worst << " mm over the grid (spacing " << spacing().transpose() << " vs "
-      << o.spacing().transpose() << ", origin " << to_world(0, 0, 0).transpose() << " vs "
-      << o.to_world(0, 0, 0).transpose() << ")";
+    s << "affines differ by up to " << worst << " mm over the grid (spacing " << vec_str(spacing()) << " vs "
+      << vec_str(o.spacing()) << " mm, origin " << vec_str(to_world(0, 0, 0)) << " vs " << vec_str(o.to_world(0, 0, 0))
+      << " mm)";
   }
   return s.str();
 }

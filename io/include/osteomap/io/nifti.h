@@ -5,7 +5,16 @@
 //! Affine rule (index→world, mm, RAS+): the sform when sform_code > 0; else the qform when qform_code > 0;
 //! else (ANALYZE-style "method 1") diag(pixdim[1..3]) with zero origin, reported as "pixdim". Images get
 //! scl_slope/scl_inter applied when scl_slope is finite and non-zero. Every integer and float datatype of
-//! the standard is read (complex and RGB are rejected).
+//! the standard is read (binary, complex, RGB(A) and FLOAT128 are rejected).
+//!
+//! Reading accepts .nii, .nii.gz and .hdr(.gz)/.img(.gz) pairs, little- or big-endian. The header is checked
+//! before anything is allocated (magic, dim[0] in 1..7, dims ≥ 1, one 3D volume — a 4th axis longer than 1 is
+//! rejected —, at most 2^34 voxels, pixdim[1..3] finite and > 0); the voxel data must be complete (and, for
+//! .gz, pass zlib's CRC check). NaN and infinite float voxels are kept as they are (niftilib's own loader
+//! would silently turn them into 0, so osteomap reads the voxel bytes itself).
+//!
+//! Writing produces NIfTI-1 (NIfTI-2 when a dimension exceeds 32767). NIfTI-1 stores the affine in float32,
+//! so an affine survives a round trip exactly when its entries are float32 numbers, else to ~1e-7 relative.
 #include <string>
 
 #include "osteomap/core/volume.h"
@@ -18,7 +27,7 @@ struct NiftiInfo {
   int datatype = 0;            //!< NIfTI datatype code (DT_INT16 = 4, ...)
   std::string datatype_name;   //!< "INT16", "FLOAT64", ...
   std::string affine_source;   //!< "sform", "qform" or "pixdim"
-  double scl_slope = 1.0;      //!< as applied (1 when the header had 0 or NaN)
+  double scl_slope = 1.0;      //!< as applied (1 when the header had 0 or NaN, and for labels)
   double scl_inter = 0.0;
 };
 
@@ -28,9 +37,11 @@ enum class NiftiDatatype : int {
   Int64 = 1024, UInt64 = 1280
 };
 
-//! Reads a grey-level volume (CT HU or MRI), scaled by scl_slope/scl_inter.
-//! \throw IoError (missing, truncated, corrupt, wrong magic) or InvalidInput (absurd dimensions, zero/NaN
-//!        spacing, unsupported datatype, non-finite affine), messages naming the file.
+//! Reads a grey-level volume (CT HU or MRI), scaled by scl_slope/scl_inter, as float32.
+//! \param info  if not null, receives what the header said
+//! \throw IoError (missing, truncated, corrupt, wrong magic) or InvalidInput (absurd dimensions, a 4D series,
+//!        zero/NaN spacing, unsupported datatype, singular or non-finite affine, a value beyond float32),
+//!        one-line messages starting with the file path.
 ImageVolume read_image(const std::string& path, NiftiInfo* info = nullptr);
 
 //! Reads a label mask. Integer datatypes as stored (scl_slope ignored, as for masks it is meaningless);
@@ -38,12 +49,17 @@ ImageVolume read_image(const std::string& path, NiftiInfo* info = nullptr);
 //! \throw as read_image, and InvalidInput for a fractional or out-of-int32-range label value.
 LabelVolume read_labels(const std::string& path, NiftiInfo* info = nullptr);
 
-//! Writes a grey-level volume (values rounded and range-checked for integer datatypes), atomically.
-//! The affine is stored as both sform and qform (qform exactly when the affine is a rotation × spacing).
-//! \throw IoError on failure, InvalidInput when a value does not fit the datatype.
+//! Writes a grey-level volume atomically (a temporary file beside `path`, renamed when complete), as .nii or
+//! .nii.gz by the name. Integer datatypes round to nearest (halves away from zero) and are range-checked.
+//! The affine is stored as the sform (code 1, scanner) and as the qform (code 1; exact when the affine is a
+//! rotation × spacing, the nearest such otherwise); pixdim = spacing, units mm, scl_slope 1.
+//! \throw IoError when the file cannot be created or written; InvalidInput for an empty volume, a name not
+//!        ending in .nii/.nii.gz, or a value that does not fit the datatype (NaN into an integer type).
+//!        Nothing is left at `path` (nor beside it) after a failure, and an existing file there is kept.
 void write_image(const std::string& path, const ImageVolume& image, NiftiDatatype type = NiftiDatatype::Float32);
 
-//! Writes a label mask, atomically. \throw as write_image.
+//! Writes a label mask, atomically. A float datatype must hold every label exactly (|label| ≤ 2^24 for
+//! FLOAT32). \throw as write_image.
 void write_labels(const std::string& path, const LabelVolume& labels, NiftiDatatype type = NiftiDatatype::Int16);
 
 //! Checks that an image and its mask share one grid: same dimensions, affines equal within tol_mm at every

@@ -1,0 +1,86 @@
+#pragma once
+//! \file inside.h
+//! \brief Inside/outside classification of voxel centres (and arbitrary points) against a triangle mesh in
+//! world millimetres.
+//!
+//! Three methods:
+//! - **Exact** (closed meshes): ray parity along array axis k of the grid. The mesh is expressed in
+//!   continuous voxel indices (u = A⁻¹·p); each row (i, j) of voxel centres is one ray, crossed by the
+//!   triangles whose projection on the (i, j) plane contains the row under a symbolic perturbation (the
+//!   row is moved by (ε, ε²), Simulation of Simplicity), so a ray through a vertex or along an edge is
+//!   counted exactly once per sheet; crossing depths near a voxel centre are compared with the exact
+//!   orientation predicate. Marching-cubes vertices lie on grid lines, so these degeneracies are the
+//!   common case. The cost is O(triangles + crossings) to build and O(log crossings per row) per query:
+//!   only the rows the mesh covers are stored. A voxel centre lying exactly on the surface is Boundary.
+//!   Exactness is with respect to the vertices in index coordinates; it agrees with
+//!   CGAL::Side_of_triangle_mesh at the world voxel centres except, possibly, for points within ~1e-12 mm
+//!   of the surface, where rounding of the affine itself can decide.
+//! - **Winding** (any mesh, open or self-intersecting): the generalised winding number
+//!   w(q) = Σ_f Ω_f(q) / 4π (Jacobson et al. 2013), thresholded at ½, accelerated with a bounding volume
+//!   hierarchy whose far clusters use their dipole expansion (Barill et al. 2018) and whose near field is
+//!   summed exactly.
+//! - **Auto**: Exact when the mesh is a closed 2-manifold triangle mesh without self-intersections,
+//!   Winding otherwise; reason() says which and why.
+//! `CGAL::Side_of_triangle_mesh` (AABB tree) is exposed for arbitrary points of closed meshes.
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "osteomap/core/mesh_fwd.h"
+#include "osteomap/core/volume.h"
+
+namespace osteomap {
+
+enum class VoxelSide : std::uint8_t { Outside = 0, Inside = 1, Boundary = 2 };
+enum class InsideMethod { Auto, Exact, Winding };
+
+//! "auto", "exact", "winding" → InsideMethod. \throw InvalidInput.
+InsideMethod parse_inside_method(const std::string& s);
+const char* to_string(InsideMethod m);
+
+struct InsideOptions {
+  InsideMethod method = InsideMethod::Auto;  //!< see the file comment
+  double winding_threshold = 0.5;            //!< inside when w ≥ threshold (Winding)
+  double winding_accuracy = 2.0;             //!< β: a cluster of radius r is expanded beyond β·r (Winding)
+  bool check_self_intersections = true;      //!< Auto: also test self-intersections (costly on big meshes)
+};
+
+//! Classifies the voxel centres of `grid` against a mesh. Holds the acceleration structures; const
+//! queries are thread-safe.
+class VoxelClassifier {
+ public:
+  //! \throw TopologyError for Exact on a mesh that is not closed (naming the border-edge count) or not
+  //!        triangulated; InvalidInput on an empty mesh or non-finite coordinates.
+  VoxelClassifier(const Mesh& mesh, const Grid& grid, const InsideOptions& options = {});
+  ~VoxelClassifier();
+  VoxelClassifier(VoxelClassifier&&) noexcept;
+  VoxelClassifier& operator=(VoxelClassifier&&) noexcept;
+
+  //! Side of the voxel centre (i, j, k); indices may lie outside the grid (the point is still defined).
+  VoxelSide side(std::int64_t i, std::int64_t j, std::int64_t k) const;
+  //! Winding number at voxel centre (i, j, k) (computed for any method; exact sum near, dipoles far).
+  double winding_number(std::int64_t i, std::int64_t j, std::int64_t k) const;
+  //! Classification of every voxel centre of the index box [lo, hi) (x fastest), in parallel.
+  Volume<std::uint8_t> classify_box(const Index3& lo, const Index3& hi) const;
+
+  InsideMethod method() const;   //!< Exact or Winding (never Auto)
+  const std::string& reason() const;  //!< why this method (for Auto), e.g. "closed, no self-intersections"
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+//! CGAL::Side_of_triangle_mesh for arbitrary world points (mm) of a closed mesh.
+class PointSide {
+ public:
+  explicit PointSide(const Mesh& mesh);  //!< \throw TopologyError when the mesh is not closed
+  ~PointSide();
+  VoxelSide operator()(const Vec3& p_mm) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace osteomap

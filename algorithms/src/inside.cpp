@@ -1,0 +1,452 @@
+#include "osteomap/algorithms/inside.h"
+
+#include <tbb/parallel_for.h>
+
+#include <CGAL/AABB_face_graph_triangle_primitive.h>
+#include <CGAL/AABB_traits.h>
+#include <CGAL/AABB_tree.h>
+#include <CGAL/Polygon_mesh_processing/manifoldness.h>
+#include <CGAL/Polygon_mesh_processing/self_intersections.h>
+#include <CGAL/Side_of_triangle_mesh.h>
+#include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <vector>
+
+#include "osteomap/core/errors.h"
+#include "osteomap/core/mesh.h"
+
+namespace osteomap {
+
+namespace {
+
+using P2 = Kernel::Point_2;
+using P3 = Kernel::Point_3;
+
+// Orientation of (a, b, q + (ε, ε²)) for infinitesimal ε > 0: never collinear unless a and b project to
+// the same point (then the caller's triangle has zero projected area and was skipped).
+int orient2d_sos(const P2& a, const P2& b, const P2& q) {
+  const auto o = CGAL::orientation(a, b, q);
+  if (o != CGAL::COLLINEAR) return int(o);
+  // det[b − a, q − a + (ε, ε²)] = o + (bx − ax)·ε² − (by − ay)·ε
+  if (b.y() != a.y()) return a.y() > b.y() ? 1 : -1;
+  return b.x() > a.x() ? 1 : (b.x() < a.x() ? -1 : 0);
+}
+
+struct Crossing {
+  double z;         // depth along axis k (index units), approximate
+  double err;       // bound on |z − exact depth|
+  std::uint32_t tri;
+  std::int8_t sigma;  // +1: triangle faces +k (normal's k-component > 0), −1 otherwise
+};
+
+// ---------------------------------------------------------------------------------------------------------
+// Bounding volume hierarchy for the generalised winding number.
+struct WindingTree {
+  struct Node {
+    Vec3 lo, hi;        // box
+    Vec3 centre;        // area-weighted centroid
+    Vec3 normal_area;   // Σ ½ (b − a) × (c − a)
+    double radius = 0;  // max distance from centre to the box corners
+    std::uint32_t begin = 0, end = 0;  // triangle range (leaves), children otherwise
+    std::int32_t left = -1, right = -1;
+  };
+  std::vector<Node> nodes;
+  std::vector<std::array<Vec3, 3>> tris;  // reordered
+  double beta = 2.0;
+
+  void build(std::vector<std::array<Vec3, 3>> t, double b) {
+    tris = std::move(t);
+    beta = b;
+    nodes.clear();
+    nodes.reserve(2 * tris.size() / 4 + 1);
+    std::vector<Vec3> c(tris.size());
+    for (std::size_t i = 0; i < tris.size(); ++i) c[i] = (tris[i][0] + tris[i][1] + tris[i][2]) / 3.0;
+    std::vector<std::uint32_t> order(tris.size());
+    for (std::uint32_t i = 0; i < order.size(); ++i) order[i] = i;
+    build_node(order, c, 0, std::uint32_t(order.size()));
+    std::vector<std::array<Vec3, 3>> re(tris.size());
+    for (std::size_t i = 0; i < order.size(); ++i) re[i] = tris[order[i]];
+    tris.swap(re);
+  }
+
+  std::int32_t build_node(std::vector<std::uint32_t>& order, const std::vector<Vec3>& c, std::uint32_t b,
+                          std::uint32_t e) {
+    const std::int32_t id = std::int32_t(nodes.size());
+    nodes.emplace_back();
+    Node n;
+    n.lo = Vec3::Constant(std::numeric_limits<double>::infinity());
+    n.hi = -n.lo;
+    double area = 0;
+    Vec3 wc = Vec3::Zero();
+    n.normal_area = Vec3::Zero();
+    for (std::uint32_t i = b; i < e; ++i) {
+      const auto& t = tris[order[i]];
+      for (const auto& p : t) {
+        n.lo = n.lo.cwiseMin(p);
+        n.hi = n.hi.cwiseMax(p);
+      }
+      const Vec3 na = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]);
+      n.normal_area += na;
+      const double a = na.norm();
+      area += a;
+      wc += a * c[order[i]];
+    }
+    n.centre = area > 0 ? Vec3(wc / area) : Vec3(0.5 * (n.lo + n.hi));
+    for (int k = 0; k < 8; ++k) {
+      const Vec3 corner((k & 1) ? n.hi[0] : n.lo[0], (k & 2) ? n.hi[1] : n.lo[1], (k & 4) ? n.hi[2] : n.lo[2]);
+      n.radius = std::max(n.radius, (corner - n.centre).norm());
+    }
+    if (e - b <= 8) {
+      n.begin = b;
+      n.end = e;
+    } else {
+      int axis;
+      (n.hi - n.lo).maxCoeff(&axis);
+      const std::uint32_t mid = b + (e - b) / 2;
+      std::nth_element(order.begin() + b, order.begin() + mid, order.begin() + e, [&](std::uint32_t x, std::uint32_t y) {
+        return c[x][axis] < c[y][axis] || (c[x][axis] == c[y][axis] && x < y);
+      });
+      n.left = build_node(order, c, b, mid);
+      n.right = build_node(order, c, mid, e);
+    }
+    nodes[std::size_t(id)] = n;
+    return id;
+  }
+
+  // Signed solid angle of triangle (a, b, c) seen from q (Van Oosterom & Strackee 1983).
+  static double solid_angle(const Vec3& a, const Vec3& b, const Vec3& c) {
+    const double la = a.norm(), lb = b.norm(), lc = c.norm();
+    const double num = a.dot(b.cross(c));
+    const double den = la * lb * lc + a.dot(b) * lc + b.dot(c) * la + c.dot(a) * lb;
+    return 2.0 * std::atan2(num, den);
+  }
+
+  double winding(const Vec3& q) const {
+    if (nodes.empty()) return 0.0;
+    double w = 0.0;
+    std::int32_t stack[128];
+    int top = 0;
+    stack[top++] = 0;
+    while (top > 0) {
+      const Node& n = nodes[std::size_t(stack[--top])];
+      const Vec3 d = n.centre - q;
+      const double dist = d.norm();
+      if (dist > beta * n.radius) {
+        w += n.normal_area.dot(d) / (dist * dist * dist);  // dipole: Ω ≈ N·(c − q)/|c − q|³
+      } else if (n.left < 0) {
+        for (std::uint32_t i = n.begin; i < n.end; ++i)
+          w += solid_angle(tris[i][0] - q, tris[i][1] - q, tris[i][2] - q);
+      } else {
+        stack[top++] = n.left;
+        stack[top++] = n.right;
+      }
+    }
+    return w / (4.0 * M_PI);
+  }
+};
+
+}  // namespace
+
+// -------------------------------------------------------------------------------------------------------------
+struct VoxelClassifier::Impl {
+  Grid grid;
+  InsideOptions options;
+  InsideMethod method = InsideMethod::Exact;
+  std::string reason;
+  // Exact: triangles in index coordinates and the crossings of every row (i, j) of the mesh's index box.
+  std::vector<std::array<P3, 3>> utri;
+  std::int64_t i0 = 0, j0 = 0, ni = 0, nj = 0;
+  std::vector<std::uint32_t> row_begin;  // CSR, size ni·nj + 1
+  std::vector<Crossing> crossings;
+  std::vector<double> row_err;  // max err per row
+  // Triangles parallel to the rays (zero projected area): never crossed, but a voxel centre can lie on
+  // them; per row, the ones whose projection (a segment) contains the row, with their depth range.
+  struct Vertical {
+    double zlo, zhi;
+    std::uint32_t tri;
+  };
+  std::vector<std::uint32_t> vrow_begin;
+  std::vector<Vertical> verticals;
+  // Winding.
+  WindingTree tree;
+
+  void build_exact();
+  void build_verticals();
+  VoxelSide side_exact(std::int64_t i, std::int64_t j, std::int64_t k) const;
+};
+
+void VoxelClassifier::Impl::build_exact() {
+  double lo[2] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
+  double hi[2] = {-lo[0], -lo[1]};
+  for (const auto& t : utri)
+    for (const auto& p : t)
+      for (int d = 0; d < 2; ++d) {
+        lo[d] = std::min(lo[d], p[d]);
+        hi[d] = std::max(hi[d], p[d]);
+      }
+  i0 = std::int64_t(std::ceil(lo[0]));
+  j0 = std::int64_t(std::ceil(lo[1]));
+  ni = std::max<std::int64_t>(0, std::int64_t(std::floor(hi[0])) - i0 + 1);
+  nj = std::max<std::int64_t>(0, std::int64_t(std::floor(hi[1])) - j0 + 1);
+  if (double(ni) * double(nj) > 4e8) throw InvalidInput("mesh spans too many voxel rows for the exact classifier");
+  // Two passes (count, fill) over the triangles, in triangle order: deterministic.
+  std::vector<std::uint32_t> count(std::size_t(ni * nj) + 1, 0);
+  auto for_each_crossing = [&](auto&& emit) {
+    for (std::uint32_t t = 0; t < utri.size(); ++t) {
+      const auto& u = utri[t];
+      const P2 a(u[0].x(), u[0].y()), b(u[1].x(), u[1].y()), c(u[2].x(), u[2].y());
+      const auto sigma = CGAL::orientation(a, b, c);
+      if (sigma == CGAL::COLLINEAR) continue;  // parallel to the rays: never crossed under the perturbation
+      const std::int64_t ia = std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({a.x(), b.x(), c.x()}))));
+      const std::int64_t ib = std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({a.x(), b.x(), c.x()}))));
+      const std::int64_t ja = std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({a.y(), b.y(), c.y()}))));
+      const std::int64_t jb = std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({a.y(), b.y(), c.y()}))));
+      for (std::int64_t j = ja; j <= jb; ++j)
+        for (std::int64_t i = ia; i <= ib; ++i) {
+          const P2 q(static_cast<double>(i), static_cast<double>(j));
+          const int s = int(sigma);
+          if (orient2d_sos(a, b, q) != s || orient2d_sos(b, c, q) != s || orient2d_sos(c, a, q) != s) continue;
+          emit(t, i, j, s);
+        }
+    }
+  };
+  for_each_crossing([&](std::uint32_t, std::int64_t i, std::int64_t j, int) { ++count[std::size_t((i - i0) + ni * (j - j0)) + 1]; });
+  build_verticals();
+  row_begin.assign(count.size(), 0);
+  for (std::size_t r = 1; r < count.size(); ++r) row_begin[r] = row_begin[r - 1] + count[r];
+  crossings.resize(row_begin.back());
+  std::vector<std::uint32_t> fill(row_begin.begin(), row_begin.end() - 1);
+  for_each_crossing([&](std::uint32_t t, std::int64_t i, std::int64_t j, int s) {
+    const auto& u = utri[t];
+    const Vec3 p0(u[0].x(), u[0].y(), u[0].z()), p1(u[1].x(), u[1].y(), u[1].z()), p2(u[2].x(), u[2].y(), u[2].z());
+    const Vec3 n = (p1 - p0).cross(p2 - p0);
+    const double dx = double(i) - p0[0], dy = double(j) - p0[1];
+    const double z = p0[2] - (n[0] * dx + n[1] * dy) / n[2];
+    const double span = (p1 - p0).cwiseAbs().maxCoeff() + (p2 - p0).cwiseAbs().maxCoeff();
+    // Generous bound on the rounding error of z (a few ulps of each term, amplified by 1/|n_k|).
+    const double err = 1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * (n.norm() / std::abs(n[2]));
+    crossings[fill[std::size_t((i - i0) + ni * (j - j0))]++] = Crossing{z, err, t, std::int8_t(s)};
+  });
+  row_err.assign(std::size_t(ni * nj), 0.0);
+  tbb::parallel_for(std::int64_t(0), ni * nj, [&](std::int64_t r) {
+    auto b = crossings.begin() + row_begin[std::size_t(r)], e = crossings.begin() + row_begin[std::size_t(r) + 1];
+    std::sort(b, e, [](const Crossing& x, const Crossing& y) { return x.z < y.z || (x.z == y.z && x.tri < y.tri); });
+    double m = 0;
+    for (auto it = b; it != e; ++it) m = std::max(m, it->err);
+    row_err[std::size_t(r)] = m;
+  });
+}
+
+// Triangles that touch a row without the perturbed ray crossing them: those parallel to the rays (zero
+// projected area) whose projected segment holds the row, and those whose projection has the row on its
+// boundary (an edge or a vertex). A voxel centre can lie on them, which only the exact test can tell.
+void VoxelClassifier::Impl::build_verticals() {
+  std::vector<std::pair<std::size_t, Vertical>> items;
+  for (std::uint32_t t = 0; t < utri.size(); ++t) {
+    const auto& u = utri[t];
+    const P2 a(u[0].x(), u[0].y()), b(u[1].x(), u[1].y()), c(u[2].x(), u[2].y());
+    const auto sigma = CGAL::orientation(a, b, c);
+    const std::int64_t ia = std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({a.x(), b.x(), c.x()}))));
+    const std::int64_t ib = std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({a.x(), b.x(), c.x()}))));
+    const std::int64_t ja = std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({a.y(), b.y(), c.y()}))));
+    const std::int64_t jb = std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({a.y(), b.y(), c.y()}))));
+    const double zlo = std::min({u[0].z(), u[1].z(), u[2].z()}), zhi = std::max({u[0].z(), u[1].z(), u[2].z()});
+    for (std::int64_t j = ja; j <= jb; ++j)
+      for (std::int64_t i = ia; i <= ib; ++i) {
+        const P2 q(static_cast<double>(i), static_cast<double>(j));
+        const auto o0 = CGAL::orientation(a, b, q), o1 = CGAL::orientation(b, c, q), o2 = CGAL::orientation(c, a, q);
+        bool touch;
+        if (sigma == CGAL::COLLINEAR) {
+          touch = o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR;  // on the segment's line
+        } else {
+          const bool on_edge = o0 == CGAL::COLLINEAR || o1 == CGAL::COLLINEAR || o2 == CGAL::COLLINEAR;
+          touch = on_edge && (o0 == CGAL::COLLINEAR || o0 == sigma) && (o1 == CGAL::COLLINEAR || o1 == sigma) &&
+                  (o2 == CGAL::COLLINEAR || o2 == sigma);
+        }
+        if (touch) items.push_back({std::size_t((i - i0) + ni * (j - j0)), Vertical{zlo, zhi, t}});
+      }
+  }
+  std::stable_sort(items.begin(), items.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+  vrow_begin.assign(std::size_t(ni * nj) + 1, 0);
+  for (const auto& it : items) ++vrow_begin[it.first + 1];
+  for (std::size_t r = 1; r < vrow_begin.size(); ++r) vrow_begin[r] += vrow_begin[r - 1];
+  verticals.clear();
+  for (const auto& it : items) verticals.push_back(it.second);
+}
+
+VoxelSide VoxelClassifier::Impl::side_exact(std::int64_t i, std::int64_t j, std::int64_t k) const {
+  if (i < i0 || j < j0 || i >= i0 + ni || j >= j0 + nj) return VoxelSide::Outside;
+  const std::size_t r = std::size_t((i - i0) + ni * (j - j0));
+  const Crossing* b = crossings.data() + row_begin[r];
+  const Crossing* e = crossings.data() + row_begin[r + 1];
+  const double kz = double(k), m = row_err[r];
+  const P3 q(double(i), double(j), kz);
+  for (std::uint32_t v = vrow_begin[r]; v < vrow_begin[r + 1]; ++v) {
+    const Vertical& vt = verticals[v];
+    if (kz < vt.zlo || kz > vt.zhi) continue;
+    const auto& u = utri[vt.tri];
+    if (Kernel::Triangle_3(u[0], u[1], u[2]).has_on(q)) return VoxelSide::Boundary;
+  }
+  // Crossings with z < k − m are certainly below the voxel centre, those with z > k + m above it; the
+  // ones in between are decided by the exact orientation of the centre against the triangle's plane.
+  const Crossing* lo = std::lower_bound(b, e, kz - m, [](const Crossing& c, double v) { return c.z < v; });
+  std::size_t below = std::size_t(lo - b);
+  for (const Crossing* c = lo; c != e && c->z <= kz + m; ++c) {
+    if (c->z + c->err < kz) {
+      ++below;
+      continue;
+    }
+    if (c->z - c->err > kz) continue;
+    const auto& u = utri[c->tri];
+    const auto o = CGAL::orientation(u[0], u[1], u[2], q);
+    if (o == CGAL::COPLANAR) return VoxelSide::Boundary;
+    if (int(o) == c->sigma) ++below;  // q lies on the side the normal points to: the crossing is below q
+  }
+  return (below & 1) ? VoxelSide::Inside : VoxelSide::Outside;
+}
+
+// -------------------------------------------------------------------------------------------------------------
+InsideMethod parse_inside_method(const std::string& s) {
+  if (s == "auto") return InsideMethod::Auto;
+  if (s == "exact") return InsideMethod::Exact;
+  if (s == "winding") return InsideMethod::Winding;
+  throw InvalidInput("unknown inside method '" + s + "' (expected auto, exact or winding)");
+}
+
+const char* to_string(InsideMethod m) {
+  switch (m) {
+    case InsideMethod::Auto: return "auto";
+    case InsideMethod::Exact: return "exact";
+    case InsideMethod::Winding: return "winding";
+  }
+  return "?";
+}
+
+VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const InsideOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  Impl& im = *impl_;
+  im.grid = grid;
+  im.options = options;
+  if (mesh.number_of_faces() == 0) throw InvalidInput("mesh has no faces");
+  for (auto v : mesh.vertices()) {
+    const auto& p = mesh.point(v);
+    if (!std::isfinite(p.x()) || !std::isfinite(p.y()) || !std::isfinite(p.z()))
+      throw InvalidInput("mesh vertex " + std::to_string(std::size_t(v)) + " has non-finite coordinates");
+  }
+  bool triangles = true;
+  for (auto f : mesh.faces()) triangles &= mesh.degree(f) == 3;
+  std::int64_t border = 0;
+  for (auto h : mesh.halfedges()) border += mesh.is_border(h);
+  if (!(options.winding_accuracy >= 1.0)) throw InvalidInput("winding accuracy β must be ≥ 1");
+
+  // Decide the method.
+  if (options.method == InsideMethod::Exact) {
+    if (!triangles) throw TopologyError("exact inside test needs a triangle mesh");
+    if (border > 0)
+      throw TopologyError("exact inside test needs a closed mesh: " + std::to_string(border) +
+                          " border edges (use --inside winding or auto)");
+    im.method = InsideMethod::Exact;
+    im.reason = "requested";
+  } else if (options.method == InsideMethod::Winding) {
+    im.method = InsideMethod::Winding;
+    im.reason = "requested";
+  } else {
+    std::vector<HalfedgeIndex> nm;
+    CGAL::Polygon_mesh_processing::non_manifold_vertices(mesh, std::back_inserter(nm));
+    if (!triangles) {
+      im.method = InsideMethod::Winding;
+      im.reason = "not a triangle mesh";
+    } else if (border > 0) {
+      im.method = InsideMethod::Winding;
+      im.reason = "open mesh: " + std::to_string(border) + " border edges";
+    } else if (!nm.empty()) {
+      im.method = InsideMethod::Winding;
+      im.reason = std::to_string(nm.size()) + " non-manifold vertices";
+    } else if (options.check_self_intersections &&
+               CGAL::Polygon_mesh_processing::does_self_intersect<CGAL::Parallel_if_available_tag>(mesh)) {
+      im.method = InsideMethod::Winding;
+      im.reason = "self-intersecting mesh";
+    } else {
+      im.method = InsideMethod::Exact;
+      im.reason = options.check_self_intersections ? "closed 2-manifold, no self-intersections"
+                                                   : "closed 2-manifold (self-intersections not checked)";
+    }
+  }
+
+  // Triangles (fan-triangulated if needed) in world mm and in index coordinates.
+  std::vector<std::array<Vec3, 3>> wtri;
+  for (auto f : mesh.faces()) {
+    std::vector<Vec3> poly;
+    for (auto v : vertices_around_face(mesh.halfedge(f), mesh)) {
+      const auto& p = mesh.point(v);
+      poly.emplace_back(p.x(), p.y(), p.z());
+    }
+    for (std::size_t t = 1; t + 1 < poly.size(); ++t) wtri.push_back({poly[0], poly[t], poly[t + 1]});
+  }
+  if (im.method == InsideMethod::Exact) {
+    im.utri.reserve(wtri.size());
+    for (const auto& t : wtri) {
+      std::array<P3, 3> u;
+      for (int c = 0; c < 3; ++c) {
+        const Vec3 x = grid.to_index(t[std::size_t(c)]);
+        u[std::size_t(c)] = P3(x[0], x[1], x[2]);
+      }
+      im.utri.push_back(u);
+    }
+    im.build_exact();
+  }
+  im.tree.build(std::move(wtri), options.winding_accuracy);
+}
+
+VoxelClassifier::~VoxelClassifier() = default;
+VoxelClassifier::VoxelClassifier(VoxelClassifier&&) noexcept = default;
+VoxelClassifier& VoxelClassifier::operator=(VoxelClassifier&&) noexcept = default;
+
+VoxelSide VoxelClassifier::side(std::int64_t i, std::int64_t j, std::int64_t k) const {
+  if (impl_->method == InsideMethod::Exact) return impl_->side_exact(i, j, k);
+  return winding_number(i, j, k) >= impl_->options.winding_threshold ? VoxelSide::Inside : VoxelSide::Outside;
+}
+
+double VoxelClassifier::winding_number(std::int64_t i, std::int64_t j, std::int64_t k) const {
+  return impl_->tree.winding(impl_->grid.to_world(i, j, k));
+}
+
+Volume<std::uint8_t> VoxelClassifier::classify_box(const Index3& lo, const Index3& hi) const {
+  Volume<std::uint8_t> out(Grid(impl_->grid).crop(lo, hi));
+  const auto& n = out.grid.dims();
+  tbb::parallel_for(std::int64_t(0), n[2], [&](std::int64_t k) {
+    for (std::int64_t j = 0; j < n[1]; ++j)
+      for (std::int64_t i = 0; i < n[0]; ++i)
+        out.at(i, j, k) = std::uint8_t(side(lo[0] + i, lo[1] + j, lo[2] + k));
+  });
+  return out;
+}
+
+InsideMethod VoxelClassifier::method() const { return impl_->method; }
+const std::string& VoxelClassifier::reason() const { return impl_->reason; }
+
+// -------------------------------------------------------------------------------------------------------------
+struct PointSide::Impl {
+  explicit Impl(const Mesh& m) : side(m) {}
+  CGAL::Side_of_triangle_mesh<Mesh, Kernel> side;
+};
+
+PointSide::PointSide(const Mesh& mesh) {
+  std::int64_t border = 0;
+  for (auto h : mesh.halfedges()) border += mesh.is_border(h);
+  if (border > 0) throw TopologyError("point side test needs a closed mesh: " + std::to_string(border) + " border edges");
+  impl_ = std::make_unique<Impl>(mesh);
+}
+
+PointSide::~PointSide() = default;
+
+VoxelSide PointSide::operator()(const Vec3& p) const {
+  switch (impl_->side(P3(p[0], p[1], p[2]))) {
+    case CGAL::ON_BOUNDED_SIDE: return VoxelSide::Inside;
+    case CGAL::ON_BOUNDARY: return VoxelSide::Boundary;
+    default: return VoxelSide::Outside;
+  }
+}
+
+}  // namespace osteomap

@@ -1,0 +1,170 @@
+// Tests of algorithms/inside: the exact scanline classifier against CGAL::Side_of_triangle_mesh on every
+// voxel centre (degenerate rays included), the winding-number mode, and the auto choice.
+#include <CGAL/Polygon_mesh_processing/triangulate_faces.h>
+#include <CGAL/Side_of_triangle_mesh.h>
+#include <CGAL/convex_hull_3.h>
+
+#include <random>
+
+#include "osteomap/algorithms/extract_surfaces.h"
+#include "osteomap/algorithms/inside.h"
+#include "osteomap/core/errors.h"
+#include "osteomap/core/mesh.h"
+#include "support.h"
+
+using namespace osteomap;
+
+namespace {
+
+LabelVolume random_blobs(const Grid& g, std::uint64_t seed, double p) {
+  std::mt19937_64 rng(seed);
+  LabelVolume v(g, 0);
+  for (auto& x : v.data) x = (double(rng() >> 11) * 0x1.0p-53 < p) ? 1 : 0;
+  return v;
+}
+
+// Compares the classifier with Side_of_triangle_mesh on every voxel centre of the grid padded by 2.
+void require_agrees_with_cgal(const Mesh& mesh, const Grid& g, std::int64_t* boundary_count = nullptr) {
+  VoxelClassifier cls(mesh, g, {InsideMethod::Exact});
+  CGAL::Side_of_triangle_mesh<Mesh, Kernel> side(mesh);
+  std::int64_t mismatches = 0, boundary = 0;
+  for (std::int64_t k = -2; k < g.nz() + 2; ++k)
+    for (std::int64_t j = -2; j < g.ny() + 2; ++j)
+      for (std::int64_t i = -2; i < g.nx() + 2; ++i) {
+        const Vec3 w = g.to_world(i, j, k);
+        const auto s = side(Point3(w[0], w[1], w[2]));
+        const VoxelSide want = s == CGAL::ON_BOUNDED_SIDE ? VoxelSide::Inside
+                               : s == CGAL::ON_BOUNDARY   ? VoxelSide::Boundary
+                                                          : VoxelSide::Outside;
+        boundary += want == VoxelSide::Boundary;
+        if (cls.side(i, j, k) != want) {
+          if (mismatches < 5) WARN("voxel " << i << " " << j << " " << k << " cgal " << int(want) << " ours " << int(cls.side(i, j, k)));
+          ++mismatches;
+        }
+      }
+  REQUIRE(mismatches == 0);
+  if (boundary_count) *boundary_count += boundary;
+}
+
+// A closed triangulated convex polytope whose vertices are voxel centres (integer index coordinates) of g:
+// rays along the grid axes pass through its vertices and along its edges and faces.
+Mesh lattice_polytope(const Grid& g, std::mt19937_64& rng, int n) {
+  std::vector<Point3> pts;
+  for (int t = 0; t < n; ++t) {
+    const Vec3 w = g.to_world(std::int64_t(1 + rng() % std::uint64_t(g.nx() - 2)),
+                              std::int64_t(1 + rng() % std::uint64_t(g.ny() - 2)),
+                              std::int64_t(1 + rng() % std::uint64_t(g.nz() - 2)));
+    pts.emplace_back(w[0], w[1], w[2]);
+  }
+  Mesh m;
+  CGAL::convex_hull_3(pts.begin(), pts.end(), m);
+  CGAL::Polygon_mesh_processing::triangulate_faces(m);
+  return m;
+}
+
+}  // namespace
+
+TEST_CASE("inside: exact scanline equals Side_of_triangle_mesh on marching-cubes meshes", "[algorithms][inside]") {
+  Mat4 oblique = Mat4::Identity();
+  const double t = 0.4;
+  oblique.topLeftCorner<3, 3>() << std::cos(t), 0, std::sin(t), 0, 1, 0, -std::sin(t), 0, std::cos(t);
+  oblique.topLeftCorner<3, 3>() = oblique.topLeftCorner<3, 3>() * Vec3(0.7, 1.1, 2.0).asDiagonal();
+  oblique.topRightCorner<3, 1>() = Vec3(3, -4, 5);
+  const std::vector<Grid> grids = {Grid::axis_aligned({10, 9, 8}, Vec3(1, 1, 1)),
+                                   Grid::axis_aligned({10, 9, 8}, Vec3(0.5, 0.5, 3.0), Vec3(-2.25, 1.5, 7)),
+                                   Grid({10, 9, 8}, oblique)};
+  for (std::size_t gi = 0; gi < grids.size(); ++gi)
+    for (std::uint64_t seed = 1; seed <= 6; ++seed)
+      for (double sigma : {0.0, 0.7}) {
+        INFO("grid " << gi << " seed " << seed << " sigma " << sigma);
+        const auto mask = random_blobs(grids[gi], seed, 0.35 + 0.05 * double(seed));
+        ExtractSurfacesOptions o;
+        o.smoothing_sigma_vox = sigma;
+        o.preserve_volume = seed % 2 == 0;
+        const auto res = extract_surfaces(mask, o);
+        const Mesh& m = *res.surfaces[0].mesh;
+        require_agrees_with_cgal(m, grids[gi]);
+        // ... and with the mask itself: the surface separates the voxel centres exactly.
+        VoxelClassifier cls(m, grids[gi], {InsideMethod::Exact});
+        std::int64_t wrong = 0;
+        for (std::int64_t k = 0; k < grids[gi].nz(); ++k)
+          for (std::int64_t j = 0; j < grids[gi].ny(); ++j)
+            for (std::int64_t i = 0; i < grids[gi].nx(); ++i)
+              wrong += (cls.side(i, j, k) == VoxelSide::Inside) != (mask.at(i, j, k) == 1);
+        REQUIRE(wrong == 0);
+      }
+}
+
+TEST_CASE("inside: lattice polytopes (rays through vertices, edges and faces) agree with CGAL",
+          "[algorithms][inside]") {
+  const Grid g = Grid::axis_aligned({12, 11, 10}, Vec3(1, 1, 1), Vec3(0.5, -3, 2));
+  std::mt19937_64 rng(3);
+  std::int64_t boundary = 0;
+  for (int rep = 0; rep < 25; ++rep) {
+    INFO("polytope " << rep);
+    const Mesh m = lattice_polytope(g, rng, 6 + rep % 10);
+    if (m.number_of_faces() < 4) continue;
+    require_agrees_with_cgal(m, g, &boundary);
+  }
+  CHECK(boundary > 0);  // voxel centres on faces, edges and vertices did occur and were classified Boundary
+}
+
+TEST_CASE("inside: open meshes — exact refuses, auto switches to winding", "[algorithms][inside]") {
+  const Grid g = Grid::axis_aligned({24, 24, 24}, Vec3(1, 1, 1), Vec3(-11.5, -11.5, -11.5));
+  LabelVolume ball(g, 0);
+  for (std::int64_t k = 0; k < 24; ++k)
+    for (std::int64_t j = 0; j < 24; ++j)
+      for (std::int64_t i = 0; i < 24; ++i) ball.at(i, j, k) = g.to_world(i, j, k).norm() < 9.0;
+  const auto res = extract_surfaces(ball);
+  Mesh closed = *res.surfaces[0].mesh;
+  Mesh open = closed;
+  // Remove the faces in a cap around +z (a hole of radius ≈ 3 mm).
+  std::vector<FaceIndex> cap;
+  for (auto f : open.faces()) {
+    const auto& p = open.point(open.target(open.halfedge(f)));
+    if (p.z() > 8.0 && std::hypot(p.x(), p.y()) < 3.0) cap.push_back(f);
+  }
+  REQUIRE(!cap.empty());
+  for (auto f : cap) CGAL::Euler::remove_face(open.halfedge(f), open);
+  open.collect_garbage();
+
+  REQUIRE_THROWS_AS(VoxelClassifier(open, g, {InsideMethod::Exact}), TopologyError);
+  VoxelClassifier autoc(open, g, {InsideMethod::Auto});
+  CHECK(autoc.method() == InsideMethod::Winding);
+  CHECK_THAT(autoc.reason(), Catch::Contains("border edges"));
+  VoxelClassifier exact(closed, g, {InsideMethod::Exact});
+  VoxelClassifier autoclosed(closed, g, {InsideMethod::Auto});
+  CHECK(autoclosed.method() == InsideMethod::Exact);
+  std::int64_t far = 0, wrong = 0;
+  for (std::int64_t k = 0; k < 24; ++k)
+    for (std::int64_t j = 0; j < 24; ++j)
+      for (std::int64_t i = 0; i < 24; ++i) {
+        const Vec3 w = g.to_world(i, j, k);
+        const Vec3 hole(0, 0, 9.0);
+        if ((w - hole).norm() < 3.0 + 1.0) continue;  // within one voxel of the hole
+        ++far;
+        wrong += autoc.side(i, j, k) != exact.side(i, j, k);
+      }
+  CHECK(far > 10000);
+  CHECK(wrong == 0);
+}
+
+TEST_CASE("inside: winding numbers of a closed mesh are 1 inside and 0 outside", "[algorithms][inside]") {
+  const Grid g = Grid::axis_aligned({20, 20, 20}, Vec3(1, 1, 1), Vec3(-9.5, -9.5, -9.5));
+  LabelVolume ball(g, 0);
+  for (std::int64_t k = 0; k < 20; ++k)
+    for (std::int64_t j = 0; j < 20; ++j)
+      for (std::int64_t i = 0; i < 20; ++i) ball.at(i, j, k) = g.to_world(i, j, k).norm() < 7.0;
+  const auto res = extract_surfaces(ball);
+  const Mesh& m = *res.surfaces[0].mesh;
+  VoxelClassifier w(m, g, {InsideMethod::Winding});
+  double worst = 0;
+  for (std::int64_t k = 0; k < 20; ++k)
+    for (std::int64_t j = 0; j < 20; ++j)
+      for (std::int64_t i = 0; i < 20; ++i) {
+        const double expected = ball.at(i, j, k) ? 1.0 : 0.0;
+        worst = std::max(worst, std::abs(w.winding_number(i, j, k) - expected));
+        REQUIRE(w.side(i, j, k) == (ball.at(i, j, k) ? VoxelSide::Inside : VoxelSide::Outside));
+      }
+  CHECK(worst < 0.05);
+}
