@@ -173,6 +173,9 @@ struct VoxelClassifier::Impl {
 
   void build_exact();
   void build_verticals();
+  template <class Emit>
+  void walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1,
+                std::vector<std::pair<std::int64_t, std::uint32_t>>& touch, Emit&& emit) const;
   VoxelSide side_exact(std::int64_t i, std::int64_t j, std::int64_t k) const;
 };
 
@@ -273,6 +276,55 @@ void VoxelClassifier::Impl::build_verticals() {
   for (std::size_t r = 1; r < vrow_begin.size(); ++r) vrow_begin[r] += vrow_begin[r - 1];
   verticals.clear();
   for (const auto& it : items) verticals.push_back(it.second);
+}
+
+template <class Emit>
+void VoxelClassifier::Impl::walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1,
+                                     std::vector<std::pair<std::int64_t, std::uint32_t>>& touch, Emit&& emit) const {
+  if (i < i0 || j < j0 || i >= i0 + ni || j >= j0 + nj) {
+    for (std::int64_t k = k0; k < k1; ++k) emit(k, VoxelSide::Outside);
+    return;
+  }
+  const std::size_t r = std::size_t((i - i0) + ni * (j - j0));
+  const Crossing* c = crossings.data() + row_begin[r];
+  const Crossing* e = crossings.data() + row_begin[r + 1];
+  const double m = row_err[r];
+  touch.clear();
+  for (std::uint32_t v = vrow_begin[r]; v < vrow_begin[r + 1]; ++v)
+    for (std::int64_t k = std::max(k0, std::int64_t(std::ceil(verticals[v].zlo)));
+         k <= std::min(k1 - 1, std::int64_t(std::floor(verticals[v].zhi))); ++k)
+      touch.emplace_back(k, verticals[v].tri);
+  std::sort(touch.begin(), touch.end());
+  auto t = touch.begin();
+  std::size_t below = 0;
+  for (std::int64_t k = k0; k < k1; ++k) {
+    const double kz = double(k);
+    while (c != e && c->z + m < kz) {  // certainly below from now on
+      ++below;
+      ++c;
+    }
+    const P3 q(double(i), double(j), kz);
+    bool boundary = false;
+    for (; t != touch.end() && t->first < k; ++t) {
+    }
+    for (; t != touch.end() && t->first == k; ++t) {
+      const auto& u = utri[t->second];
+      boundary = boundary || Kernel::Triangle_3(u[0], u[1], u[2]).has_on(q);
+    }
+    std::size_t cnt = below;
+    for (const Crossing* x = c; x != e && x->z - m <= kz && !boundary; ++x) {
+      if (x->z + x->err < kz) {
+        ++cnt;
+        continue;
+      }
+      if (x->z - x->err > kz) continue;
+      const auto& u = utri[x->tri];
+      const auto o = CGAL::orientation(u[0], u[1], u[2], q);
+      if (o == CGAL::COPLANAR) boundary = true;
+      else if (int(o) == x->sigma) ++cnt;
+    }
+    emit(k, boundary ? VoxelSide::Boundary : (cnt & 1) ? VoxelSide::Inside : VoxelSide::Outside);
+  }
 }
 
 VoxelSide VoxelClassifier::Impl::side_exact(std::int64_t i, std::int64_t j, std::int64_t k) const {
@@ -415,10 +467,20 @@ double VoxelClassifier::winding_number(std::int64_t i, std::int64_t j, std::int6
 Volume<std::uint8_t> VoxelClassifier::classify_box(const Index3& lo, const Index3& hi) const {
   Volume<std::uint8_t> out(Grid(impl_->grid).crop(lo, hi));
   const auto& n = out.grid.dims();
-  tbb::parallel_for(std::int64_t(0), n[2], [&](std::int64_t k) {
-    for (std::int64_t j = 0; j < n[1]; ++j)
-      for (std::int64_t i = 0; i < n[0]; ++i)
-        out.at(i, j, k) = std::uint8_t(side(lo[0] + i, lo[1] + j, lo[2] + k));
+  if (impl_->method != InsideMethod::Exact) {
+    tbb::parallel_for(std::int64_t(0), n[2], [&](std::int64_t k) {
+      for (std::int64_t j = 0; j < n[1]; ++j)
+        for (std::int64_t i = 0; i < n[0]; ++i) out.at(i, j, k) = std::uint8_t(side(lo[0] + i, lo[1] + j, lo[2] + k));
+    });
+    return out;
+  }
+  // Exact: walk each row (i, j) along k once, O(voxels + crossings).
+  tbb::parallel_for(std::int64_t(0), n[1], [&](std::int64_t jj) {
+    std::vector<std::pair<std::int64_t, std::uint32_t>> touch;  // (k, triangle) to test with has_on
+    for (std::int64_t ii = 0; ii < n[0]; ++ii)
+      impl_->walk_row(lo[0] + ii, lo[1] + jj, lo[2], hi[2], touch, [&](std::int64_t k, VoxelSide s) {
+        out.at(ii, jj, k - lo[2]) = std::uint8_t(s);
+      });
   });
   return out;
 }

@@ -44,6 +44,15 @@ void require_agrees_with_cgal(const Mesh& mesh, const Grid& g, std::int64_t* bou
       }
   REQUIRE(mismatches == 0);
   if (boundary_count) *boundary_count += boundary;
+  // The row-walking box classification equals the per-voxel queries.
+  const Index3 lo{-2, -2, -2}, hi{g.nx() + 2, g.ny() + 2, g.nz() + 2};
+  const auto box = cls.classify_box(lo, hi);
+  std::int64_t box_mismatch = 0;
+  for (std::int64_t k = lo[2]; k < hi[2]; ++k)
+    for (std::int64_t j = lo[1]; j < hi[1]; ++j)
+      for (std::int64_t i = lo[0]; i < hi[0]; ++i)
+        box_mismatch += box.at(i - lo[0], j - lo[1], k - lo[2]) != std::uint8_t(cls.side(i, j, k));
+  REQUIRE(box_mismatch == 0);
 }
 
 // A closed triangulated convex polytope whose vertices are voxel centres (integer index coordinates) of g:

@@ -1,0 +1,102 @@
+#pragma once
+//! \file map_texture.h
+//! \brief Grey-level texture mapping: for every mesh vertex, the grey level of a voxel near it, by the
+//! Euclidean, internal and external criteria, and along the outward normal.
+//!
+//! All distances are world millimetres through the image's full affine (anisotropic and oblique grids are
+//! respected). For a vertex p:
+//! - **euclidean**: the voxel whose centre is nearest to p (or, with `trilinear_euclidean`, the trilinear
+//!   interpolation at p);
+//! - **internal**: the nearest voxel centre *inside* the surface;
+//! - **external**: the nearest voxel centre *outside* the surface;
+//! - **normal**: trilinear samples at p + t·n, n the outward unit vertex normal (area-weighted face
+//!   normals), t from depth_min_mm to depth_max_mm (t < 0 looks inward); their mean, max, or the value at
+//!   one depth.
+//! Inside/outside is decided by VoxelClassifier (inside.h): exact scanline parity on closed meshes,
+//! generalised winding number otherwise. Ties between equidistant voxels go to the lowest linear index,
+//! so the result is the same for any thread count. A vertex outside the image (beyond half a voxel of its
+//! border), or with no suitable voxel within `search_radius_mm`, gets NaN and a status bit.
+//!
+//! Properties written on the mesh (names in property_names.h), for each requested criterion c:
+//! `v:hu_<c>` (float, grey level), `v:dist_<c>_mm` (float, vertex → voxel centre used, or the mean/max
+//! sample depth for normal), `v:voxel_<c>` (int, linear voxel index i + nx·(j + ny·k), −1 when none);
+//! and `v:map_status` (int, MapStatus bits, 0 = all found), `v:normal_out` (outward unit normal).
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "osteomap/algorithms/inside.h"
+#include "osteomap/core/mesh_fwd.h"
+#include "osteomap/core/volume.h"
+
+namespace osteomap {
+
+enum class MapCriterion { Euclidean, Internal, External, Normal };
+const char* to_string(MapCriterion c);  //!< "euclidean", "internal", "external", "normal"
+//! Parses a comma-separated list ("euclidean,internal"). \throw InvalidInput on an unknown name.
+std::vector<MapCriterion> parse_criteria(const std::string& list);
+
+//! Bits of `v:map_status`.
+enum MapStatus : int {
+  kMapOk = 0,
+  kMapOutsideVolume = 1,      //!< the vertex lies outside the image
+  kMapNoEuclidean = 2,        //!< nothing found (euclidean)
+  kMapNoInternal = 4,         //!< no inside voxel within the search radius
+  kMapNoExternal = 8,         //!< no outside voxel within the search radius
+  kMapNormalOutside = 16,     //!< the whole normal profile lies outside the image
+};
+
+struct NormalProfileOptions {
+  enum class Reduce { Mean, Max, At };
+  double depth_min_mm = 0.0;  //!< first sample depth along the outward normal (negative: inward)
+  double depth_max_mm = 2.0;  //!< last sample depth
+  double step_mm = 0.25;      //!< sample spacing (the last sample is at depth_max_mm)
+  Reduce reduce = Reduce::Mean;  //!< At: the single depth depth_min_mm
+};
+
+struct MapTextureOptions {
+  std::vector<MapCriterion> criteria{MapCriterion::Euclidean, MapCriterion::Internal, MapCriterion::External};
+  InsideOptions inside;               //!< how inside/outside is decided
+  double search_radius_mm = 5.0;      //!< the nearest inside/outside voxel is looked for within this distance
+  bool trilinear_euclidean = false;   //!< euclidean = trilinear interpolation at the vertex
+  NormalProfileOptions normal;        //!< the normal criterion
+  bool parallel = true;               //!< vertices in parallel (TBB); identical results either way
+};
+
+//! Statistics of one criterion over the vertices with a value.
+struct CriterionStats {
+  MapCriterion criterion = MapCriterion::Euclidean;
+  std::int64_t valid = 0;    //!< vertices with a value
+  std::int64_t missing = 0;  //!< vertices with NaN
+  double mean = 0, median = 0, std = 0, p5 = 0, p95 = 0;  //!< grey levels (HU for CT)
+};
+
+struct MapTextureResult {
+  InsideMethod inside_method = InsideMethod::Exact;  //!< the method used
+  std::string inside_reason;                         //!< why (auto)
+  std::vector<CriterionStats> stats;                 //!< one per requested criterion, in request order
+  std::int64_t vertices = 0;
+  std::int64_t vertices_outside_volume = 0;
+};
+
+//! Maps the image onto the mesh's vertices, writing the properties listed above.
+//! \pre mesh in world mm (same frame as the image's affine). For internal/external, an outward-oriented
+//!      surface (closed for the exact test).
+//! \throw InvalidInput (empty mesh or image, NaN vertex, bad options, image of ≥ 2^31 voxels),
+//!        TopologyError (exact inside test on an open mesh).
+MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapTextureOptions& options = {});
+
+//! Percentiles (linear interpolation, p in [0, 100]) and moments of a sample, NaNs ignored.
+CriterionStats describe_values(std::vector<double> values);
+
+//! Intensity normalisation to [0, 1] (MRI): min–max, or a percentile window clamped to [0, 1].
+struct NormalizeOptions {
+  enum class Method { MinMax, Percentile };
+  Method method = Method::Percentile;
+  double low_percentile = 1.0;    //!< maps to 0
+  double high_percentile = 99.0;  //!< maps to 1
+};
+//! \throw InvalidInput on a constant image or bad percentiles.
+ImageVolume normalize_intensities(const ImageVolume& image, const NormalizeOptions& options = {});
+
+}  // namespace osteomap
