@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iterator>
+#include <mutex>
 #include <vector>
 
 #include "osteomap/core/errors.h"
@@ -23,10 +24,18 @@ namespace {
 using P2 = Kernel::Point_2;
 using P3 = Kernel::Point_3;
 
+// Exact orientation of (a, b, q), answering the degenerate cases that marching-cubes meshes produce all the
+// time (points on a common lattice line, coinciding points) without the filter's slow exact fallback.
+CGAL::Orientation orient2(const P2& a, const P2& b, const P2& q) {
+  if ((a.x() == b.x() && a.x() == q.x()) || (a.y() == b.y() && a.y() == q.y()) || q == a || q == b)
+    return CGAL::COLLINEAR;
+  return CGAL::orientation(a, b, q);
+}
+
 // Orientation of (a, b, q + (ε, ε²)) for infinitesimal ε > 0: never collinear unless a and b project to
 // the same point (then the caller's triangle has zero projected area and was skipped).
 int orient2d_sos(const P2& a, const P2& b, const P2& q) {
-  const auto o = CGAL::orientation(a, b, q);
+  const auto o = orient2(a, b, q);
   if (o != CGAL::COLLINEAR) return int(o);
   // det[b − a, q − a + (ε, ε²)] = o + (bx − ax)·ε² − (by − ay)·ε
   if (b.y() != a.y()) return a.y() > b.y() ? 1 : -1;
@@ -168,14 +177,24 @@ struct VoxelClassifier::Impl {
   };
   std::vector<std::uint32_t> vrow_begin;
   std::vector<Vertical> verticals;
-  // Winding.
-  WindingTree tree;
+  // Winding: the tree is built on first use (always for the Winding method).
+  std::vector<Vec3> wvert;
+  std::vector<std::array<std::uint32_t, 3>> tris;
+  mutable std::once_flag tree_once;
+  mutable WindingTree tree;
+  const WindingTree& winding_tree() const {
+    std::call_once(tree_once, [this] {
+      std::vector<std::array<Vec3, 3>> t(tris.size());
+      for (std::size_t f = 0; f < tris.size(); ++f) t[f] = {wvert[tris[f][0]], wvert[tris[f][1]], wvert[tris[f][2]]};
+      tree.build(std::move(t), options.winding_accuracy);
+    });
+    return tree;
+  }
 
   void build_exact();
-  void build_verticals();
   template <class Emit>
-  void walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1,
-                std::vector<std::pair<std::int64_t, std::uint32_t>>& touch, Emit&& emit) const;
+  void walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1, std::vector<std::int64_t>& events,
+                Emit&& emit) const;
   VoxelSide side_exact(std::int64_t i, std::int64_t j, std::int64_t k) const;
 };
 
@@ -193,59 +212,14 @@ void VoxelClassifier::Impl::build_exact() {
   ni = std::max<std::int64_t>(0, std::int64_t(std::floor(hi[0])) - i0 + 1);
   nj = std::max<std::int64_t>(0, std::int64_t(std::floor(hi[1])) - j0 + 1);
   if (double(ni) * double(nj) > 4e8) throw InvalidInput("mesh spans too many voxel rows for the exact classifier");
-  // Two passes (count, fill) over the triangles, in triangle order: deterministic.
-  std::vector<std::uint32_t> count(std::size_t(ni * nj) + 1, 0);
-  auto for_each_crossing = [&](auto&& emit) {
-    for (std::uint32_t t = 0; t < utri.size(); ++t) {
-      const auto& u = utri[t];
-      const P2 a(u[0].x(), u[0].y()), b(u[1].x(), u[1].y()), c(u[2].x(), u[2].y());
-      const auto sigma = CGAL::orientation(a, b, c);
-      if (sigma == CGAL::COLLINEAR) continue;  // parallel to the rays: never crossed under the perturbation
-      const std::int64_t ia = std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({a.x(), b.x(), c.x()}))));
-      const std::int64_t ib = std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({a.x(), b.x(), c.x()}))));
-      const std::int64_t ja = std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({a.y(), b.y(), c.y()}))));
-      const std::int64_t jb = std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({a.y(), b.y(), c.y()}))));
-      for (std::int64_t j = ja; j <= jb; ++j)
-        for (std::int64_t i = ia; i <= ib; ++i) {
-          const P2 q(static_cast<double>(i), static_cast<double>(j));
-          const int s = int(sigma);
-          if (orient2d_sos(a, b, q) != s || orient2d_sos(b, c, q) != s || orient2d_sos(c, a, q) != s) continue;
-          emit(t, i, j, s);
-        }
-    }
-  };
-  for_each_crossing([&](std::uint32_t, std::int64_t i, std::int64_t j, int) { ++count[std::size_t((i - i0) + ni * (j - j0)) + 1]; });
-  build_verticals();
-  row_begin.assign(count.size(), 0);
-  for (std::size_t r = 1; r < count.size(); ++r) row_begin[r] = row_begin[r - 1] + count[r];
-  crossings.resize(row_begin.back());
-  std::vector<std::uint32_t> fill(row_begin.begin(), row_begin.end() - 1);
-  for_each_crossing([&](std::uint32_t t, std::int64_t i, std::int64_t j, int s) {
-    const auto& u = utri[t];
-    const Vec3 p0(u[0].x(), u[0].y(), u[0].z()), p1(u[1].x(), u[1].y(), u[1].z()), p2(u[2].x(), u[2].y(), u[2].z());
-    const Vec3 n = (p1 - p0).cross(p2 - p0);
-    const double dx = double(i) - p0[0], dy = double(j) - p0[1];
-    const double z = p0[2] - (n[0] * dx + n[1] * dy) / n[2];
-    const double span = (p1 - p0).cwiseAbs().maxCoeff() + (p2 - p0).cwiseAbs().maxCoeff();
-    // Generous bound on the rounding error of z (a few ulps of each term, amplified by 1/|n_k|).
-    const double err = 1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * (n.norm() / std::abs(n[2]));
-    crossings[fill[std::size_t((i - i0) + ni * (j - j0))]++] = Crossing{z, err, t, std::int8_t(s)};
-  });
-  row_err.assign(std::size_t(ni * nj), 0.0);
-  tbb::parallel_for(std::int64_t(0), ni * nj, [&](std::int64_t r) {
-    auto b = crossings.begin() + row_begin[std::size_t(r)], e = crossings.begin() + row_begin[std::size_t(r) + 1];
-    std::sort(b, e, [](const Crossing& x, const Crossing& y) { return x.z < y.z || (x.z == y.z && x.tri < y.tri); });
-    double m = 0;
-    for (auto it = b; it != e; ++it) m = std::max(m, it->err);
-    row_err[std::size_t(r)] = m;
-  });
-}
+  const std::size_t nrows = std::size_t(ni * nj);
 
-// Triangles that touch a row without the perturbed ray crossing them: those parallel to the rays (zero
-// projected area) whose projected segment holds the row, and those whose projection has the row on its
-// boundary (an edge or a vertex). A voxel centre can lie on them, which only the exact test can tell.
-void VoxelClassifier::Impl::build_verticals() {
-  std::vector<std::pair<std::size_t, Vertical>> items;
+  // One pass over the lattice points (i, j) under every triangle's projection, in triangle order
+  // (deterministic). A point strictly inside the projection, or on its boundary and claimed by the
+  // symbolic perturbation, is a crossing; a point on the boundary of the projection (or on the segment of a
+  // triangle parallel to the rays) is also a "touch": the voxel centre might lie on that triangle.
+  std::vector<std::pair<std::uint32_t, Crossing>> cross;  // (row, crossing)
+  std::vector<std::pair<std::uint32_t, Vertical>> touch;
   for (std::uint32_t t = 0; t < utri.size(); ++t) {
     const auto& u = utri[t];
     const P2 a(u[0].x(), u[0].y()), b(u[1].x(), u[1].y()), c(u[2].x(), u[2].y());
@@ -254,76 +228,105 @@ void VoxelClassifier::Impl::build_verticals() {
     const std::int64_t ib = std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({a.x(), b.x(), c.x()}))));
     const std::int64_t ja = std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({a.y(), b.y(), c.y()}))));
     const std::int64_t jb = std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({a.y(), b.y(), c.y()}))));
+    if (ia > ib || ja > jb) continue;
     const double zlo = std::min({u[0].z(), u[1].z(), u[2].z()}), zhi = std::max({u[0].z(), u[1].z(), u[2].z()});
+    const Vec3 p0(u[0].x(), u[0].y(), u[0].z()), p1(u[1].x(), u[1].y(), u[1].z()), p2(u[2].x(), u[2].y(), u[2].z());
+    const Vec3 n = (p1 - p0).cross(p2 - p0);
+    const double span = (p1 - p0).cwiseAbs().maxCoeff() + (p2 - p0).cwiseAbs().maxCoeff();
     for (std::int64_t j = ja; j <= jb; ++j)
       for (std::int64_t i = ia; i <= ib; ++i) {
         const P2 q(static_cast<double>(i), static_cast<double>(j));
-        const auto o0 = CGAL::orientation(a, b, q), o1 = CGAL::orientation(b, c, q), o2 = CGAL::orientation(c, a, q);
-        bool touch;
-        if (sigma == CGAL::COLLINEAR) {
-          touch = o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR;  // on the segment's line
-        } else {
-          const bool on_edge = o0 == CGAL::COLLINEAR || o1 == CGAL::COLLINEAR || o2 == CGAL::COLLINEAR;
-          touch = on_edge && (o0 == CGAL::COLLINEAR || o0 == sigma) && (o1 == CGAL::COLLINEAR || o1 == sigma) &&
-                  (o2 == CGAL::COLLINEAR || o2 == sigma);
+        const auto o0 = orient2(a, b, q), o1 = orient2(b, c, q), o2 = orient2(c, a, q);
+        const std::uint32_t row = std::uint32_t((i - i0) + ni * (j - j0));
+        if (sigma == CGAL::COLLINEAR) {  // parallel to the rays: never crossed, maybe touched
+          if (o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR)
+            touch.push_back({row, Vertical{zlo, zhi, t}});
+          continue;
         }
-        if (touch) items.push_back({std::size_t((i - i0) + ni * (j - j0)), Vertical{zlo, zhi, t}});
+        const bool on_edge = o0 == CGAL::COLLINEAR || o1 == CGAL::COLLINEAR || o2 == CGAL::COLLINEAR;
+        const auto ok = [&](CGAL::Orientation o) { return o == CGAL::COLLINEAR || o == sigma; };
+        if (!(ok(o0) && ok(o1) && ok(o2))) continue;  // outside the closed projection
+        const double dx = double(i) - p0[0], dy = double(j) - p0[1];
+        const double z = p0[2] - (n[0] * dx + n[1] * dy) / n[2];
+        // Generous bound on the rounding error of z (a few ulps of each term, amplified by 1/|n_k|).
+        const double err =
+            1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * (n.norm() / std::abs(n[2]));
+        if (on_edge) {
+          // The row meets the closed triangle in one point, at depth z: only a voxel centre there can lie on it.
+          touch.push_back({row, Vertical{z - err, z + err, t}});
+          const int s = int(sigma);
+          if (orient2d_sos(a, b, q) != s || orient2d_sos(b, c, q) != s || orient2d_sos(c, a, q) != s) continue;
+        }
+        cross.push_back({row, Crossing{z, err, t, std::int8_t(int(sigma))}});
       }
   }
-  std::stable_sort(items.begin(), items.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
-  vrow_begin.assign(std::size_t(ni * nj) + 1, 0);
-  for (const auto& it : items) ++vrow_begin[it.first + 1];
-  for (std::size_t r = 1; r < vrow_begin.size(); ++r) vrow_begin[r] += vrow_begin[r - 1];
-  verticals.clear();
-  for (const auto& it : items) verticals.push_back(it.second);
+  // Counting sort into rows (stable: triangle order within a row), then each row by depth.
+  auto to_csr = [nrows](auto& items, std::vector<std::uint32_t>& begin, auto& out) {
+    begin.assign(nrows + 1, 0);
+    for (const auto& it : items) ++begin[it.first + 1];
+    for (std::size_t r = 1; r <= nrows; ++r) begin[r] += begin[r - 1];
+    std::vector<std::uint32_t> fill(begin.begin(), begin.end() - 1);
+    out.resize(items.size());
+    for (const auto& it : items) out[fill[it.first]++] = it.second;
+  };
+  to_csr(cross, row_begin, crossings);
+  to_csr(touch, vrow_begin, verticals);
+  row_err.assign(nrows, 0.0);
+  tbb::parallel_for(std::size_t(0), nrows, [&](std::size_t r) {
+    auto b = crossings.begin() + row_begin[r], e = crossings.begin() + row_begin[r + 1];
+    std::sort(b, e, [](const Crossing& x, const Crossing& y) { return x.z < y.z || (x.z == y.z && x.tri < y.tri); });
+    double m = 0;
+    for (auto it = b; it != e; ++it) m = std::max(m, it->err);
+    row_err[r] = m;
+    auto vb = verticals.begin() + vrow_begin[r], ve = verticals.begin() + vrow_begin[r + 1];
+    std::sort(vb, ve, [](const Vertical& x, const Vertical& y) { return x.zlo < y.zlo || (x.zlo == y.zlo && x.tri < y.tri); });
+  });
 }
 
+// Sides of the voxel centres k0 ≤ k < k1 of row (i, j), emitted in order as runs emit(k_begin, k_end,
+// side). Between the "events" — voxels within the error bound of a crossing, or in the depth range of a
+// touching triangle — the side is the parity of the crossings below; at events it is decided exactly.
 template <class Emit>
 void VoxelClassifier::Impl::walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1,
-                                     std::vector<std::pair<std::int64_t, std::uint32_t>>& touch, Emit&& emit) const {
+                                     std::vector<std::int64_t>& events, Emit&& emit) const {
   if (i < i0 || j < j0 || i >= i0 + ni || j >= j0 + nj) {
-    for (std::int64_t k = k0; k < k1; ++k) emit(k, VoxelSide::Outside);
+    emit(k0, k1, VoxelSide::Outside);
     return;
   }
   const std::size_t r = std::size_t((i - i0) + ni * (j - j0));
-  const Crossing* c = crossings.data() + row_begin[r];
-  const Crossing* e = crossings.data() + row_begin[r + 1];
-  const double m = row_err[r];
-  touch.clear();
+  const Crossing* cb = crossings.data() + row_begin[r];
+  const Crossing* ce = crossings.data() + row_begin[r + 1];
+  events.clear();
+  for (const Crossing* c = cb; c != ce; ++c)
+    for (std::int64_t k = std::max(k0, std::int64_t(std::ceil(c->z - c->err)));
+         k <= std::min(k1 - 1, std::int64_t(std::floor(c->z + c->err))); ++k)
+      events.push_back(k);
   for (std::uint32_t v = vrow_begin[r]; v < vrow_begin[r + 1]; ++v)
     for (std::int64_t k = std::max(k0, std::int64_t(std::ceil(verticals[v].zlo)));
          k <= std::min(k1 - 1, std::int64_t(std::floor(verticals[v].zhi))); ++k)
-      touch.emplace_back(k, verticals[v].tri);
-  std::sort(touch.begin(), touch.end());
-  auto t = touch.begin();
+      events.push_back(k);
+  std::sort(events.begin(), events.end());
+  events.erase(std::unique(events.begin(), events.end()), events.end());
+  events.push_back(k1);  // sentinel
+  const Crossing* c = cb;
   std::size_t below = 0;
-  for (std::int64_t k = k0; k < k1; ++k) {
-    const double kz = double(k);
-    while (c != e && c->z + m < kz) {  // certainly below from now on
-      ++below;
-      ++c;
-    }
-    const P3 q(double(i), double(j), kz);
-    bool boundary = false;
-    for (; t != touch.end() && t->first < k; ++t) {
-    }
-    for (; t != touch.end() && t->first == k; ++t) {
-      const auto& u = utri[t->second];
-      boundary = boundary || Kernel::Triangle_3(u[0], u[1], u[2]).has_on(q);
-    }
-    std::size_t cnt = below;
-    for (const Crossing* x = c; x != e && x->z - m <= kz && !boundary; ++x) {
-      if (x->z + x->err < kz) {
-        ++cnt;
-        continue;
+  std::int64_t k = k0;
+  for (const std::int64_t ev : events) {
+    // Run [k, ev): no crossing is within its error bound of these voxels, so comparing depths suffices.
+    while (k < ev) {
+      while (c != ce && c->z < double(k)) {
+        ++below;
+        ++c;
       }
-      if (x->z - x->err > kz) continue;
-      const auto& u = utri[x->tri];
-      const auto o = CGAL::orientation(u[0], u[1], u[2], q);
-      if (o == CGAL::COPLANAR) boundary = true;
-      else if (int(o) == x->sigma) ++cnt;
+      std::int64_t stop = ev;
+      if (c != ce) stop = std::min(stop, std::int64_t(std::ceil(c->z)));  // next crossing ends the run
+      stop = std::max(stop, k + 1);
+      emit(k, stop, (below & 1) ? VoxelSide::Inside : VoxelSide::Outside);
+      k = stop;
     }
-    emit(k, boundary ? VoxelSide::Boundary : (cnt & 1) ? VoxelSide::Inside : VoxelSide::Outside);
+    if (ev == k1) break;
+    emit(ev, ev + 1, side_exact(i, j, ev));
+    k = ev + 1;
   }
 }
 
@@ -426,29 +429,33 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     }
   }
 
-  // Triangles (fan-triangulated if needed) in world mm and in index coordinates.
-  std::vector<std::array<Vec3, 3>> wtri;
+  // Vertices in world mm and in index coordinates (each transformed once), triangles as vertex triples
+  // (polygons fan-triangulated).
+  const std::size_t nv = mesh.num_vertices();
+  im.wvert.resize(nv);
+  for (auto v : mesh.vertices()) {
+    const auto& p = mesh.point(v);
+    im.wvert[std::size_t(v)] = Vec3(p.x(), p.y(), p.z());
+  }
+  im.tris.reserve(mesh.number_of_faces());
   for (auto f : mesh.faces()) {
-    std::vector<Vec3> poly;
-    for (auto v : vertices_around_face(mesh.halfedge(f), mesh)) {
-      const auto& p = mesh.point(v);
-      poly.emplace_back(p.x(), p.y(), p.z());
-    }
-    for (std::size_t t = 1; t + 1 < poly.size(); ++t) wtri.push_back({poly[0], poly[t], poly[t + 1]});
+    const HalfedgeIndex h0 = mesh.halfedge(f);
+    const auto a = std::uint32_t(mesh.source(h0));
+    for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
+      im.tris.push_back({a, std::uint32_t(mesh.target(h)), std::uint32_t(mesh.target(mesh.next(h)))});
   }
   if (im.method == InsideMethod::Exact) {
-    im.utri.reserve(wtri.size());
-    for (const auto& t : wtri) {
-      std::array<P3, 3> u;
-      for (int c = 0; c < 3; ++c) {
-        const Vec3 x = grid.to_index(t[std::size_t(c)]);
-        u[std::size_t(c)] = P3(x[0], x[1], x[2]);
-      }
-      im.utri.push_back(u);
-    }
+    std::vector<P3> uvert(nv);
+    tbb::parallel_for(std::size_t(0), nv, [&](std::size_t v) {
+      const Vec3 x = grid.to_index(im.wvert[v]);
+      uvert[v] = P3(x[0], x[1], x[2]);
+    });
+    im.utri.resize(im.tris.size());
+    for (std::size_t t = 0; t < im.tris.size(); ++t)
+      im.utri[t] = {uvert[im.tris[t][0]], uvert[im.tris[t][1]], uvert[im.tris[t][2]]};
     im.build_exact();
   }
-  im.tree.build(std::move(wtri), options.winding_accuracy);
+  if (im.method == InsideMethod::Winding) im.winding_tree();
 }
 
 VoxelClassifier::~VoxelClassifier() = default;
@@ -461,7 +468,7 @@ VoxelSide VoxelClassifier::side(std::int64_t i, std::int64_t j, std::int64_t k) 
 }
 
 double VoxelClassifier::winding_number(std::int64_t i, std::int64_t j, std::int64_t k) const {
-  return impl_->tree.winding(impl_->grid.to_world(i, j, k));
+  return impl_->winding_tree().winding(impl_->grid.to_world(i, j, k));
 }
 
 Volume<std::uint8_t> VoxelClassifier::classify_box(const Index3& lo, const Index3& hi) const {
@@ -476,13 +483,31 @@ Volume<std::uint8_t> VoxelClassifier::classify_box(const Index3& lo, const Index
   }
   // Exact: walk each row (i, j) along k once, O(voxels + crossings).
   tbb::parallel_for(std::int64_t(0), n[1], [&](std::int64_t jj) {
-    std::vector<std::pair<std::int64_t, std::uint32_t>> touch;  // (k, triangle) to test with has_on
+    std::vector<std::int64_t> events;
     for (std::int64_t ii = 0; ii < n[0]; ++ii)
-      impl_->walk_row(lo[0] + ii, lo[1] + jj, lo[2], hi[2], touch, [&](std::int64_t k, VoxelSide s) {
-        out.at(ii, jj, k - lo[2]) = std::uint8_t(s);
-      });
+      impl_->walk_row(lo[0] + ii, lo[1] + jj, lo[2], hi[2], events,
+                      [&](std::int64_t ka, std::int64_t kb, VoxelSide s) {
+                        for (std::int64_t k = ka; k < kb; ++k) out.at(ii, jj, k - lo[2]) = std::uint8_t(s);
+                      });
   });
   return out;
+}
+
+void VoxelClassifier::classify_rows(const Index3& lo, const Index3& hi, std::uint8_t* out) const {
+  const std::int64_t n0 = hi[0] - lo[0], n1 = hi[1] - lo[1], n2 = hi[2] - lo[2];
+  tbb::parallel_for(std::int64_t(0), n1, [&](std::int64_t jj) {
+    std::vector<std::int64_t> events;
+    for (std::int64_t ii = 0; ii < n0; ++ii) {
+      std::uint8_t* row = out + (ii + n0 * jj) * n2 - lo[2];
+      if (impl_->method == InsideMethod::Exact) {
+        impl_->walk_row(lo[0] + ii, lo[1] + jj, lo[2], hi[2], events, [&](std::int64_t ka, std::int64_t kb, VoxelSide s) {
+          std::fill(row + ka, row + kb, std::uint8_t(s));
+        });
+      } else {
+        for (std::int64_t k = lo[2]; k < hi[2]; ++k) row[k] = std::uint8_t(side(lo[0] + ii, lo[1] + jj, k));
+      }
+    }
+  });
 }
 
 InsideMethod VoxelClassifier::method() const { return impl_->method; }

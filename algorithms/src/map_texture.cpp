@@ -46,7 +46,8 @@ class SideCache {
   SideCache(const VoxelClassifier& cls, const Index3& lo, const Index3& hi) : cls_(cls), lo_(lo) {
     for (int d = 0; d < 3; ++d) n_[d] = hi[std::size_t(d)] - lo[std::size_t(d)];
     if (cls.method() == InsideMethod::Exact) {
-      exact_ = cls.classify_box(lo, hi).data;
+      exact_.resize(std::size_t(n_[0] * n_[1] * n_[2]));
+      cls.classify_rows(lo, hi, exact_.data());
     } else {
       lazy_ = std::make_unique<std::atomic<std::uint8_t>[]>(std::size_t(n_[0] * n_[1] * n_[2]));
       for (std::int64_t t = 0; t < n_[0] * n_[1] * n_[2]; ++t) lazy_[std::size_t(t)].store(255, std::memory_order_relaxed);
@@ -55,7 +56,7 @@ class SideCache {
   VoxelSide operator()(std::int64_t i, std::int64_t j, std::int64_t k) const {
     const std::int64_t a = i - lo_[0], b = j - lo_[1], c = k - lo_[2];
     if (a < 0 || b < 0 || c < 0 || a >= n_[0] || b >= n_[1] || c >= n_[2]) return cls_.side(i, j, k);
-    const std::size_t t = std::size_t(a + n_[0] * (b + n_[1] * c));
+    const std::size_t t = std::size_t(c + n_[2] * (a + n_[0] * b));  // classify_rows order: k fastest
     if (!exact_.empty()) return VoxelSide(exact_[t]);
     std::uint8_t s = lazy_[t].load(std::memory_order_relaxed);
     if (s == 255) {
@@ -205,18 +206,20 @@ CriterionStats describe_values(std::vector<double> values) {
     s.mean = s.median = s.std = s.p5 = s.p95 = kNaN;
     return s;
   }
-  std::sort(values.begin(), values.end());
   double sum = 0;
-  for (double x : values) sum += x;
+  for (double x : values) sum += x;  // in vertex order: deterministic
   s.mean = sum / double(values.size());
   double ss = 0;
   for (double x : values) ss += (x - s.mean) * (x - s.mean);
   s.std = values.size() > 1 ? std::sqrt(ss / double(values.size() - 1)) : 0.0;
+  // Percentiles with linear interpolation between order statistics (numpy's default), by selection.
   auto pct = [&](double p) {
     const double pos = p / 100.0 * double(values.size() - 1);
     const std::size_t a = std::size_t(std::floor(pos));
-    const std::size_t b = std::min(a + 1, values.size() - 1);
-    return values[a] + (pos - double(a)) * (values[b] - values[a]);
+    std::nth_element(values.begin(), values.begin() + std::ptrdiff_t(a), values.end());
+    const double va = values[a];
+    const double vb = a + 1 < values.size() ? *std::min_element(values.begin() + std::ptrdiff_t(a) + 1, values.end()) : va;
+    return va + (pos - double(a)) * (vb - va);
   };
   s.median = pct(50);
   s.p5 = pct(5);
@@ -230,6 +233,9 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
   const Grid& g = image.grid;
   const Mat3 L = g.linear();
   const double smin = Eigen::JacobiSVD<Mat3>(L).singularValues().minCoeff();
+  const Vec3 L0 = L.col(0), L1 = L.col(1), L2 = L.col(2), sp = g.spacing();
+  const bool orthogonal = std::abs(L0.dot(L1)) <= 1e-12 * sp[0] * sp[1] && std::abs(L0.dot(L2)) <= 1e-12 * sp[0] * sp[2] &&
+                          std::abs(L1.dot(L2)) <= 1e-12 * sp[1] * sp[2];
   const std::size_t nv = mesh.num_vertices();
   auto has = [&](MapCriterion c) { return std::find(o.criteria.begin(), o.criteria.end(), c) != o.criteria.end(); };
   const bool need_side = has(MapCriterion::Internal) || has(MapCriterion::External);
@@ -283,11 +289,13 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
                    std::min(std::int64_t(std::floor(u[2] + 0.5)), g.nz() - 1)};
     const bool wantE = has(MapCriterion::Euclidean), wantI = has(MapCriterion::Internal) && side,
                wantX = has(MapCriterion::External) && side;
+    const Vec3 d0 = L * (Vec3(double(c[0]), double(c[1]), double(c[2])) - u);
     Best bE, bI, bX;
     bool doneE = !wantE, doneI = !wantI, doneX = !wantX;
     for (std::int64_t r = 0; r <= rmax && !(doneE && doneI && doneX); ++r) {
       for (std::int64_t k = std::max<std::int64_t>(0, c[2] - r); k <= std::min(g.nz() - 1, c[2] + r); ++k)
         for (std::int64_t j = std::max<std::int64_t>(0, c[1] - r); j <= std::min(g.ny() - 1, c[1] + r); ++j) {
+          const Vec3 djk = d0 + double(k - c[2]) * L2 + double(j - c[1]) * L1;  // L·((c0, j, k) − u)
           // Shell r of the cube around c: whole rows on its faces in j/k, else only the two ends in i.
           const bool face = std::abs(k - c[2]) == r || std::abs(j - c[1]) == r;
           const std::int64_t ia = std::max<std::int64_t>(0, c[0] - r), ib = std::min(g.nx() - 1, c[0] + r);
@@ -296,8 +304,7 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
               i = std::max(i, c[0] + r - 1);  // jump to the far end
               continue;
             }
-            const Vec3 d = L * (Vec3(double(i), double(j), double(k)) - u);
-            const double d2 = d.squaredNorm();
+            const double d2 = (djk + double(i - c[0]) * L0).squaredNorm();
             const std::int64_t lin = g.linear_index(i, j, k);
             if (!doneE) bE.offer(d2, lin);
             if ((!doneI || !doneX) && d2 <= r2max) {
@@ -307,8 +314,14 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
             }
           }
         }
-      // Every voxel not yet visited is at least σ_min·(r + ½) mm away.
-      const double bound = smin * (double(r) + 0.5);
+      // Every voxel not yet visited is at least σ_min·(r + ½) mm away; on grids with orthogonal axes, at
+      // least min_d s_d·(r + 1 − |u_d − c_d|).
+      double bound = smin * (double(r) + 0.5);
+      if (orthogonal) {
+        double ob = std::numeric_limits<double>::infinity();
+        for (int d = 0; d < 3; ++d) ob = std::min(ob, sp[d] * (double(r) + 1 - std::abs(u[d] - double(c[std::size_t(d)]))));
+        bound = std::max(bound, ob);
+      }
       const double b2 = bound * bound;
       doneE = doneE || bE.d2 <= b2;
       doneI = doneI || bI.d2 <= b2 || b2 > r2max;

@@ -62,6 +62,9 @@ class VoxelClassifier {
   double winding_number(std::int64_t i, std::int64_t j, std::int64_t k) const;
   //! Classification of every voxel centre of the index box [lo, hi) (x fastest), in parallel.
   Volume<std::uint8_t> classify_box(const Index3& lo, const Index3& hi) const;
+  //! The same in the scan order, the fastest layout: out[(k − lo_k) + n_k·((i − lo_i) + n_i·(j − lo_j))],
+  //! k fastest (rows along array axis k). `out` holds (hi − lo) voxels.
+  void classify_rows(const Index3& lo, const Index3& hi, std::uint8_t* out) const;
 
   InsideMethod method() const;   //!< Exact or Winding (never Auto)
   const std::string& reason() const;  //!< why this method (for Auto), e.g. "closed, no self-intersections"
