@@ -16,3 +16,15 @@ target_compile_definitions(osteomap_tests PRIVATE
 add_dependencies(osteomap_tests osteomap)
 osteomap_warnings(osteomap_tests)
 catch_discover_tests(osteomap_tests)
+
+# The installed package works for a user's project: cmake --install into a scratch prefix, then configure,
+# build and run tests/install/ against it (find_package(osteomap)). Slow (a CGAL translation unit): `ctest -LE slow`
+# skips it.
+add_test(NAME install_consumer COMMAND ${CMAKE_COMMAND}
+  -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/install
+  -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install_consumer -DBUILD_TYPE=$<CONFIG>
+  "-DGENERATOR=${CMAKE_GENERATOR}" -DCXX_COMPILER=${CMAKE_CXX_COMPILER}
+  -P ${CMAKE_CURRENT_SOURCE_DIR}/install/run_install_test.cmake)
+set_tests_properties(install_consumer PROPERTIES LABELS "slow;install" TIMEOUT 900)
+# tests/install/ is a separate project: keep its main.cpp (picked up by the glob above) out of osteomap_tests.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/install/main.cpp PROPERTIES HEADER_FILE_ONLY TRUE)

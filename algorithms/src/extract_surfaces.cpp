@@ -163,6 +163,13 @@ struct Soup {
 struct IsoSoup {
   std::vector<Vec3> base, slope;
   std::vector<std::array<std::uint32_t, 3>> triangles;
+  // Vertices [0, edge_vertices) lie on grid edges from voxel centre a to b: a, b − a, and +1 when a is the
+  // label's voxel (moving toward b moves outward), −1 otherwise. The others are loop centroids: the means
+  // of their loop's vertices (members in CSR form).
+  std::size_t edge_vertices = 0;
+  std::vector<Vec3> edge_a, edge_dir;
+  std::vector<std::int8_t> outward;
+  std::vector<std::uint32_t> member_begin{0}, members;
   Soup at(double c) const {
     Soup s;
     s.points.resize(base.size());
@@ -197,8 +204,12 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
           ev[std::size_t(a)] = std::int32_t(s.base.size());
           s.base.push_back(grid.to_world(Vec3(idx - fa * dir)));
           s.slope.push_back(lin * dir);
+          s.edge_a.push_back(grid.to_world(idx));
+          s.edge_dir.push_back(lin.col(axis));
+          s.outward.push_back(fd.in[std::size_t(a)] ? 1 : -1);
         }
   }
+  s.edge_vertices = s.base.size();
   const bool reflect = grid.linear().determinant() < 0;
   auto emit = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
     if (reflect) std::swap(b, c);
@@ -259,6 +270,8 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
             const auto cid = std::uint32_t(s.base.size());
             s.base.push_back(cb / double(ids.size()));
             s.slope.push_back(cs / double(ids.size()));
+            s.members.insert(s.members.end(), ids.begin(), ids.end());
+            s.member_begin.push_back(std::uint32_t(s.members.size()));
             for (std::size_t t = 0; t < ids.size(); ++t) emit(cid, ids[t], ids[(t + 1) % ids.size()]);
           }
         }
@@ -294,6 +307,110 @@ double volume_preserving_iso(const IsoSoup& s, double target, double lo, double 
   }
   return 0.5 * (lo + hi);
 }
+
+// Constrained smoothing: every edge vertex slides along its own grid edge (parameter t in [ε, 1 − ε], so
+// the voxel centres stay on their side and no face degenerates) toward the projection of the mean of its
+// neighbours; loop centroids follow their loops. Then, optionally, all edge vertices move by the same δ
+// outward (clamped) so that the enclosed volume equals `target`.
+struct EdgeRelaxation {
+  const IsoSoup& s;
+  std::vector<double> t;  // per edge vertex
+  static constexpr double eps = 0.02;
+
+  EdgeRelaxation(const IsoSoup& soup, const Soup& start) : s(soup), t(soup.edge_vertices) {
+    for (std::size_t v = 0; v < t.size(); ++v)
+      t[v] = std::clamp((start.points[v] - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps, 1 - eps);
+  }
+  void positions(const std::vector<double>& tv, std::vector<Vec3>& p) const {
+    p.resize(s.base.size());
+    for (std::size_t v = 0; v < tv.size(); ++v) p[v] = s.edge_a[v] + tv[v] * s.edge_dir[v];
+    for (std::size_t c = 0; c + 1 < s.member_begin.size(); ++c) {
+      Vec3 m = Vec3::Zero();
+      for (std::uint32_t q = s.member_begin[c]; q < s.member_begin[c + 1]; ++q) m += p[s.members[q]];
+      p[s.edge_vertices + c] = m / double(s.member_begin[c + 1] - s.member_begin[c]);
+    }
+  }
+  void relax(int iterations, double lambda) {
+    if (iterations <= 0) return;
+    // Neighbours through the triangles (each edge of a closed surface is seen twice: uniform weights).
+    std::vector<std::uint32_t> begin(s.base.size() + 1, 0), nb;
+    for (const auto& tr : s.triangles)
+      for (int c = 0; c < 3; ++c) begin[tr[std::size_t(c)] + 1] += 2;
+    for (std::size_t v = 0; v < s.base.size(); ++v) begin[v + 1] += begin[v];
+    nb.resize(begin.back());
+    std::vector<std::uint32_t> fill(begin.begin(), begin.end() - 1);
+    for (const auto& tr : s.triangles)
+      for (int c = 0; c < 3; ++c) {
+        const auto v = tr[std::size_t(c)];
+        nb[fill[v]++] = tr[std::size_t((c + 1) % 3)];
+        nb[fill[v]++] = tr[std::size_t((c + 2) % 3)];
+      }
+    std::vector<Vec3> p;
+    std::vector<double> next(t.size());
+    for (int it = 0; it < iterations; ++it) {
+      positions(t, p);
+      for (std::size_t v = 0; v < t.size(); ++v) {
+        Vec3 m = Vec3::Zero();
+        for (std::uint32_t q = begin[v]; q < begin[v + 1]; ++q) m += p[nb[q]];
+        m /= double(begin[v + 1] - begin[v]);
+        const double target = std::clamp((m - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps, 1 - eps);
+        next[v] = t[v] + lambda * (target - t[v]);
+      }
+      t.swap(next);
+    }
+  }
+  double volume(const std::vector<double>& tv, std::vector<Vec3>& p) const {
+    positions(tv, p);
+    const Vec3 ref = p.empty() ? Vec3::Zero() : p[0];
+    double v6 = 0;
+    for (const auto& tr : s.triangles) v6 += (p[tr[0]] - ref).dot((p[tr[1]] - ref).cross(p[tr[2]] - ref));
+    return v6 / 6.0;
+  }
+  std::vector<double> shifted(double delta) const {
+    std::vector<double> out(t.size());
+    for (std::size_t v = 0; v < t.size(); ++v) out[v] = std::clamp(t[v] + delta * s.outward[v], eps, 1 - eps);
+    return out;
+  }
+  // Regula falsi (Illinois) on V(δ) − target, δ in [−1, 1]; V grows with δ.
+  void match_volume(double target) {
+    std::vector<Vec3> p;
+    double a = -1, b = 1;
+    double fa = volume(shifted(a), p) - target, fb = volume(shifted(b), p) - target;
+    if (fa >= 0) {
+      t = shifted(a);
+      return;
+    }
+    if (fb <= 0) {
+      t = shifted(b);
+      return;
+    }
+    int side = 0;
+    double c = 0;
+    for (int it = 0; it < 60; ++it) {
+      c = (a * fb - b * fa) / (fb - fa);
+      const double fc = volume(shifted(c), p) - target;
+      if (std::abs(fc) <= 1e-9 * std::abs(target)) break;
+      if ((fc < 0) == (fa < 0)) {
+        a = c;
+        fa = fc;
+        if (side == -1) fb *= 0.5;
+        side = -1;
+      } else {
+        b = c;
+        fb = fc;
+        if (side == 1) fa *= 0.5;
+        side = 1;
+      }
+    }
+    t = shifted(c);
+  }
+  Soup soup() const {
+    Soup out;
+    positions(t, out.points);
+    out.triangles = s.triangles;
+    return out;
+  }
+};
 
 // Keeps the triangles of the component of largest enclosed volume; drops unused points.
 void keep_largest_component(Soup& s) {
@@ -471,6 +588,12 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
                                                  0.5 + 0.5 * options.clamp_margin)
                          : 0.5;
     Soup soup = iso.at(c);
+    if (options.relax_iterations > 0) {
+      EdgeRelaxation relax(iso, soup);
+      relax.relax(options.relax_iterations, 0.5);
+      if (options.preserve_volume) relax.match_volume(voxel_volume);
+      soup = relax.soup();
+    }
     if (options.largest_component_only) keep_largest_component(soup);
     LabelSurface& out = result.surfaces[idx];
     out.label = l;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -31,8 +32,9 @@ constexpr double kDiscMarginMm = 8.0;            // disc column above L1 and bel
 constexpr int kFirstLabel = 20;                  // L1 in VerSe
 constexpr int kVertebrae = 5;                    // L1 … L5
 
-const char* const kFiles[] = {"phantom_ct.nii.gz", "phantom_seg-vert_msk.nii.gz", "phantom_seg-regions_msk.nii.gz",
-                              "phantom_seg-subreg_ctd.json", "phantom.json"};
+const char* const kFiles[] = {"phantom_ct.nii.gz", "phantom_seg-vert_msk.nii.gz",
+                              "phantom_seg-regions_msk.nii.gz", "phantom_seg-subreg_ctd.json",
+                              "phantom.json"};
 
 // ------------------------------------------------------------------------------------------- primitives
 
@@ -110,9 +112,9 @@ struct Shape {
   Aabb box;
 
   struct Eval {
-    double v;            // vertebra SDF (exact when < cap, else ≥ cap)
-    double body;         // body SDF (same rule)
-    double other;        // min SDF of the other parts (same rule)
+    double v;      // vertebra SDF (exact when < cap, else ≥ cap)
+    double body;   // body SDF (same rule)
+    double other;  // min SDF of the other parts (same rule)
     PhantomRegion region;
   };
   //! Every SDF value below `cap` is exact; larger ones are reported as some value ≥ cap, so parts whose
@@ -173,7 +175,8 @@ Shape build_shape(const VertebraDimensions& d) {
   const double y0 = y_wall + 6.0;
   for (int side : {-1, 1})
     s.bars.emplace_back(Vec3(side * px, (y0 + y_lamina) / 2, d.pedicle_z), Mat3::Identity(),
-                        Vec3(d.pedicle_width / 2, (y0 - y_lamina) / 2, d.pedicle_height / 2), r, PhantomRegion::Arch);
+                        Vec3(d.pedicle_width / 2, (y0 - y_lamina) / 2, d.pedicle_height / 2), r,
+                        PhantomRegion::Arch);
   // Lamina: closes the canal between the pedicles' outer faces.
   s.bars.emplace_back(Vec3(0, y_lamina, d.lamina_z), Mat3::Identity(),
                       Vec3(px + d.pedicle_width / 2, d.lamina_thickness / 2, d.lamina_height / 2), r,
@@ -184,7 +187,8 @@ Shape build_shape(const VertebraDimensions& d) {
     const Vec3 u(0, -std::cos(t), -std::sin(t));
     const double len = d.spinous_length + d.lamina_thickness / 2;
     s.bars.emplace_back(Vec3(0, y_lamina, d.lamina_z) + u * (len / 2), frame(u, Vec3::UnitX()),
-                        Vec3(len / 2, d.spinous_width / 2, d.spinous_height / 2), r, PhantomRegion::Processes);
+                        Vec3(len / 2, d.spinous_width / 2, d.spinous_height / 2), r,
+                        PhantomRegion::Processes);
   }
   // Transverse processes: from the pedicle–lamina junction, lateral and swept posterior.
   for (int side : {-1, 1}) {
@@ -245,7 +249,8 @@ Bands design_bands(const Shape& shape, const Vec3& centre) {
   const double block = fine * per;
   const Vec3 lo = shape.box.lo - Vec3::Constant(1.0) + Vec3(0.1234, 0.2345, 0.3456);  // off the parts' faces
   const Vec3 ext = shape.box.hi - lo + Vec3::Constant(1.0);
-  const int nb[3] = {int(std::ceil(ext[0] / block)), int(std::ceil(ext[1] / block)), int(std::ceil(ext[2] / block))};
+  const int nb[3] = {int(std::ceil(ext[0] / block)), int(std::ceil(ext[1] / block)),
+                     int(std::ceil(ext[2] / block))};
   double max_d = 0;
   for (int c = 0; c < 8; ++c) {
     const Vec3 corner((c & 1) ? lo[0] + nb[0] * block : lo[0], (c & 2) ? lo[1] + nb[1] * block : lo[1],
@@ -255,7 +260,8 @@ Bands design_bands(const Shape& shape, const Vec3& centre) {
   const int nbins = int(max_d / bin) + 2;
   // Counts per block layer, summed afterwards: integer sums, so the result is independent of scheduling.
   std::vector<std::vector<std::int64_t>> layers(static_cast<std::size_t>(nb[2]));
-  const double skip = 1.5 * 0.5 * block * std::sqrt(3.0) + eps;  // 1.5 = safety on the SDFs' Lipschitz constant
+  const double skip =
+      1.5 * 0.5 * block * std::sqrt(3.0) + eps;  // 1.5 = safety on the SDFs' Lipschitz constant
   tbb::parallel_for(tbb::blocked_range<int>(0, nb[2]), [&](const tbb::blocked_range<int>& range) {
     for (int bz = range.begin(); bz != range.end(); ++bz) {
       std::vector<std::int64_t> h(std::size_t(3 * nbins), 0);
@@ -266,7 +272,8 @@ Bands design_bands(const Shape& shape, const Vec3& centre) {
           for (int fz = 0; fz < per; ++fz)
             for (int fy = 0; fy < per; ++fy)
               for (int fx = 0; fx < per; ++fx) {
-                const Vec3 p = lo + Vec3(bx * per + fx + 0.5, by * per + fy + 0.5, bz * per + fz + 0.5) * fine;
+                const Vec3 p =
+                    lo + Vec3(bx * per + fx + 0.5, by * per + fy + 0.5, bz * per + fz + 0.5) * fine;
                 const Shape::Eval e = shape.eval(p, eps + 1.0);
                 if (std::abs(e.v) >= eps) continue;
                 const int part = int(e.region) - 1;
@@ -356,10 +363,17 @@ class Normal {
 
 // ------------------------------------------------------------------------------------------------ options
 
+std::string num(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
 std::string upper_trim(const std::string& s) {
   std::string out;
   for (char c : s)
-    if (!std::isspace(static_cast<unsigned char>(c))) out += char(std::toupper(static_cast<unsigned char>(c)));
+    if (!std::isspace(static_cast<unsigned char>(c)))
+      out += char(std::toupper(static_cast<unsigned char>(c)));
   return out;
 }
 
@@ -408,11 +422,11 @@ struct SpinePhantomModel::Impl {
   Grid grid;
   SpinePhantomLayout layout;
   std::vector<PhantomVertebra> info;
-  std::vector<Shape> shapes;     // per vertebra, local frame
-  std::vector<Vec3> origins;     // world
+  std::vector<Shape> shapes;  // per vertebra, local frame
+  std::vector<Vec3> origins;  // world
   std::vector<Aabb> world_boxes;
-  Body section;                  // cross-section of the discs (healthy body)
-  double margin = 0;             // partial-volume decision distance, mm
+  Body section;                   // cross-section of the discs (healthy body)
+  double margin = 0;              // partial-volume decision distance, mm
   std::vector<Vec3> sub_offsets;  // world offsets of the sub-samples
 
   struct Probe {
@@ -461,7 +475,8 @@ struct SpinePhantomModel::Impl {
         if (!world_boxes[i].cannot_beat(p, m)) cand[nc++] = int(i);
     const bool outside = r.e.v > -m;
     const bool disc_varies = outside && std::abs(r.disc) < m;
-    const bool torso_varies = outside && r.disc > -m && (std::abs(r.torso) < m || std::abs(r.torso + layout.fat_mm) < m);
+    const bool torso_varies =
+        outside && r.disc > -m && (std::abs(r.torso) < m || std::abs(r.torso + layout.fat_mm) < m);
     double sum = 0;
     for (const Vec3& off : sub_offsets) {
       const Vec3 q = p + off;
@@ -484,8 +499,9 @@ struct SpinePhantomModel::Impl {
   }
 
   PhantomTissue tissue(const Probe& r) const {
-    if (r.e.v < 0) return r.e.v > -info[std::size_t(r.vert)].dims.cortical_thickness ? PhantomTissue::Cortical
-                                                                                    : PhantomTissue::Cancellous;
+    if (r.e.v < 0)
+      return r.e.v > -info[std::size_t(r.vert)].dims.cortical_thickness ? PhantomTissue::Cortical
+                                                                        : PhantomTissue::Cancellous;
     if (r.disc < 0) return PhantomTissue::Disc;
     if (r.torso < -layout.fat_mm) return PhantomTissue::SoftTissue;
     if (r.torso < 0) return PhantomTissue::Fat;
@@ -494,15 +510,20 @@ struct SpinePhantomModel::Impl {
 
   double hu(const Probe& r) const {
     switch (tissue(r)) {
-      case PhantomTissue::Cortical: return PhantomHU::cortical;
+      case PhantomTissue::Cortical:
+        return PhantomHU::cortical;
       case PhantomTissue::Cancellous: {
         const PhantomVertebra& v = info[std::size_t(r.vert)];
         return r.e.region == PhantomRegion::Body ? v.body_cancellous_hu : v.cancellous_hu;
       }
-      case PhantomTissue::Disc: return PhantomHU::disc;
-      case PhantomTissue::SoftTissue: return PhantomHU::soft_tissue;
-      case PhantomTissue::Fat: return PhantomHU::fat;
-      case PhantomTissue::Air: break;
+      case PhantomTissue::Disc:
+        return PhantomHU::disc;
+      case PhantomTissue::SoftTissue:
+        return PhantomHU::soft_tissue;
+      case PhantomTissue::Fat:
+        return PhantomHU::fat;
+      case PhantomTissue::Air:
+        break;
     }
     return PhantomHU::air;
   }
@@ -530,7 +551,7 @@ SpinePhantomModel::SpinePhantomModel(const SpinePhantomOptions& options) {
   impl->options = options;
   const SpinePhantomOptions& o = impl->options;
   if (!std::isfinite(o.noise_hu) || o.noise_hu < 0)
-    throw InvalidInput("phantom: noise must be a finite number of HU ≥ 0, not " + std::to_string(o.noise_hu));
+    throw InvalidInput("phantom: noise must be a finite number of HU >= 0, not " + num(o.noise_hu));
   if (o.supersampling < 1 || o.supersampling > 5)
     throw InvalidInput("phantom: supersampling must be 1–5, not " + std::to_string(o.supersampling));
   bool osteoporotic[kVertebrae] = {}, fractured[kVertebrae] = {};
@@ -544,7 +565,7 @@ SpinePhantomModel::SpinePhantomModel(const SpinePhantomOptions& options) {
     for (int d = 0; d < 3; ++d)
       if (!std::isfinite(o.spacing_mm[d]) || !(o.spacing_mm[d] > 0) || o.spacing_mm[d] > kMaxSpacingMm)
         throw InvalidInput("phantom: spacing must be finite and in (0, 5] mm along each axis, not " +
-                           std::to_string(o.spacing_mm[d]) + " along axis " + std::to_string(d));
+                           num(o.spacing_mm[d]) + " mm along axis " + std::to_string(d));
     impl->grid = spine_phantom_grid(o.spacing_mm.asDiagonal());
   }
   impl->options.grid = impl->grid;
@@ -568,7 +589,8 @@ SpinePhantomModel::SpinePhantomModel(const SpinePhantomOptions& options) {
   };
   const Truth healthy = truth(healthy_dims);
   Truth broken;
-  if (std::any_of(std::begin(fractured), std::end(fractured), [](bool b) { return b; })) broken = truth(fractured_dims);
+  if (std::any_of(std::begin(fractured), std::end(fractured), [](bool b) { return b; }))
+    broken = truth(fractured_dims);
 
   impl->section = healthy.shape.body;
   const double top = impl->layout.pitch_mm * (kVertebrae - 1) / 2;
@@ -599,15 +621,16 @@ SpinePhantomModel::SpinePhantomModel(const SpinePhantomOptions& options) {
   }
 
   // Partial volume: a voxel is sub-sampled when a tissue boundary may pass within `margin` of its centre,
-  // the distance of its farthest sub-sample plus 0.1 mm for the approximate ellipse distances. Any other voxel's
-  // sub-samples all lie in its centre's tissue, so its mean is the centre's value.
+  // the distance of its farthest sub-sample plus 0.1 mm for the approximate ellipse distances. Any other
+  // voxel's sub-samples all lie in its centre's tissue, so its mean is the centre's value.
   const Mat3 l = impl->grid.linear();
   const int n = o.supersampling;
   double reach = 0;
   for (int sz = 0; sz < n; ++sz)
     for (int sy = 0; sy < n; ++sy)
       for (int sx = 0; sx < n; ++sx) {
-        impl->sub_offsets.push_back(l * Vec3((sx + 0.5) / n - 0.5, (sy + 0.5) / n - 0.5, (sz + 0.5) / n - 0.5));
+        impl->sub_offsets.push_back(l *
+                                    Vec3((sx + 0.5) / n - 0.5, (sy + 0.5) / n - 0.5, (sz + 0.5) / n - 0.5));
         reach = std::max(reach, impl->sub_offsets.back().norm());
       }
   impl->margin = reach + 0.1;
@@ -618,10 +641,18 @@ SpinePhantomModel::~SpinePhantomModel() = default;
 SpinePhantomModel::SpinePhantomModel(const SpinePhantomModel&) = default;
 SpinePhantomModel& SpinePhantomModel::operator=(const SpinePhantomModel&) = default;
 
-const SpinePhantomOptions& SpinePhantomModel::options() const { return impl_->options; }
-const Grid& SpinePhantomModel::grid() const { return impl_->grid; }
-const std::vector<PhantomVertebra>& SpinePhantomModel::vertebrae() const { return impl_->info; }
-const SpinePhantomLayout& SpinePhantomModel::layout() const { return impl_->layout; }
+const SpinePhantomOptions& SpinePhantomModel::options() const {
+  return impl_->options;
+}
+const Grid& SpinePhantomModel::grid() const {
+  return impl_->grid;
+}
+const std::vector<PhantomVertebra>& SpinePhantomModel::vertebrae() const {
+  return impl_->info;
+}
+const SpinePhantomLayout& SpinePhantomModel::layout() const {
+  return impl_->layout;
+}
 
 PhantomPoint SpinePhantomModel::evaluate(const Vec3& p) const {
   const Impl::Probe r = impl_->probe(p, 1e6);
@@ -662,37 +693,40 @@ SpinePhantom SpinePhantomModel::sample() const {
         outlines[std::size_t(i + nx * j)] = {m.disc_sdf(p), m.torso_sdf(p)};
       }
   }
-  tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, g.nz()), [&](const tbb::blocked_range<std::int64_t>& range) {
-    for (std::int64_t k = range.begin(); k != range.end(); ++k) {
-      const std::size_t base = std::size_t(g.linear_index(0, 0, k));
-      for (std::int64_t j = 0; j < ny; ++j)
-        for (std::int64_t i = 0; i < nx; ++i) {
-          const std::size_t idx = base + std::size_t(i + nx * j);
-          const Vec3 p = g.to_world(i, j, k);
-          const Impl::Probe r = m.probe(p, cap, outlines.empty() ? nullptr : &outlines[std::size_t(i + nx * j)]);
-          double value;
-          if (m.near_boundary(r)) {
-            value = m.supersample(p, r);
-          } else {
-            value = m.hu(r);
-          }
-          out.ct.data[idx] = float(value);
-          if (r.e.v < 0) {
-            out.labels.data[idx] = m.info[std::size_t(r.vert)].label;
-            out.regions.data[idx] = std::uint8_t(r.e.region);
+  tbb::parallel_for(
+      tbb::blocked_range<std::int64_t>(0, g.nz()), [&](const tbb::blocked_range<std::int64_t>& range) {
+        for (std::int64_t k = range.begin(); k != range.end(); ++k) {
+          const std::size_t base = std::size_t(g.linear_index(0, 0, k));
+          for (std::int64_t j = 0; j < ny; ++j)
+            for (std::int64_t i = 0; i < nx; ++i) {
+              const std::size_t idx = base + std::size_t(i + nx * j);
+              const Vec3 p = g.to_world(i, j, k);
+              const Impl::Probe r =
+                  m.probe(p, cap, outlines.empty() ? nullptr : &outlines[std::size_t(i + nx * j)]);
+              double value;
+              if (m.near_boundary(r)) {
+                value = m.supersample(p, r);
+              } else {
+                value = m.hu(r);
+              }
+              out.ct.data[idx] = float(value);
+              if (r.e.v < 0) {
+                out.labels.data[idx] = m.info[std::size_t(r.vert)].label;
+                out.regions.data[idx] = std::uint8_t(r.e.region);
+              }
+            }
+          // Noise and rounding to integer HU, one engine per slice.
+          Normal normal(splitmix64(seed + std::uint64_t(k)));
+          const std::size_t n = std::size_t(nx * ny);
+          for (std::size_t q = 0; q < n; ++q) {
+            double v = out.ct.data[base + q];
+            if (sigma > 0) v += sigma * normal();
+            v = std::clamp(v, -32768.0, 32767.0);
+            out.ct.data[base + q] =
+                float(std::int32_t(v + (v < 0 ? -0.5 : 0.5)));  // round half away from zero
           }
         }
-      // Noise and rounding to integer HU, one engine per slice.
-      Normal normal(splitmix64(seed + std::uint64_t(k)));
-      const std::size_t n = std::size_t(nx * ny);
-      for (std::size_t q = 0; q < n; ++q) {
-        double v = out.ct.data[base + q];
-        if (sigma > 0) v += sigma * normal();
-        v = std::clamp(v, -32768.0, 32767.0);
-        out.ct.data[base + q] = float(std::int32_t(v + (v < 0 ? -0.5 : 0.5)));  // round half away from zero
-      }
-    }
-  });
+      });
   return out;
 }
 
@@ -704,13 +738,14 @@ Grid spine_phantom_grid(const Mat3& linear) {
   const Mat3 inv = linear.inverse();
   Vec3 half = Vec3::Zero();
   for (int k = 0; k < 8; ++k) {
-    const Vec3 corner((k & 1) ? L.fov_mm[1].x() : L.fov_mm[0].x(), (k & 2) ? L.fov_mm[1].y() : L.fov_mm[0].y(),
+    const Vec3 corner((k & 1) ? L.fov_mm[1].x() : L.fov_mm[0].x(),
+                      (k & 2) ? L.fov_mm[1].y() : L.fov_mm[0].y(),
                       (k & 4) ? L.fov_mm[1].z() : L.fov_mm[0].z());
     half = half.cwiseMax((inv * (corner - c)).cwiseAbs());
   }
   // The field of view's centre sits at index (n − 1)/2 − δ, with a fixed fraction δ of a voxel, so that no
-  // voxel centre lies exactly on one of the phantom's flat faces (at whole millimetres), where the inside test
-  // would be a tie; one voxel more keeps the field of view covered.
+  // voxel centre lies exactly on one of the phantom's flat faces (at whole millimetres), where the inside
+  // test would be a tie; one voxel more keeps the field of view covered.
   const Vec3 delta(0.31, 0.37, 0.43);
   Index3 dims;
   Vec3 centre_index;
@@ -726,13 +761,18 @@ Grid spine_phantom_grid(const Mat3& linear) {
   double voxels = double(dims[0]) * double(dims[1]) * double(dims[2]);
   if (voxels > double(kMaxPhantomVoxels))
     throw InvalidInput("phantom: grid " + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
-                       std::to_string(dims[2]) + " would have more than the 2^27 voxels allowed (use a coarser spacing)");
+                       std::to_string(dims[2]) +
+                       " would have more than the 2^27 voxels allowed (use a coarser spacing)");
   return Grid(dims, a);
 }
 
-SpinePhantom make_spine_phantom(const SpinePhantomOptions& options) { return SpinePhantomModel(options).sample(); }
+SpinePhantom make_spine_phantom(const SpinePhantomOptions& options) {
+  return SpinePhantomModel(options).sample();
+}
 
-std::vector<std::string> spine_phantom_files() { return {std::begin(kFiles), std::end(kFiles)}; }
+std::vector<std::string> spine_phantom_files() {
+  return {std::begin(kFiles), std::end(kFiles)};
+}
 
 // ------------------------------------------------------------------------------------------------ files
 
@@ -740,7 +780,9 @@ namespace {
 
 using ojson = nlohmann::ordered_json;
 
-ojson vec(const Vec3& v) { return ojson::array({v[0], v[1], v[2]}); }
+ojson vec(const Vec3& v) {
+  return ojson::array({v[0], v[1], v[2]});
+}
 
 ojson dims_json(const VertebraDimensions& d) {
   ojson j = ojson::object();
@@ -803,7 +845,8 @@ ojson phantom_json(const SpinePhantom& ph) {
   ojson fr = ojson::object();
   fr["anterior_height_ratio"] = kFractureAnteriorRatio;
   fr["cancellous_compaction"] = kFractureCompaction;
-  fr["model"] = "superior endplate tilted through the posterior-superior edge; body cancellous HU x compaction";
+  fr["model"] =
+      "superior endplate tilted through the posterior-superior edge; body cancellous HU x compaction";
   j["fracture"] = fr;
   ojson lay = ojson::object();
   lay["pitch_mm"] = ph.layout.pitch_mm;
@@ -855,7 +898,8 @@ void write_spine_phantom(const SpinePhantom& ph, const std::string& dir) {
   std::copy(ph.regions.data.begin(), ph.regions.data.end(), regions.data.begin());
   io::write_labels(path(kFiles[2]), regions, io::NiftiDatatype::UInt8);
   std::vector<io::VertebraCentroid> centroids;
-  for (const PhantomVertebra& v : ph.vertebrae) centroids.push_back({v.label, v.body_centroid_voxel, v.body_centroid_mm});
+  for (const PhantomVertebra& v : ph.vertebrae)
+    centroids.push_back({v.label, v.body_centroid_voxel, v.body_centroid_mm});
   io::write_verse_centroids(path(kFiles[3]), ph.ct.grid, centroids);
   const std::string text = phantom_json(ph).dump(2);
   io::write_file_atomically(path(kFiles[4]), [&](std::ostream& os) { os << text << '\n'; });

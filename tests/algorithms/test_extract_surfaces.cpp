@@ -177,6 +177,7 @@ TEST_CASE("extract_surfaces: permuted and oblique affines map vertices exactly",
     ExtractSurfacesOptions o;
     o.smoothing_sigma_vox = 0.0;
     o.preserve_volume = false;  // iso-level ½: vertices at edge midpoints
+    o.relax_iterations = 0;
     const auto res = extract_surfaces(v, o);
     REQUIRE(res.surfaces.size() == 1);
     const Mesh& m = *res.surfaces[0].mesh;

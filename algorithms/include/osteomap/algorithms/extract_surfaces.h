@@ -29,9 +29,12 @@ namespace osteomap {
 struct ExtractSurfacesOptions {
   std::vector<int> labels;             //!< labels to extract; empty = every non-zero label present
   double smoothing_sigma_vox = 0.7;    //!< Gaussian pre-smoothing σ in voxels (0 = none, plain binary MC)
-  double clamp_margin = 0.1;           //!< m in (0, ½): field clamped to ≥ ½+m inside, ≤ ½−m outside
+  double clamp_margin = 0.25;          //!< m in (0, ½): field clamped to ≥ ½+m inside, ≤ ½−m outside; a
+                                       //!< wide margin keeps thin parts from shrinking under the smoothing
   bool preserve_volume = true;         //!< choose the iso-level in [½ − m/2, ½ + m/2] so that the enclosed
                                        //!< volume equals the voxel volume (or comes nearest to it)
+  int relax_iterations = 5;            //!< constrained smoothing passes: vertices slide along their grid
+                                       //!< edges toward their neighbours' mean (0 = off)
   bool largest_component_only = false; //!< keep only the component of largest enclosed volume
   double decimate_ratio = 1.0;         //!< (0,1]: keep this fraction of edges by CGAL edge collapse (1 = off)
   double remesh_edge_mm = 0.0;         //!< > 0: CGAL isotropic remeshing to this target edge length (mm)

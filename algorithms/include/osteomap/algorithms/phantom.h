@@ -25,20 +25,25 @@
 //! the anterior height is 55 % of the (unchanged) posterior height (a plane through the posterior-superior
 //! edge, intersected with the body); the arch is unchanged; the space freed above the collapsed endplate
 //! becomes disc tissue. Its body's cancellous bone is compacted (impacted trabeculae): its HU is the
-//! vertebra's cancellous HU × kFractureCompaction (220 → 350 HU healthy, 90 → 143 HU osteoporotic), so a
-//! fractured body differs clearly both in mean HU and in its distance thresholds (see PhantomVertebra).
+//! vertebra's cancellous HU × kFractureCompaction (220 → 350 HU healthy, 90 → 143 HU osteoporotic). So a
+//! fractured body differs clearly in mean HU, in volume (−20 %) and in its centroid (2.2 mm lower, 1.2 mm
+//! further back); its distance thresholds move little (T1 22.0 → 21.95 mm, T2 37.85 → 37.05 mm), since the
+//! posterior wall and the arch keep their place.
 //!
 //! Grey levels (HU). Cortical shell (SDF ∈ (−1 mm, 0)) 1000, cancellous bone 220 (healthy) / 90
 //! (osteoporotic), discs 90, soft tissue (including the spinal canal) 40, fat −100, air −1000. Partial
-//! volume: a voxel within half a voxel diagonal of any tissue boundary (decided on the SDFs) is the mean of
-//! n×n×n sub-samples at index offsets (s + ½)/n − ½ (s = 0..n−1) around its centre; any other voxel gets its
-//! tissue's value directly. Then Gaussian noise σ = noise_hu, and rounding to integer HU. The label mask
+//! volume: every voxel is the mean of n×n×n sub-samples at index offsets (s + ½)/n − ½ (s = 0..n−1) around
+//! its centre; it is computed so only where a tissue boundary may pass within reach of the sub-samples
+//! (decided on the SDFs at the centre, with 0.1 mm to spare), every other voxel getting its centre's value,
+//! which is the same mean. Then Gaussian noise σ = noise_hu, and rounding to integer HU. The label mask
 //! and the region map are decided at voxel centres (a voxel belongs to a vertebra when the vertebra's SDF
 //! at its centre is < 0), consistent with the partial-volume image.
 //!
-//! Reproducibility. Noise comes from one std::mt19937_64 per z slice (array axis 2) seeded from
-//! (seed, slice), turned into normal deviates by Box–Muller on its raw 64-bit output, so the same seed gives
-//! byte-identical volumes for any thread count and any standard library.
+//! Reproducibility. Noise comes from one std::mt19937_64 per z slice (array axis 2) seeded with
+//! splitmix64(splitmix64(seed) + slice), turned into normal deviates by Box–Muller on its raw 64-bit output
+//! (no std:: distribution), so the same seed gives byte-identical volumes for any thread count and any
+//! standard library (std::log/cos/sin aside, whose last-bit differences vanish in the rounding to integer HU
+//! but for rare ties).
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -59,7 +64,7 @@ enum class PhantomTissue : std::uint8_t { Air, Fat, SoftTissue, Disc, Cortical, 
 //! HU of the phantom's tissues.
 struct PhantomHU {
   static constexpr double cortical = 1000.0;
-  static constexpr double cancellous = 220.0;               //!< healthy
+  static constexpr double cancellous = 220.0;  //!< healthy
   static constexpr double cancellous_osteoporotic = 90.0;
   static constexpr double disc = 90.0;
   static constexpr double soft_tissue = 40.0;
@@ -70,50 +75,50 @@ struct PhantomHU {
 constexpr double kFractureCompaction = 350.0 / 220.0;
 
 struct SpinePhantomOptions {
-  std::uint64_t seed = 1;                        //!< noise seed; same seed → byte-identical output
-  Vec3 spacing_mm{0.5, 0.5, 1.0};                //!< voxel size of the default axis-aligned RAS grid, each in (0, 5]
-  double noise_hu = 20.0;                        //!< σ of the Gaussian noise added to every voxel, HU (≥ 0)
-  std::vector<std::string> osteoporotic;         //!< vertebrae with osteoporotic cancellous bone ("L3")
-  std::vector<std::string> fractured;            //!< vertebrae with a wedge compression fracture ("L2")
+  std::uint64_t seed = 1;                 //!< noise seed; same seed → byte-identical output
+  Vec3 spacing_mm{0.5, 0.5, 1.0};         //!< voxel size of the default axis-aligned RAS grid, each in (0, 5]
+  double noise_hu = 20.0;                 //!< σ of the Gaussian noise added to every voxel, HU (≥ 0)
+  std::vector<std::string> osteoporotic;  //!< vertebrae with osteoporotic cancellous bone ("L3")
+  std::vector<std::string> fractured;     //!< vertebrae with a wedge compression fracture ("L2")
   //! Sampling grid override (dims and full index→world affine: oblique, permuted, LPS...). The phantom stays
   //! defined in world mm and is sampled on this grid; spacing_mm is then ignored. Unset: the axis-aligned
   //! RAS grid spine_phantom_grid(diag(spacing_mm)), with the spine at its centre.
   std::optional<Grid> grid;
-  int supersampling = 3;                         //!< n: n×n×n partial-volume sub-samples near boundaries (1–5)
+  int supersampling = 3;  //!< n: n×n×n partial-volume sub-samples near boundaries (1–5)
 };
 
 //! Dimensions of one vertebra (mm, degrees), in the vertebra's frame (see the file comment).
 struct VertebraDimensions {
-  double body_width = 40.0;              //!< x extent of the body
-  double body_anterior = 17.0;           //!< anterior semi-axis of the body's ellipse (y)
-  double body_posterior = 14.0;          //!< distance of the flat posterior wall behind the centre (y)
-  double body_height = 24.0;             //!< posterior (nominal) height (z), centred on the origin
-  double body_anterior_height = 24.0;    //!< height at the anterior edge (0.55 × body_height when fractured)
-  double body_edge_radius = 5.0;         //!< rounding of the body's rims
-  double canal_width = 16.0;             //!< between the pedicles' inner faces
-  double canal_depth = 18.0;             //!< posterior wall of the body → anterior face of the lamina
-  double pedicle_width = 6.0;            //!< x
-  double pedicle_height = 9.0;           //!< z
-  double pedicle_z = 5.5;                //!< height of the pedicles' axis above the body centre
-  double lamina_thickness = 3.5;         //!< y
-  double lamina_height = 11.0;           //!< z
-  double lamina_z = 2.75;                //!< height of the lamina's centre above the body centre
-  double spinous_length = 26.0;          //!< from the lamina's posterior face
-  double spinous_tilt_deg = 20.0;        //!< inferior tilt
-  double spinous_width = 6.0;            //!< x
-  double spinous_height = 10.0;          //!< z
-  double transverse_length = 22.0;       //!< from the pedicle's outer face
-  double transverse_tilt_deg = 30.0;     //!< posterior sweep
-  double transverse_thickness = 6.0;     //!< in the axial plane, across the process
-  double transverse_height = 8.0;        //!< z
-  double part_edge_radius = 1.5;         //!< rounding of pedicles, lamina and processes
-  double cortical_thickness = 1.0;       //!< cortical shell
+  double body_width = 40.0;            //!< x extent of the body
+  double body_anterior = 17.0;         //!< anterior semi-axis of the body's ellipse (y)
+  double body_posterior = 14.0;        //!< distance of the flat posterior wall behind the centre (y)
+  double body_height = 24.0;           //!< posterior (nominal) height (z), centred on the origin
+  double body_anterior_height = 24.0;  //!< height at the anterior edge (0.55 × body_height when fractured)
+  double body_edge_radius = 5.0;       //!< rounding of the body's rims
+  double canal_width = 16.0;           //!< between the pedicles' inner faces
+  double canal_depth = 18.0;           //!< posterior wall of the body → anterior face of the lamina
+  double pedicle_width = 6.0;          //!< x
+  double pedicle_height = 9.0;         //!< z
+  double pedicle_z = 5.5;              //!< height of the pedicles' axis above the body centre
+  double lamina_thickness = 3.5;       //!< y
+  double lamina_height = 11.0;         //!< z
+  double lamina_z = 2.75;              //!< height of the lamina's centre above the body centre
+  double spinous_length = 26.0;        //!< from the lamina's posterior face
+  double spinous_tilt_deg = 20.0;      //!< inferior tilt
+  double spinous_width = 6.0;          //!< x
+  double spinous_height = 10.0;        //!< z
+  double transverse_length = 22.0;     //!< from the pedicle's outer face
+  double transverse_tilt_deg = 30.0;   //!< posterior sweep
+  double transverse_thickness = 6.0;   //!< in the axial plane, across the process
+  double transverse_height = 8.0;      //!< z
+  double part_edge_radius = 1.5;       //!< rounding of pedicles, lamina and processes
+  double cortical_thickness = 1.0;     //!< cortical shell
 };
 
 //! One vertebra of the phantom and its ground truth.
 struct PhantomVertebra {
-  int label = 0;                 //!< VerSe id (20 = L1 … 24 = L5)
-  std::string name;              //!< "L1" … "L5"
+  int label = 0;     //!< VerSe id (20 = L1 … 24 = L5)
+  std::string name;  //!< "L1" … "L5"
   bool osteoporotic = false;
   bool fractured = false;
   Vec3 origin_mm;                //!< world position of the vertebra frame's origin (nominal body centre)
@@ -125,15 +130,15 @@ struct PhantomVertebra {
   //! Fraction of the analytic surface area whose distance band ([0,T1) body, [T1,T2) arch, ≥ T2 processes)
   //! equals its true part; T1, T2 are the pair that maximises it (found on a 0.5 mm surface sampling).
   double band_agreement = 0.0;
-  double cancellous_hu = 0.0;    //!< cancellous HU of the arch and processes
+  double cancellous_hu = 0.0;       //!< cancellous HU of the arch and processes
   double body_cancellous_hu = 0.0;  //!< cancellous HU of the body (compacted when fractured)
   VertebraDimensions dims;
 };
 
 //! The analytic phantom at one world point, without noise or partial volume.
 struct PhantomPoint {
-  int label = 0;                                   //!< vertebra label, 0 outside every vertebra
-  PhantomRegion region = PhantomRegion::None;      //!< part whose SDF is smallest (inside a vertebra)
+  int label = 0;                               //!< vertebra label, 0 outside every vertebra
+  PhantomRegion region = PhantomRegion::None;  //!< part whose SDF is smallest (inside a vertebra)
   PhantomTissue tissue = PhantomTissue::Air;
   double hu = PhantomHU::air;
   double sdf_mm = 0.0;  //!< signed distance to the nearest vertebra surface (< 0 inside; large values capped)
@@ -141,21 +146,21 @@ struct PhantomPoint {
 
 //! Where things are, world mm.
 struct SpinePhantomLayout {
-  double pitch_mm = 32.0;           //!< distance between consecutive vertebrae along +z (body 24 + disc 8)
-  Vec3 torso_centre_mm;             //!< axis of the elliptic body outline (parallel to z)
-  double torso_semi_x_mm = 0.0;     //!< semi-axes of the body outline
+  double pitch_mm = 32.0;        //!< distance between consecutive vertebrae along +z (body 24 + disc 8)
+  Vec3 torso_centre_mm;          //!< axis of the elliptic body outline (parallel to z)
+  double torso_semi_x_mm = 0.0;  //!< semi-axes of the body outline
   double torso_semi_y_mm = 0.0;
-  double fat_mm = 6.0;              //!< thickness of the fat layer inside the outline
-  std::array<Vec3, 2> fov_mm;       //!< world box {min, max} holding the whole phantom (the default grid's extent)
+  double fat_mm = 6.0;         //!< thickness of the fat layer inside the outline
+  std::array<Vec3, 2> fov_mm;  //!< world box {min, max} holding the whole phantom (the default grid's extent)
 };
 
 //! The sampled phantom.
 struct SpinePhantom {
-  ImageVolume ct;                     //!< HU, integer values (noise included)
-  LabelVolume labels;                 //!< vertebra labels 20–24 at voxel centres, 0 elsewhere
-  Volume<std::uint8_t> regions;       //!< PhantomRegion at voxel centres (0 outside vertebrae)
+  ImageVolume ct;                          //!< HU, integer values (noise included)
+  LabelVolume labels;                      //!< vertebra labels 20–24 at voxel centres, 0 elsewhere
+  Volume<std::uint8_t> regions;            //!< PhantomRegion at voxel centres (0 outside vertebrae)
   std::vector<PhantomVertebra> vertebrae;  //!< L1 … L5
-  SpinePhantomOptions options;        //!< as given (grid filled in)
+  SpinePhantomOptions options;             //!< as given (grid filled in)
   SpinePhantomLayout layout;
 };
 

@@ -1,0 +1,71 @@
+// osteomap demo: generates the built-in spine phantom and runs every pipeline that exists on it.
+#include <filesystem>
+#include <iostream>
+
+#include "commands.h"
+#include "common.h"
+#include "osteomap/algorithms/mesh_checks.h"
+#include "osteomap/algorithms/phantom.h"
+#include "osteomap/core/labels.h"
+#include "osteomap/io/tables.h"
+
+namespace osteomap::cli {
+
+namespace fs = std::filesystem;
+
+void add_demo_command(CLI::App& app) {
+  struct DemoArgs {
+    std::string out = "osteomap_demo";
+    std::uint64_t seed = 1;
+  };
+  auto args = std::make_shared<DemoArgs>();
+  auto* cmd = app.add_subcommand("demo", "Generate the spine phantom and run every pipeline on it");
+  cmd->footer(
+      "The phantom is a CT-like lumbar spine L1-L5 (VerSe ids 20-24, 0.5x0.5x1 mm voxels) with an\n"
+      "osteoporotic L4 and a wedge-fractured L2. Outputs: DIR/phantom (volumes, ground truth), DIR/meshes.\n"
+      "Example:\n  osteomap demo --out demo_out\n");
+  cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
+  cmd->add_option("--seed", args->seed, "Phantom noise seed")->default_val(args->seed);
+  cmd->callback([args] {
+    const fs::path out(args->out);
+    SpinePhantomOptions po;
+    po.seed = args->seed;
+    po.osteoporotic = {"L4"};
+    po.fractured = {"L2"};
+    progress("generating the spine phantom (seed " + std::to_string(po.seed) + ")");
+    const SpinePhantom phantom = make_spine_phantom(po);
+    const std::string pdir = (out / "phantom").string();
+    write_spine_phantom(phantom, pdir);
+
+    MeshJob job;
+    job.labels_path = (out / "phantom" / "phantom_seg-vert_msk.nii.gz").string();
+    job.image_path = (out / "phantom" / "phantom_ct.nii.gz").string();
+    job.convention = LabelConvention::Verse;
+    job.out_dir = (out / "meshes").string();
+    const auto meshes = run_mesh_job(job);
+
+    std::cout << "osteomap demo: spine phantom " << phantom.labels.grid.dims_string() << " voxels of "
+              << io::format_number(phantom.labels.grid.spacing()[0], 2) << "x"
+              << io::format_number(phantom.labels.grid.spacing()[1], 2) << "x"
+              << io::format_number(phantom.labels.grid.spacing()[2], 2) << " mm, seed " << po.seed << "\n\n";
+    std::cout << "surfaces (osteomap mesh):\n";
+    std::cout << "  vertebra  state         faces   area mm2   volume mm3   voxel mm3   diff %  genus  mesh check\n";
+    for (const auto& s : meshes.surfaces) {
+      std::string state = "healthy";
+      for (const auto& v : phantom.vertebrae)
+        if (v.label == s.label) state = v.fractured ? "fractured" : v.osteoporotic ? "osteoporotic" : "healthy";
+      const auto& st = s.stats;
+      char line[256];
+      std::snprintf(line, sizeof line, "  %-8s  %-12s %7lld %10.1f %12.1f %11.1f %8.3f %6d  %s\n",
+                    label_stem(s.label, LabelConvention::Verse).c_str(), state.c_str(),
+                    static_cast<long long>(st.faces), st.area_mm2, st.volume_mm3, st.voxel_volume_mm3,
+                    100.0 * (st.volume_mm3 - st.voxel_volume_mm3) / st.voxel_volume_mm3, st.genus,
+                    check_mesh(*s.mesh).describe().c_str());
+      std::cout << line;
+    }
+    std::cout << "\noutputs:\n  " << pdir << "/  (CT, masks, ground truth)\n  " << job.out_dir
+              << "/  (one .ply and .vtk per vertebra, meshes.csv)\n";
+  });
+}
+
+}  // namespace osteomap::cli

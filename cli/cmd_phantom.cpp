@@ -1,0 +1,138 @@
+// `osteomap phantom spine`: the built-in lumbar spine phantom (CT, masks, centroids, ground truth).
+#include <cctype>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "commands.h"
+#include "osteomap/algorithms/phantom.h"
+#include "osteomap/core/errors.h"
+
+namespace osteomap::cli {
+
+namespace {
+
+struct SpineArgs {
+  std::string out;
+  std::string seed = "1";
+  std::string spacing = "0.5,0.5,1.0";
+  double noise = 20.0;
+  std::vector<std::string> osteoporotic;
+  std::vector<std::string> fracture;
+};
+
+//! A non-negative integer below 2^64. \throw InvalidInput naming the text.
+std::uint64_t parse_seed(const std::string& text) {
+  const std::string bad = "--seed '" + text + "': expected a non-negative integer";
+  if (text.empty() || text.size() > 20 || text.find_first_not_of("0123456789") != std::string::npos)
+    throw InvalidInput(bad);
+  try {
+    return std::stoull(text);
+  } catch (const std::exception&) {
+    throw InvalidInput(bad);
+  }
+}
+
+//! "0.5,0.5,1.0" or "1" (isotropic). \throw InvalidInput naming the text.
+Vec3 parse_spacing(const std::string& text) {
+  std::vector<double> v;
+  std::stringstream ss(text);
+  std::string item;
+  const std::string bad = "--spacing '" + text + "': expected three numbers in mm, e.g. 0.5,0.5,1.0 (or one)";
+  while (std::getline(ss, item, ',')) {
+    std::size_t used = 0;
+    double x = 0;
+    try {
+      x = std::stod(item, &used);
+    } catch (const std::exception&) {
+      throw InvalidInput(bad);
+    }
+    while (used < item.size() && std::isspace(static_cast<unsigned char>(item[used]))) ++used;
+    if (used != item.size()) throw InvalidInput(bad);
+    v.push_back(x);
+  }
+  if (v.size() == 1) return Vec3::Constant(v[0]);
+  if (v.size() != 3) throw InvalidInput(bad);
+  return Vec3(v[0], v[1], v[2]);
+}
+
+std::string fmt(double x, int decimals = 1) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", decimals, x);
+  return buf;
+}
+
+void run_spine(const SpineArgs& a) {
+  SpinePhantomOptions o;
+  o.seed = parse_seed(a.seed);
+  o.spacing_mm = parse_spacing(a.spacing);
+  o.noise_hu = a.noise;
+  o.osteoporotic = a.osteoporotic;
+  o.fractured = a.fracture;
+  const auto t0 = std::chrono::steady_clock::now();
+  const SpinePhantomModel model(o);  // validates the options
+  const Grid& g = model.grid();
+  progress("phantom spine: sampling " + g.dims_string() + " voxels (seed " + std::to_string(o.seed) +
+           ", noise " + fmt(o.noise_hu) + " HU)");
+  const SpinePhantom ph = model.sample();
+  const auto t1 = std::chrono::steady_clock::now();
+  progress("phantom spine: sampled in " + fmt(std::chrono::duration<double>(t1 - t0).count(), 2) +
+           " s; writing " + a.out);
+  write_spine_phantom(ph, a.out);
+  progress("phantom spine: written in " +
+           fmt(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2) + " s");
+
+  const Vec3 sp = g.spacing();
+  std::cout << "phantom spine: grid " << g.dims_string() << " voxels, spacing " << fmt(sp[0], 3) << " x "
+            << fmt(sp[1], 3) << " x " << fmt(sp[2], 3) << " mm, seed " << o.seed << ", noise "
+            << fmt(o.noise_hu) << " HU\n";
+  for (const PhantomVertebra& v : ph.vertebrae) {
+    std::string state = v.fractured && v.osteoporotic ? "osteoporotic, fractured"
+                        : v.fractured                 ? "fractured"
+                        : v.osteoporotic              ? "osteoporotic"
+                                                      : "healthy";
+    std::cout << "  " << v.name << " (label " << v.label << "): " << state << ", body centroid ("
+              << fmt(v.body_centroid_mm[0]) << ", " << fmt(v.body_centroid_mm[1]) << ", "
+              << fmt(v.body_centroid_mm[2]) << ") mm, T1 " << fmt(v.t1_mm, 2) << " mm, T2 " << fmt(v.t2_mm, 2)
+              << " mm, body cancellous " << fmt(v.body_cancellous_hu, 0) << " HU\n";
+  }
+  for (const std::string& f : spine_phantom_files())
+    std::cout << "wrote " << (std::filesystem::path(a.out) / f).string() << "\n";
+}
+
+}  // namespace
+
+void add_phantom_command(CLI::App& app) {
+  auto* phantom = app.add_subcommand("phantom", "Generate synthetic data with exact ground truth (spine)");
+  phantom->require_subcommand(1);
+
+  auto args = std::make_shared<SpineArgs>();
+  auto* spine = phantom->add_subcommand(
+      "spine",
+      "Lumbar spine L1-L5 (VerSe labels 20-24): CT in HU, vertebra mask, functional regions (1 body, 2 arch, "
+      "3 processes), VerSe centroid file and phantom.json with every parameter and the ground truth");
+  spine->add_option("--out", args->out, "Output folder (created if needed)")->required();
+  spine
+      ->add_option("--seed", args->seed,
+                   "Noise seed (integer >= 0); the same seed gives byte-identical files")
+      ->capture_default_str();
+  spine
+      ->add_option("--spacing", args->spacing,
+                   "Voxel size x,y,z in mm, each in (0, 5] (one value = isotropic)")
+      ->capture_default_str();
+  spine->add_option("--noise", args->noise, "Standard deviation of the Gaussian noise, HU (>= 0)")
+      ->capture_default_str();
+  spine->add_option("--osteoporotic", args->osteoporotic, "Osteoporotic vertebrae, e.g. L3,L4")
+      ->delimiter(',');
+  spine->add_option("--fracture", args->fracture, "Vertebrae with a wedge compression fracture, e.g. L2")
+      ->delimiter(',');
+  spine->callback([args] { run_spine(*args); });
+}
+
+}  // namespace osteomap::cli

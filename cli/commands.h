@@ -1,0 +1,22 @@
+#pragma once
+// Subcommands of the osteomap program. Each add_*_command registers its CLI11 subcommand and its callback.
+#include <CLI/CLI.hpp>
+#include <string>
+
+namespace osteomap::cli {
+
+//! Options shared by every subcommand.
+struct Global {
+  int threads = 0;     //!< 0 = all hardware threads
+  bool quiet = false;  //!< no progress on stderr
+};
+Global& global();
+
+//! Progress line on stderr (unless --quiet).
+void progress(const std::string& line);
+
+void add_mesh_command(CLI::App& app);
+void add_phantom_command(CLI::App& app);
+void add_demo_command(CLI::App& app);
+
+}  // namespace osteomap::cli

@@ -1,0 +1,370 @@
+// End-to-end tests of the osteomap program: `osteomap mesh` on masks written here, the global options, and
+// `osteomap demo` / `osteomap phantom spine`.
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "osteomap/algorithms/extract_surfaces.h"
+#include "osteomap/algorithms/mesh_checks.h"
+#include "osteomap/algorithms/phantom.h"
+#include "osteomap/core/mesh.h"
+#include "osteomap/io/mesh_io.h"
+#include "osteomap/io/nifti.h"
+#include "support.h"
+
+using namespace osteomap;
+using osteomap::test::TempDir;
+using Catch::Matchers::Contains;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string read_text(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+//! Runs osteomap with stdout and stderr in separate files; returns the exit code.
+int run_split(const std::string& args, const std::string& out, const std::string& err) {
+  const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" " + args + " >\"" + out + "\" 2>\"" + err + "\"";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+//! Runs osteomap; returns {exit code, stdout}. stderr goes to a file beside `out_file` for the INFO.
+struct Run {
+  int rc = -1;
+  std::string out, err;
+};
+Run run(const TempDir& d, const std::string& args) {
+  static int n = 0;
+  const std::string o = d.str("run" + std::to_string(n) + ".out"), e = d.str("run" + std::to_string(n) + ".err");
+  ++n;
+  Run r;
+  r.rc = run_split(args, o, e);
+  r.out = read_text(o);
+  r.err = read_text(e);
+  fs::remove(o);
+  fs::remove(e);
+  return r;
+}
+
+std::string q(const std::string& path) { return "\"" + path + "\""; }
+
+//! Names of the entries of a folder.
+std::set<std::string> listing(const fs::path& dir) {
+  std::set<std::string> s;
+  for (const auto& e : fs::directory_iterator(dir)) s.insert(e.path().filename().string());
+  return s;
+}
+
+//! A CSV file as a header and rows of cells (RFC 4180 quotes handled).
+struct Csv {
+  std::vector<std::string> header;
+  std::vector<std::map<std::string, std::string>> rows;
+};
+std::vector<std::string> split_csv_line(const std::string& line) {
+  std::vector<std::string> cells(1);
+  bool quoted = false;
+  for (std::size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (quoted) {
+      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+        cells.back() += '"';
+        ++i;
+      } else if (c == '"') {
+        quoted = false;
+      } else {
+        cells.back() += c;
+      }
+    } else if (c == '"') {
+      quoted = true;
+    } else if (c == ',') {
+      cells.emplace_back();
+    } else {
+      cells.back() += c;
+    }
+  }
+  return cells;
+}
+Csv read_csv(const fs::path& p) {
+  Csv csv;
+  std::istringstream in(read_text(p));
+  std::string line;
+  REQUIRE(std::getline(in, line));
+  csv.header = split_csv_line(line);
+  while (std::getline(in, line)) {
+    const auto cells = split_csv_line(line);
+    REQUIRE(cells.size() == csv.header.size());
+    std::map<std::string, std::string> row;
+    for (std::size_t i = 0; i < cells.size(); ++i) row[csv.header[i]] = cells[i];
+    csv.rows.push_back(row);
+  }
+  return csv;
+}
+
+// Two ellipsoids, VerSe labels 20 (L1) and 22 (L3), on an anisotropic, rotated and reflected grid
+// (det < 0, as LPS/LAS scans are), written as an INT16 .nii.gz.
+struct TwoEllipsoids {
+  LabelVolume mask;
+  std::map<int, std::int64_t> voxels;
+};
+TwoEllipsoids two_ellipsoids() {
+  const double a = 20.0 * 3.14159265358979323846 / 180.0;
+  Mat3 rot;
+  rot << std::cos(a), -std::sin(a), 0, std::sin(a), std::cos(a), 0, 0, 0, 1;
+  Mat4 A = Mat4::Identity();
+  A.topLeftCorner<3, 3>() = rot * Vec3(-0.8, 0.9, 1.4).asDiagonal();
+  A.topRightCorner<3, 1>() = Vec3(12.5, -20.0, 31.0);
+  const Grid g({48, 36, 26}, A);
+  TwoEllipsoids t{LabelVolume(g), {}};
+  struct E {
+    int label;
+    Vec3 centre_idx, semi_mm;
+  };
+  const E es[] = {{20, Vec3(13, 18, 12.5), Vec3(7.5, 9.0, 12.0)}, {22, Vec3(34, 17, 12.0), Vec3(8.0, 6.5, 10.0)}};
+  bool overlap = false;
+  for (const E& e : es) {
+    const Vec3 c = g.to_world(e.centre_idx);
+    for (std::int64_t k = 0; k < g.nz(); ++k)
+      for (std::int64_t j = 0; j < g.ny(); ++j)
+        for (std::int64_t i = 0; i < g.nx(); ++i) {
+          const Vec3 p = (g.to_world(i, j, k) - c).cwiseQuotient(e.semi_mm);
+          if (p.squaredNorm() <= 1.0) {
+            overlap |= t.mask.at(i, j, k) != 0;
+            t.mask.at(i, j, k) = e.label;
+            ++t.voxels[e.label];
+          }
+        }
+  }
+  REQUIRE(!overlap);
+  return t;
+}
+
+}  // namespace
+
+TEST_CASE("cli: osteomap --version --help and subcommand --help exit 0 with usage", "[cli]") {
+  TempDir d("cli_help");
+  const Run v = run(d, "--version");
+  CHECK(v.rc == 0);
+  CHECK_THAT(v.out, Contains(std::string("osteomap ") + OSTEOMAP_VERSION));
+  const Run h = run(d, "--help");
+  CHECK(h.rc == 0);
+  for (const char* s : {"mesh", "phantom", "demo", "--threads", "--quiet", "--version"}) CHECK_THAT(h.out, Contains(s));
+  const Run m = run(d, "mesh --help");
+  CHECK(m.rc == 0);
+  for (const char* s : {"--labels", "--image", "--only", "--convention", "--format", "--out", "--sigma", "meshes.csv"})
+    CHECK_THAT(m.out, Contains(s));
+  const Run p = run(d, "phantom spine --help");
+  CHECK(p.rc == 0);
+  CHECK_THAT(p.out, Contains("--spacing"));
+  const Run dm = run(d, "demo --help");
+  CHECK(dm.rc == 0);
+  CHECK_THAT(dm.out, Contains("--out"));
+  // Nothing but the help: nothing is written.
+  CHECK(listing(d.path()).empty());
+}
+
+TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", "[cli]") {
+  TempDir d("cli_mesh");
+  const TwoEllipsoids t = two_ellipsoids();
+  REQUIRE(t.voxels.at(20) > 1500);
+  REQUIRE(t.voxels.at(22) > 1000);
+  const std::string mask = d.str("mask.nii.gz");
+  io::write_labels(mask, t.mask);
+  const double voxel_mm3 = t.mask.grid.voxel_volume();
+  REQUIRE(voxel_mm3 == Approx(0.8 * 0.9 * 1.4));
+
+  const fs::path out = d.path() / "meshes";
+  const Run r = run(d, "--quiet mesh --labels " + q(mask) + " --convention verse --out " + q(out.string()));
+  INFO(r.out << r.err);
+  REQUIRE(r.rc == 0);
+  CHECK(r.err.empty());  // --quiet
+  CHECK_THAT(r.out, Contains("wrote 2 surfaces"));
+  CHECK_THAT(r.out, Contains("L1:"));
+  CHECK_THAT(r.out, Contains("L3:"));
+  // Exactly these files: no temporary file is left behind.
+  CHECK(listing(out) == std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv"});
+
+  const Csv csv = read_csv(out / "meshes.csv");
+  CHECK(csv.header == std::vector<std::string>{"label", "name", "file", "vertices", "faces", "area_mm2", "volume_mm3",
+                                               "voxel_volume_mm3", "volume_diff_pct", "voxels", "components", "genus",
+                                               "iso_level"});
+  REQUIRE(csv.rows.size() == 2);
+  const std::map<int, std::string> names{{20, "L1"}, {22, "L3"}};
+  int i = 0;
+  for (const auto& [label, name] : names) {
+    const auto& row = csv.rows[std::size_t(i++)];
+    INFO("label " << label);
+    CHECK(row.at("label") == std::to_string(label));
+    CHECK(row.at("name") == name);
+    CHECK(row.at("file") == name + ".ply;" + name + ".vtk");
+    CHECK(std::stoll(row.at("voxels")) == t.voxels.at(label));
+    const double voxel_volume = std::stod(row.at("voxel_volume_mm3"));
+    const double volume = std::stod(row.at("volume_mm3"));
+    CHECK(voxel_volume == Approx(double(t.voxels.at(label)) * voxel_mm3).margin(0.006));
+    CHECK(std::abs(volume - voxel_volume) <= 0.02 * voxel_volume);
+    CHECK(std::stod(row.at("volume_diff_pct")) == Approx(100.0 * (volume - voxel_volume) / voxel_volume).margin(2e-3));
+    CHECK(row.at("components") == "1");
+    CHECK(row.at("genus") == "0");
+    CHECK(std::stod(row.at("area_mm2")) > 0);
+    const double iso = std::stod(row.at("iso_level"));
+    CHECK(iso >= 0.45 - 1e-9);
+    CHECK(iso <= 0.55 + 1e-9);
+
+    for (const std::string ext : {".ply", ".vtk"}) {
+      INFO(name + ext);
+      Mesh m;
+      io::read_mesh((out / (name + ext)).string(), m);
+      const MeshCheckReport rep = check_mesh(m);
+      INFO(rep.describe());
+      CHECK(rep.valid());
+      CHECK(std::int64_t(m.number_of_vertices()) == std::stoll(row.at("vertices")));
+      CHECK(std::int64_t(m.number_of_faces()) == std::stoll(row.at("faces")));
+      const SurfaceStats st = surface_stats(m);
+      CHECK(st.volume_mm3 == Approx(volume).epsilon(1e-4));
+      CHECK(st.area_mm2 == Approx(std::stod(row.at("area_mm2"))).epsilon(1e-4));
+    }
+  }
+
+  SECTION("without a convention the files are label_<N> and the name column is empty") {
+    const fs::path out2 = d.path() / "plain";
+    const Run r2 = run(d, "--quiet mesh --labels " + q(mask) + " --out " + q(out2.string()));
+    REQUIRE(r2.rc == 0);
+    CHECK(listing(out2) ==
+          std::set<std::string>{"label_20.ply", "label_20.vtk", "label_22.ply", "label_22.vtk", "meshes.csv"});
+    const Csv c2 = read_csv(out2 / "meshes.csv");
+    REQUIRE(c2.rows.size() == 2);
+    CHECK(c2.rows[0].at("name").empty());
+    CHECK(c2.rows[0].at("file") == "label_20.ply;label_20.vtk");
+    CHECK(c2.rows[1].at("file") == "label_22.ply;label_22.vtk");
+    // The surfaces do not depend on the naming.
+    CHECK(read_text(out2 / "label_22.ply") == read_text(out / "L3.ply"));
+  }
+  SECTION("--only 22 extracts only L3") {
+    const fs::path out2 = d.path() / "only";
+    const Run r2 = run(d, "--quiet mesh --labels " + q(mask) + " --only 22 --convention verse --out " + q(out2.string()));
+    REQUIRE(r2.rc == 0);
+    CHECK(listing(out2) == std::set<std::string>{"L3.ply", "L3.vtk", "meshes.csv"});
+    const Csv c2 = read_csv(out2 / "meshes.csv");
+    REQUIRE(c2.rows.size() == 1);
+    CHECK(c2.rows[0].at("label") == "22");
+    CHECK(c2.rows[0].at("name") == "L3");
+    CHECK(read_text(out2 / "L3.ply") == read_text(out / "L3.ply"));
+  }
+  SECTION("--format ply writes only PLY, --format vtk only VTK") {
+    const fs::path out2 = d.path() / "ply";
+    REQUIRE(run(d, "--quiet mesh --labels " + q(mask) + " --format ply --convention verse --out " + q(out2.string()))
+                .rc == 0);
+    CHECK(listing(out2) == std::set<std::string>{"L1.ply", "L3.ply", "meshes.csv"});
+    CHECK(read_csv(out2 / "meshes.csv").rows.at(0).at("file") == "L1.ply");
+    const fs::path out3 = d.path() / "vtk";
+    REQUIRE(run(d, "--quiet mesh --labels " + q(mask) + " --format vtk --convention verse --out " + q(out3.string()))
+                .rc == 0);
+    CHECK(listing(out3) == std::set<std::string>{"L1.vtk", "L3.vtk", "meshes.csv"});
+  }
+  SECTION("--threads 1 and --threads 2 give byte-identical files") {
+    const fs::path o1 = d.path() / "t1", o2 = d.path() / "t2";
+    REQUIRE(run(d, "--threads 1 --quiet mesh --labels " + q(mask) + " --convention verse --out " + q(o1.string())).rc ==
+            0);
+    REQUIRE(run(d, "--threads 2 --quiet mesh --labels " + q(mask) + " --convention verse --out " + q(o2.string())).rc ==
+            0);
+    const auto files = listing(o1);
+    REQUIRE(files == listing(o2));
+    REQUIRE(files.size() == 5);
+    for (const auto& f : files) {
+      INFO(f);
+      const std::string b1 = read_text(o1 / f);
+      CHECK(!b1.empty());
+      CHECK(b1 == read_text(o2 / f));
+    }
+    CHECK(read_text(o1 / "L1.ply") == read_text(out / "L1.ply"));  // and the default thread count too
+  }
+  SECTION("progress goes to stderr, results to stdout, and --image on the same grid is accepted") {
+    ImageVolume img(t.mask.grid);
+    for (std::size_t v = 0; v < img.data.size(); ++v) img.data[v] = t.mask.data[v] ? 300.0f : 20.0f;
+    const std::string image = d.str("image.nii.gz");
+    io::write_image(image, img, io::NiftiDatatype::Int16);
+    const fs::path out2 = d.path() / "img";
+    const Run r2 = run(d, "mesh --labels " + q(mask) + " --image " + q(image) + " --out " + q(out2.string()));
+    REQUIRE(r2.rc == 0);
+    CHECK_THAT(r2.err, Contains("osteomap: extracting surfaces from " + mask));
+    CHECK_THAT(r2.out, Contains("label_20:"));
+    CHECK(listing(out2).size() == 5);
+  }
+}
+
+TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a table of L1-L5", "[cli][slow]") {
+  TempDir d("cli_demo");
+  const fs::path out = d.path() / "demo";
+  const Run r = run(d, "--quiet demo --out " + q(out.string()));
+  INFO(r.out << r.err);
+  REQUIRE(r.rc == 0);
+  CHECK(r.err.empty());
+  // One table row per vertebra: name, state, ..., mesh check.
+  const std::map<std::string, std::string> state{
+      {"L1", "healthy"}, {"L2", "fractured"}, {"L3", "healthy"}, {"L4", "osteoporotic"}, {"L5", "healthy"}};
+  std::istringstream lines(r.out);
+  std::string line;
+  std::map<std::string, std::string> rows;
+  while (std::getline(lines, line)) {
+    std::istringstream w(line);
+    std::string first, second;
+    w >> first >> second;
+    if (state.count(first)) rows[first] = line;
+    if (state.count(first)) CHECK(second == state.at(first));
+  }
+  REQUIRE(rows.size() == 5);
+  for (const auto& [name, row] : rows) {
+    INFO(row);
+    CHECK(row.size() > 40);
+    CHECK(row.substr(row.size() - 5) == "valid");
+  }
+  for (const std::string& f : spine_phantom_files()) {
+    INFO(f);
+    CHECK(fs::is_regular_file(out / "phantom" / f));
+  }
+  bool any_nifti = false;
+  for (const auto& f : listing(out / "phantom")) any_nifti |= f.size() > 7 && f.substr(f.size() - 7) == ".nii.gz";
+  CHECK(any_nifti);
+  const Csv csv = read_csv(out / "meshes" / "meshes.csv");
+  REQUIRE(csv.rows.size() == 5);
+  for (std::size_t i = 0; i < 5; ++i) {
+    CHECK(csv.rows[i].at("label") == std::to_string(20 + i));
+    CHECK(csv.rows[i].at("name") == "L" + std::to_string(i + 1));
+    CHECK(fs::is_regular_file(out / "meshes" / ("L" + std::to_string(i + 1) + ".ply")));
+    CHECK(fs::is_regular_file(out / "meshes" / ("L" + std::to_string(i + 1) + ".vtk")));
+  }
+}
+
+TEST_CASE("cli: osteomap phantom spine with 1 mm voxels writes the phantom files", "[cli]") {
+  TempDir d("cli_phantom");
+  const fs::path out = d.path() / "ph";
+  const Run r = run(d, "--quiet phantom spine --out " + q(out.string()) + " --spacing 1,1,1 --seed 3");
+  INFO(r.out << r.err);
+  REQUIRE(r.rc == 0);
+  std::set<std::string> want;
+  for (const std::string& f : spine_phantom_files()) want.insert(f);
+  REQUIRE(want.size() == 5);
+  CHECK(listing(out) == want);
+  const LabelVolume labels = io::read_labels((out / "phantom_seg-vert_msk.nii.gz").string());
+  CHECK(labels.grid.spacing().isApprox(Vec3(1, 1, 1), 1e-6));
+  CHECK(labels_present(labels) == std::vector<int>{20, 21, 22, 23, 24});
+  const ImageVolume ct = io::read_image((out / "phantom_ct.nii.gz").string());
+  CHECK(ct.grid.same_as(labels.grid));
+  for (int l = 1; l <= 5; ++l) CHECK_THAT(r.out, Contains("L" + std::to_string(l) + " (label " + std::to_string(19 + l)));
+
+  // The same seed gives the same bytes, for any thread count.
+  const fs::path again = d.path() / "again";
+  REQUIRE(run(d, "--threads 1 --quiet phantom spine --out " + q(again.string()) + " --spacing 1,1,1 --seed 3").rc == 0);
+  for (const auto& f : want) {
+    INFO(f);
+    CHECK(read_text(out / f) == read_text(again / f));
+  }
+}
