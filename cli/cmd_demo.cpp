@@ -7,7 +7,9 @@
 #include "osteomap/algorithms/mesh_checks.h"
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/core/labels.h"
+#include "osteomap/io/atomic_file.h"
 #include "osteomap/io/tables.h"
+#include "osteomap/algorithms/map_texture.h"
 
 namespace osteomap::cli {
 
@@ -63,8 +65,27 @@ void add_demo_command(CLI::App& app) {
                     check_mesh(*s.mesh).describe().c_str());
       std::cout << line;
     }
+    // Texture mapping of the phantom CT onto the surfaces (euclidean, internal, external).
+    progress("mapping the CT onto the surfaces");
+    std::vector<MappedBone> bones;
+    for (const auto& s : meshes.surfaces)
+      bones.push_back({label_stem(s.label, LabelConvention::Verse), s.label, s.mesh, map_texture(*s.mesh, phantom.ct)});
+    MeshJob tex = job;
+    tex.out_dir = (out / "texture").string();
+    io::ensure_directory(tex.out_dir);
+    for (const auto& b : bones) write_surface_meshes(tex, b.stem, *b.mesh);
+    write_texture_csv((out / "texture" / "texture.csv").string(), bones, LabelConvention::Verse);
+    std::cout << "\ntexture mapping (osteomap map), mean HU over the vertices:\n";
+    std::cout << "  vertebra   euclidean   internal   external   inside test\n";
+    for (const auto& b : bones) {
+      char line[256];
+      std::snprintf(line, sizeof line, "  %-8s %11.1f %10.1f %10.1f   %s\n", b.stem.c_str(), b.result.stats[0].mean,
+                    b.result.stats[1].mean, b.result.stats[2].mean, to_string(b.result.inside_method));
+      std::cout << line;
+    }
     std::cout << "\noutputs:\n  " << pdir << "/  (CT, masks, ground truth)\n  " << job.out_dir
-              << "/  (one .ply and .vtk per vertebra, meshes.csv)\n";
+              << "/  (one .ply and .vtk per vertebra, meshes.csv)\n  " << tex.out_dir
+              << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv)\n";
   });
 }
 

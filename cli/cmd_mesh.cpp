@@ -15,37 +15,34 @@
 
 namespace osteomap::cli {
 
-MeshJobResult run_mesh_job(const MeshJob& job) {
-  const LabelVolume labels = io::read_labels(job.labels_path);
-  if (!job.image_path.empty()) {
-    const ImageVolume image = io::read_image(job.image_path);
-    io::require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
-  }
+ExtractSurfacesResult extract_job(const MeshJob& job, const LabelVolume& labels) {
   ExtractSurfacesOptions opt = job.extract;
   opt.labels = job.only;
-  ExtractSurfacesResult res;
   try {
     progress("extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
-    res = extract_surfaces(labels, opt);
+    return extract_surfaces(labels, opt);
   } catch (const InvalidInput& e) {
     throw InvalidInput(job.labels_path + ": " + e.what());
   }
-  // Everything is computed: only now create the folder and write, each file atomically.
-  io::ensure_directory(job.out_dir);
+}
+
+std::vector<std::string> write_surface_meshes(const MeshJob& job, const std::string& stem, const Mesh& mesh) {
+  std::vector<std::string> files;
+  for (const auto& ext : job.formats) {
+    const std::string file = stem + "." + ext;
+    io::write_mesh((std::filesystem::path(job.out_dir) / file).string(), mesh);
+    files.push_back(file);
+  }
+  return files;
+}
+
+std::string write_meshes_csv(const MeshJob& job, const std::vector<LabelSurface>& surfaces) {
   io::CsvTable table({"label", "name", "file", "vertices", "faces", "area_mm2", "volume_mm3", "voxel_volume_mm3",
                       "volume_diff_pct", "voxels", "components", "genus", "iso_level"});
-  MeshJobResult out;
-  for (const auto& s : res.surfaces) {
-    const std::string stem = label_stem(s.label, job.convention);
-    std::vector<std::string> files;
-    for (const auto& ext : job.formats) {
-      const std::string file = stem + "." + ext;
-      io::write_mesh((std::filesystem::path(job.out_dir) / file).string(), *s.mesh);
-      files.push_back(file);
-    }
-    const auto& st = s.stats;
+  for (const auto& s : surfaces) {
     std::string joined;
-    for (const auto& f : files) joined += (joined.empty() ? "" : ";") + f;
+    for (const auto& ext : job.formats) joined += (joined.empty() ? "" : ";") + label_stem(s.label, job.convention) + "." + ext;
+    const auto& st = s.stats;
     table.row()
         .add(s.label)
         .add(label_name(s.label, job.convention).value_or(""))
@@ -61,8 +58,23 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
         .add(st.genus)
         .add(s.iso_level, 4);
   }
-  out.csv_path = (std::filesystem::path(job.out_dir) / "meshes.csv").string();
-  table.write(out.csv_path);
+  const std::string path = (std::filesystem::path(job.out_dir) / "meshes.csv").string();
+  table.write(path);
+  return path;
+}
+
+MeshJobResult run_mesh_job(const MeshJob& job) {
+  const LabelVolume labels = io::read_labels(job.labels_path);
+  if (!job.image_path.empty()) {
+    const ImageVolume image = io::read_image(job.image_path);
+    io::require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
+  }
+  ExtractSurfacesResult res = extract_job(job, labels);
+  // Everything is computed: only now create the folder and write, each file atomically.
+  io::ensure_directory(job.out_dir);
+  for (const auto& s : res.surfaces) write_surface_meshes(job, label_stem(s.label, job.convention), *s.mesh);
+  MeshJobResult out;
+  out.csv_path = write_meshes_csv(job, res.surfaces);
   out.surfaces = std::move(res.surfaces);
   return out;
 }

@@ -17,6 +17,7 @@ void progress(const std::string& line);
 
 void add_mesh_command(CLI::App& app);
 void add_phantom_command(CLI::App& app);
+void add_map_command(CLI::App& app);
 void add_demo_command(CLI::App& app);
 
 }  // namespace osteomap::cli

@@ -41,6 +41,7 @@ int main(int argc, char** argv) {
   app.parse_complete_callback([&] { limit = std::make_unique<ThreadLimit>(cli::global().threads); });
 
   cli::add_mesh_command(app);
+  cli::add_map_command(app);
   cli::add_phantom_command(app);
   cli::add_demo_command(app);
 
