@@ -30,11 +30,11 @@ const Case& sphere_case() {
       for (std::int64_t j = 0; j < 256; ++j)
         for (std::int64_t i = 0; i < 256; ++i) {
           const double r = (g.to_world(i, j, k) - centre).norm();
-          // A bumpy ball (r ≈ 74 mm) so that the surface is not a perfect sphere.
+          // A bumpy ball (r ≈ 62 mm, ≈ 140k vertices) so that the surface is not a perfect sphere.
           const Vec3 d = g.to_world(i, j, k) - centre;
           const double bump = 3.0 * std::sin(d[0] / 9.0) * std::cos(d[1] / 11.0);
-          mask.at(i, j, k) = r < 74.0 + bump ? 1 : 0;
-          img.at(i, j, k) = float(r < 70 ? 220 : r < 76 ? 1000 : 40) + float(int(rng() % 41) - 20);
+          mask.at(i, j, k) = r < 62.0 + bump ? 1 : 0;
+          img.at(i, j, k) = float(r < 58 ? 220 : r < 64 ? 1000 : 40) + float(int(rng() % 41) - 20);
         }
     Case out{std::move(img), extract_surfaces(mask).surfaces.at(0).mesh};
     return out;

@@ -218,9 +218,16 @@ void VoxelClassifier::Impl::build_exact() {
   // (deterministic). A point strictly inside the projection, or on its boundary and claimed by the
   // symbolic perturbation, is a crossing; a point on the boundary of the projection (or on the segment of a
   // triangle parallel to the rays) is also a "touch": the voxel centre might lie on that triangle.
-  std::vector<std::pair<std::uint32_t, Crossing>> cross;  // (row, crossing)
-  std::vector<std::pair<std::uint32_t, Vertical>> touch;
-  for (std::uint32_t t = 0; t < utri.size(); ++t) {
+  // Blocks of triangles in parallel, each into its own lists, concatenated in block order.
+  constexpr std::size_t kBlock = 4096;
+  const std::size_t nblocks = (utri.size() + kBlock - 1) / kBlock;
+  std::vector<std::vector<std::pair<std::uint32_t, Crossing>>> cross_blocks(nblocks);  // (row, crossing)
+  std::vector<std::vector<std::pair<std::uint32_t, Vertical>>> touch_blocks(nblocks);
+  tbb::parallel_for(std::size_t(0), nblocks, [&](std::size_t blk) {
+  auto& cross = cross_blocks[blk];
+  auto& touch = touch_blocks[blk];
+  const std::uint32_t t_end = std::uint32_t(std::min(utri.size(), (blk + 1) * kBlock));
+  for (std::uint32_t t = std::uint32_t(blk * kBlock); t < t_end; ++t) {
     const auto& u = utri[t];
     const P2 a(u[0].x(), u[0].y()), b(u[1].x(), u[1].y()), c(u[2].x(), u[2].y());
     const auto sigma = CGAL::orientation(a, b, c);
@@ -259,6 +266,13 @@ void VoxelClassifier::Impl::build_exact() {
         }
         cross.push_back({row, Crossing{z, err, t, std::int8_t(int(sigma))}});
       }
+  }
+  });
+  std::vector<std::pair<std::uint32_t, Crossing>> cross;
+  std::vector<std::pair<std::uint32_t, Vertical>> touch;
+  for (std::size_t b = 0; b < nblocks; ++b) {
+    cross.insert(cross.end(), cross_blocks[b].begin(), cross_blocks[b].end());
+    touch.insert(touch.end(), touch_blocks[b].begin(), touch_blocks[b].end());
   }
   // Counting sort into rows (stable: triangle order within a row), then each row by depth.
   auto to_csr = [nrows](auto& items, std::vector<std::uint32_t>& begin, auto& out) {

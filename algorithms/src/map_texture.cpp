@@ -46,8 +46,8 @@ class SideCache {
   SideCache(const VoxelClassifier& cls, const Index3& lo, const Index3& hi) : cls_(cls), lo_(lo) {
     for (int d = 0; d < 3; ++d) n_[d] = hi[std::size_t(d)] - lo[std::size_t(d)];
     if (cls.method() == InsideMethod::Exact) {
-      exact_.resize(std::size_t(n_[0] * n_[1] * n_[2]));
-      cls.classify_rows(lo, hi, exact_.data());
+      exact_.reset(new std::uint8_t[std::size_t(n_[0] * n_[1] * n_[2])]);  // every byte is written below
+      cls.classify_rows(lo, hi, exact_.get());
     } else {
       lazy_ = std::make_unique<std::atomic<std::uint8_t>[]>(std::size_t(n_[0] * n_[1] * n_[2]));
       for (std::int64_t t = 0; t < n_[0] * n_[1] * n_[2]; ++t) lazy_[std::size_t(t)].store(255, std::memory_order_relaxed);
@@ -57,7 +57,7 @@ class SideCache {
     const std::int64_t a = i - lo_[0], b = j - lo_[1], c = k - lo_[2];
     if (a < 0 || b < 0 || c < 0 || a >= n_[0] || b >= n_[1] || c >= n_[2]) return cls_.side(i, j, k);
     const std::size_t t = std::size_t(c + n_[2] * (a + n_[0] * b));  // classify_rows order: k fastest
-    if (!exact_.empty()) return VoxelSide(exact_[t]);
+    if (exact_) return VoxelSide(exact_[t]);
     std::uint8_t s = lazy_[t].load(std::memory_order_relaxed);
     if (s == 255) {
       s = std::uint8_t(cls_.side(i, j, k));  // deterministic: every thread computes the same value
@@ -70,7 +70,7 @@ class SideCache {
   const VoxelClassifier& cls_;
   Index3 lo_;
   std::int64_t n_[3];
-  std::vector<std::uint8_t> exact_;
+  std::unique_ptr<std::uint8_t[]> exact_;
   std::unique_ptr<std::atomic<std::uint8_t>[]> lazy_;
 };
 
@@ -256,13 +256,14 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
     cls = std::make_unique<VoxelClassifier>(mesh, g, o.inside);
     result.inside_method = cls->method();
     result.inside_reason = cls->reason();
-    // Search box: the vertices' index box padded by the search radius, within the image.
+    // Cached box: the vertices' index box padded by two voxels (the search nearly always ends within one
+    // voxel; farther queries are answered by the classifier directly), within the image.
     Index3 lo{g.nx(), g.ny(), g.nz()}, hi{0, 0, 0};
     for (const auto& u : U)
       for (int d = 0; d < 3; ++d) {
         const auto c = std::int64_t(std::floor(u[d] + 0.5));
-        lo[std::size_t(d)] = std::min(lo[std::size_t(d)], c - rmax);
-        hi[std::size_t(d)] = std::max(hi[std::size_t(d)], c + rmax + 1);
+        lo[std::size_t(d)] = std::min(lo[std::size_t(d)], c - 2);
+        hi[std::size_t(d)] = std::max(hi[std::size_t(d)], c + 3);
       }
     for (int d = 0; d < 3; ++d) {
       lo[std::size_t(d)] = std::max<std::int64_t>(0, lo[std::size_t(d)]);
@@ -274,7 +275,10 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
   if (has(MapCriterion::Normal)) normals = vertex_normals(mesh);
 
   Column colE, colI, colX, colN;
-  for (Column* c : {&colE, &colI, &colX, &colN}) c->resize(nv);
+  if (has(MapCriterion::Euclidean)) colE.resize(nv);
+  if (has(MapCriterion::Internal)) colI.resize(nv);
+  if (has(MapCriterion::External)) colX.resize(nv);
+  if (has(MapCriterion::Normal)) colN.resize(nv);
   std::vector<int> status(nv, kMapOk);
   const double r2max = o.search_radius_mm * o.search_radius_mm;
 
@@ -292,7 +296,57 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
     const Vec3 d0 = L * (Vec3(double(c[0]), double(c[1]), double(c[2])) - u);
     Best bE, bI, bX;
     bool doneE = !wantE, doneI = !wantI, doneX = !wantX;
-    for (std::int64_t r = 0; r <= rmax && !(doneE && doneI && doneX); ++r) {
+    auto bound2 = [&](std::int64_t r) {
+      // Every voxel outside the cube of half-width r around c is at least σ_min·(r + ½) mm away; on grids
+      // with orthogonal axes, at least min_d s_d·(r + 1 − |u_d − c_d|).
+      double bound = smin * (double(r) + 0.5);
+      if (orthogonal) {
+        double ob = std::numeric_limits<double>::infinity();
+        for (int d = 0; d < 3; ++d) ob = std::min(ob, sp[d] * (double(r) + 1 - std::abs(u[d] - double(c[std::size_t(d)]))));
+        bound = std::max(bound, ob);
+      }
+      return bound * bound;
+    };
+    auto update_done = [&](std::int64_t r) {
+      const double b2 = bound2(r);
+      doneE = doneE || bE.d2 <= b2;
+      doneI = doneI || bI.d2 <= b2 || b2 > r2max;
+      doneX = doneX || bX.d2 <= b2 || b2 > r2max;
+    };
+    std::int64_t r0 = 0;
+    if (orthogonal && rmax >= 1) {
+      // Fast path, the 3×3×3 cube at once: on orthogonal grids |L·δ|² = Σ_d s_d² δ_d², separable.
+      double w[3][3];
+      std::int64_t lo3[3], hi3[3];
+      for (int d = 0; d < 3; ++d) {
+        lo3[d] = std::max<std::int64_t>(0, c[std::size_t(d)] - 1);
+        hi3[d] = std::min(g.dims()[std::size_t(d)] - 1, c[std::size_t(d)] + 1);
+        for (std::int64_t x = lo3[d]; x <= hi3[d]; ++x) {
+          const double e = sp[d] * (double(x) - u[d]);
+          w[d][x - c[std::size_t(d)] + 1] = e * e;
+        }
+      }
+      const bool sides = wantI || wantX;
+      for (std::int64_t k = lo3[2]; k <= hi3[2]; ++k)
+        for (std::int64_t j = lo3[1]; j <= hi3[1]; ++j) {
+          const double wjk = w[1][j - c[1] + 1] + w[2][k - c[2] + 1];
+          for (std::int64_t i = lo3[0]; i <= hi3[0]; ++i) {
+            const double d2 = wjk + w[0][i - c[0] + 1];
+            const std::int64_t lin = g.linear_index(i, j, k);
+            bE.offer(d2, lin);
+            if (sides && d2 <= r2max) {
+              const VoxelSide sd = (*side)(i, j, k);
+              if (sd == VoxelSide::Inside) bI.offer(d2, lin);
+              else if (sd == VoxelSide::Outside) bX.offer(d2, lin);
+            }
+          }
+        }
+      if (!wantI) bI = Best{};
+      if (!wantX) bX = Best{};
+      update_done(1);
+      r0 = 2;
+    }
+    for (std::int64_t r = r0; r <= rmax && !(doneE && doneI && doneX); ++r) {
       for (std::int64_t k = std::max<std::int64_t>(0, c[2] - r); k <= std::min(g.nz() - 1, c[2] + r); ++k)
         for (std::int64_t j = std::max<std::int64_t>(0, c[1] - r); j <= std::min(g.ny() - 1, c[1] + r); ++j) {
           const Vec3 djk = d0 + double(k - c[2]) * L2 + double(j - c[1]) * L1;  // L·((c0, j, k) − u)
@@ -314,18 +368,7 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
             }
           }
         }
-      // Every voxel not yet visited is at least σ_min·(r + ½) mm away; on grids with orthogonal axes, at
-      // least min_d s_d·(r + 1 − |u_d − c_d|).
-      double bound = smin * (double(r) + 0.5);
-      if (orthogonal) {
-        double ob = std::numeric_limits<double>::infinity();
-        for (int d = 0; d < 3; ++d) ob = std::min(ob, sp[d] * (double(r) + 1 - std::abs(u[d] - double(c[std::size_t(d)]))));
-        bound = std::max(bound, ob);
-      }
-      const double b2 = bound * bound;
-      doneE = doneE || bE.d2 <= b2;
-      doneI = doneI || bI.d2 <= b2 || b2 > r2max;
-      doneX = doneX || bX.d2 <= b2 || b2 > r2max;
+      update_done(r);
     }
     auto store = [&](Column& col, const Best& b, int missing_bit) {
       if (b.lin < 0 || b.d2 > r2max) {
@@ -389,27 +432,39 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
   else
     for (std::size_t v = 0; v < nv; ++v) work(v);
 
-  // Properties and statistics.
+  // Properties (vertex indices are 0..nv−1 after collect_garbage) and statistics, criteria in parallel.
   auto status_map = mesh.add_property_map<VertexIndex, int>(prop::map_status, 0).first;
-  for (auto v : mesh.vertices()) status_map[v] = status[std::size_t(v)];
-  for (std::size_t v = 0; v < nv; ++v) result.vertices_outside_volume += (status[v] & kMapOutsideVolume) != 0;
-  for (MapCriterion c : o.criteria) {
-    const Column& col = c == MapCriterion::Euclidean ? colE
-                        : c == MapCriterion::Internal ? colI
-                        : c == MapCriterion::External ? colX
-                                                      : colN;
-    auto hu = mesh.add_property_map<VertexIndex, float>(hu_name(c), std::numeric_limits<float>::quiet_NaN()).first;
-    auto dist = mesh.add_property_map<VertexIndex, float>(dist_name(c), std::numeric_limits<float>::quiet_NaN()).first;
-    auto vox = mesh.add_property_map<VertexIndex, int>(voxel_name(c), -1).first;
-    for (auto v : mesh.vertices()) {
-      hu[v] = float(col.hu[std::size_t(v)]);
-      dist[v] = float(col.dist[std::size_t(v)]);
-      vox[v] = int(col.voxel[std::size_t(v)]);
-    }
-    CriterionStats st = describe_values(col.hu);
-    st.criterion = c;
-    result.stats.push_back(st);
+  for (std::size_t v = 0; v < nv; ++v) {
+    status_map[VertexIndex(Mesh::size_type(v))] = status[v];
+    result.vertices_outside_volume += (status[v] & kMapOutsideVolume) != 0;
   }
+  struct Maps {
+    Mesh::Property_map<VertexIndex, float> hu, dist;
+    Mesh::Property_map<VertexIndex, int> vox;
+  };
+  std::vector<Maps> maps;
+  std::vector<const Column*> cols;
+  for (MapCriterion c : o.criteria) {
+    cols.push_back(c == MapCriterion::Euclidean ? &colE
+                   : c == MapCriterion::Internal ? &colI
+                   : c == MapCriterion::External ? &colX
+                                                 : &colN);
+    maps.push_back({mesh.add_property_map<VertexIndex, float>(hu_name(c), std::numeric_limits<float>::quiet_NaN()).first,
+                    mesh.add_property_map<VertexIndex, float>(dist_name(c), std::numeric_limits<float>::quiet_NaN()).first,
+                    mesh.add_property_map<VertexIndex, int>(voxel_name(c), -1).first});
+  }
+  result.stats.resize(o.criteria.size());
+  tbb::parallel_for(std::size_t(0), o.criteria.size(), [&](std::size_t q) {
+    const Column& col = *cols[q];
+    for (std::size_t v = 0; v < nv; ++v) {
+      const VertexIndex vi{static_cast<Mesh::size_type>(v)};
+      maps[q].hu[vi] = float(col.hu[v]);
+      maps[q].dist[vi] = float(col.dist[v]);
+      maps[q].vox[vi] = int(col.voxel[v]);
+    }
+    result.stats[q] = describe_values(col.hu);
+    result.stats[q].criterion = o.criteria[q];
+  });
   if (!normals.empty()) {
     auto nm = mesh.add_property_map<VertexIndex, Vector3>(prop::vertex_normal, Vector3(0, 0, 0)).first;
     for (auto v : mesh.vertices()) {
