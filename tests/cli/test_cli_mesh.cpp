@@ -1,5 +1,6 @@
 // End-to-end tests of the osteomap program: `osteomap mesh` on masks written here, the global options, and
 // `osteomap demo` / `osteomap phantom spine`.
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -313,14 +314,32 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
   std::istringstream lines(r.out);
   std::string line;
   std::map<std::string, std::string> rows;
+  std::map<std::string, std::array<double, 3>> texture;  // euclidean, internal, external means
+  bool in_texture_table = false;
   while (std::getline(lines, line)) {
+    if (line.find("texture mapping") != std::string::npos) in_texture_table = true;
     std::istringstream w(line);
     std::string first, second;
-    w >> first >> second;
-    if (state.count(first)) rows[first] = line;
-    if (state.count(first)) CHECK(second == state.at(first));
+    w >> first;
+    if (!state.count(first)) continue;
+    if (in_texture_table) {
+      std::array<double, 3> m{};
+      w >> m[0] >> m[1] >> m[2];
+      texture[first] = m;
+      continue;
+    }
+    w >> second;
+    rows[first] = line;
+    CHECK(second == state.at(first));
   }
   REQUIRE(rows.size() == 5);
+  REQUIRE(texture.size() == 5);
+  for (const auto& [name, m] : texture) {
+    INFO(name << " euclidean " << m[0] << " internal " << m[1] << " external " << m[2]);
+    CHECK(m[1] > m[0]);  // the cortical shell inside, soft tissue outside
+    CHECK(m[0] > m[2]);
+  }
+  CHECK(fs::is_regular_file(out / "texture" / "texture.csv"));
   for (const auto& [name, row] : rows) {
     INFO(row);
     CHECK(row.size() > 40);
