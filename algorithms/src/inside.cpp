@@ -1,6 +1,8 @@
 #include "osteomap/algorithms/inside.h"
 
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 
 #include <CGAL/AABB_face_graph_triangle_primitive.h>
 #include <CGAL/AABB_traits.h>
@@ -10,6 +12,7 @@
 #include <CGAL/Side_of_triangle_mesh.h>
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <iterator>
 #include <mutex>
 #include <vector>
@@ -403,10 +406,30 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     if (!std::isfinite(p.x()) || !std::isfinite(p.y()) || !std::isfinite(p.z()))
       throw InvalidInput("mesh vertex " + std::to_string(std::size_t(v)) + " has non-finite coordinates");
   }
+  // Counts over the faces and halfedges (integer sums: deterministic in parallel).
+  const bool compact = !mesh.has_garbage();
   bool triangles = true;
-  for (auto f : mesh.faces()) triangles &= mesh.degree(f) == 3;
   std::int64_t border = 0;
-  for (auto h : mesh.halfedges()) border += mesh.is_border(h);
+  if (compact) {
+    const std::size_t nf = mesh.number_of_faces(), nh = mesh.number_of_halfedges();
+    triangles = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, nf), true,
+        [&](const tbb::blocked_range<std::size_t>& r, bool ok) {
+          for (std::size_t f = r.begin(); f < r.end() && ok; ++f) ok = mesh.degree(FaceIndex(Mesh::size_type(f))) == 3;
+          return ok;
+        },
+        [](bool a, bool b) { return a && b; });
+    border = tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, nh), std::int64_t(0),
+        [&](const tbb::blocked_range<std::size_t>& r, std::int64_t n) {
+          for (std::size_t h = r.begin(); h < r.end(); ++h) n += mesh.is_border(HalfedgeIndex(Mesh::size_type(h)));
+          return n;
+        },
+        std::plus<std::int64_t>());
+  } else {
+    for (auto f : mesh.faces()) triangles &= mesh.degree(f) == 3;
+    for (auto h : mesh.halfedges()) border += mesh.is_border(h);
+  }
   if (!(options.winding_accuracy >= 1.0)) throw InvalidInput("winding accuracy β must be ≥ 1");
 
   // Decide the method.
@@ -451,12 +474,20 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     const auto& p = mesh.point(v);
     im.wvert[std::size_t(v)] = Vec3(p.x(), p.y(), p.z());
   }
-  im.tris.reserve(mesh.number_of_faces());
-  for (auto f : mesh.faces()) {
-    const HalfedgeIndex h0 = mesh.halfedge(f);
-    const auto a = std::uint32_t(mesh.source(h0));
-    for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
-      im.tris.push_back({a, std::uint32_t(mesh.target(h)), std::uint32_t(mesh.target(mesh.next(h)))});
+  if (compact && triangles) {
+    im.tris.resize(mesh.number_of_faces());
+    tbb::parallel_for(std::size_t(0), im.tris.size(), [&](std::size_t f) {
+      const HalfedgeIndex h = mesh.halfedge(FaceIndex(Mesh::size_type(f)));
+      im.tris[f] = {std::uint32_t(mesh.source(h)), std::uint32_t(mesh.target(h)), std::uint32_t(mesh.target(mesh.next(h)))};
+    });
+  } else {
+    im.tris.reserve(mesh.number_of_faces());
+    for (auto f : mesh.faces()) {
+      const HalfedgeIndex h0 = mesh.halfedge(f);
+      const auto a = std::uint32_t(mesh.source(h0));
+      for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
+        im.tris.push_back({a, std::uint32_t(mesh.target(h)), std::uint32_t(mesh.target(mesh.next(h)))});
+    }
   }
   if (im.method == InsideMethod::Exact) {
     std::vector<P3> uvert(nv);
@@ -465,8 +496,9 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
       uvert[v] = P3(x[0], x[1], x[2]);
     });
     im.utri.resize(im.tris.size());
-    for (std::size_t t = 0; t < im.tris.size(); ++t)
+    tbb::parallel_for(std::size_t(0), im.tris.size(), [&](std::size_t t) {
       im.utri[t] = {uvert[im.tris[t][0]], uvert[im.tris[t][1]], uvert[im.tris[t][2]]};
+    });
     im.build_exact();
   }
   if (im.method == InsideMethod::Winding) im.winding_tree();

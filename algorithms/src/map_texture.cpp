@@ -241,11 +241,11 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
   const bool need_side = has(MapCriterion::Internal) || has(MapCriterion::External);
 
   std::vector<Vec3> P(nv), U(nv);
-  for (auto v : mesh.vertices()) {
-    const auto& p = mesh.point(v);
-    P[std::size_t(v)] = Vec3(p.x(), p.y(), p.z());
-    U[std::size_t(v)] = g.to_index(P[std::size_t(v)]);
-  }
+  tbb::parallel_for(std::size_t(0), nv, [&](std::size_t v) {
+    const auto& p = mesh.point(VertexIndex(Mesh::size_type(v)));
+    P[v] = Vec3(p.x(), p.y(), p.z());
+    U[v] = g.to_index(P[v]);
+  });
   const std::int64_t rmax = std::int64_t(std::ceil(o.search_radius_mm / smin)) + 1;
 
   MapTextureResult result;

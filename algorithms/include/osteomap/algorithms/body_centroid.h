@@ -1,0 +1,61 @@
+#pragma once
+//! \file body_centroid.h
+//! \brief Estimates the centroid of a vertebral *body* from the label mask alone (no centroid file).
+//!
+//! The centre of mass of a whole vertebra falls near the spinal canal; the body, however, is the thickest
+//! part of a vertebra. Method:
+//! 1. crop the label to its bounding box padded by one voxel (so the crop's border is background);
+//! 2. exact Euclidean distance transform of the label's mask in world millimetres: for every voxel centre of
+//!    the label, the distance to the nearest voxel centre *not* in the label (so a voxel on the boundary
+//!    gets one spacing). Separable algorithm of Felzenszwalb & Huttenlocher, "Distance Transforms of
+//!    Sampled Functions", Theory of Computing 8 (2012), one lower envelope of parabolas per grid line, with
+//!    the spacing of each array axis (anisotropic voxels are respected). Exact for grids with orthogonal
+//!    axes (any rotation or permutation); for a sheared affine the per-axis spacings (column norms) are
+//!    used, which is then an approximation;
+//! 3. the *core*: label voxels whose distance is ≥ core_fraction × the maximum distance;
+//! 4. the largest 26-connected component of the core (most voxels; ties → the component holding the
+//!    lowest linear voxel index);
+//! 5. the centroid of that component's voxel centres, mapped through the full affine to world mm.
+//! The result is independent of the thread count.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "osteomap/core/volume.h"
+
+namespace osteomap {
+
+struct BodyCentroidOptions {
+  double core_fraction = 0.8;  //!< in (0, 1]: core = voxels at ≥ this fraction of the maximum distance
+  bool parallel = true;        //!< distance-transform lines in parallel (TBB); identical result either way
+};
+
+struct BodyCentroidResult {
+  Vec3 centroid_mm = Vec3::Zero();     //!< world mm (NIfTI RAS+ scanner frame)
+  Vec3 centroid_voxel = Vec3::Zero();  //!< the same as continuous 0-based voxel indices of labels.grid
+  //! Maximum over the label of the distance (mm) from a voxel centre to the nearest non-label voxel
+  //! centre: the radius of the thickest part (about half its thickness, plus half a voxel).
+  double max_distance_mm = 0.0;
+  std::int64_t label_voxels = 0;     //!< voxels of the label
+  std::int64_t core_voxels = 0;      //!< voxels of the core, every component
+  std::int64_t centroid_voxels = 0;  //!< voxels of the component whose centroid is returned
+  int core_components = 0;           //!< 26-connected components of the core
+  std::string source = "estimated";  //!< where the centroid comes from (a centroid file says "file")
+};
+
+//! Estimates the body centroid of one label (see the file comment).
+//! \param labels  label volume (any affine)
+//! \param label   the vertebra's label
+//! \throw InvalidInput when the label is absent from the volume ("label 22: not present in the mask"),
+//!        or core_fraction is not in (0, 1].
+BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
+                                          const BodyCentroidOptions& options = {});
+
+//! Exact squared Euclidean distance transform (mm²) of a binary mask on an index box: for every voxel with
+//! mask != 0, the squared distance to the nearest voxel centre with mask == 0 (+∞ when there is none); 0 on
+//! the others. Voxels x-fastest (i + nx·(j + ny·k)), spacing_mm per array axis. Exposed for tests.
+//! \throw InvalidInput when mask.size() != nx·ny·nz or a spacing is not finite and > 0.
+std::vector<double> squared_distance_transform(const std::vector<std::uint8_t>& mask, const Index3& dims,
+                                               const Vec3& spacing_mm, bool parallel = true);
+
+}  // namespace osteomap
