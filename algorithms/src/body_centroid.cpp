@@ -98,11 +98,13 @@ void dt_axis(std::vector<double>& d, const Index3& dims, int axis, double spacin
 std::vector<double> squared_distance_transform(const std::vector<std::uint8_t>& mask, const Index3& dims,
                                                const Vec3& spacing_mm, bool parallel) {
   if (dims[0] < 1 || dims[1] < 1 || dims[2] < 1 || std::int64_t(mask.size()) != dims[0] * dims[1] * dims[2])
-    throw InvalidInput("distance transform: mask of " + std::to_string(mask.size()) + " voxels does not match dims " +
-                       std::to_string(dims[0]) + "×" + std::to_string(dims[1]) + "×" + std::to_string(dims[2]));
+    throw InvalidInput("distance transform: mask of " + std::to_string(mask.size()) +
+                       " voxels does not match dims " + std::to_string(dims[0]) + "×" +
+                       std::to_string(dims[1]) + "×" + std::to_string(dims[2]));
   for (int a = 0; a < 3; ++a)
     if (!std::isfinite(spacing_mm[a]) || !(spacing_mm[a] > 0.0))
-      throw InvalidInput("distance transform: spacing along axis " + std::to_string(a) + " is not finite and > 0");
+      throw InvalidInput("distance transform: spacing along axis " + std::to_string(a) +
+                         " is not finite and > 0");
   std::vector<double> d(mask.size());
   for (std::size_t i = 0; i < mask.size(); ++i) d[i] = mask[i] ? kInf : 0.0;
   for (int a = 0; a < 3; ++a) dt_axis(d, dims, a, spacing_mm[a], parallel);
@@ -111,9 +113,11 @@ std::vector<double> squared_distance_transform(const std::vector<std::uint8_t>& 
   return d;
 }
 
-BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label, const BodyCentroidOptions& options) {
+BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
+                                          const BodyCentroidOptions& options) {
   if (!(options.core_fraction > 0.0 && options.core_fraction <= 1.0))
-    throw InvalidInput("body centroid: core_fraction " + std::to_string(options.core_fraction) + " not in (0, 1]");
+    throw InvalidInput("body centroid: core_fraction " + std::to_string(options.core_fraction) +
+                       " not in (0, 1]");
   const Grid& g = labels.grid;
   if (labels.data.size() != std::size_t(g.size()))
     throw InvalidInput("body centroid: label volume holds " + std::to_string(labels.data.size()) +
@@ -135,7 +139,9 @@ BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label, 
   // Padded box: one voxel of background all around (outside the volume counts as background too).
   const Index3 o{lo[0] - 1, lo[1] - 1, lo[2] - 1};
   const Index3 dims{hi[0] - lo[0] + 3, hi[1] - lo[1] + 3, hi[2] - lo[2] + 3};
-  auto box_index = [&](std::int64_t i, std::int64_t j, std::int64_t k) { return i + dims[0] * (j + dims[1] * k); };
+  auto box_index = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+    return i + dims[0] * (j + dims[1] * k);
+  };
   std::vector<std::uint8_t> mask(std::size_t(dims[0] * dims[1] * dims[2]), 0);
   for (std::int64_t k = 1; k + 1 < dims[2]; ++k)
     for (std::int64_t j = 1; j + 1 < dims[1]; ++j)

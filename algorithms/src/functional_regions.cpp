@@ -54,16 +54,17 @@ DensityCurve sample_curve(const KernelDensity& kde, const CurveGrid& g) {
   c.f.resize(std::size_t(g.n));
   c.df.resize(std::size_t(g.n));
   c.d2f.resize(std::size_t(g.n));
-  tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, g.n, 64), [&](const tbb::blocked_range<std::int64_t>& r) {
-    for (std::int64_t i = r.begin(); i < r.end(); ++i) {
-      const double x = g.x(i);
-      const auto e = kde.eval(x);
-      c.d_mm[std::size_t(i)] = x;
-      c.f[std::size_t(i)] = e[0];
-      c.df[std::size_t(i)] = e[1];
-      c.d2f[std::size_t(i)] = e[2];
-    }
-  });
+  tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, g.n, 64),
+                    [&](const tbb::blocked_range<std::int64_t>& r) {
+                      for (std::int64_t i = r.begin(); i < r.end(); ++i) {
+                        const double x = g.x(i);
+                        const auto e = kde.eval(x);
+                        c.d_mm[std::size_t(i)] = x;
+                        c.f[std::size_t(i)] = e[0];
+                        c.df[std::size_t(i)] = e[1];
+                        c.d2f[std::size_t(i)] = e[2];
+                      }
+                    });
   return c;
 }
 
@@ -94,7 +95,8 @@ std::vector<std::pair<double, bool>> crossings(const KernelDensity& kde, const D
 //! Topographic prominence of the value `peak` at a position between samples [il, ir] of y, on the samples
 //! [first, y.size()): peak minus the higher of the two lowest values between it and the nearest sample higher
 //! than peak on either side (or the end of the range).
-double prominence(const std::vector<double>& y, std::size_t first, std::size_t il, std::size_t ir, double peak) {
+double prominence(const std::vector<double>& y, std::size_t first, std::size_t il, std::size_t ir,
+                  double peak) {
   double min_l = peak, min_r = peak;
   for (std::size_t j = il + 1; j-- > first;) {
     if (y[j] > peak) break;
@@ -111,9 +113,12 @@ double prominence(const std::vector<double>& y, std::size_t first, std::size_t i
 
 const char* to_string(BandwidthRule r) {
   switch (r) {
-    case BandwidthRule::Silverman: return "silverman";
-    case BandwidthRule::Scott: return "scott";
-    case BandwidthRule::Fixed: return "fixed";
+    case BandwidthRule::Silverman:
+      return "silverman";
+    case BandwidthRule::Scott:
+      return "scott";
+    case BandwidthRule::Fixed:
+      return "fixed";
   }
   return "?";
 }
@@ -130,7 +135,9 @@ BandwidthRule parse_bandwidth(const std::string& s, double* fixed_mm) {
   throw InvalidInput("bandwidth '" + s + "': expected silverman, scott or a positive number of mm");
 }
 
-const char* to_string(DensityWeights w) { return w == DensityWeights::Area ? "area" : "vertex"; }
+const char* to_string(DensityWeights w) {
+  return w == DensityWeights::Area ? "area" : "vertex";
+}
 
 DensityWeights parse_density_weights(const std::string& s) {
   if (s == "area") return DensityWeights::Area;
@@ -149,7 +156,8 @@ KernelDensity::KernelDensity(std::vector<double> values, std::vector<double> wei
                        std::to_string(weights.size()) + " weights");
   double sum = 0.0;
   for (std::size_t i = 0; i < values.size(); ++i) {
-    if (!std::isfinite(values[i])) throw InvalidInput("density: value " + std::to_string(i) + " is not finite");
+    if (!std::isfinite(values[i]))
+      throw InvalidInput("density: value " + std::to_string(i) + " is not finite");
     if (!std::isfinite(weights[i]) || weights[i] < 0.0)
       throw InvalidInput("density: weight " + std::to_string(i) + " is negative or not finite");
     sum += weights[i];
@@ -158,7 +166,8 @@ KernelDensity::KernelDensity(std::vector<double> values, std::vector<double> wei
 
   std::vector<std::size_t> order(values.size());
   std::iota(order.begin(), order.end(), std::size_t(0));
-  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return values[a] < values[b]; });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return values[a] < values[b]; });
   values_.resize(values.size());
   weights_.resize(values.size());
   for (std::size_t i = 0; i < order.size(); ++i) {
@@ -173,7 +182,8 @@ KernelDensity::KernelDensity(std::vector<double> values, std::vector<double> wei
     sw2 += weights_[i] * weights_[i];
   }
   double var = 0.0;
-  for (std::size_t i = 0; i < values_.size(); ++i) var += weights_[i] * (values_[i] - mean_) * (values_[i] - mean_);
+  for (std::size_t i = 0; i < values_.size(); ++i)
+    var += weights_[i] * (values_[i] - mean_) * (values_[i] - mean_);
   n_eff_ = 1.0 / sw2;
   std_ = sw2 < 1.0 ? std::sqrt(var / (1.0 - sw2)) : 0.0;
 
@@ -212,9 +222,15 @@ std::array<double, 3> KernelDensity::eval(double x) const {
   return {c * s0, c * s1 / h, c * s2 / (h * h)};
 }
 
-double KernelDensity::f(double x) const { return eval(x)[0]; }
-double KernelDensity::df(double x) const { return eval(x)[1]; }
-double KernelDensity::d2f(double x) const { return eval(x)[2]; }
+double KernelDensity::f(double x) const {
+  return eval(x)[0];
+}
+double KernelDensity::df(double x) const {
+  return eval(x)[1];
+}
+double KernelDensity::d2f(double x) const {
+  return eval(x)[2];
+}
 
 std::vector<double> KernelDensity::inflection_points(double step_mm) const {
   const CurveGrid g = curve_grid(*this, step_mm);
@@ -262,7 +278,7 @@ DensityThresholds density_thresholds(const std::vector<double>& values, const st
   }
   if (mode == n) return r;
   auto df = [&](double x) { return kde.df(x); };
-  r.first_mode_mm = c.df[mode] == 0.0 ? c.d_mm[mode]
+  r.first_mode_mm = c.df[mode] == 0.0  ? c.d_mm[mode]
                     : c.df[mode] > 0.0 ? bisect(df, c.d_mm[mode], c.d_mm[mode + 1], true)
                                        : bisect(df, c.d_mm[mode - 1], c.d_mm[mode], true);
 
@@ -304,10 +320,13 @@ std::vector<double> vertex_areas(const Mesh& mesh) {
     std::array<VertexIndex, 3> v{};
     int k = 0;
     for (VertexIndex u : CGAL::vertices_around_face(mesh.halfedge(f), mesh)) {
-      if (k == 3) throw InvalidInput("functional regions: face " + std::to_string(std::size_t(f)) + " is not a triangle");
+      if (k == 3)
+        throw InvalidInput("functional regions: face " + std::to_string(std::size_t(f)) +
+                           " is not a triangle");
       v[std::size_t(k++)] = u;
     }
-    if (k != 3) throw InvalidInput("functional regions: face " + std::to_string(std::size_t(f)) + " is not a triangle");
+    if (k != 3)
+      throw InvalidInput("functional regions: face " + std::to_string(std::size_t(f)) + " is not a triangle");
     const Vector3 e1 = mesh.point(v[1]) - mesh.point(v[0]);
     const Vector3 e2 = mesh.point(v[2]) - mesh.point(v[0]);
     const double area = 0.5 * std::sqrt(CGAL::cross_product(e1, e2).squared_length());
@@ -316,7 +335,8 @@ std::vector<double> vertex_areas(const Mesh& mesh) {
   return a;
 }
 
-FunctionalRegionsResult functional_regions(Mesh& mesh, const Vec3& centroid_mm, const FunctionalRegionsOptions& options) {
+FunctionalRegionsResult functional_regions(Mesh& mesh, const Vec3& centroid_mm,
+                                           const FunctionalRegionsOptions& options) {
   if (mesh.number_of_vertices() == 0) throw InvalidInput("functional regions: mesh has no vertices");
   if (!centroid_mm.allFinite()) throw InvalidInput("functional regions: centroid is not finite");
   const std::vector<double> area = vertex_areas(mesh);
@@ -329,8 +349,7 @@ FunctionalRegionsResult functional_regions(Mesh& mesh, const Vec3& centroid_mm, 
     dist.push_back((Vec3(p.x(), p.y(), p.z()) - centroid_mm).norm());
     weight.push_back(options.weights == DensityWeights::Area ? area[std::size_t(v)] : 1.0);
   }
-  if (options.weights == DensityWeights::Area &&
-      !(std::accumulate(weight.begin(), weight.end(), 0.0) > 0.0))
+  if (options.weights == DensityWeights::Area && !(std::accumulate(weight.begin(), weight.end(), 0.0) > 0.0))
     throw InvalidInput("functional regions: the mesh has zero area (area weights)");
 
   FunctionalRegionsResult r;

@@ -16,7 +16,7 @@
 //! n_eff = (Σ w)² / Σ w²; Silverman h = σ (3 n_eff / 4)^(−1/5), Scott h = σ n_eff^(−1/5); or a fixed h.
 //!
 //! Inflection points: f'' is sampled on a regular grid over [min d − 3h, max d + 3h] (step grid_step_mm,
-//! at least 2049 samples); every sign change of f'' between neighbouring samples is located by bisection
+//! 2049 to 262145 samples); every sign change of f'' between neighbouring samples is located by bisection
 //! on the analytic f'' to 1e-9 mm. All of them are reported.
 //!
 //! Rule for T1 < T2 < T3 (robust to small wiggles of the curve):
@@ -50,7 +50,7 @@ const char* to_string(BandwidthRule r);  //!< "silverman", "scott", "fixed"
 BandwidthRule parse_bandwidth(const std::string& s, double* fixed_mm);
 
 enum class DensityWeights { Area, Vertex };
-const char* to_string(DensityWeights w);                //!< "area", "vertex"
+const char* to_string(DensityWeights w);                     //!< "area", "vertex"
 DensityWeights parse_density_weights(const std::string& s);  //!< \throw InvalidInput on another name
 
 struct KernelDensityOptions {
@@ -63,14 +63,16 @@ class KernelDensity {
  public:
   //! \param values   #n samples (mm), finite
   //! \param weights  #n non-negative finite weights with a positive sum, or empty (all 1)
-  //! \throw InvalidInput on no values, a size mismatch, a non-finite value or weight, a negative weight, a zero
+  //! \throw InvalidInput on no values, a size mismatch, a non-finite value or weight, a negative weight, a
+  //! zero
   //!        total weight, a non-positive fixed bandwidth, or a zero spread under Silverman/Scott.
-  KernelDensity(std::vector<double> values, std::vector<double> weights, const KernelDensityOptions& options = {});
+  KernelDensity(std::vector<double> values, std::vector<double> weights,
+                const KernelDensityOptions& options = {});
 
-  double bandwidth() const { return h_; }          //!< h, mm
+  double bandwidth() const { return h_; }                  //!< h, mm
   double effective_sample_size() const { return n_eff_; }  //!< (Σw)² / Σw²
   double weighted_mean() const { return mean_; }
-  double weighted_std() const { return std_; }     //!< σ as in the file comment
+  double weighted_std() const { return std_; }  //!< σ as in the file comment
   double min_value() const { return values_.front(); }
   double max_value() const { return values_.back(); }
 
@@ -80,7 +82,7 @@ class KernelDensity {
   //! f, f', f'' at once.
   std::array<double, 3> eval(double x) const;
 
-  //! Every zero crossing of f'' on a grid of step ≤ step_mm (at least 2049 samples) over
+  //! Every zero crossing of f'' on a grid of step ≤ step_mm (2049 to 262145 samples) over
   //! [min − 3h, max + 3h], refined by bisection; increasing.
   std::vector<double> inflection_points(double step_mm = 0.05) const;
 
@@ -108,7 +110,7 @@ struct DensityThresholdOptions {
   KernelDensityOptions kde;       //!< bandwidth
   double grid_step_mm = 0.05;     //!< sampling step of the curve (≥ 2049 samples regardless)
   double mode_prominence = 0.05;  //!< first mode: prominence ≥ this × max f
-  double flank_prominence = 0.05; //!< candidate flank: prominence in −f' ≥ this × max(−f') beyond the mode
+  double flank_prominence = 0.05;  //!< candidate flank: prominence in −f' ≥ this × max(−f') beyond the mode
 };
 
 struct DensityThresholds {
@@ -133,8 +135,8 @@ struct FunctionalRegionsOptions {
 };
 
 struct FunctionalRegionsResult {
-  DensityThresholds density;                  //!< inflection points, T1–T3, status, curve, bandwidth
-  std::array<double, 3> region_area_mm2{};    //!< area per region (vertex areas), 0 body, 1 arch, 2 processes
+  DensityThresholds density;                //!< inflection points, T1–T3, status, curve, bandwidth
+  std::array<double, 3> region_area_mm2{};  //!< area per region (vertex areas), 0 body, 1 arch, 2 processes
   std::array<std::int64_t, 3> region_vertices{};  //!< vertices per region
 };
 
