@@ -167,7 +167,8 @@ struct VoxelClassifier::Impl {
   InsideMethod method = InsideMethod::Exact;
   std::string reason;
   // Exact: triangles in index coordinates and the crossings of every row (i, j) of the mesh's index box.
-  std::vector<std::array<P3, 3>> utri;
+  std::vector<P3> uvert;  // vertices in continuous index coordinates (Exact)
+  std::array<P3, 3> utri(std::size_t t) const { return {uvert[tris[t][0]], uvert[tris[t][1]], uvert[tris[t][2]]}; }
   std::int64_t i0 = 0, j0 = 0, ni = 0, nj = 0;
   std::vector<std::uint32_t> row_begin;  // CSR, size ni·nj + 1
   std::vector<Crossing> crossings;
@@ -181,12 +182,17 @@ struct VoxelClassifier::Impl {
   std::vector<std::uint32_t> vrow_begin;
   std::vector<Vertical> verticals;
   // Winding: the tree is built on first use (always for the Winding method).
-  std::vector<Vec3> wvert;
+  mutable std::vector<Vec3> wvert;
   std::vector<std::array<std::uint32_t, 3>> tris;
   mutable std::once_flag tree_once;
   mutable WindingTree tree;
   const WindingTree& winding_tree() const {
     std::call_once(tree_once, [this] {
+      if (wvert.empty()) {  // Exact mode: back from index coordinates (rounding is harmless for w)
+        wvert.resize(uvert.size());
+        for (std::size_t v = 0; v < uvert.size(); ++v)
+          wvert[v] = grid.to_world(Vec3(uvert[v].x(), uvert[v].y(), uvert[v].z()));
+      }
       std::vector<std::array<Vec3, 3>> t(tris.size());
       for (std::size_t f = 0; f < tris.size(); ++f) t[f] = {wvert[tris[f][0]], wvert[tris[f][1]], wvert[tris[f][2]]};
       tree.build(std::move(t), options.winding_accuracy);
@@ -204,8 +210,7 @@ struct VoxelClassifier::Impl {
 void VoxelClassifier::Impl::build_exact() {
   double lo[2] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
   double hi[2] = {-lo[0], -lo[1]};
-  for (const auto& t : utri)
-    for (const auto& p : t)
+  for (const auto& p : uvert)
       for (int d = 0; d < 2; ++d) {
         lo[d] = std::min(lo[d], p[d]);
         hi[d] = std::max(hi[d], p[d]);
@@ -223,15 +228,15 @@ void VoxelClassifier::Impl::build_exact() {
   // triangle parallel to the rays) is also a "touch": the voxel centre might lie on that triangle.
   // Blocks of triangles in parallel, each into its own lists, concatenated in block order.
   constexpr std::size_t kBlock = 4096;
-  const std::size_t nblocks = (utri.size() + kBlock - 1) / kBlock;
+  const std::size_t nblocks = (tris.size() + kBlock - 1) / kBlock;
   std::vector<std::vector<std::pair<std::uint32_t, Crossing>>> cross_blocks(nblocks);  // (row, crossing)
   std::vector<std::vector<std::pair<std::uint32_t, Vertical>>> touch_blocks(nblocks);
   tbb::parallel_for(std::size_t(0), nblocks, [&](std::size_t blk) {
   auto& cross = cross_blocks[blk];
   auto& touch = touch_blocks[blk];
-  const std::uint32_t t_end = std::uint32_t(std::min(utri.size(), (blk + 1) * kBlock));
+  const std::uint32_t t_end = std::uint32_t(std::min(tris.size(), (blk + 1) * kBlock));
   for (std::uint32_t t = std::uint32_t(blk * kBlock); t < t_end; ++t) {
-    const auto& u = utri[t];
+    const auto u = utri(t);
     const P2 a(u[0].x(), u[0].y()), b(u[1].x(), u[1].y()), c(u[2].x(), u[2].y());
     const auto sigma = CGAL::orientation(a, b, c);
     const std::int64_t ia = std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({a.x(), b.x(), c.x()}))));
@@ -357,7 +362,7 @@ VoxelSide VoxelClassifier::Impl::side_exact(std::int64_t i, std::int64_t j, std:
   for (std::uint32_t v = vrow_begin[r]; v < vrow_begin[r + 1]; ++v) {
     const Vertical& vt = verticals[v];
     if (kz < vt.zlo || kz > vt.zhi) continue;
-    const auto& u = utri[vt.tri];
+    const auto u = utri(vt.tri);
     if (Kernel::Triangle_3(u[0], u[1], u[2]).has_on(q)) return VoxelSide::Boundary;
   }
   // Crossings with z < k − m are certainly below the voxel centre, those with z > k + m above it; the
@@ -370,7 +375,7 @@ VoxelSide VoxelClassifier::Impl::side_exact(std::int64_t i, std::int64_t j, std:
       continue;
     }
     if (c->z - c->err > kz) continue;
-    const auto& u = utri[c->tri];
+    const auto u = utri(c->tri);
     const auto o = CGAL::orientation(u[0], u[1], u[2], q);
     if (o == CGAL::COPLANAR) return VoxelSide::Boundary;
     if (int(o) == c->sigma) ++below;  // q lies on the side the normal points to: the crossing is below q
@@ -466,13 +471,22 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     }
   }
 
-  // Vertices in world mm and in index coordinates (each transformed once), triangles as vertex triples
-  // (polygons fan-triangulated).
+  // Vertices (world mm for Winding, index coordinates for Exact, each transformed once) and triangles as
+  // vertex triples (polygons fan-triangulated).
   const std::size_t nv = mesh.num_vertices();
-  im.wvert.resize(nv);
-  for (auto v : mesh.vertices()) {
-    const auto& p = mesh.point(v);
-    im.wvert[std::size_t(v)] = Vec3(p.x(), p.y(), p.z());
+  auto world = [&](std::size_t v) {
+    const auto& p = mesh.point(VertexIndex(Mesh::size_type(v)));
+    return Vec3(p.x(), p.y(), p.z());
+  };
+  if (im.method == InsideMethod::Exact) {
+    im.uvert.resize(nv);
+    tbb::parallel_for(std::size_t(0), nv, [&](std::size_t v) {
+      const Vec3 x = grid.to_index(world(v));
+      im.uvert[v] = P3(x[0], x[1], x[2]);
+    });
+  } else {
+    im.wvert.resize(nv);
+    for (std::size_t v = 0; v < nv; ++v) im.wvert[v] = world(v);
   }
   if (compact && triangles) {
     im.tris.resize(mesh.number_of_faces());
@@ -489,18 +503,7 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
         im.tris.push_back({a, std::uint32_t(mesh.target(h)), std::uint32_t(mesh.target(mesh.next(h)))});
     }
   }
-  if (im.method == InsideMethod::Exact) {
-    std::vector<P3> uvert(nv);
-    tbb::parallel_for(std::size_t(0), nv, [&](std::size_t v) {
-      const Vec3 x = grid.to_index(im.wvert[v]);
-      uvert[v] = P3(x[0], x[1], x[2]);
-    });
-    im.utri.resize(im.tris.size());
-    tbb::parallel_for(std::size_t(0), im.tris.size(), [&](std::size_t t) {
-      im.utri[t] = {uvert[im.tris[t][0]], uvert[im.tris[t][1]], uvert[im.tris[t][2]]};
-    });
-    im.build_exact();
-  }
+  if (im.method == InsideMethod::Exact) im.build_exact();
   if (im.method == InsideMethod::Winding) im.winding_tree();
 }
 
