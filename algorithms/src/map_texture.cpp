@@ -126,12 +126,14 @@ std::vector<Vec3> vertex_normals(const Mesh& mesh) {
   return n;
 }
 
+// Per-vertex results of one criterion, in the types of their properties (float grey level and distance,
+// int voxel index).
 struct Column {
-  std::vector<double> hu, dist;
-  std::vector<std::int64_t> voxel;
+  std::vector<float> hu, dist;
+  std::vector<std::int32_t> voxel;
   void resize(std::size_t n) {
-    hu.assign(n, kNaN);
-    dist.assign(n, kNaN);
+    hu.assign(n, std::numeric_limits<float>::quiet_NaN());
+    dist.assign(n, std::numeric_limits<float>::quiet_NaN());
     voxel.assign(n, -1);
   }
 };
@@ -375,15 +377,15 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
         status[v] |= missing_bit;
         return;
       }
-      col.hu[v] = double(image.data[std::size_t(b.lin)]);
-      col.dist[v] = std::sqrt(b.d2);
-      col.voxel[v] = b.lin;
+      col.hu[v] = image.data[std::size_t(b.lin)];
+      col.dist[v] = float(std::sqrt(b.d2));
+      col.voxel[v] = std::int32_t(b.lin);
     };
     if (wantE) {
       if (o.trilinear_euclidean) {
-        colE.hu[v] = trilinear(image, u);
-        colE.dist[v] = 0.0;
-        colE.voxel[v] = g.linear_index(c[0], c[1], c[2]);
+        colE.hu[v] = float(trilinear(image, u));
+        colE.dist[v] = 0.f;
+        colE.voxel[v] = std::int32_t(g.linear_index(c[0], c[1], c[2]));
       } else {
         store(colE, bE, kMapNoEuclidean);
       }
@@ -418,10 +420,10 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
       } else {
         const bool mx = np.reduce == NormalProfileOptions::Reduce::Max;
         const double t_used = mx ? best_t : sum_t / cnt;
-        colN.hu[v] = mx ? best : acc / cnt;
-        colN.dist[v] = t_used;
+        colN.hu[v] = float(mx ? best : acc / cnt);
+        colN.dist[v] = float(t_used);
         const auto q = g.nearest_voxel(Vec3(P[v] + t_used * n));
-        colN.voxel[v] = g.contains(q[0], q[1], q[2]) ? g.linear_index(q[0], q[1], q[2]) : -1;
+        colN.voxel[v] = g.contains(q[0], q[1], q[2]) ? std::int32_t(g.linear_index(q[0], q[1], q[2])) : -1;
       }
     }
   };
@@ -458,11 +460,11 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
     const Column& col = *cols[q];
     for (std::size_t v = 0; v < nv; ++v) {
       const VertexIndex vi{static_cast<Mesh::size_type>(v)};
-      maps[q].hu[vi] = float(col.hu[v]);
-      maps[q].dist[vi] = float(col.dist[v]);
-      maps[q].vox[vi] = int(col.voxel[v]);
+      maps[q].hu[vi] = col.hu[v];
+      maps[q].dist[vi] = col.dist[v];
+      maps[q].vox[vi] = col.voxel[v];
     }
-    result.stats[q] = describe_values(col.hu);
+    result.stats[q] = describe_values(std::vector<double>(col.hu.begin(), col.hu.end()));
     result.stats[q].criterion = o.criteria[q];
   });
   if (!normals.empty()) {
