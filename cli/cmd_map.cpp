@@ -113,6 +113,9 @@ void add_map_command(CLI::App& app) {
     opt.inside.method = parse_inside_method(a->inside);
     opt.normal.depth_min_mm = a->normal_depth.at(0);
     opt.normal.depth_max_mm = a->normal_depth.at(1);
+    if (!(opt.normal.depth_min_mm <= opt.normal.depth_max_mm))
+      throw InvalidInput("--normal-depth: MIN must not exceed MAX (got " + io::format_number(opt.normal.depth_min_mm, 2) +
+                         "," + io::format_number(opt.normal.depth_max_mm, 2) + ")");
     opt.normal.reduce = a->reduce == "max"  ? NormalProfileOptions::Reduce::Max
                         : a->reduce == "at" ? NormalProfileOptions::Reduce::At
                                             : NormalProfileOptions::Reduce::Mean;
@@ -139,6 +142,8 @@ void add_map_command(CLI::App& app) {
       const LabelVolume labels = io::read_labels(job.labels_path);
       io::require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
       surfaces = extract_job(job, labels).surfaces;
+      // Our own surfaces are closed and free of self-intersections by construction: auto need not test it.
+      opt.inside.check_self_intersections = false;
       for (const auto& s : surfaces) bones.push_back({label_stem(s.label, job.convention), s.label, s.mesh, {}});
     }
     for (auto& b : bones) {

@@ -186,6 +186,7 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
   IsoSoup s;
   const Mat3 lin = grid.linear();
   std::array<std::vector<std::int32_t>, 3> edge_vertex;
+  std::vector<Vec3> ipos;  // edge vertices in voxel-index space at iso-level ½ (independent of the affine)
   const std::int64_t step[3] = {1, n[0], n[0] * n[1]};
   // Vertices: one per grid edge whose end voxels differ.
   for (int axis = 0; axis < 3; ++axis) {
@@ -205,6 +206,9 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
           s.base.push_back(grid.to_world(Vec3(idx - fa * dir)));
           s.slope.push_back(lin * dir);
           s.edge_a.push_back(grid.to_world(idx));
+          Vec3 ip = idx;
+          ip[axis] += (0.5 - fa) / (fb - fa);
+          ipos.push_back(ip);
           s.edge_dir.push_back(lin.col(axis));
           s.outward.push_back(fd.in[std::size_t(a)] ? 1 : -1);
         }
@@ -248,11 +252,12 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
           if (ids.size() == 3) {
             emit(ids[0], ids[1], ids[2]);
           } else if (ids.size() == 4) {
-            // Split along the shorter diagonal at c = ½ (either split is valid: no three vertices are
-            // collinear, since they lie strictly inside distinct edges of a convex cube).
-            auto mid = [&](std::uint32_t id) { return Vec3(s.base[id] + 0.5 * s.slope[id]); };
-            const double d02 = (mid(ids[0]) - mid(ids[2])).squaredNorm();
-            const double d13 = (mid(ids[1]) - mid(ids[3])).squaredNorm();
+            // Split along the shorter diagonal in voxel-index space at c = ½ (either split is valid: no three
+            // vertices are collinear, since they lie strictly inside distinct edges of a convex cube). Index
+            // space, not world: the choice must not flip when the affine changes by a rounding error (NIfTI
+            // stores it in float32), and exact ties, frequent there, then always go the same way.
+            const double d02 = (ipos[ids[0]] - ipos[ids[2]]).squaredNorm();
+            const double d13 = (ipos[ids[1]] - ipos[ids[3]]).squaredNorm();
             if (d02 <= d13) {
               emit(ids[0], ids[1], ids[2]);
               emit(ids[0], ids[2], ids[3]);

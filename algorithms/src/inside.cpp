@@ -396,6 +396,7 @@ const char* to_string(InsideMethod m) {
     case InsideMethod::Auto: return "auto";
     case InsideMethod::Exact: return "exact";
     case InsideMethod::Winding: return "winding";
+    case InsideMethod::None: return "none";
   }
   return "?";
 }
@@ -445,6 +446,8 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
                           " border edges (use --inside winding or auto)");
     im.method = InsideMethod::Exact;
     im.reason = "requested";
+  } else if (options.method == InsideMethod::None) {
+    throw InvalidInput("inside method 'none' cannot classify voxels");
   } else if (options.method == InsideMethod::Winding) {
     im.method = InsideMethod::Winding;
     im.reason = "requested";

@@ -193,6 +193,8 @@ std::vector<MapCriterion> parse_criteria(const std::string& list) {
     else if (w == "external") out.push_back(MapCriterion::External);
     else if (w == "normal") out.push_back(MapCriterion::Normal);
     else throw InvalidInput("unknown mapping criterion '" + w + "' (expected euclidean, internal, external, normal)");
+    if (std::find(out.begin(), out.end() - 1, out.back()) != out.end() - 1)
+      throw InvalidInput("mapping criterion '" + w + "' is listed twice");
     start = end + 1;
   }
   return out;
@@ -252,6 +254,8 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
 
   MapTextureResult result;
   result.vertices = std::int64_t(nv);
+  result.inside_method = InsideMethod::None;
+  result.inside_reason = "not needed (no internal or external criterion)";
   std::unique_ptr<VoxelClassifier> cls;
   std::unique_ptr<SideCache> side;
   if (need_side) {
@@ -440,6 +444,8 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
     status_map[VertexIndex(Mesh::size_type(v))] = status[v];
     result.vertices_outside_volume += (status[v] & kMapOutsideVolume) != 0;
   }
+  if (result.vertices_outside_volume == result.vertices)
+    throw InvalidInput("every vertex lies outside the image: is the mesh in the image's world frame (mm)?");
   struct Maps {
     Mesh::Property_map<VertexIndex, float> hu, dist;
     Mesh::Property_map<VertexIndex, int> vox;

@@ -32,7 +32,8 @@
 namespace osteomap {
 
 enum class VoxelSide : std::uint8_t { Outside = 0, Inside = 1, Boundary = 2 };
-enum class InsideMethod { Auto, Exact, Winding };
+//! None: no inside test was run (reported by map_texture when no criterion needs one).
+enum class InsideMethod { Auto, Exact, Winding, None };
 
 //! "auto", "exact", "winding" → InsideMethod. \throw InvalidInput.
 InsideMethod parse_inside_method(const std::string& s);

@@ -33,7 +33,7 @@ namespace osteomap {
 
 enum class MapCriterion { Euclidean, Internal, External, Normal };
 const char* to_string(MapCriterion c);  //!< "euclidean", "internal", "external", "normal"
-//! Parses a comma-separated list ("euclidean,internal"). \throw InvalidInput on an unknown name.
+//! Parses a comma-separated list ("euclidean,internal"). \throw InvalidInput on an unknown or repeated name.
 std::vector<MapCriterion> parse_criteria(const std::string& list);
 
 //! Bits of `v:map_status`.
@@ -72,7 +72,7 @@ struct CriterionStats {
 };
 
 struct MapTextureResult {
-  InsideMethod inside_method = InsideMethod::Exact;  //!< the method used
+  InsideMethod inside_method = InsideMethod::None;   //!< the method used (None: no criterion needed one)
   std::string inside_reason;                         //!< why (auto)
   std::vector<CriterionStats> stats;                 //!< one per requested criterion, in request order
   std::int64_t vertices = 0;
@@ -82,7 +82,8 @@ struct MapTextureResult {
 //! Maps the image onto the mesh's vertices, writing the properties listed above.
 //! \pre mesh in world mm (same frame as the image's affine). For internal/external, an outward-oriented
 //!      surface (closed for the exact test).
-//! \throw InvalidInput (empty mesh or image, NaN vertex, bad options, image of ≥ 2^31 voxels),
+//! \throw InvalidInput (empty mesh or image, NaN vertex, bad options, image of ≥ 2^31 voxels, every vertex
+//!        outside the image),
 //!        TopologyError (exact inside test on an open mesh).
 MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapTextureOptions& options = {});
 
