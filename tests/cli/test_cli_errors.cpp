@@ -9,29 +9,15 @@
 #include <vector>
 
 #include "osteomap/io/nifti.h"
-#include "support.h"
+#include "cli_support.h"
 
 using namespace osteomap;
 using osteomap::test::TempDir;
+using namespace osteomap::test;
 using Catch::Matchers::Contains;
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string read_text(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
-void write_text(const fs::path& p, const std::string& bytes) {
-  std::ofstream f(p, std::ios::binary);
-  f << bytes;
-  REQUIRE(f.good());
-}
-
-std::string q(const std::string& path) { return "\"" + path + "\""; }
 
 //! A 12×10×8 INT16 mask (1.2×1×0.8 mm voxels) with a box of label 5 and one voxel of label 7.
 LabelVolume small_mask() {

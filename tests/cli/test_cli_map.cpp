@@ -16,103 +16,16 @@
 #include "osteomap/core/property_names.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/nifti.h"
-#include "support.h"
+#include "cli_support.h"
 
 using namespace osteomap;
 using Catch::Matchers::Contains;
 using osteomap::test::TempDir;
+using namespace osteomap::test;
 namespace fs = std::filesystem;
 
 namespace {
 
-std::string read_text(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
-void write_text(const fs::path& p, const std::string& bytes) {
-  std::ofstream f(p, std::ios::binary);
-  f << bytes;
-  REQUIRE(f.good());
-}
-
-std::string q(const std::string& path) {
-  return "\"" + path + "\"";
-}
-
-struct Run {
-  int rc = -1;
-  std::string out, err;
-};
-//! Runs osteomap with stdout and stderr captured separately.
-Run run(const TempDir& d, const std::string& args) {
-  static int n = 0;
-  const std::string o = d.str("run" + std::to_string(n) + ".out"),
-                    e = d.str("run" + std::to_string(n) + ".err");
-  ++n;
-  const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" " + args + " >" + q(o) + " 2>" + q(e);
-  const int status = std::system(cmd.c_str());
-  Run r;
-  r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  r.out = read_text(o);
-  r.err = read_text(e);
-  fs::remove(o);
-  fs::remove(e);
-  return r;
-}
-
-std::set<std::string> listing(const fs::path& dir) {
-  std::set<std::string> s;
-  for (const auto& e : fs::directory_iterator(dir)) s.insert(e.path().filename().string());
-  return s;
-}
-
-//! A CSV file as a header and rows of cells (RFC 4180 quotes handled).
-struct Csv {
-  std::vector<std::string> header;
-  std::vector<std::map<std::string, std::string>> rows;
-};
-std::vector<std::string> split_csv_line(const std::string& line) {
-  std::vector<std::string> cells(1);
-  bool quoted = false;
-  for (std::size_t i = 0; i < line.size(); ++i) {
-    const char c = line[i];
-    if (quoted) {
-      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
-        cells.back() += '"';
-        ++i;
-      } else if (c == '"') {
-        quoted = false;
-      } else {
-        cells.back() += c;
-      }
-    } else if (c == '"') {
-      quoted = true;
-    } else if (c == ',') {
-      cells.emplace_back();
-    } else {
-      cells.back() += c;
-    }
-  }
-  return cells;
-}
-Csv read_csv(const fs::path& p) {
-  Csv csv;
-  std::istringstream in(read_text(p));
-  std::string line;
-  REQUIRE(std::getline(in, line));
-  csv.header = split_csv_line(line);
-  while (std::getline(in, line)) {
-    const auto cells = split_csv_line(line);
-    REQUIRE(cells.size() == csv.header.size());
-    std::map<std::string, std::string> row;
-    for (std::size_t i = 0; i < cells.size(); ++i) row[csv.header[i]] = cells[i];
-    csv.rows.push_back(row);
-  }
-  return csv;
-}
 //! The texture.csv row of (bone, criterion).
 const std::map<std::string, std::string>& csv_row(const Csv& csv, const std::string& bone,
                                                   const std::string& crit) {

@@ -1,0 +1,110 @@
+#pragma once
+// Helpers of the command-line tests: running the osteomap program with stdout and stderr kept apart, reading
+// and writing files, folder listings, CSV parsing.
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "support.h"
+
+namespace osteomap::test {
+
+inline std::string read_text(const std::filesystem::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+inline void write_text(const std::filesystem::path& p, const std::string& bytes) {
+  std::ofstream f(p, std::ios::binary);
+  f << bytes;
+  REQUIRE(f.good());
+}
+
+//! A path in double quotes, for a shell command line.
+inline std::string q(const std::string& path) { return "\"" + path + "\""; }
+
+struct Run {
+  int rc = -1;
+  std::string out, err;
+};
+
+//! Runs osteomap with the given arguments; stdout and stderr captured separately.
+inline Run run(const TempDir& d, const std::string& args) {
+  static int n = 0;
+  const std::string o = d.str("run" + std::to_string(n) + ".out"), e = d.str("run" + std::to_string(n) + ".err");
+  ++n;
+  const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" " + args + " >" + q(o) + " 2>" + q(e);
+  const int status = std::system(cmd.c_str());
+  Run r;
+  r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = read_text(o);
+  r.err = read_text(e);
+  std::filesystem::remove(o);
+  std::filesystem::remove(e);
+  return r;
+}
+
+//! Names of the entries of a folder.
+inline std::set<std::string> listing(const std::filesystem::path& dir) {
+  std::set<std::string> s;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) s.insert(e.path().filename().string());
+  return s;
+}
+
+//! A CSV file as a header and rows of cells (RFC 4180 quotes handled).
+struct Csv {
+  std::vector<std::string> header;
+  std::vector<std::map<std::string, std::string>> rows;
+};
+
+inline std::vector<std::string> split_csv_line(const std::string& line) {
+  std::vector<std::string> cells(1);
+  bool quoted = false;
+  for (std::size_t i = 0; i < line.size(); ++i) {
+    const char c = line[i];
+    if (quoted) {
+      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+        cells.back() += '"';
+        ++i;
+      } else if (c == '"') {
+        quoted = false;
+      } else {
+        cells.back() += c;
+      }
+    } else if (c == '"') {
+      quoted = true;
+    } else if (c == ',') {
+      cells.emplace_back();
+    } else {
+      cells.back() += c;
+    }
+  }
+  return cells;
+}
+
+inline Csv read_csv(const std::filesystem::path& p) {
+  Csv csv;
+  std::istringstream in(read_text(p));
+  std::string line;
+  REQUIRE(std::getline(in, line));
+  csv.header = split_csv_line(line);
+  while (std::getline(in, line)) {
+    const auto cells = split_csv_line(line);
+    REQUIRE(cells.size() == csv.header.size());
+    std::map<std::string, std::string> row;
+    for (std::size_t i = 0; i < cells.size(); ++i) row[csv.header[i]] = cells[i];
+    csv.rows.push_back(row);
+  }
+  return csv;
+}
+
+}  // namespace osteomap::test
