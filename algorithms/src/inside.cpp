@@ -300,8 +300,6 @@ void VoxelClassifier::Impl::build_exact() {
     double m = 0;
     for (auto it = b; it != e; ++it) m = std::max(m, it->err);
     row_err[r] = m;
-    auto vb = verticals.begin() + vrow_begin[r], ve = verticals.begin() + vrow_begin[r + 1];
-    std::sort(vb, ve, [](const Vertical& x, const Vertical& y) { return x.zlo < y.zlo || (x.zlo == y.zlo && x.tri < y.tri); });
   });
 }
 

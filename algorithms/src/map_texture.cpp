@@ -216,18 +216,32 @@ CriterionStats describe_values(std::vector<double> values) {
   double ss = 0;
   for (double x : values) ss += (x - s.mean) * (x - s.mean);
   s.std = values.size() > 1 ? std::sqrt(ss / double(values.size() - 1)) : 0.0;
-  // Percentiles with linear interpolation between order statistics (numpy's default), by selection.
-  auto pct = [&](double p) {
-    const double pos = p / 100.0 * double(values.size() - 1);
-    const std::size_t a = std::size_t(std::floor(pos));
-    std::nth_element(values.begin(), values.begin() + std::ptrdiff_t(a), values.end());
-    const double va = values[a];
-    const double vb = a + 1 < values.size() ? *std::min_element(values.begin() + std::ptrdiff_t(a) + 1, values.end()) : va;
-    return va + (pos - double(a)) * (vb - va);
+  // Percentiles with linear interpolation between order statistics (numpy's default), by selection: the
+  // median first, then p5 and p95 inside the two halves it leaves, each upper neighbour being the minimum of
+  // the stretch up to the next selected position.
+  const std::size_t n = values.size();
+  auto at = [&](double p) {
+    const double pos = p / 100.0 * double(n - 1);
+    return std::pair<std::size_t, double>(std::size_t(std::floor(pos)), pos - std::floor(pos));
   };
-  s.median = pct(50);
-  s.p5 = pct(5);
-  s.p95 = pct(95);
+  const auto [a5, f5] = at(5);
+  const auto [a50, f50] = at(50);
+  const auto [a95, f95] = at(95);
+  const auto b = values.begin();
+  auto ptr = [&](std::size_t i) { return b + std::ptrdiff_t(i); };
+  std::nth_element(b, ptr(a50), values.end());
+  if (a5 < a50) std::nth_element(b, ptr(a5), ptr(a50));
+  if (a95 > a50) std::nth_element(ptr(a50 + 1), ptr(a95), values.end());
+  // The smallest value after position a, looking no farther than position `last` (inclusive).
+  auto next_value = [&](std::size_t a, std::size_t last) {
+    if (a + 1 >= n) return values[a];
+    last = std::min(std::max(last, a + 1), n - 1);
+    return *std::min_element(ptr(a + 1), ptr(last + 1));
+  };
+  const std::size_t after50 = a95 > a50 ? a95 : n - 1;  // the stretch after a50 whose minimum follows v[a50]
+  s.p5 = values[a5] + f5 * (next_value(a5, a5 < a50 ? a50 : after50) - values[a5]);
+  s.median = values[a50] + f50 * (next_value(a50, after50) - values[a50]);
+  s.p95 = values[a95] + f95 * (next_value(a95, n - 1) - values[a95]);
   return s;
 }
 

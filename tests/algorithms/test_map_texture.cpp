@@ -253,6 +253,28 @@ TEST_CASE("map_texture: open meshes, meshes partly outside the volume, thread in
   }
 }
 
+TEST_CASE("map_texture: percentiles by selection equal those of a sorted copy", "[algorithms][map]") {
+  std::mt19937_64 rng(17);
+  for (std::size_t n = 1; n <= 60; ++n)
+    for (int rep = 0; rep < 5; ++rep) {
+      std::vector<double> v(n);
+      for (auto& x : v) x = double(rng() % 20);  // many ties
+      std::vector<double> sorted = v;
+      std::sort(sorted.begin(), sorted.end());
+      auto pct = [&](double p) {
+        const double pos = p / 100.0 * double(n - 1);
+        const std::size_t a = std::size_t(std::floor(pos));
+        const std::size_t b = std::min(a + 1, n - 1);
+        return sorted[a] + (pos - double(a)) * (sorted[b] - sorted[a]);
+      };
+      const auto s = describe_values(v);
+      INFO("n " << n);
+      REQUIRE(s.p5 == Approx(pct(5)).margin(1e-12));
+      REQUIRE(s.median == Approx(pct(50)).margin(1e-12));
+      REQUIRE(s.p95 == Approx(pct(95)).margin(1e-12));
+    }
+}
+
 TEST_CASE("map_texture: statistics and intensity normalisation", "[algorithms][map]") {
   const auto s = describe_values({4, 1, std::nan(""), 3, 2, 5});
   CHECK(s.valid == 5);
