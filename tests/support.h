@@ -51,6 +51,12 @@ inline std::string shared_file(const std::string& rel) {
   return p;
 }
 
+//! True when OSTEOMAP_REALDATA_REPORT is set (and not "0"): real-data tests then print their figures.
+inline bool report_enabled() {
+  const char* e = std::getenv("OSTEOMAP_REALDATA_REPORT");
+  return e && *e && std::string(e) != "0";
+}
+
 //! Runs the osteomap program with the given arguments; returns its exit code. stdout+stderr go to `log`.
 inline int run_osteomap(const std::string& args, const std::string& log) {
   const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" " + args + " >\"" + log + "\" 2>&1";

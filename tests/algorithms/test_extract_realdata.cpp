@@ -21,14 +21,11 @@
 #include "support.h"
 
 using namespace osteomap;
+using osteomap::test::report_enabled;
 using osteomap::test::shared_file;
 
 namespace {
 
-bool report_enabled() {
-  const char* e = std::getenv("OSTEOMAP_REALDATA_REPORT");
-  return e && *e && std::string(e) != "0";
-}
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -19,14 +19,11 @@
 #include "support.h"
 
 using namespace osteomap;
+using osteomap::test::report_enabled;
 using osteomap::test::shared_file;
 
 namespace {
 
-bool report_enabled() {
-  const char* e = std::getenv("OSTEOMAP_REALDATA_REPORT");
-  return e && *e && std::string(e) != "0";
-}
 
 //! Mean image value over the voxels of a label.
 double voxel_mean(const ImageVolume& img, const LabelVolume& labels, int label) {
