@@ -10,6 +10,9 @@
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/tables.h"
 #include "osteomap/algorithms/map_texture.h"
+#include "osteomap/core/mesh.h"
+#include "osteomap/core/property_names.h"
+#include "spine_job.h"
 
 namespace osteomap::cli {
 
@@ -24,7 +27,8 @@ void add_demo_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("demo", "Generate the spine phantom and run every pipeline on it");
   cmd->footer(
       "The phantom is a CT-like lumbar spine L1-L5 (VerSe ids 20-24, 0.5x0.5x1 mm voxels) with an\n"
-      "osteoporotic L4 and a wedge-fractured L2. Outputs: DIR/phantom (volumes, ground truth), DIR/meshes.\n"
+      "osteoporotic L4 and a wedge-fractured L2. Outputs: DIR/phantom (volumes, ground truth), DIR/meshes,\n"
+      "DIR/texture (texture maps), DIR/spine (functional regions, region grey levels, outliers, plots).\n"
       "Example:\n  osteomap demo --out demo_out\n");
   cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
   cmd->add_option("--seed", args->seed, "Phantom noise seed")->default_val(args->seed);
@@ -83,9 +87,48 @@ void add_demo_command(CLI::App& app) {
                     b.result.stats[1].mean, b.result.stats[2].mean, to_string(b.result.inside_method));
       std::cout << line;
     }
+    // Single-exam spine characterisation (osteomap spine), centroids estimated from the mask.
+    progress("spine: functional regions, region grey levels, outliers");
+    SpineJob sj;
+    sj.cases = {{"phantom", job.image_path, job.labels_path, "", ""}};
+    sj.out_dir = (out / "spine").string();
+    const SpineJobResult sr = run_spine_job(sj);
+    std::cout << "\nspine characterisation (osteomap spine), centroids estimated from the mask:\n"
+                 "  vertebra  state         centroid   T1 mm   T2 mm   T3 mm   internal mean HU          region  outlier\n"
+                 "                          error mm                           body    arch    proc.     agree %\n";
+    const auto& sc = sr.cases.at(0);
+    for (std::size_t j = 0; j < sc.analysis.vertebrae.size(); ++j) {
+      const auto& v = sc.analysis.vertebrae[j];
+      const PhantomVertebra* truth = nullptr;
+      for (const auto& pv : phantom.vertebrae)
+        if (pv.label == v.label) truth = &pv;
+      const std::string state = truth->fractured ? "fractured" : truth->osteoporotic ? "osteoporotic" : "healthy";
+      // Agreement with the phantom's functional regions at each vertex's nearest inside voxel, by area.
+      double agree = 0, total = 0;
+      if (v.mesh && v.status == "ok") {
+        const auto reg = v.mesh->property_map<VertexIndex, int>(prop::region).first;
+        const auto vox = v.mesh->property_map<VertexIndex, int>(prop::voxel_internal).first;
+        const auto area = vertex_areas(*v.mesh);
+        for (VertexIndex x : v.mesh->vertices()) {
+          if (vox[x] < 0) continue;
+          total += area[std::size_t(x)];
+          if (int(phantom.regions.data[std::size_t(vox[x])]) == reg[x] + 1) agree += area[std::size_t(x)];
+        }
+      }
+      const auto& t = v.regions.density.t_mm;
+      const auto& rs = v.region_stats;
+      char line[512];
+      std::snprintf(line, sizeof line, "  %-8s  %-12s %8.2f %7.2f %7.2f %7.2f %7.1f %7.1f %7.1f %9.1f   %s\n",
+                    v.name.c_str(), state.c_str(), (v.centroid_mm - truth->body_centroid_mm).norm(), t[0], t[1], t[2],
+                    rs[0].criteria.at(1).mean, rs[1].criteria.at(1).mean, rs[2].criteria.at(1).mean,
+                    total > 0 ? 100.0 * agree / total : 0.0,
+                    sc.within[j].outlier ? ("yes: " + sc.within[j].reason).c_str() : "no");
+      std::cout << line;
+    }
     std::cout << "\noutputs:\n  " << pdir << "/  (CT, masks, ground truth)\n  " << job.out_dir
               << "/  (one .ply and .vtk per vertebra, meshes.csv)\n  " << tex.out_dir
-              << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv)\n";
+              << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv)\n  " << sj.out_dir
+              << "/  (vertebrae.csv, regions.csv, summary.json, meshes/ with v:region, plots/*.svg)\n";
   });
 }
 

@@ -18,6 +18,10 @@ void progress(const std::string& line);
 void add_mesh_command(CLI::App& app);
 void add_phantom_command(CLI::App& app);
 void add_map_command(CLI::App& app);
+void add_spine_command(CLI::App& app);
 void add_demo_command(CLI::App& app);
+
+//! Thrown after a data-set command wrote its outputs but some cases failed (exit code 3).
+struct PartialFailure {};
 
 }  // namespace osteomap::cli

@@ -1,5 +1,6 @@
 // osteomap: bone surfaces, texture mapping, spine and follow-up analysis from CT/MRI volumes.
-// Exit codes: 0 success, 2 bad input (unreadable or invalid files, bad options), 1 internal error.
+// Exit codes: 0 success, 2 bad input (unreadable or invalid files, bad options), 1 internal error,
+// 3 some cases of a data set failed (the others were written; see the command's subjects table).
 #include <algorithm>
 #include <iostream>
 #include <memory>
@@ -29,7 +30,8 @@ int main(int argc, char** argv) {
                "Examples:\n"
                "  osteomap demo --out demo_out\n"
                "  osteomap phantom spine --out phantom --seed 7 --fracture L2\n"
-               "  osteomap mesh --labels mask.nii.gz --only 20,21 --out meshes\n",
+               "  osteomap mesh --labels mask.nii.gz --only 20,21 --out meshes\n"
+               "  osteomap spine --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out spine\n",
                "osteomap"};
   app.set_version_flag("--version", std::string("osteomap ") + OSTEOMAP_VERSION);
   app.add_option("--threads", cli::global().threads, "Worker threads (0 = all cores); results do not depend on it")
@@ -43,10 +45,13 @@ int main(int argc, char** argv) {
   cli::add_mesh_command(app);
   cli::add_map_command(app);
   cli::add_phantom_command(app);
+  cli::add_spine_command(app);
   cli::add_demo_command(app);
 
   try {
     app.parse(argc, argv);
+  } catch (const cli::PartialFailure&) {
+    return 3;
   } catch (const CLI::Success& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {

@@ -228,13 +228,19 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
   std::string line;
   std::map<std::string, std::string> rows;
   std::map<std::string, std::array<double, 3>> texture;  // euclidean, internal, external means
-  bool in_texture_table = false;
+  std::map<std::string, std::string> spine;  // the spine table's rows
+  bool in_texture_table = false, in_spine_table = false;
   while (std::getline(lines, line)) {
     if (line.find("texture mapping") != std::string::npos) in_texture_table = true;
+    if (line.find("spine characterisation") != std::string::npos) in_spine_table = true;
     std::istringstream w(line);
     std::string first, second;
     w >> first;
     if (!state.count(first)) continue;
+    if (in_spine_table) {
+      spine[first] = line;
+      continue;
+    }
     if (in_texture_table) {
       std::array<double, 3> m{};
       w >> m[0] >> m[1] >> m[2];
@@ -253,6 +259,24 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
     CHECK(m[0] > m[2]);
   }
   CHECK(fs::is_regular_file(out / "texture" / "texture.csv"));
+  // Spine table: state, centroid error (mm), T1 T2 T3, internal body/arch/processes HU, agreement %, outlier.
+  REQUIRE(spine.size() == 5);
+  for (const auto& [name, row] : spine) {
+    INFO(row);
+    std::istringstream w(row);
+    std::string n, st, flag;
+    double err = 0, t1 = 0, t2 = 0, t3 = 0, hb = 0, ha = 0, hp = 0, agree = 0;
+    w >> n >> st >> err >> t1 >> t2 >> t3 >> hb >> ha >> hp >> agree >> flag;
+    CHECK(st == state.at(name));
+    CHECK(err < 3.0);
+    CHECK(t1 < t2);
+    CHECK(t2 < t3);
+    CHECK(agree > 90.0);
+    CHECK(flag == (name == "L2" ? "yes:" : "no"));
+  }
+  CHECK(fs::is_regular_file(out / "spine" / "vertebrae.csv"));
+  CHECK(fs::is_regular_file(out / "spine" / "summary.json"));
+  CHECK(fs::is_regular_file(out / "spine" / "plots" / "th_internal.svg"));
   for (const auto& [name, row] : rows) {
     INFO(row);
     CHECK(row.size() > 40);

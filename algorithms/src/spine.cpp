@@ -1,0 +1,149 @@
+// Single-exam spine characterisation: surfaces, body centroids, texture, functional regions, region statistics.
+#include "osteomap/algorithms/spine.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <set>
+
+#include "osteomap/core/errors.h"
+#include "osteomap/core/mesh.h"
+#include "osteomap/core/property_names.h"
+
+namespace osteomap {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+const char* hu_property(MapCriterion c) {
+  switch (c) {
+    case MapCriterion::Euclidean: return prop::hu_euclidean;
+    case MapCriterion::Internal: return prop::hu_internal;
+    case MapCriterion::External: return prop::hu_external;
+    case MapCriterion::Normal: return prop::hu_normal;
+  }
+  return "";
+}
+
+double median_of(std::vector<double> v) {
+  const std::size_t n = v.size(), m = n / 2;
+  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(m), v.end());
+  const double hi = v[m];
+  if (n % 2) return hi;
+  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + std::ptrdiff_t(m)));
+}
+
+}  // namespace
+
+std::array<RegionStats, 3> region_statistics(const Mesh& mesh, const std::vector<MapCriterion>& criteria) {
+  const auto rmap = mesh.property_map<VertexIndex, int>(prop::region);
+  if (!rmap.second) throw InvalidInput(std::string("region_statistics: the mesh has no ") + prop::region);
+  std::vector<Mesh::Property_map<VertexIndex, float>> hu;
+  for (MapCriterion c : criteria) {
+    const auto m = mesh.property_map<VertexIndex, float>(hu_property(c));
+    if (!m.second) throw InvalidInput(std::string("region_statistics: the mesh has no ") + hu_property(c));
+    hu.push_back(m.first);
+  }
+  const std::vector<double> area = vertex_areas(mesh);
+  std::array<RegionStats, 3> out;
+  std::array<std::vector<std::vector<double>>, 3> values;
+  for (auto& v : values) v.assign(criteria.size(), {});
+  for (VertexIndex v : mesh.vertices()) {
+    const int r = rmap.first[v];
+    if (r < 0 || r > 2) continue;
+    auto& s = out[std::size_t(r)];
+    s.area_mm2 += area[std::size_t(v)];
+    ++s.vertices;
+    for (std::size_t c = 0; c < criteria.size(); ++c) {
+      const double x = hu[c][v];
+      if (std::isfinite(x)) values[std::size_t(r)][c].push_back(x);
+    }
+  }
+  for (std::size_t r = 0; r < 3; ++r)
+    for (std::size_t c = 0; c < criteria.size(); ++c) {
+      RegionCriterionStats st;
+      st.criterion = criteria[c];
+      const auto& x = values[r][c];
+      st.valid = std::int64_t(x.size());
+      if (x.empty()) {
+        st.mean = st.median = st.std = kNaN;
+      } else {
+        double sum = 0;
+        for (double v : x) sum += v;
+        st.mean = sum / double(x.size());
+        double ss = 0;
+        for (double v : x) ss += (v - st.mean) * (v - st.mean);
+        st.std = x.size() > 1 ? std::sqrt(ss / double(x.size() - 1)) : 0.0;
+        st.median = median_of(x);
+      }
+      out[r].criteria.push_back(st);
+    }
+  return out;
+}
+
+SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels, const SpineOptions& options) {
+  if (!image.grid.same_as(labels.grid))
+    throw InvalidInput("analyse_spine: the image and the mask are on different grids: " +
+                       image.grid.describe_difference(labels.grid));
+  SpineAnalysis result;
+  result.criteria = options.map.criteria;
+  const std::vector<int> present = labels_present(labels);
+  std::vector<int> wanted;
+  for (int l : present) {
+    if (is_vertebra(l, options.convention))
+      wanted.push_back(l);
+    else
+      result.ignored_labels.push_back(l);
+  }
+  if (!options.only.empty()) {
+    const std::set<int> have(present.begin(), present.end());
+    for (int l : options.only) {
+      if (!have.count(l)) throw InvalidInput("label " + std::to_string(l) + ": not present in the mask");
+      if (!is_vertebra(l, options.convention))
+        throw InvalidInput("label " + std::to_string(l) + ": not a vertebra under this label convention");
+    }
+    std::vector<int> keep;
+    for (int l : wanted)
+      if (std::find(options.only.begin(), options.only.end(), l) != options.only.end()) keep.push_back(l);
+    wanted = keep;
+  }
+  if (wanted.empty()) throw InvalidInput("the mask holds no vertebra label under this label convention");
+
+  ExtractSurfacesOptions eo = options.extract;
+  eo.labels = wanted;
+  ExtractSurfacesResult surfaces = extract_surfaces(labels, eo);
+
+  // The surfaces come from extract_surfaces: closed and free of self-intersections by construction, so the
+  // auto inside test need not look for self-intersections.
+  MapTextureOptions map_options = options.map;
+  map_options.inside.check_self_intersections = false;
+  for (LabelSurface& s : surfaces.surfaces) {
+    VertebraAnalysis v;
+    v.label = s.label;
+    v.name = label_stem(s.label, options.convention);
+    v.mesh = s.mesh;
+    v.surface = s.stats;
+    try {
+      if (auto it = options.centroids_mm.find(s.label); it != options.centroids_mm.end()) {
+        v.centroid_mm = it->second;
+        v.centroid_source = "file";
+      } else {
+        v.centroid_mm = estimate_body_centroid(labels, s.label, options.centroid).centroid_mm;
+        v.centroid_source = "estimated";
+      }
+      const Index3 c = labels.grid.nearest_voxel(v.centroid_mm);
+      v.centroid_in_label = labels.grid.contains(c[0], c[1], c[2]) && labels.at(c[0], c[1], c[2]) == s.label;
+      v.texture = map_texture(*s.mesh, image, map_options);
+      v.regions = functional_regions(*s.mesh, v.centroid_mm, options.regions);
+      v.status = v.regions.density.status;
+      if (v.status == "ok") v.region_stats = region_statistics(*s.mesh, options.map.criteria);
+    } catch (const Error& e) {
+      v.status = std::string("failed: ") + e.what();
+    }
+    result.vertebrae.push_back(std::move(v));
+  }
+  return result;
+}
+
+}  // namespace osteomap

@@ -1,0 +1,142 @@
+// osteomap spine: single-exam characterisation of the vertebrae (functional regions, region grey levels,
+// (T, HU) outliers) for one case or a VerSe data set.
+#include <filesystem>
+#include <iostream>
+
+#include "commands.h"
+#include "common.h"
+#include "osteomap/core/errors.h"
+#include "osteomap/io/tables.h"
+#include "spine_job.h"
+
+namespace osteomap::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+//! Subject id of a single case: the image's file name without the NIfTI extension and a trailing "_ct".
+std::string subject_of(const std::string& image_path) {
+  std::string n = fs::path(image_path).filename().string();
+  for (const char* ext : {".nii.gz", ".nii"})
+    if (n.size() > std::string(ext).size() && n.substr(n.size() - std::string(ext).size()) == ext)
+      n = n.substr(0, n.size() - std::string(ext).size());
+  if (n.size() > 3 && n.substr(n.size() - 3) == "_ct") n = n.substr(0, n.size() - 3);
+  return n;
+}
+
+}  // namespace
+
+void add_spine_command(CLI::App& app) {
+  struct SpineArgs {
+    SpineCaseInput one;
+    std::string verse_root;
+    std::string convention = "verse";
+    std::string criteria = "euclidean,internal,external";
+    std::string weights = "area";
+    std::string bandwidth = "silverman";
+    std::string inside = "auto";
+    std::string formats = "ply,vtk";
+    bool no_plots = false;
+    std::vector<int> only;
+    MeshJob mesh;  // extraction options
+    SpineJob job;
+  };
+  auto a = std::make_shared<SpineArgs>();
+  auto* cmd = app.add_subcommand("spine", "Vertebrae: functional regions, region grey levels, (T, HU) outliers");
+  cmd->footer(
+      "Per vertebra: surface (world mm), body centroid (from --centroids, else estimated from the mask),\n"
+      "texture mapping (euclidean, internal, external), density of the vertex distances from the centroid\n"
+      "(Gaussian KDE, analytic derivatives), its inflection points and T1 < T2 < T3: body d < T1, arch\n"
+      "T1 <= d < T2, processes d >= T2; per region and criterion area, vertices, mean/median/std grey level;\n"
+      "the pairs (T_k, mean HU_k) scored against the other vertebrae (robust z-scores, Theil-Sen trend).\n"
+      "Non-vertebra labels (ribs, organs) are ignored. Writes DIR/vertebrae.csv, regions.csv, subjects.csv,\n"
+      "summary.json, meshes/<name>.ply|vtk (v:region, v:dist_centroid_mm, v:hu_*), plots/density_<name>.svg,\n"
+      "plots/th_<criterion>.svg. With --verse, each subject's meshes and density plots go to DIR/<subject>/.\n"
+      "Exit codes: 0 done, 2 bad input, 3 some subjects of --verse failed (the others are written).\n"
+      "Examples:\n"
+      "  osteomap spine --image sub-01_ct.nii.gz --labels sub-01_seg-vert_msk.nii.gz \\\n"
+      "                 --centroids sub-01_seg-subreg_ctd.json --out spine\n"
+      "  osteomap spine --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out spine\n"
+      "  osteomap spine --verse /data/verse --out spine_all\n");
+  auto* image = cmd->add_option("--image", a->one.image_path, "CT (NIfTI, HU)")->check(CLI::ExistingFile);
+  auto* labels = cmd->add_option("--labels", a->one.labels_path, "Vertebra mask on the CT's grid")->check(CLI::ExistingFile);
+  cmd->add_option("--centroids", a->one.centroids_path, "VerSe centroid file (*_ctd.json, voxel indices)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--direction", a->job.assume_direction,
+                  "Axis codes (e.g. PIR) for old centroid files without a direction element");
+  auto* verse = cmd->add_option("--verse", a->verse_root, "A data set in VerSe layout (rawdata/, derivatives/)")
+                    ->check(CLI::ExistingDirectory);
+  verse->excludes(image)->excludes(labels);
+  cmd->add_option("--convention", a->convention, "Label ids: verse or totalseg")
+      ->check(CLI::IsMember({"verse", "totalseg"}))
+      ->default_val(a->convention);
+  cmd->add_option("--only", a->only, "Vertebra labels to analyse (comma separated); default: all")->delimiter(',');
+  cmd->add_option("--criteria", a->criteria, "Mapping criteria (comma separated)")->default_val(a->criteria);
+  cmd->add_option("--weights", a->weights, "Density weights: area (per vertex area) or vertex (as in the paper)")
+      ->check(CLI::IsMember({"area", "vertex"}))
+      ->default_val(a->weights);
+  cmd->add_option("--bandwidth", a->bandwidth, "KDE bandwidth: silverman, scott or a number of mm")
+      ->default_val(a->bandwidth);
+  cmd->add_option("--inside", a->inside, "Inside test: auto, exact or winding")
+      ->check(CLI::IsMember({"auto", "exact", "winding"}))
+      ->default_val(a->inside);
+  cmd->add_option("--radius", a->job.spine.map.search_radius_mm, "Search radius for internal/external voxels, mm")
+      ->default_val(a->job.spine.map.search_radius_mm)
+      ->check(CLI::Range(1e-3, 1e3));
+  cmd->add_option("--outlier-threshold", a->job.outliers.threshold, "Robust score above which a vertebra is an outlier")
+      ->default_val(a->job.outliers.threshold)
+      ->check(CLI::Range(0.1, 100.0));
+  cmd->add_option("--format", a->formats, "Mesh formats: ply, vtk, off, obj (none: no meshes)")->default_val(a->formats);
+  cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
+  cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
+  add_extract_options(*cmd, a->mesh);
+  cmd->callback([a] {
+    SpineJob job = a->job;
+    if (!a->verse_root.empty()) {
+      if (!a->one.centroids_path.empty()) throw InvalidInput("--centroids cannot be used with --verse");
+      job.cases = find_verse_cases(a->verse_root);
+    } else {
+      if (a->one.image_path.empty() || a->one.labels_path.empty())
+        throw InvalidInput("spine needs --image and --labels (or --verse ROOT)");
+      SpineCaseInput c = a->one;
+      c.subject = subject_of(c.image_path);
+      job.cases = {c};
+    }
+    job.spine.convention = parse_label_convention(a->convention);
+    job.spine.only = a->only;
+    job.spine.extract = a->mesh.extract;
+    job.spine.map.criteria = parse_criteria(a->criteria);
+    job.spine.map.inside.method = parse_inside_method(a->inside);
+    job.spine.regions.weights = parse_density_weights(a->weights);
+    job.spine.regions.density.kde.bandwidth =
+        parse_bandwidth(a->bandwidth, &job.spine.regions.density.kde.fixed_bandwidth_mm);
+    job.formats = a->formats == "none" ? std::vector<std::string>{} : parse_formats(a->formats);
+    job.plots = !a->no_plots;
+    const SpineJobResult r = run_spine_job(job);
+    std::cout << "spine: " << r.cases.size() << " case(s), " << r.failed_cases << " failed; wrote "
+              << (fs::path(job.out_dir) / "vertebrae.csv").string() << "\n";
+    std::cout << "  subject               vertebra  status     centroid    T1 mm   T2 mm   T3 mm  outlier\n";
+    for (const auto& c : r.cases) {
+      if (c.status != "ok") {
+        std::cout << "  " << c.input.subject << ": " << c.status << "\n";
+        continue;
+      }
+      for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
+        const auto& v = c.analysis.vertebrae[j];
+        const auto& t = v.regions.density.t_mm;
+        char line[512];
+        std::snprintf(line, sizeof line, "  %-21s %-9s %-10s %-10s %7.2f %7.2f %7.2f  %s\n", c.input.subject.c_str(),
+                      v.name.c_str(), v.status.substr(0, 10).c_str(), v.centroid_source.c_str(), t[0], t[1], t[2],
+                      c.within[j].outlier ? ("yes (" + c.within[j].reason + ")").c_str() : "no");
+        std::cout << line;
+      }
+    }
+    if (r.failed_cases > 0) {
+      std::cerr << "osteomap: " << r.failed_cases << " of " << r.cases.size() << " subjects failed (see subjects.csv)\n";
+      throw PartialFailure();
+    }
+  });
+}
+
+}  // namespace osteomap::cli
