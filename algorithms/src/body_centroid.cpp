@@ -148,53 +148,103 @@ BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
       for (std::int64_t i = 1; i + 1 < dims[0]; ++i)
         if (labels.at(o[0] + i, o[1] + j, o[2] + k) == label) mask[std::size_t(box_index(i, j, k))] = 1;
 
+  if (options.fill_holes) {
+    // Background not 6-connected to the box's border is a hole of the segmentation: count it as bone.
+    std::vector<std::uint8_t> outside(mask.size(), 0);
+    std::vector<std::int64_t> queue;
+    for (std::int64_t k = 0; k < dims[2]; ++k)
+      for (std::int64_t j = 0; j < dims[1]; ++j)
+        for (std::int64_t i = 0; i < dims[0]; ++i)
+          if (i == 0 || j == 0 || k == 0 || i + 1 == dims[0] || j + 1 == dims[1] || k + 1 == dims[2]) {
+            const std::int64_t n = box_index(i, j, k);
+            outside[std::size_t(n)] = 1;
+            queue.push_back(n);
+          }
+    const std::int64_t step[3] = {1, dims[0], dims[0] * dims[1]};
+    for (std::size_t qi = 0; qi < queue.size(); ++qi) {
+      const std::int64_t c = queue[qi];
+      const std::int64_t ijk[3] = {c % dims[0], (c / dims[0]) % dims[1], c / (dims[0] * dims[1])};
+      for (int a = 0; a < 3; ++a)
+        for (int s = -1; s <= 1; s += 2) {
+          const std::int64_t t = ijk[a] + s;
+          if (t < 0 || t >= dims[a]) continue;
+          const std::int64_t n = c + s * step[a];
+          if (!mask[std::size_t(n)] && !outside[std::size_t(n)]) {
+            outside[std::size_t(n)] = 1;
+            queue.push_back(n);
+          }
+        }
+    }
+    for (std::size_t i = 0; i < mask.size(); ++i)
+      if (!outside[i]) mask[i] = 1;
+  }
+
   const std::vector<double> d2 = squared_distance_transform(mask, dims, g.spacing(), options.parallel);
   double max_d2 = 0.0;
   for (std::size_t i = 0; i < d2.size(); ++i)
     if (mask[i]) max_d2 = std::max(max_d2, d2[i]);
   const double max_d = std::sqrt(max_d2);
-  const double thr = options.core_fraction * max_d;
-  const double thr2 = thr * thr;
-
   // Core and its 26-connected components, labelled in order of their lowest linear index (BFS).
+  struct Core {
+    std::int64_t voxels = 0, best_size = 0;
+    Vec3 best_sum = Vec3::Zero();
+    int components = 0;
+  };
   std::vector<std::int32_t> comp(mask.size(), -1);
   std::vector<std::uint8_t> core(mask.size(), 0);
-  std::int64_t core_voxels = 0;
-  for (std::size_t i = 0; i < mask.size(); ++i)
-    if (mask[i] && d2[i] >= thr2) {
-      core[i] = 1;
-      ++core_voxels;
-    }
-  int ncomp = 0;
-  std::int64_t best_size = 0;
-  Vec3 best_sum = Vec3::Zero();
   std::vector<std::int64_t> queue;
-  for (std::int64_t start = 0; start < std::int64_t(mask.size()); ++start) {
-    if (!core[std::size_t(start)] || comp[std::size_t(start)] >= 0) continue;
-    const int id = ncomp++;
-    queue.assign(1, start);
-    comp[std::size_t(start)] = id;
-    Vec3 sum = Vec3::Zero();
-    for (std::size_t qi = 0; qi < queue.size(); ++qi) {
-      const std::int64_t c = queue[qi];
-      const std::int64_t ci = c % dims[0], cj = (c / dims[0]) % dims[1], ck = c / (dims[0] * dims[1]);
-      sum += Vec3(double(ci), double(cj), double(ck));
-      // The core lies strictly inside the padded box (border voxels are background), so no bounds checks.
-      for (int dk = -1; dk <= 1; ++dk)
-        for (int dj = -1; dj <= 1; ++dj)
-          for (int di = -1; di <= 1; ++di) {
-            const std::int64_t n = box_index(ci + di, cj + dj, ck + dk);
-            if (core[std::size_t(n)] && comp[std::size_t(n)] < 0) {
-              comp[std::size_t(n)] = id;
-              queue.push_back(n);
-            }
-          }
+  auto find_core = [&](double fraction) {
+    Core c;
+    const double thr = fraction * max_d, thr2 = thr * thr;
+    std::fill(comp.begin(), comp.end(), -1);
+    for (std::size_t i = 0; i < mask.size(); ++i) {
+      core[i] = mask[i] && d2[i] >= thr2;
+      c.voxels += core[i];
     }
-    if (std::int64_t(queue.size()) > best_size) {
-      best_size = std::int64_t(queue.size());
-      best_sum = sum;
+    for (std::int64_t start = 0; start < std::int64_t(mask.size()); ++start) {
+      if (!core[std::size_t(start)] || comp[std::size_t(start)] >= 0) continue;
+      const int id = c.components++;
+      queue.assign(1, start);
+      comp[std::size_t(start)] = id;
+      Vec3 sum = Vec3::Zero();
+      for (std::size_t qi = 0; qi < queue.size(); ++qi) {
+        const std::int64_t v = queue[qi];
+        const std::int64_t ci = v % dims[0], cj = (v / dims[0]) % dims[1], ck = v / (dims[0] * dims[1]);
+        sum += Vec3(double(ci), double(cj), double(ck));
+        // The core lies strictly inside the padded box (border voxels are background): no bounds checks.
+        for (int dk = -1; dk <= 1; ++dk)
+          for (int dj = -1; dj <= 1; ++dj)
+            for (int di = -1; di <= 1; ++di) {
+              const std::int64_t n = box_index(ci + di, cj + dj, ck + dk);
+              if (core[std::size_t(n)] && comp[std::size_t(n)] < 0) {
+                comp[std::size_t(n)] = id;
+                queue.push_back(n);
+              }
+            }
+      }
+      if (std::int64_t(queue.size()) > c.best_size) {
+        c.best_size = std::int64_t(queue.size());
+        c.best_sum = sum;
+      }
+    }
+    return c;
+  };
+  // A flattened (e.g. compressed) body may be no thicker than the arch: the core at core_fraction then
+  // splits into small pieces. Lower the fraction in steps of 0.1 (not below 0.5) until the largest piece
+  // holds at least min_component_share of the core.
+  double fraction = options.core_fraction;
+  Core best = find_core(fraction);
+  for (double f = fraction - 0.1; f >= 0.5 - 1e-9 && double(best.best_size) < options.min_component_share * double(best.voxels);
+       f -= 0.1) {
+    const Core c = find_core(f);
+    if (double(c.best_size) >= options.min_component_share * double(c.voxels)) {
+      best = c;
+      fraction = f;
     }
   }
+  const std::int64_t best_size = best.best_size, core_voxels = best.voxels;
+  const Vec3 best_sum = best.best_sum;
+  const int ncomp = best.components;
 
   BodyCentroidResult r;
   const Vec3 mean_box = best_sum / double(best_size);
@@ -205,6 +255,7 @@ BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
   r.core_voxels = core_voxels;
   r.centroid_voxels = best_size;
   r.core_components = ncomp;
+  r.core_fraction = fraction;
   r.source = "estimated";
   return r;
 }

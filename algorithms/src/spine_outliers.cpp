@@ -45,7 +45,10 @@ std::vector<double> robust_z(const std::vector<double>& x, const std::vector<dou
   std::vector<double> dev;
   for (double v : r) dev.push_back(std::abs(v - med));
   const double s = std::max(1.4826 * median(dev), floor);
-  for (std::size_t j = 0; j < ok.size(); ++j) z[ok[j]] = (r[j] - med) / s;
+  for (std::size_t j = 0; j < ok.size(); ++j)
+    z[ok[j]] = s > 0                ? (r[j] - med) / s
+               : r[j] == med        ? 0.0
+                                    : std::copysign(std::numeric_limits<double>::infinity(), r[j] - med);
   return z;
 }
 

@@ -62,7 +62,11 @@ std::vector<double> nice_ticks(double lo, double hi, int target) {
     }
   std::vector<double> t;
   const double first = std::ceil(lo / step - 1e-9) * step;
-  for (double v = first; v <= hi + step * 1e-9; v += step) t.push_back(std::abs(v) < step * 1e-9 ? 0.0 : v);
+  for (int i = 0; i < 10000; ++i) {
+    const double v = first + i * step;
+    if (v > hi + step * 1e-9) break;
+    t.push_back(std::abs(v) < step * 1e-9 ? 0.0 : v);
+  }
   return t;
 }
 

@@ -4,7 +4,8 @@
 //!
 //! The centre of mass of a whole vertebra falls near the spinal canal; the body, however, is the thickest
 //! part of a vertebra. Method:
-//! 1. crop the label to its bounding box padded by one voxel (so the crop's border is background);
+//! 1. crop the label to its bounding box padded by one voxel (so the crop's border is background), and fill
+//!    its holes (background not 6-connected to the crop's border), unless fill_holes is off;
 //! 2. exact Euclidean distance transform of the label's mask in world millimetres: for every voxel centre of
 //!    the label, the distance to the nearest voxel centre *not* in the label (so a voxel on the boundary
 //!    gets one spacing). Separable algorithm of Felzenszwalb & Huttenlocher, "Distance Transforms of
@@ -14,7 +15,10 @@
 //!    used, which is then an approximation;
 //! 3. the *core*: label voxels whose distance is ≥ core_fraction × the maximum distance;
 //! 4. the largest 26-connected component of the core (most voxels; ties → the component holding the
-//!    lowest linear voxel index);
+//!    lowest linear voxel index); when it holds less than min_component_share of the core (a compressed
+//!    body no thicker than the arch splits the core into pieces), steps 3–4 are repeated with the fraction
+//!    lowered by 0.1 at a time, down to 0.5, until it does (VerSe sub-verse004's L1: 7 pieces at 0.8, the
+//!    largest outside the body; at 0.7 one piece holds 74 % and lies 1 mm from the file's centroid);
 //! 5. the centroid of that component's voxel centres, mapped through the full affine to world mm.
 //! The result is independent of the thread count.
 #include <cstdint>
@@ -27,6 +31,12 @@ namespace osteomap {
 
 struct BodyCentroidOptions {
   double core_fraction = 0.8;  //!< in (0, 1]: core = voxels at ≥ this fraction of the maximum distance
+  //! When the largest core component holds less than this share of the core (a flattened body no thicker
+  //! than the arch), the fraction is lowered in steps of 0.1, not below 0.5, until one does.
+  double min_component_share = 0.5;
+  //! Count holes of the label (background not 6-connected to the outside of its bounding box, e.g. a
+  //! cancellous body left unlabelled inside its cortex) as part of it before the distance transform.
+  bool fill_holes = true;
   bool parallel = true;        //!< distance-transform lines in parallel (TBB); identical result either way
 };
 
@@ -40,6 +50,7 @@ struct BodyCentroidResult {
   std::int64_t core_voxels = 0;      //!< voxels of the core, every component
   std::int64_t centroid_voxels = 0;  //!< voxels of the component whose centroid is returned
   int core_components = 0;           //!< 26-connected components of the core
+  double core_fraction = 0.0;        //!< the core fraction used (see min_component_share)
   std::string source = "estimated";  //!< where the centroid comes from (a centroid file says "file")
 };
 

@@ -35,8 +35,8 @@ struct VertebraPairs {
 struct SpineOutlierOptions {
   double threshold = 3.5;           //!< score above this → outlier
   double t_floor_mm = 1.0;          //!< least robust scale of a threshold T_k (mm)
-  double hu_floor = 10.0;           //!< least robust scale of a mean grey level (HU; use ~0.01 for [0,1])
-  double hu_floor_relative = 0.03;  //!< … or this fraction of the group's median, whichever is larger
+  double hu_floor = 1.0;            //!< least robust scale of a mean grey level (HU; use ~0.005 for [0,1])
+  double hu_floor_relative = 0.01;  //!< … or this fraction of the group's median, whichever is larger
   int min_group = 4;                //!< fewer valid vertebrae in a group → not scored
   int detrend_min = 5;              //!< at least this many → Theil–Sen detrending along `level`
   std::vector<std::string> criterion_names;  //!< for the reason text ("internal"); default "criterion <c>"
