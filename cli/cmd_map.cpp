@@ -77,8 +77,8 @@ void add_map_command(CLI::App& app) {
                    ->check(CLI::ExistingFile);
   labels->excludes(mesh);
   cmd->add_option("--only", a->mesh.only, "Labels to map (comma separated); default: all")->delimiter(',');
-  cmd->add_option("--convention", *conv, "Label names: verse, totalseg or none")
-      ->check(CLI::IsMember({"verse", "totalseg", "none"}))
+  cmd->add_option("--convention", *conv, "Label names: verse, totalseg, wrist (the wrist phantom) or none")
+      ->check(CLI::IsMember({"verse", "totalseg", "wrist", "none"}))
       ->default_val("none");
   cmd->add_option("--criteria", a->criteria, "euclidean, internal, external, normal (comma separated)")
       ->default_val(a->criteria);

@@ -108,8 +108,8 @@ void add_mesh_command(CLI::App& app) {
   cmd->add_option("--labels", job->labels_path, "Label mask (NIfTI .nii/.nii.gz)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--image", job->image_path, "Image on the same grid (checked, optional)")->check(CLI::ExistingFile);
   cmd->add_option("--only", job->only, "Labels to extract (comma separated); default: all")->delimiter(',');
-  cmd->add_option("--convention", *conv, "Label names: verse, totalseg or none")
-      ->check(CLI::IsMember({"verse", "totalseg", "none"}))
+  cmd->add_option("--convention", *conv, "Label names: verse, totalseg, wrist (the wrist phantom) or none")
+      ->check(CLI::IsMember({"verse", "totalseg", "wrist", "none"}))
       ->default_val("none");
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj (comma separated)")->default_val("ply,vtk");
   cmd->add_option("--out", job->out_dir, "Output folder")->required();

@@ -1,4 +1,5 @@
 // `osteomap phantom spine`: the built-in lumbar spine phantom (CT, masks, centroids, ground truth).
+// `osteomap phantom wrist`: the built-in wrist phantom (baseline and follow-up MRI, masks, erosion truth).
 #include <cctype>
 #include <chrono>
 #include <cmath>
@@ -12,6 +13,7 @@
 
 #include "commands.h"
 #include "osteomap/algorithms/phantom.h"
+#include "osteomap/algorithms/wrist_phantom.h"
 #include "osteomap/core/errors.h"
 
 namespace osteomap::cli {
@@ -106,10 +108,66 @@ void run_spine(const SpineArgs& a) {
     std::cout << "wrote " << (std::filesystem::path(a.out) / f).string() << "\n";
 }
 
+struct WristArgs {
+  std::string out;
+  std::string seed = "1";
+  std::string spacing = "0.4,0.4,0.8";
+  int erosions = 4;
+  double noise = 0.02;
+  std::string noise_model = "rician";
+  bool healing = true;
+};
+
+void run_wrist(const WristArgs& a) {
+  WristPhantomOptions o;
+  o.seed = parse_seed(a.seed);
+  o.spacing_mm = parse_spacing(a.spacing);
+  o.erosions = a.erosions;
+  o.noise_sigma = a.noise;
+  o.healing = a.healing;
+  if (a.noise_model == "rician")
+    o.noise_model = WristNoiseModel::Rician;
+  else if (a.noise_model == "gaussian")
+    o.noise_model = WristNoiseModel::Gaussian;
+  else
+    throw InvalidInput("--noise-model '" + a.noise_model + "': expected rician or gaussian");
+  const auto t0 = std::chrono::steady_clock::now();
+  const WristPhantomModel model(o);  // validates the options
+  const Grid& g = model.grid();
+  progress("phantom wrist: sampling two exams of " + g.dims_string() + " voxels (seed " + std::to_string(o.seed) +
+           ", " + a.noise_model + " noise " + fmt(o.noise_sigma, 3) + ")");
+  const WristPhantom ph = model.sample();
+  const auto t1 = std::chrono::steady_clock::now();
+  progress("phantom wrist: sampled in " + fmt(std::chrono::duration<double>(t1 - t0).count(), 2) + " s; writing " +
+           a.out);
+  write_wrist_phantom(ph, a.out);
+  progress("phantom wrist: written in " +
+           fmt(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2) + " s");
+
+  const Vec3 sp = g.spacing();
+  std::cout << "phantom wrist: grid " << g.dims_string() << " voxels, spacing " << fmt(sp[0], 3) << " x "
+            << fmt(sp[1], 3) << " x " << fmt(sp[2], 3) << " mm, seed " << o.seed << ", " << a.noise_model
+            << " noise " << fmt(o.noise_sigma, 3) << "\n";
+  for (const WristPhantomBone& b : ph.bones)
+    std::cout << "  " << b.name << " (label " << b.label << "): " << fmt(b.volume_mm3, 0) << " mm3, moved "
+              << fmt(b.rotation_deg, 2) << " deg / " << fmt(b.translation_mm, 2) << " mm, "
+              << (b.sites.empty() ? std::string("no site") : std::to_string(b.sites.size()) + " site(s)") << "\n";
+  for (std::size_t k = 0; k < ph.sites.size(); ++k) {
+    const WristErosionSite& s = ph.sites[k];
+    std::cout << "  site " << k << (s.healing ? " (healing)" : "") << ": " << ph.bones[std::size_t(s.bone - 1)].name
+              << ", centre (" << fmt(s.centre_mm[0]) << ", " << fmt(s.centre_mm[1]) << ", " << fmt(s.centre_mm[2])
+              << ") mm, radius " << fmt(s.radius_mm, 2) << " mm, depth " << fmt(s.depth_mm, 2) << " mm";
+    if (s.healing) std::cout << " (baseline " << fmt(s.baseline_depth_mm, 2) << " mm)";
+    std::cout << ", cavity " << fmt(s.cavity_volume_mm3) << " mm3\n";
+  }
+  for (const std::string& f : wrist_phantom_files())
+    std::cout << "wrote " << (std::filesystem::path(a.out) / f).string() << "\n";
+}
+
 }  // namespace
 
 void add_phantom_command(CLI::App& app) {
-  auto* phantom = app.add_subcommand("phantom", "Generate synthetic data with exact ground truth (spine)");
+  auto* phantom = app.add_subcommand("phantom", "Generate synthetic data with exact ground truth (spine, wrist)");
   phantom->require_subcommand(1);
 
   auto args = std::make_shared<SpineArgs>();
@@ -133,6 +191,27 @@ void add_phantom_command(CLI::App& app) {
   spine->add_option("--fracture", args->fracture, "Vertebrae with a wedge compression fracture, e.g. L2")
       ->delimiter(',');
   spine->callback([args] { run_spine(*args); });
+
+  auto wargs = std::make_shared<WristArgs>();
+  auto* wrist = phantom->add_subcommand(
+      "wrist",
+      "Wrist (15 bones: 1-8 carpals, 9 radius, 10 ulna, 11-15 metacarpal bases): a baseline and a follow-up "
+      "T1-like MRI in [0, 1] with label masks, per-bone rigid motions, erosions at known sites, the eroded-voxel "
+      "truth and wrist_phantom.json with every parameter and the ground truth (world mm)");
+  wrist->add_option("--out", wargs->out, "Output folder (created if needed)")->required();
+  wrist
+      ->add_option("--seed", wargs->seed,
+                   "Seed of motions, sites and noise (integer >= 0); the same seed gives byte-identical files")
+      ->capture_default_str();
+  wrist->add_option("--spacing", wargs->spacing, "Voxel size x,y,z in mm, each in (0, 2] (one value = isotropic)")
+      ->capture_default_str();
+  wrist->add_option("--erosions", wargs->erosions, "Erosion sites in the follow-up (0-12)")->capture_default_str();
+  wrist->add_option("--noise", wargs->noise, "Standard deviation of the noise, intensity units in [0, 0.25]")
+      ->capture_default_str();
+  wrist->add_option("--noise-model", wargs->noise_model, "rician or gaussian")->capture_default_str();
+  wrist->add_flag("--healing,!--no-healing", wargs->healing,
+                  "One extra site present in the baseline that shrinks in the follow-up (default on)");
+  wrist->callback([wargs] { run_wrist(*wargs); });
 }
 
 }  // namespace osteomap::cli

@@ -7,8 +7,9 @@ namespace osteomap {
 LabelConvention parse_label_convention(const std::string& s) {
   if (s == "verse") return LabelConvention::Verse;
   if (s == "totalseg") return LabelConvention::TotalSeg;
+  if (s == "wrist") return LabelConvention::Wrist;
   if (s == "none") return LabelConvention::None;
-  throw InvalidInput("unknown label convention '" + s + "' (expected verse, totalseg or none)");
+  throw InvalidInput("unknown label convention '" + s + "' (expected verse, totalseg, wrist or none)");
 }
 
 namespace {
@@ -52,12 +53,22 @@ std::optional<std::string> totalseg_name(int l) {
   return std::nullopt;
 }
 
+// The wrist phantom (algorithms/wrist_phantom.h): 1–8 carpal bones, 9 radius, 10 ulna, 11–15 metacarpal bases.
+std::optional<std::string> wrist_name(int l) {
+  static const char* const names[] = {"scaphoid", "lunate",  "triquetrum", "pisiform", "trapezium",
+                                      "trapezoid", "capitate", "hamate",     "radius",   "ulna",
+                                      "mc1",       "mc2",      "mc3",        "mc4",      "mc5"};
+  if (l >= 1 && l <= 15) return std::string(names[l - 1]);
+  return std::nullopt;
+}
+
 }  // namespace
 
 std::optional<std::string> label_name(int label, LabelConvention c) {
   switch (c) {
     case LabelConvention::Verse: return verse_name(label);
     case LabelConvention::TotalSeg: return totalseg_name(label);
+    case LabelConvention::Wrist: return wrist_name(label);
     case LabelConvention::None: break;
   }
   return std::nullopt;
@@ -67,6 +78,7 @@ bool is_vertebra(int label, LabelConvention c) {
   switch (c) {
     case LabelConvention::Verse: return (label >= 1 && label <= 25) || label == 28;
     case LabelConvention::TotalSeg: return label >= 26 && label <= 50;
+    case LabelConvention::Wrist:
     case LabelConvention::None: break;
   }
   return false;

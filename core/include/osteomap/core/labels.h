@@ -1,17 +1,18 @@
 #pragma once
 //! \file labels.h
-//! \brief Names of bone labels under the label conventions osteomap knows (VerSe, TotalSegmentator).
+//! \brief Names of bone labels under the label conventions osteomap knows (VerSe, TotalSegmentator, and the
+//! wrist phantom's own: 1 scaphoid … 8 hamate, 9 radius, 10 ulna, 11–15 mc1–mc5, see algorithms/wrist_phantom.h).
 #include <optional>
 #include <string>
 
 namespace osteomap {
 
-enum class LabelConvention { None, Verse, TotalSeg };
+enum class LabelConvention { None, Verse, TotalSeg, Wrist };
 
-//! Parses "verse", "totalseg" or "none". \throw InvalidInput otherwise.
+//! Parses "verse", "totalseg", "wrist" or "none". \throw InvalidInput otherwise.
 LabelConvention parse_label_convention(const std::string& s);
 
-//! Anatomical name of a label ("L3", "T12", "C1", "S1", "rib_left_3", "femur_left"), or nullopt when the
+//! Anatomical name of a label ("L3", "T12", "C1", "S1", "rib_left_3", "femur_left", "scaphoid"), or nullopt when the
 //! convention does not name it (or is None).
 std::optional<std::string> label_name(int label, LabelConvention convention);
 
