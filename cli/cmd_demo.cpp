@@ -12,6 +12,8 @@
 #include "osteomap/algorithms/map_texture.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
+#include "followup_job.h"
+#include "osteomap/algorithms/wrist_phantom.h"
 #include "spine_job.h"
 
 namespace osteomap::cli {
@@ -24,11 +26,12 @@ void add_demo_command(CLI::App& app) {
     std::uint64_t seed = 1;
   };
   auto args = std::make_shared<DemoArgs>();
-  auto* cmd = app.add_subcommand("demo", "Generate the spine phantom and run every pipeline on it");
+  auto* cmd = app.add_subcommand("demo", "Generate the spine and wrist phantoms and run every pipeline on them");
   cmd->footer(
       "The phantom is a CT-like lumbar spine L1-L5 (VerSe ids 20-24, 0.5x0.5x1 mm voxels) with an\n"
       "osteoporotic L4 and a wedge-fractured L2. Outputs: DIR/phantom (volumes, ground truth), DIR/meshes,\n"
-      "DIR/texture (texture maps), DIR/spine (functional regions, region grey levels, outliers, plots).\n"
+      "DIR/texture (texture maps), DIR/spine (functional regions, region grey levels, outliers, plots);\n"
+      "then the wrist phantom's baseline and follow-up exams: DIR/wrist_phantom, DIR/followup.\n"
       "Example:\n  osteomap demo --out demo_out\n");
   cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
   cmd->add_option("--seed", args->seed, "Phantom noise seed")->default_val(args->seed);
@@ -125,10 +128,38 @@ void add_demo_command(CLI::App& app) {
                     sc.within[j].outlier ? ("yes: " + sc.within[j].reason).c_str() : "no");
       std::cout << line;
     }
+    // Follow-up of the wrist phantom (osteomap phantom wrist + osteomap followup).
+    progress("wrist phantom: baseline and follow-up exams");
+    WristPhantomOptions wo;
+    wo.seed = args->seed;
+    const WristPhantom wrist = make_wrist_phantom(wo);
+    const std::string wdir = (out / "wrist_phantom").string();
+    write_wrist_phantom(wrist, wdir);
+    FollowupJob fj;
+    fj.baseline_image = (out / "wrist_phantom" / "baseline_image.nii.gz").string();
+    fj.baseline_labels = (out / "wrist_phantom" / "baseline_labels.nii.gz").string();
+    fj.followup_image = (out / "wrist_phantom" / "followup_image.nii.gz").string();
+    fj.followup_labels = (out / "wrist_phantom" / "followup_labels.nii.gz").string();
+    fj.out_dir = (out / "followup").string();
+    fj.convention = LabelConvention::Wrist;
+    progress("follow-up: registration, bone change, erosion sites");
+    const FollowupJobResult fr = run_followup_job(fj);
+    std::cout << "\nfollow-up of the wrist phantom (osteomap followup): " << wrist.baseline_labels.grid.dims_string()
+              << " voxels, " << wrist.sites.size() << " sites carved (" << wo.erosions << " erosions, "
+              << (wo.healing ? "1 healing" : "no healing") << ")\n";
+    print_followup_table(std::cout, fr, LabelConvention::Wrist);
+    std::cout << "  carved sites (truth):";
+    for (const auto& site : wrist.sites)
+      std::cout << "  " << label_stem(site.bone, LabelConvention::Wrist) << (site.healing ? " (healing)" : "") << " "
+                << io::format_number(site.depth_mm, 2) << " mm";
+    std::cout << "\n";
+
     std::cout << "\noutputs:\n  " << pdir << "/  (CT, masks, ground truth)\n  " << job.out_dir
               << "/  (one .ply and .vtk per vertebra, meshes.csv)\n  " << tex.out_dir
               << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv)\n  " << sj.out_dir
-              << "/  (vertebrae.csv, regions.csv, summary.json, meshes/ with v:region, plots/*.svg)\n";
+              << "/  (vertebrae.csv, regions.csv, summary.json, meshes/ with v:region, plots/*.svg)\n  " << wdir
+              << "/  (wrist baseline and follow-up exams, ground truth)\n  " << fj.out_dir
+              << "/  (bones.csv, sites.csv, summary.json, meshes/ with the change maps)\n";
   });
 }
 

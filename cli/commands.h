@@ -19,6 +19,7 @@ void add_mesh_command(CLI::App& app);
 void add_phantom_command(CLI::App& app);
 void add_map_command(CLI::App& app);
 void add_spine_command(CLI::App& app);
+void add_followup_command(CLI::App& app);
 void add_demo_command(CLI::App& app);
 
 //! Thrown after a data-set command wrote its outputs but some cases failed (exit code 3).

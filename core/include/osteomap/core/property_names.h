@@ -32,6 +32,8 @@ inline constexpr const char* region = "v:region";                      //!< 0 bo
 // --- follow-up --------------------------------------------------------------------------------------------
 inline constexpr const char* dist_followup_mm = "v:dist_followup_mm";  //!< signed distance to baseline, mm
 inline constexpr const char* geom_norm = "v:geom_norm";                //!< geometry change in [0,1]
+inline constexpr const char* intensity_baseline = "v:intensity_baseline";  //!< baseline image, external
+inline constexpr const char* intensity_followup = "v:intensity_followup";  //!< follow-up image, external
 inline constexpr const char* tex_diff = "v:tex_diff";                  //!< baseline − follow-up, [-1,1]
 inline constexpr const char* followup_product = "v:followup_product";  //!< geom_norm × tex_diff
 inline constexpr const char* followup_eps_prefix = "v:followup_eps_";  //!< + ε, e.g. "v:followup_eps_0.5"

@@ -1,0 +1,300 @@
+// Follow-up analysis: per-bone registration, geometry and texture change, integrated scores, erosion sites.
+#include "osteomap/algorithms/followup.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <set>
+
+#include "osteomap/algorithms/functional_regions.h"  // vertex_areas
+#include "osteomap/core/errors.h"
+#include "osteomap/core/mesh.h"
+#include "osteomap/core/property_names.h"
+
+namespace osteomap {
+
+namespace {
+
+constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+
+void require_unit_range(const ImageVolume& img, const char* which) {
+  float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+  for (float v : img.data) {
+    if (!std::isfinite(v)) throw InvalidInput(std::string(which) + " image: a non-finite intensity");
+    lo = std::min(lo, v), hi = std::max(hi, v);
+  }
+  if (lo < -1e-6f || hi > 1.0f + 1e-6f) {
+    char b[160];
+    std::snprintf(b, sizeof b, "%s image: intensities span [%g, %g], not [0, 1]: normalise it first", which,
+                  double(lo), double(hi));
+    throw InvalidInput(b);
+  }
+}
+
+//! 5th and 95th percentiles of the voxels in the bounding box of every bone, padded by 10 mm.
+std::pair<double, double> bone_window_percentiles(const ImageVolume& img, const LabelVolume& labels) {
+  const Grid& g = labels.grid;
+  Index3 lo{g.nx(), g.ny(), g.nz()}, hi{-1, -1, -1};
+  for (std::int64_t k = 0; k < g.nz(); ++k)
+    for (std::int64_t j = 0; j < g.ny(); ++j)
+      for (std::int64_t i = 0; i < g.nx(); ++i)
+        if (labels.at(i, j, k) != 0) {
+          lo = {std::min(lo[0], i), std::min(lo[1], j), std::min(lo[2], k)};
+          hi = {std::max(hi[0], i), std::max(hi[1], j), std::max(hi[2], k)};
+        }
+  const Vec3 sp = g.spacing();
+  std::vector<float> v;
+  for (int a = 0; a < 3; ++a) {
+    const std::int64_t pad = std::int64_t(std::ceil(10.0 / sp[a]));
+    lo[a] = std::max<std::int64_t>(0, lo[a] - pad);
+    hi[a] = std::min<std::int64_t>(g.dims()[a] - 1, hi[a] + pad);
+  }
+  for (std::int64_t k = lo[2]; k <= hi[2]; ++k)
+    for (std::int64_t j = lo[1]; j <= hi[1]; ++j)
+      for (std::int64_t i = lo[0]; i <= hi[0]; ++i) v.push_back(img.at(i, j, k));
+  auto pct = [&](double p) {
+    const std::size_t n = std::size_t(std::llround(p / 100.0 * double(v.size() - 1)));
+    std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(n), v.end());
+    return double(v[n]);
+  };
+  return {pct(5.0), pct(95.0)};
+}
+
+std::string eps_name(double e) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%s%g", prop::followup_eps_prefix, e);
+  return b;
+}
+
+//! Grey levels of the external criterion (or the normal profile) on the mesh's vertices.
+std::vector<float> external_intensity(Mesh& mesh, const ImageVolume& img, const FollowupOptions& o) {
+  MapTextureOptions mo;
+  mo.criteria = {o.texture == FollowupTexture::External ? MapCriterion::External : MapCriterion::Normal};
+  mo.search_radius_mm = o.search_radius_mm;
+  mo.normal = o.normal;
+  mo.inside.check_self_intersections = false;  // surfaces from extract_surfaces
+  map_texture(mesh, img, mo);
+  const auto m = mesh.property_map<VertexIndex, float>(o.texture == FollowupTexture::External ? prop::hu_external
+                                                                                                : prop::hu_normal);
+  std::vector<float> out(mesh.number_of_vertices());
+  for (VertexIndex v : mesh.vertices()) out[std::size_t(v)] = m.first[v];
+  return out;
+}
+
+void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score, const FollowupOptions& o) {
+  const auto d = m.property_map<VertexIndex, float>(prop::dist_followup_mm).first;
+  const std::vector<double> area = vertex_areas(m);
+  const std::size_t n = m.number_of_vertices();
+  std::vector<int> comp(n, -1);
+  std::vector<VertexIndex> queue;
+  for (VertexIndex s : m.vertices()) {
+    const std::size_t si = std::size_t(s);
+    if (comp[si] >= 0 || !(score[si] >= o.site_threshold)) continue;
+    ErosionSite site;
+    site.bone = b.label;
+    comp[si] = 1;
+    queue.assign(1, s);
+    double sum_score = 0;
+    site.max_depth_mm = -std::numeric_limits<double>::infinity();
+    for (std::size_t q = 0; q < queue.size(); ++q) {
+      const VertexIndex v = queue[q];
+      const std::size_t vi = std::size_t(v);
+      const double a = area[vi];
+      const auto& p = m.point(v);
+      site.area_mm2 += a;
+      site.centroid_mm += a * Vec3(p.x(), p.y(), p.z());
+      site.max_depth_mm = std::max(site.max_depth_mm, -double(d[v]));
+      site.volume_mm3 += a * std::max(0.0, -double(d[v]));
+      site.max_score = std::max(site.max_score, double(score[vi]));
+      sum_score += score[vi];
+      ++site.vertices;
+      for (VertexIndex w : CGAL::vertices_around_target(m.halfedge(v), m)) {
+        const std::size_t wi = std::size_t(w);
+        if (comp[wi] < 0 && score[wi] >= o.site_threshold) {
+          comp[wi] = 1;
+          queue.push_back(w);
+        }
+      }
+    }
+    if (site.area_mm2 < o.min_site_area_mm2) continue;
+    site.centroid_mm /= site.area_mm2;
+    site.mean_score = sum_score / double(site.vertices);
+    b.sites.push_back(site);
+  }
+  std::stable_sort(b.sites.begin(), b.sites.end(),
+                   [](const ErosionSite& x, const ErosionSite& y) { return x.area_mm2 > y.area_mm2; });
+  for (std::size_t i = 0; i < b.sites.size(); ++i) b.sites[i].id = int(i + 1);
+}
+
+void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const ImageVolume& fu_img, const FollowupOptions& o,
+                  const RigidRegistrationOptions& reg, double h_scale, double h_offset) {
+  b.registration = register_rigid(*b.baseline, *b.followup, reg);
+  if (!b.registration.ok) {
+    b.status = "failed: registration: " + b.registration.status;
+    return;
+  }
+  const Vec3 c = principal_axes(*b.baseline).centroid_mm;
+  b.centroid_shift_mm = (b.registration.transform.apply(c) - c).norm();
+  Mesh moved = *b.baseline;
+  transform_mesh(moved, b.registration.transform);
+  b.hausdorff = hausdorff_distance(moved, *b.followup, o.hausdorff);
+  Mesh& fu = *b.followup;
+  b.distance = surface_distance(fu, moved, o.distance);
+  b.geometry = normalise_distances(fu, o.geometry);
+
+  const std::vector<float> ifu = external_intensity(fu, fu_img, o);
+  Mesh back = fu;  // the follow-up surface in the baseline frame: T⁻¹(p)
+  transform_mesh(back, b.registration.transform.inverse());
+  const std::vector<float> ibase = external_intensity(back, base_img, o);
+  b.harmonise_scale = h_scale;
+  b.harmonise_offset = h_offset;
+
+  auto ib = fu.add_property_map<VertexIndex, float>(prop::intensity_baseline, kNaNf).first;
+  auto iff = fu.add_property_map<VertexIndex, float>(prop::intensity_followup, kNaNf).first;
+  auto td = fu.add_property_map<VertexIndex, float>(prop::tex_diff, kNaNf).first;
+  auto pr = fu.add_property_map<VertexIndex, float>(prop::followup_product, kNaNf).first;
+  const auto gn = fu.property_map<VertexIndex, float>(prop::geom_norm).first;
+  std::vector<Mesh::Property_map<VertexIndex, float>> eps;
+  for (double e : o.epsilons) eps.push_back(fu.add_property_map<VertexIndex, float>(eps_name(e), kNaNf).first);
+  std::vector<float> score(fu.number_of_vertices(), kNaNf);
+  double sum = 0;
+  std::int64_t valid = 0;
+  b.max_tex_diff = -std::numeric_limits<double>::infinity();
+  for (VertexIndex v : fu.vertices()) {
+    const std::size_t i = std::size_t(v);
+    const double f = std::clamp(h_scale * double(ifu[i]) + h_offset, 0.0, 1.0), bl = ibase[i];
+    ib[v] = ibase[i];
+    iff[v] = float(f);
+    if (!std::isfinite(f) || !std::isfinite(bl) || !std::isfinite(ifu[i])) {
+      ++b.texture_missing;
+      continue;
+    }
+    const double t = std::clamp(bl - f, -1.0, 1.0), g = gn[v];
+    td[v] = float(t);
+    pr[v] = float(g * t);
+    for (std::size_t k = 0; k < eps.size(); ++k) eps[k][v] = float(t + o.epsilons[k] * g);
+    score[i] = o.site_score == SiteScore::Product ? float(g * t) : float(t + o.site_epsilon * g);
+    sum += t;
+    ++valid;
+    b.max_tex_diff = std::max(b.max_tex_diff, t);
+  }
+  b.mean_tex_diff = valid ? sum / double(valid) : std::numeric_limits<double>::quiet_NaN();
+  if (!valid) b.max_tex_diff = std::numeric_limits<double>::quiet_NaN();
+  find_sites(b, fu, score, o);
+  for (const auto& s : b.sites) b.eroded_volume_mm3 += s.volume_mm3;
+  b.eroded_percent = b.baseline_surface.volume_mm3 > 0 ? 100.0 * b.eroded_volume_mm3 / b.baseline_surface.volume_mm3 : 0;
+  b.ramris_estimate = ramris_step(b.eroded_percent);
+  b.status = "ok";
+}
+
+}  // namespace
+
+const char* to_string(FollowupTexture t) { return t == FollowupTexture::External ? "external" : "normal"; }
+
+int ramris_step(double p) {
+  if (!(p > 0)) return 0;
+  return std::min(10, int(std::ceil(p / 10.0 - 1e-12)));
+}
+
+double roc_auc(const std::vector<double>& scores, const std::vector<bool>& truth) {
+  if (scores.size() != truth.size()) throw InvalidInput("roc_auc: scores and truth differ in size");
+  std::vector<std::pair<double, bool>> v;
+  for (std::size_t i = 0; i < scores.size(); ++i)
+    if (std::isfinite(scores[i])) v.emplace_back(scores[i], truth[i]);
+  std::sort(v.begin(), v.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  double pos = 0, neg = 0, rank_sum = 0;
+  for (std::size_t i = 0; i < v.size();) {
+    std::size_t j = i;
+    while (j < v.size() && v[j].first == v[i].first) ++j;
+    const double avg_rank = 0.5 * double(i + 1 + j);  // ranks i+1 … j
+    for (std::size_t k = i; k < j; ++k)
+      if (v[k].second) rank_sum += avg_rank;
+    i = j;
+  }
+  for (const auto& e : v) (e.second ? pos : neg) += 1;
+  if (pos == 0 || neg == 0) throw InvalidInput("roc_auc: needs both positive and negative cases");
+  return (rank_sum - pos * (pos + 1) / 2) / (pos * neg);
+}
+
+FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
+                                const ImageVolume& followup_image, const LabelVolume& followup_labels,
+                                const FollowupOptions& o) {
+  if (!baseline_image.grid.same_as(baseline_labels.grid))
+    throw InvalidInput("baseline image and mask are on different grids: " +
+                       baseline_image.grid.describe_difference(baseline_labels.grid));
+  if (!followup_image.grid.same_as(followup_labels.grid))
+    throw InvalidInput("follow-up image and mask are on different grids: " +
+                       followup_image.grid.describe_difference(followup_labels.grid));
+  if (!(o.site_threshold > -2 && o.site_threshold < 3) || !(o.min_site_area_mm2 >= 0) || !(o.search_radius_mm > 0))
+    throw InvalidInput("follow-up: site_threshold must lie in (-2, 3), min_site_area_mm2 >= 0, search_radius_mm > 0");
+  for (double e : o.epsilons)
+    if (!std::isfinite(e) || e < 0) throw InvalidInput("follow-up: every epsilon must be finite and >= 0");
+  require_unit_range(baseline_image, "baseline");
+  require_unit_range(followup_image, "follow-up");
+
+  FollowupResult r;
+  for (double e : o.epsilons) r.epsilon_properties.push_back(eps_name(e));
+  const std::vector<int> lb = labels_present(baseline_labels), lf = labels_present(followup_labels);
+  const std::set<int> sb(lb.begin(), lb.end()), sf(lf.begin(), lf.end());
+  std::vector<int> common;
+  for (int l : lb) (sf.count(l) ? common : r.baseline_only).push_back(l);
+  for (int l : lf)
+    if (!sb.count(l)) r.followup_only.push_back(l);
+  if (!o.only.empty()) {
+    for (int l : o.only)
+      if (!sb.count(l) || !sf.count(l))
+        throw InvalidInput("label " + std::to_string(l) + ": not present in " +
+                           (!sb.count(l) ? "the baseline mask" : "the follow-up mask"));
+    common = o.only;
+    std::sort(common.begin(), common.end());
+    common.erase(std::unique(common.begin(), common.end()), common.end());
+  }
+  if (common.empty()) throw InvalidInput("the baseline and follow-up masks have no label in common");
+
+  double scale = 1.0, offset = 0.0;
+  if (o.harmonise) {
+    const auto [b5, b95] = bone_window_percentiles(baseline_image, baseline_labels);
+    const auto [f5, f95] = bone_window_percentiles(followup_image, followup_labels);
+    if (f95 > f5) {
+      scale = (b95 - b5) / (f95 - f5);
+      offset = b5 - scale * f5;
+    }
+  }
+  ExtractSurfacesOptions eo = o.extract;
+  eo.labels = common;
+  ExtractSurfacesResult sb_ = extract_surfaces(baseline_labels, eo);
+  ExtractSurfacesResult sf_ = extract_surfaces(followup_labels, eo);
+  RigidRegistrationOptions reg = o.registration;
+  if (o.district_alignment && common.size() > 1) {
+    Mesh ub, uf;
+    for (std::size_t i = 0; i < common.size(); ++i) {
+      ub += *sb_.surfaces[i].mesh;
+      uf += *sf_.surfaces[i].mesh;
+    }
+    RigidRegistrationOptions d = o.registration;
+    d.max_iterations = o.district_iterations;
+    d.require_convergence = false;
+    r.district = register_rigid(ub, uf, d);
+    if (!r.district.ok) throw InvalidInput("district-level alignment of the two exams failed: " + r.district.status);
+    reg.initial_alignment = InitialAlignment::Given;
+    reg.initial = r.district.transform;
+  }
+  for (std::size_t i = 0; i < common.size(); ++i) {
+    FollowupBone b;
+    b.label = common[i];
+    b.baseline = sb_.surfaces[i].mesh;
+    b.followup = sf_.surfaces[i].mesh;
+    b.baseline_surface = sb_.surfaces[i].stats;
+    b.followup_surface = sf_.surfaces[i].stats;
+    try {
+      analyse_bone(b, baseline_image, followup_image, o, reg, scale, offset);
+    } catch (const Error& e) {
+      b.status = std::string("failed: ") + e.what();
+    }
+    r.bones.push_back(std::move(b));
+  }
+  return r;
+}
+
+}  // namespace osteomap

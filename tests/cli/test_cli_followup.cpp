@@ -1,0 +1,115 @@
+// End-to-end tests of `osteomap followup` on the wrist phantom written by `osteomap phantom wrist`: the tables,
+// the meshes' properties, thread independence and bad input.
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <string>
+
+#include "cli_support.h"
+#include "osteomap/core/mesh.h"
+#include "osteomap/core/property_names.h"
+#include "osteomap/io/mesh_io.h"
+
+using namespace osteomap::test;
+using Catch::Matchers::Contains;
+namespace fs = std::filesystem;
+
+namespace {
+
+const fs::path& wrist_dir() {
+  static TempDir d("cli_followup_phantom");
+  static const fs::path p = [] {
+    const fs::path out = d.path() / "wrist";
+    const Run r = run(d, "--quiet phantom wrist --out " + q(out.string()) + " --seed 2");
+    REQUIRE(r.rc == 0);
+    return out;
+  }();
+  return p;
+}
+
+std::string inputs(const fs::path& w) {
+  return "--baseline-image " + q((w / "baseline_image.nii.gz").string()) + " --baseline-labels " +
+         q((w / "baseline_labels.nii.gz").string()) + " --followup-image " +
+         q((w / "followup_image.nii.gz").string()) + " --followup-labels " + q((w / "followup_labels.nii.gz").string());
+}
+
+}  // namespace
+
+TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
+  TempDir d("cli_followup");
+  const fs::path w = wrist_dir(), out = d.path() / "out";
+  const Run r = run(d, "--quiet followup " + inputs(w) + " --convention wrist --only 2,7,9 --out " + q(out.string()));
+  INFO(r.out << r.err);
+  REQUIRE(r.rc == 0);
+  CHECK(r.err.empty());
+  const auto truth = nlohmann::json::parse(read_text(w / "wrist_phantom.json"));
+  const Csv bones = read_csv(out / "bones.csv");
+  REQUIRE(bones.rows.size() == 3);
+  const char* names[3] = {"lunate", "capitate", "radius"};
+  for (std::size_t i = 0; i < 3; ++i) {
+    CHECK(bones.rows[i].at("name") == names[i]);
+    CHECK(bones.rows[i].at("status") == "ok");
+    CHECK(std::stod(bones.rows[i].at("rmse_mm")) < 0.3);
+    CHECK(fs::is_regular_file(out / "meshes" / (std::string(names[i]) + ".ply")));
+  }
+  // Sites appear on bones with carved erosions only (the truth file lists them).
+  std::map<int, int> carved;
+  for (const auto& s : truth["sites"])
+    if (!s["healing"].get<bool>()) ++carved[s["bone"].get<int>()];
+  const Csv sites = read_csv(out / "sites.csv");
+  for (const auto& s : sites.rows) CHECK(carved.count(std::stoi(s.at("label"))) == 1);
+  for (std::size_t i = 0; i < 3; ++i) {
+    const int label = std::stoi(bones.rows[i].at("label"));
+    INFO(names[i]);
+    CHECK((std::stoi(bones.rows[i].at("sites")) > 0) == (carved.count(label) == 1));
+  }
+  osteomap::Mesh m;
+  osteomap::io::read_mesh((out / "meshes" / "capitate.ply").string(), m);
+  for (const char* p : {osteomap::prop::dist_followup_mm, osteomap::prop::geom_norm, osteomap::prop::tex_diff,
+                        osteomap::prop::intensity_baseline, osteomap::prop::intensity_followup,
+                        osteomap::prop::followup_product, "v:followup_eps_1", "v:followup_eps_0.5",
+                        "v:followup_eps_0.2"}) {
+    INFO(p);
+    CHECK(m.property_map<osteomap::VertexIndex, float>(p).second);
+  }
+  const auto js = nlohmann::json::parse(read_text(out / "summary.json"));
+  REQUIRE(js["bones"].size() == 3);
+  CHECK(js["bones"][0]["registration"]["transform_baseline_to_followup"].size() == 16);
+
+  const fs::path out1 = d.path() / "out1";
+  REQUIRE(run(d, "--quiet --threads 1 followup " + inputs(w) + " --convention wrist --only 2,7,9 --out " +
+                     q(out1.string()))
+              .rc == 0);
+  for (const char* f : {"bones.csv", "sites.csv", "summary.json", "meshes/capitate.ply"}) {
+    INFO(f);
+    CHECK(read_text(out1 / f) == read_text(out / f));
+  }
+}
+
+TEST_CASE("cli: osteomap followup rejects bad input with one line and writes nothing", "[cli][followup]") {
+  TempDir d("cli_followup_bad");
+  const fs::path w = wrist_dir(), out = d.path() / "out";
+  // A follow-up mask on another grid.
+  const fs::path spine = d.path() / "spine";
+  REQUIRE(run(d, "--quiet phantom spine --out " + q(spine.string()) + " --spacing 2,2,2").rc == 0);
+  const std::string bad_grid = "--baseline-image " + q((w / "baseline_image.nii.gz").string()) +
+                               " --baseline-labels " + q((w / "baseline_labels.nii.gz").string()) +
+                               " --followup-image " + q((w / "followup_image.nii.gz").string()) +
+                               " --followup-labels " + q((spine / "phantom_seg-vert_msk.nii.gz").string());
+  const Run g = run(d, "--quiet followup " + bad_grid + " --out " + q(out.string()));
+  CHECK(g.rc == 2);
+  CHECK_THAT(g.err, Contains("phantom_seg-vert_msk.nii.gz"));
+  CHECK(std::count(g.err.begin(), g.err.end(), '\n') == 1);
+  // CT in HU is not an intensity in [0, 1] unless normalised.
+  const std::string hu = "--baseline-image " + q((spine / "phantom_ct.nii.gz").string()) + " --baseline-labels " +
+                         q((spine / "phantom_seg-vert_msk.nii.gz").string()) + " --followup-image " +
+                         q((spine / "phantom_ct.nii.gz").string()) + " --followup-labels " +
+                         q((spine / "phantom_seg-vert_msk.nii.gz").string());
+  const Run h = run(d, "--quiet followup " + hu + " --out " + q(out.string()));
+  CHECK(h.rc == 2);
+  CHECK_THAT(h.err, Contains("phantom_ct.nii.gz") && Contains("[0, 1]"));
+  const Run e = run(d, "--quiet followup " + inputs(w) + " --epsilon 1,x --out " + q(out.string()));
+  CHECK(e.rc == 2);
+  CHECK_THAT(e.err, Contains("--epsilon"));
+  CHECK_FALSE(fs::exists(out));
+}
