@@ -8,7 +8,7 @@ foreach(src ${bench_srcs})
   osteomap_warnings(${name})
 endforeach()
 # Benches that run the osteomap program itself (as a user would) know where it is.
-foreach(name bench_spine bench_map_verse_sized)
+foreach(name bench_spine bench_followup bench_map_verse_sized)
   if(TARGET ${name})
     target_compile_definitions(${name} PRIVATE OSTEOMAP_EXE="$<TARGET_FILE:osteomap>")
     add_dependencies(${name} osteomap)
