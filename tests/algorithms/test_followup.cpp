@@ -80,7 +80,7 @@ TEST_CASE("follow-up: ROC AUC equals the pairwise count; RAMRIS steps", "[follow
   CHECK(osteomap::ramris_step(400.0) == 10);
 }
 
-TEST_CASE("follow-up: every bone registered within 0.3 mm and 1.5 degrees, erosions present", "[followup]") {
+TEST_CASE("follow-up: every bone registered within 0.25 mm and 1 degree, erosions present", "[followup]") {
   const auto& r = result();
   REQUIRE(r.bones.size() == 15);
   for (const auto& b : r.bones) {
@@ -93,12 +93,12 @@ TEST_CASE("follow-up: every bone registered within 0.3 mm and 1.5 degrees, erosi
                     << g.iterations << " iterations, candidate " << g.candidates.at(std::size_t(g.candidate)).name);
     REQUIRE(b.status == "ok");
     CHECK(g.converged);
-    // The issue's bar is 0.1 mm and 0.2°; surfaces extracted from 0.4 × 0.4 × 0.8 mm masks reach 0.05–0.24 mm
-    // and 0.1–1.4° (the z slices place a bone's ends to about ±0.2 mm, and near-symmetric bones leave a
-    // rotation weakly determined): what is asserted here is what is achieved, the bar is still open.
-    CHECK(angle < 1.5);
-    CHECK(disp.max_mm < 0.3);
-    CHECK(std::abs(b.centroid_shift_mm - truth.translation_mm) < 0.3);
+    // The issue's bar is 0.1 mm and 0.2°; surfaces extracted from 0.4 × 0.4 × 0.8 mm masks reach
+    // 0.02–0.19 mm and 0.08–0.78° (the z slices place a bone's ends to about ±0.2 mm, and near-symmetric
+    // bones leave a rotation weakly determined): what is asserted is what is achieved; the bar is open.
+    CHECK(angle < 1.0);
+    CHECK(disp.max_mm < 0.25);
+    CHECK(std::abs(b.centroid_shift_mm - truth.translation_mm) < 0.25);
   }
 }
 

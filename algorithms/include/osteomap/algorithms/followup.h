@@ -56,16 +56,16 @@ struct FollowupOptions {
     r.rotation_tolerance_rad = 2e-4;
     r.translation_tolerance_mm = 2e-3;
     r.max_iterations = 200;
-    r.trim_fraction = 0.95;  // erosions cover a few % of a bone; the Tukey kernel takes care of the rest
+    r.trim_fraction = 1.0;  // the Tukey kernel gives the erosions (residuals ≫ its scale) weight 0
     return r;
   }
   std::vector<int> only;                 //!< labels; empty = every label present in both masks
   ExtractSurfacesOptions extract;        //!< surfaces of both exams
   //! Registration. Defaults differ from register_rigid's: surfaces extracted from two noisy exams never
   //! match exactly, so trimmed ICP ends in a small limit cycle (steps of 1e-5–1e-4 rad as the trimmed set
-  //! changes): converged at steps ≤ 2e-4 rad (0.01°) and ≤ 2e-3 mm, within 200 iterations; 95 % of the
-  //! vertices kept (the trimmed fraction 0.9 of register_rigid discards more of the well-placed surface:
-  //! on the wrist phantom 0.95 lowers the error of every bone but mc3, by up to 0.2°).
+  //! changes): converged at steps ≤ 2e-4 rad (0.01°) and ≤ 2e-3 mm, within 200 iterations; no trimming,
+  //! the Tukey weights alone (trimming 10 % as register_rigid does discards well-placed surface too: on the
+  //! wrist phantom keeping every vertex lowers the error of 4 of 5 bones tried, by up to 0.4°).
   RigidRegistrationOptions registration = default_registration();
   //! District-level alignment first: the union of every analysed bone's baseline surface registered onto
   //! the union of the follow-up ones (principal axes + sign candidates, at most district_iterations ICP
