@@ -34,9 +34,10 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 template <class F>
 void for_each_index(std::size_t n, bool parallel, F&& f) {
   if (parallel && n > 1) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
-    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
+                      });
   } else {
     for (std::size_t i = 0; i < n; ++i) f(i);
   }
@@ -73,7 +74,8 @@ void check_options(const RigidRegistrationOptions& o) {
     bad("candidate score fraction must be in (0, 1]");
   if (!(o.degenerate_ratio >= 0 && o.degenerate_ratio < 1)) bad("degenerate ratio must be in [0, 1)");
   if (!(o.inlier_distance_mm > 0)) bad("inlier distance must be > 0");
-  if (!(o.min_inlier_fraction >= 0 && o.min_inlier_fraction <= 1)) bad("min inlier fraction must be in [0, 1]");
+  if (!(o.min_inlier_fraction >= 0 && o.min_inlier_fraction <= 1))
+    bad("min inlier fraction must be in [0, 1]");
   if (!(o.max_rmse_mm > 0)) bad("max RMSE must be > 0");
   const auto& r = o.initial.rotation;
   if (!r.allFinite() || !o.initial.translation.allFinite()) bad("initial transform is not finite");
@@ -92,7 +94,8 @@ PrincipalAxes principal_axes_of(const SurfaceArrays& s, const std::string& what)
     const double area = 0.5 * (b - a).cross(c - a).norm();
     const Vec3 sum = a + b + c;
     first += area * sum / 3.0;
-    second += area / 12.0 * (a * a.transpose() + b * b.transpose() + c * c.transpose() + sum * sum.transpose());
+    second +=
+        area / 12.0 * (a * a.transpose() + b * b.transpose() + c * c.transpose() + sum * sum.transpose());
   }
   PrincipalAxes pa;
   pa.area_mm2 = s.area_mm2;
@@ -175,10 +178,11 @@ class Icp {
     for (Direction& d : dirs_) d.have_hints = false;
   }
 
-  // Closest points of every direction under T (hinted by the previous ones).
-  void match(const RigidTransform& T) {
+  // Closest points of every direction (or the forward one only) under T, hinted by the previous ones.
+  void match(const RigidTransform& T, bool forward_only = false) {
     const RigidTransform inv = T.inverse();
     for (Direction& d : dirs_) {
+      if (forward_only && d.reverse) continue;
       d.m.resize(d.subset.size());
       d.hints.resize(d.subset.size());
       for_each_index(d.subset.size(), o_.parallel, [&](std::size_t k) {
@@ -208,10 +212,12 @@ class Icp {
     keep.reserve(m.size());
     for (std::uint32_t k = 0; k < m.size(); ++k)
       if (m[k].d <= o_.max_correspondence_mm && m[k].n.squaredNorm() > 0) keep.push_back(k);
-    const std::size_t quota = std::max<std::size_t>(1, std::size_t(std::ceil(o_.trim_fraction * double(m.size()))));
+    const std::size_t quota =
+        std::max<std::size_t>(1, std::size_t(std::ceil(o_.trim_fraction * double(m.size()))));
     if (keep.size() > quota) {
-      std::nth_element(keep.begin(), keep.begin() + std::ptrdiff_t(quota - 1), keep.end(),
-                       [&](std::uint32_t a, std::uint32_t b) { return m[a].d < m[b].d || (m[a].d == m[b].d && a < b); });
+      std::nth_element(
+          keep.begin(), keep.begin() + std::ptrdiff_t(quota - 1), keep.end(),
+          [&](std::uint32_t a, std::uint32_t b) { return m[a].d < m[b].d || (m[a].d == m[b].d && a < b); });
       keep.resize(quota);
       std::sort(keep.begin(), keep.end());
     }
@@ -249,8 +255,10 @@ class Icp {
     for (std::size_t j = 0; j < kept.size(); ++j) {
       const double u = r[j] / s;
       double kw = 1.0;
-      if (o_.kernel == RobustKernel::Tukey) kw = u < 1.0 ? (1.0 - u * u) * (1.0 - u * u) : 0.0;
-      else if (o_.kernel == RobustKernel::Huber) kw = u <= 1.0 ? 1.0 : 1.0 / u;
+      if (o_.kernel == RobustKernel::Tukey)
+        kw = u < 1.0 ? (1.0 - u * u) * (1.0 - u * u) : 0.0;
+      else if (o_.kernel == RobustKernel::Huber)
+        kw = u <= 1.0 ? 1.0 : 1.0 / u;
       w[j] = kw * kept[j].area;
       wsum += w[j];
       c += w[j] * kept[j].m->x;
@@ -302,13 +310,22 @@ class Icp {
     return st;
   }
 
-  // RMS of the closest candidate_score_fraction of the distances of every direction under T (distances
-  // beyond the cap count as the cap).
+  // RMS of the closest candidate_score_fraction of the distances of every direction under T, capped at
+  // max_correspondence_mm. With offset_invariant the distances are signed (by r) and taken about their
+  // median, as the fit sees them: a candidate must not win by letting a dilated surface touch the other.
   double score(const RigidTransform& T) {
     match(T);
     std::vector<double> d;
     for (const Direction& dir : dirs_)
-      for (const Match& m : dir.m) d.push_back(std::min(m.d, o_.max_correspondence_mm));
+      for (const Match& m : dir.m) d.push_back(m.r < 0 ? -m.d : m.d);
+    double centre = 0.0;
+    if (o_.offset_invariant) {
+      std::vector<double> tmp = d;
+      const std::size_t mid = (tmp.size() - 1) / 2;
+      std::nth_element(tmp.begin(), tmp.begin() + std::ptrdiff_t(mid), tmp.end());
+      centre = tmp[mid];
+    }
+    for (double& v : d) v = std::min(std::abs(v - centre), o_.max_correspondence_mm);
     const std::size_t quota =
         std::max<std::size_t>(1, std::size_t(std::ceil(o_.candidate_score_fraction * double(d.size()))));
     std::sort(d.begin(), d.end());
@@ -317,9 +334,9 @@ class Icp {
     return std::sqrt(s / double(quota));
   }
 
-  // Matches under T; the forward matches (moving vertices of the current subset), valid until the next call.
+  // The forward matches under T (moving vertices of the current subset), valid until the next call.
   const std::vector<Match>& forward(const RigidTransform& T) {
-    match(T);
+    match(T, true);
     return dirs_[0].m;
   }
 
@@ -375,18 +392,24 @@ void transform_mesh(Mesh& mesh, const RigidTransform& t) {
 
 const char* to_string(InitialAlignment a) {
   switch (a) {
-    case InitialAlignment::PrincipalAxes: return "principal_axes";
-    case InitialAlignment::Identity: return "identity";
-    case InitialAlignment::Given: return "given";
+    case InitialAlignment::PrincipalAxes:
+      return "principal_axes";
+    case InitialAlignment::Identity:
+      return "identity";
+    case InitialAlignment::Given:
+      return "given";
   }
   return "?";
 }
 
 const char* to_string(RobustKernel k) {
   switch (k) {
-    case RobustKernel::None: return "none";
-    case RobustKernel::Huber: return "huber";
-    case RobustKernel::Tukey: return "tukey";
+    case RobustKernel::None:
+      return "none";
+    case RobustKernel::Huber:
+      return "huber";
+    case RobustKernel::Tukey:
+      return "tukey";
   }
   return "?";
 }
@@ -395,7 +418,8 @@ PrincipalAxes principal_axes(const Mesh& mesh) {
   return principal_axes_of(internal::make_surface_arrays(mesh, "principal_axes"), "principal_axes");
 }
 
-RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed, const RigidRegistrationOptions& o) {
+RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed,
+                                       const RigidRegistrationOptions& o) {
   check_options(o);
   const SurfaceArrays mov = internal::make_surface_arrays(moving, "register_rigid: moving mesh");
   const SurfaceArrays fix = internal::make_surface_arrays(fixed, "register_rigid: fixed mesh");
@@ -420,8 +444,12 @@ RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed, co
   RigidTransform initial = o.initial;
   initial.rotation = orthonormalise(initial.rotation);
   switch (o.initial_alignment) {
-    case InitialAlignment::Identity: res.candidates.push_back({"identity", RigidTransform{}, {}, 0, 0.0}); break;
-    case InitialAlignment::Given: res.candidates.push_back({"given", initial, {}, 0, 0.0}); break;
+    case InitialAlignment::Identity:
+      res.candidates.push_back({"identity", RigidTransform{}, {}, 0, 0.0});
+      break;
+    case InitialAlignment::Given:
+      res.candidates.push_back({"given", initial, {}, 0, 0.0});
+      break;
     case InitialAlignment::PrincipalAxes: {
       res.candidates.push_back({"initial", initial, {}, 0, 0.0});
       const PrincipalAxes pm = principal_axes_of(mov, "register_rigid: moving mesh");
@@ -468,7 +496,7 @@ RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed, co
   icp.use_subsets(0);
   RigidTransform t = res.candidates[std::size_t(res.candidate)].refined;
   bool lost = false;
-  int calm = 0;  // consecutive steps that moved no vertex by more than settle_tolerance_mm
+  std::vector<RigidTransform> history{t};  // T after each iteration, from the start
   for (int it = 0; it < o.max_iterations; ++it) {
     const Step st = icp.iterate(t);
     if (!st.ok) {
@@ -486,10 +514,15 @@ RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed, co
       res.converged = true;
       break;
     }
-    calm = st.motion <= o.settle_tolerance_mm ? calm + 1 : 0;
-    if (calm >= o.settle_iterations) {
-      res.converged = res.settled = true;
-      break;
+    // Settled: the net motion over the last settle_iterations steps is below the tolerance (an
+    // oscillation in place, not a slow drift, which would add up).
+    history.push_back(t);
+    if (history.size() > std::size_t(o.settle_iterations)) {
+      const RigidTransform& then = history[history.size() - 1 - std::size_t(o.settle_iterations)];
+      if (displacement(t, then, mov.point).max_mm <= o.settle_tolerance_mm) {
+        res.converged = res.settled = true;
+        break;
+      }
     }
   }
   res.transform = t;
@@ -515,13 +548,15 @@ RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed, co
   if (lost) why.push_back("no correspondences within " + fmt(o.max_correspondence_mm) + " mm");
   if (o.require_convergence && !res.converged && !lost)
     why.push_back("not converged after " + std::to_string(res.iterations) + " iterations (last step " +
-                  fmt(res.last_rotation_step_rad) + " rad, " + fmt(res.last_translation_step_mm) + " mm, moving " +
-                  fmt(res.last_motion_mm) + " mm)");
+                  fmt(res.last_rotation_step_rad) + " rad, " + fmt(res.last_translation_step_mm) +
+                  " mm, moving " + fmt(res.last_motion_mm) + " mm)");
   if (res.inlier_fraction < o.min_inlier_fraction)
     why.push_back("inlier fraction " + fmt(res.inlier_fraction) + " < " + fmt(o.min_inlier_fraction));
   if (!(res.rmse_mm <= o.max_rmse_mm))
-    why.push_back("RMSE " + (std::isnan(res.rmse_mm) ? std::string("undefined (no inliers)") : fmt(res.rmse_mm) + " mm") +
-                  " > " + fmt(o.max_rmse_mm) + " mm");
+    why.push_back(
+        "RMSE " +
+        (std::isnan(res.rmse_mm) ? std::string("undefined (no inliers)") : fmt(res.rmse_mm) + " mm") + " > " +
+        fmt(o.max_rmse_mm) + " mm");
   res.ok = why.empty();
   if (res.ok) {
     res.status = "ok";

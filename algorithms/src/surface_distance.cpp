@@ -3,15 +3,17 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
-// The kernel first: distance.h calls CGAL::midpoint(Point_3, Point_3) without including its declaration.
-#include "osteomap/core/mesh.h"
-
+// The kernel first: CGAL 5.5's distance.h calls CGAL::midpoint(Point_3, Point_3) without declaring it.
+// clang-format off
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+// clang-format on
 #include <CGAL/Orthogonal_k_neighbor_search.h>
 #include <CGAL/Polygon_mesh_processing/distance.h>
 #include <CGAL/Search_traits_3.h>
 #include <CGAL/Search_traits_adapter.h>
 #include <CGAL/Side_of_triangle_mesh.h>
 #include <CGAL/property_map.h>
+
 #include <algorithm>
 #include <cmath>
 #include <iterator>
@@ -39,9 +41,10 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 template <class F>
 void for_each_index(std::size_t n, bool parallel, F&& f) {
   if (parallel && n > 1) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
-    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
+                      });
   } else {
     for (std::size_t i = 0; i < n; ++i) f(i);
   }
@@ -60,7 +63,8 @@ class NearestVertex {
     for (std::size_t i = 0; i < pts.size(); ++i) pts_[i] = to_point(pts[i]);
     pm_ = CGAL::make_property_map(pts_);
     tree_ = std::make_unique<Tree>(boost::counting_iterator<std::size_t>(0),
-                                   boost::counting_iterator<std::size_t>(pts_.size()), Tree::Splitter(), Traits(pm_));
+                                   boost::counting_iterator<std::size_t>(pts_.size()), Tree::Splitter(),
+                                   Traits(pm_));
     tree_->build();  // before any concurrent query
   }
   NearestVertex(const NearestVertex&) = delete;  // the tree points into pts_
@@ -107,7 +111,8 @@ std::vector<Vec3> angle_weighted_normals(const SurfaceArrays& s) {
 
 // The pseudonormal at the closest point q of face f: face, edge or vertex feature by the barycentric
 // coordinates of q (a coordinate below 1e-9 is zero).
-Vec3 pseudonormal(const Mesh& m, const SurfaceArrays& s, const std::vector<Vec3>& vn, FaceIndex f, const Vec3& q) {
+Vec3 pseudonormal(const Mesh& m, const SurfaceArrays& s, const std::vector<Vec3>& vn, FaceIndex f,
+                  const Vec3& q) {
   const HalfedgeIndex h0 = m.halfedge(f);
   const HalfedgeIndex hs[3] = {h0, m.next(h0), m.next(m.next(h0))};  // edges (a,b), (b,c), (c,a)
   const std::uint32_t ia = s.compact[std::size_t(m.source(h0))], ib = s.compact[std::size_t(m.target(h0))],
@@ -190,43 +195,60 @@ OneSidedHausdorff one_sided(const Mesh& from_mesh, const SurfaceArrays& from, co
 
 }  // namespace
 
-// --- names ---------------------------------------------------------------------------------------------------
+// --- names
+// ---------------------------------------------------------------------------------------------------
 const char* to_string(HausdorffMethod m) {
   switch (m) {
-    case HausdorffMethod::VertexToVertex: return "vertex_to_vertex";
-    case HausdorffMethod::VertexToSurface: return "vertex_to_surface";
-    case HausdorffMethod::BoundedError: return "bounded_error";
+    case HausdorffMethod::VertexToVertex:
+      return "vertex_to_vertex";
+    case HausdorffMethod::VertexToSurface:
+      return "vertex_to_surface";
+    case HausdorffMethod::BoundedError:
+      return "bounded_error";
   }
   return "?";
 }
 const char* to_string(DistanceMethod m) {
   switch (m) {
-    case DistanceMethod::PointToSurface: return "point_to_surface";
-    case DistanceMethod::VertexToVertex: return "vertex_to_vertex";
+    case DistanceMethod::PointToSurface:
+      return "point_to_surface";
+    case DistanceMethod::VertexToVertex:
+      return "vertex_to_vertex";
   }
   return "?";
 }
 const char* to_string(SignMethod s) {
   switch (s) {
-    case SignMethod::Auto: return "auto";
-    case SignMethod::InsideTest: return "inside_test";
-    case SignMethod::PseudoNormal: return "pseudonormal";
-    case SignMethod::None: return "none";
+    case SignMethod::Auto:
+      return "auto";
+    case SignMethod::InsideTest:
+      return "inside_test";
+    case SignMethod::PseudoNormal:
+      return "pseudonormal";
+    case SignMethod::None:
+      return "none";
   }
   return "?";
 }
-const char* to_string(NormaliseMethod m) { return m == NormaliseMethod::MinMax ? "minmax" : "cap"; }
+const char* to_string(NormaliseMethod m) {
+  return m == NormaliseMethod::MinMax ? "minmax" : "cap";
+}
 const char* to_string(NormaliseQuantity q) {
   switch (q) {
-    case NormaliseQuantity::Absolute: return "absolute";
-    case NormaliseQuantity::Loss: return "loss";
-    case NormaliseQuantity::Gain: return "gain";
-    case NormaliseQuantity::Signed: return "signed";
+    case NormaliseQuantity::Absolute:
+      return "absolute";
+    case NormaliseQuantity::Loss:
+      return "loss";
+    case NormaliseQuantity::Gain:
+      return "gain";
+    case NormaliseQuantity::Signed:
+      return "signed";
   }
   return "?";
 }
 
-// --- Hausdorff -----------------------------------------------------------------------------------------------
+// --- Hausdorff
+// -----------------------------------------------------------------------------------------------
 HausdorffResult hausdorff_distance(const Mesh& a, const Mesh& b, const HausdorffOptions& o) {
   if (o.method == HausdorffMethod::BoundedError && !(o.error_bound_mm > 0))
     throw InvalidInput("hausdorff_distance: error bound must be > 0 mm");
@@ -240,8 +262,10 @@ HausdorffResult hausdorff_distance(const Mesh& a, const Mesh& b, const Hausdorff
   return r;
 }
 
-// --- signed distance -----------------------------------------------------------------------------------------
-SurfaceDistanceResult surface_distance(Mesh& followup, const Mesh& baseline, const SurfaceDistanceOptions& o) {
+// --- signed distance
+// -----------------------------------------------------------------------------------------
+SurfaceDistanceResult surface_distance(Mesh& followup, const Mesh& baseline,
+                                       const SurfaceDistanceOptions& o) {
   const SurfaceArrays fu = internal::make_surface_arrays(followup, "surface_distance: follow-up mesh");
   const SurfaceArrays bl = internal::make_surface_arrays(baseline, "surface_distance: baseline mesh");
   SurfaceDistanceResult res;
@@ -269,7 +293,8 @@ SurfaceDistanceResult surface_distance(Mesh& followup, const Mesh& baseline, con
   }
 
   std::unique_ptr<FaceTree> tree;
-  if (o.method == DistanceMethod::PointToSurface || res.sign_used == SignMethod::InsideTest) tree = make_tree(baseline);
+  if (o.method == DistanceMethod::PointToSurface || res.sign_used == SignMethod::InsideTest)
+    tree = make_tree(baseline);
   std::optional<NearestVertex> nearest;
   if (o.method == DistanceMethod::VertexToVertex) nearest.emplace(bl.point);
   std::vector<Vec3> vn;
@@ -298,7 +323,8 @@ SurfaceDistanceResult surface_distance(Mesh& followup, const Mesh& baseline, con
     if (res.sign_used == SignMethod::InsideTest) {
       sign = (*side)(to_point(p)) == CGAL::ON_BOUNDED_SIDE ? -1.0 : 1.0;
     } else if (res.sign_used == SignMethod::PseudoNormal) {
-      const Vec3 nrm = o.method == DistanceMethod::PointToSurface ? pseudonormal(baseline, bl, vn, f, q) : vn[nv];
+      const Vec3 nrm =
+          o.method == DistanceMethod::PointToSurface ? pseudonormal(baseline, bl, vn, f, q) : vn[nv];
       sign = (p - q).dot(nrm) < 0 ? -1.0 : 1.0;
     }
     d[i] = sign * dist;
@@ -327,26 +353,36 @@ SurfaceDistanceResult surface_distance(Mesh& followup, const Mesh& baseline, con
   return res;
 }
 
-// --- normalisation -------------------------------------------------------------------------------------------
+// --- normalisation
+// -------------------------------------------------------------------------------------------
 NormaliseResult normalise_distances(Mesh& mesh, const NormaliseOptions& o) {
   if (mesh.number_of_vertices() == 0) throw InvalidInput("normalise_distances: mesh has no vertices");
-  if (o.method == NormaliseMethod::FixedCap && !(o.cap_mm > 0) )
+  if (o.method == NormaliseMethod::FixedCap && !(o.cap_mm > 0))
     throw InvalidInput("normalise_distances: cap must be > 0 mm");
   const auto dm = mesh.property_map<VertexIndex, float>(prop::dist_followup_mm);
   if (!dm.second)
-    throw InvalidInput(std::string("normalise_distances: mesh has no float property ") + prop::dist_followup_mm +
-                       " (run surface_distance first)");
+    throw InvalidInput(std::string("normalise_distances: mesh has no float property ") +
+                       prop::dist_followup_mm + " (run surface_distance first)");
   std::vector<double> x;
   x.reserve(mesh.number_of_vertices());
   for (VertexIndex v : mesh.vertices()) {
     const double d = double(dm.first[v]);
     if (!std::isfinite(d))
-      throw InvalidInput("normalise_distances: vertex " + std::to_string(std::size_t(v)) + " has a non-finite distance");
+      throw InvalidInput("normalise_distances: vertex " + std::to_string(std::size_t(v)) +
+                         " has a non-finite distance");
     switch (o.quantity) {
-      case NormaliseQuantity::Absolute: x.push_back(std::abs(d)); break;
-      case NormaliseQuantity::Loss: x.push_back(std::max(0.0, -d)); break;
-      case NormaliseQuantity::Gain: x.push_back(std::max(0.0, d)); break;
-      case NormaliseQuantity::Signed: x.push_back(d); break;
+      case NormaliseQuantity::Absolute:
+        x.push_back(std::abs(d));
+        break;
+      case NormaliseQuantity::Loss:
+        x.push_back(std::max(0.0, -d));
+        break;
+      case NormaliseQuantity::Gain:
+        x.push_back(std::max(0.0, d));
+        break;
+      case NormaliseQuantity::Signed:
+        x.push_back(d);
+        break;
     }
   }
   NormaliseResult r;
@@ -355,7 +391,8 @@ NormaliseResult normalise_distances(Mesh& mesh, const NormaliseOptions& o) {
     r.lo = *std::min_element(x.begin(), x.end());
     r.hi = *std::max_element(x.begin(), x.end());
     const double span = r.hi - r.lo;
-    for (std::size_t i = 0; i < x.size(); ++i) g[i] = span > 0 ? std::clamp((x[i] - r.lo) / span, 0.0, 1.0) : 0.0;
+    for (std::size_t i = 0; i < x.size(); ++i)
+      g[i] = span > 0 ? std::clamp((x[i] - r.lo) / span, 0.0, 1.0) : 0.0;
   } else {
     const bool sgn = o.quantity == NormaliseQuantity::Signed;
     r.lo = sgn ? -o.cap_mm : 0.0;

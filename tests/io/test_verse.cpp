@@ -222,20 +222,11 @@ TEST_CASE("verse: the real VerSe sample (sub-verse004)", "[verse][real]") {
     const VertebraCentroid& c = ctd[i];
     CHECK(c.label == int(16 + i));
     CHECK((g.to_world(c.voxel) - c.world_mm).norm() < 1e-9);
-    // The nearest voxel lies in its own vertebra, or within a few voxels of it.
+    // The centroid's nearest voxel lies in its own vertebra.
     const Index3 n = g.nearest_voxel(c.world_mm);
     REQUIRE(g.contains(n[0], n[1], n[2]));
-    double nearest = std::numeric_limits<double>::infinity();
-    const int r = 5;
-    for (std::int64_t dk = -r; dk <= r; ++dk)
-      for (std::int64_t dj = -r; dj <= r; ++dj)
-        for (std::int64_t di = -r; di <= r; ++di) {
-          const std::int64_t a = n[0] + di, b = n[1] + dj, k = n[2] + dk;
-          if (g.contains(a, b, k) && mask.at(a, b, k) == c.label)
-            nearest = std::min(nearest, (g.to_world(a, b, k) - g.to_world(n[0], n[1], n[2])).norm());
-        }
     INFO("label " << c.label << ": centroid voxel " << c.voxel.transpose() << ", mask label there "
-                  << mask.at(n[0], n[1], n[2]) << ", nearest own-label voxel " << nearest << " mm away");
-    CHECK(nearest <= 3.0);
+                  << mask.at(n[0], n[1], n[2]));
+    CHECK(mask.at(n[0], n[1], n[2]) == c.label);
   }
 }

@@ -22,18 +22,22 @@ using FaceTraits = CGAL::AABB_traits<Kernel, FacePrimitive>;
 using FaceTree = CGAL::AABB_tree<FaceTraits>;
 using ClosestHint = FaceTree::Point_and_primitive_id;  // (closest point, face)
 
-inline Vec3 to_vec(const Point3& p) { return Vec3(p.x(), p.y(), p.z()); }
-inline Point3 to_point(const Vec3& v) { return Point3(v[0], v[1], v[2]); }
+inline Vec3 to_vec(const Point3& p) {
+  return Vec3(p.x(), p.y(), p.z());
+}
+inline Point3 to_point(const Vec3& v) {
+  return Point3(v[0], v[1], v[2]);
+}
 
 //! A triangle mesh as compact arrays (vertices in mesh.vertices() order, faces in mesh.faces() order).
 struct SurfaceArrays {
-  std::vector<VertexIndex> vertex;            // compact i → vertex descriptor
-  std::vector<Vec3> point;                    // compact i → position (mm)
-  std::vector<double> vertex_area;            // compact i → one third of the incident face areas (mm²)
-  std::vector<std::uint32_t> compact;         // std::size_t(vertex descriptor) → compact i
-  std::vector<Vec3> face_normal;              // std::size_t(face descriptor) → unit normal (0: degenerate)
+  std::vector<VertexIndex> vertex;     // compact i → vertex descriptor
+  std::vector<Vec3> point;             // compact i → position (mm)
+  std::vector<double> vertex_area;     // compact i → one third of the incident face areas (mm²)
+  std::vector<std::uint32_t> compact;  // std::size_t(vertex descriptor) → compact i
+  std::vector<Vec3> face_normal;       // std::size_t(face descriptor) → unit normal (0: degenerate)
   std::vector<std::array<std::uint32_t, 3>> tri;  // faces as compact vertex triples (source, target, next)
-  std::vector<FaceIndex> face;                // compact face → descriptor
+  std::vector<FaceIndex> face;                    // compact face → descriptor
   double area_mm2 = 0.0;
   std::int64_t border_edges = 0;
 };
@@ -64,7 +68,8 @@ inline SurfaceArrays make_surface_arrays(const Mesh& m, const std::string& what,
     const HalfedgeIndex h = m.halfedge(f);
     if (m.next(m.next(m.next(h))) != h)
       throw InvalidInput(what + ": face " + std::to_string(std::size_t(f)) + " is not a triangle");
-    const std::array<std::uint32_t, 3> t{s.compact[std::size_t(m.source(h))], s.compact[std::size_t(m.target(h))],
+    const std::array<std::uint32_t, 3> t{s.compact[std::size_t(m.source(h))],
+                                         s.compact[std::size_t(m.target(h))],
                                          s.compact[std::size_t(m.target(m.next(h)))]};
     const Vec3 n = (s.point[t[1]] - s.point[t[0]]).cross(s.point[t[2]] - s.point[t[0]]);
     const double a = 0.5 * n.norm();

@@ -9,7 +9,8 @@
 //! **Hausdorff distance** h(A, B) = max_{a ∈ A} min_{b ∈ B} |a − b| and H = max(h(A, B), h(B, A)):
 //! - VertexToVertex: a and b range over the vertices (the paper's measure; exact nearest neighbours, CGAL
 //!   kd-tree). Depends on the tessellation: two identical surfaces sampled differently are not at 0.
-//! - VertexToSurface (default): a over the vertices of A, b over the whole surface B (CGAL AABB tree). A lower
+//! - VertexToSurface (default): a over the vertices of A, b over the whole surface B (CGAL AABB tree). A
+//! lower
 //!   bound of the true surface-to-surface value, exact for any vertex.
 //! - BoundedError: the true surface-to-surface value within `error_bound_mm`
 //!   (CGAL::Polygon_mesh_processing::bounded_error_Hausdorff_distance, each direction, Sequential).
@@ -82,22 +83,23 @@ enum class SignMethod { Auto, InsideTest, PseudoNormal, None };
 const char* to_string(SignMethod s);  //!< "auto", "inside_test", "pseudonormal", "none"
 
 struct SurfaceDistanceOptions {
-  DistanceMethod method = DistanceMethod::PointToSurface;  //!< nearest point of the surface, or nearest vertex
-  SignMethod sign = SignMethod::Auto;                      //!< see the file comment
-  bool parallel = true;  //!< per-vertex queries in parallel (TBB); identical results either way
+  DistanceMethod method =
+      DistanceMethod::PointToSurface;  //!< nearest point of the surface, or nearest vertex
+  SignMethod sign = SignMethod::Auto;  //!< see the file comment
+  bool parallel = true;                //!< per-vertex queries in parallel (TBB); identical results either way
 };
 
 struct SurfaceDistanceResult {
   std::int64_t vertices = 0;
   SignMethod sign_used = SignMethod::None;  //!< InsideTest, PseudoNormal or None (never Auto)
-  std::string sign_reason;                  //!< "closed baseline", "open baseline: 12 border edges", "requested"
-  double min_mm = 0.0, max_mm = 0.0;        //!< of the signed d
-  double mean_mm = 0.0;                     //!< mean of d over the vertices
-  double mean_abs_mm = 0.0;                 //!< mean of |d|
-  double rms_mm = 0.0;                      //!< sqrt(mean d²)
-  double hausdorff_mm = 0.0;                //!< max |d|: one-sided Hausdorff follow-up → baseline
-  std::int64_t hausdorff_vertex = -1;       //!< where (lowest vertex index among ties)
-  std::int64_t inside_vertices = 0;         //!< vertices with d < 0 (bone lost)
+  std::string sign_reason;             //!< "closed baseline", "open baseline: 12 border edges", "requested"
+  double min_mm = 0.0, max_mm = 0.0;   //!< of the signed d
+  double mean_mm = 0.0;                //!< mean of d over the vertices
+  double mean_abs_mm = 0.0;            //!< mean of |d|
+  double rms_mm = 0.0;                 //!< sqrt(mean d²)
+  double hausdorff_mm = 0.0;           //!< max |d|: one-sided Hausdorff follow-up → baseline
+  std::int64_t hausdorff_vertex = -1;  //!< where (lowest vertex index among ties)
+  std::int64_t inside_vertices = 0;    //!< vertices with d < 0 (bone lost)
 };
 
 //! Signed distance of every follow-up vertex to the registered baseline, written to `v:dist_followup_mm`.
@@ -116,14 +118,14 @@ const char* to_string(NormaliseMethod m);    //!< "minmax", "cap"
 const char* to_string(NormaliseQuantity q);  //!< "absolute", "loss", "gain", "signed"
 
 struct NormaliseOptions {
-  NormaliseMethod method = NormaliseMethod::MinMax;        //!< per bone (the paper), or a fixed cap
+  NormaliseMethod method = NormaliseMethod::MinMax;          //!< per bone (the paper), or a fixed cap
   NormaliseQuantity quantity = NormaliseQuantity::Absolute;  //!< which part of d scores (file comment)
-  double cap_mm = 2.0;                                     //!< FixedCap: x of cap_mm (or more) scores 1 (> 0)
+  double cap_mm = 2.0;  //!< FixedCap: x of cap_mm (or more) scores 1 (> 0)
 };
 
 struct NormaliseResult {
-  double lo = 0.0, hi = 0.0;      //!< the x mapped to 0 and to 1 (mm; FixedCap: 0 and cap, Signed: ±cap)
-  std::int64_t clamped = 0;       //!< FixedCap: vertices clamped to 0 or 1 from beyond
+  double lo = 0.0, hi = 0.0;  //!< the x mapped to 0 and to 1 (mm; FixedCap: 0 and cap, Signed: ±cap)
+  std::int64_t clamped = 0;   //!< FixedCap: vertices clamped to 0 or 1 from beyond
 };
 
 //! Normalises `v:dist_followup_mm` into `v:geom_norm` (float in [0, 1], overwritten if present).
