@@ -47,7 +47,7 @@ endfunction()
 
 osteomap_module(core PUBLIC_DEPS Eigen3::Eigen PRIVATE_DEPS TBB::tbb)
 osteomap_module(io PUBLIC_DEPS osteomap::core
-  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json TBB::tbb)
 osteomap_module(algorithms PUBLIC_DEPS osteomap::core
   PRIVATE_DEPS osteomap::io CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json)
 target_compile_definitions(osteomap_core PUBLIC OSTEOMAP_VERSION="${PROJECT_VERSION}")

@@ -35,10 +35,10 @@ CGAL::Orientation orient2(const P2& a, const P2& b, const P2& q) {
   return CGAL::orientation(a, b, q);
 }
 
-// Orientation of (a, b, q + (ε, ε²)) for infinitesimal ε > 0: never collinear unless a and b project to
-// the same point (then the caller's triangle has zero projected area and was skipped).
-int orient2d_sos(const P2& a, const P2& b, const P2& q) {
-  const auto o = orient2(a, b, q);
+// Orientation of (a, b, q + (ε, ε²)) for infinitesimal ε > 0, given o = orient2(a, b, q): never collinear
+// unless a and b project to the same point (then the caller's triangle has zero projected area and was
+// skipped).
+int orient2d_sos(CGAL::Orientation o, const P2& a, const P2& b) {
   if (o != CGAL::COLLINEAR) return int(o);
   // det[b − a, q − a + (ε, ε²)] = o + (bx − ax)·ε² − (by − ay)·ε
   if (b.y() != a.y()) return a.y() > b.y() ? 1 : -1;
@@ -236,25 +236,37 @@ void VoxelClassifier::Impl::build_exact() {
   auto& touch = touch_blocks[blk];
   const std::uint32_t t_end = std::uint32_t(std::min(tris.size(), (blk + 1) * kBlock));
   for (std::uint32_t t = std::uint32_t(blk * kBlock); t < t_end; ++t) {
-    const auto u = utri(t);
-    const P2 a(u[0].x(), u[0].y()), b(u[1].x(), u[1].y()), c(u[2].x(), u[2].y());
+    const P3& u0 = uvert[tris[t][0]];
+    const P3& u1 = uvert[tris[t][1]];
+    const P3& u2 = uvert[tris[t][2]];
+    // Most triangles hold no lattice point of the (i, j) plane: rejected on their box alone.
+    const std::int64_t ia =
+        std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({u0.x(), u1.x(), u2.x()}))));
+    const std::int64_t ib =
+        std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({u0.x(), u1.x(), u2.x()}))));
+    if (ia > ib) continue;
+    const std::int64_t ja =
+        std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({u0.y(), u1.y(), u2.y()}))));
+    const std::int64_t jb =
+        std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({u0.y(), u1.y(), u2.y()}))));
+    if (ja > jb) continue;
+    const P2 a(u0.x(), u0.y()), b(u1.x(), u1.y()), c(u2.x(), u2.y());
     const auto sigma = CGAL::orientation(a, b, c);
-    const std::int64_t ia = std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({a.x(), b.x(), c.x()}))));
-    const std::int64_t ib = std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({a.x(), b.x(), c.x()}))));
-    const std::int64_t ja = std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({a.y(), b.y(), c.y()}))));
-    const std::int64_t jb = std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({a.y(), b.y(), c.y()}))));
-    if (ia > ib || ja > jb) continue;
-    const double zlo = std::min({u[0].z(), u[1].z(), u[2].z()}), zhi = std::max({u[0].z(), u[1].z(), u[2].z()});
-    const Vec3 p0(u[0].x(), u[0].y(), u[0].z()), p1(u[1].x(), u[1].y(), u[1].z()), p2(u[2].x(), u[2].y(), u[2].z());
+    const double zlo = std::min({u0.z(), u1.z(), u2.z()}), zhi = std::max({u0.z(), u1.z(), u2.z()});
+    const Vec3 p0(u0.x(), u0.y(), u0.z()), p1(u1.x(), u1.y(), u1.z()), p2(u2.x(), u2.y(), u2.z());
     const Vec3 n = (p1 - p0).cross(p2 - p0);
     const double span = (p1 - p0).cwiseAbs().maxCoeff() + (p2 - p0).cwiseAbs().maxCoeff();
+    const double amp = n.norm() / std::abs(n[2]);  // 1/|cos| of the normal's angle to the rays
+    // A touch only matters to voxel centres (integer k) within its depth range: others are not kept.
+    auto touches_centre = [](double lo, double hi) { return std::ceil(lo) <= std::floor(hi); };
     for (std::int64_t j = ja; j <= jb; ++j)
       for (std::int64_t i = ia; i <= ib; ++i) {
         const P2 q(static_cast<double>(i), static_cast<double>(j));
         const auto o0 = orient2(a, b, q), o1 = orient2(b, c, q), o2 = orient2(c, a, q);
         const std::uint32_t row = std::uint32_t((i - i0) + ni * (j - j0));
         if (sigma == CGAL::COLLINEAR) {  // parallel to the rays: never crossed, maybe touched
-          if (o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR)
+          if (o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR &&
+              touches_centre(zlo, zhi))
             touch.push_back({row, Vertical{zlo, zhi, t}});
           continue;
         }
@@ -264,13 +276,13 @@ void VoxelClassifier::Impl::build_exact() {
         const double dx = double(i) - p0[0], dy = double(j) - p0[1];
         const double z = p0[2] - (n[0] * dx + n[1] * dy) / n[2];
         // Generous bound on the rounding error of z (a few ulps of each term, amplified by 1/|n_k|).
-        const double err =
-            1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * (n.norm() / std::abs(n[2]));
+        const double err = 1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * amp;
         if (on_edge) {
           // The row meets the closed triangle in one point, at depth z: only a voxel centre there can lie on it.
-          touch.push_back({row, Vertical{z - err, z + err, t}});
+          if (touches_centre(z - err, z + err)) touch.push_back({row, Vertical{z - err, z + err, t}});
           const int s = int(sigma);
-          if (orient2d_sos(a, b, q) != s || orient2d_sos(b, c, q) != s || orient2d_sos(c, a, q) != s) continue;
+          if (orient2d_sos(o0, a, b) != s || orient2d_sos(o1, b, c) != s || orient2d_sos(o2, c, a) != s)
+            continue;
         }
         cross.push_back({row, Crossing{z, err, t, std::int8_t(int(sigma))}});
       }

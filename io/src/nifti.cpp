@@ -1,9 +1,16 @@
 #include "osteomap/io/nifti.h"
 
 #include <nifti2_io.h>
+#include <sys/mman.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_pipeline.h>
+#include <tbb/task_arena.h>
+#include <tbb/task_group.h>
 #include <zlib.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <cerrno>
 #include <cmath>
@@ -299,19 +306,69 @@ RawHeader read_raw_header(const std::string& path) {
   fail<IoError>(path, msg);
 }
 
-//! Reads the `expected` voxel bytes that follow byte `offset` of `data_file` (decompressed when gzip'd), in
-//! the file's byte order. niftilib's own loader is not used for this: nifti_read_buffer() silently replaces
-//! NaN and infinite floats by 0, which would turn a NaN label into background and NaN grey values into 0. The
-//! buffer grows with the data actually found, so a truncated file with an absurd header allocates little.
+// ------------------------------------------------------------------------------------------------ memory
+
+//! v.resize(n) for a new, large buffer. On Linux the buffer is first marked for transparent huge pages and
+//! populated in one call: faulting hundreds of MB in 4 KiB page by page is what reading and writing big
+//! volumes used to spend most of their time on (seconds per GB on a VM), far more than zlib. Both calls are
+//! hints; where they are unknown or refused nothing changes.
+template <class T>
+void resize_large(std::vector<T>& v, std::size_t n) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  constexpr std::uintptr_t kHuge = std::uintptr_t(1) << 21;
+  if (v.empty() && n * sizeof(T) >= 4 * kHuge) {
+    v.reserve(n);
+    const std::uintptr_t b = (reinterpret_cast<std::uintptr_t>(v.data()) + kHuge - 1) & ~(kHuge - 1);
+    const std::uintptr_t e = reinterpret_cast<std::uintptr_t>(v.data() + n) & ~(kHuge - 1);
+    if (e > b) {
+      ::madvise(reinterpret_cast<void*>(b), e - b, MADV_HUGEPAGE);
+#ifdef MADV_POPULATE_WRITE
+      ::madvise(reinterpret_cast<void*>(b), e - b, MADV_POPULATE_WRITE);
+#endif
+    }
+  }
+#endif
+  v.resize(n);
+}
+
+// ------------------------------------------------------------------------------------------------ reading
+
+//! Voxel bytes are decompressed and converted in chunks of this size (a multiple of every voxel size; above
+//! twice the zlib buffer, so that zlib inflates straight into the chunk).
+constexpr std::int64_t kReadChunk = std::int64_t(4) << 20;
+//! Deflate cannot expand data by more than 1032:1 (zlib's documented maximum): a compressed file claiming
+//! more voxel bytes than that is truncated, whatever its header says.
+constexpr double kMaxDeflateRatio = 1032.0;
+
+//! Waits for a task group's tasks, also when an exception leaves the scope (before the buffers they use go).
+struct TaskGroupWait {
+  tbb::task_group& tg;
+  ~TaskGroupWait() {
+    try {
+      tg.wait();
+    } catch (...) {
+    }
+  }
+};
+
+//! Streams the `expected` voxel bytes that follow byte `offset` of `data_file` (decompressed when gzip'd),
+//! in order, in chunks of whole voxels swapped to native byte order (`swapsize` > 1: swap). niftilib's own
+//! loader is not used for this: nifti_read_buffer() silently replaces NaN and infinite floats by 0, which
+//! would turn a NaN label into background and NaN grey values into 0.
+//! allocate() is called once it is known that the file can hold every voxel (the size on disk for raw data;
+//! for gzip, the 1032:1 bound of deflate), so a truncated file with an absurd header allocates nothing;
+//! then sink(bytes, first_voxel, count) for each chunk, one chunk at a time, in order; the conversion of a
+//! chunk overlaps with the decompression of the next (a TBB task). The sink must not throw.
 //! \throw IoError naming `path` for a truncated file or a corrupt compressed stream.
-std::vector<unsigned char> read_voxel_bytes(const std::string& path, const std::string& data_file,
-                                            std::int64_t offset, std::int64_t expected) {
+template <class Allocate, class Sink>
+void stream_voxels(const std::string& path, const std::string& data_file, std::int64_t offset,
+                   std::int64_t expected, int nbyper, int swapsize, Allocate&& allocate, Sink&& sink) {
   errno = 0;
   GzPtr f(gzopen(data_file.c_str(), "rb"));
   if (!f)
     fail<IoError>(path, "cannot open the voxel data file " + data_file + ": " +
                             (errno ? std::strerror(errno) : "zlib failure"));
-  gzbuffer(f.get(), 1u << 17);
+  gzbuffer(f.get(), 1u << 20);
   // Reads up to `want` bytes into dst; returns how many arrived (short at the end of the file).
   // \throw IoError when zlib finds the compressed data corrupt (bad deflate data or CRC).
   auto read_into = [&](unsigned char* dst, std::int64_t want) {
@@ -333,26 +390,40 @@ std::vector<unsigned char> read_voxel_bytes(const std::string& path, const std::
     skipped += n;
   }
 
-  std::vector<unsigned char> data;
-  std::int64_t got = 0;
+  std::error_code ec;
+  const auto size = fs::file_size(data_file, ec);
   if (gzdirect(f.get())) {
-    // Uncompressed: the size on disk tells whether everything is there before the buffer is allocated.
-    std::error_code ec;
-    const auto size = fs::file_size(data_file, ec);
+    // Uncompressed: the size on disk tells whether everything is there.
     const std::int64_t found = ec ? 0 : std::max<std::int64_t>(0, std::int64_t(size) - offset);
     if (found < expected) throw_truncated(path, data_file, expected, found);
-    data.resize(std::size_t(expected));
-    got = read_into(data.data(), expected);
-  } else {
-    while (got < expected) {
-      const std::int64_t next = std::min<std::int64_t>(expected, std::max<std::int64_t>(2 * got, 1 << 24));
-      data.resize(std::size_t(next));
-      const std::int64_t n = read_into(data.data() + got, next - got);
-      got += n;
-      if (got < next) break;
-    }
+  } else if (!ec && double(offset) + double(expected) > kMaxDeflateRatio * double(size) + 65536.0) {
+    // More than the file can hold: count what is there (in the small buffer) for the message.
+    std::int64_t found = 0;
+    for (std::int64_t n; (n = read_into(scratch.data(), std::int64_t(scratch.size()))) > 0;) found += n;
+    throw_truncated(path, data_file, expected, found);
   }
-  if (got < expected) throw_truncated(path, data_file, expected, got);
+  allocate();
+
+  const std::int64_t chunk = std::min(kReadChunk, expected);
+  std::vector<unsigned char> buf[2];
+  for (auto& b : buf) resize_large(b, std::size_t(chunk));
+  tbb::task_group tg;
+  TaskGroupWait wait_on_exit{tg};
+  std::int64_t got = 0;
+  for (int cur = 0; got < expected; cur ^= 1) {
+    const std::int64_t want = std::min(chunk, expected - got);
+    const std::int64_t n = read_into(buf[cur].data(), want);
+    if (n < want) throw_truncated(path, data_file, expected, got + n);
+    tg.wait();  // the previous chunk is converted: its buffer (the other one) is free
+    unsigned char* bytes = buf[cur].data();
+    const std::int64_t first = got / nbyper, count = n / nbyper;
+    tg.run([&sink, bytes, first, count, swapsize] {
+      if (swapsize > 1) nifti_swap_Nbytes(count, swapsize, bytes);
+      sink(static_cast<const unsigned char*>(bytes), first, count);
+    });
+    got += n;
+  }
+  tg.wait();
   // Reading on to the end of the stream makes zlib verify the gzip trailer (CRC and length); a stream cut
   // inside its trailer still holds every voxel but is a damaged copy all the same.
   unsigned char extra = 0;
@@ -361,14 +432,12 @@ std::vector<unsigned char> read_voxel_bytes(const std::string& path, const std::
   if (!gzdirect(f.get()) && !zlib_problem(f.get(), data_file).empty())
     fail<IoError>(path, "truncated: the gzip stream ends inside its trailer (" +
                             zlib_problem(f.get(), data_file) + ")");
-  return data;
 }
 
-//! Header read and validated (by us and by niftilib), voxel bytes in native order, affine chosen.
+//! Header read and validated (by us and by niftilib), affine chosen; the voxels are streamed by read_voxels.
 struct Loaded {
   RawHeader raw;
   NimPtr nim;  // header only: nim->data stays null
-  std::vector<unsigned char> bytes;
   Grid grid;
   std::string affine_source;
 };
@@ -387,7 +456,18 @@ nifti_dmat44 to_nifti(const Mat4& a) {
   return m;
 }
 
-Loaded load(const std::string& path) {
+//! The first voxel that cannot be converted: its index and what is wrong with it (" holds ..."). The
+//! message is made once the grid is known, after the voxel data (truncation is reported first).
+struct BadVoxel {
+  std::int64_t index = -1;
+  std::string what;
+};
+
+//! Reads `path`: header, then the voxels through sink(bytes, first_voxel, count) (see stream_voxels), after
+//! prepare(header) (which allocates); then the affine. Errors come in that order: header, truncated or
+//! corrupt voxel data, affine, and last (thrown here) the first voxel recorded in `bad`.
+template <class Prepare, class Sink>
+Loaded load(const std::string& path, Prepare&& prepare, Sink&& sink, const BadVoxel& bad) {
   quiet_niftilib();
   Loaded out;
   out.raw = read_raw_header(path);
@@ -401,9 +481,10 @@ Loaded load(const std::string& path) {
     fail<IoError>(path, "niftilib and osteomap disagree on the header (corrupt file?)");
 
   const std::string data_file = nim.iname ? nim.iname : path;
-  out.bytes = read_voxel_bytes(path, data_file, nim.iname_offset, raw.data_bytes);
-  if (nim.swapsize > 1 && nim.byteorder != nifti_short_order())
-    nifti_swap_Nbytes(raw.nvox, nim.swapsize, out.bytes.data());
+  const bool swap = nim.swapsize > 1 && nim.byteorder != nifti_short_order();
+  stream_voxels(
+      path, data_file, nim.iname_offset, raw.data_bytes, raw.nbyper, swap ? nim.swapsize : 0,
+      [&] { prepare(raw); }, sink);
 
   Mat4 a = Mat4::Identity();
   if (nim.sform_code > 0) {
@@ -421,6 +502,7 @@ Loaded load(const std::string& path) {
   } catch (const InvalidInput& e) {
     fail<InvalidInput>(path, out.affine_source + ": " + e.what());
   }
+  if (bad.index >= 0) fail<InvalidInput>(path, voxel_string(out.grid, std::size_t(bad.index)) + bad.what);
   return out;
 }
 
@@ -437,45 +519,59 @@ void fill_info(NiftiInfo* info, const Loaded& l, double slope, double inter) {
 // ------------------------------------------------------------------------------------------------
 // conversions
 
-//! Voxel i of a buffer of T in native byte order.
+//! Converts `count` stored values of type T (native byte order) to grey levels dst[0..count), scaled;
+//! records the first one beyond float32 in `bad` (and stops there).
 template <class T>
-T value_at(const std::vector<unsigned char>& bytes, std::size_t i) {
-  T v;
-  std::memcpy(&v, bytes.data() + i * sizeof(T), sizeof(T));
-  return v;
-}
-
-template <class T>
-void convert_image(const std::vector<unsigned char>& src, std::vector<float>& dst, double slope, double inter,
-                   const std::string& path, const Grid& g) {
-  for (std::size_t i = 0; i < dst.size(); ++i) {
-    const double v = double(value_at<T>(src, i)) * slope + inter;
+void convert_image(const unsigned char* src, std::int64_t first, std::int64_t count, float* dst, double slope,
+                   double inter, BadVoxel& bad) {
+  for (std::int64_t i = 0; i < count; ++i) {
+    T s;
+    std::memcpy(&s, src + std::size_t(i) * sizeof(T), sizeof(T));
+    const double v = double(s) * slope + inter;
     const float f = float(v);
-    if (std::isfinite(v) && !std::isfinite(f))
-      fail<InvalidInput>(path, voxel_string(g, i) + " holds " + num(v) + ", beyond the float32 range");
+    if (std::isfinite(v) && !std::isfinite(f)) {
+      bad = {first + i, " holds " + num(v) + ", beyond the float32 range"};
+      return;
+    }
     dst[i] = f;
   }
 }
 
+//! The same for labels: integers as stored, integral floats; records the first value that is not an int32.
 template <class T>
-void convert_labels(const std::vector<unsigned char>& src, std::vector<std::int32_t>& dst,
-                    const std::string& path, const Grid& g) {
-  for (std::size_t i = 0; i < dst.size(); ++i) {
-    const T v = value_at<T>(src, i);
+void convert_labels(const unsigned char* src, std::int64_t first, std::int64_t count, std::int32_t* dst,
+                    BadVoxel& bad) {
+  for (std::int64_t i = 0; i < count; ++i) {
+    T v;
+    std::memcpy(&v, src + std::size_t(i) * sizeof(T), sizeof(T));
     if constexpr (std::is_floating_point_v<T>) {
       const double d = double(v);
-      if (!std::isfinite(d) || d != std::floor(d))
-        fail<InvalidInput>(path, voxel_string(g, i) + " holds " + num(d) + ", not an integer label");
+      if (!std::isfinite(d) || d != std::floor(d)) {
+        bad = {first + i, " holds " + num(d) + ", not an integer label"};
+        return;
+      }
       if (d < double(std::numeric_limits<std::int32_t>::min()) ||
-          d > double(std::numeric_limits<std::int32_t>::max()))
-        fail<InvalidInput>(path, voxel_string(g, i) + " holds label " + num(d) + ", outside the int32 range");
+          d > double(std::numeric_limits<std::int32_t>::max())) {
+        bad = {first + i, " holds label " + num(d) + ", outside the int32 range"};
+        return;
+      }
     } else {
-      if (!fits_int32(v))
-        fail<InvalidInput>(
-            path, voxel_string(g, i) + " holds label " + std::to_string(v) + ", outside the int32 range");
+      if (!fits_int32(v)) {
+        bad = {first + i, " holds label " + std::to_string(v) + ", outside the int32 range"};
+        return;
+      }
     }
     dst[i] = std::int32_t(v);
   }
+}
+
+//! std::round (to nearest, halves away from zero) without the libm call: below 2^52 the fraction left by
+//! truncation is exact, and above it every double is an integer already.
+inline double round_half_away(double x) {
+  if (!(std::abs(x) < 4503599627370496.0)) return std::round(x);  // 2^52; also NaN and ±inf
+  const double t = std::copysign(double(std::int64_t(x)), x);     // keeps the sign of -0.4 → -0
+  const double f = x - t;
+  return f >= 0.5 ? t + 1.0 : f <= -0.5 ? t - 1.0 : t;
 }
 
 //! Converts one value to the stored type T, rounding to nearest for integer T.
@@ -488,7 +584,7 @@ bool to_stored(V v, T& out) {
     if constexpr (std::is_integral_v<V>) return std::int64_t(out) == std::int64_t(v);  // exact for labels
     return true;
   } else {
-    const double r = std::round(double(v));
+    const double r = round_half_away(double(v));
     double lo = 0, hi_excl = 0;
     integer_range<T>(lo, hi_excl);
     if (!(r >= lo && r < hi_excl)) return false;  // also rejects NaN
@@ -497,13 +593,28 @@ bool to_stored(V v, T& out) {
   }
 }
 
+//! Checks that every value fits the stored type T. \throw InvalidInput naming the first that does not
+//! (the lowest index, whatever the thread count).
 template <class T, class V>
-void fill_output(const std::vector<V>& src, T* dst, const std::string& path, const Grid& g, int dt) {
-  for (std::size_t i = 0; i < src.size(); ++i) {
-    if (!to_stored(src[i], dst[i]))
-      fail<InvalidInput>(path, "value " + num(double(src[i])) + " at " + voxel_string(g, i) +
-                                   " cannot be stored as " + datatype_name(dt));
-  }
+void check_storable(const std::vector<V>& src, const std::string& path, const Grid& g, int dt) {
+  std::atomic<std::size_t> first_bad{src.size()};
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, src.size(), std::size_t(1) << 16),
+                    [&](const tbb::blocked_range<std::size_t>& r) {
+                      if (r.begin() >= first_bad.load(std::memory_order_relaxed)) return;
+                      for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                        T t;
+                        if (!to_stored(src[i], t)) {
+                          std::size_t cur = first_bad.load(std::memory_order_relaxed);
+                          while (i < cur && !first_bad.compare_exchange_weak(cur, i)) {
+                          }
+                          return;
+                        }
+                      }
+                    });
+  const std::size_t i = first_bad.load();
+  if (i < src.size())
+    fail<InvalidInput>(path, "value " + num(double(src[i])) + " at " + voxel_string(g, i) +
+                                 " cannot be stored as " + datatype_name(dt));
 }
 
 //! Sets sform (the affine, code 1), qform (its quaternion form, code 1), pixdim and units of `nim`.
@@ -535,12 +646,11 @@ void set_geometry(nifti_image& nim, const Grid& g) {
   nim.time_units = NIFTI_UNITS_UNKNOWN;
 }
 
-//! Checks the file niftilib wrote: it exists and holds `expected` bytes (decompressed size from the gzip
-//! trailer).
+//! Checks the file written: it exists and holds `expected` bytes (decompressed size from the gzip trailer).
 void verify_written(const std::string& path, const std::string& file, std::int64_t expected, bool gz) {
   std::error_code ec;
   const auto size = fs::file_size(file, ec);
-  if (ec) fail<IoError>(path, "write failed: niftilib did not create the file");
+  if (ec) fail<IoError>(path, "write failed: the file was not created");
   if (!gz) {
     if (std::int64_t(size) != expected)
       fail<IoError>(path, "write failed: " + std::to_string(size) + " of " + std::to_string(expected) +
@@ -561,6 +671,147 @@ void verify_written(const std::string& path, const std::string& file, std::int64
     fail<IoError>(path, "write failed: incomplete compressed file (disk full?)");
 }
 
+// ------------------------------------------------------------------------------------------------ writing
+
+//! zlib level of the .nii.gz osteomap writes. On CT volumes (noise in the low bits) level 2 gives the size
+//! of zlib's default level 6 (within 0.1% on the VerSe-sized bench volume) five times faster; masks come
+//! out larger than at level 6 (1.4 vs 0.3 MB for 315 MB of int16 labels), which is still nothing.
+constexpr int kGzipLevel = 2;
+//! The stream (header + voxels) is deflated in independent jobs of this many bytes (a multiple of every
+//! voxel size), in parallel, each primed with the 32 KiB before it (as pigz does) and ended on a byte
+//! boundary (Z_SYNC_FLUSH), so that the jobs concatenate into one ordinary gzip member. The bytes written do
+//! not depend on the thread count.
+constexpr std::int64_t kWriteChunk = std::int64_t(1) << 20;
+constexpr std::int64_t kDictBytes = 32768;
+
+//! The bytes niftilib puts before the voxels of `nim` written as one .nii file: the NIfTI-1 header, or the
+//! NIfTI-2 header when a dimension does not fit NIfTI-1 (as niftilib 3's writer decides), and the 4-byte
+//! extender (no extensions), up to vox_offset.
+std::vector<unsigned char> header_bytes(const std::string& path, nifti_image& nim) {
+  nim.nifti_type = NIFTI_FTYPE_NIFTI1_1;
+  nifti_set_iname_offset(&nim, 1);
+  std::vector<unsigned char> out;
+  nifti_1_header h1;
+  // Dimensions beyond int16 go to NIfTI-2 directly (niftilib's conversion would print a notice first).
+  const bool big = std::max({nim.nx, nim.ny, nim.nz}) > kMaxNifti1Dim;
+  if (!big && nifti_convert_nim2n1hdr(&nim, &h1) == 0) {
+    out.assign(reinterpret_cast<const unsigned char*>(&h1), reinterpret_cast<const unsigned char*>(&h1 + 1));
+  } else {
+    nifti_set_iname_offset(&nim, 2);
+    nifti_2_header h2;
+    if (nifti_convert_nim2n2hdr(&nim, &h2) != 0) fail<IoError>(path, "niftilib cannot make a header");
+    out.assign(reinterpret_cast<const unsigned char*>(&h2), reinterpret_cast<const unsigned char*>(&h2 + 1));
+  }
+  if (nim.iname_offset < std::int64_t(out.size()) + 4 || nim.iname_offset % 8 != 0)
+    fail<IoError>(path, "niftilib sets an unexpected voxel offset " + std::to_string(nim.iname_offset));
+  out.resize(std::size_t(nim.iname_offset), 0);  // extender {0, 0, 0, 0}: no extensions; padding
+  return out;
+}
+
+struct FileClose {
+  void operator()(std::FILE* f) const { std::fclose(f); }
+};
+using FilePtr = std::unique_ptr<std::FILE, FileClose>;
+
+//! Writes header + voxels to `file`, deflated when gz. fill(first_voxel, count, dst) writes voxels in the
+//! stored type and byte order; it is called in parallel on disjoint ranges.
+//! \throw IoError naming `path` when writing fails.
+template <class Fill>
+void write_stream(const std::string& path, std::FILE* file, const std::vector<unsigned char>& header,
+                  std::int64_t nvox, int nbyper, bool gz, Fill&& fill) {
+  const std::int64_t hdr = std::int64_t(header.size()), total = hdr + nvox * nbyper;
+  // Bytes [b, e) of the stream: header then voxels (hdr and b are multiples of nbyper: whole voxels).
+  auto fill_stream = [&](std::int64_t b, std::int64_t e, unsigned char* dst) {
+    if (b < hdr) {
+      const std::int64_t n = std::min(e, hdr) - b;
+      std::memcpy(dst, header.data() + b, std::size_t(n));
+      dst += n;
+      b += n;
+    }
+    if (b < e) fill((b - hdr) / nbyper, (e - b) / nbyper, dst);
+  };
+  auto put = [&](const void* p, std::size_t n) {
+    if (n && std::fwrite(p, 1, n, file) != n)
+      fail<IoError>(path, std::string("write failed: ") + std::strerror(errno) + " (disk full?)");
+  };
+  if (gz) {
+    const unsigned char xfl = kGzipLevel == 9 ? 2 : kGzipLevel < 2 ? 4 : 0;  // as zlib's gzip header
+    const unsigned char head[10] = {0x1f, 0x8b, 8, 0, 0, 0, 0, 0, xfl, 3};  // deflate, no name, mtime 0, Unix
+    put(head, sizeof head);
+  }
+  struct Job {
+    std::int64_t begin = 0, end = 0;
+    std::vector<unsigned char> bytes;  // deflated (gz) or plain
+    uLong crc = 0;
+  };
+  const std::int64_t njobs = (total + kWriteChunk - 1) / kWriteChunk;
+  std::int64_t next = 0;
+  uLong crc = crc32(0L, Z_NULL, 0);
+  const int tokens = 2 * tbb::this_task_arena::max_concurrency();
+  tbb::parallel_pipeline(
+      std::size_t(std::max(tokens, 2)),
+      tbb::make_filter<void, std::int64_t>(tbb::filter_mode::serial_in_order,
+                                           [&](tbb::flow_control& fc) -> std::int64_t {
+                                             if (next >= njobs) {
+                                               fc.stop();
+                                               return 0;
+                                             }
+                                             return next++;
+                                           }) &
+          tbb::make_filter<std::int64_t, Job>(
+              tbb::filter_mode::parallel,
+              [&](std::int64_t c) {
+                Job job;
+                job.begin = c * kWriteChunk;
+                job.end = std::min(total, job.begin + kWriteChunk);
+                const std::size_t n = std::size_t(job.end - job.begin);
+                if (!gz) {
+                  job.bytes.resize(n);
+                  fill_stream(job.begin, job.end, job.bytes.data());
+                  return job;
+                }
+                std::vector<unsigned char> in(n + std::size_t(kDictBytes));
+                const std::int64_t dict = std::min(kDictBytes, job.begin);
+                fill_stream(job.begin - dict, job.end, in.data());
+                job.crc = crc32(0L, in.data() + dict, uInt(n));
+                z_stream z{};
+                if (deflateInit2(&z, kGzipLevel, Z_DEFLATED, -15, 8, Z_DEFAULT_STRATEGY) != Z_OK)
+                  fail<IoError>(path, "write failed: zlib cannot start (out of memory?)");
+                if (dict > 0) deflateSetDictionary(&z, in.data(), uInt(dict));
+                const bool last = job.end == total;
+                job.bytes.resize(deflateBound(&z, uLong(n)) + 64);
+                z.next_in = in.data() + dict;
+                z.avail_in = uInt(n);
+                std::size_t done = 0;
+                int rc = Z_OK;
+                for (;;) {
+                  z.next_out = job.bytes.data() + done;
+                  z.avail_out = uInt(job.bytes.size() - done);
+                  rc = deflate(&z, last ? Z_FINISH : Z_SYNC_FLUSH);
+                  done = job.bytes.size() - z.avail_out;
+                  if (z.avail_out != 0 || rc == Z_STREAM_END) break;
+                  job.bytes.resize(job.bytes.size() * 2);
+                }
+                deflateEnd(&z);
+                if (rc != (last ? Z_STREAM_END : Z_OK) || z.avail_in != 0)
+                  fail<IoError>(path, "write failed: zlib error " + std::to_string(rc));
+                job.bytes.resize(done);
+                return job;
+              }) &
+          tbb::make_filter<Job, void>(tbb::filter_mode::serial_in_order, [&](const Job& job) {
+            put(job.bytes.data(), job.bytes.size());
+            if (gz) crc = crc32_combine(crc, job.crc, z_off_t(job.end - job.begin));
+          }));
+  if (gz) {
+    const auto isize = std::uint32_t(std::uint64_t(total));
+    const unsigned char tail[8] = {(unsigned char)(crc),         (unsigned char)(crc >> 8),
+                                   (unsigned char)(crc >> 16),   (unsigned char)(crc >> 24),
+                                   (unsigned char)(isize),       (unsigned char)(isize >> 8),
+                                   (unsigned char)(isize >> 16), (unsigned char)(isize >> 24)};
+    put(tail, sizeof tail);
+  }
+}
+
 template <class V>
 void write_volume(const std::string& path, const Volume<V>& vol, NiftiDatatype type) {
   quiet_niftilib();
@@ -574,76 +825,95 @@ void write_volume(const std::string& path, const Volume<V>& vol, NiftiDatatype t
   const int dt = int(type);
   if (bytes_per_voxel(dt) == 0)
     fail<InvalidInput>(path, "unsupported output datatype code " + std::to_string(dt));
+  visit_datatype(dt, [&](auto tag) { check_storable<decltype(tag)>(vol.data, path, g, dt); });
 
+  // The header as niftilib makes it (no voxel buffer: the voxels are converted chunk by chunk).
   const std::int64_t dims[8] = {3, g.nx(), g.ny(), g.nz(), 1, 1, 1, 1};
-  NimPtr nim(nifti_make_new_nim(dims, dt, 1));
-  if (!nim || !nim->data) fail<IoError>(path, "cannot allocate the NIfTI image (out of memory?)");
-  visit_datatype(dt, [&](auto tag) {
-    using T = decltype(tag);
-    fill_output(vol.data, static_cast<T*>(nim->data), path, g, dt);
-  });
+  NimPtr nim(nifti_make_new_nim(dims, dt, 0));
+  if (!nim) fail<IoError>(path, "cannot allocate the NIfTI image (out of memory?)");
   set_geometry(*nim, g);
   nim->scl_slope = 1.0;
   nim->scl_inter = 0.0;
   nim->cal_min = nim->cal_max = 0.0;
   std::snprintf(nim->descrip, sizeof nim->descrip, "osteomap %s", OSTEOMAP_VERSION);
-  const bool big = std::max({g.nx(), g.ny(), g.nz()}) > kMaxNifti1Dim;
 
   AtomicPath out(path);
-  {
-    // Create the file ourselves first: niftilib does not report why it cannot (errno is ours here).
-    errno = 0;
-    std::FILE* probe = std::fopen(out.temp().c_str(), "wb");
-    if (!probe) {
-      const std::string dir = fs::path(path).parent_path().string();
-      fail<IoError>(path, "cannot create a file in " + (dir.empty() ? std::string(".") : dir) + ": " +
-                              std::strerror(errno));
-    }
-    std::fclose(probe);
+  errno = 0;
+  FilePtr file(std::fopen(out.temp().c_str(), "wb"));
+  if (!file) {
+    const std::string dir = fs::path(path).parent_path().string();
+    fail<IoError>(path, "cannot create a file in " + (dir.empty() ? std::string(".") : dir) + ": " +
+                            std::strerror(errno));
   }
   if (nifti_set_filenames(nim.get(), out.temp().c_str(), 0, 1) != 0)
     fail<IoError>(path, "niftilib rejects the file name " + out.temp());
-  // Always NIFTI1_1 (one .nii file): niftilib 3.0 writes a NIfTI-2 header by itself when a dimension does not
-  // fit NIfTI-1 (printing a two-line notice on stderr that its debug level does not silence); asking for
-  // NIFTI2_1 instead makes it write the header and the voxels as two files under one name.
-  nim->nifti_type = NIFTI_FTYPE_NIFTI1_1;
-  nifti_image_write(nim.get());
-  const std::int64_t header = big ? 544 : 352;  // header + 4-byte extender, no extensions
-  verify_written(path, out.temp(), header + g.size() * std::int64_t(nim->nbyper), ext == ".nii.gz");
+  const std::vector<unsigned char> header = header_bytes(path, *nim);
+  const int nbyper = nim->nbyper;
+  visit_datatype(dt, [&](auto tag) {
+    using T = decltype(tag);
+    write_stream(path, file.get(), header, g.size(), nbyper, ext == ".nii.gz",
+                 [&](std::int64_t first, std::int64_t count, unsigned char* dst) {
+                   for (std::int64_t i = 0; i < count; ++i) {
+                     T t{};
+                     to_stored(vol.data[std::size_t(first + i)], t);  // checked above
+                     std::memcpy(dst + std::size_t(i) * sizeof(T), &t, sizeof(T));
+                   }
+                 });
+  });
+  errno = 0;
+  if (std::fclose(file.release()) != 0)
+    fail<IoError>(path, std::string("write failed: ") + std::strerror(errno) + " (disk full?)");
+  verify_written(path, out.temp(), std::int64_t(header.size()) + g.size() * nbyper, ext == ".nii.gz");
   out.commit();
 }
 
 }  // namespace
 
 ImageVolume read_image(const std::string& path, NiftiInfo* info) {
-  Loaded l = load(path);
-  double slope = l.raw.scl_slope, inter = l.raw.scl_inter;
-  if (!(std::isfinite(slope) && slope != 0.0)) {
-    slope = 1.0;
-    inter = 0.0;
-  } else if (!std::isfinite(inter)) {
-    inter = 0.0;
-  }
   ImageVolume out;
+  BadVoxel bad;
+  double slope = 1.0, inter = 0.0;
+  int datatype = 0;
+  auto prepare = [&](const RawHeader& raw) {
+    slope = raw.scl_slope;
+    inter = raw.scl_inter;
+    if (!(std::isfinite(slope) && slope != 0.0)) {
+      slope = 1.0;
+      inter = 0.0;
+    } else if (!std::isfinite(inter)) {
+      inter = 0.0;
+    }
+    datatype = raw.datatype;
+    resize_large(out.data, std::size_t(raw.nvox));
+  };
+  auto sink = [&](const unsigned char* bytes, std::int64_t first, std::int64_t count) {
+    if (bad.index >= 0) return;
+    visit_datatype(datatype, [&](auto tag) {
+      convert_image<decltype(tag)>(bytes, first, count, out.data.data() + first, slope, inter, bad);
+    });
+  };
+  const Loaded l = load(path, prepare, sink, bad);
   out.grid = l.grid;
-  out.data.resize(std::size_t(l.raw.nvox));
-  visit_datatype(l.raw.datatype, [&](auto tag) {
-    using T = decltype(tag);
-    convert_image<T>(l.bytes, out.data, slope, inter, path, l.grid);
-  });
   fill_info(info, l, slope, inter);
   return out;
 }
 
 LabelVolume read_labels(const std::string& path, NiftiInfo* info) {
-  Loaded l = load(path);
   LabelVolume out;
+  BadVoxel bad;
+  int datatype = 0;
+  auto prepare = [&](const RawHeader& raw) {
+    datatype = raw.datatype;
+    resize_large(out.data, std::size_t(raw.nvox));
+  };
+  auto sink = [&](const unsigned char* bytes, std::int64_t first, std::int64_t count) {
+    if (bad.index >= 0) return;
+    visit_datatype(datatype, [&](auto tag) {
+      convert_labels<decltype(tag)>(bytes, first, count, out.data.data() + first, bad);
+    });
+  };
+  const Loaded l = load(path, prepare, sink, bad);
   out.grid = l.grid;
-  out.data.resize(std::size_t(l.raw.nvox));
-  visit_datatype(l.raw.datatype, [&](auto tag) {
-    using T = decltype(tag);
-    convert_labels<T>(l.bytes, out.data, path, l.grid);
-  });
   fill_info(info, l, 1.0, 0.0);
   return out;
 }

@@ -2,8 +2,12 @@
 // analytic cortical-shell sphere.
 #include <CGAL/Side_of_triangle_mesh.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
+#include <limits>
+#include <map>
 #include <random>
 
 #include "osteomap/algorithms/extract_surfaces.h"
@@ -123,6 +127,51 @@ TEST_CASE("map_texture: nearest inside/outside/any voxel equals exhaustive searc
       for (double radius : {2.0, 6.0}) require_matches_brute_force(*res.surfaces[0].mesh, img, radius);
     }
   }
+}
+
+// Vertices exactly on voxel centres and midway between them: equidistant voxels everywhere, so the tie rule
+// (lowest linear index) decides most choices; voxel centres on the faces y = 3 and y = 11 are on the surface.
+TEST_CASE("map_texture: exact ties on a closed lattice box equal exhaustive search", "[algorithms][map]") {
+  Mesh m;
+  std::map<std::array<long, 3>, VertexIndex> vid;
+  auto vtx = [&](double x, double y, double z) {
+    const std::array<long, 3> key{std::lround(x * 4), std::lround(y * 4), std::lround(z * 4)};
+    const auto it = vid.find(key);
+    return it != vid.end() ? it->second : (vid[key] = m.add_vertex(Point3(x, y, z)));
+  };
+  const double lo[3] = {2.5, 3.0, 4.5}, hi[3] = {9.5, 11.0, 8.5};  // world mm = index on the unit grid
+  for (int axis = 0; axis < 3; ++axis)
+    for (int side = 0; side < 2; ++side) {
+      const int a = (axis + 1) % 3, b = (axis + 2) % 3;
+      const int na = int(std::lround((hi[a] - lo[a]) / 0.5)), nb = int(std::lround((hi[b] - lo[b]) / 0.5));
+      for (int ib = 0; ib < nb; ++ib)
+        for (int ia = 0; ia < na; ++ia) {
+          VertexIndex q[4];
+          const int da[4] = {0, 1, 1, 0}, db[4] = {0, 0, 1, 1};
+          for (int c = 0; c < 4; ++c) {
+            double p[3];
+            p[axis] = side ? hi[axis] : lo[axis];
+            p[a] = lo[a] + 0.5 * (ia + da[c]);
+            p[b] = lo[b] + 0.5 * (ib + db[c]);
+            q[c] = vtx(p[0], p[1], p[2]);
+          }
+          if (side) {  // counter-clockwise in (a, b) faces +axis: outward
+            m.add_face(q[0], q[1], q[2]);
+            m.add_face(q[0], q[2], q[3]);
+          } else {
+            m.add_face(q[0], q[2], q[1]);
+            m.add_face(q[0], q[3], q[2]);
+          }
+        }
+    }
+  REQUIRE(CGAL::is_closed(m));
+  // The radius exceeds every euclidean distance (≤ 0.94 mm) and stays below the 1.5 mm beyond which the
+  // search leaves the 3×3×3 cube: a voxel tied at exactly that distance, beyond the cube, is not looked at
+  // (the search stops on "nothing beyond can be nearer"), so the exhaustive oracle would differ there.
+  for (const Grid& g : {Grid::axis_aligned({13, 14, 12}, Vec3(1, 1, 1)),
+                        Grid::axis_aligned({13, 14, 12}, Vec3(1, 1, 1), Vec3(0.25, 0, 0)),
+                        Grid::axis_aligned({13, 14, 10}, Vec3(1, 1, 1.25))})
+    require_matches_brute_force(m, random_image(g, 5), 1.2);
 }
 
 TEST_CASE("map_texture: cortical-shell sphere — internal sees the shell, external the tissue", "[algorithms][map]") {
@@ -273,6 +322,48 @@ TEST_CASE("map_texture: percentiles by selection equal those of a sorted copy", 
       REQUIRE(s.median == Approx(pct(50)).margin(1e-12));
       REQUIRE(s.p95 == Approx(pct(95)).margin(1e-12));
     }
+}
+
+// From 4096 values on the percentiles come from a bucket selection: the same values, exactly.
+TEST_CASE("map_texture: percentiles of large samples equal those of a sorted copy", "[algorithms][map]") {
+  std::mt19937_64 rng(23);
+  auto check = [](std::vector<double> v) {
+    std::vector<double> sorted;
+    for (double x : v)
+      if (!std::isnan(x)) sorted.push_back(x);
+    std::sort(sorted.begin(), sorted.end());
+    const std::size_t n = sorted.size();
+    auto pct = [&](double p) {
+      const double pos = p / 100.0 * double(n - 1);
+      const std::size_t a = std::size_t(std::floor(pos));
+      const std::size_t b = std::min(a + 1, n - 1);
+      return sorted[a] + (pos - double(a)) * (sorted[b] - sorted[a]);
+    };
+    const auto s = describe_values(std::move(v));
+    REQUIRE(s.valid == std::int64_t(n));
+    REQUIRE(s.p5 == pct(5));
+    REQUIRE(s.median == pct(50));
+    REQUIRE(s.p95 == pct(95));
+  };
+  for (std::size_t n : {4095, 4096, 4097, 10000, 140935}) {
+    INFO("n " << n);
+    std::vector<double> hu(n), cont(n), skew(n), two(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      hu[i] = double(int(rng() % 1400) - 200);                                  // CT grey levels: many ties
+      cont[i] = std::ldexp(double(rng() >> 11), -53) * 3.0 - 1.0;               // continuous
+      skew[i] = i == n / 2 ? 1e12 : (i % 3 == 0 ? -7.25 : double(rng() % 50));  // one far outlier
+      two[i] = i % 2 ? 1.0 : 0.0;
+    }
+    hu[7] = std::nan("");
+    check(hu);
+    check(cont);
+    check(skew);
+    check(two);
+    std::vector<double> with_inf = cont;
+    with_inf[3] = std::numeric_limits<double>::infinity();
+    check(with_inf);
+    check(std::vector<double>(n, 42.0));
+  }
 }
 
 TEST_CASE("map_texture: statistics and intensity normalisation", "[algorithms][map]") {

@@ -1,5 +1,7 @@
 // NIfTI reading and writing: round trips of every datatype, the affine rule, hand-made headers with the
 // byte offsets of nifti1.h / nifti2.h, bad files, and the real volumes of ../shared/data.
+#include <zlib.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -13,6 +15,7 @@
 #include <vector>
 
 #include "osteomap/core/errors.h"
+#include "osteomap/core/parallel.h"
 #include "osteomap/core/volume.h"
 #include "osteomap/io/nifti.h"
 #include "support.h"
@@ -44,6 +47,28 @@ std::vector<char> read_bytes(const std::string& path) {
 void write_bytes(const std::string& path, const std::vector<char>& b) {
   std::ofstream f(path, std::ios::binary | std::ios::trunc);
   f.write(b.data(), std::streamsize(b.size()));
+}
+
+//! Writes `b` gzip-compressed (one member, zlib's default level).
+void write_gz(const std::string& path, const std::vector<char>& b) {
+  gzFile f = gzopen(path.c_str(), "wb");
+  REQUIRE(f != nullptr);
+  REQUIRE(gzwrite(f, b.data(), unsigned(b.size())) == int(b.size()));
+  REQUIRE(gzclose(f) == Z_OK);
+}
+
+//! The decompressed bytes of a .gz file (plain bytes of any other file).
+std::vector<char> read_gz(const std::string& path) {
+  gzFile f = gzopen(path.c_str(), "rb");
+  REQUIRE(f != nullptr);
+  std::vector<char> out;
+  char buf[1 << 16];
+  for (int n; (n = gzread(f, buf, sizeof buf)) > 0;) out.insert(out.end(), buf, buf + n);
+  int err = Z_OK;
+  gzerror(f, &err);
+  REQUIRE(err == Z_OK);
+  gzclose(f);
+  return out;
 }
 
 std::vector<std::string> dir_entries(const TempDir& d) {
@@ -592,6 +617,143 @@ TEST_CASE("nifti: truncated .nii and .nii.gz files are IoError naming the file",
     REQUIRE_THROWS_AS(io::read_image(p), IoError);
     REQUIRE_THROWS_WITH(io::read_image(p), Contains(p + ": truncated header: 200 of 348 bytes"));
   }
+}
+
+// The reader streams the voxels in chunks of 4 MiB and the writer deflates jobs of 1 MiB: volumes of
+// several chunks, cut or damaged in a later one, exercise that (regressions for the rewritten reader/writer).
+TEST_CASE("nifti: volumes of several read and write chunks round-trip, raw and gz, both byte orders",
+          "[io][nifti]") {
+  TempDir d("nifti_chunks");
+  const Grid g({301, 257, 43}, float_exact_oblique());  // 3.3M voxels: 6.7 MB as int16, 13 MB as float32
+  ImageVolume img(g);
+  for (std::size_t i = 0; i < img.data.size(); ++i) img.data[i] = float(int(i * 2654435761u % 4000) - 2000);
+  for (const NiftiDatatype t : {NiftiDatatype::Int16, NiftiDatatype::Float32}) {
+    const std::string raw = d.str("v" + std::to_string(int(t)) + ".nii");
+    const std::string gz = raw + ".gz";
+    io::write_image(raw, img, t);
+    io::write_image(gz, img, t);
+    REQUIRE(io::read_image(raw).data == img.data);
+    REQUIRE(io::read_image(gz).data == img.data);
+    // One ordinary gzip stream holding exactly the .nii bytes.
+    REQUIRE(read_gz(gz) == read_bytes(raw));
+  }
+  // The same bytes for any thread count.
+  const std::string one = d.str("t1.nii.gz"), two = d.str("t2.nii.gz");
+  {
+    osteomap::ThreadLimit limit(1);
+    io::write_image(one, img, NiftiDatatype::Int16);
+  }
+  {
+    osteomap::ThreadLimit limit(2);
+    io::write_image(two, img, NiftiDatatype::Int16);
+  }
+  REQUIRE(read_bytes(one) == read_bytes(two));
+  // Big-endian, several chunks.
+  HandNifti h;
+  h.big_endian = true;
+  h.dim = {3, 1500, 1100, 3, 1, 1, 1, 1};  // 4.95M int16 voxels: 9.9 MB, three chunks
+  std::vector<std::int16_t> v(std::size_t(1500) * 1100 * 3);
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::int16_t(int(i % 60000) - 30000);
+  h.set_values(v);
+  const ImageVolume be = io::read_image(h.write(d, "be.nii"));
+  REQUIRE(be.data.size() == v.size());
+  for (std::size_t i = 0; i < v.size(); i += 997) REQUIRE(be.data[i] == float(v[i]));
+  REQUIRE(be.data.back() == float(v.back()));
+}
+
+TEST_CASE("nifti: truncated multi-chunk .nii and .nii.gz files say how many bytes arrived", "[io][nifti]") {
+  TempDir d("nifti_trunc_big");
+  const Grid g = Grid::axis_aligned({1000, 1000, 3}, Vec3(1, 1, 1));  // 6 MB of int16 voxels
+  ImageVolume img(g);
+  for (std::size_t i = 0; i < img.data.size(); ++i) img.data[i] = float(int(i % 3001) - 1500);
+  const std::string good = d.str("good.nii");
+  io::write_image(good, img, NiftiDatatype::Int16);
+  std::vector<char> b = read_bytes(good);
+  REQUIRE(b.size() == 352 + 6000000);
+
+  SECTION(".nii cut after the first chunk") {
+    b.resize(352 + 5000000);
+    const std::string p = d.str("cut.nii");
+    write_bytes(p, b);
+    REQUIRE_THROWS_AS(io::read_image(p), IoError);
+    REQUIRE_THROWS_WITH(io::read_image(p),
+                        Contains(p + ": truncated: expected 6000000 bytes of voxel data, found 5000000"));
+  }
+  SECTION(".nii.gz whose stream ends after the first chunk (a complete gzip file of too few bytes)") {
+    b.resize(352 + 5000000);
+    const std::string p = d.str("short.nii.gz");
+    write_gz(p, b);
+    REQUIRE_THROWS_AS(io::read_labels(p), IoError);
+    REQUIRE_THROWS_WITH(io::read_image(p),
+                        Contains(p + ": truncated: expected 6000000 bytes of voxel data, found 5000000"));
+  }
+  SECTION(".nii.gz cut in the compressed stream") {
+    const std::string gz = d.str("good.nii.gz");
+    io::write_image(gz, img, NiftiDatatype::Int16);
+    std::vector<char> c = read_bytes(gz);
+    c.resize(c.size() * 3 / 4);
+    const std::string p = d.str("cut.nii.gz");
+    write_bytes(p, c);
+    REQUIRE_THROWS_AS(io::read_image(p), IoError);
+    REQUIRE_THROWS_WITH(io::read_image(p),
+                        Contains(p + ": truncated: expected 6000000 bytes of voxel data, found "));
+  }
+  SECTION("extra bytes after the voxels are ignored") {
+    b.insert(b.end(), 1000, char(7));
+    const std::string p = d.str("extra.nii");
+    write_bytes(p, b);
+    REQUIRE(io::read_image(p).data == img.data);
+    const std::string q = d.str("extra.nii.gz");
+    write_gz(q, b);
+    REQUIRE(io::read_image(q).data == img.data);
+  }
+}
+
+TEST_CASE("nifti: a .nii.gz header promising more voxels than deflate can hold is truncated, not allocated",
+          "[io][nifti]") {
+  TempDir d("nifti_promise");
+  HandNifti h = small_int16();
+  h.dim = {3, 2000, 2000, 500, 1, 1, 1, 1};  // 2^31 voxels of int16: 4 GB promised, 48 bytes given
+  const std::string p = d.str("promise.nii.gz");
+  write_gz(p, h.bytes());
+  REQUIRE_THROWS_AS(io::read_image(p), IoError);
+  REQUIRE_THROWS_WITH(io::read_image(p),
+                      Contains(p + ": truncated: expected 4000000000 bytes of voxel data, found 48"));
+}
+
+TEST_CASE("nifti: the first bad voxel is reported, also beyond the first chunk, and after truncation",
+          "[io][nifti]") {
+  TempDir d("nifti_badvox");
+  HandNifti h;
+  h.datatype = 16;  // FLOAT32 labels
+  h.bitpix = 32;
+  h.dim = {3, 1000, 1000, 3, 1, 1, 1, 1};  // 12 MB: three read chunks
+  std::vector<float> v(3000000, 2.0f);
+  v[2500000] = 7.5f;  // in the third chunk: voxel (0, 500, 2)
+  v[2999999] = 0.25f;
+  h.set_values(v);
+  const std::string p = h.write(d, "frac.nii");
+  REQUIRE_THROWS_AS(io::read_labels(p), InvalidInput);
+  REQUIRE_THROWS_WITH(io::read_labels(p),
+                      Contains(p + ": voxel (0, 500, 2) holds 7.5, not an integer label"));
+  // Cut as well: the truncation is what is reported.
+  std::vector<char> b = h.bytes();
+  b.resize(b.size() - 100);
+  const std::string q = d.str("frac_cut.nii");
+  write_bytes(q, b);
+  REQUIRE_THROWS_WITH(io::read_labels(q),
+                      Contains(q + ": truncated: expected 12000000 bytes of voxel data, found 11999900"));
+  // A float image value beyond float32 (FLOAT64 data), in a later chunk.
+  HandNifti f;
+  f.datatype = 64;
+  f.bitpix = 64;
+  f.dim = {3, 1000, 700, 1, 1, 1, 1, 1};  // 5.6 MB
+  std::vector<double> w(700000, 1.0);
+  w[600001] = 1e300;
+  f.set_values(w);
+  const std::string r = f.write(d, "huge_value.nii");
+  REQUIRE_THROWS_WITH(io::read_image(r),
+                      Contains(r + ": voxel (1, 600, 0) holds 1e+300, beyond the float32 range"));
 }
 
 TEST_CASE("nifti: wrong magic and non-NIfTI files are IoError", "[io]") {

@@ -52,7 +52,9 @@ LabelVolume read_labels(const std::string& path, NiftiInfo* info = nullptr);
 //! Writes a grey-level volume atomically (a temporary file beside `path`, renamed when complete), as .nii or
 //! .nii.gz by the name. Integer datatypes round to nearest (halves away from zero) and are range-checked.
 //! The affine is stored as the sform (code 1, scanner) and as the qform (code 1; exact when the affine is a
-//! rotation × spacing, the nearest such otherwise); pixdim = spacing, units mm, scl_slope 1.
+//! rotation × spacing, the nearest such otherwise); pixdim = spacing, units mm, scl_slope 1. A .nii.gz is one
+//! ordinary gzip member at compression level 2, deflated in parallel 1 MiB blocks (each primed with the
+//! previous 32 KiB), so the bytes do not depend on the thread count.
 //! \throw IoError when the file cannot be created or written; InvalidInput for an empty volume, a name not
 //!        ending in .nii/.nii.gz, or a value that does not fit the datatype (NaN into an integer type).
 //!        Nothing is left at `path` (nor beside it) after a failure, and an existing file there is kept.
