@@ -475,10 +475,13 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
       return bound * bound;
     };
     auto update_done = [&](std::int64_t r) {
+      // Done when nothing beyond the cube can be nearer *or tied* (a tie within the relative 1e-10 of
+      // Best::offer would win on a lower index): the best must be clear of the bound by more than that.
       const double b2 = bound2(r);
-      doneE = doneE || bE.d2 <= b2;
-      doneI = doneI || bI.d2 <= b2 || b2 > r2max;
-      doneX = doneX || bX.d2 <= b2 || b2 > r2max;
+      auto clear = [&](const Best& b) { return b.d2 * (1.0 + 4e-10) < b2; };
+      doneE = doneE || clear(bE);
+      doneI = doneI || clear(bI) || b2 > r2max;
+      doneX = doneX || clear(bX) || b2 > r2max;
     };
     std::int64_t r0 = 0;
     if (orthogonal && rmax >= 1 && (bits || !(wantI || wantX))) {

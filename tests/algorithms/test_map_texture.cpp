@@ -165,13 +165,13 @@ TEST_CASE("map_texture: exact ties on a closed lattice box equal exhaustive sear
         }
     }
   REQUIRE(CGAL::is_closed(m));
-  // The radius exceeds every euclidean distance (≤ 0.94 mm) and stays below the 1.5 mm beyond which the
-  // search leaves the 3×3×3 cube: a voxel tied at exactly that distance, beyond the cube, is not looked at
-  // (the search stops on "nothing beyond can be nearer"), so the exhaustive oracle would differ there.
+  // Radius 1.2 mm keeps the search in the 3×3×3 cube; 3 mm takes it beyond, where a voxel tied at exactly
+  // the cube's bound must still be looked at (regression: the search used to stop on "nothing beyond can be
+  // nearer" and missed such a tie with a lower index).
   for (const Grid& g : {Grid::axis_aligned({13, 14, 12}, Vec3(1, 1, 1)),
                         Grid::axis_aligned({13, 14, 12}, Vec3(1, 1, 1), Vec3(0.25, 0, 0)),
                         Grid::axis_aligned({13, 14, 10}, Vec3(1, 1, 1.25))})
-    require_matches_brute_force(m, random_image(g, 5), 1.2);
+    for (double radius : {1.2, 3.0}) require_matches_brute_force(m, random_image(g, 5), radius);
 }
 
 TEST_CASE("map_texture: cortical-shell sphere — internal sees the shell, external the tissue", "[algorithms][map]") {
