@@ -56,6 +56,18 @@ void write_texture_csv(const std::string& path, const std::vector<MappedBone>& b
   t.write(path);
 }
 
+ImageVolume read_image_normalised(const std::string& path, const std::string& how) {
+  ImageVolume img = io::read_image(path);
+  if (how == "none") return img;
+  NormalizeOptions no;
+  no.method = how == "minmax" ? NormalizeOptions::Method::MinMax : NormalizeOptions::Method::Percentile;
+  try {
+    return normalize_intensities(img, no);
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(path + ": " + e.what());
+  }
+}
+
 void add_map_command(CLI::App& app) {
   auto a = std::make_shared<MapArgs>();
   auto conv = std::make_shared<std::string>("none");
@@ -120,16 +132,7 @@ void add_map_command(CLI::App& app) {
                         : a->reduce == "at" ? NormalProfileOptions::Reduce::At
                                             : NormalProfileOptions::Reduce::Mean;
     const auto& job = a->mesh;
-    ImageVolume image = io::read_image(job.image_path);
-    if (a->normalize != "none") {
-      NormalizeOptions no;
-      no.method = a->normalize == "minmax" ? NormalizeOptions::Method::MinMax : NormalizeOptions::Method::Percentile;
-      try {
-        image = normalize_intensities(image, no);
-      } catch (const InvalidInput& e) {
-        throw InvalidInput(job.image_path + ": " + e.what());
-      }
-    }
+    const ImageVolume image = read_image_normalised(job.image_path, a->normalize);
     std::vector<MappedBone> bones;
     std::vector<LabelSurface> surfaces;
     if (!a->mesh_path.empty()) {

@@ -48,6 +48,10 @@ struct MappedBone {
   std::shared_ptr<Mesh> mesh;
   MapTextureResult result;
 };
+//! Reads an image and normalises its intensities to [0, 1]: how = "none", "minmax" or "percentile"
+//! (normalize_intensities); a failure names the file.
+ImageVolume read_image_normalised(const std::string& path, const std::string& how);
+
 //! Writes texture.csv: one row per bone and criterion.
 void write_texture_csv(const std::string& path, const std::vector<MappedBone>& bones, LabelConvention conv);
 

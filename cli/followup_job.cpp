@@ -8,6 +8,7 @@
 #include <ostream>
 
 #include "commands.h"
+#include "common.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/mesh_io.h"
@@ -21,18 +22,6 @@ using ojson = nlohmann::ordered_json;
 
 namespace {
 
-ImageVolume read_normalised(const std::string& path, const std::string& how) {
-  ImageVolume img = io::read_image(path);
-  if (how == "none") return img;
-  NormalizeOptions no;
-  no.method = how == "minmax" ? NormalizeOptions::Method::MinMax : NormalizeOptions::Method::Percentile;
-  try {
-    return normalize_intensities(img, no);
-  } catch (const InvalidInput& e) {
-    throw InvalidInput(path + ": " + e.what());
-  }
-}
-
 ojson num(double v) { return std::isfinite(v) ? ojson(v) : ojson(); }
 
 ojson mat_json(const Mat4& m) {
@@ -45,10 +34,10 @@ ojson mat_json(const Mat4& m) {
 }  // namespace
 
 FollowupJobResult run_followup_job(const FollowupJob& job) {
-  const ImageVolume bi = read_normalised(job.baseline_image, job.normalize);
+  const ImageVolume bi = read_image_normalised(job.baseline_image, job.normalize);
   const LabelVolume bl = io::read_labels(job.baseline_labels);
   io::require_same_grid(bi.grid, job.baseline_image, bl.grid, job.baseline_labels);
-  const ImageVolume fi = read_normalised(job.followup_image, job.normalize);
+  const ImageVolume fi = read_image_normalised(job.followup_image, job.normalize);
   const LabelVolume fl = io::read_labels(job.followup_labels);
   io::require_same_grid(fi.grid, job.followup_image, fl.grid, job.followup_labels);
   progress("follow-up: " + bl.grid.dims_string() + " baseline and " + fl.grid.dims_string() + " follow-up voxels");

@@ -75,8 +75,7 @@ std::vector<float> external_intensity(Mesh& mesh, const ImageVolume& img, const 
   mo.normal = o.normal;
   mo.inside.check_self_intersections = false;  // surfaces from extract_surfaces
   map_texture(mesh, img, mo);
-  const auto m = mesh.property_map<VertexIndex, float>(o.texture == FollowupTexture::External ? prop::hu_external
-                                                                                                : prop::hu_normal);
+  const auto m = mesh.property_map<VertexIndex, float>(hu_property(mo.criteria.front()));
   std::vector<float> out(mesh.number_of_vertices());
   for (VertexIndex v : mesh.vertices()) out[std::size_t(v)] = m.first[v];
   return out;

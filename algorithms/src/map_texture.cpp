@@ -202,15 +202,6 @@ struct Column {
   }
 };
 
-const char* hu_name(MapCriterion c) {
-  switch (c) {
-    case MapCriterion::Euclidean: return prop::hu_euclidean;
-    case MapCriterion::Internal: return prop::hu_internal;
-    case MapCriterion::External: return prop::hu_external;
-    case MapCriterion::Normal: return prop::hu_normal;
-  }
-  return "";
-}
 std::string dist_name(MapCriterion c) { return std::string("v:dist_") + to_string(c) + "_mm"; }
 std::string voxel_name(MapCriterion c) { return std::string("v:voxel_") + to_string(c); }
 
@@ -283,6 +274,16 @@ const char* to_string(MapCriterion c) {
     case MapCriterion::Normal: return "normal";
   }
   return "?";
+}
+
+const char* hu_property(MapCriterion c) {
+  switch (c) {
+    case MapCriterion::Euclidean: return prop::hu_euclidean;
+    case MapCriterion::Internal: return prop::hu_internal;
+    case MapCriterion::External: return prop::hu_external;
+    case MapCriterion::Normal: return prop::hu_normal;
+  }
+  return "";
 }
 
 std::vector<MapCriterion> parse_criteria(const std::string& list) {
@@ -429,7 +430,7 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
                   : c == MapCriterion::External ? colX
                                                 : colN;
     col.hu_map =
-        mesh.add_property_map<VertexIndex, float>(hu_name(c), std::numeric_limits<float>::quiet_NaN()).first;
+        mesh.add_property_map<VertexIndex, float>(hu_property(c), std::numeric_limits<float>::quiet_NaN()).first;
     col.dist_map =
         mesh.add_property_map<VertexIndex, float>(dist_name(c), std::numeric_limits<float>::quiet_NaN())
             .first;

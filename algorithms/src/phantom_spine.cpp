@@ -12,6 +12,7 @@
 #include <random>
 
 #include "osteomap/algorithms/phantom.h"
+#include "internal/phantom_random.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/io/atomic_file.h"
@@ -329,37 +330,7 @@ Bands design_bands(const Shape& shape, const Vec3& centre) {
 
 // ------------------------------------------------------------------------------------------------ noise
 
-std::uint64_t splitmix64(std::uint64_t x) {
-  x += 0x9E3779B97F4A7C15ull;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-  return x ^ (x >> 31);
-}
-
-//! Standard normal deviates by Box–Muller from the raw 64-bit output of std::mt19937_64 (whose sequence the
-//! C++ standard fixes), so the values do not depend on the standard library's distributions.
-class Normal {
- public:
-  explicit Normal(std::uint64_t seed) : engine_(seed) {}
-  double operator()() {
-    if (has_spare_) {
-      has_spare_ = false;
-      return spare_;
-    }
-    const double u1 = uniform(), u2 = uniform();
-    const double rho = std::sqrt(-2.0 * std::log(u1));
-    const double phi = 2.0 * kPi * u2;
-    spare_ = rho * std::sin(phi);
-    has_spare_ = true;
-    return rho * std::cos(phi);
-  }
-
- private:
-  double uniform() { return (double(engine_() >> 11) + 0.5) * 0x1.0p-53; }  // in (0, 1)
-  std::mt19937_64 engine_;
-  double spare_ = 0.0;
-  bool has_spare_ = false;
-};
+using internal::splitmix64;
 
 // ------------------------------------------------------------------------------------------------ options
 
@@ -716,11 +687,11 @@ SpinePhantom SpinePhantomModel::sample() const {
               }
             }
           // Noise and rounding to integer HU, one engine per slice.
-          Normal normal(splitmix64(seed + std::uint64_t(k)));
+          internal::PhantomRng rng(splitmix64(seed + std::uint64_t(k)));
           const std::size_t n = std::size_t(nx * ny);
           for (std::size_t q = 0; q < n; ++q) {
             double v = out.ct.data[base + q];
-            if (sigma > 0) v += sigma * normal();
+            if (sigma > 0) v += sigma * rng.normal();
             v = std::clamp(v, -32768.0, 32767.0);
             out.ct.data[base + q] =
                 float(std::int32_t(v + (v < 0 ? -0.5 : 0.5)));  // round half away from zero

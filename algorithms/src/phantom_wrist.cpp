@@ -14,6 +14,7 @@
 #include <stdexcept>
 
 #include "osteomap/algorithms/wrist_phantom.h"
+#include "internal/phantom_random.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/io/atomic_file.h"
@@ -210,46 +211,8 @@ const WristPhantomLayout& layout_constant() {
 
 // ------------------------------------------------------------------------------------------------ random
 
-std::uint64_t splitmix64(std::uint64_t x) {
-  x += 0x9E3779B97F4A7C15ull;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ull;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBull;
-  return x ^ (x >> 31);
-}
-
-//! Uniform and normal deviates from the raw 64-bit output of std::mt19937_64 (whose sequence the standard
-//! fixes), Box–Muller for the normals: no std:: distribution, so the values do not depend on the library.
-class Rng {
- public:
-  explicit Rng(std::uint64_t seed) : engine_(seed) {}
-  double uniform() { return (double(engine_() >> 11) + 0.5) * 0x1.0p-53; }  // in (0, 1)
-  double uniform(double a, double b) { return a + (b - a) * uniform(); }
-  int index(int n) { return std::min(n - 1, int(uniform() * n)); }
-  double normal() {
-    if (has_spare_) {
-      has_spare_ = false;
-      return spare_;
-    }
-    const double u1 = uniform(), u2 = uniform();
-    const double rho = std::sqrt(-2.0 * std::log(u1));
-    const double phi = 2.0 * kPi * u2;
-    spare_ = rho * std::sin(phi);
-    has_spare_ = true;
-    return rho * std::cos(phi);
-  }
-  Vec3 unit() {
-    for (;;) {
-      const Vec3 v(normal(), normal(), normal());
-      const double n = v.norm();
-      if (n > 1e-6) return v / n;
-    }
-  }
-
- private:
-  std::mt19937_64 engine_;
-  double spare_ = 0.0;
-  bool has_spare_ = false;
-};
+using internal::splitmix64;
+using Rng = internal::PhantomRng;
 
 // Stream tags (splitmix64 of the seed is xor-ed with them).
 constexpr std::uint64_t kMotionStream = 0x6D6F74696F6E2121ull;  // "motion!!"

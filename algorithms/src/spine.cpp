@@ -3,7 +3,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <set>
 
 #include "osteomap/core/errors.h"
@@ -11,30 +10,6 @@
 #include "osteomap/core/property_names.h"
 
 namespace osteomap {
-
-namespace {
-
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-const char* hu_property(MapCriterion c) {
-  switch (c) {
-    case MapCriterion::Euclidean: return prop::hu_euclidean;
-    case MapCriterion::Internal: return prop::hu_internal;
-    case MapCriterion::External: return prop::hu_external;
-    case MapCriterion::Normal: return prop::hu_normal;
-  }
-  return "";
-}
-
-double median_of(std::vector<double> v) {
-  const std::size_t n = v.size(), m = n / 2;
-  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(m), v.end());
-  const double hi = v[m];
-  if (n % 2) return hi;
-  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + std::ptrdiff_t(m)));
-}
-
-}  // namespace
 
 std::array<RegionStats, 3> region_statistics(const Mesh& mesh, const std::vector<MapCriterion>& criteria) {
   const auto rmap = mesh.property_map<VertexIndex, int>(prop::region);
@@ -64,19 +39,11 @@ std::array<RegionStats, 3> region_statistics(const Mesh& mesh, const std::vector
     for (std::size_t c = 0; c < criteria.size(); ++c) {
       RegionCriterionStats st;
       st.criterion = criteria[c];
-      const auto& x = values[r][c];
-      st.valid = std::int64_t(x.size());
-      if (x.empty()) {
-        st.mean = st.median = st.std = kNaN;
-      } else {
-        double sum = 0;
-        for (double v : x) sum += v;
-        st.mean = sum / double(x.size());
-        double ss = 0;
-        for (double v : x) ss += (v - st.mean) * (v - st.mean);
-        st.std = x.size() > 1 ? std::sqrt(ss / double(x.size() - 1)) : 0.0;
-        st.median = median_of(x);
-      }
+      const CriterionStats d = describe_values(values[r][c]);  // NaN statistics when empty
+      st.valid = d.valid;
+      st.mean = d.mean;
+      st.median = d.median;
+      st.std = d.std;
       out[r].criteria.push_back(st);
     }
   return out;

@@ -35,6 +35,8 @@ enum class MapCriterion { Euclidean, Internal, External, Normal };
 const char* to_string(MapCriterion c);  //!< "euclidean", "internal", "external", "normal"
 //! Parses a comma-separated list ("euclidean,internal"). \throw InvalidInput on an unknown or repeated name.
 std::vector<MapCriterion> parse_criteria(const std::string& list);
+//! Name of the grey-level property a criterion writes (`v:hu_<criterion>`, property_names.h).
+const char* hu_property(MapCriterion c);
 
 //! Bits of `v:map_status`.
 enum MapStatus : int {
