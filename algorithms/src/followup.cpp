@@ -126,17 +126,29 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
   for (std::size_t i = 0; i < b.sites.size(); ++i) b.sites[i].id = int(i + 1);
 }
 
-void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const ImageVolume& fu_img, const FollowupOptions& o,
+void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const ImageVolume& fu_img, const LabelVolume& fu_labels,
+                  const FollowupOptions& o,
                   const RigidRegistrationOptions& reg, double h_scale, double h_offset) {
   b.registration = register_rigid(*b.baseline, *b.followup, reg);
+  b.transform = b.registration.transform;
   if (!b.registration.ok) {
     b.status = "failed: registration: " + b.registration.status;
     return;
   }
+  if (o.intensity_refinement) {
+    IntensityRefinementOptions io = o.intensity;
+    io.followup_scale = h_scale;
+    io.followup_offset = h_offset;
+    b.intensity = refine_rigid_intensity(base_img, fu_img, fu_labels, b.label, b.registration.transform, io);
+    if (b.intensity.ok) {
+      b.transform = b.intensity.transform;
+      b.intensity_refined = true;
+    }
+  }
   const Vec3 c = principal_axes(*b.baseline).centroid_mm;
-  b.centroid_shift_mm = (b.registration.transform.apply(c) - c).norm();
+  b.centroid_shift_mm = (b.transform.apply(c) - c).norm();
   Mesh moved = *b.baseline;
-  transform_mesh(moved, b.registration.transform);
+  transform_mesh(moved, b.transform);
   b.hausdorff = hausdorff_distance(moved, *b.followup, o.hausdorff);
   Mesh& fu = *b.followup;
   b.distance = surface_distance(fu, moved, o.distance);
@@ -144,7 +156,7 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const ImageVolum
 
   const std::vector<float> ifu = external_intensity(fu, fu_img, o);
   Mesh back = fu;  // the follow-up surface in the baseline frame: T⁻¹(p)
-  transform_mesh(back, b.registration.transform.inverse());
+  transform_mesh(back, b.transform.inverse());
   const std::vector<float> ibase = external_intensity(back, base_img, o);
   b.harmonise_scale = h_scale;
   b.harmonise_offset = h_offset;
@@ -274,6 +286,8 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     RigidRegistrationOptions d = o.registration;
     d.max_iterations = o.district_iterations;
     d.require_convergence = false;
+    d.max_rmse_mm = std::numeric_limits<double>::infinity();  // a start only: the bones move apart
+    d.min_inlier_fraction = 0.0;
     r.district = register_rigid(ub, uf, d);
     if (!r.district.ok) throw InvalidInput("district-level alignment of the two exams failed: " + r.district.status);
     reg.initial_alignment = InitialAlignment::Given;
@@ -287,7 +301,7 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     b.baseline_surface = sb_.surfaces[i].stats;
     b.followup_surface = sf_.surfaces[i].stats;
     try {
-      analyse_bone(b, baseline_image, followup_image, o, reg, scale, offset);
+      analyse_bone(b, baseline_image, followup_image, followup_labels, o, reg, scale, offset);
     } catch (const Error& e) {
       b.status = std::string("failed: ") + e.what();
     }

@@ -7,7 +7,11 @@
 //! Per bone (the same label in both masks), on its two surfaces (extract_surfaces):
 //! 1. **registration**: a district-level alignment of all the bones together, then per bone
 //!    register_rigid(baseline → follow-up) from it (register_rigid.h). A registration that fails its checks
-//!    makes the bone "failed: registration: …"; nothing else is computed for it;
+//!    makes the bone "failed: registration: …"; nothing else is computed for it. Then (default) the
+//!    surface result is refined from the two images' intensities (register_intensity.h: the bone's
+//!    voxels, smoothed, sub-voxel): surfaces from masks place a face only within its voxel, the grey
+//!    levels say where in it. The refined transform is used when it passes its checks, else the surface
+//!    one (FollowupBone::transform says which; FollowupBone::intensity why);
 //! 2. **geometry**: the symmetric Hausdorff distance (surface_distance.h); the signed distance of every
 //!    follow-up vertex to the registered baseline surface `v:dist_followup_mm` (negative = inside the baseline
 //!    bone: bone lost), normalised to `v:geom_norm` ∈ [0, 1] (default: bone loss max(0, −d) over a fixed cap
@@ -38,6 +42,7 @@
 
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/algorithms/map_texture.h"
+#include "osteomap/algorithms/register_intensity.h"
 #include "osteomap/algorithms/register_rigid.h"
 #include "osteomap/algorithms/surface_distance.h"
 #include "osteomap/core/mesh_fwd.h"
@@ -74,6 +79,10 @@ struct FollowupOptions {
   //! is not. Off: each bone uses `registration` as it is.
   bool district_alignment = true;
   int district_iterations = 30;
+  //! Sub-voxel refinement of each bone's surface registration from the images (register_intensity.h); the
+  //! harmonisation's linear map, when on, is applied to the follow-up image for it.
+  bool intensity_refinement = true;
+  IntensityRefinementOptions intensity;
   HausdorffOptions hausdorff;
   SurfaceDistanceOptions distance;
   NormaliseOptions geometry{NormaliseMethod::FixedCap, NormaliseQuantity::Loss, 2.0};
@@ -104,7 +113,10 @@ struct FollowupBone {
   std::string status;  //!< "ok" | "failed: <why>"
   std::shared_ptr<Mesh> baseline, followup;  //!< followup carries every per-vertex property
   SurfaceStats baseline_surface, followup_surface;
-  RigidRegistrationResult registration;
+  RigidRegistrationResult registration;   //!< surface ICP (register_rigid.h)
+  IntensityRefinementResult intensity;    //!< its refinement from the images (when enabled)
+  bool intensity_refined = false;         //!< `transform` is the intensity-refined one
+  RigidTransform transform;               //!< baseline world → follow-up world used for everything below
   double centroid_shift_mm = 0.0;  //!< |T(c) − c|, c the baseline surface's area centroid
   HausdorffResult hausdorff;
   SurfaceDistanceResult distance;
@@ -120,7 +132,9 @@ struct FollowupBone {
 
 struct FollowupResult {
   std::vector<FollowupBone> bones;             //!< in label order
-  RigidRegistrationResult district;            //!< the district-level alignment (when enabled)
+  //! The district-level alignment (when enabled). Only a start for the bones: its RMSE and inlier checks
+  //! are off (bones move by their own motions, so the district never fits as one body).
+  RigidRegistrationResult district;
   std::vector<int> baseline_only, followup_only;  //!< labels present in one exam only (not analysed)
   std::vector<std::string> epsilon_properties;   //!< "v:followup_eps_1", …
 };

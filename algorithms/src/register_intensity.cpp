@@ -1,0 +1,429 @@
+// Intensity refinement of a rigid registration (register_intensity.h): Gauss–Newton on robustly weighted
+// intensity residuals between the smoothed follow-up image at the bone's voxel centres and the smoothed
+// baseline image sampled by Keys cubic convolution at T⁻¹ of them.
+#include "osteomap/algorithms/register_intensity.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include <Eigen/Eigenvalues>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "osteomap/core/errors.h"
+
+namespace osteomap {
+namespace {
+
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+
+template <class F>
+void for_each_index(std::size_t n, bool parallel, F&& f) {
+  if (parallel && n > 1) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
+    });
+  } else {
+    for (std::size_t i = 0; i < n; ++i) f(i);
+  }
+}
+
+std::string fmt(double v, const char* f = "%.3g") {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+void check_options(const IntensityRefinementOptions& o) {
+  auto bad = [](const std::string& what) { throw InvalidInput("intensity refinement: " + what); };
+  if (!(o.smoothing_sigma_vox >= 0 && o.smoothing_sigma_vox <= 4)) bad("smoothing sigma must be in [0, 4] voxels");
+  if (o.ring_voxels < 0 || o.ring_voxels > 3) bad("ring must be 0-3 voxels");
+  if (!(o.kernel_c > 0) || !std::isfinite(o.kernel_c)) bad("kernel constant must be > 0");
+  if (!(o.min_kernel_scale > 0) || !std::isfinite(o.min_kernel_scale)) bad("minimum kernel scale must be > 0");
+  if (o.max_iterations < 1) bad("max iterations must be >= 1");
+  if (!(o.tolerance_mm > 0) || !std::isfinite(o.tolerance_mm)) bad("tolerance must be > 0 mm");
+  if (!(o.max_change_mm > 0)) bad("max change must be > 0 mm");
+  if (!(o.degenerate_ratio >= 0 && o.degenerate_ratio < 1)) bad("degenerate ratio must be in [0, 1)");
+  if (!std::isfinite(o.followup_scale) || !std::isfinite(o.followup_offset) || o.followup_scale == 0)
+    bad("follow-up scale must be finite and non-zero, offset finite");
+}
+
+//! A Gaussian-smoothed crop [lo, lo + n) of an image (voxels beyond the grid replicate its border).
+struct Crop {
+  Index3 lo{}, n{};
+  std::vector<float> v;
+  float at(std::int64_t i, std::int64_t j, std::int64_t k) const { return v[std::size_t(i + n[0] * (j + n[1] * k))]; }
+};
+
+std::vector<double> gaussian(double sigma) {
+  if (!(sigma > 0)) return {1.0};
+  const int r = int(std::ceil(3.0 * sigma));
+  std::vector<double> w(std::size_t(2 * r + 1));
+  double sum = 0;
+  for (int t = -r; t <= r; ++t) sum += w[std::size_t(t + r)] = std::exp(-0.5 * t * t / (sigma * sigma));
+  for (double& x : w) x /= sum;
+  return w;
+}
+
+//! Smoothed values of `im` (mapped by scale·v + offset) on the index box [lo, hi), clamped to the grid. The
+//! box is first grown by the kernel radius so that its values equal those of smoothing the whole image.
+Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, double sigma, double scale, double offset,
+                   bool parallel) {
+  const Index3& dims = im.grid.dims();
+  const std::vector<double> w = gaussian(sigma);
+  const std::int64_t r = std::int64_t(w.size() / 2);
+  Crop out;
+  Index3 elo{}, en{};
+  for (int d = 0; d < 3; ++d) {
+    lo[d] = std::clamp<std::int64_t>(lo[d], 0, dims[d] - 1);
+    hi[d] = std::clamp<std::int64_t>(hi[d], lo[d] + 1, dims[d]);
+    elo[d] = std::max<std::int64_t>(0, lo[d] - r);
+    en[d] = std::min<std::int64_t>(dims[d], hi[d] + r) - elo[d];
+    out.lo[d] = lo[d];
+    out.n[d] = hi[d] - lo[d];
+  }
+  std::vector<float> a(std::size_t(en[0] * en[1] * en[2])), b(a.size());
+  for_each_index(std::size_t(en[1] * en[2]), parallel, [&](std::size_t jk) {
+    const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
+    const float* src = &im.data[std::size_t(im.grid.linear_index(elo[0], elo[1] + j, elo[2] + k))];
+    float* dst = &a[std::size_t(en[0] * std::int64_t(jk))];
+    for (std::int64_t i = 0; i < en[0]; ++i) dst[i] = float(scale * double(src[i]) + offset);
+  });
+  // One axis at a time; beyond the *grid* the border value is replicated, beyond the extended box (which
+  // only happens more than r voxels away from the requested box) as well, which the requested box never sees.
+  for (int axis = 0; axis < 3 && r > 0; ++axis) {
+    const std::int64_t stride = axis == 0 ? 1 : axis == 1 ? en[0] : en[0] * en[1];
+    const std::int64_t len = en[axis];
+    const std::int64_t lines = en[0] * en[1] * en[2] / len;
+    for_each_index(std::size_t(lines), parallel, [&](std::size_t line) {
+      std::int64_t base;
+      if (axis == 0) base = std::int64_t(line) * en[0];
+      else if (axis == 1) base = std::int64_t(line) % en[0] + (std::int64_t(line) / en[0]) * en[0] * en[1];
+      else base = std::int64_t(line);
+      for (std::int64_t t = 0; t < len; ++t) {
+        double acc = 0;
+        for (std::int64_t u = -r; u <= r; ++u) {
+          const std::int64_t s = std::clamp<std::int64_t>(t + u, 0, len - 1);
+          acc += w[std::size_t(u + r)] * double(a[std::size_t(base + s * stride)]);
+        }
+        b[std::size_t(base + t * stride)] = float(acc);
+      }
+    });
+    a.swap(b);
+  }
+  out.v.resize(std::size_t(out.n[0] * out.n[1] * out.n[2]));
+  for (std::int64_t k = 0; k < out.n[2]; ++k)
+    for (std::int64_t j = 0; j < out.n[1]; ++j)
+      for (std::int64_t i = 0; i < out.n[0]; ++i)
+        out.v[std::size_t(i + out.n[0] * (j + out.n[1] * k))] =
+            a[std::size_t((lo[0] - elo[0] + i) + en[0] * ((lo[1] - elo[1] + j) + en[1] * (lo[2] - elo[2] + k)))];
+  return out;
+}
+
+//! Keys cubic convolution weights (a = −½) of the four samples at offsets −1, 0, 1, 2 from floor(x), for
+//! fraction t ∈ [0, 1), and their derivatives with respect to x.
+void keys_weights(double t, double w[4], double dw[4]) {
+  const double a = -0.5;
+  for (int m = 0; m < 4; ++m) {
+    const double x = t - double(m - 1), ax = std::abs(x), sg = x < 0 ? -1.0 : 1.0;
+    if (ax < 1) {
+      w[m] = ((a + 2) * ax - (a + 3)) * ax * ax + 1;
+      dw[m] = sg * (3 * (a + 2) * ax - 2 * (a + 3)) * ax;
+    } else if (ax < 2) {
+      w[m] = ((a * ax - 5 * a) * ax + 8 * a) * ax - 4 * a;
+      dw[m] = sg * ((3 * a * ax - 10 * a) * ax + 8 * a);
+    } else {
+      w[m] = dw[m] = 0;
+    }
+  }
+}
+
+//! Value and index-space gradient of the crop at continuous grid index q; false when the support leaves it.
+bool sample_keys(const Crop& c, const Vec3& q, double& value, Vec3& grad) {
+  const Vec3 f(std::floor(q.x()), std::floor(q.y()), std::floor(q.z()));
+  if (!f.allFinite()) return false;
+  const std::int64_t i0 = std::int64_t(f.x()) - 1 - c.lo[0], j0 = std::int64_t(f.y()) - 1 - c.lo[1],
+                     k0 = std::int64_t(f.z()) - 1 - c.lo[2];
+  if (i0 < 0 || j0 < 0 || k0 < 0 || i0 + 3 >= c.n[0] || j0 + 3 >= c.n[1] || k0 + 3 >= c.n[2]) return false;
+  double wx[4], wy[4], wz[4], dx[4], dy[4], dz[4];
+  keys_weights(q.x() - f.x(), wx, dx);
+  keys_weights(q.y() - f.y(), wy, dy);
+  keys_weights(q.z() - f.z(), wz, dz);
+  double v = 0, gx = 0, gy = 0, gz = 0;
+  for (int kk = 0; kk < 4; ++kk) {
+    double pv = 0, px = 0, py = 0;
+    for (int jj = 0; jj < 4; ++jj) {
+      const float* row = &c.v[std::size_t(i0 + c.n[0] * ((j0 + jj) + c.n[1] * (k0 + kk)))];
+      double lv = 0, lx = 0;
+      for (int ii = 0; ii < 4; ++ii) {
+        lv += wx[ii] * double(row[ii]);
+        lx += dx[ii] * double(row[ii]);
+      }
+      pv += wy[jj] * lv;
+      px += wy[jj] * lx;
+      py += dy[jj] * lv;
+    }
+    v += wz[kk] * pv;
+    gx += wz[kk] * px;
+    gy += wz[kk] * py;
+    gz += dz[kk] * pv;
+  }
+  value = v;
+  grad = Vec3(gx, gy, gz);
+  return true;
+}
+
+double tukey_rho(double u) {  // ρ(u)/c² for u = r/c: (1 − (1 − u²)³)/6, 1/6 beyond
+  if (std::abs(u) >= 1) return 1.0 / 6.0;
+  const double t = 1 - u * u;
+  return (1 - t * t * t) / 6.0;
+}
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return 0;
+  const std::size_t h = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(h), v.end());
+  return v[h];
+}
+
+//! Per-voxel samples at one transform.
+struct Samples {
+  std::vector<double> r;   // residual (NaN when not sampled)
+  std::vector<Vec3> g, y;  // world gradient of the baseline at y, y = T⁻¹(x)
+  std::size_t sampled = 0;
+};
+
+}  // namespace
+
+IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const ImageVolume& followup_image,
+                                                 const LabelVolume& followup_labels, int label,
+                                                 const RigidTransform& initial, const IntensityRefinementOptions& o) {
+  check_options(o);
+  if (!followup_image.grid.same_as(followup_labels.grid))
+    throw InvalidInput("intensity refinement: follow-up image and mask are on different grids: " +
+                       followup_image.grid.describe_difference(followup_labels.grid));
+  const Grid& gf = followup_labels.grid;
+  const Index3& nf = gf.dims();
+
+  // Region: the label's voxels and the unlabelled ones within the ring.
+  Index3 blo{nf[0], nf[1], nf[2]}, bhi{-1, -1, -1};
+  for (std::int64_t k = 0; k < nf[2]; ++k)
+    for (std::int64_t j = 0; j < nf[1]; ++j)
+      for (std::int64_t i = 0; i < nf[0]; ++i)
+        if (followup_labels.at(i, j, k) == label) {
+          const Index3 p{i, j, k};
+          for (int d = 0; d < 3; ++d) {
+            blo[d] = std::min(blo[d], p[d]);
+            bhi[d] = std::max(bhi[d], p[d]);
+          }
+        }
+  if (bhi[0] < 0) throw InvalidInput("intensity refinement: label " + std::to_string(label) + " is not in the follow-up mask");
+  const std::int64_t ring = o.ring_voxels;
+  Index3 rlo{}, rhi{};  // region index box [rlo, rhi)
+  for (int d = 0; d < 3; ++d) {
+    rlo[d] = std::max<std::int64_t>(0, blo[d] - ring);
+    rhi[d] = std::min<std::int64_t>(nf[d], bhi[d] + ring + 1);
+  }
+  std::vector<Index3> vox;
+  for (std::int64_t k = rlo[2]; k < rhi[2]; ++k)
+    for (std::int64_t j = rlo[1]; j < rhi[1]; ++j)
+      for (std::int64_t i = rlo[0]; i < rhi[0]; ++i) {
+        const int l = followup_labels.at(i, j, k);
+        bool take = l == label;
+        if (!take && l == 0 && ring > 0)
+          for (std::int64_t c = std::max<std::int64_t>(0, k - ring); c <= std::min(nf[2] - 1, k + ring) && !take; ++c)
+            for (std::int64_t b = std::max<std::int64_t>(0, j - ring); b <= std::min(nf[1] - 1, j + ring) && !take; ++b)
+              for (std::int64_t a = std::max<std::int64_t>(0, i - ring); a <= std::min(nf[0] - 1, i + ring); ++a)
+                if (followup_labels.at(a, b, c) == label) {
+                  take = true;
+                  break;
+                }
+        if (take) vox.push_back({i, j, k});
+      }
+
+  IntensityRefinementResult res;
+  res.initial = res.transform = res.refined = initial;
+  res.voxels = std::int64_t(vox.size());
+
+  // Follow-up values and positions.
+  const Crop fc = smoothed_crop(followup_image, rlo, rhi, o.smoothing_sigma_vox, o.followup_scale, o.followup_offset,
+                                o.parallel);
+  const std::size_t n = vox.size();
+  std::vector<Vec3> x(n);
+  std::vector<double> fval(n);
+  for (std::size_t t = 0; t < n; ++t) {
+    x[t] = gf.to_world(vox[t][0], vox[t][1], vox[t][2]);
+    fval[t] = double(fc.at(vox[t][0] - fc.lo[0], vox[t][1] - fc.lo[1], vox[t][2] - fc.lo[2]));
+  }
+
+  // Baseline crop: the region's box mapped by T⁻¹, grown by the largest allowed change and Keys' support.
+  const Grid& gb = baseline_image.grid;
+  const RigidTransform inv0 = initial.inverse();
+  Vec3 qlo = Vec3::Constant(std::numeric_limits<double>::infinity()), qhi = -qlo;
+  for (int c = 0; c < 8; ++c) {
+    const Vec3 ijk(double(c & 1 ? rhi[0] - 1 : rlo[0]), double(c & 2 ? rhi[1] - 1 : rlo[1]),
+                   double(c & 4 ? rhi[2] - 1 : rlo[2]));
+    const Vec3 q = gb.to_index(inv0.apply(gf.to_world(ijk)));
+    qlo = qlo.cwiseMin(q);
+    qhi = qhi.cwiseMax(q);
+  }
+  const Vec3 sp = gb.spacing();
+  Index3 clo{}, chi{};
+  for (int d = 0; d < 3; ++d) {
+    const double m = o.max_change_mm / sp[d] + 3;
+    if (!std::isfinite(qlo[d]) || !std::isfinite(qhi[d]) || qhi[d] + m < 0 || qlo[d] - m > double(gb.dims()[d] - 1)) {
+      res.status = "failed: the bone maps outside the baseline image";
+      return res;
+    }
+    clo[d] = std::int64_t(std::floor(qlo[d] - m));
+    chi[d] = std::int64_t(std::ceil(qhi[d] + m)) + 1;
+  }
+  const Crop bc = smoothed_crop(baseline_image, clo, chi, o.smoothing_sigma_vox, 1.0, 0.0, o.parallel);
+  const Mat3 to_index_t = gb.world_to_index().topLeftCorner<3, 3>().transpose();  // ∂/∂world = Aᵀ ∂/∂index
+
+  auto sample = [&](const RigidTransform& inv) {
+    Samples s;
+    s.r.assign(n, std::numeric_limits<double>::quiet_NaN());
+    s.g.assign(n, Vec3::Zero());
+    s.y.resize(n);
+    for_each_index(n, o.parallel, [&](std::size_t t) {
+      const Vec3 y = inv.apply(x[t]);
+      s.y[t] = y;
+      double v;
+      Vec3 gi;
+      if (sample_keys(bc, gb.to_index(y), v, gi)) {
+        s.r[t] = v - fval[t];
+        s.g[t] = to_index_t * gi;
+      }
+    });
+    for (double r : s.r) s.sampled += std::isfinite(r) ? 1 : 0;
+    return s;
+  };
+  auto scale_of = [&](const Samples& s) {
+    std::vector<double> a;
+    a.reserve(s.sampled);
+    for (double r : s.r)
+      if (std::isfinite(r)) a.push_back(std::abs(r));
+    return std::max(o.kernel_c * 1.4826 * median_of(std::move(a)), o.min_kernel_scale);
+  };
+  auto cost_of = [&](const Samples& s, double c) {  // mean Tukey ρ over the region (unsampled count as ρ = 1/6)
+    double sum = 0;
+    for (double r : s.r) sum += std::isfinite(r) ? tukey_rho(r / c) : 1.0 / 6.0;
+    return sum / double(std::max<std::size_t>(1, n));
+  };
+  auto inlier_rms = [&](const Samples& s, double c, double* fraction) {
+    double sq = 0;
+    std::size_t k = 0;
+    for (double r : s.r)
+      if (std::isfinite(r) && std::abs(r) < c) {
+        sq += r * r;
+        ++k;
+      }
+    if (fraction) *fraction = s.sampled ? double(k) / double(s.sampled) : 0.0;
+    return k ? std::sqrt(sq / double(k)) : std::numeric_limits<double>::quiet_NaN();
+  };
+  auto max_move = [&](const RigidTransform& a, const RigidTransform& b) {  // over region voxels, a⁻¹ vs b⁻¹
+    const RigidTransform ia = a.inverse(), ib = b.inverse();
+    double m = 0;
+    for (const Vec3& p : x) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
+    return m;
+  };
+
+  if (n == 0) {
+    res.status = "failed: empty region";
+    return res;
+  }
+  const Samples s0 = sample(inv0);
+  RigidTransform inv = inv0;
+  std::vector<RigidTransform> history{inv};
+  double scale = scale_of(s0);
+  Samples s = s0;
+  for (int it = 0; it < o.max_iterations; ++it) {
+    if (s.sampled < 7) break;
+    scale = scale_of(s);
+    Vec3 m = Vec3::Zero();
+    for (std::size_t t = 0; t < n; ++t)
+      if (std::isfinite(s.r[t])) m += s.y[t];
+    m /= double(s.sampled);
+    double rad2 = 0, rmax = 0;
+    for (std::size_t t = 0; t < n; ++t)
+      if (std::isfinite(s.r[t])) {
+        rad2 += (s.y[t] - m).squaredNorm();
+        rmax = std::max(rmax, (s.y[t] - m).norm());
+      }
+    const double len = std::max(std::sqrt(rad2 / double(s.sampled)), 1e-9);
+    Mat6 a = Mat6::Zero();
+    Vec6 b = Vec6::Zero();
+    for (std::size_t t = 0; t < n; ++t) {
+      const double r = s.r[t];
+      if (!std::isfinite(r)) continue;
+      const double u = r / scale;
+      if (std::abs(u) >= 1) continue;
+      const double w = (1 - u * u) * (1 - u * u);
+      Vec6 j;
+      j.head<3>() = (s.y[t] - m).cross(s.g[t]) / len;
+      j.tail<3>() = s.g[t];
+      a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
+      b += (w * r) * j;
+    }
+    a = a.selfadjointView<Eigen::Lower>();
+    Eigen::SelfAdjointEigenSolver<Mat6> es(a);
+    const double lmax = es.eigenvalues().maxCoeff();
+    Vec6 z = Vec6::Zero();
+    int kept = 0;
+    for (int k = 0; k < 6; ++k) {
+      const double l = es.eigenvalues()[k];
+      if (!(l > o.degenerate_ratio * lmax) || !(lmax > 0)) continue;
+      ++kept;
+      z -= (es.eigenvectors().col(k).dot(b) / l) * es.eigenvectors().col(k);
+    }
+    res.constrained_dofs = kept;
+    const Vec3 omega = z.head<3>() / len, delta = z.tail<3>();
+    const double angle = omega.norm();
+    RigidTransform inc;
+    if (angle > 0) inc.rotation = Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
+    inc.translation = m + delta - inc.rotation * m;
+    inv = compose(inc, inv);
+    res.iterations = it + 1;
+    history.push_back(inv);
+    s = sample(inv);
+    const double step = angle * rmax + delta.norm();  // bounds every region voxel's move in this step
+    if (step <= o.tolerance_mm) {
+      res.converged = true;
+      break;
+    }
+    if (history.size() > 5 && max_move(history[history.size() - 6].inverse(), inv.inverse()) <= 10 * o.tolerance_mm) {
+      res.converged = true;
+      break;
+    }
+  }
+  res.refined = inv.inverse();
+  res.kernel_scale = scale;
+  res.sampled_fraction = double(s.sampled) / double(n);
+  res.rms_initial = inlier_rms(s0, scale, nullptr);
+  res.rms_final = inlier_rms(s, scale, &res.inlier_fraction);
+  res.change_mm = max_move(res.refined, initial);
+  res.change_deg = rotation_angle_deg(res.refined, initial);
+
+  std::vector<std::string> why;
+  if (!res.converged) why.push_back("did not converge in " + std::to_string(o.max_iterations) + " iterations");
+  if (res.sampled_fraction < 0.5) why.push_back("only " + fmt(100 * res.sampled_fraction) + " % of the region sampled");
+  const double c0 = cost_of(s0, scale), c1 = cost_of(s, scale);
+  if (!(c1 <= c0 * (1 + 1e-9))) why.push_back("robust cost rose from " + fmt(c0) + " to " + fmt(c1));
+  if (!(res.change_mm <= o.max_change_mm))
+    why.push_back("moved " + fmt(res.change_mm) + " mm from the initial transform (> " + fmt(o.max_change_mm) + " mm)");
+  if (why.empty()) {
+    res.ok = true;
+    res.status = "ok";
+    res.transform = res.refined;
+  } else {
+    res.status = "failed:";
+    for (std::size_t i = 0; i < why.size(); ++i) res.status += (i ? "; " : " ") + why[i];
+  }
+  return res;
+}
+
+}  // namespace osteomap
