@@ -26,10 +26,12 @@ void add_followup_command(CLI::App& app) {
   auto distance = std::make_shared<std::string>("surface");
   auto hausdorff = std::make_shared<std::string>("surface");
   auto conv = std::make_shared<std::string>("none");
+  auto registration = std::make_shared<std::string>("intensity");
   auto* cmd = app.add_subcommand("followup", "Baseline vs follow-up exam: registration, bone change, erosion sites");
   cmd->footer(
       "Per bone (same label in both masks): rigid registration of the baseline surface onto the follow-up one\n"
-      "(principal axes, then trimmed point-to-plane ICP), symmetric Hausdorff distance, signed distance of each\n"
+      "(district alignment, then robust point-to-plane ICP), refined from the two images' grey levels on the\n"
+      "bone's voxels (sub-voxel; --registration surface skips it), symmetric Hausdorff distance, signed distance of each\n"
       "follow-up vertex to the registered baseline (negative = bone lost), normalised to [0,1]; both images\n"
       "mapped onto the follow-up surface with the external criterion and their difference baseline - follow-up\n"
       "in [-1,1]; product and texture + eps*geometry per vertex; erosion sites = connected patches whose score\n"
@@ -69,6 +71,10 @@ void add_followup_command(CLI::App& app) {
   cmd->add_option("--texture", *texture, "Texture sampling: external (nearest outside voxel) or normal (profile)")
       ->check(CLI::IsMember({"external", "normal"}))
       ->default_val(*texture);
+  cmd->add_option("--registration", *registration,
+                  "Per-bone registration: intensity (surface ICP refined from the images) or surface (ICP only)")
+      ->default_val(*registration)
+      ->check(CLI::IsMember({"intensity", "surface"}));
   cmd->add_flag("--harmonise", job->options.harmonise, "Match the follow-up intensities to the baseline's (p5/p95)");
   cmd->add_option("--normalize", job->normalize, "Intensity normalisation of both images first: none, minmax, percentile")
       ->check(CLI::IsMember({"none", "minmax", "percentile"}))
@@ -81,7 +87,7 @@ void add_followup_command(CLI::App& app) {
       ->check(CLI::Range(0.0, 1e6));
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
-  cmd->callback([job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv] {
+  cmd->callback([job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration] {
     FollowupJob j = *job;
     j.convention = parse_label_convention(*conv);
     j.formats = parse_formats(*fmt);
@@ -109,6 +115,7 @@ void add_followup_command(CLI::App& app) {
     j.options.hausdorff.method = *hausdorff == "vertex"    ? HausdorffMethod::VertexToVertex
                                  : *hausdorff == "bounded" ? HausdorffMethod::BoundedError
                                                            : HausdorffMethod::VertexToSurface;
+    j.options.intensity_refinement = *registration == "intensity";
     j.options.texture = *texture == "normal" ? FollowupTexture::NormalProfile : FollowupTexture::External;
     const FollowupJobResult r = run_followup_job(j);
     print_followup_table(std::cout, r, j.convention);

@@ -58,7 +58,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
   io::ensure_directory(job.out_dir);
   io::ensure_directory((dir / "meshes").string());
   io::CsvTable bt({"label", "name", "status", "registration", "rmse_mm", "inlier_fraction", "iterations", "converged",
-                   "rotation_deg", "centroid_shift_mm", "hausdorff_mm", "mean_dist_mm", "mean_abs_dist_mm", "min_dist_mm",
+                   "intensity_refined", "intensity_status", "intensity_iterations", "intensity_rms_initial",
+                   "intensity_rms_final", "refinement_mm", "refinement_deg", "rotation_deg", "centroid_shift_mm", "hausdorff_mm", "mean_dist_mm", "mean_abs_dist_mm", "min_dist_mm",
                    "max_dist_mm", "mean_tex_diff", "max_tex_diff", "texture_missing", "sites", "site_area_mm2",
                    "eroded_volume_mm3", "eroded_percent", "ramris_estimate", "baseline_volume_mm3",
                    "followup_volume_mm3", "vertices"});
@@ -78,6 +79,7 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
                         {"hausdorff", to_string(job.options.hausdorff.method)},
                         {"texture", to_string(job.options.texture)},
                         {"harmonise", job.options.harmonise},
+                        {"registration", job.options.intensity_refinement ? "intensity" : "surface"},
                         {"normalize", job.normalize},
                         {"site_score", job.options.site_score == SiteScore::Product ? "product" : "epsilon"},
                         {"site_threshold", job.options.site_threshold},
@@ -91,7 +93,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
     const auto& g = b.registration;
     double area = 0;
     for (const auto& s : b.sites) area += s.area_mm2;
-    const double rot = rotation_angle_deg(g.transform.rotation);
+    const double rot = rotation_angle_deg(b.transform.rotation);
+    const auto& in = b.intensity;
     bt.row()
         .add(b.label)
         .add(name)
@@ -101,6 +104,13 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
         .add(g.inlier_fraction, 4)
         .add(g.iterations)
         .add(g.converged ? 1 : 0)
+        .add(b.intensity_refined ? 1 : 0)
+        .add(in.status)
+        .add(in.iterations)
+        .add(in.rms_initial, 5)
+        .add(in.rms_final, 5)
+        .add(in.change_mm, 4)
+        .add(in.change_deg, 4)
         .add(rot, 4)
         .add(b.centroid_shift_mm, 4)
         .add(b.hausdorff.symmetric_mm, 4)
@@ -123,11 +133,26 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
     jb["label"] = b.label;
     jb["name"] = name;
     jb["status"] = b.status;
+    jb["transform_baseline_to_followup"] = mat_json(b.transform.matrix());
+    jb["transform_source"] = b.intensity_refined ? "intensity" : "surface";
+    jb["rotation_deg"] = rot;
+    jb["centroid_shift_mm"] = b.centroid_shift_mm;
+    jb["intensity_refinement"] = {{"status", in.status},
+                                  {"ok", in.ok},
+                                  {"used", b.intensity_refined},
+                                  {"iterations", in.iterations},
+                                  {"converged", in.converged},
+                                  {"voxels", in.voxels},
+                                  {"rms_initial", num(in.rms_initial)},
+                                  {"rms_final", num(in.rms_final)},
+                                  {"inlier_fraction", in.inlier_fraction},
+                                  {"change_mm", in.change_mm},
+                                  {"change_deg", in.change_deg},
+                                  {"refined_transform", mat_json(in.refined.matrix())}};
     jb["registration"] = {{"status", g.status},
                           {"ok", g.ok},
                           {"transform_baseline_to_followup", mat_json(g.transform.matrix())},
-                          {"rotation_deg", rot},
-                          {"centroid_shift_mm", b.centroid_shift_mm},
+                          {"rotation_deg", rotation_angle_deg(g.transform.rotation)},
                           {"rmse_mm", num(g.rmse_mm)},
                           {"inlier_fraction", g.inlier_fraction},
                           {"iterations", g.iterations},
@@ -194,7 +219,7 @@ void print_followup_table(std::ostream& os, const FollowupJobResult& r, LabelCon
     char line[400];
     std::snprintf(line, sizeof line, "  %-11s %-7s %11.3f %8.2f %9.2f %13.3f %12.3f %13.3f %6zu %9.1f %12d%s\n",
                   label_stem(b.label, convention).c_str(), b.status == "ok" ? "ok" : "failed", b.registration.rmse_mm,
-                  rotation_angle_deg(b.registration.transform.rotation), b.centroid_shift_mm,
+                  rotation_angle_deg(b.transform.rotation), b.centroid_shift_mm,
                   b.hausdorff.symmetric_mm, b.distance.min_mm, b.max_tex_diff, b.sites.size(), area,
                   b.ramris_estimate, b.status == "ok" ? "" : ("  (" + b.status + ")").c_str());
     os << line;

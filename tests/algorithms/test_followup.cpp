@@ -29,9 +29,16 @@ const WristPhantom& phantom() {
   return p;
 }
 
+// Named, not a default argument: GCC 12 warns (falsely) about a temporary FollowupOptions' vectors.
+const FollowupOptions& default_options() {
+  static const FollowupOptions o;
+  return o;
+}
+
 const FollowupResult& result() {
   static const FollowupResult r = osteomap::analyse_followup(phantom().baseline_image, phantom().baseline_labels,
-                                                             phantom().followup_image, phantom().followup_labels);
+                                                             phantom().followup_image, phantom().followup_labels,
+                                                             default_options());
   return r;
 }
 
@@ -80,25 +87,58 @@ TEST_CASE("follow-up: ROC AUC equals the pairwise count; RAMRIS steps", "[follow
   CHECK(osteomap::ramris_step(400.0) == 10);
 }
 
-TEST_CASE("follow-up: every bone registered within 0.25 mm and 1 degree, erosions present", "[followup]") {
+TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosions present", "[followup]") {
   const auto& r = result();
   REQUIRE(r.bones.size() == 15);
+  double surface_sum = 0, refined_sum = 0;
   for (const auto& b : r.bones) {
     const auto& truth = phantom().bone(b.label);
     const auto& g = b.registration;
-    const double angle = osteomap::rotation_angle_deg(g.transform, truth_transform(truth));
-    const auto disp = osteomap::displacement(g.transform, truth_transform(truth), *b.baseline);
+    const double angle = osteomap::rotation_angle_deg(b.transform, truth_transform(truth));
+    const auto disp = osteomap::displacement(b.transform, truth_transform(truth), *b.baseline);
+    const double surface_angle = osteomap::rotation_angle_deg(g.transform, truth_transform(truth));
     INFO(truth.name << ": " << b.status << "; error " << angle << " deg, rms " << disp.rms_mm << " mm, max "
-                    << disp.max_mm << " mm; rmse " << g.rmse_mm << ", inliers " << g.inlier_fraction << ", "
-                    << g.iterations << " iterations, candidate " << g.candidates.at(std::size_t(g.candidate)).name);
+                    << disp.max_mm << " mm (surface ICP alone " << surface_angle << " deg); rmse " << g.rmse_mm
+                    << ", " << g.iterations << " iterations, candidate "
+                    << g.candidates.at(std::size_t(g.candidate)).name << "; intensity " << b.intensity.status << ", "
+                    << b.intensity.iterations << " iterations");
     REQUIRE(b.status == "ok");
     CHECK(g.converged);
-    // The issue's bar is 0.1 mm and 0.2°; surfaces extracted from 0.4 × 0.4 × 0.8 mm masks reach
-    // 0.02–0.19 mm and 0.08–0.78° (the z slices place a bone's ends to about ±0.2 mm, and near-symmetric
-    // bones leave a rotation weakly determined): what is asserted is what is achieved; the bar is open.
-    CHECK(angle < 1.0);
-    CHECK(disp.max_mm < 0.25);
-    CHECK(std::abs(b.centroid_shift_mm - truth.translation_mm) < 0.25);
+    REQUIRE(b.intensity_refined);
+    CHECK(b.transform.matrix() == b.intensity.transform.matrix());
+    CHECK(angle < 0.2);
+    CHECK(disp.max_mm < 0.1);
+    CHECK(std::abs(b.centroid_shift_mm - truth.translation_mm) < 0.1);
+    surface_sum += surface_angle;
+    refined_sum += angle;
+  }
+  // Surfaces from 0.4 × 0.4 × 0.8 mm masks alone leave 0.1–1° (a face parallel to the slices sits anywhere
+  // in its slice); the grey levels bring it to a few hundredths.
+  CHECK(refined_sum < 0.25 * surface_sum);
+}
+
+TEST_CASE("follow-up: registration on other seeds (seed 3: the district alignment no longer fails)", "[followup]") {
+  for (std::uint64_t seed : {2u, 3u}) {
+    osteomap::WristPhantomOptions po;
+    po.seed = seed;
+    const WristPhantom ph = osteomap::make_wrist_phantom(po);
+    const FollowupResult r = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image,
+                                                        ph.followup_labels, default_options());
+    REQUIRE(r.bones.size() == 15);
+    int within = 0;
+    for (const auto& b : r.bones) {
+      const auto& truth = ph.bone(b.label);
+      const double angle = osteomap::rotation_angle_deg(b.transform, truth_transform(truth));
+      const auto disp = osteomap::displacement(b.transform, truth_transform(truth), *b.baseline);
+      INFO("seed " << seed << ", " << truth.name << ": " << b.status << ", " << angle << " deg, max " << disp.max_mm
+                   << " mm; intensity " << b.intensity.status);
+      REQUIRE(b.status == "ok");
+      CHECK(b.intensity_refined);
+      CHECK(disp.max_mm < 0.1);
+      CHECK(angle < 0.3);  // the smallest bones reach 0.2–0.3° on some seeds (see the closing note)
+      within += angle < 0.2 ? 1 : 0;
+    }
+    CHECK(within >= 14);
   }
 }
 
@@ -193,6 +233,7 @@ TEST_CASE("follow-up: one thread gives the same numbers; bad input", "[followup]
   REQUIRE(two.bones.size() == 2);
   for (std::size_t i = 0; i < 2; ++i) {
     CHECK(two.bones[i].registration.transform.matrix() == r1.bones[i].registration.transform.matrix());
+    CHECK(two.bones[i].transform.matrix() == r1.bones[i].transform.matrix());
     const auto a = two.bones[i].followup->property_map<VertexIndex, float>(osteomap::prop::followup_product).first;
     const auto b = r1.bones[i].followup->property_map<VertexIndex, float>(osteomap::prop::followup_product).first;
     bool same = true;

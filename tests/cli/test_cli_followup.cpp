@@ -2,11 +2,14 @@
 // the meshes' properties, thread independence and bad input.
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <string>
 
 #include "cli_support.h"
 #include "osteomap/core/mesh.h"
+#include "osteomap/core/volume.h"
 #include "osteomap/core/property_names.h"
 #include "osteomap/io/mesh_io.h"
 
@@ -75,6 +78,42 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
   const auto js = nlohmann::json::parse(read_text(out / "summary.json"));
   REQUIRE(js["bones"].size() == 3);
   CHECK(js["bones"][0]["registration"]["transform_baseline_to_followup"].size() == 16);
+  // The transform used is the intensity-refined one, within 0.1 mm of the truth at the bone's corners-sized
+  // ball (8 mm around the centroid) and 0.2 degree.
+  for (std::size_t i = 0; i < 3; ++i) {
+    const auto& jb = js["bones"][i];
+    INFO(names[i] << ": " << jb["intensity_refinement"]["status"]);
+    CHECK(bones.rows[i].at("intensity_refined") == "1");
+    CHECK(bones.rows[i].at("intensity_status") == "ok");
+    CHECK(jb["transform_source"] == "intensity");
+    osteomap::Mat4 est, tru;
+    for (int a = 0; a < 4; ++a)
+      for (int c = 0; c < 4; ++c) {
+        est(a, c) = jb["transform_baseline_to_followup"][std::size_t(4 * a + c)].get<double>();
+        tru(a, c) = 0;
+      }
+    const int label = jb["label"].get<int>();
+    osteomap::Vec3 centroid;
+    for (const auto& tb : truth["bones"])
+      if (tb["label"].get<int>() == label) {
+        for (int a = 0; a < 4; ++a)
+          for (int c = 0; c < 4; ++c) tru(a, c) = tb["transform"][std::size_t(a)][std::size_t(c)].get<double>();
+        for (int a = 0; a < 3; ++a) centroid[a] = tb["centroid_mm"][std::size_t(a)].get<double>();
+      }
+    const osteomap::Mat3 dr = est.topLeftCorner<3, 3>() * tru.topLeftCorner<3, 3>().transpose();
+    const double angle = std::acos(std::clamp(0.5 * (dr.trace() - 1), -1.0, 1.0)) * 180 / M_PI;
+    const osteomap::Vec3 dc = est.topLeftCorner<3, 3>() * centroid + est.topRightCorner<3, 1>() -
+                              tru.topLeftCorner<3, 3>() * centroid - tru.topRightCorner<3, 1>();
+    CHECK(angle < 0.2);
+    CHECK(dc.norm() + angle * M_PI / 180 * 8.0 < 0.1);
+  }
+  // --registration surface: the surface ICP alone (no refinement).
+  const fs::path outs = d.path() / "outs";
+  REQUIRE(run(d, "--quiet followup " + inputs(w) + " --only 2 --registration surface --out " + q(outs.string())).rc == 0);
+  const Csv sb = read_csv(outs / "bones.csv");
+  REQUIRE(sb.rows.size() == 1);
+  CHECK(sb.rows[0].at("intensity_refined") == "0");
+  CHECK(nlohmann::json::parse(read_text(outs / "summary.json"))["bones"][0]["transform_source"] == "surface");
 
   const fs::path out1 = d.path() / "out1";
   REQUIRE(run(d, "--quiet --threads 1 followup " + inputs(w) + " --convention wrist --only 2,7,9 --out " +
