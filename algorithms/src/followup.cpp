@@ -126,7 +126,8 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
   for (std::size_t i = 0; i < b.sites.size(); ++i) b.sites[i].id = int(i + 1);
 }
 
-void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const ImageVolume& fu_img, const LabelVolume& fu_labels,
+void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels, const ImageVolume& fu_img,
+                  const LabelVolume& fu_labels,
                   const FollowupOptions& o,
                   const RigidRegistrationOptions& reg, double h_scale, double h_offset) {
   b.registration = register_rigid(*b.baseline, *b.followup, reg);
@@ -139,7 +140,7 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const ImageVolum
     IntensityRefinementOptions io = o.intensity;
     io.followup_scale = h_scale;
     io.followup_offset = h_offset;
-    b.intensity = refine_rigid_intensity(base_img, fu_img, fu_labels, b.label, b.registration.transform, io);
+    b.intensity = refine_rigid_intensity(base_img, base_labels, fu_img, fu_labels, b.label, b.registration.transform, io);
     if (b.intensity.ok) {
       b.transform = b.intensity.transform;
       b.intensity_refined = true;
@@ -301,7 +302,7 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     b.baseline_surface = sb_.surfaces[i].stats;
     b.followup_surface = sf_.surfaces[i].stats;
     try {
-      analyse_bone(b, baseline_image, followup_image, followup_labels, o, reg, scale, offset);
+      analyse_bone(b, baseline_image, baseline_labels, followup_image, followup_labels, o, reg, scale, offset);
     } catch (const Error& e) {
       b.status = std::string("failed: ") + e.what();
     }

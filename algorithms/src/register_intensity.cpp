@@ -68,16 +68,22 @@ std::vector<double> gaussian(double sigma) {
   return w;
 }
 
-//! Smoothed values of `im` (mapped by scale·v + offset) on the index box [lo, hi), clamped to the grid. The
+//! Smoothed values of `im` (mapped by scale·v + offset; σ per grid axis, voxels) on the index box [lo, hi),
+//! clamped to the grid. The
 //! box is first grown by the kernel radius so that its values equal those of smoothing the whole image.
-Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, double sigma, double scale, double offset,
+Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigma_vox, double scale, double offset,
                    bool parallel) {
   const Index3& dims = im.grid.dims();
-  const std::vector<double> w = gaussian(sigma);
-  const std::int64_t r = std::int64_t(w.size() / 2);
+  std::vector<double> ws[3];
+  std::int64_t rs[3];
+  for (int d = 0; d < 3; ++d) {
+    ws[d] = gaussian(sigma_vox[d]);
+    rs[d] = std::int64_t(ws[d].size() / 2);
+  }
   Crop out;
   Index3 elo{}, en{};
   for (int d = 0; d < 3; ++d) {
+    const std::int64_t r = rs[d];
     lo[d] = std::clamp<std::int64_t>(lo[d], 0, dims[d] - 1);
     hi[d] = std::clamp<std::int64_t>(hi[d], lo[d] + 1, dims[d]);
     elo[d] = std::max<std::int64_t>(0, lo[d] - r);
@@ -94,7 +100,10 @@ Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, double sigma, do
   });
   // One axis at a time; beyond the *grid* the border value is replicated, beyond the extended box (which
   // only happens more than r voxels away from the requested box) as well, which the requested box never sees.
-  for (int axis = 0; axis < 3 && r > 0; ++axis) {
+  for (int axis = 0; axis < 3; ++axis) {
+    const std::int64_t r = rs[axis];
+    const std::vector<double>& w = ws[axis];
+    if (r == 0) continue;
     const std::int64_t stride = axis == 0 ? 1 : axis == 1 ? en[0] : en[0] * en[1];
     const std::int64_t len = en[axis];
     const std::int64_t lines = en[0] * en[1] * en[2] / len;
@@ -189,114 +198,173 @@ double median_of(std::vector<double> v) {
   return v[h];
 }
 
-//! Per-voxel samples at one transform.
+//! A bone's region in one exam: its voxels (label, plus unlabelled ones within the ring) and their index box.
+struct Region {
+  std::vector<Index3> vox;
+  Index3 lo{}, hi{};  // [lo, hi)
+};
+
+Region bone_region(const LabelVolume& lab, int label, std::int64_t ring, const char* exam) {
+  const Index3& n = lab.grid.dims();
+  Index3 blo{n[0], n[1], n[2]}, bhi{-1, -1, -1};
+  for (std::int64_t k = 0; k < n[2]; ++k)
+    for (std::int64_t j = 0; j < n[1]; ++j) {
+      const std::int32_t* row = &lab.data[std::size_t(lab.grid.linear_index(0, j, k))];
+      for (std::int64_t i = 0; i < n[0]; ++i)
+        if (row[i] == label) {
+          blo = {std::min(blo[0], i), std::min(blo[1], j), std::min(blo[2], k)};
+          bhi = {std::max(bhi[0], i), std::max(bhi[1], j), std::max(bhi[2], k)};
+        }
+    }
+  if (bhi[0] < 0)
+    throw InvalidInput("intensity refinement: label " + std::to_string(label) + " is not in the " + exam + " mask");
+  Region r;
+  for (int d = 0; d < 3; ++d) {
+    r.lo[d] = std::max<std::int64_t>(0, blo[d] - ring);
+    r.hi[d] = std::min<std::int64_t>(n[d], bhi[d] + ring + 1);
+  }
+  for (std::int64_t k = r.lo[2]; k < r.hi[2]; ++k)
+    for (std::int64_t j = r.lo[1]; j < r.hi[1]; ++j)
+      for (std::int64_t i = r.lo[0]; i < r.hi[0]; ++i) {
+        const int l = lab.at(i, j, k);
+        bool take = l == label;
+        if (!take && l == 0 && ring > 0)
+          for (std::int64_t c = std::max<std::int64_t>(0, k - ring); c <= std::min(n[2] - 1, k + ring) && !take; ++c)
+            for (std::int64_t b = std::max<std::int64_t>(0, j - ring); b <= std::min(n[1] - 1, j + ring) && !take; ++b)
+              for (std::int64_t a = std::max<std::int64_t>(0, i - ring); a <= std::min(n[0] - 1, i + ring); ++a)
+                if (lab.at(a, b, c) == label) {
+                  take = true;
+                  break;
+                }
+        if (take) r.vox.push_back({i, j, k});
+      }
+  return r;
+}
+
+//! Continuous index box, in grid `to`, of the index box [lo, hi) of grid `from` mapped by t.
+void mapped_box(const Grid& from, const Index3& lo, const Index3& hi, const RigidTransform& t, const Grid& to, Vec3& qlo,
+                Vec3& qhi) {
+  qlo = Vec3::Constant(std::numeric_limits<double>::infinity());
+  qhi = -qlo;
+  for (int c = 0; c < 8; ++c) {
+    const Vec3 ijk(double(c & 1 ? hi[0] - 1 : lo[0]), double(c & 2 ? hi[1] - 1 : lo[1]), double(c & 4 ? hi[2] - 1 : lo[2]));
+    const Vec3 q = to.to_index(t.apply(from.to_world(ijk)));
+    qlo = qlo.cwiseMin(q);
+    qhi = qhi.cwiseMax(q);
+  }
+}
+
+//! The crop of `grid` to smooth: its own region's box and the other region's box mapped into it, grown by
+//! the largest allowed change and Keys' support. False when the mapped box misses the grid.
+bool crop_box(const Grid& grid, const Region& own, const Grid& other_grid, const Region* other,
+              const RigidTransform& other_to_own, double max_change_mm, Index3& lo, Index3& hi) {
+  lo = own.lo;
+  hi = own.hi;
+  if (own.vox.empty()) {  // (the baseline side when not symmetric): the mapped box alone
+    lo.fill(std::numeric_limits<std::int64_t>::max());
+    hi.fill(std::numeric_limits<std::int64_t>::min());
+  }
+  if (!other) return true;
+  Vec3 qlo, qhi;
+  mapped_box(other_grid, other->lo, other->hi, other_to_own, grid, qlo, qhi);
+  const Vec3 sp = grid.spacing();
+  for (int d = 0; d < 3; ++d) {
+    const double m = max_change_mm / sp[d] + 3;
+    if (!std::isfinite(qlo[d]) || !std::isfinite(qhi[d]) || qhi[d] + m < 0 || qlo[d] - m > double(grid.dims()[d] - 1))
+      return false;
+    lo[d] = std::min(lo[d], std::int64_t(std::floor(qlo[d] - m)));
+    hi[d] = std::max(hi[d], std::int64_t(std::ceil(qhi[d] + m)) + 1);
+  }
+  return true;
+}
+
+//! One exam's side of the cost: region voxel centres p (world mm, that exam) and their smoothed values v.
+struct Side {
+  std::vector<Vec3> p;
+  std::vector<double> v;
+};
+
+Side make_side(const Region& r, const Grid& g, const Crop& c) {
+  Side s;
+  s.p.resize(r.vox.size());
+  s.v.resize(r.vox.size());
+  for (std::size_t t = 0; t < r.vox.size(); ++t) {
+    const Index3& q = r.vox[t];
+    s.p[t] = g.to_world(q[0], q[1], q[2]);
+    s.v[t] = double(c.at(q[0] - c.lo[0], q[1] - c.lo[1], q[2] - c.lo[2]));
+  }
+  return s;
+}
+
+//! Per-sample linearisation at one transform, for both sides in order (follow-up voxels, then baseline ones):
+//! residual r (NaN when not sampled), the point y in the baseline frame, and q with
+//! r(after the baseline-frame motion y ↦ y + ω×(y − m) + δ) ≈ r + q·(ω×(y − m) + δ).
 struct Samples {
-  std::vector<double> r;   // residual (NaN when not sampled)
-  std::vector<Vec3> g, y;  // world gradient of the baseline at y, y = T⁻¹(x)
+  std::vector<double> r;
+  std::vector<Vec3> y, q;
   std::size_t sampled = 0;
 };
 
 }  // namespace
 
-IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const ImageVolume& followup_image,
-                                                 const LabelVolume& followup_labels, int label,
-                                                 const RigidTransform& initial, const IntensityRefinementOptions& o) {
+IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
+                                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
+                                                 int label, const RigidTransform& initial,
+                                                 const IntensityRefinementOptions& o) {
   check_options(o);
   if (!followup_image.grid.same_as(followup_labels.grid))
     throw InvalidInput("intensity refinement: follow-up image and mask are on different grids: " +
                        followup_image.grid.describe_difference(followup_labels.grid));
-  const Grid& gf = followup_labels.grid;
-  const Index3& nf = gf.dims();
-
-  // Region: the label's voxels and the unlabelled ones within the ring.
-  Index3 blo{nf[0], nf[1], nf[2]}, bhi{-1, -1, -1};
-  for (std::int64_t k = 0; k < nf[2]; ++k)
-    for (std::int64_t j = 0; j < nf[1]; ++j)
-      for (std::int64_t i = 0; i < nf[0]; ++i)
-        if (followup_labels.at(i, j, k) == label) {
-          const Index3 p{i, j, k};
-          for (int d = 0; d < 3; ++d) {
-            blo[d] = std::min(blo[d], p[d]);
-            bhi[d] = std::max(bhi[d], p[d]);
-          }
-        }
-  if (bhi[0] < 0) throw InvalidInput("intensity refinement: label " + std::to_string(label) + " is not in the follow-up mask");
-  const std::int64_t ring = o.ring_voxels;
-  Index3 rlo{}, rhi{};  // region index box [rlo, rhi)
-  for (int d = 0; d < 3; ++d) {
-    rlo[d] = std::max<std::int64_t>(0, blo[d] - ring);
-    rhi[d] = std::min<std::int64_t>(nf[d], bhi[d] + ring + 1);
-  }
-  std::vector<Index3> vox;
-  for (std::int64_t k = rlo[2]; k < rhi[2]; ++k)
-    for (std::int64_t j = rlo[1]; j < rhi[1]; ++j)
-      for (std::int64_t i = rlo[0]; i < rhi[0]; ++i) {
-        const int l = followup_labels.at(i, j, k);
-        bool take = l == label;
-        if (!take && l == 0 && ring > 0)
-          for (std::int64_t c = std::max<std::int64_t>(0, k - ring); c <= std::min(nf[2] - 1, k + ring) && !take; ++c)
-            for (std::int64_t b = std::max<std::int64_t>(0, j - ring); b <= std::min(nf[1] - 1, j + ring) && !take; ++b)
-              for (std::int64_t a = std::max<std::int64_t>(0, i - ring); a <= std::min(nf[0] - 1, i + ring); ++a)
-                if (followup_labels.at(a, b, c) == label) {
-                  take = true;
-                  break;
-                }
-        if (take) vox.push_back({i, j, k});
-      }
+  if (o.symmetric && !baseline_image.grid.same_as(baseline_labels.grid))
+    throw InvalidInput("intensity refinement: baseline image and mask are on different grids: " +
+                       baseline_image.grid.describe_difference(baseline_labels.grid));
+  const Grid &gf = followup_image.grid, &gb = baseline_image.grid;
+  const Region rf = bone_region(followup_labels, label, o.ring_voxels, "follow-up");
+  const Region rb = o.symmetric ? bone_region(baseline_labels, label, o.ring_voxels, "baseline") : Region{};
 
   IntensityRefinementResult res;
   res.initial = res.transform = res.refined = initial;
-  res.voxels = std::int64_t(vox.size());
-
-  // Follow-up values and positions.
-  const Crop fc = smoothed_crop(followup_image, rlo, rhi, o.smoothing_sigma_vox, o.followup_scale, o.followup_offset,
-                                o.parallel);
-  const std::size_t n = vox.size();
-  std::vector<Vec3> x(n);
-  std::vector<double> fval(n);
-  for (std::size_t t = 0; t < n; ++t) {
-    x[t] = gf.to_world(vox[t][0], vox[t][1], vox[t][2]);
-    fval[t] = double(fc.at(vox[t][0] - fc.lo[0], vox[t][1] - fc.lo[1], vox[t][2] - fc.lo[2]));
+  res.voxels = std::int64_t(rf.vox.size() + rb.vox.size());
+  Index3 flo, fhi, blo, bhi;
+  if (!crop_box(gb, rb, gf, &rf, initial.inverse(), o.max_change_mm, blo, bhi) ||
+      (o.symmetric && !crop_box(gf, rf, gb, &rb, initial, o.max_change_mm, flo, fhi))) {
+    res.status = "failed: the bone maps outside the other exam's image";
+    return res;
   }
+  if (!o.symmetric) crop_box(gf, rf, gb, nullptr, initial, o.max_change_mm, flo, fhi);
+  const Vec3 sigma = Vec3::Constant(o.smoothing_sigma_vox);
+  const Crop fc = smoothed_crop(followup_image, flo, fhi, sigma, o.followup_scale, o.followup_offset, o.parallel);
+  const Crop bc = smoothed_crop(baseline_image, blo, bhi, sigma, 1.0, 0.0, o.parallel);
+  const Side sf = make_side(rf, gf, fc), sb = make_side(rb, gb, bc);
+  const std::size_t nf = sf.p.size(), n = nf + sb.p.size();
+  // ∂/∂world = Aᵀ·∂/∂index, A the world → index matrix.
+  const Mat3 bt = gb.world_to_index().topLeftCorner<3, 3>().transpose();
+  const Mat3 ft = gf.world_to_index().topLeftCorner<3, 3>().transpose();
 
-  // Baseline crop: the region's box mapped by T⁻¹, grown by the largest allowed change and Keys' support.
-  const Grid& gb = baseline_image.grid;
-  const RigidTransform inv0 = initial.inverse();
-  Vec3 qlo = Vec3::Constant(std::numeric_limits<double>::infinity()), qhi = -qlo;
-  for (int c = 0; c < 8; ++c) {
-    const Vec3 ijk(double(c & 1 ? rhi[0] - 1 : rlo[0]), double(c & 2 ? rhi[1] - 1 : rlo[1]),
-                   double(c & 4 ? rhi[2] - 1 : rlo[2]));
-    const Vec3 q = gb.to_index(inv0.apply(gf.to_world(ijk)));
-    qlo = qlo.cwiseMin(q);
-    qhi = qhi.cwiseMax(q);
-  }
-  const Vec3 sp = gb.spacing();
-  Index3 clo{}, chi{};
-  for (int d = 0; d < 3; ++d) {
-    const double m = o.max_change_mm / sp[d] + 3;
-    if (!std::isfinite(qlo[d]) || !std::isfinite(qhi[d]) || qhi[d] + m < 0 || qlo[d] - m > double(gb.dims()[d] - 1)) {
-      res.status = "failed: the bone maps outside the baseline image";
-      return res;
-    }
-    clo[d] = std::int64_t(std::floor(qlo[d] - m));
-    chi[d] = std::int64_t(std::ceil(qhi[d] + m)) + 1;
-  }
-  const Crop bc = smoothed_crop(baseline_image, clo, chi, o.smoothing_sigma_vox, 1.0, 0.0, o.parallel);
-  const Mat3 to_index_t = gb.world_to_index().topLeftCorner<3, 3>().transpose();  // ∂/∂world = Aᵀ ∂/∂index
-
+  // inv = T⁻¹ (follow-up → baseline).
   auto sample = [&](const RigidTransform& inv) {
     Samples s;
     s.r.assign(n, std::numeric_limits<double>::quiet_NaN());
-    s.g.assign(n, Vec3::Zero());
-    s.y.resize(n);
+    s.y.assign(n, Vec3::Zero());
+    s.q.assign(n, Vec3::Zero());
+    const RigidTransform fwd = inv.inverse();
     for_each_index(n, o.parallel, [&](std::size_t t) {
-      const Vec3 y = inv.apply(x[t]);
-      s.y[t] = y;
       double v;
       Vec3 gi;
-      if (sample_keys(bc, gb.to_index(y), v, gi)) {
-        s.r[t] = v - fval[t];
-        s.g[t] = to_index_t * gi;
+      if (t < nf) {  // r = B(T⁻¹x) − F(x)
+        const Vec3 y = inv.apply(sf.p[t]);
+        s.y[t] = y;
+        if (sample_keys(bc, gb.to_index(y), v, gi)) {
+          s.r[t] = v - sf.v[t];
+          s.q[t] = bt * gi;
+        }
+      } else {  // r = F(T y) − B(y); moving y by u in the baseline frame moves T y by R·u
+        const Vec3& y = sb.p[t - nf];
+        s.y[t] = y;
+        if (sample_keys(fc, gf.to_index(fwd.apply(y)), v, gi)) {
+          s.r[t] = v - sb.v[t - nf];
+          s.q[t] = -(fwd.rotation.transpose() * (ft * gi));
+        }
       }
     });
     for (double r : s.r) s.sampled += std::isfinite(r) ? 1 : 0;
@@ -309,7 +377,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
       if (std::isfinite(r)) a.push_back(std::abs(r));
     return std::max(o.kernel_c * 1.4826 * median_of(std::move(a)), o.min_kernel_scale);
   };
-  auto cost_of = [&](const Samples& s, double c) {  // mean Tukey ρ over the region (unsampled count as ρ = 1/6)
+  auto cost_of = [&](const Samples& s, double c) {  // mean Tukey ρ (unsampled voxels count as ρ = 1/6)
     double sum = 0;
     for (double r : s.r) sum += std::isfinite(r) ? tukey_rho(r / c) : 1.0 / 6.0;
     return sum / double(std::max<std::size_t>(1, n));
@@ -325,10 +393,11 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     if (fraction) *fraction = s.sampled ? double(k) / double(s.sampled) : 0.0;
     return k ? std::sqrt(sq / double(k)) : std::numeric_limits<double>::quiet_NaN();
   };
-  auto max_move = [&](const RigidTransform& a, const RigidTransform& b) {  // over region voxels, a⁻¹ vs b⁻¹
-    const RigidTransform ia = a.inverse(), ib = b.inverse();
+  auto max_move = [&](const RigidTransform& ia, const RigidTransform& ib) {  // of region voxels, two T⁻¹
+    const RigidTransform fa = ia.inverse(), fb = ib.inverse();
     double m = 0;
-    for (const Vec3& p : x) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
+    for (const Vec3& p : sf.p) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
+    for (const Vec3& p : sb.p) m = std::max(m, (fa.apply(p) - fb.apply(p)).norm());
     return m;
   };
 
@@ -336,6 +405,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     res.status = "failed: empty region";
     return res;
   }
+  const RigidTransform inv0 = initial.inverse();
   const Samples s0 = sample(inv0);
   RigidTransform inv = inv0;
   std::vector<RigidTransform> history{inv};
@@ -364,8 +434,8 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
       if (std::abs(u) >= 1) continue;
       const double w = (1 - u * u) * (1 - u * u);
       Vec6 j;
-      j.head<3>() = (s.y[t] - m).cross(s.g[t]) / len;
-      j.tail<3>() = s.g[t];
+      j.head<3>() = (s.y[t] - m).cross(s.q[t]) / len;
+      j.tail<3>() = s.q[t];
       a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
       b += (w * r) * j;
     }
@@ -383,7 +453,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     res.constrained_dofs = kept;
     const Vec3 omega = z.head<3>() / len, delta = z.tail<3>();
     const double angle = omega.norm();
-    RigidTransform inc;
+    RigidTransform inc;  // y ↦ y + ω×(y − m) + δ, exactly: rotation exp([ω]×) about m, then δ
     if (angle > 0) inc.rotation = Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
     inc.translation = m + delta - inc.rotation * m;
     inv = compose(inc, inv);
@@ -395,7 +465,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
       res.converged = true;
       break;
     }
-    if (history.size() > 5 && max_move(history[history.size() - 6].inverse(), inv.inverse()) <= 10 * o.tolerance_mm) {
+    if (history.size() > 5 && max_move(history[history.size() - 6], inv) <= 10 * o.tolerance_mm) {
       res.converged = true;
       break;
     }
@@ -405,7 +475,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
   res.sampled_fraction = double(s.sampled) / double(n);
   res.rms_initial = inlier_rms(s0, scale, nullptr);
   res.rms_final = inlier_rms(s, scale, &res.inlier_fraction);
-  res.change_mm = max_move(res.refined, initial);
+  res.change_mm = max_move(inv, inv0);
   res.change_deg = rotation_angle_deg(res.refined, initial);
 
   std::vector<std::string> why;

@@ -142,7 +142,7 @@ TEST_CASE("intensity refinement: recovers a known motion on a 0.4 x 0.4 x 0.8 mm
   const Exams& e = exams(false);
   const RigidTransform start = perturbed(truth());
   REQUIRE(max_error_mm(start, truth()) > 0.3);
-  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, start);
+  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start);
   INFO(r.status << ": " << r.iterations << " iterations, error " << osteomap::rotation_angle_deg(r.transform, truth())
                 << " deg, " << max_error_mm(r.transform, truth()) << " mm; rms " << r.rms_initial << " -> "
                 << r.rms_final);
@@ -159,9 +159,28 @@ TEST_CASE("intensity refinement: recovers a known motion on a 0.4 x 0.4 x 0.8 mm
   CHECK(r.change_deg == Approx(osteomap::rotation_angle_deg(r.refined, start)).margin(1e-12));
 }
 
+TEST_CASE("intensity refinement: symmetric (both masks, both images interpolated)", "[register_intensity]") {
+  const Exams& e = exams(true);
+  IntensityRefinementOptions sym;
+  sym.symmetric = true;
+  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), sym);
+  const auto one = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  INFO(r.status << ": error " << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
+                << max_error_mm(r.transform, truth()) << " mm");
+  REQUIRE(r.ok);
+  CHECK(r.voxels > 1.9 * one.voxels);  // both regions
+  CHECK(osteomap::rotation_angle_deg(r.transform, truth()) < 0.1);
+  CHECK(max_error_mm(r.transform, truth()) < 0.04);
+  // Needs the baseline mask on the baseline grid, with the label.
+  LabelVolume empty(e.base_lab.grid, 0);
+  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, empty, e.fu_img, e.fu_lab, 1, perturbed(truth()), sym),
+                  osteomap::InvalidInput);
+  CHECK_NOTHROW(osteomap::refine_rigid_intensity(e.base_img, empty, e.fu_img, e.fu_lab, 1, perturbed(truth())));
+}
+
 TEST_CASE("intensity refinement: the same image from a perturbed start returns to the identity", "[register_intensity]") {
   const Exams& e = exams(false);
-  const auto r = osteomap::refine_rigid_intensity(e.fu_img, e.fu_img, e.fu_lab, 1, perturbed(RigidTransform{}));
+  const auto r = osteomap::refine_rigid_intensity(e.fu_img, e.fu_lab, e.fu_img, e.fu_lab, 1, perturbed(RigidTransform{}));
   REQUIRE(r.ok);
   CHECK(max_error_mm(r.transform, RigidTransform{}) < 1e-3);
   CHECK(r.rms_final < 1e-4);
@@ -169,7 +188,7 @@ TEST_CASE("intensity refinement: the same image from a perturbed start returns t
 
 TEST_CASE("intensity refinement: a carved cavity does not pull the fit", "[register_intensity]") {
   const Exams& e = exams(true);
-  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   INFO(r.status << ": error " << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
                 << max_error_mm(r.transform, truth()) << " mm; inliers " << r.inlier_fraction);
   REQUIRE(r.ok);
@@ -179,7 +198,7 @@ TEST_CASE("intensity refinement: a carved cavity does not pull the fit", "[regis
   // Without the robust kernel (a huge scale floor: every weight ≈ 1) the cavity drags the fit.
   IntensityRefinementOptions ls;
   ls.min_kernel_scale = 1e3;
-  const auto q = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, perturbed(truth()), ls);
+  const auto q = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), ls);
   CHECK(max_error_mm(q.refined, truth()) > 2 * max_error_mm(r.transform, truth()));
 }
 
@@ -190,12 +209,12 @@ TEST_CASE("intensity refinement: the harmonisation map is applied to the follow-
   IntensityRefinementOptions h;
   h.followup_scale = 2.0;
   h.followup_offset = -0.4;
-  const auto a = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, perturbed(truth()));
-  const auto b = osteomap::refine_rigid_intensity(e.base_img, dim, e.fu_lab, 1, perturbed(truth()), h);
+  const auto a = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto b = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, dim, e.fu_lab, 1, perturbed(truth()), h);
   REQUIRE(b.ok);
   CHECK(max_error_mm(a.transform, b.transform) < 1e-4);
   // Unmapped, the contrast mismatch leaves the residuals large.
-  const auto c = osteomap::refine_rigid_intensity(e.base_img, dim, e.fu_lab, 1, perturbed(truth()));
+  const auto c = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, dim, e.fu_lab, 1, perturbed(truth()));
   CHECK(c.rms_final > 10 * a.rms_final);
 }
 
@@ -204,7 +223,7 @@ TEST_CASE("intensity refinement: failures are reported and the initial transform
   const RigidTransform start = perturbed(truth());
   IntensityRefinementOptions tight;
   tight.max_change_mm = 0.05;
-  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, start, tight);
+  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, tight);
   CHECK_FALSE(r.ok);
   CHECK(r.status.find("moved") != std::string::npos);
   CHECK(r.transform.matrix() == start.matrix());
@@ -212,39 +231,39 @@ TEST_CASE("intensity refinement: failures are reported and the initial transform
 
   IntensityRefinementOptions one;
   one.max_iterations = 1;
-  const auto s = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, start, one);
+  const auto s = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, one);
   CHECK_FALSE(s.ok);
   CHECK(s.status.find("did not converge") != std::string::npos);
 
   // The bone mapped far outside the baseline image.
   const RigidTransform away = compose(RigidTransform::from_axis_angle(Vec3::UnitX(), 0, Vec3(200, 0, 0)), start);
-  const auto o = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, away);
+  const auto o = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, away);
   CHECK_FALSE(o.ok);
-  CHECK(o.status.find("outside the baseline image") != std::string::npos);
+  CHECK(o.status.find("outside the other exam's image") != std::string::npos);
 
-  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 7, start), osteomap::InvalidInput);
+  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 7, start), osteomap::InvalidInput);
   LabelVolume other(osteomap::Grid::axis_aligned({64, 48, 32}, Vec3(0.4, 0.4, 0.8)), 0);
-  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.fu_img, other, 1, start), osteomap::InvalidInput);
+  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, other, 1, start), osteomap::InvalidInput);
   IntensityRefinementOptions bad;
   bad.smoothing_sigma_vox = -1;
-  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, start, bad),
+  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, bad),
                   osteomap::InvalidInput);
   bad = {};
   bad.ring_voxels = 9;
-  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, start, bad),
+  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, bad),
                   osteomap::InvalidInput);
 }
 
 TEST_CASE("intensity refinement: one thread or many give the same bytes", "[register_intensity]") {
   const Exams& e = exams(true);
-  const auto many = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto many = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   osteomap::ThreadLimit one(1);
-  const auto single = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto single = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   CHECK(single.transform.matrix() == many.transform.matrix());
   CHECK(single.iterations == many.iterations);
   CHECK(single.rms_final == many.rms_final);
   IntensityRefinementOptions serial;
   serial.parallel = false;
-  const auto s = osteomap::refine_rigid_intensity(e.base_img, e.fu_img, e.fu_lab, 1, perturbed(truth()), serial);
+  const auto s = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), serial);
   CHECK(s.transform.matrix() == many.transform.matrix());
 }

@@ -22,7 +22,10 @@
 //! 3. **Residuals**: r_i = B(T⁻¹ x_i) − F(x_i), B the smoothed baseline image sampled by Keys cubic
 //!    convolution (a = −½, C¹, exact on quadratics: trilinear sampling biases a 0.8 mm slice grid by tenths
 //!    of a degree), F the smoothed follow-up at its voxel centres. Samples whose 4×4×4 support leaves the
-//!    baseline grid are dropped.
+//!    baseline grid are dropped. With `symmetric`, the baseline's own region (its mask, same ring) adds
+//!    r_j = F(T y_j) − B(y_j), F sampled by Keys: both images are then interpolated and both masks used
+//!    (needs baseline_labels on the baseline image's grid). On the wrist phantom it neither gains nor loses
+//!    (worst bone over six seeds 0.30° either way) and costs twice the time, so it is off by default.
 //! 4. **Gauss–Newton**: weights w_i = Tukey biweight of r_i with scale s = max(kernel_c·1.4826·median|r|,
 //!    min_kernel_scale) (an erosion's pannus against the former bone's marrow, |r| ≈ 0.5, gets weight 0);
 //!    the 6×6 normal equations in a rotation vector (scaled by the RMS radius, so that every unknown is in
@@ -64,6 +67,7 @@ struct IntensityRefinementOptions {
   double degenerate_ratio = 1e-4;    //!< eigenvalue ratio below which a motion is left alone
   double followup_scale = 1.0;       //!< follow-up intensities v ↦ followup_scale·v + followup_offset
   double followup_offset = 0.0;
+  bool symmetric = false;            //!< also the baseline's voxels against the follow-up image (see above)
   bool parallel = true;              //!< per-voxel sampling in parallel (TBB); results identical either way
 };
 
@@ -87,11 +91,12 @@ struct IntensityRefinementResult {
 };
 
 //! Refines `initial` (baseline world → follow-up world) for bone `label` of the follow-up mask.
-//! \throw InvalidInput when the follow-up image and mask are on different grids, the label is absent from
-//!        the follow-up mask, or an option is out of range.
-IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const ImageVolume& followup_image,
-                                                 const LabelVolume& followup_labels, int label,
-                                                 const RigidTransform& initial,
+//! baseline_labels is read only with options.symmetric.
+//! \throw InvalidInput when an image and its mask are on different grids (the baseline's only when
+//!        symmetric), the label is absent from a mask that is read, or an option is out of range.
+IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
+                                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
+                                                 int label, const RigidTransform& initial,
                                                  const IntensityRefinementOptions& options = {});
 
 }  // namespace osteomap
