@@ -6,7 +6,9 @@
 //   distances, both texture mappings, integration, sites, then bones.csv, sites.csv, summary.json and
 //   10 meshes as PLY + VTK;
 // - BM_followup_library/<threads>: analyse_followup in-process on the images in memory (no reading, no
-//   writing), with the vertices of the 10 follow-up surfaces as a counter.
+//   writing), with the vertices of the 10 follow-up surfaces as a counter;
+// - BM_intensity_refinement/<threads>: refine_rigid_intensity alone for the 10 bones, from their surface
+//   ICP transforms (computed once, untimed), with the region voxels as a counter; its share of the above.
 #include <benchmark/benchmark.h>
 #include <unistd.h>
 
@@ -15,6 +17,7 @@
 #include <string>
 
 #include "osteomap/algorithms/followup.h"
+#include "osteomap/algorithms/register_intensity.h"
 #include "osteomap/algorithms/wrist_phantom.h"
 #include "osteomap/core/parallel.h"
 
@@ -71,8 +74,31 @@ void BM_followup_library(benchmark::State& state) {
   state.counters["vertices"] = double(vertices);
 }
 
+void BM_intensity_refinement(benchmark::State& state) {
+  const WristPhantom& p = wrist_files().phantom;
+  FollowupOptions o;
+  o.only = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
+  o.intensity_refinement = false;
+  static const FollowupResult surface =
+      analyse_followup(p.baseline_image, p.baseline_labels, p.followup_image, p.followup_labels, o);
+  ThreadLimit limit(int(state.range(0)));
+  std::int64_t voxels = 0;
+  for (auto _ : state) {
+    voxels = 0;
+    for (const auto& b : surface.bones) {
+      const auto r = refine_rigid_intensity(p.baseline_image, p.baseline_labels, p.followup_image, p.followup_labels,
+                                            b.label, b.registration.transform);
+      if (!r.ok) state.SkipWithError(("refinement failed: " + r.status).c_str());
+      voxels += r.voxels;
+      benchmark::DoNotOptimize(r.transform);
+    }
+  }
+  state.counters["voxels"] = double(voxels);
+}
+
 }  // namespace
 
+BENCHMARK(BM_intensity_refinement)->Arg(1)->Arg(2)->Iterations(5)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_followup_cli)->Arg(1)->Arg(2)->Iterations(3)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_followup_library)->Arg(1)->Arg(2)->Iterations(3)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

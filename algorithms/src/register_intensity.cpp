@@ -20,6 +20,8 @@ namespace {
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 
+constexpr std::size_t kChunk = 4096;  // voxels per partial sum of the normal equations
+
 template <class F>
 void for_each_index(std::size_t n, bool parallel, F&& f) {
   if (parallel && n > 1) {
@@ -393,11 +395,22 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     if (fraction) *fraction = s.sampled ? double(k) / double(s.sampled) : 0.0;
     return k ? std::sqrt(sq / double(k)) : std::numeric_limits<double>::quiet_NaN();
   };
-  auto max_move = [&](const RigidTransform& ia, const RigidTransform& ib) {  // of region voxels, two T⁻¹
+  // Largest move between two T⁻¹ of any region voxel, bounded by the corners of the regions' index boxes
+  // (|a(p) − b(p)| is convex in p, so its maximum over a box is at a corner): exact to within the box.
+  auto corners = [](const Grid& g, const Region& r) {
+    std::vector<Vec3> c;
+    if (r.vox.empty()) return c;
+    for (int k = 0; k < 8; ++k)
+      c.push_back(g.to_world(Vec3(double(k & 1 ? r.hi[0] - 1 : r.lo[0]), double(k & 2 ? r.hi[1] - 1 : r.lo[1]),
+                                  double(k & 4 ? r.hi[2] - 1 : r.lo[2]))));
+    return c;
+  };
+  const std::vector<Vec3> cf = corners(gf, rf), cbx = corners(gb, rb);
+  auto max_move = [&](const RigidTransform& ia, const RigidTransform& ib) {
     const RigidTransform fa = ia.inverse(), fb = ib.inverse();
     double m = 0;
-    for (const Vec3& p : sf.p) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
-    for (const Vec3& p : sb.p) m = std::max(m, (fa.apply(p) - fb.apply(p)).norm());
+    for (const Vec3& p : cf) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
+    for (const Vec3& p : cbx) m = std::max(m, (fa.apply(p) - fb.apply(p)).norm());
     return m;
   };
 
@@ -425,19 +438,32 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
         rmax = std::max(rmax, (s.y[t] - m).norm());
       }
     const double len = std::max(std::sqrt(rad2 / double(s.sampled)), 1e-9);
+    // Normal equations, summed over fixed chunks of voxels in parallel and then over the chunks in order:
+    // the same bytes for any thread count.
+    const std::size_t chunks = (n + kChunk - 1) / kChunk;
+    std::vector<Mat6> ca(chunks, Mat6::Zero());
+    std::vector<Vec6> cb(chunks, Vec6::Zero());
+    for_each_index(chunks, o.parallel, [&](std::size_t c) {
+      Mat6& a = ca[c];
+      Vec6& b = cb[c];
+      for (std::size_t t = c * kChunk; t < std::min(n, (c + 1) * kChunk); ++t) {
+        const double r = s.r[t];
+        if (!std::isfinite(r)) continue;
+        const double u = r / scale;
+        if (std::abs(u) >= 1) continue;
+        const double w = (1 - u * u) * (1 - u * u);
+        Vec6 j;
+        j.head<3>() = (s.y[t] - m).cross(s.q[t]) / len;
+        j.tail<3>() = s.q[t];
+        a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
+        b += (w * r) * j;
+      }
+    });
     Mat6 a = Mat6::Zero();
     Vec6 b = Vec6::Zero();
-    for (std::size_t t = 0; t < n; ++t) {
-      const double r = s.r[t];
-      if (!std::isfinite(r)) continue;
-      const double u = r / scale;
-      if (std::abs(u) >= 1) continue;
-      const double w = (1 - u * u) * (1 - u * u);
-      Vec6 j;
-      j.head<3>() = (s.y[t] - m).cross(s.q[t]) / len;
-      j.tail<3>() = s.q[t];
-      a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
-      b += (w * r) * j;
+    for (std::size_t c = 0; c < chunks; ++c) {
+      a += ca[c];
+      b += cb[c];
     }
     a = a.selfadjointView<Eigen::Lower>();
     Eigen::SelfAdjointEigenSolver<Mat6> es(a);

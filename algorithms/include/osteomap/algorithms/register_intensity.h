@@ -32,11 +32,12 @@
 //!    mm) about the centroid of the mapped region and a translation, solved over their eigenvectors with
 //!    directions below `degenerate_ratio` × the largest eigenvalue left alone; the exact rotation exp([ω]×)
 //!    composed onto T⁻¹. Converged when a step moves no region voxel by more than `tolerance_mm`, or when
-//!    the last 5 steps together moved none by more than 10 × tolerance_mm (the weights' discrete changes can
+//!    the last 5 steps together moved no corner of its box by more than 10 × tolerance_mm (the weights' discrete changes can
 //!    keep a step from vanishing).
 //! 5. **Checks**: "ok" when converged within max_iterations, at least half of the region sampled, the
-//!    robust cost Σ ρ_Tukey(r_i) at the final scale not larger than at the initial transform, and no region
-//!    voxel moved by more than `max_change_mm` from where the initial transform put it. Otherwise status is
+//!    robust cost Σ ρ_Tukey(r_i) at the final scale not larger than at the initial transform, and no corner of
+//!    the region's index box (hence no region voxel) moved by more than `max_change_mm` from where the
+//!    initial transform put it. Otherwise status is
 //!    "failed: <every reason>", ok is false and `transform` is the initial one (a refinement that fails its
 //!    checks is never used).
 //!
@@ -86,7 +87,8 @@ struct IntensityRefinementResult {
   double rms_initial = std::numeric_limits<double>::quiet_NaN();  //!< RMS of |r| < s at the initial transform
   double rms_final = std::numeric_limits<double>::quiet_NaN();    //!< RMS of |r| < s at `refined`
   double inlier_fraction = 0.0;      //!< share of sampled voxels with |r| < s at `refined`
-  double change_mm = 0.0;            //!< largest move of a region voxel, refined against initial
+  double change_mm = 0.0;            //!< largest move of the region's index-box corners (≥ that of any
+                                     //!< region voxel), refined against initial
   double change_deg = 0.0;           //!< rotation angle between refined and initial
 };
 
