@@ -135,21 +135,17 @@ Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigm
 }
 
 //! Keys cubic convolution weights (a = −½) of the four samples at offsets −1, 0, 1, 2 from floor(x), for
-//! fraction t ∈ [0, 1), and their derivatives with respect to x.
-void keys_weights(double t, double w[4], double dw[4]) {
-  const double a = -0.5;
-  for (int m = 0; m < 4; ++m) {
-    const double x = t - double(m - 1), ax = std::abs(x), sg = x < 0 ? -1.0 : 1.0;
-    if (ax < 1) {
-      w[m] = ((a + 2) * ax - (a + 3)) * ax * ax + 1;
-      dw[m] = sg * (3 * (a + 2) * ax - 2 * (a + 3)) * ax;
-    } else if (ax < 2) {
-      w[m] = ((a * ax - 5 * a) * ax + 8 * a) * ax - 4 * a;
-      dw[m] = sg * ((3 * a * ax - 10 * a) * ax + 8 * a);
-    } else {
-      w[m] = dw[m] = 0;
-    }
-  }
+//! fraction t ∈ [0, 1), and their derivatives with respect to x (the piecewise cubic expanded in t).
+inline void keys_weights(double t, double w[4], double dw[4]) {
+  const double t2 = t * t;
+  w[0] = (-0.5 * t + 1.0) * t2 - 0.5 * t;
+  w[1] = (1.5 * t - 2.5) * t2 + 1.0;
+  w[2] = (-1.5 * t + 2.0) * t2 + 0.5 * t;
+  w[3] = (0.5 * t - 0.5) * t2;
+  dw[0] = -1.5 * t2 + 2.0 * t - 0.5;
+  dw[1] = 4.5 * t2 - 5.0 * t;
+  dw[2] = -4.5 * t2 + 4.0 * t + 0.5;
+  dw[3] = 1.5 * t2 - t;
 }
 
 //! Value and index-space gradient of the crop at continuous grid index q; false when the support leaves it.
