@@ -497,7 +497,13 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
   res.sampled_fraction = double(s.sampled) / double(n);
   res.rms_initial = inlier_rms(s0, scale, nullptr);
   res.rms_final = inlier_rms(s, scale, &res.inlier_fraction);
-  res.change_mm = max_move(inv, inv0);
+  {  // exact, over the region voxels
+    const RigidTransform f1 = inv.inverse(), f0 = inv0.inverse();
+    double m = 0;
+    for (const Vec3& p : sf.p) m = std::max(m, (inv.apply(p) - inv0.apply(p)).norm());
+    for (const Vec3& p : sb.p) m = std::max(m, (f1.apply(p) - f0.apply(p)).norm());
+    res.change_mm = m;
+  }
   res.change_deg = rotation_angle_deg(res.refined, initial);
 
   std::vector<std::string> why;

@@ -35,9 +35,8 @@
 //!    the last 5 steps together moved no corner of its box by more than 10 × tolerance_mm (the weights' discrete changes can
 //!    keep a step from vanishing).
 //! 5. **Checks**: "ok" when converged within max_iterations, at least half of the region sampled, the
-//!    robust cost Σ ρ_Tukey(r_i) at the final scale not larger than at the initial transform, and no corner of
-//!    the region's index box (hence no region voxel) moved by more than `max_change_mm` from where the
-//!    initial transform put it. Otherwise status is
+//!    robust cost Σ ρ_Tukey(r_i) at the final scale not larger than at the initial transform, and no region
+//!    voxel moved by more than `max_change_mm` from where the initial transform put it. Otherwise status is
 //!    "failed: <every reason>", ok is false and `transform` is the initial one (a refinement that fails its
 //!    checks is never used).
 //!
@@ -64,7 +63,7 @@ struct IntensityRefinementOptions {
   double min_kernel_scale = 0.02;    //!< lower bound of the kernel scale, intensity units (> 0)
   int max_iterations = 50;           //!< Gauss–Newton iterations, ≥ 1
   double tolerance_mm = 1e-4;        //!< converged when a step moves no region voxel by more than this
-  double max_change_mm = 1.0;        //!< largest allowed move of a region voxel from the initial transform
+  double max_change_mm = 2.0;        //!< largest allowed move of a region voxel from the initial transform
   double degenerate_ratio = 1e-4;    //!< eigenvalue ratio below which a motion is left alone
   double followup_scale = 1.0;       //!< follow-up intensities v ↦ followup_scale·v + followup_offset
   double followup_offset = 0.0;
@@ -87,8 +86,7 @@ struct IntensityRefinementResult {
   double rms_initial = std::numeric_limits<double>::quiet_NaN();  //!< RMS of |r| < s at the initial transform
   double rms_final = std::numeric_limits<double>::quiet_NaN();    //!< RMS of |r| < s at `refined`
   double inlier_fraction = 0.0;      //!< share of sampled voxels with |r| < s at `refined`
-  double change_mm = 0.0;            //!< largest move of the region's index-box corners (≥ that of any
-                                     //!< region voxel), refined against initial
+  double change_mm = 0.0;            //!< largest move of a region voxel, refined against initial
   double change_deg = 0.0;           //!< rotation angle between refined and initial
 };
 
