@@ -150,8 +150,8 @@ inline void keys_weights(double t, double w[4], double dw[4]) {
 
 //! Value and index-space gradient of the crop at continuous grid index q; false when the support leaves it.
 bool sample_keys(const Crop& c, const Vec3& q, double& value, Vec3& grad) {
+  if (!(q.cwiseAbs().maxCoeff() < 1e9)) return false;  // NaN or absurd: outside any crop (and no overflow below)
   const Vec3 f(std::floor(q.x()), std::floor(q.y()), std::floor(q.z()));
-  if (!f.allFinite()) return false;
   const std::int64_t i0 = std::int64_t(f.x()) - 1 - c.lo[0], j0 = std::int64_t(f.y()) - 1 - c.lo[1],
                      k0 = std::int64_t(f.z()) - 1 - c.lo[2];
   if (i0 < 0 || j0 < 0 || k0 < 0 || i0 + 3 >= c.n[0] || j0 + 3 >= c.n[1] || k0 + 3 >= c.n[2]) return false;
