@@ -75,6 +75,8 @@ void add_followup_command(CLI::App& app) {
                   "Per-bone registration: intensity (surface ICP refined from the images) or surface (ICP only)")
       ->default_val(*registration)
       ->check(CLI::IsMember({"intensity", "surface"}));
+  cmd->add_flag("--fit-intensity", job->options.intensity.fit_intensity_map,
+                "With --registration intensity: fit each bone's follow-up gain and offset with its motion");
   cmd->add_flag("--harmonise", job->options.harmonise, "Match the follow-up intensities to the baseline's (p5/p95)");
   cmd->add_option("--normalize", job->normalize, "Intensity normalisation of both images first: none, minmax, percentile")
       ->check(CLI::IsMember({"none", "minmax", "percentile"}))

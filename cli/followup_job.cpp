@@ -59,7 +59,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
   io::ensure_directory((dir / "meshes").string());
   io::CsvTable bt({"label", "name", "status", "registration", "rmse_mm", "inlier_fraction", "iterations", "converged",
                    "intensity_refined", "intensity_status", "intensity_iterations", "intensity_rms_initial",
-                   "intensity_rms_final", "refinement_mm", "refinement_deg", "rotation_deg", "centroid_shift_mm", "hausdorff_mm", "mean_dist_mm", "mean_abs_dist_mm", "min_dist_mm",
+                   "intensity_rms_final", "intensity_gain", "intensity_offset", "refinement_mm", "refinement_deg",
+                   "rotation_deg", "centroid_shift_mm", "hausdorff_mm", "mean_dist_mm", "mean_abs_dist_mm", "min_dist_mm",
                    "max_dist_mm", "mean_tex_diff", "max_tex_diff", "texture_missing", "sites", "site_area_mm2",
                    "eroded_volume_mm3", "eroded_percent", "ramris_estimate", "baseline_volume_mm3",
                    "followup_volume_mm3", "vertices"});
@@ -80,6 +81,7 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
                         {"texture", to_string(job.options.texture)},
                         {"harmonise", job.options.harmonise},
                         {"registration", job.options.intensity_refinement ? "intensity" : "surface"},
+                        {"fit_intensity", job.options.intensity.fit_intensity_map},
                         {"normalize", job.normalize},
                         {"site_score", job.options.site_score == SiteScore::Product ? "product" : "epsilon"},
                         {"site_threshold", job.options.site_threshold},
@@ -109,6 +111,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
         .add(in.iterations)
         .add(in.rms_initial, 5)
         .add(in.rms_final, 5)
+        .add(in.gain, 5)
+        .add(in.offset, 5)
         .add(in.change_mm, 4)
         .add(in.change_deg, 4)
         .add(rot, 4)
@@ -146,6 +150,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
                                   {"rms_initial", num(in.rms_initial)},
                                   {"rms_final", num(in.rms_final)},
                                   {"inlier_fraction", in.inlier_fraction},
+                                  {"followup_gain", in.gain},
+                                  {"followup_offset", in.offset},
                                   {"change_mm", in.change_mm},
                                   {"change_deg", in.change_deg},
                                   {"refined_transform", mat_json(in.refined.matrix())}};

@@ -17,8 +17,8 @@
 namespace osteomap {
 namespace {
 
-using Vec6 = Eigen::Matrix<double, 6, 1>;
-using Mat6 = Eigen::Matrix<double, 6, 6>;
+using Vec8 = Eigen::Matrix<double, 8, 1>;
+using Mat8 = Eigen::Matrix<double, 8, 8>;
 
 constexpr std::size_t kChunk = 4096;  // voxels per partial sum of the normal equations
 
@@ -300,6 +300,7 @@ Side make_side(const Region& r, const Grid& g, const Crop& c) {
 struct Samples {
   std::vector<double> r;
   std::vector<Vec3> y, q;
+  std::vector<double> f;  // ∂r/∂gain of the follow-up map (∂r/∂offset is −1 or +1: the sign of f's side)
   std::size_t sampled = 0;
 };
 
@@ -331,7 +332,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
   }
   if (!o.symmetric) crop_box(gf, rf, gb, nullptr, initial, o.max_change_mm, flo, fhi);
   const Vec3 sigma = Vec3::Constant(o.smoothing_sigma_vox);
-  const Crop fc = smoothed_crop(followup_image, flo, fhi, sigma, o.followup_scale, o.followup_offset, o.parallel);
+  const Crop fc = smoothed_crop(followup_image, flo, fhi, sigma, 1.0, 0.0, o.parallel);  // mapped when sampled
   const Crop bc = smoothed_crop(baseline_image, blo, bhi, sigma, 1.0, 0.0, o.parallel);
   const Side sf = make_side(rf, gf, fc), sb = make_side(rb, gb, bc);
   const std::size_t nf = sf.p.size(), n = nf + sb.p.size();
@@ -339,29 +340,32 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
   const Mat3 bt = gb.world_to_index().topLeftCorner<3, 3>().transpose();
   const Mat3 ft = gf.world_to_index().topLeftCorner<3, 3>().transpose();
 
-  // inv = T⁻¹ (follow-up → baseline).
-  auto sample = [&](const RigidTransform& inv) {
+  // inv = T⁻¹ (follow-up → baseline); the follow-up intensities mapped by gain·v + offset.
+  auto sample = [&](const RigidTransform& inv, double gain, double offset) {
     Samples s;
     s.r.assign(n, std::numeric_limits<double>::quiet_NaN());
     s.y.assign(n, Vec3::Zero());
     s.q.assign(n, Vec3::Zero());
+    s.f.assign(n, 0.0);
     const RigidTransform fwd = inv.inverse();
     for_each_index(n, o.parallel, [&](std::size_t t) {
       double v;
       Vec3 gi;
-      if (t < nf) {  // r = B(T⁻¹x) − F(x)
+      if (t < nf) {  // r = B(T⁻¹x) − (gain·F(x) + offset)
         const Vec3 y = inv.apply(sf.p[t]);
         s.y[t] = y;
         if (sample_keys(bc, gb.to_index(y), v, gi)) {
-          s.r[t] = v - sf.v[t];
+          s.r[t] = v - (gain * sf.v[t] + offset);
           s.q[t] = bt * gi;
+          s.f[t] = -sf.v[t];
         }
-      } else {  // r = F(T y) − B(y); moving y by u in the baseline frame moves T y by R·u
+      } else {  // r = gain·F(T y) + offset − B(y); moving y by u in the baseline frame moves T y by R·u
         const Vec3& y = sb.p[t - nf];
         s.y[t] = y;
         if (sample_keys(fc, gf.to_index(fwd.apply(y)), v, gi)) {
-          s.r[t] = v - sb.v[t - nf];
-          s.q[t] = -(fwd.rotation.transpose() * (ft * gi));
+          s.r[t] = gain * v + offset - sb.v[t - nf];
+          s.q[t] = -gain * (fwd.rotation.transpose() * (ft * gi));
+          s.f[t] = v;
         }
       }
     });
@@ -415,7 +419,8 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     return res;
   }
   const RigidTransform inv0 = initial.inverse();
-  const Samples s0 = sample(inv0);
+  double gain = o.followup_scale, offset = o.followup_offset;
+  const Samples s0 = sample(inv0, gain, offset);
   RigidTransform inv = inv0;
   std::vector<RigidTransform> history{inv};
   double scale = scale_of(s0);
@@ -437,43 +442,53 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     // Normal equations, summed over fixed chunks of voxels in parallel and then over the chunks in order:
     // the same bytes for any thread count.
     const std::size_t chunks = (n + kChunk - 1) / kChunk;
-    std::vector<Mat6> ca(chunks, Mat6::Zero());
-    std::vector<Vec6> cb(chunks, Vec6::Zero());
+    std::vector<Mat8> ca(chunks, Mat8::Zero());
+    std::vector<Vec8> cb(chunks, Vec8::Zero());
     for_each_index(chunks, o.parallel, [&](std::size_t c) {
-      Mat6& a = ca[c];
-      Vec6& b = cb[c];
+      Mat8& a = ca[c];
+      Vec8& b = cb[c];
       for (std::size_t t = c * kChunk; t < std::min(n, (c + 1) * kChunk); ++t) {
         const double r = s.r[t];
         if (!std::isfinite(r)) continue;
         const double u = r / scale;
         if (std::abs(u) >= 1) continue;
         const double w = (1 - u * u) * (1 - u * u);
-        Vec6 j;
+        Vec8 j;
         j.head<3>() = (s.y[t] - m).cross(s.q[t]) / len;
-        j.tail<3>() = s.q[t];
+        j.segment<3>(3) = s.q[t];
+        j[6] = s.f[t];
+        j[7] = t < nf ? -1.0 : 1.0;
         a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
         b += (w * r) * j;
       }
     });
-    Mat6 a = Mat6::Zero();
-    Vec6 b = Vec6::Zero();
+    Mat8 a8 = Mat8::Zero();
+    Vec8 b8 = Vec8::Zero();
     for (std::size_t c = 0; c < chunks; ++c) {
-      a += ca[c];
-      b += cb[c];
+      a8 += ca[c];
+      b8 += cb[c];
     }
-    a = a.selfadjointView<Eigen::Lower>();
-    Eigen::SelfAdjointEigenSolver<Mat6> es(a);
+    a8 = a8.selfadjointView<Eigen::Lower>();
+    // The motion (6 unknowns) or the motion and the follow-up map (8), solved over the eigenvectors.
+    const int dims = o.fit_intensity_map ? 8 : 6;
+    const Eigen::MatrixXd a = a8.topLeftCorner(dims, dims);
+    const Eigen::VectorXd b = b8.head(dims);
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(a);
     const double lmax = es.eigenvalues().maxCoeff();
-    Vec6 z = Vec6::Zero();
+    Eigen::VectorXd z = Eigen::VectorXd::Zero(dims);
     int kept = 0;
-    for (int k = 0; k < 6; ++k) {
+    for (int k = 0; k < dims; ++k) {
       const double l = es.eigenvalues()[k];
       if (!(l > o.degenerate_ratio * lmax) || !(lmax > 0)) continue;
       ++kept;
       z -= (es.eigenvectors().col(k).dot(b) / l) * es.eigenvectors().col(k);
     }
-    res.constrained_dofs = kept;
-    const Vec3 omega = z.head<3>() / len, delta = z.tail<3>();
+    res.constrained_dofs = o.fit_intensity_map ? std::min(kept, 6) : kept;
+    if (o.fit_intensity_map) {
+      gain += z[6];
+      offset += z[7];
+    }
+    const Vec3 omega = z.head<3>() / len, delta = z.segment<3>(3);
     const double angle = omega.norm();
     RigidTransform inc;  // y ↦ y + ω×(y − m) + δ, exactly: rotation exp([ω]×) about m, then δ
     if (angle > 0) inc.rotation = Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
@@ -481,7 +496,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     inv = compose(inc, inv);
     res.iterations = it + 1;
     history.push_back(inv);
-    s = sample(inv);
+    s = sample(inv, gain, offset);
     const double step = angle * rmax + delta.norm();  // bounds every region voxel's move in this step
     if (step <= o.tolerance_mm) {
       res.converged = true;
@@ -493,6 +508,8 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     }
   }
   res.refined = inv.inverse();
+  res.gain = gain;
+  res.offset = offset;
   res.kernel_scale = scale;
   res.sampled_fraction = double(s.sampled) / double(n);
   res.rms_initial = inlier_rms(s0, scale, nullptr);
@@ -511,6 +528,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
   if (res.sampled_fraction < 0.5) why.push_back("only " + fmt(100 * res.sampled_fraction) + " % of the region sampled");
   const double c0 = cost_of(s0, scale), c1 = cost_of(s, scale);
   if (!(c1 <= c0 * (1 + 1e-9))) why.push_back("robust cost rose from " + fmt(c0) + " to " + fmt(c1));
+  if (o.fit_intensity_map && !(gain > 0)) why.push_back("fitted a non-positive intensity gain (" + fmt(gain) + ")");
   if (!(res.change_mm <= o.max_change_mm))
     why.push_back("moved " + fmt(res.change_mm) + " mm from the initial transform (> " + fmt(o.max_change_mm) + " mm)");
   if (why.empty()) {

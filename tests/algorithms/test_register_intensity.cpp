@@ -218,6 +218,31 @@ TEST_CASE("intensity refinement: the harmonisation map is applied to the follow-
   CHECK(c.rms_final > 10 * a.rms_final);
 }
 
+TEST_CASE("intensity refinement: fitting the follow-up's gain and offset per bone", "[register_intensity]") {
+  const Exams& e = exams(true);
+  ImageVolume other = e.fu_img;  // another scanner setting: 0.7 × the gain, + 0.1
+  for (float& v : other.data) v = 0.7f * v + 0.1f;
+  IntensityRefinementOptions fit;
+  fit.fit_intensity_map = true;
+  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, other, e.fu_lab, 1, perturbed(truth()), fit);
+  INFO(r.status << ": gain " << r.gain << ", offset " << r.offset << "; error "
+                << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, " << max_error_mm(r.transform, truth())
+                << " mm");
+  REQUIRE(r.ok);
+  CHECK(r.gain == Approx(1 / 0.7).epsilon(0.01));
+  CHECK(r.offset == Approx(-0.1 / 0.7).margin(0.01));
+  CHECK(osteomap::rotation_angle_deg(r.transform, truth()) < 0.1);
+  CHECK(max_error_mm(r.transform, truth()) < 0.04);
+  // On the same contrast the fitted map stays the identity and the motion as without fitting.
+  const auto same = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), fit);
+  const auto plain = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  REQUIRE(same.ok);
+  CHECK(same.gain == Approx(1.0).margin(0.01));
+  CHECK(same.offset == Approx(0.0).margin(0.01));
+  CHECK(plain.gain == 1.0);
+  CHECK(max_error_mm(same.transform, plain.transform) < 0.01);
+}
+
 TEST_CASE("intensity refinement: failures are reported and the initial transform kept", "[register_intensity]") {
   const Exams& e = exams(false);
   const RigidTransform start = perturbed(truth());

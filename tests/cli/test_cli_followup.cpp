@@ -113,6 +113,13 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
   const Csv sb = read_csv(outs / "bones.csv");
   REQUIRE(sb.rows.size() == 1);
   CHECK(sb.rows[0].at("intensity_refined") == "0");
+  // --fit-intensity: the fitted follow-up gain is reported (same contrast here: about 1).
+  const fs::path outf = d.path() / "outf";
+  REQUIRE(run(d, "--quiet followup " + inputs(w) + " --only 2 --fit-intensity --out " + q(outf.string())).rc == 0);
+  const Csv fb = read_csv(outf / "bones.csv");
+  REQUIRE(fb.rows.size() == 1);
+  CHECK(fb.rows[0].at("intensity_refined") == "1");
+  CHECK(std::abs(std::stod(fb.rows[0].at("intensity_gain")) - 1.0) < 0.02);
   CHECK(nlohmann::json::parse(read_text(outs / "summary.json"))["bones"][0]["transform_source"] == "surface");
 
   const fs::path out1 = d.path() / "out1";

@@ -34,9 +34,11 @@
 //!    composed onto T⁻¹. Converged when a step moves no region voxel by more than `tolerance_mm`, or when
 //!    the last 5 steps together moved no corner of its box by more than 10 × tolerance_mm (the weights' discrete changes can
 //!    keep a step from vanishing).
+//!    With `fit_intensity_map` the follow-up map's gain and offset are two more unknowns (8×8 system).
 //! 5. **Checks**: "ok" when converged within max_iterations, at least half of the region sampled, the
 //!    robust cost Σ ρ_Tukey(r_i) at the final scale not larger than at the initial transform, and no region
-//!    voxel moved by more than `max_change_mm` from where the initial transform put it. Otherwise status is
+//!    voxel moved by more than `max_change_mm` from where the initial transform put it (and, when fitted, a
+//!    positive gain). Otherwise status is
 //!    "failed: <every reason>", ok is false and `transform` is the initial one (a refinement that fails its
 //!    checks is never used).
 //!
@@ -67,6 +69,10 @@ struct IntensityRefinementOptions {
   double degenerate_ratio = 1e-4;    //!< eigenvalue ratio below which a motion is left alone
   double followup_scale = 1.0;       //!< follow-up intensities v ↦ followup_scale·v + followup_offset
   double followup_offset = 0.0;
+  //! Fit that map (gain, offset) per bone with the motion, starting from followup_scale/offset: for exams
+  //! whose contrast differs (other scanner settings, a slowly varying bias field). Off by default: with
+  //! the same contrast it only adds two unknowns.
+  bool fit_intensity_map = false;
   bool symmetric = false;            //!< also the baseline's voxels against the follow-up image (see above)
   bool parallel = true;              //!< per-voxel sampling in parallel (TBB); results identical either way
 };
@@ -77,6 +83,7 @@ struct IntensityRefinementResult {
   RigidTransform initial;            //!< baseline world mm → follow-up world mm, as given
   RigidTransform transform;          //!< refined when ok, else == initial
   RigidTransform refined;            //!< where the iteration ended, ok or not
+  double gain = 1.0, offset = 0.0;   //!< the follow-up map at the end (= the options' unless fitted)
   int iterations = 0;
   bool converged = false;
   int constrained_dofs = 6;          //!< motions the data determine in the last step (6 unless degenerate)
