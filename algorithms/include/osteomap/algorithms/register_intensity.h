@@ -17,9 +17,9 @@
 //!    mm). Voxels of other bones never count (they move by their own motions).
 //! 2. **Smoothing**: both images are Gaussian-smoothed with σ = `smoothing_sigma_vox` voxels of their own
 //!    grid (on a crop around the bone; replicate at the grid border), which suppresses interpolation error
-//!    and noise; the follow-up values are first mapped by `followup_scale`·v + `followup_offset`
-//!    (harmonisation).
-//! 3. **Residuals**: r_i = B(T⁻¹ x_i) − F(x_i), B the smoothed baseline image sampled by Keys cubic
+//!    and noise (σ = 1 voxel was best of 0.7–1.6 on the wrist phantom).
+//! 3. **Residuals**: r_i = B(T⁻¹ x_i) − (g·F(x_i) + h), with the follow-up map g = `followup_scale`,
+//!    h = `followup_offset` (harmonisation), B the smoothed baseline image sampled by Keys cubic
 //!    convolution (a = −½, C¹, exact on quadratics: trilinear sampling biases a 0.8 mm slice grid by tenths
 //!    of a degree), F the smoothed follow-up at its voxel centres. Samples whose 4×4×4 support leaves the
 //!    baseline grid are dropped. With `symmetric`, the baseline's own region (its mask, same ring) adds
@@ -31,24 +31,28 @@
 //!    the 6×6 normal equations in a rotation vector (scaled by the RMS radius, so that every unknown is in
 //!    mm) about the centroid of the mapped region and a translation, solved over their eigenvectors with
 //!    directions below `degenerate_ratio` × the largest eigenvalue left alone; the exact rotation exp([ω]×)
-//!    composed onto T⁻¹. Converged when a step moves no region voxel by more than `tolerance_mm`, or when
-//!    the last 5 steps together moved no corner of its box by more than 10 × tolerance_mm (the weights' discrete changes can
-//!    keep a step from vanishing).
-//!    With `fit_intensity_map` the follow-up map's gain and offset are two more unknowns (8×8 system).
+//!    composed onto T⁻¹. With `fit_intensity_map` the map's g and h are two more unknowns (8×8). Converged
+//!    when a step moves no region voxel by more than `tolerance_mm`, or when the last 5 steps together moved
+//!    no corner of the region's box by more than 10 × tolerance_mm (the weights' discrete changes can keep
+//!    a step from vanishing).
 //! 5. **Checks**: "ok" when converged within max_iterations, at least half of the region sampled, the
-//!    robust cost Σ ρ_Tukey(r_i) at the final scale not larger than at the initial transform, and no region
-//!    voxel moved by more than `max_change_mm` from where the initial transform put it (and, when fitted, a
-//!    positive gain). Otherwise status is
-//!    "failed: <every reason>", ok is false and `transform` is the initial one (a refinement that fails its
-//!    checks is never used).
+//!    robust cost Σ ρ_Tukey(r_i) at the final scale not larger than at the initial transform, no region
+//!    voxel moved by more than `max_change_mm` from where the initial transform put it, and (when fitted) a
+//!    positive gain. Otherwise status is "failed: <every reason>", ok is false and `transform` is the
+//!    initial one (a refinement that fails its checks is never used).
 //!
-//! Assumptions. Both exams show the bone with the same contrast up to a linear map (same sequence; use
-//! the harmonisation otherwise), and the bone does not deform. Erosions and healing change a small part of
+//! Assumptions. Both exams show the bone with the same contrast up to a linear map (same sequence; give the
+//! map, or fit it), and the bone does not deform. Erosions and healing change a small part of
 //! the region and are down-weighted by the kernel. Starts within about one voxel of the truth (a surface
 //! ICP result) are expected: the smoothed intensities give the cost a basin of about σ + 1 voxel.
 //!
-//! Determinism: per-voxel samples are computed in parallel (TBB) into per-voxel slots; every sum, median and
-//! selection is then serial in voxel order, so results are bit-identical for any thread count.
+//! Accuracy (measured): wrist phantom at 0.4×0.4×0.8 mm, noise 0.02, ten seeds: every bone within 0.047 mm,
+//! 144 of 150 within 0.2° (the rest, the smallest bones, ≤ 0.30°), from surface ICP's 0.16–0.40 mm and
+//! 0.75–2.4°; a real CT vertebra moved by a known motion: 0.030 mm, 0.040°.
+//!
+//! Determinism: per-voxel samples are computed in parallel (TBB) into per-voxel slots, the normal equations
+//! summed over fixed chunks of voxels and then in chunk order, medians and selections serial: results are
+//! bit-identical for any thread count.
 #include <cstdint>
 #include <limits>
 #include <string>
