@@ -196,7 +196,7 @@ void add_phantom_command(CLI::App& app) {
   auto* wrist = phantom->add_subcommand(
       "wrist",
       "Wrist (15 bones: 1-8 carpals, 9 radius, 10 ulna, 11-15 metacarpal bases): a baseline and a follow-up "
-      "T1-like MRI in [0, 1] with label masks, per-bone rigid motions, erosions at known sites, the eroded-voxel "
+      "T1-like MRI in [0, 1] with label masks, per-bone rigid motions, erosions at known sites, the eroded- and healed-voxel "
       "truth and wrist_phantom.json with every parameter and the ground truth (world mm)");
   wrist->add_option("--out", wargs->out, "Output folder (created if needed)")->required();
   wrist

@@ -47,7 +47,8 @@ constexpr double kHealingShrink = 0.4;        // follow-up depth / baseline dept
 constexpr int kSiteAttempts = 4000;
 
 const char* const kFiles[] = {"baseline_image.nii.gz", "baseline_labels.nii.gz", "followup_image.nii.gz",
-                              "followup_labels.nii.gz", "followup_eroded_truth.nii.gz", "wrist_phantom.json"};
+                              "followup_labels.nii.gz", "followup_eroded_truth.nii.gz", "followup_healed_truth.nii.gz",
+                              "wrist_phantom.json"};
 
 // --------------------------------------------------------------------------------------------- geometry
 
@@ -886,6 +887,7 @@ ojson phantom_json(const WristPhantom& ph) {
   files["followup_image"] = kFiles[2];
   files["followup_labels"] = kFiles[3];
   files["followup_eroded_truth"] = kFiles[4];
+  files["followup_healed_truth"] = kFiles[5];
   j["files"] = files;
   ojson bones = ojson::array();
   for (const WristPhantomBone& b : ph.bones) {
@@ -941,11 +943,14 @@ void write_wrist_phantom(const WristPhantom& ph, const std::string& dir) {
   io::write_labels(path(kFiles[1]), ph.baseline_labels, io::NiftiDatatype::UInt8);
   io::write_image(path(kFiles[2]), ph.followup_image, io::NiftiDatatype::Float32);
   io::write_labels(path(kFiles[3]), ph.followup_labels, io::NiftiDatatype::UInt8);
-  LabelVolume truth(ph.eroded_truth.grid);
-  std::copy(ph.eroded_truth.data.begin(), ph.eroded_truth.data.end(), truth.data.begin());
-  io::write_labels(path(kFiles[4]), truth, io::NiftiDatatype::UInt8);
+  for (int t = 0; t < 2; ++t) {
+    const Volume<std::uint8_t>& v = t == 0 ? ph.eroded_truth : ph.healed_truth;
+    LabelVolume truth(v.grid);
+    std::copy(v.data.begin(), v.data.end(), truth.data.begin());
+    io::write_labels(path(kFiles[4 + t]), truth, io::NiftiDatatype::UInt8);
+  }
   const std::string text = phantom_json(ph).dump(2);
-  io::write_file_atomically(path(kFiles[5]), [&](std::ostream& os) { os << text << '\n'; });
+  io::write_file_atomically(path(kFiles[6]), [&](std::ostream& os) { os << text << '\n'; });
 }
 
 }  // namespace osteomap

@@ -762,9 +762,9 @@ TEST_CASE("wrist phantom: files are written atomically and read back", "[wrist]"
   TempDir dir("wrist_phantom");
   osteomap::write_wrist_phantom(ph, dir.str("out"));
   const std::vector<std::string> files = osteomap::wrist_phantom_files();
-  REQUIRE(files.size() == 6);
+  REQUIRE(files.size() == 7);
   for (const std::string& f : files) CHECK(osteomap::test::fs::exists(dir.str("out/" + f)));
-  CHECK(std::distance(osteomap::test::fs::directory_iterator(dir.str("out")), {}) == 6);  // no temporary files
+  CHECK(std::distance(osteomap::test::fs::directory_iterator(dir.str("out")), {}) == 7);  // no temporary files
 
   io::NiftiInfo info;
   const osteomap::ImageVolume bi = io::read_image(dir.str("out/baseline_image.nii.gz"), &info);
@@ -781,6 +781,10 @@ TEST_CASE("wrist phantom: files are written atomically and read back", "[wrist]"
   const osteomap::LabelVolume et = io::read_labels(dir.str("out/followup_eroded_truth.nii.gz"));
   REQUIRE(et.data.size() == ph.eroded_truth.data.size());
   CHECK(std::equal(et.data.begin(), et.data.end(), ph.eroded_truth.data.begin()));
+  const osteomap::LabelVolume ht = io::read_labels(dir.str("out/followup_healed_truth.nii.gz"));
+  REQUIRE(ht.data.size() == ph.healed_truth.data.size());
+  CHECK(std::equal(ht.data.begin(), ht.data.end(), ph.healed_truth.data.begin()));
+  CHECK(std::count(ht.data.begin(), ht.data.end(), 1) > 0);  // the healing site regrew bone
 
   std::ifstream jf(dir.str("out/wrist_phantom.json"));
   const nlohmann::json j = nlohmann::json::parse(jf);

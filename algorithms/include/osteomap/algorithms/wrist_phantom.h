@@ -60,7 +60,7 @@
 //! Ground truth. eroded_truth (follow-up grid) is 1 at voxel centres inside the baseline bone moved by T_b
 //! (baseline cavities removed) and outside the follow-up bone: exactly the follow-up erosion cavities.
 //! healed_truth is 1 inside the follow-up bone and outside the moved baseline bone (the healing site's
-//! regrown bone; in memory only, not written). Masks are decided at voxel centres (bone SDF < 0),
+//! regrown bone). Masks are decided at voxel centres (bone SDF < 0),
 //! consistent with the image. WristPhantomModel::site_at classifies mesh vertices by site.
 //!
 //! Partial volume and noise. Every voxel is the mean of n×n×n sub-samples at index offsets (s + ½)/n − ½
@@ -265,6 +265,7 @@ std::vector<std::string> wrist_phantom_files();
 //! - `baseline_image.nii.gz`, `followup_image.nii.gz`: intensities, FLOAT32;
 //! - `baseline_labels.nii.gz`, `followup_labels.nii.gz`: bone labels 1–15, UINT8;
 //! - `followup_eroded_truth.nii.gz`: 1 = eroded voxel, UINT8, follow-up grid;
+//! - `followup_healed_truth.nii.gz`: 1 = regrown voxel (the healing site), UINT8, follow-up grid;
 //! - `wrist_phantom.json`: options, seed, grid, intensities, per bone its label, name, centroids, shape,
 //!   volumes and transform (4×4 row-major, baseline world mm → follow-up world mm), the sites, a units note.
 //! \throw IoError when a file cannot be written.
