@@ -5,13 +5,13 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <random>
 
 #include "osteomap/algorithms/phantom.h"
+#include "internal/loops.h"
 #include "internal/phantom_random.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/labels.h"
@@ -334,11 +334,7 @@ using internal::splitmix64;
 
 // ------------------------------------------------------------------------------------------------ options
 
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
+std::string num(double v) { return internal::format_number(v, "%.6g"); }
 
 std::string upper_trim(const std::string& s) {
   std::string out;

@@ -6,7 +6,6 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -14,6 +13,7 @@
 #include <stdexcept>
 
 #include "osteomap/algorithms/wrist_phantom.h"
+#include "internal/loops.h"
 #include "internal/phantom_random.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/labels.h"
@@ -219,11 +219,7 @@ using Rng = internal::PhantomRng;
 constexpr std::uint64_t kMotionStream = 0x6D6F74696F6E2121ull;  // "motion!!"
 constexpr std::uint64_t kSiteStream = 0x7369746573212121ull;    // "sites!!!"
 
-std::string num(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
+std::string num(double v) { return internal::format_number(v, "%.6g"); }
 
 }  // namespace
 

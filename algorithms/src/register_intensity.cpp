@@ -5,39 +5,23 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
+#include "internal/loops.h"
 #include "osteomap/core/errors.h"
 
 namespace osteomap {
 namespace {
 
+using internal::for_each_index;
+using internal::format_number;
+
 using Vec8 = Eigen::Matrix<double, 8, 1>;
 using Mat8 = Eigen::Matrix<double, 8, 8>;
 
 constexpr std::size_t kChunk = 4096;  // voxels per partial sum of the normal equations
-
-template <class F>
-void for_each_index(std::size_t n, bool parallel, F&& f) {
-  if (parallel && n > 1) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 512), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
-    });
-  } else {
-    for (std::size_t i = 0; i < n; ++i) f(i);
-  }
-}
-
-std::string fmt(double v, const char* f = "%.3g") {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
 
 void check_options(const IntensityRefinementOptions& o) {
   auto bad = [](const std::string& what) { throw InvalidInput("intensity refinement: " + what); };
@@ -70,11 +54,9 @@ std::vector<double> gaussian(double sigma) {
   return w;
 }
 
-//! Smoothed values of `im` (mapped by scale·v + offset; σ per grid axis, voxels) on the index box [lo, hi),
-//! clamped to the grid. The
+//! Smoothed values of `im` (σ per grid axis, voxels) on the index box [lo, hi), clamped to the grid. The
 //! box is first grown by the kernel radius so that its values equal those of smoothing the whole image.
-Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigma_vox, double scale, double offset,
-                   bool parallel) {
+Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigma_vox, bool parallel) {
   const Index3& dims = im.grid.dims();
   std::vector<double> ws[3];
   std::int64_t rs[3];
@@ -98,8 +80,8 @@ Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigm
     const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
     const float* src = &im.data[std::size_t(im.grid.linear_index(elo[0], elo[1] + j, elo[2] + k))];
     float* dst = &a[std::size_t(en[0] * std::int64_t(jk))];
-    for (std::int64_t i = 0; i < en[0]; ++i) dst[i] = float(scale * double(src[i]) + offset);
-  });
+    std::copy(src, src + en[0], dst);
+  }, 512);
   // One axis at a time; beyond the *grid* the border value is replicated, beyond the extended box (which
   // only happens more than r voxels away from the requested box) as well, which the requested box never sees.
   for (int axis = 0; axis < 3; ++axis) {
@@ -122,7 +104,7 @@ Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigm
         }
         b[std::size_t(base + t * stride)] = float(acc);
       }
-    });
+    }, 512);
     a.swap(b);
   }
   out.v.resize(std::size_t(out.n[0] * out.n[1] * out.n[2]));
@@ -326,14 +308,13 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
   res.voxels = std::int64_t(rf.vox.size() + rb.vox.size());
   Index3 flo, fhi, blo, bhi;
   if (!crop_box(gb, rb, gf, &rf, initial.inverse(), o.max_change_mm, blo, bhi) ||
-      (o.symmetric && !crop_box(gf, rf, gb, &rb, initial, o.max_change_mm, flo, fhi))) {
+      !crop_box(gf, rf, gb, o.symmetric ? &rb : nullptr, initial, o.max_change_mm, flo, fhi)) {
     res.status = "failed: the bone maps outside the other exam's image";
     return res;
   }
-  if (!o.symmetric) crop_box(gf, rf, gb, nullptr, initial, o.max_change_mm, flo, fhi);
   const Vec3 sigma = Vec3::Constant(o.smoothing_sigma_vox);
-  const Crop fc = smoothed_crop(followup_image, flo, fhi, sigma, 1.0, 0.0, o.parallel);  // mapped when sampled
-  const Crop bc = smoothed_crop(baseline_image, blo, bhi, sigma, 1.0, 0.0, o.parallel);
+  const Crop fc = smoothed_crop(followup_image, flo, fhi, sigma, o.parallel);  // mapped by gain, offset when sampled
+  const Crop bc = smoothed_crop(baseline_image, blo, bhi, sigma, o.parallel);
   const Side sf = make_side(rf, gf, fc), sb = make_side(rb, gb, bc);
   const std::size_t nf = sf.p.size(), n = nf + sb.p.size();
   // ∂/∂world = Aᵀ·∂/∂index, A the world → index matrix.
@@ -368,7 +349,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
           s.f[t] = v;
         }
       }
-    });
+    }, 512);
     for (double r : s.r) s.sampled += std::isfinite(r) ? 1 : 0;
     return s;
   };
@@ -395,8 +376,17 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     if (fraction) *fraction = s.sampled ? double(k) / double(s.sampled) : 0.0;
     return k ? std::sqrt(sq / double(k)) : std::numeric_limits<double>::quiet_NaN();
   };
-  // Largest move between two T⁻¹ of any region voxel, bounded by the corners of the regions' index boxes
-  // (|a(p) − b(p)| is convex in p, so its maximum over a box is at a corner): exact to within the box.
+  // Largest move between two T⁻¹ (ia, ib) of the follow-up points pf and the baseline points pb.
+  auto max_move_of = [](const std::vector<Vec3>& pf, const std::vector<Vec3>& pb, const RigidTransform& ia,
+                        const RigidTransform& ib) {
+    const RigidTransform fa = ia.inverse(), fb = ib.inverse();
+    double m = 0;
+    for (const Vec3& p : pf) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
+    for (const Vec3& p : pb) m = std::max(m, (fa.apply(p) - fb.apply(p)).norm());
+    return m;
+  };
+  // For the convergence test, bounded by the corners of the regions' index boxes (|a(p) − b(p)| is convex in
+  // p, so its maximum over a box is at a corner).
   auto corners = [](const Grid& g, const Region& r) {
     std::vector<Vec3> c;
     if (r.vox.empty()) return c;
@@ -406,13 +396,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     return c;
   };
   const std::vector<Vec3> cf = corners(gf, rf), cbx = corners(gb, rb);
-  auto max_move = [&](const RigidTransform& ia, const RigidTransform& ib) {
-    const RigidTransform fa = ia.inverse(), fb = ib.inverse();
-    double m = 0;
-    for (const Vec3& p : cf) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
-    for (const Vec3& p : cbx) m = std::max(m, (fa.apply(p) - fb.apply(p)).norm());
-    return m;
-  };
+  auto max_move = [&](const RigidTransform& ia, const RigidTransform& ib) { return max_move_of(cf, cbx, ia, ib); };
 
   if (n == 0) {
     res.status = "failed: empty region";
@@ -461,7 +445,7 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
         a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
         b += (w * r) * j;
       }
-    });
+    }, 512);
     Mat8 a8 = Mat8::Zero();
     Vec8 b8 = Vec8::Zero();
     for (std::size_t c = 0; c < chunks; ++c) {
@@ -514,23 +498,17 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
   res.sampled_fraction = double(s.sampled) / double(n);
   res.rms_initial = inlier_rms(s0, scale, nullptr);
   res.rms_final = inlier_rms(s, scale, &res.inlier_fraction);
-  {  // exact, over the region voxels
-    const RigidTransform f1 = inv.inverse(), f0 = inv0.inverse();
-    double m = 0;
-    for (const Vec3& p : sf.p) m = std::max(m, (inv.apply(p) - inv0.apply(p)).norm());
-    for (const Vec3& p : sb.p) m = std::max(m, (f1.apply(p) - f0.apply(p)).norm());
-    res.change_mm = m;
-  }
+  res.change_mm = max_move_of(sf.p, sb.p, inv, inv0);  // exact, over the region voxels
   res.change_deg = rotation_angle_deg(res.refined, initial);
 
   std::vector<std::string> why;
   if (!res.converged) why.push_back("did not converge in " + std::to_string(o.max_iterations) + " iterations");
-  if (res.sampled_fraction < 0.5) why.push_back("only " + fmt(100 * res.sampled_fraction) + " % of the region sampled");
+  if (res.sampled_fraction < 0.5) why.push_back("only " + format_number(100 * res.sampled_fraction) + " % of the region sampled");
   const double c0 = cost_of(s0, scale), c1 = cost_of(s, scale);
-  if (!(c1 <= c0 * (1 + 1e-9))) why.push_back("robust cost rose from " + fmt(c0) + " to " + fmt(c1));
-  if (o.fit_intensity_map && !(gain > 0)) why.push_back("fitted a non-positive intensity gain (" + fmt(gain) + ")");
+  if (!(c1 <= c0 * (1 + 1e-9))) why.push_back("robust cost rose from " + format_number(c0) + " to " + format_number(c1));
+  if (o.fit_intensity_map && !(gain > 0)) why.push_back("fitted a non-positive intensity gain (" + format_number(gain) + ")");
   if (!(res.change_mm <= o.max_change_mm))
-    why.push_back("moved " + fmt(res.change_mm) + " mm from the initial transform (> " + fmt(o.max_change_mm) + " mm)");
+    why.push_back("moved " + format_number(res.change_mm) + " mm from the initial transform (> " + format_number(o.max_change_mm) + " mm)");
   if (why.empty()) {
     res.ok = true;
     res.status = "ok";

@@ -1,16 +1,14 @@
 #include "osteomap/algorithms/register_rigid.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <memory>
 #include <numeric>
 
+#include "internal/loops.h"
 #include "internal/surface_arrays.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -26,28 +24,13 @@ using internal::to_vec;
 
 namespace {
 
+using internal::for_each_index;
+using internal::format_number;
+
 using Mat7 = Eigen::Matrix<double, 7, 7>;
 using Vec7 = Eigen::Matrix<double, 7, 1>;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-template <class F>
-void for_each_index(std::size_t n, bool parallel, F&& f) {
-  if (parallel && n > 1) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-                        for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
-                      });
-  } else {
-    for (std::size_t i = 0; i < n; ++i) f(i);
-  }
-}
-
-std::string fmt(double v, const char* f = "%.3g") {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
 
 Mat3 orthonormalise(const Mat3& r) {
   Eigen::JacobiSVD<Mat3> svd(r, Eigen::ComputeFullU | Eigen::ComputeFullV);
@@ -545,18 +528,18 @@ RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed,
   res.rmse_mm = in_area > 0 ? std::sqrt(in_sq / in_area) : std::numeric_limits<double>::quiet_NaN();
 
   std::vector<std::string> why;
-  if (lost) why.push_back("no correspondences within " + fmt(o.max_correspondence_mm) + " mm");
+  if (lost) why.push_back("no correspondences within " + format_number(o.max_correspondence_mm) + " mm");
   if (o.require_convergence && !res.converged && !lost)
     why.push_back("not converged after " + std::to_string(res.iterations) + " iterations (last step " +
-                  fmt(res.last_rotation_step_rad) + " rad, " + fmt(res.last_translation_step_mm) +
-                  " mm, moving " + fmt(res.last_motion_mm) + " mm)");
+                  format_number(res.last_rotation_step_rad) + " rad, " + format_number(res.last_translation_step_mm) +
+                  " mm, moving " + format_number(res.last_motion_mm) + " mm)");
   if (res.inlier_fraction < o.min_inlier_fraction)
-    why.push_back("inlier fraction " + fmt(res.inlier_fraction) + " < " + fmt(o.min_inlier_fraction));
+    why.push_back("inlier fraction " + format_number(res.inlier_fraction) + " < " + format_number(o.min_inlier_fraction));
   if (!(res.rmse_mm <= o.max_rmse_mm))
     why.push_back(
         "RMSE " +
-        (std::isnan(res.rmse_mm) ? std::string("undefined (no inliers)") : fmt(res.rmse_mm) + " mm") + " > " +
-        fmt(o.max_rmse_mm) + " mm");
+        (std::isnan(res.rmse_mm) ? std::string("undefined (no inliers)") : format_number(res.rmse_mm) + " mm") + " > " +
+        format_number(o.max_rmse_mm) + " mm");
   res.ok = why.empty();
   if (res.ok) {
     res.status = "ok";

@@ -1,7 +1,5 @@
 #include "osteomap/algorithms/surface_distance.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
 // The kernel first: CGAL 5.5's distance.h calls CGAL::midpoint(Point_3, Point_3) without declaring it.
 // clang-format off
@@ -21,6 +19,7 @@
 #include <optional>
 #include <utility>
 
+#include "internal/loops.h"
 #include "internal/surface_arrays.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -36,19 +35,9 @@ using internal::to_vec;
 
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+using internal::for_each_index;
 
-template <class F>
-void for_each_index(std::size_t n, bool parallel, F&& f) {
-  if (parallel && n > 1) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256),
-                      [&](const tbb::blocked_range<std::size_t>& r) {
-                        for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
-                      });
-  } else {
-    for (std::size_t i = 0; i < n; ++i) f(i);
-  }
-}
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // Exact nearest vertex (CGAL kd-tree over the vertex positions, compact indices).
 class NearestVertex {
