@@ -46,17 +46,18 @@ function(osteomap_module name)
 endfunction()
 
 osteomap_module(core PUBLIC_DEPS Eigen3::Eigen PRIVATE_DEPS TBB::tbb)
-osteomap_module(io PUBLIC_DEPS osteomap::core
-  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json TBB::tbb)
+# Layers: core ← algorithms (the methods, on data in memory) ← io (files, reports, the commands' jobs) ← cli.
 osteomap_module(algorithms PUBLIC_DEPS osteomap::core
-  PRIVATE_DEPS osteomap::io CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json)
+osteomap_module(io PUBLIC_DEPS osteomap::algorithms osteomap::core
+  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json TBB::tbb)
 target_compile_definitions(osteomap_core PUBLIC OSTEOMAP_VERSION="${PROJECT_VERSION}")
 
 # Command-line program.
 file(GLOB cli_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(osteomap ${cli_srcs})
-target_link_libraries(osteomap PRIVATE osteomap::algorithms osteomap::io osteomap::core CLI11::CLI11
-  nlohmann_json::nlohmann_json TBB::tbb)
+target_link_libraries(osteomap PRIVATE osteomap::io osteomap::algorithms osteomap::core CLI11::CLI11
+  CGAL::CGAL TBB::tbb)
 osteomap_warnings(osteomap)
 
 # Installable package: find_package(osteomap) gives osteomap::core, osteomap::io, osteomap::algorithms.

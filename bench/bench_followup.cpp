@@ -20,6 +20,7 @@
 #include "osteomap/algorithms/register_intensity.h"
 #include "osteomap/algorithms/wrist_phantom.h"
 #include "osteomap/core/parallel.h"
+#include "osteomap/io/phantom_io.h"
 
 using namespace osteomap;
 namespace fs = std::filesystem;
@@ -41,7 +42,7 @@ const WristFiles& wrist_files() {
     w.dir = fs::temp_directory_path() / ("osteomap_bench_followup_" + std::to_string(::getpid()));
     fs::remove_all(w.dir);
     w.phantom = make_wrist_phantom();
-    write_wrist_phantom(w.phantom, w.dir.string());
+    io::write_wrist_phantom(w.phantom, w.dir.string());
     return w;
   }();
   return f;

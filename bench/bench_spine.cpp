@@ -20,6 +20,7 @@
 #include "osteomap/algorithms/spine_outliers.h"
 #include "osteomap/core/parallel.h"
 #include "osteomap/io/nifti.h"
+#include "osteomap/io/phantom_io.h"
 
 using namespace osteomap;
 namespace fs = std::filesystem;
@@ -46,7 +47,7 @@ const PhantomFiles& phantom_files() {
     SpinePhantomOptions o;
     o.fractured = {"L2"};
     o.osteoporotic = {"L4"};
-    write_spine_phantom(make_spine_phantom(o), (p.dir / "phantom").string());
+    io::write_spine_phantom(make_spine_phantom(o), (p.dir / "phantom").string());
     p.ct = (p.dir / "phantom" / "phantom_ct.nii.gz").string();
     p.mask = (p.dir / "phantom" / "phantom_seg-vert_msk.nii.gz").string();
     return p;

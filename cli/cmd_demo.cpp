@@ -6,15 +6,13 @@
 #include "common.h"
 #include "osteomap/algorithms/mesh_checks.h"
 #include "osteomap/algorithms/phantom.h"
+#include "osteomap/algorithms/wrist_phantom.h"
 #include "osteomap/core/labels.h"
-#include "osteomap/io/atomic_file.h"
-#include "osteomap/io/tables.h"
-#include "osteomap/algorithms/map_texture.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
-#include "followup_job.h"
-#include "osteomap/algorithms/wrist_phantom.h"
-#include "spine_job.h"
+#include "osteomap/io/jobs.h"
+#include "osteomap/io/phantom_io.h"
+#include "osteomap/io/tables.h"
 
 namespace osteomap::cli {
 
@@ -44,14 +42,16 @@ void add_demo_command(CLI::App& app) {
     progress("generating the spine phantom (seed " + std::to_string(po.seed) + ")");
     const SpinePhantom phantom = make_spine_phantom(po);
     const std::string pdir = (out / "phantom").string();
-    write_spine_phantom(phantom, pdir);
+    io::write_spine_phantom(phantom, pdir);
 
-    MeshJob job;
+    // The same jobs as `osteomap mesh`, `osteomap map`, `osteomap spine` and `osteomap followup`.
+    io::MeshJob job;
     job.labels_path = (out / "phantom" / "phantom_seg-vert_msk.nii.gz").string();
     job.image_path = (out / "phantom" / "phantom_ct.nii.gz").string();
-    job.convention = LabelConvention::Verse;
+    job.report.convention = LabelConvention::Verse;
     job.out_dir = (out / "meshes").string();
-    const auto meshes = run_mesh_job(job);
+    job.progress = progress_printer();
+    const auto meshes = io::run_mesh_job(job).surfaces;
 
     std::cout << "osteomap demo: spine phantom " << phantom.labels.grid.dims_string() << " voxels of "
               << io::format_number(phantom.labels.grid.spacing()[0], 2) << "x"
@@ -72,34 +72,37 @@ void add_demo_command(CLI::App& app) {
                     check_mesh(*s.mesh).describe().c_str());
       std::cout << line;
     }
-    // Texture mapping of the phantom CT onto the surfaces (euclidean, internal, external).
+    // Texture mapping of the phantom CT onto the surfaces (euclidean, internal, external): `osteomap map`.
     progress("mapping the CT onto the surfaces");
-    std::vector<MappedBone> bones;
-    for (const auto& s : meshes.surfaces)
-      bones.push_back({label_stem(s.label, LabelConvention::Verse), s.label, s.mesh, map_texture(*s.mesh, phantom.ct)});
-    MeshJob tex = job;
+    io::MapJob tex;
+    tex.image_path = job.image_path;
+    tex.labels_path = job.labels_path;
+    tex.report = job.report;
+    tex.options.convention = LabelConvention::Verse;
     tex.out_dir = (out / "texture").string();
-    io::ensure_directory(tex.out_dir);
-    for (const auto& b : bones) write_surface_meshes(tex, b.stem, *b.mesh);
-    write_texture_csv((out / "texture" / "texture.csv").string(), bones, LabelConvention::Verse);
+    tex.progress = progress_printer();
+    const io::MapJobResult mapped = io::run_map_job(tex);
     std::cout << "\ntexture mapping (osteomap map), mean HU over the vertices:\n";
     std::cout << "  vertebra   euclidean   internal   external   inside test\n";
-    for (const auto& b : bones) {
+    for (const auto& b : mapped.result.surfaces) {
+      const auto& st = b.texture.stats;
       char line[256];
-      std::snprintf(line, sizeof line, "  %-8s %11.1f %10.1f %10.1f   %s\n", b.stem.c_str(), b.result.stats[0].mean,
-                    b.result.stats[1].mean, b.result.stats[2].mean, to_string(b.result.inside_method));
+      std::snprintf(line, sizeof line, "  %-8s %11.1f %10.1f %10.1f   %s\n",
+                    label_stem(b.label, LabelConvention::Verse).c_str(), st[0].mean, st[1].mean, st[2].mean,
+                    to_string(b.texture.inside_method));
       std::cout << line;
     }
     // Single-exam spine characterisation (osteomap spine), centroids estimated from the mask.
     progress("spine: functional regions, region grey levels, outliers");
-    SpineJob sj;
+    io::SpineJob sj;
     sj.cases = {{"phantom", job.image_path, job.labels_path, "", ""}};
     sj.out_dir = (out / "spine").string();
-    const SpineJobResult sr = run_spine_job(sj);
+    sj.progress = progress_printer();
+    const io::SpineJobResult sr = io::run_spine_job(sj);
     std::cout << "\nspine characterisation (osteomap spine), centroids estimated from the mask:\n"
                  "  vertebra  state         centroid   T1 mm   T2 mm   T3 mm   internal mean HU          region  outlier\n"
                  "                          error mm                           body    arch    proc.     agree %\n";
-    const auto& sc = sr.cases.at(0);
+    const auto& sc = sr.result.cases.at(0);
     for (std::size_t j = 0; j < sc.analysis.vertebrae.size(); ++j) {
       const auto& v = sc.analysis.vertebrae[j];
       const PhantomVertebra* truth = nullptr;
@@ -108,7 +111,7 @@ void add_demo_command(CLI::App& app) {
       const std::string state = truth->fractured ? "fractured" : truth->osteoporotic ? "osteoporotic" : "healthy";
       // Agreement with the phantom's functional regions at each vertex's nearest inside voxel, by area.
       double agree = 0, total = 0;
-      if (v.mesh && v.status == "ok") {
+      if (v.mesh && v.status == VertebraStatus::Ok) {
         const auto reg = v.mesh->property_map<VertexIndex, int>(prop::region).first;
         const auto vox = v.mesh->property_map<VertexIndex, int>(prop::voxel_internal).first;
         const auto area = vertex_areas(*v.mesh);
@@ -134,8 +137,8 @@ void add_demo_command(CLI::App& app) {
     wo.seed = args->seed;
     const WristPhantom wrist = make_wrist_phantom(wo);
     const std::string wdir = (out / "wrist_phantom").string();
-    write_wrist_phantom(wrist, wdir);
-    FollowupJob fj;
+    io::write_wrist_phantom(wrist, wdir);
+    io::FollowupJob fj;
     fj.baseline_image = (out / "wrist_phantom" / "baseline_image.nii.gz").string();
     fj.baseline_labels = (out / "wrist_phantom" / "baseline_labels.nii.gz").string();
     fj.followup_image = (out / "wrist_phantom" / "followup_image.nii.gz").string();
@@ -143,11 +146,12 @@ void add_demo_command(CLI::App& app) {
     fj.out_dir = (out / "followup").string();
     fj.convention = LabelConvention::Wrist;
     progress("follow-up: registration, bone change, erosion sites");
-    const FollowupJobResult fr = run_followup_job(fj);
+    fj.progress = progress_printer();
+    const io::FollowupJobResult fr = io::run_followup_job(fj);
     std::cout << "\nfollow-up of the wrist phantom (osteomap followup): " << wrist.baseline_labels.grid.dims_string()
               << " voxels, " << wrist.sites.size() << " sites carved (" << wo.erosions << " erosions, "
               << (wo.healing ? "1 healing" : "no healing") << ")\n";
-    print_followup_table(std::cout, fr, LabelConvention::Wrist);
+    print_followup_table(std::cout, fr.result, LabelConvention::Wrist);
     std::cout << "  carved sites (truth):";
     for (const auto& site : wrist.sites)
       std::cout << "  " << label_stem(site.bone, LabelConvention::Wrist) << (site.healing ? " (healing)" : "") << " "
@@ -156,7 +160,7 @@ void add_demo_command(CLI::App& app) {
 
     std::cout << "\noutputs:\n  " << pdir << "/  (CT, masks, ground truth)\n  " << job.out_dir
               << "/  (one .ply and .vtk per vertebra, meshes.csv)\n  " << tex.out_dir
-              << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv)\n  " << sj.out_dir
+              << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv, summary.json)\n  " << sj.out_dir
               << "/  (vertebrae.csv, regions.csv, summary.json, meshes/ with v:region, plots/*.svg)\n  " << wdir
               << "/  (wrist baseline and follow-up exams, ground truth)\n  " << fj.out_dir
               << "/  (bones.csv, sites.csv, summary.json, meshes/ with the change maps)\n";

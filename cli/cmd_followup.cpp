@@ -4,12 +4,11 @@
 #include <filesystem>
 #include <iostream>
 #include <sstream>
-#include <nlohmann/json.hpp>
 
 #include "commands.h"
 #include "common.h"
-#include "followup_job.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/io/jobs.h"
 #include "osteomap/io/tables.h"
 
 namespace osteomap::cli {
@@ -17,14 +16,14 @@ namespace osteomap::cli {
 namespace fs = std::filesystem;
 
 void add_followup_command(CLI::App& app) {
-  auto job = std::make_shared<FollowupJob>();
+  auto job = std::make_shared<io::FollowupJob>();
   auto eps = std::make_shared<std::string>("1,0.5,0.2");
   auto fmt = std::make_shared<std::string>("ply,vtk");
   auto geom = std::make_shared<std::string>("cap");
   auto quantity = std::make_shared<std::string>("loss");
   auto texture = std::make_shared<std::string>("external");
-  auto distance = std::make_shared<std::string>("surface");
-  auto hausdorff = std::make_shared<std::string>("surface");
+  auto distance = std::make_shared<std::string>(to_string(DistanceMethod::PointToSurface));
+  auto hausdorff = std::make_shared<std::string>(to_string(HausdorffMethod::VertexToSurface));
   auto conv = std::make_shared<std::string>("none");
   auto registration = std::make_shared<std::string>("intensity");
   auto* cmd = app.add_subcommand("followup", "Baseline vs follow-up exam: registration, bone change, erosion sites");
@@ -50,26 +49,27 @@ void add_followup_command(CLI::App& app) {
   cmd->add_option("--followup-labels", job->followup_labels, "Follow-up bone mask")->required()->check(CLI::ExistingFile);
   cmd->add_option("--only", job->options.only, "Labels to analyse (comma separated); default: all in both")->delimiter(',');
   cmd->add_option("--convention", *conv, "Label names: wrist (the phantom's), verse, totalseg or none")
-      ->check(CLI::IsMember({"wrist", "verse", "totalseg", "none"}))
+      ->check(CLI::IsMember(enum_choices<LabelConvention>()))
       ->default_val(*conv);
   cmd->add_option("--epsilon", *eps, "The eps of texture + eps*geometry (comma separated)")->default_val(*eps);
   cmd->add_option("--geometry", *geom, "Normalisation of the distances: cap (fixed mm) or minmax (per bone, the paper)")
-      ->check(CLI::IsMember({"cap", "minmax"}))
+      ->check(CLI::IsMember(enum_choices<NormaliseMethod>()))
       ->default_val(*geom);
   cmd->add_option("--geometry-quantity", *quantity, "What scores: loss (bone lost), absolute, gain or signed")
-      ->check(CLI::IsMember({"loss", "absolute", "gain", "signed"}))
+      ->check(CLI::IsMember(enum_choices<NormaliseQuantity>()))
       ->default_val(*quantity);
   cmd->add_option("--cap", job->options.geometry.cap_mm, "Distance that scores 1 with --geometry cap, mm")
-      ->default_val(job->options.geometry.cap_mm)
-      ->check(CLI::Range(1e-3, 1e3));
-  cmd->add_option("--distance", *distance, "Per-vertex distance: surface (point to surface) or vertex (the paper)")
-      ->check(CLI::IsMember({"surface", "vertex"}))
+      ->default_val(job->options.geometry.cap_mm);
+  cmd->add_option("--distance", *distance,
+                  "Per-vertex distance: point_to_surface, or vertex_to_vertex (nearest vertex, the paper)")
+      ->check(CLI::IsMember(enum_choices<DistanceMethod>()))
       ->default_val(*distance);
-  cmd->add_option("--hausdorff", *hausdorff, "Hausdorff distance: surface, vertex or bounded")
-      ->check(CLI::IsMember({"surface", "vertex", "bounded"}))
+  cmd->add_option("--hausdorff", *hausdorff,
+                  "Hausdorff distance: vertex_to_surface, vertex_to_vertex (the paper) or bounded_error")
+      ->check(CLI::IsMember(enum_choices<HausdorffMethod>()))
       ->default_val(*hausdorff);
   cmd->add_option("--texture", *texture, "Texture sampling: external (nearest outside voxel) or normal (profile)")
-      ->check(CLI::IsMember({"external", "normal"}))
+      ->check(CLI::IsMember(enum_choices<FollowupTexture>()))
       ->default_val(*texture);
   cmd->add_option("--registration", *registration,
                   "Per-bone registration: intensity (surface ICP refined from the images) or surface (ICP only)")
@@ -82,46 +82,46 @@ void add_followup_command(CLI::App& app) {
       ->check(CLI::IsMember({"none", "minmax", "percentile"}))
       ->default_val(job->normalize);
   cmd->add_option("--site-threshold", job->options.site_threshold, "Score (geometry x texture) a site vertex reaches")
-      ->default_val(job->options.site_threshold)
-      ->check(CLI::Range(-1.9, 2.9));
+      ->default_val(job->options.site_threshold);
   cmd->add_option("--min-site-area", job->options.min_site_area_mm2, "Smallest site area, mm2")
-      ->default_val(job->options.min_site_area_mm2)
-      ->check(CLI::Range(0.0, 1e6));
+      ->default_val(job->options.min_site_area_mm2);
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
   cmd->callback([job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration] {
-    FollowupJob j = *job;
-    j.convention = parse_label_convention(*conv);
-    j.formats = parse_formats(*fmt);
-    j.options.epsilons.clear();
-    std::stringstream ss(*eps);
-    std::string item;
-    while (std::getline(ss, item, ',')) {
-      std::size_t used = 0;
-      double e = 0;
-      try {
-        e = std::stod(item, &used);
-      } catch (const std::exception&) {
-        used = 0;
+    const std::map<std::string, std::string> flags{{"formats", "--format"},          {"epsilons", "--epsilon"},
+                                                   {"site_threshold", "--site-threshold"},
+                                                   {"min_site_area_mm2", "--min-site-area"},
+                                                   {"geometry.cap_mm", "--cap"},      {"search_radius_mm", "--radius"}};
+    with_flags(flags, [&] {
+      io::FollowupJob j = *job;
+      j.convention = parse_label_convention(*conv);
+      j.formats = io::parse_mesh_formats(*fmt);
+      j.options.epsilons.clear();
+      std::stringstream ss(*eps);
+      std::string item;
+      while (std::getline(ss, item, ',')) {
+        std::size_t used = 0;
+        double e = 0;
+        try {
+          e = std::stod(item, &used);
+        } catch (const std::exception&) {
+          used = 0;
+        }
+        if (used == 0 || used != item.size())
+          throw InvalidOption("'" + *eps + "': expected non-negative numbers, e.g. 1,0.5,0.2", "epsilons");
+        j.options.epsilons.push_back(e);
       }
-      if (used == 0 || used != item.size() || !(e >= 0) || !std::isfinite(e))
-        throw InvalidInput("--epsilon '" + *eps + "': expected non-negative numbers, e.g. 1,0.5,0.2");
-      j.options.epsilons.push_back(e);
-    }
-    j.options.geometry.method = *geom == "minmax" ? NormaliseMethod::MinMax : NormaliseMethod::FixedCap;
-    j.options.geometry.quantity = *quantity == "absolute" ? NormaliseQuantity::Absolute
-                                  : *quantity == "gain"   ? NormaliseQuantity::Gain
-                                  : *quantity == "signed" ? NormaliseQuantity::Signed
-                                                          : NormaliseQuantity::Loss;
-    j.options.distance.method = *distance == "vertex" ? DistanceMethod::VertexToVertex : DistanceMethod::PointToSurface;
-    j.options.hausdorff.method = *hausdorff == "vertex"    ? HausdorffMethod::VertexToVertex
-                                 : *hausdorff == "bounded" ? HausdorffMethod::BoundedError
-                                                           : HausdorffMethod::VertexToSurface;
-    j.options.intensity_refinement = *registration == "intensity";
-    j.options.texture = *texture == "normal" ? FollowupTexture::NormalProfile : FollowupTexture::External;
-    const FollowupJobResult r = run_followup_job(j);
-    print_followup_table(std::cout, r, j.convention);
-    std::cout << "wrote " << (fs::path(j.out_dir) / "bones.csv").string() << ", sites.csv, summary.json, meshes/\n";
+      j.options.geometry.method = parse_enum<NormaliseMethod>(*geom, "--geometry");
+      j.options.geometry.quantity = parse_enum<NormaliseQuantity>(*quantity, "--geometry-quantity");
+      j.options.distance.method = parse_enum<DistanceMethod>(*distance, "--distance");
+      j.options.hausdorff.method = parse_enum<HausdorffMethod>(*hausdorff, "--hausdorff");
+      j.options.intensity_refinement = *registration == "intensity";
+      j.options.texture = parse_enum<FollowupTexture>(*texture, "--texture");
+      j.progress = progress_printer();
+      const io::FollowupJobResult r = io::run_followup_job(j);
+      print_followup_table(std::cout, r.result, j.convention);
+      std::cout << "wrote " << (fs::path(j.out_dir) / "bones.csv").string() << ", sites.csv, summary.json, meshes/\n";
+    });
   });
 }
 

@@ -15,6 +15,7 @@
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/algorithms/wrist_phantom.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/io/phantom_io.h"
 
 namespace osteomap::cli {
 
@@ -86,7 +87,7 @@ void run_spine(const SpineArgs& a) {
   const auto t1 = std::chrono::steady_clock::now();
   progress("phantom spine: sampled in " + fmt(std::chrono::duration<double>(t1 - t0).count(), 2) +
            " s; writing " + a.out);
-  write_spine_phantom(ph, a.out);
+  io::write_spine_phantom(ph, a.out);
   progress("phantom spine: written in " +
            fmt(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2) + " s");
 
@@ -140,7 +141,7 @@ void run_wrist(const WristArgs& a) {
   const auto t1 = std::chrono::steady_clock::now();
   progress("phantom wrist: sampled in " + fmt(std::chrono::duration<double>(t1 - t0).count(), 2) + " s; writing " +
            a.out);
-  write_wrist_phantom(ph, a.out);
+  io::write_wrist_phantom(ph, a.out);
   progress("phantom wrist: written in " +
            fmt(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2) + " s");
 

@@ -6,8 +6,9 @@
 #include "commands.h"
 #include "common.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/io/cases.h"
+#include "osteomap/io/jobs.h"
 #include "osteomap/io/tables.h"
-#include "spine_job.h"
 
 namespace osteomap::cli {
 
@@ -15,22 +16,64 @@ namespace fs = std::filesystem;
 
 namespace {
 
-//! Subject id of a single case: the image's file name without the NIfTI extension and a trailing "_ct".
-std::string subject_of(const std::string& image_path) {
-  std::string n = fs::path(image_path).filename().string();
-  for (const char* ext : {".nii.gz", ".nii"})
-    if (n.size() > std::string(ext).size() && n.substr(n.size() - std::string(ext).size()) == ext)
-      n = n.substr(0, n.size() - std::string(ext).size());
-  if (n.size() > 3 && n.substr(n.size() - 3) == "_ct") n = n.substr(0, n.size() - 3);
-  return n;
+template <class Args>
+void run(const Args& a) {
+  io::SpineJob job = a.job;
+  if (!a.verse_root.empty() || !a.manifest.empty()) {
+    if (!a.one.centroids.empty()) throw InvalidInput("--centroids cannot be used with --verse or --manifest");
+    job.cases = a.verse_root.empty() ? io::read_spine_manifest(a.manifest) : io::find_verse_cases(a.verse_root);
+  } else {
+    if (a.one.image.empty() || a.one.labels.empty())
+      throw InvalidInput("spine needs --image and --labels (or --verse ROOT, or --manifest CSV)");
+    io::SpineCaseFiles c = a.one;
+    c.subject = io::subject_from_image_path(c.image);
+    job.cases = {c};
+  }
+  SpineOptions& so = job.options.spine;
+  so.convention = parse_label_convention(a.convention);
+  so.only = a.only;
+  so.extract = a.extract;
+  so.map.criteria = parse_criteria(a.criteria);
+  so.map.inside.method = parse_inside_method(a.inside);
+  so.regions.weights = parse_density_weights(a.weights);
+  so.regions.density.kde.bandwidth = parse_bandwidth(a.bandwidth, &so.regions.density.kde.fixed_bandwidth_mm);
+  job.formats = a.formats == "none" ? std::vector<std::string>{} : io::parse_mesh_formats(a.formats);
+  job.plots = !a.no_plots;
+  job.progress = progress_printer();
+  const io::SpineJobResult r = io::run_spine_job(job);
+  const auto& res = r.result;
+  std::cout << "spine: " << res.cases.size() << " case(s), " << res.failed_cases << " failed; wrote "
+            << (fs::path(job.out_dir) / "vertebrae.csv").string() << "\n";
+  std::cout << "  subject               vertebra  status     centroid    T1 mm   T2 mm   T3 mm  outlier\n";
+  for (const auto& c : res.cases) {
+    if (c.status != CaseStatus::Ok) {
+      std::cout << "  " << c.subject << ": " << describe_outcome(c.status, c.reason) << "\n";
+      continue;
+    }
+    for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
+      const auto& v = c.analysis.vertebrae[j];
+      const auto& t = v.regions.density.t_mm;
+      char line[512];
+      std::snprintf(line, sizeof line, "  %-21s %-9s %-10s %-10s %7.2f %7.2f %7.2f  %s\n", c.subject.c_str(),
+                    v.name.c_str(), describe_outcome(v.status, v.reason).substr(0, 10).c_str(),
+                    to_string(v.centroid_source), t[0], t[1], t[2],
+                    c.within[j].outlier ? ("yes (" + c.within[j].reason + ")").c_str() : "no");
+      std::cout << line;
+    }
+  }
+  if (res.failed_cases > 0) {
+    std::cerr << "osteomap: " << res.failed_cases << " of " << res.cases.size() << " subjects failed (see subjects.csv)\n";
+    throw PartialFailure();
+  }
 }
 
 }  // namespace
 
 void add_spine_command(CLI::App& app) {
   struct SpineArgs {
-    SpineCaseInput one;
+    io::SpineCaseFiles one;
     std::string verse_root;
+    std::string manifest;
     std::string convention = "verse";
     std::string criteria = "euclidean,internal,external";
     std::string weights = "area";
@@ -39,8 +82,8 @@ void add_spine_command(CLI::App& app) {
     std::string formats = "ply,vtk";
     bool no_plots = false;
     std::vector<int> only;
-    MeshJob mesh;  // extraction options
-    SpineJob job;
+    ExtractSurfacesOptions extract;
+    io::SpineJob job;
   };
   auto a = std::make_shared<SpineArgs>();
   auto* cmd = app.add_subcommand("spine", "Vertebrae: functional regions, region grey levels, (T, HU) outliers");
@@ -52,22 +95,27 @@ void add_spine_command(CLI::App& app) {
       "the pairs (T_k, mean HU_k) scored against the other vertebrae (robust z-scores, Theil-Sen trend).\n"
       "Non-vertebra labels (ribs, organs) are ignored. Writes DIR/vertebrae.csv, regions.csv, subjects.csv,\n"
       "summary.json, meshes/<name>.ply|vtk (v:region, v:dist_centroid_mm, v:hu_*), plots/density_<name>.svg,\n"
-      "plots/th_<criterion>.svg. With --verse, each subject's meshes and density plots go to DIR/<subject>/.\n"
-      "Exit codes: 0 done, 2 bad input, 3 some subjects of --verse failed (the others are written).\n"
+      "plots/th_<criterion>.svg. With --verse or --manifest, each subject's meshes and density plots go to\n"
+      "DIR/<subject>/.\n"
+      "Exit codes: 0 done, 2 bad input, 3 some subjects of a data set failed (the others are written).\n"
       "Examples:\n"
       "  osteomap spine --image sub-01_ct.nii.gz --labels sub-01_seg-vert_msk.nii.gz \\\n"
       "                 --centroids sub-01_seg-subreg_ctd.json --out spine\n"
       "  osteomap spine --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out spine\n"
-      "  osteomap spine --verse /data/verse --out spine_all\n");
-  auto* image = cmd->add_option("--image", a->one.image_path, "CT (NIfTI, HU)")->check(CLI::ExistingFile);
-  auto* labels = cmd->add_option("--labels", a->one.labels_path, "Vertebra mask on the CT's grid")->check(CLI::ExistingFile);
-  cmd->add_option("--centroids", a->one.centroids_path, "VerSe centroid file (*_ctd.json, voxel indices)")
+      "  osteomap spine --verse /data/verse --out spine_all\n"
+      "  osteomap spine --manifest cases.csv --out spine_all\n");
+  auto* image = cmd->add_option("--image", a->one.image, "CT (NIfTI, HU)")->check(CLI::ExistingFile);
+  auto* labels = cmd->add_option("--labels", a->one.labels, "Vertebra mask on the CT's grid")->check(CLI::ExistingFile);
+  cmd->add_option("--centroids", a->one.centroids, "VerSe centroid file (*_ctd.json, voxel indices)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--direction", a->job.assume_direction,
                   "Axis codes (e.g. PIR) for old centroid files without a direction element");
   auto* verse = cmd->add_option("--verse", a->verse_root, "A data set in VerSe layout (rawdata/, derivatives/)")
                     ->check(CLI::ExistingDirectory);
   verse->excludes(image)->excludes(labels);
+  auto* manifest = cmd->add_option("--manifest", a->manifest, "A CSV manifest: subject,image,labels[,centroids]")
+                       ->check(CLI::ExistingFile);
+  manifest->excludes(image)->excludes(labels)->excludes(verse);
   cmd->add_option("--convention", a->convention, "Label ids: verse or totalseg")
       ->check(CLI::IsMember({"verse", "totalseg"}))
       ->default_val(a->convention);
@@ -81,61 +129,18 @@ void add_spine_command(CLI::App& app) {
   cmd->add_option("--inside", a->inside, "Inside test: auto, exact or winding")
       ->check(CLI::IsMember({"auto", "exact", "winding"}))
       ->default_val(a->inside);
-  cmd->add_option("--radius", a->job.spine.map.search_radius_mm, "Search radius for internal/external voxels, mm")
-      ->default_val(a->job.spine.map.search_radius_mm)
+  cmd->add_option("--radius", a->job.options.spine.map.search_radius_mm, "Search radius for internal/external voxels, mm")
+      ->default_val(a->job.options.spine.map.search_radius_mm)
       ->check(CLI::Range(1e-3, 1e3));
-  cmd->add_option("--outlier-threshold", a->job.outliers.threshold, "Robust score above which a vertebra is an outlier")
-      ->default_val(a->job.outliers.threshold)
+  cmd->add_option("--outlier-threshold", a->job.options.outliers.threshold, "Robust score above which a vertebra is an outlier")
+      ->default_val(a->job.options.outliers.threshold)
       ->check(CLI::Range(0.1, 100.0));
   cmd->add_option("--format", a->formats, "Mesh formats: ply, vtk, off, obj (none: no meshes)")->default_val(a->formats);
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
-  add_extract_options(*cmd, a->mesh);
+  add_extract_options(*cmd, a->extract);
   cmd->callback([a] {
-    SpineJob job = a->job;
-    if (!a->verse_root.empty()) {
-      if (!a->one.centroids_path.empty()) throw InvalidInput("--centroids cannot be used with --verse");
-      job.cases = find_verse_cases(a->verse_root);
-    } else {
-      if (a->one.image_path.empty() || a->one.labels_path.empty())
-        throw InvalidInput("spine needs --image and --labels (or --verse ROOT)");
-      SpineCaseInput c = a->one;
-      c.subject = subject_of(c.image_path);
-      job.cases = {c};
-    }
-    job.spine.convention = parse_label_convention(a->convention);
-    job.spine.only = a->only;
-    job.spine.extract = a->mesh.extract;
-    job.spine.map.criteria = parse_criteria(a->criteria);
-    job.spine.map.inside.method = parse_inside_method(a->inside);
-    job.spine.regions.weights = parse_density_weights(a->weights);
-    job.spine.regions.density.kde.bandwidth =
-        parse_bandwidth(a->bandwidth, &job.spine.regions.density.kde.fixed_bandwidth_mm);
-    job.formats = a->formats == "none" ? std::vector<std::string>{} : parse_formats(a->formats);
-    job.plots = !a->no_plots;
-    const SpineJobResult r = run_spine_job(job);
-    std::cout << "spine: " << r.cases.size() << " case(s), " << r.failed_cases << " failed; wrote "
-              << (fs::path(job.out_dir) / "vertebrae.csv").string() << "\n";
-    std::cout << "  subject               vertebra  status     centroid    T1 mm   T2 mm   T3 mm  outlier\n";
-    for (const auto& c : r.cases) {
-      if (c.status != "ok") {
-        std::cout << "  " << c.input.subject << ": " << c.status << "\n";
-        continue;
-      }
-      for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
-        const auto& v = c.analysis.vertebrae[j];
-        const auto& t = v.regions.density.t_mm;
-        char line[512];
-        std::snprintf(line, sizeof line, "  %-21s %-9s %-10s %-10s %7.2f %7.2f %7.2f  %s\n", c.input.subject.c_str(),
-                      v.name.c_str(), v.status.substr(0, 10).c_str(), v.centroid_source.c_str(), t[0], t[1], t[2],
-                      c.within[j].outlier ? ("yes (" + c.within[j].reason + ")").c_str() : "no");
-        std::cout << line;
-      }
-    }
-    if (r.failed_cases > 0) {
-      std::cerr << "osteomap: " << r.failed_cases << " of " << r.cases.size() << " subjects failed (see subjects.csv)\n";
-      throw PartialFailure();
-    }
+    with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"bandwidth", "--bandwidth"}}, [&] { run(*a); });
   });
 }
 

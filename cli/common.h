@@ -1,12 +1,14 @@
 #pragma once
-// Jobs shared between subcommands (the demo runs the same jobs as the individual commands).
+// Pieces shared by the subcommands: extraction flags, option-field → flag mapping, printed tables.
+#include <functional>
+#include <iosfwd>
+#include <map>
 #include <string>
-#include <vector>
 
 #include "osteomap/algorithms/extract_surfaces.h"
-#include "osteomap/algorithms/map_texture.h"
+#include "osteomap/algorithms/followup.h"
 #include "osteomap/core/labels.h"
-#include "osteomap/core/mesh_fwd.h"
+#include "osteomap/io/jobs.h"
 
 namespace CLI {
 class App;
@@ -14,45 +16,18 @@ class App;
 
 namespace osteomap::cli {
 
-struct MeshJob {
-  std::string labels_path;
-  std::string image_path;  // optional: checked to share the mask's grid
-  std::vector<int> only;
-  LabelConvention convention = LabelConvention::None;
-  std::vector<std::string> formats{"ply", "vtk"};
-  std::string out_dir;
-  ExtractSurfacesOptions extract;
-};
+//! Options of extract_surfaces as CLI flags (--sigma, --largest-component, --decimate, --remesh,
+//! --no-volume-preservation).
+void add_extract_options(CLI::App& cmd, ExtractSurfacesOptions& extract);
 
-struct MeshJobResult {
-  std::vector<LabelSurface> surfaces;
-  std::string csv_path;
-};
+//! The progress printer of the command line (stderr, unless --quiet), for the library's jobs.
+io::Progress progress_printer();
 
-//! Reads, validates, extracts, then writes (nothing is written when an input is bad).
-MeshJobResult run_mesh_job(const MeshJob& job);
-//! Extracts the job's surfaces from an already read mask (messages prefixed with the mask's path).
-ExtractSurfacesResult extract_job(const MeshJob& job, const LabelVolume& labels);
-//! Writes DIR/<stem>.<ext> for each of the job's formats; returns the file names.
-std::vector<std::string> write_surface_meshes(const MeshJob& job, const std::string& stem, const Mesh& mesh);
-//! Writes DIR/meshes.csv; returns its path.
-std::string write_meshes_csv(const MeshJob& job, const std::vector<LabelSurface>& surfaces);
-//! Options of extract_surfaces as CLI flags (--sigma, --largest-component, --decimate, --remesh).
-void add_extract_options(CLI::App& cmd, MeshJob& job);
-std::vector<std::string> parse_formats(const std::string& list);
+//! Runs `body`; an InvalidOption whose input is an option field listed in `flags` (field → "--flag") is
+//! re-raised naming the flag instead, so the user reads the flag they typed.
+void with_flags(const std::map<std::string, std::string>& flags, const std::function<void()>& body);
 
-//! A surface with its texture-mapping result.
-struct MappedBone {
-  std::string stem;  // file stem (L3, label_22, or the --mesh file's stem)
-  int label = 0;     // 0 for --mesh
-  std::shared_ptr<Mesh> mesh;
-  MapTextureResult result;
-};
-//! Reads an image and normalises its intensities to [0, 1]: how = "none", "minmax" or "percentile"
-//! (normalize_intensities); a failure names the file.
-ImageVolume read_image_normalised(const std::string& path, const std::string& how);
-
-//! Writes texture.csv: one row per bone and criterion.
-void write_texture_csv(const std::string& path, const std::vector<MappedBone>& bones, LabelConvention conv);
+//! One line per bone: registration, Hausdorff, distances, texture change, sites, RAMRIS estimate.
+void print_followup_table(std::ostream& os, const FollowupResult& r, LabelConvention convention);
 
 }  // namespace osteomap::cli

@@ -1,6 +1,7 @@
 // osteomap: bone surfaces, texture mapping, spine and follow-up analysis from CT/MRI volumes.
-// Exit codes: 0 success, 2 bad input (unreadable or invalid files, bad options), 1 internal error,
-// 3 some cases of a data set failed (the others were written; see the command's subjects table).
+// Exit codes: 0 success, 2 bad input (unreadable or invalid files, bad options), 1 internal error (a bug),
+// 3 some cases of a data set failed (the others were written; see the command's subjects table),
+// 4 a method did not converge on these data (NotConverged).
 #include <algorithm>
 #include <iostream>
 #include <memory>
@@ -61,7 +62,7 @@ int main(int argc, char** argv) {
     std::replace(what.begin(), what.end(), '\n', ' ');
     std::cerr << "osteomap: error: " << what << " (osteomap --help for usage)" << std::endl;
     return 2;
-  } catch (const InvalidInput& e) {
+  } catch (const InvalidInput& e) {  // InvalidOption too
     std::cerr << "osteomap: error: " << e.what() << std::endl;
     return 2;
   } catch (const IoError& e) {
@@ -70,6 +71,9 @@ int main(int argc, char** argv) {
   } catch (const TopologyError& e) {
     std::cerr << "osteomap: error: " << e.what() << std::endl;
     return 2;
+  } catch (const NotConverged& e) {
+    std::cerr << "osteomap: error: " << e.what() << std::endl;
+    return 4;
   } catch (const std::exception& e) {
     std::cerr << "osteomap: internal error: " << e.what() << std::endl;
     return 1;

@@ -256,7 +256,6 @@ BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
   r.centroid_voxels = best_size;
   r.core_components = ncomp;
   r.core_fraction = fraction;
-  r.source = "estimated";
   return r;
 }
 

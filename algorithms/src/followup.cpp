@@ -18,17 +18,16 @@ namespace {
 
 constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
 
-void require_unit_range(const ImageVolume& img, const char* which) {
+void require_unit_range(const ImageVolume& img, const char* role) {
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
   for (float v : img.data) {
-    if (!std::isfinite(v)) throw InvalidInput(std::string(which) + " image: a non-finite intensity");
+    if (!std::isfinite(v)) throw InvalidInput("a non-finite intensity", role);
     lo = std::min(lo, v), hi = std::max(hi, v);
   }
   if (lo < -1e-6f || hi > 1.0f + 1e-6f) {
     char b[160];
-    std::snprintf(b, sizeof b, "%s image: intensities span [%g, %g], not [0, 1]: normalise it first", which,
-                  double(lo), double(hi));
-    throw InvalidInput(b);
+    std::snprintf(b, sizeof b, "intensities span [%g, %g], not [0, 1]: normalise it first", double(lo), double(hi));
+    throw InvalidInput(b, role);
   }
 }
 
@@ -59,6 +58,12 @@ std::pair<double, double> bone_window_percentiles(const ImageVolume& img, const 
     return double(v[n]);
   };
   return {pct(5.0), pct(95.0)};
+}
+
+std::string format_option(double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, "%.6g", v);
+  return b;
 }
 
 std::string eps_name(double e) {
@@ -133,7 +138,8 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
   b.registration = register_rigid(*b.baseline, *b.followup, reg);
   b.transform = b.registration.transform;
   if (!b.registration.ok) {
-    b.status = "failed: registration: " + b.registration.status;
+    b.status = BoneStatus::Failed;
+    b.reason = "registration: " + b.registration.status;
     return;
   }
   if (o.intensity_refinement) {
@@ -197,12 +203,10 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
   for (const auto& s : b.sites) b.eroded_volume_mm3 += s.volume_mm3;
   b.eroded_percent = b.baseline_surface.volume_mm3 > 0 ? 100.0 * b.eroded_volume_mm3 / b.baseline_surface.volume_mm3 : 0;
   b.ramris_estimate = ramris_step(b.eroded_percent);
-  b.status = "ok";
+  b.status = BoneStatus::Ok;
 }
 
 }  // namespace
-
-const char* to_string(FollowupTexture t) { return t == FollowupTexture::External ? "external" : "normal"; }
 
 int ramris_step(double p) {
   if (!(p > 0)) return 0;
@@ -233,17 +237,26 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
                                 const FollowupOptions& o) {
   if (!baseline_image.grid.same_as(baseline_labels.grid))
-    throw InvalidInput("baseline image and mask are on different grids: " +
-                       baseline_image.grid.describe_difference(baseline_labels.grid));
+    throw InvalidInput("the baseline image and mask are on different grids: " +
+                           baseline_image.grid.describe_difference(baseline_labels.grid),
+                       "baseline_labels");
   if (!followup_image.grid.same_as(followup_labels.grid))
-    throw InvalidInput("follow-up image and mask are on different grids: " +
-                       followup_image.grid.describe_difference(followup_labels.grid));
-  if (!(o.site_threshold > -2 && o.site_threshold < 3) || !(o.min_site_area_mm2 >= 0) || !(o.search_radius_mm > 0))
-    throw InvalidInput("follow-up: site_threshold must lie in (-2, 3), min_site_area_mm2 >= 0, search_radius_mm > 0");
+    throw InvalidInput("the follow-up image and mask are on different grids: " +
+                           followup_image.grid.describe_difference(followup_labels.grid),
+                       "followup_labels");
+  if (!(o.site_threshold > -2 && o.site_threshold < 3))
+    throw InvalidOption("must lie in (-2, 3), got " + format_option(o.site_threshold), "site_threshold");
+  if (!(o.min_site_area_mm2 >= 0) || !std::isfinite(o.min_site_area_mm2))
+    throw InvalidOption("must be finite and >= 0 mm2, got " + format_option(o.min_site_area_mm2), "min_site_area_mm2");
+  if (!(o.search_radius_mm > 0) || !std::isfinite(o.search_radius_mm))
+    throw InvalidOption("must be finite and > 0 mm, got " + format_option(o.search_radius_mm), "search_radius_mm");
+  if (!(o.geometry.cap_mm > 0) || !std::isfinite(o.geometry.cap_mm))
+    throw InvalidOption("must be finite and > 0 mm, got " + format_option(o.geometry.cap_mm), "geometry.cap_mm");
   for (double e : o.epsilons)
-    if (!std::isfinite(e) || e < 0) throw InvalidInput("follow-up: every epsilon must be finite and >= 0");
-  require_unit_range(baseline_image, "baseline");
-  require_unit_range(followup_image, "follow-up");
+    if (!std::isfinite(e) || e < 0)
+      throw InvalidOption("every epsilon must be finite and >= 0, got " + format_option(e), "epsilons");
+  require_unit_range(baseline_image, "baseline_image");
+  require_unit_range(followup_image, "followup_image");
 
   FollowupResult r;
   for (double e : o.epsilons) r.epsilon_properties.push_back(eps_name(e));
@@ -256,13 +269,13 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
   if (!o.only.empty()) {
     for (int l : o.only)
       if (!sb.count(l) || !sf.count(l))
-        throw InvalidInput("label " + std::to_string(l) + ": not present in " +
-                           (!sb.count(l) ? "the baseline mask" : "the follow-up mask"));
+        throw InvalidInput("label " + std::to_string(l) + ": not present in the mask",
+                           !sb.count(l) ? "baseline_labels" : "followup_labels");
     common = o.only;
     std::sort(common.begin(), common.end());
     common.erase(std::unique(common.begin(), common.end()), common.end());
   }
-  if (common.empty()) throw InvalidInput("the baseline and follow-up masks have no label in common");
+  if (common.empty()) throw InvalidInput("no label in common with the baseline mask", "followup_labels");
 
   double scale = 1.0, offset = 0.0;
   if (o.harmonise) {
@@ -275,8 +288,17 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
   }
   ExtractSurfacesOptions eo = o.extract;
   eo.labels = common;
-  ExtractSurfacesResult sb_ = extract_surfaces(baseline_labels, eo);
-  ExtractSurfacesResult sf_ = extract_surfaces(followup_labels, eo);
+  ExtractSurfacesResult sb_, sf_;
+  try {
+    sb_ = extract_surfaces(baseline_labels, eo);
+  } catch (const InvalidInput& e) {
+    e.reraise_within("baseline_labels");
+  }
+  try {
+    sf_ = extract_surfaces(followup_labels, eo);
+  } catch (const InvalidInput& e) {
+    e.reraise_within("followup_labels");
+  }
   RigidRegistrationOptions reg = o.registration;
   if (o.district_alignment && common.size() > 1) {
     Mesh ub, uf;
@@ -290,7 +312,7 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     d.max_rmse_mm = std::numeric_limits<double>::infinity();  // a start only: the bones move apart
     d.min_inlier_fraction = 0.0;
     r.district = register_rigid(ub, uf, d);
-    if (!r.district.ok) throw InvalidInput("district-level alignment of the two exams failed: " + r.district.status);
+    if (!r.district.ok) throw NotConverged("the district-level alignment of the two exams failed: " + r.district.status);
     reg.initial_alignment = InitialAlignment::Given;
     reg.initial = r.district.transform;
   }
@@ -304,7 +326,8 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     try {
       analyse_bone(b, baseline_image, baseline_labels, followup_image, followup_labels, o, reg, scale, offset);
     } catch (const Error& e) {
-      b.status = std::string("failed: ") + e.what();
+      b.status = BoneStatus::Failed;
+      b.reason = e.what();
     }
     r.bones.push_back(std::move(b));
   }

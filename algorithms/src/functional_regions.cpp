@@ -111,18 +111,6 @@ double prominence(const std::vector<double>& y, std::size_t first, std::size_t i
 
 }  // namespace
 
-const char* to_string(BandwidthRule r) {
-  switch (r) {
-    case BandwidthRule::Silverman:
-      return "silverman";
-    case BandwidthRule::Scott:
-      return "scott";
-    case BandwidthRule::Fixed:
-      return "fixed";
-  }
-  return "?";
-}
-
 BandwidthRule parse_bandwidth(const std::string& s, double* fixed_mm) {
   if (s == "silverman") return BandwidthRule::Silverman;
   if (s == "scott") return BandwidthRule::Scott;
@@ -132,18 +120,10 @@ BandwidthRule parse_bandwidth(const std::string& s, double* fixed_mm) {
     if (fixed_mm) *fixed_mm = v;
     return BandwidthRule::Fixed;
   }
-  throw InvalidInput("bandwidth '" + s + "': expected silverman, scott or a positive number of mm");
+  throw InvalidOption("bandwidth '" + s + "': expected silverman, scott or a positive number of mm", "bandwidth");
 }
 
-const char* to_string(DensityWeights w) {
-  return w == DensityWeights::Area ? "area" : "vertex";
-}
-
-DensityWeights parse_density_weights(const std::string& s) {
-  if (s == "area") return DensityWeights::Area;
-  if (s == "vertex") return DensityWeights::Vertex;
-  throw InvalidInput("weights '" + s + "': expected area or vertex");
-}
+DensityWeights parse_density_weights(const std::string& s) { return parse_enum<DensityWeights>(s); }
 
 // --- KernelDensity ---------------------------------------------------------------------------------------
 
@@ -250,7 +230,7 @@ DensityThresholds density_thresholds(const std::vector<double>& values, const st
   r.effective_sample_size = kde.effective_sample_size();
   r.t_mm = {kNaN, kNaN, kNaN};
   r.first_mode_mm = kNaN;
-  r.status = "fewer_than_3_inflections";
+  r.status = ThresholdStatus::FewerThan3Inflections;
   const CurveGrid grid = curve_grid(kde, options.grid_step_mm);
   r.curve = sample_curve(kde, grid);
   const DensityCurve& c = r.curve;
@@ -307,7 +287,7 @@ DensityThresholds density_thresholds(const std::vector<double>& values, const st
   // 4. The first three.
   if (chosen.size() >= 3) {
     r.t_mm = {chosen[0], chosen[1], chosen[2]};
-    r.status = "ok";
+    r.status = ThresholdStatus::Ok;
   }
   return r;
 }
@@ -354,7 +334,7 @@ FunctionalRegionsResult functional_regions(Mesh& mesh, const Vec3& centroid_mm,
 
   FunctionalRegionsResult r;
   r.density = density_thresholds(dist, weight, options.density);
-  const bool ok = r.density.status == "ok";
+  const bool ok = r.density.status == ThresholdStatus::Ok;
   const double t1 = r.density.t_mm[0], t2 = r.density.t_mm[1];
 
   auto dmap = mesh.add_property_map<VertexIndex, float>(prop::dist_centroid_mm, 0.0f).first;

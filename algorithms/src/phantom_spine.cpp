@@ -15,9 +15,7 @@
 #include "internal/phantom_random.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/labels.h"
-#include "osteomap/io/atomic_file.h"
-#include "osteomap/io/nifti.h"
-#include "osteomap/io/verse.h"
+#include "osteomap/core/orientation.h"
 
 namespace osteomap {
 
@@ -798,7 +796,7 @@ ojson phantom_json(const SpinePhantom& ph) {
     aff.push_back(ojson::array({g.index_to_world()(r, 0), g.index_to_world()(r, 1), g.index_to_world()(r, 2),
                                 g.index_to_world()(r, 3)}));
   grid["index_to_world"] = aff;
-  grid["axis_codes"] = io::axis_codes_string(io::axis_codes(g));
+  grid["axis_codes"] = axis_codes_string(axis_codes(g));
   j["grid"] = grid;
   ojson hu = ojson::object();
   hu["cortical"] = PhantomHU::cortical;
@@ -855,21 +853,6 @@ ojson phantom_json(const SpinePhantom& ph) {
 
 }  // namespace
 
-void write_spine_phantom(const SpinePhantom& ph, const std::string& dir) {
-  namespace fs = std::filesystem;
-  io::ensure_directory(dir);
-  auto path = [&](const char* name) { return (fs::path(dir) / name).string(); };
-  io::write_image(path(kFiles[0]), ph.ct, io::NiftiDatatype::Int16);
-  io::write_labels(path(kFiles[1]), ph.labels, io::NiftiDatatype::Int16);
-  LabelVolume regions(ph.regions.grid);
-  std::copy(ph.regions.data.begin(), ph.regions.data.end(), regions.data.begin());
-  io::write_labels(path(kFiles[2]), regions, io::NiftiDatatype::UInt8);
-  std::vector<io::VertebraCentroid> centroids;
-  for (const PhantomVertebra& v : ph.vertebrae)
-    centroids.push_back({v.label, v.body_centroid_voxel, v.body_centroid_mm});
-  io::write_verse_centroids(path(kFiles[3]), ph.ct.grid, centroids);
-  const std::string text = phantom_json(ph).dump(2);
-  io::write_file_atomically(path(kFiles[4]), [&](std::ostream& os) { os << text << '\n'; });
-}
+std::string spine_phantom_truth_json(const SpinePhantom& ph) { return phantom_json(ph).dump(2) + "\n"; }
 
 }  // namespace osteomap

@@ -17,8 +17,6 @@
 #include "internal/phantom_random.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/labels.h"
-#include "osteomap/io/atomic_file.h"
-#include "osteomap/io/nifti.h"
 
 namespace osteomap {
 
@@ -931,22 +929,6 @@ ojson phantom_json(const WristPhantom& ph) {
 
 }  // namespace
 
-void write_wrist_phantom(const WristPhantom& ph, const std::string& dir) {
-  namespace fs = std::filesystem;
-  io::ensure_directory(dir);
-  auto path = [&](const char* name) { return (fs::path(dir) / name).string(); };
-  io::write_image(path(kFiles[0]), ph.baseline_image, io::NiftiDatatype::Float32);
-  io::write_labels(path(kFiles[1]), ph.baseline_labels, io::NiftiDatatype::UInt8);
-  io::write_image(path(kFiles[2]), ph.followup_image, io::NiftiDatatype::Float32);
-  io::write_labels(path(kFiles[3]), ph.followup_labels, io::NiftiDatatype::UInt8);
-  for (int t = 0; t < 2; ++t) {
-    const Volume<std::uint8_t>& v = t == 0 ? ph.eroded_truth : ph.healed_truth;
-    LabelVolume truth(v.grid);
-    std::copy(v.data.begin(), v.data.end(), truth.data.begin());
-    io::write_labels(path(kFiles[4 + t]), truth, io::NiftiDatatype::UInt8);
-  }
-  const std::string text = phantom_json(ph).dump(2);
-  io::write_file_atomically(path(kFiles[6]), [&](std::ostream& os) { os << text << '\n'; });
-}
+std::string wrist_phantom_truth_json(const WristPhantom& ph) { return phantom_json(ph).dump(2) + "\n"; }
 
 }  // namespace osteomap

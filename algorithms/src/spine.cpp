@@ -94,19 +94,24 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
     try {
       if (auto it = options.centroids_mm.find(s.label); it != options.centroids_mm.end()) {
         v.centroid_mm = it->second;
-        v.centroid_source = "file";
+        v.centroid_source = CentroidSource::File;
       } else {
         v.centroid_mm = estimate_body_centroid(labels, s.label, options.centroid).centroid_mm;
-        v.centroid_source = "estimated";
+        v.centroid_source = CentroidSource::Estimated;
       }
       const Index3 c = labels.grid.nearest_voxel(v.centroid_mm);
       v.centroid_in_label = labels.grid.contains(c[0], c[1], c[2]) && labels.at(c[0], c[1], c[2]) == s.label;
       v.texture = map_texture(*s.mesh, image, map_options);
       v.regions = functional_regions(*s.mesh, v.centroid_mm, options.regions);
-      v.status = v.regions.density.status;
-      if (v.status == "ok") v.region_stats = region_statistics(*s.mesh, options.map.criteria);
+      if (v.regions.density.status == ThresholdStatus::Ok) {
+        v.region_stats = region_statistics(*s.mesh, options.map.criteria);
+        v.status = VertebraStatus::Ok;
+      } else {
+        v.status = VertebraStatus::FewerThan3Inflections;
+      }
     } catch (const Error& e) {
-      v.status = std::string("failed: ") + e.what();
+      v.status = VertebraStatus::Failed;
+      v.reason = e.what();
     }
     result.vertebrae.push_back(std::move(v));
   }

@@ -96,14 +96,14 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
     out[i].score = kNaN;
     const bool has_t = std::isfinite(v.t_mm[0]) && std::isfinite(v.t_mm[1]) && std::isfinite(v.t_mm[2]);
     if (!has_t) {
-      out[i].status = "no_thresholds";
+      out[i].status = OutlierStatus::NoThresholds;
       continue;
     }
     groups[v.group].push_back(i);
   }
   for (const auto& [name, idx] : groups) {
     if (int(idx.size()) < o.min_group) {
-      for (std::size_t i : idx) out[i].status = "too_few_vertebrae";
+      for (std::size_t i : idx) out[i].status = OutlierStatus::TooFewVertebrae;
       continue;
     }
     std::vector<double> x(n, kNaN);
@@ -125,7 +125,7 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
       }
     for (std::size_t i : idx) {
       auto& r = out[i];
-      r.status = "ok";
+      r.status = OutlierStatus::Ok;
       r.score = 0.0;
       for (std::size_t c = 0; c < nc; ++c)
         for (int k = 0; k < 3; ++k) {

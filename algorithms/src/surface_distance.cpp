@@ -184,57 +184,6 @@ OneSidedHausdorff one_sided(const Mesh& from_mesh, const SurfaceArrays& from, co
 
 }  // namespace
 
-// --- names
-// ---------------------------------------------------------------------------------------------------
-const char* to_string(HausdorffMethod m) {
-  switch (m) {
-    case HausdorffMethod::VertexToVertex:
-      return "vertex_to_vertex";
-    case HausdorffMethod::VertexToSurface:
-      return "vertex_to_surface";
-    case HausdorffMethod::BoundedError:
-      return "bounded_error";
-  }
-  return "?";
-}
-const char* to_string(DistanceMethod m) {
-  switch (m) {
-    case DistanceMethod::PointToSurface:
-      return "point_to_surface";
-    case DistanceMethod::VertexToVertex:
-      return "vertex_to_vertex";
-  }
-  return "?";
-}
-const char* to_string(SignMethod s) {
-  switch (s) {
-    case SignMethod::Auto:
-      return "auto";
-    case SignMethod::InsideTest:
-      return "inside_test";
-    case SignMethod::PseudoNormal:
-      return "pseudonormal";
-    case SignMethod::None:
-      return "none";
-  }
-  return "?";
-}
-const char* to_string(NormaliseMethod m) {
-  return m == NormaliseMethod::MinMax ? "minmax" : "cap";
-}
-const char* to_string(NormaliseQuantity q) {
-  switch (q) {
-    case NormaliseQuantity::Absolute:
-      return "absolute";
-    case NormaliseQuantity::Loss:
-      return "loss";
-    case NormaliseQuantity::Gain:
-      return "gain";
-    case NormaliseQuantity::Signed:
-      return "signed";
-  }
-  return "?";
-}
 
 // --- Hausdorff
 // -----------------------------------------------------------------------------------------------

@@ -1,16 +1,12 @@
 #include "osteomap/core/labels.h"
 
+#include <map>
+
 #include "osteomap/core/errors.h"
 
 namespace osteomap {
 
-LabelConvention parse_label_convention(const std::string& s) {
-  if (s == "verse") return LabelConvention::Verse;
-  if (s == "totalseg") return LabelConvention::TotalSeg;
-  if (s == "wrist") return LabelConvention::Wrist;
-  if (s == "none") return LabelConvention::None;
-  throw InvalidInput("unknown label convention '" + s + "' (expected verse, totalseg, wrist or none)");
-}
+LabelConvention parse_label_convention(const std::string& s) { return parse_enum<LabelConvention>(s); }
 
 namespace {
 
@@ -82,6 +78,19 @@ bool is_vertebra(int label, LabelConvention c) {
     case LabelConvention::None: break;
   }
   return false;
+}
+
+double spine_level(int label, LabelConvention conv) {
+  static const std::map<std::string, double> by_name = [] {
+    std::map<std::string, double> m;
+    for (int l = 1; l <= 28; ++l)
+      if (auto n = label_name(l, LabelConvention::Verse)) m[*n] = l == 28 ? 19.5 : double(l);
+    m["S1"] = 26.0;
+    return m;
+  }();
+  if (auto n = label_name(label, conv))
+    if (auto it = by_name.find(*n); it != by_name.end()) return it->second;
+  return double(label);
 }
 
 std::string label_stem(int label, LabelConvention c) {

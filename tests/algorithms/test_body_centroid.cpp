@@ -90,7 +90,6 @@ TEST_CASE("body centroid: a box's centroid, an absent label, bad options", "[spi
     for (std::int64_t j = 3; j < 12; ++j)
       for (std::int64_t i = 0; i < 15; ++i) lv.at(i, j, k) = 5;  // touches the volume border at i = 0
   const BodyCentroidResult r = osteomap::estimate_body_centroid(lv, 5);
-  CHECK(r.source == "estimated");
   CHECK(r.label_voxels == 15 * 9 * 7);
   CHECK(r.centroid_voxels > 0);
   CHECK(r.centroid_voxels <= r.core_voxels);

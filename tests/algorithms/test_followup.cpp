@@ -102,7 +102,7 @@ TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosio
                     << ", " << g.iterations << " iterations, candidate "
                     << g.candidates.at(std::size_t(g.candidate)).name << "; intensity " << b.intensity.status << ", "
                     << b.intensity.iterations << " iterations");
-    REQUIRE(b.status == "ok");
+    REQUIRE(b.status == osteomap::BoneStatus::Ok);
     CHECK(g.converged);
     REQUIRE(b.intensity_refined);
     CHECK(b.transform.matrix() == b.intensity.transform.matrix());
@@ -132,7 +132,7 @@ TEST_CASE("follow-up: registration on other seeds (seed 3: the district alignmen
       const auto disp = osteomap::displacement(b.transform, truth_transform(truth), *b.baseline);
       INFO("seed " << seed << ", " << truth.name << ": " << b.status << ", " << angle << " deg, max " << disp.max_mm
                    << " mm; intensity " << b.intensity.status);
-      REQUIRE(b.status == "ok");
+      REQUIRE(b.status == osteomap::BoneStatus::Ok);
       CHECK(b.intensity_refined);
       CHECK(disp.max_mm < 0.1);
       CHECK(angle < 0.3);  // the smallest bones reach 0.2–0.3° on some seeds (see the closing note)
@@ -148,7 +148,7 @@ TEST_CASE("follow-up: erosion detection against the phantom's sites", "[followup
   std::vector<double> product, eps1;
   std::vector<bool> truth;
   for (const auto& b : r.bones) {
-    REQUIRE(b.status == "ok");
+    REQUIRE(b.status == osteomap::BoneStatus::Ok);
     const auto& tb = ph.bone(b.label);
     int erosions = 0;
     for (int s : tb.sites) erosions += !ph.sites[std::size_t(s)].healing;

@@ -242,7 +242,7 @@ TEST_CASE("functional regions: the T1-T3 rule on synthetic densities", "[spine]"
   o.kde = fixed_h(h);
   SECTION("three separated modes: T_k on the falling flank of each, mu_k + h") {
     const DensityThresholds r = osteomap::density_thresholds({15.0, 30.0, 45.0}, {5.0, 2.0, 1.0}, o);
-    REQUIRE(r.status == "ok");
+    REQUIRE(r.status == osteomap::ThresholdStatus::Ok);
     CHECK(r.inflections.size() == 6);
     CHECK(r.first_mode_mm == Approx(15.0).margin(1e-6));
     CHECK(r.t_mm[0] == Approx(16.5).margin(1e-6));
@@ -263,7 +263,7 @@ TEST_CASE("functional regions: the T1-T3 rule on synthetic densities", "[spine]"
       infl += std::to_string(p.d_mm) + " (" + std::to_string(p.prominence) + ") ";
     INFO("inflections " << infl);
     CHECK(r.inflections.size() > 6);
-    REQUIRE(r.status == "ok");
+    REQUIRE(r.status == osteomap::ThresholdStatus::Ok);
     CHECK(r.t_mm[1] == Approx(clean.t_mm[1]).margin(0.05));
     CHECK(r.t_mm[2] == Approx(clean.t_mm[2]).margin(0.05));
     CHECK(r.t_mm[0] == Approx(clean.t_mm[0]).margin(0.3));
@@ -275,14 +275,14 @@ TEST_CASE("functional regions: the T1-T3 rule on synthetic densities", "[spine]"
     for (double x = 32.1; x <= 50.0; x += 0.1) v.push_back(x), w.push_back(0.1);  // processes
     o.kde = fixed_h(1.0);
     const DensityThresholds r = osteomap::density_thresholds(v, w, o);
-    REQUIRE(r.status == "ok");
+    REQUIRE(r.status == osteomap::ThresholdStatus::Ok);
     CHECK(r.t_mm[0] == Approx(20.05).margin(0.2));
     CHECK(r.t_mm[1] == Approx(32.05).margin(0.2));
     CHECK(r.t_mm[2] == Approx(50.0).margin(0.2));
   }
   SECTION("one mode: fewer than three, NaN thresholds, no exception") {
     const DensityThresholds r = osteomap::density_thresholds({20.0}, {}, o);
-    CHECK(r.status == "fewer_than_3_inflections");
+    CHECK(r.status == osteomap::ThresholdStatus::FewerThan3Inflections);
     CHECK(r.inflections.size() == 2);
     CHECK(std::isnan(r.t_mm[0]));
     CHECK(std::isnan(r.t_mm[1]));
@@ -381,7 +381,7 @@ void check_phantom_regions(const Vec3& spacing, bool estimated) {
                     << ", processes " << agree_r[2] / total_r[2] << "; no truth " << unknown / total
                     << "; design bands " << vt.band_agreement
                     << ")\n inflections (* chosen-eligible, c candidate): " << infl);
-    REQUIRE(d.status == "ok");
+    REQUIRE(d.status == osteomap::ThresholdStatus::Ok);
     CHECK(d.t_mm[0] < d.t_mm[1]);
     CHECK(d.t_mm[1] < d.t_mm[2]);
     CHECK(frac >= 0.90);
@@ -411,7 +411,7 @@ TEST_CASE("functional regions: invariant under rigid motions and midpoint subdiv
   const auto& vt = pc.phantom.vertebrae[2];
   Mesh base = *pc.meshes.at(vt.label);
   const FunctionalRegionsResult r0 = osteomap::functional_regions(base, vt.body_centroid_mm);
-  REQUIRE(r0.density.status == "ok");
+  REQUIRE(r0.density.status == osteomap::ThresholdStatus::Ok);
 
   SECTION("rigid motion") {
     const Eigen::Matrix3d rot = Eigen::AngleAxisd(1.1, Vec3(0.3, -0.5, 0.8).normalized()).toRotationMatrix();
@@ -423,7 +423,7 @@ TEST_CASE("functional regions: invariant under rigid motions and midpoint subdiv
       moved.point(v) = Point3(q.x(), q.y(), q.z());
     }
     const FunctionalRegionsResult r1 = osteomap::functional_regions(moved, rot * vt.body_centroid_mm + tr);
-    REQUIRE(r1.density.status == "ok");
+    REQUIRE(r1.density.status == osteomap::ThresholdStatus::Ok);
     for (int k = 0; k < 3; ++k)
       CHECK(std::abs(r1.density.t_mm[std::size_t(k)] - r0.density.t_mm[std::size_t(k)]) < 0.5);
     INFO("rigid motion: T changes " << r1.density.t_mm[0] - r0.density.t_mm[0] << ", "
@@ -434,7 +434,7 @@ TEST_CASE("functional regions: invariant under rigid motions and midpoint subdiv
     Mesh fine = subdivide_midpoints(base);
     REQUIRE(fine.number_of_faces() == 4 * base.number_of_faces());
     const FunctionalRegionsResult r1 = osteomap::functional_regions(fine, vt.body_centroid_mm);
-    REQUIRE(r1.density.status == "ok");
+    REQUIRE(r1.density.status == osteomap::ThresholdStatus::Ok);
     INFO("subdivision: T changes " << r1.density.t_mm[0] - r0.density.t_mm[0] << ", "
                                    << r1.density.t_mm[1] - r0.density.t_mm[1] << ", "
                                    << r1.density.t_mm[2] - r0.density.t_mm[2] << " mm");
@@ -449,8 +449,8 @@ TEST_CASE("functional regions: invariant under rigid motions and midpoint subdiv
     Mesh coarse = base, fine = subdivide_midpoints(base);
     const FunctionalRegionsResult a = osteomap::functional_regions(coarse, vt.body_centroid_mm, o);
     const FunctionalRegionsResult b = osteomap::functional_regions(fine, vt.body_centroid_mm, o);
-    REQUIRE(a.density.status == "ok");
-    REQUIRE(b.density.status == "ok");
+    REQUIRE(a.density.status == osteomap::ThresholdStatus::Ok);
+    REQUIRE(b.density.status == osteomap::ThresholdStatus::Ok);
     INFO("subdivision, fixed h " << a.density.bandwidth_mm << " mm: T changes "
                                  << b.density.t_mm[0] - a.density.t_mm[0] << ", "
                                  << b.density.t_mm[1] - a.density.t_mm[1] << ", "
@@ -481,7 +481,7 @@ TEST_CASE("functional regions: input checks and the fewer-than-three status on a
   FunctionalRegionsOptions o;
   o.weights = DensityWeights::Vertex;
   const auto r = osteomap::functional_regions(tri, Vec3::Zero(), o);
-  CHECK(r.density.status == "fewer_than_3_inflections");
+  CHECK(r.density.status == osteomap::ThresholdStatus::FewerThan3Inflections);
   auto reg = tri.property_map<VertexIndex, int>(osteomap::prop::region);
   REQUIRE(reg.second);
   for (VertexIndex v : tri.vertices()) CHECK(reg.first[v] == -1);

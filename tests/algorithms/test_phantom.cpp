@@ -15,6 +15,7 @@
 #include "osteomap/core/errors.h"
 #include "osteomap/core/parallel.h"
 #include "osteomap/io/nifti.h"
+#include "osteomap/io/phantom_io.h"
 #include "osteomap/io/verse.h"
 #include "support.h"
 
@@ -506,7 +507,7 @@ TEST_CASE("phantom: files are written atomically and read back", "[phantom]") {
   o.osteoporotic = {"L4"};
   const SpinePhantom ph = osteomap::make_spine_phantom(o);
   TempDir dir("phantom");
-  osteomap::write_spine_phantom(ph, dir.str("out"));
+  osteomap::io::write_spine_phantom(ph, dir.str("out"));
   for (const std::string& f : osteomap::spine_phantom_files())
     CHECK(osteomap::test::fs::exists(dir.str("out/" + f)));
   // Nothing else (no temporary files left behind).

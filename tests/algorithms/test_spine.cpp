@@ -114,9 +114,9 @@ TEST_CASE("spine: the phantom's centroids, regions and its fractured vertebra as
     const auto& t = ph.vertebrae[i];
     INFO(v.name << ": " << v.status << ", T " << v.regions.density.t_mm[0] << " / " << v.regions.density.t_mm[1]
                 << " / " << v.regions.density.t_mm[2]);
-    REQUIRE(v.status == "ok");
+    REQUIRE(v.status == osteomap::VertebraStatus::Ok);
     CHECK(v.name == t.name);
-    CHECK(v.centroid_source == "estimated");
+    CHECK(v.centroid_source == osteomap::CentroidSource::Estimated);
     CHECK(v.centroid_in_label);
     CHECK((v.centroid_mm - t.body_centroid_mm).norm() < 3.0);
     CHECK(std::abs(v.regions.density.t_mm[0] - t.t1_mm) < 2.0);
@@ -134,7 +134,7 @@ TEST_CASE("spine: the phantom's centroids, regions and its fractured vertebra as
   const auto out = osteomap::spine_outliers(pairs_of(a, "phantom"));
   for (std::size_t i = 0; i < 5; ++i) {
     INFO(a.vertebrae[i].name << ": score " << out[i].score << " (" << out[i].reason << ")");
-    CHECK(out[i].status == "ok");
+    CHECK(out[i].status == osteomap::OutlierStatus::Ok);
     CHECK(out[i].outlier == ph.vertebrae[i].fractured);
   }
 }
@@ -152,9 +152,9 @@ TEST_CASE("spine: given centroids are used, other labels are ignored, bad input"
   const SpineAnalysis a = osteomap::analyse_spine(ph.ct, labels, o);
   REQUIRE(a.vertebrae.size() == 2);
   CHECK(a.ignored_labels == std::vector<int>{100});
-  CHECK(a.vertebrae[0].centroid_source == "file");
+  CHECK(a.vertebrae[0].centroid_source == osteomap::CentroidSource::File);
   CHECK(a.vertebrae[0].centroid_mm == ph.vertebrae[2].body_centroid_mm);
-  CHECK(a.vertebrae[1].centroid_source == "estimated");
+  CHECK(a.vertebrae[1].centroid_source == osteomap::CentroidSource::Estimated);
   // The true centroid gives thresholds close to the estimated one's (same vertebra shape as L3 at 1 mm).
   CHECK(std::abs(a.vertebrae[0].regions.density.t_mm[0] - analysis_1mm().vertebrae[2].regions.density.t_mm[0]) < 1.0);
 
@@ -218,8 +218,8 @@ TEST_CASE("spine: the TotalSegmentator example end to end (real data)", "[spine]
   for (const auto& v : a.vertebrae) {
     INFO(v.name << ": " << v.status << ", T1 " << v.regions.density.t_mm[0]);
     CHECK(v.centroid_in_label);
-    CHECK(v.status.rfind("failed", 0) != 0);
-    if (v.status != "ok") continue;
+    CHECK(v.status != osteomap::VertebraStatus::Failed);
+    if (v.status != osteomap::VertebraStatus::Ok) continue;
     ++ok;
     CHECK(v.regions.density.t_mm[0] < v.regions.density.t_mm[1]);
     // Body mean internal HU above its external mean (bone inside, soft tissue outside).

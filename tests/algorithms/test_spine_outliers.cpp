@@ -59,7 +59,7 @@ TEST_CASE("spine outliers: z-scores equal the median/MAD formula without trend",
   // median 101, |deviations| 1, 1, 3, 0, 39 → MAD 1 → s = 1.4826.
   for (int i = 0; i < 5; ++i) {
     INFO(i);
-    CHECK(r[std::size_t(i)].status == "ok");
+    CHECK(r[std::size_t(i)].status == osteomap::OutlierStatus::Ok);
     CHECK(r[std::size_t(i)].z_mean[0][0] == Approx((hu[i] - 101.0) / 1.4826).margin(1e-9));
     CHECK(r[std::size_t(i)].z_t[0] == Approx(0.0).margin(1e-12));  // all equal: the 1 mm floor, z = 0
   }
@@ -81,7 +81,7 @@ TEST_CASE("spine outliers: a trend along the spine is not an outlier, a deviatio
   const auto r = osteomap::spine_outliers(vs);
   for (std::size_t i = 0; i < vs.size(); ++i) {
     INFO("level " << vs[i].level << ": score " << r[i].score << " (" << r[i].reason << ")");
-    CHECK(r[i].status == "ok");
+    CHECK(r[i].status == osteomap::OutlierStatus::Ok);
     CHECK(r[i].outlier == (vs[i].level == 21));
   }
   CHECK(r[13].z_mean[0][0] < -5.0);
@@ -103,15 +103,15 @@ TEST_CASE("spine outliers: groups are scored separately; too few vertebrae and m
   vs.push_back(none);
   const auto r = osteomap::spine_outliers(vs);
   for (std::size_t i = 0; i < 7; ++i) {
-    CHECK(r[i].status == "ok");
+    CHECK(r[i].status == osteomap::OutlierStatus::Ok);
     CHECK_FALSE(r[i].outlier);  // group b's shift does not leak into group a
   }
   for (std::size_t i = 7; i < 10; ++i) {
-    CHECK(r[i].status == "too_few_vertebrae");
+    CHECK(r[i].status == osteomap::OutlierStatus::TooFewVertebrae);
     CHECK(std::isnan(r[i].score));
     CHECK_FALSE(r[i].outlier);
   }
-  CHECK(r[10].status == "no_thresholds");
+  CHECK(r[10].status == osteomap::OutlierStatus::NoThresholds);
   CHECK_FALSE(r[10].outlier);
 }
 

@@ -18,6 +18,7 @@
 #include "osteomap/core/labels.h"
 #include "osteomap/core/parallel.h"
 #include "osteomap/io/nifti.h"
+#include "osteomap/io/phantom_io.h"
 #include "support.h"
 
 using Catch::Matchers::Contains;
@@ -760,7 +761,7 @@ TEST_CASE("wrist phantom: files are written atomically and read back", "[wrist]"
   o.erosions = 3;
   const WristPhantom ph = osteomap::make_wrist_phantom(o);
   TempDir dir("wrist_phantom");
-  osteomap::write_wrist_phantom(ph, dir.str("out"));
+  osteomap::io::write_wrist_phantom(ph, dir.str("out"));
   const std::vector<std::string> files = osteomap::wrist_phantom_files();
   REQUIRE(files.size() == 7);
   for (const std::string& f : files) CHECK(osteomap::test::fs::exists(dir.str("out/" + f)));

@@ -12,6 +12,7 @@
 #include "osteomap/core/volume.h"
 #include "osteomap/core/property_names.h"
 #include "osteomap/io/mesh_io.h"
+#include "osteomap/io/nifti.h"
 
 using namespace osteomap::test;
 using Catch::Matchers::Contains;
@@ -77,7 +78,14 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
   }
   const auto js = nlohmann::json::parse(read_text(out / "summary.json"));
   REQUIRE(js["bones"].size() == 3);
-  CHECK(js["bones"][0]["registration"]["transform_baseline_to_followup"].size() == 16);
+  CHECK(js["bones"][0]["registration_details"]["transform_baseline_to_followup"].size() == 16);
+  for (std::size_t i = 0; i < 3; ++i)  // the CSV row's fields, same names and values (issue 11)
+    for (const auto& col : bones.header) {
+      INFO(col);
+      REQUIRE(js["bones"][i].contains(col));
+      const auto& v = js["bones"][i][col];
+      if (v.is_string()) CHECK(v.get<std::string>() == bones.rows[i].at(col));
+    }
   // The transform used is the intensity-refined one, within 0.1 mm of the truth at the bone's corners-sized
   // ball (8 mm around the centroid) and 0.2 degree.
   for (std::size_t i = 0; i < 3; ++i) {
@@ -157,5 +165,34 @@ TEST_CASE("cli: osteomap followup rejects bad input with one line and writes not
   const Run e = run(d, "--quiet followup " + inputs(w) + " --epsilon 1,x --out " + q(out.string()));
   CHECK(e.rc == 2);
   CHECK_THAT(e.err, Contains("--epsilon"));
+  CHECK_FALSE(fs::exists(out));
+}
+
+// Issue 11: errors name the input they are about, through Error::input(), never by parsing the message.
+TEST_CASE("cli: followup errors name the right file and the flag (regression, issue 11)", "[cli][followup]") {
+  TempDir d("cli_followup_names");
+  const fs::path w = wrist_dir(), out = d.path() / "out";
+  // A label missing from the baseline mask is blamed on the baseline mask (it used to blame the follow-up one).
+  fs::path shrunk = d.path() / "baseline_without_2.nii.gz";
+  {
+    osteomap::LabelVolume b = osteomap::io::read_labels((w / "baseline_labels.nii.gz").string());
+    for (auto& v : b.data)
+      if (v == 2) v = 0;
+    osteomap::io::write_labels(shrunk.string(), b, osteomap::io::NiftiDatatype::UInt8);
+  }
+  const std::string in = "--baseline-image " + q((w / "baseline_image.nii.gz").string()) + " --baseline-labels " +
+                         q(shrunk.string()) + " --followup-image " + q((w / "followup_image.nii.gz").string()) +
+                         " --followup-labels " + q((w / "followup_labels.nii.gz").string());
+  const Run r = run(d, "--quiet followup " + in + " --only 2 --out " + q(out.string()));
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.err, Contains("baseline_without_2.nii.gz: label 2: not present in the mask"));
+  CHECK_THAT(r.err, !Contains("followup_labels.nii.gz"));
+  // An option the library checks is reported under the flag the user typed.
+  const Run t = run(d, "--quiet followup " + inputs(w) + " --site-threshold 5 --out " + q(out.string()));
+  CHECK(t.rc == 2);
+  CHECK_THAT(t.err, Contains("--site-threshold: must lie in (-2, 3)"));
+  const Run c = run(d, "--quiet followup " + inputs(w) + " --cap -1 --out " + q(out.string()));
+  CHECK(c.rc == 2);
+  CHECK_THAT(c.err, Contains("--cap:"));
   CHECK_FALSE(fs::exists(out));
 }

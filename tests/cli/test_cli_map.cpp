@@ -1,6 +1,8 @@
 // End-to-end tests of `osteomap map`: grey levels of an image written here mapped onto the surfaces of a mask
 // (--labels) or onto a mesh file (--mesh), the files it writes, the criteria and inside tests, bad input, and
 // thread independence.
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -155,11 +157,22 @@ TEST_CASE("cli map: --image --labels writes meshes with the texture and texture.
   CHECK(r.err.empty());  // --quiet
   CHECK_THAT(r.out, Contains("mapped 2 surface(s)"));
   CHECK(listing(out) ==
-        std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv", "texture.csv"});
+        std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv", "summary.json", "texture.csv"});
 
   const Csv csv = read_csv(out / "texture.csv");
   CHECK(csv.header == kTextureColumns);
   REQUIRE(csv.rows.size() == 6);  // 2 bones × 3 default criteria, in request order
+  {  // summary.json holds the same rows, from the same column list (issue 11)
+    const auto js = nlohmann::json::parse(read_text(out / "summary.json"));
+    REQUIRE(js["texture"].size() == 6);
+    for (std::size_t i = 0; i < 6; ++i) {
+      CHECK(js["texture"][i]["bone"] == csv.rows[i].at("bone"));
+      CHECK(js["texture"][i]["criterion"] == csv.rows[i].at("criterion"));
+      CHECK(std::to_string(js["texture"][i]["valid"].get<long long>()) == csv.rows[i].at("valid"));
+    }
+    CHECK(js["options"]["inside"] == "auto");
+    CHECK(js["surfaces"].size() == 2);
+  }
   const std::vector<std::string> crits{"euclidean", "internal", "external"};
   for (std::size_t i = 0; i < 6; ++i) {
     CHECK(csv.rows[i].at("bone") == (i < 3 ? "L1" : "L3"));
@@ -231,7 +244,7 @@ TEST_CASE("cli map: --image --labels writes meshes with the texture and texture.
         d, "--quiet map --image " + q(in.image) + " --mesh " + q(mesh_path) + " --out " + q(out2.string()));
     INFO(r2.out << r2.err);
     REQUIRE(r2.rc == 0);
-    CHECK(listing(out2) == std::set<std::string>{"in_bone.ply", "in_bone.vtk", "texture.csv"});
+    CHECK(listing(out2) == std::set<std::string>{"in_bone.ply", "in_bone.vtk", "summary.json", "texture.csv"});
     const Csv c2 = read_csv(out2 / "texture.csv");
     REQUIRE(c2.rows.size() == 3);
     CHECK(c2.rows[0].at("bone") == "in_bone");
@@ -262,7 +275,7 @@ TEST_CASE("cli map: --image --labels writes meshes with the texture and texture.
     INFO(ro.out << ro.err);
     REQUIRE(ro.rc == 0);
     REQUIRE(run(d, base + "--normal-depth -3,-1 --out " + q(o_in.string())).rc == 0);
-    CHECK(listing(o_out) == std::set<std::string>{"L3.ply", "meshes.csv", "texture.csv"});
+    CHECK(listing(o_out) == std::set<std::string>{"L3.ply", "meshes.csv", "summary.json", "texture.csv"});
     Mesh mo, mi;
     io::read_mesh((o_out / "L3.ply").string(), mo);
     io::read_mesh((o_in / "L3.ply").string(), mi);
@@ -311,7 +324,7 @@ TEST_CASE("cli map: --image --labels writes meshes with the texture and texture.
     REQUIRE(run(d, "--threads 2 " + args + q(o2.string())).rc == 0);
     const auto files = listing(o1);
     REQUIRE(files == listing(o2));
-    REQUIRE(files.size() == 6);
+    REQUIRE(files.size() == 7);
     for (const auto& f : files) {
       INFO(f);
       const std::string b1 = read_text(o1 / f);

@@ -2,6 +2,8 @@
 // failing subject, bad input, thread independence, and the TotalSegmentator example (real data).
 #include <nlohmann/json.hpp>
 
+#include <cmath>
+
 #include <filesystem>
 #include <string>
 
@@ -71,7 +73,22 @@ TEST_CASE("cli: osteomap spine on the phantom with its centroid file", "[cli][sp
   const auto js = nlohmann::json::parse(read_text(out / "summary.json"));
   REQUIRE(js["subjects"].size() == 1);
   REQUIRE(js["subjects"][0]["vertebrae"].size() == 5);
-  CHECK(js["subjects"][0]["vertebrae"][0]["regions"].size() == 3);
+  // summary.json's rows come from the same column lists as the CSV files (issue 11): same names, same values.
+  const Csv regions = read_csv(out / "regions.csv");
+  const Csv verts = read_csv(out / "vertebrae.csv");
+  for (std::size_t v = 0; v < 5; ++v) {
+    const auto& jv = js["subjects"][0]["vertebrae"][v];
+    REQUIRE(jv["regions"].size() == 3 * 3);  // region × criterion, as regions.csv
+    for (std::size_t k = 0; k < 9; ++k) {
+      const auto& row = regions.rows[9 * v + k];
+      CHECK(jv["regions"][k]["region"] == row.at("region"));
+      CHECK(jv["regions"][k]["criterion"] == row.at("criterion"));
+      CHECK(std::abs(jv["regions"][k]["mean"].get<double>() - std::stod(row.at("mean"))) <= 0.005);
+    }
+    for (const auto& col : verts.header) CHECK(jv.contains(col));
+    CHECK(jv["name"] == verts.rows[v].at("name"));
+    CHECK(std::abs(jv["T2_mm"].get<double>() - std::stod(verts.rows[v].at("T2_mm"))) <= 0.0005);
+  }
   CHECK(js["subjects"][0]["vertebrae"][1]["outlier_within_subject"]["outlier"] == true);
   CHECK(js["criteria"].size() == 3);
 

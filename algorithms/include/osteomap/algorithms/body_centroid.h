@@ -51,7 +51,6 @@ struct BodyCentroidResult {
   std::int64_t centroid_voxels = 0;  //!< voxels of the component whose centroid is returned
   int core_components = 0;           //!< 26-connected components of the core
   double core_fraction = 0.0;        //!< the core fraction used (see min_component_share)
-  std::string source = "estimated";  //!< where the centroid comes from (a centroid file says "file")
 };
 
 //! Estimates the body centroid of one label (see the file comment).

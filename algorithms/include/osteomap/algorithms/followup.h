@@ -45,15 +45,38 @@
 #include "osteomap/algorithms/register_intensity.h"
 #include "osteomap/algorithms/register_rigid.h"
 #include "osteomap/algorithms/surface_distance.h"
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
 namespace osteomap {
 
 enum class FollowupTexture { External, NormalProfile };
-const char* to_string(FollowupTexture t);  //!< "external", "normal"
+template <>
+struct EnumNames<FollowupTexture> {
+  static constexpr const char* what = "follow-up texture";
+  static constexpr std::array<EnumName<FollowupTexture>, 2> names{
+      {{FollowupTexture::External, "external"}, {FollowupTexture::NormalProfile, "normal"}}};
+};
 
 enum class SiteScore { Product, Epsilon };
+template <>
+struct EnumNames<SiteScore> {
+  static constexpr const char* what = "site score";
+  static constexpr std::array<EnumName<SiteScore>, 2> names{
+      {{SiteScore::Product, "product"}, {SiteScore::Epsilon, "epsilon"}}};
+};
+
+//! How one bone's analysis ended.
+enum class BoneStatus {
+  Ok,     //!< every figure computed
+  Failed  //!< `reason` says why (registration failed its checks, …); nothing after the failure is computed
+};
+template <>
+struct EnumNames<BoneStatus> {
+  static constexpr const char* what = "bone status";
+  static constexpr std::array<EnumName<BoneStatus>, 2> names{{{BoneStatus::Ok, "ok"}, {BoneStatus::Failed, "failed"}}};
+};
 
 struct FollowupOptions {
   static RigidRegistrationOptions default_registration() {
@@ -110,7 +133,8 @@ struct ErosionSite {
 
 struct FollowupBone {
   int label = 0;
-  std::string status;  //!< "ok" | "failed: <why>"
+  BoneStatus status = BoneStatus::Failed;
+  std::string reason;  //!< why, when Failed (describe_outcome(status, reason) is the text reports print)
   std::shared_ptr<Mesh> baseline, followup;  //!< followup carries every per-vertex property
   SurfaceStats baseline_surface, followup_surface;
   RigidRegistrationResult registration;   //!< surface ICP (register_rigid.h)
@@ -140,8 +164,12 @@ struct FollowupResult {
 };
 
 //! Analyses every bone present in both exams (see the file comment).
+//! Errors name the input they are about in Error::input(): "baseline_image", "baseline_labels",
+//! "followup_image" or "followup_labels" (a caller that read files re-raises them with the path), or the
+//! option field (InvalidOption: "site_threshold", "epsilons", …).
 //! \throw InvalidInput when an image and its mask are on different grids, intensities leave [0, 1], no label
-//!        is common to both masks, a label of `only` is missing from either, or an option is out of range.
+//!        is common to both masks, or a label of `only` is missing from either; InvalidOption for an option
+//!        out of range; NotConverged when the district-level alignment fails.
 FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
                                 const FollowupOptions& options = {});

@@ -39,19 +39,30 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
 namespace osteomap {
 
 enum class BandwidthRule { Silverman, Scott, Fixed };
-const char* to_string(BandwidthRule r);  //!< "silverman", "scott", "fixed"
+template <>
+struct EnumNames<BandwidthRule> {
+  static constexpr const char* what = "bandwidth rule";
+  static constexpr std::array<EnumName<BandwidthRule>, 3> names{
+      {{BandwidthRule::Silverman, "silverman"}, {BandwidthRule::Scott, "scott"}, {BandwidthRule::Fixed, "fixed"}}};
+};
 //! "silverman" | "scott" | a positive number of mm ("2.5": Fixed). \throw InvalidInput otherwise.
 BandwidthRule parse_bandwidth(const std::string& s, double* fixed_mm);
 
 enum class DensityWeights { Area, Vertex };
-const char* to_string(DensityWeights w);                     //!< "area", "vertex"
-DensityWeights parse_density_weights(const std::string& s);  //!< \throw InvalidInput on another name
+template <>
+struct EnumNames<DensityWeights> {
+  static constexpr const char* what = "density weights";
+  static constexpr std::array<EnumName<DensityWeights>, 2> names{
+      {{DensityWeights::Area, "area"}, {DensityWeights::Vertex, "vertex"}}};
+};
+DensityWeights parse_density_weights(const std::string& s);  //!< parse_enum. \throw InvalidOption
 
 struct KernelDensityOptions {
   BandwidthRule bandwidth = BandwidthRule::Silverman;  //!< rule for h
@@ -113,10 +124,22 @@ struct DensityThresholdOptions {
   double flank_prominence = 0.05;  //!< candidate flank: prominence in −f' ≥ this × max(−f') beyond the mode
 };
 
+//! How the T1–T3 rule ended.
+enum class ThresholdStatus {
+  Ok,                    //!< T1 < T2 < T3 found
+  FewerThan3Inflections  //!< fewer than three significant candidates: T1–T3 NaN, no regions
+};
+template <>
+struct EnumNames<ThresholdStatus> {
+  static constexpr const char* what = "threshold status";
+  static constexpr std::array<EnumName<ThresholdStatus>, 2> names{
+      {{ThresholdStatus::Ok, "ok"}, {ThresholdStatus::FewerThan3Inflections, "fewer_than_3_inflections"}}};
+};
+
 struct DensityThresholds {
   std::vector<InflectionPoint> inflections;  //!< every zero of f'', increasing
   std::array<double, 3> t_mm{};              //!< T1 < T2 < T3, NaN unless status == "ok"
-  std::string status;                        //!< "ok" | "fewer_than_3_inflections"
+  ThresholdStatus status = ThresholdStatus::FewerThan3Inflections;  //!< Ok: T1–T3 found
   double first_mode_mm = 0.0;                //!< M (NaN when f has no significant maximum)
   double bandwidth_mm = 0.0;                 //!< h used
   double effective_sample_size = 0.0;        //!< n_eff

@@ -202,14 +202,10 @@ SpinePhantom make_spine_phantom(const SpinePhantomOptions& options = {});
 //! Names of the files write_spine_phantom writes, in the order it writes them.
 std::vector<std::string> spine_phantom_files();
 
-//! Writes into dir (created if needed), each file atomically:
-//! - `phantom_ct.nii.gz`: CT in HU, INT16;
-//! - `phantom_seg-vert_msk.nii.gz`: vertebra labels, INT16;
-//! - `phantom_seg-regions_msk.nii.gz`: functional regions (1 body, 2 arch, 3 processes), UINT8;
-//! - `phantom_seg-subreg_ctd.json`: body centroids in the VerSe centroid format (0-based voxel indices);
-//! - `phantom.json`: every parameter, the seed, the grid, and per vertebra its label, name, state, body
-//!   centroid (mm and voxel), T1/T2 thresholds (mm), band agreement and part dimensions.
-//! \throw IoError when a file cannot be written.
-void write_spine_phantom(const SpinePhantom& phantom, const std::string& dir);
+//! The phantom's truth as JSON text (what phantom.json holds: every parameter, the seed, the grid, and per
+//! vertebra its label, name, state, body centroid (mm and voxel), T1/T2 thresholds (mm), band agreement and
+//! part dimensions). io::write_spine_phantom writes it with the volumes.
+std::string spine_phantom_truth_json(const SpinePhantom& phantom);
+
 
 }  // namespace osteomap

@@ -16,8 +16,8 @@
 //! 5. statistics: region_statistics — per region (0 body d < T1, 1 arch T1 ≤ d < T2, 2 processes d ≥ T2)
 //!    area (mm², one third of the adjacent faces' area per vertex), vertices, and per criterion the mean,
 //!    median and standard deviation of the grey level over the region's vertices with a value.
-//! A vertebra whose analysis fails (no surface, no mapped vertex, …) gets status "failed: <why>" and the
-//! others go on; "fewer_than_3_inflections" keeps the surface and texture but has no regions.
+//! A vertebra whose analysis fails (no surface, no mapped vertex, …) gets status Failed with the reason and
+//! the others go on; FewerThan3Inflections keeps the surface and texture but has no regions.
 //! The result does not depend on the number of threads.
 #include <array>
 #include <cstdint>
@@ -65,13 +65,38 @@ struct SpineOptions {
   BodyCentroidOptions centroid;        //!< centroid estimate
 };
 
+//! How a vertebra's analysis ended.
+enum class VertebraStatus {
+  Ok,                     //!< regions and their statistics
+  FewerThan3Inflections,  //!< surface and texture, no T1–T3, no regions
+  Failed                  //!< `reason` says why (no surface, no mapped vertex, …)
+};
+template <>
+struct EnumNames<VertebraStatus> {
+  static constexpr const char* what = "vertebra status";
+  static constexpr std::array<EnumName<VertebraStatus>, 3> names{
+      {{VertebraStatus::Ok, "ok"},
+       {VertebraStatus::FewerThan3Inflections, "fewer_than_3_inflections"},
+       {VertebraStatus::Failed, "failed"}}};
+};
+
+//! Where a body centroid comes from.
+enum class CentroidSource { File, Estimated };
+template <>
+struct EnumNames<CentroidSource> {
+  static constexpr const char* what = "centroid source";
+  static constexpr std::array<EnumName<CentroidSource>, 2> names{
+      {{CentroidSource::File, "file"}, {CentroidSource::Estimated, "estimated"}}};
+};
+
 //! One vertebra's analysis.
 struct VertebraAnalysis {
   int label = 0;
-  std::string name;    //!< "L3" (label_stem: "label_<N>" when the convention does not name it)
-  std::string status;  //!< "ok" | "fewer_than_3_inflections" | "failed: <why>"
+  std::string name;  //!< "L3" (label_stem: "label_<N>" when the convention does not name it)
+  VertebraStatus status = VertebraStatus::Failed;
+  std::string reason;  //!< why, when not Ok (describe_outcome(status, reason) is the text reports print)
   Vec3 centroid_mm = Vec3::Constant(0.0);  //!< body centroid used, world mm
-  std::string centroid_source;             //!< "file" | "estimated"
+  CentroidSource centroid_source = CentroidSource::Estimated;
   bool centroid_in_label = false;          //!< the centroid's nearest voxel carries this label
   std::shared_ptr<Mesh> mesh;              //!< with v:hu_*, v:dist_centroid_mm, v:region (null when failed)
   SurfaceStats surface;

@@ -22,6 +22,8 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/core/enum_names.h"
+
 namespace osteomap {
 
 //! One vertebra's pairs.
@@ -42,8 +44,22 @@ struct SpineOutlierOptions {
   std::vector<std::string> criterion_names;  //!< for the reason text ("internal"); default "criterion <c>"
 };
 
+//! Whether a vertebra could be scored.
+enum class OutlierStatus {
+  Ok,               //!< scored
+  TooFewVertebrae,  //!< its group has fewer than min_group valid vertebrae
+  NoThresholds      //!< the vertebra has no T1–T3
+};
+template <>
+struct EnumNames<OutlierStatus> {
+  static constexpr const char* what = "outlier status";
+  static constexpr std::array<EnumName<OutlierStatus>, 3> names{{{OutlierStatus::Ok, "ok"},
+                                                                 {OutlierStatus::TooFewVertebrae, "too_few_vertebrae"},
+                                                                 {OutlierStatus::NoThresholds, "no_thresholds"}}};
+};
+
 struct VertebraOutlier {
-  std::string status;  //!< "ok" | "too_few_vertebrae" | "no_thresholds"
+  OutlierStatus status = OutlierStatus::NoThresholds;
   double score = 0.0;  //!< max_k,c D_{k,c} (NaN when not scored)
   bool outlier = false;
   std::string reason;  //!< the pair with the largest D, e.g. "internal body: z_T=+0.2 z_mean=+6.3"

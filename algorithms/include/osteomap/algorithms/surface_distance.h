@@ -39,6 +39,7 @@
 #include <limits>
 #include <string>
 
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
@@ -47,7 +48,14 @@ namespace osteomap {
 // --- Hausdorff -------------------------------------------------------------------------------------------
 
 enum class HausdorffMethod { VertexToVertex, VertexToSurface, BoundedError };
-const char* to_string(HausdorffMethod m);  //!< "vertex_to_vertex", "vertex_to_surface", "bounded_error"
+template <>
+struct EnumNames<HausdorffMethod> {
+  static constexpr const char* what = "Hausdorff method";
+  static constexpr std::array<EnumName<HausdorffMethod>, 3> names{
+      {{HausdorffMethod::VertexToVertex, "vertex_to_vertex"},
+       {HausdorffMethod::VertexToSurface, "vertex_to_surface"},
+       {HausdorffMethod::BoundedError, "bounded_error"}}};
+};
 
 struct HausdorffOptions {
   HausdorffMethod method = HausdorffMethod::VertexToSurface;  //!< see the file comment
@@ -78,9 +86,23 @@ HausdorffResult hausdorff_distance(const Mesh& a, const Mesh& b, const Hausdorff
 // --- signed distance per follow-up vertex ----------------------------------------------------------------
 
 enum class DistanceMethod { PointToSurface, VertexToVertex };
-const char* to_string(DistanceMethod m);  //!< "point_to_surface", "vertex_to_vertex"
+template <>
+struct EnumNames<DistanceMethod> {
+  static constexpr const char* what = "distance method";
+  static constexpr std::array<EnumName<DistanceMethod>, 2> names{
+      {{DistanceMethod::PointToSurface, "point_to_surface"},
+       {DistanceMethod::VertexToVertex, "vertex_to_vertex"}}};
+};
 enum class SignMethod { Auto, InsideTest, PseudoNormal, None };
-const char* to_string(SignMethod s);  //!< "auto", "inside_test", "pseudonormal", "none"
+template <>
+struct EnumNames<SignMethod> {
+  static constexpr const char* what = "sign method";
+  static constexpr std::array<EnumName<SignMethod>, 4> names{
+      {{SignMethod::Auto, "auto"},
+       {SignMethod::InsideTest, "inside_test"},
+       {SignMethod::PseudoNormal, "pseudonormal"},
+       {SignMethod::None, "none"}}};
+};
 
 struct SurfaceDistanceOptions {
   DistanceMethod method =
@@ -114,8 +136,22 @@ SurfaceDistanceResult surface_distance(Mesh& followup, const Mesh& baseline_regi
 
 enum class NormaliseMethod { MinMax, FixedCap };
 enum class NormaliseQuantity { Absolute, Loss, Gain, Signed };
-const char* to_string(NormaliseMethod m);    //!< "minmax", "cap"
-const char* to_string(NormaliseQuantity q);  //!< "absolute", "loss", "gain", "signed"
+template <>
+struct EnumNames<NormaliseMethod> {
+  static constexpr const char* what = "geometry normalisation";
+  static constexpr std::array<EnumName<NormaliseMethod>, 2> names{
+      {{NormaliseMethod::MinMax, "minmax"},
+       {NormaliseMethod::FixedCap, "cap"}}};
+};
+template <>
+struct EnumNames<NormaliseQuantity> {
+  static constexpr const char* what = "geometry quantity";
+  static constexpr std::array<EnumName<NormaliseQuantity>, 4> names{
+      {{NormaliseQuantity::Absolute, "absolute"},
+       {NormaliseQuantity::Loss, "loss"},
+       {NormaliseQuantity::Gain, "gain"},
+       {NormaliseQuantity::Signed, "signed"}}};
+};
 
 struct NormaliseOptions {
   NormaliseMethod method = NormaliseMethod::MinMax;          //!< per bone (the paper), or a fixed cap

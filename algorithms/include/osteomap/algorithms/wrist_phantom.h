@@ -258,17 +258,11 @@ struct WristPhantom {
 //! Generates the phantom: WristPhantomModel(options).sample().
 WristPhantom make_wrist_phantom(const WristPhantomOptions& options = {});
 
-//! Names of the files write_wrist_phantom writes, in the order it writes them.
+//! Names of the files io::write_wrist_phantom writes, in the order it writes them.
 std::vector<std::string> wrist_phantom_files();
 
-//! Writes into dir (created if needed), each file atomically:
-//! - `baseline_image.nii.gz`, `followup_image.nii.gz`: intensities, FLOAT32;
-//! - `baseline_labels.nii.gz`, `followup_labels.nii.gz`: bone labels 1–15, UINT8;
-//! - `followup_eroded_truth.nii.gz`: 1 = eroded voxel, UINT8, follow-up grid;
-//! - `followup_healed_truth.nii.gz`: 1 = regrown voxel (the healing site), UINT8, follow-up grid;
-//! - `wrist_phantom.json`: options, seed, grid, intensities, per bone its label, name, centroids, shape,
-//!   volumes and transform (4×4 row-major, baseline world mm → follow-up world mm), the sites, a units note.
-//! \throw IoError when a file cannot be written.
-void write_wrist_phantom(const WristPhantom& phantom, const std::string& dir);
+//! The phantom's truth as JSON text (what wrist_phantom.json holds: transforms, sites, volumes).
+std::string wrist_phantom_truth_json(const WristPhantom& phantom);
+
 
 }  // namespace osteomap

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/core/orientation.h"
 #include "osteomap/core/volume.h"
 
 namespace osteomap::io {
@@ -24,19 +25,11 @@ struct VertebraCentroid {
   Vec3 world_mm;  //!< = grid.to_world(voxel)
 };
 
-//! nibabel's `aff2axcodes` of the grid's affine: for each array axis, the world axis it mostly runs along
-//! and its sign, 'R'/'L' (world x), 'A'/'P' (world y), 'S'/'I' (world z). As nibabel's io_orientation, the
-//! linear part is first normalised by the voxel sizes and replaced by its nearest orthogonal matrix (polar
-//! decomposition), then array axes 0, 1, 2 in turn take the world axis of their largest entry, which is
-//! removed from further choice — so oblique and permuted affines get three distinct codes.
-std::array<char, 3> axis_codes(const Grid& grid);
-
-//! "PIR" for {'P','I','R'}.
-std::string axis_codes_string(const std::array<char, 3>& codes);
-
-//! Parses three axis codes, "PIR", "P,I,R" or "p i r" (case-insensitive): one of R/L, one of A/P, one of S/I.
-//! \throw InvalidInput naming the text otherwise.
-std::array<char, 3> parse_axis_codes(const std::string& text);
+// axis_codes, axis_codes_string and parse_axis_codes live in core/orientation.h (osteomap namespace) and
+// are visible here as io::axis_codes etc. for existing callers.
+using osteomap::axis_codes;
+using osteomap::axis_codes_string;
+using osteomap::parse_axis_codes;
 
 //! Reads a VerSe centroid file for an image on `grid`.
 //! \param assume_direction axis codes to assume when the file has no direction element (old challenge

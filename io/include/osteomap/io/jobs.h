@@ -1,0 +1,98 @@
+#pragma once
+//! \file jobs.h
+//! \brief What each `osteomap` command runs, from files to its output folder: read and check every input,
+//! run the library's algorithm, write the report (reports.h). A C++ caller or a binding runs exactly what the
+//! command line runs. World millimetres throughout.
+//!
+//! Every job reads and checks all its inputs and computes everything before it writes anything: a bad input
+//! throws (osteomap::Error naming the file) and leaves no output. Errors about an option name the option
+//! field (InvalidOption::input()).
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "osteomap/algorithms/extract_surfaces.h"
+#include "osteomap/algorithms/followup.h"
+#include "osteomap/algorithms/map_surfaces.h"
+#include "osteomap/algorithms/spine_dataset.h"
+#include "osteomap/io/reports.h"
+
+namespace osteomap::io {
+
+//! Receives one line of progress ("mapping L3 (12034 vertices)"); may be called from worker threads.
+using Progress = std::function<void(const std::string&)>;
+
+//! Reads an image and normalises its intensities to [0, 1]: how = "none", "minmax" or "percentile"
+//! (normalize_intensities). \throw IoError / InvalidInput naming the file; InvalidOption for another `how`.
+ImageVolume read_image_normalised(const std::string& path, const std::string& how);
+
+// --- osteomap mesh ---------------------------------------------------------------------------------------
+
+struct MeshJob {
+  std::string labels_path;
+  std::string image_path;          //!< optional: checked to share the mask's grid
+  std::string out_dir;
+  MeshReportOptions report;        //!< convention, formats
+  ExtractSurfacesOptions extract;  //!< its `labels`: which labels (empty = all)
+  Progress progress;
+};
+struct MeshJobResult {
+  ExtractSurfacesResult surfaces;
+  std::vector<std::string> files;  //!< relative to out_dir
+};
+MeshJobResult run_mesh_job(const MeshJob& job);
+
+// --- osteomap map ----------------------------------------------------------------------------------------
+
+struct MapJob {
+  std::string image_path;
+  std::string labels_path;  //!< surfaces from a mask …
+  std::string mesh_path;    //!< … or one mesh from the user's pipeline (world mm)
+  std::string normalize = "none";
+  std::string out_dir;
+  MeshReportOptions report;
+  MapSurfacesOptions options;
+  Progress progress;
+};
+struct MapJobResult {
+  MapSurfacesResult result;
+  std::string mesh_stem;  //!< the --mesh file's stem ("" for surfaces from a mask)
+  std::vector<std::string> files;
+};
+MapJobResult run_map_job(const MapJob& job);
+
+// --- osteomap spine --------------------------------------------------------------------------------------
+
+struct SpineJob {
+  std::vector<SpineCaseFiles> cases;  //!< one case, a VerSe layout (find_verse_cases) or a manifest
+  std::string assume_direction;       //!< axis codes for centroid files without a direction element
+  std::string out_dir;
+  std::vector<std::string> formats{"ply", "vtk"};
+  bool plots = true;
+  SpineDatasetOptions options;        //!< with a single case, fail_fast is set: a bad input throws
+  Progress progress;
+};
+struct SpineJobResult {
+  SpineDatasetResult result;
+  std::vector<std::string> files;
+};
+SpineJobResult run_spine_job(const SpineJob& job);
+
+// --- osteomap followup -----------------------------------------------------------------------------------
+
+struct FollowupJob {
+  std::string baseline_image, baseline_labels, followup_image, followup_labels;
+  std::string normalize = "none";  //!< none | minmax | percentile, applied to both images
+  std::string out_dir;
+  LabelConvention convention = LabelConvention::None;
+  std::vector<std::string> formats{"ply", "vtk"};
+  FollowupOptions options;
+  Progress progress;
+};
+struct FollowupJobResult {
+  FollowupResult result;
+  std::vector<std::string> files;
+};
+FollowupJobResult run_followup_job(const FollowupJob& job);
+
+}  // namespace osteomap::io

@@ -1,0 +1,156 @@
+// The commands' jobs: files → checks → library → report.
+#include "osteomap/io/jobs.h"
+
+#include <filesystem>
+#include <map>
+
+#include "osteomap/core/errors.h"
+#include "osteomap/core/mesh.h"
+#include "osteomap/io/cases.h"
+#include "osteomap/io/mesh_io.h"
+#include "osteomap/io/nifti.h"
+
+namespace osteomap::io {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+void say(const Progress& p, const std::string& line) {
+  if (p) p(line);
+}
+
+//! Re-raises an error whose input is one of a function's documented roles (or starts with "<role>: ") with
+//! the role replaced by the file behind it; other errors propagate unchanged.
+[[noreturn]] void reraise_with_files(const Error& e, const std::map<std::string, std::string>& role_to_path) {
+  const std::string& in = e.input();
+  for (const auto& [role, path] : role_to_path) {
+    if (in == role) e.reraise_as(path);
+    if (in.rfind(role + ": ", 0) == 0) e.reraise_as(path + in.substr(role.size()));
+  }
+  throw;
+}
+
+}  // namespace
+
+ImageVolume read_image_normalised(const std::string& path, const std::string& how) {
+  if (how != "none" && how != "minmax" && how != "percentile")
+    throw InvalidOption("unknown normalisation '" + how + "' (one of none, minmax or percentile)", "normalize");
+  ImageVolume img = read_image(path);
+  if (how == "none") return img;
+  NormalizeOptions no;
+  no.method = how == "minmax" ? NormalizeOptions::Method::MinMax : NormalizeOptions::Method::Percentile;
+  try {
+    return normalize_intensities(img, no);
+  } catch (const InvalidInput& e) {
+    e.reraise_within(path);
+  }
+}
+
+MeshJobResult run_mesh_job(const MeshJob& job) {
+  const LabelVolume labels = read_labels(job.labels_path);
+  if (!job.image_path.empty()) {
+    const ImageVolume image = read_image(job.image_path);
+    require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
+  }
+  MeshJobResult out;
+  say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
+  try {
+    out.surfaces = extract_surfaces(labels, job.extract);
+  } catch (const InvalidInput& e) {
+    e.reraise_within(job.labels_path);
+  }
+  // Everything is computed: only now create the folder and write, each file atomically.
+  out.files = write_mesh_report(job.out_dir, out.surfaces.surfaces, job.report);
+  return out;
+}
+
+MapJobResult run_map_job(const MapJob& job) {
+  if (job.labels_path.empty() == job.mesh_path.empty())
+    throw InvalidOption("map needs either a label mask or a mesh (not both)", "labels");
+  const ImageVolume image = read_image_normalised(job.image_path, job.normalize);
+  MapJobResult out;
+  MapReportOptions ro;
+  ro.mesh = job.report;
+  ro.inputs = {job.image_path, job.labels_path, job.mesh_path, job.normalize};
+  ro.options = job.options;
+  if (!job.mesh_path.empty()) {
+    MappedSurface m;
+    m.mesh = std::make_shared<Mesh>();
+    read_mesh(job.mesh_path, *m.mesh);
+    out.mesh_stem = fs::path(job.mesh_path).stem().string();
+    say(job.progress, "mapping " + out.mesh_stem + " (" + std::to_string(m.mesh->number_of_vertices()) + " vertices)");
+    try {
+      m.texture = map_texture(*m.mesh, image, job.options.map);
+    } catch (const Error& e) {
+      e.reraise_within(job.mesh_path);
+    }
+    m.stats.vertices = std::int64_t(m.mesh->number_of_vertices());
+    m.stats.faces = std::int64_t(m.mesh->number_of_faces());
+    out.result.surfaces.push_back(std::move(m));
+    ro.mesh_stem = out.mesh_stem;
+  } else {
+    const LabelVolume labels = read_labels(job.labels_path);
+    require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
+    MapSurfacesOptions o = job.options;
+    o.labels_input = job.labels_path;
+    o.progress = job.progress;
+    say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
+    out.result = map_label_surfaces(image, labels, o);
+  }
+  // All inputs were good and everything is computed: write.
+  out.files = write_map_report(job.out_dir, out.result, ro);
+  return out;
+}
+
+SpineJobResult run_spine_job(const SpineJob& job) {
+  SpineDatasetOptions o = job.options;
+  o.fail_fast = job.cases.size() == 1;
+  o.on_case_loaded = [&job](const SpineCase& c, const SpineCaseData& d) {
+    say(job.progress, "spine " + c.subject + ": " + d.labels.grid.dims_string() + " voxels, " +
+                          std::to_string(d.centroids_mm.size()) + " centroids from file");
+  };
+  std::vector<SpineCase> cases;
+  for (const auto& f : job.cases) cases.push_back(spine_case(f, o.spine.convention, job.assume_direction));
+  SpineJobResult out;
+  out.result = analyse_spine_dataset(cases, o);
+  SpineReportOptions ro;
+  ro.cases = job.cases;
+  ro.formats = job.formats;
+  ro.plots = job.plots;
+  ro.options = job.options;
+  out.files = write_spine_report(job.out_dir, out.result, ro);
+  return out;
+}
+
+FollowupJobResult run_followup_job(const FollowupJob& job) {
+  const ImageVolume bi = read_image_normalised(job.baseline_image, job.normalize);
+  const LabelVolume bl = read_labels(job.baseline_labels);
+  require_same_grid(bi.grid, job.baseline_image, bl.grid, job.baseline_labels);
+  const ImageVolume fi = read_image_normalised(job.followup_image, job.normalize);
+  const LabelVolume fl = read_labels(job.followup_labels);
+  require_same_grid(fi.grid, job.followup_image, fl.grid, job.followup_labels);
+  say(job.progress, "follow-up: " + bl.grid.dims_string() + " baseline and " + fl.grid.dims_string() + " follow-up voxels");
+  FollowupJobResult out;
+  try {
+    out.result = analyse_followup(bi, bl, fi, fl, job.options);
+  } catch (const Error& e) {
+    reraise_with_files(e, {{"baseline_image", job.baseline_image},
+                           {"baseline_labels", job.baseline_labels},
+                           {"followup_image", job.followup_image},
+                           {"followup_labels", job.followup_labels}});
+  }
+  FollowupReportOptions ro;
+  ro.baseline_image = job.baseline_image;
+  ro.baseline_labels = job.baseline_labels;
+  ro.followup_image = job.followup_image;
+  ro.followup_labels = job.followup_labels;
+  ro.normalize = job.normalize;
+  ro.convention = job.convention;
+  ro.formats = job.formats;
+  ro.options = job.options;
+  out.files = write_followup_report(job.out_dir, out.result, ro);
+  return out;
+}
+
+}  // namespace osteomap::io
