@@ -79,6 +79,13 @@ std::vector<SpineCaseFiles> find_verse_cases(const std::string& root) {
       const std::string n = ct.filename().string();
       const std::string prefix = n.substr(0, n.rfind("_ct.nii"));
       const fs::path deriv = fs::path(root) / "derivatives" / sub.filename();
+      if (!safe_subject(prefix) || prefix.find("..") != std::string::npos)
+        throw InvalidInput("CT name gives the subject id '" + prefix + "', which is not a plain folder name", ct.string());
+      for (const auto& other : out)
+        if (other.subject == prefix)
+          throw InvalidInput("two CTs give the subject id '" + prefix + "' (also " + other.image +
+                                 "): their outputs would collide",
+                             ct.string());
       SpineCaseFiles c;
       c.subject = prefix;
       c.image = ct.string();

@@ -9,6 +9,7 @@
 #include "osteomap/io/cases.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/nifti.h"
+#include "osteomap/io/output_folder.h"
 
 namespace osteomap::io {
 
@@ -61,7 +62,9 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
     e.reraise_within(job.labels_path);
   }
   // Everything is computed: only now create the folder and write, each file atomically.
-  out.files = write_mesh_report(job.out_dir, out.surfaces.surfaces, job.report);
+  OutputFolder folder(job.out_dir, {job.labels_path, job.image_path});
+  out.files = write_mesh_report(folder.path(), out.surfaces.surfaces, job.report);
+  folder.commit();
   return out;
 }
 
@@ -99,7 +102,9 @@ MapJobResult run_map_job(const MapJob& job) {
     out.result = map_label_surfaces(image, labels, o);
   }
   // All inputs were good and everything is computed: write.
-  out.files = write_map_report(job.out_dir, out.result, ro);
+  OutputFolder folder(job.out_dir, {job.image_path, job.labels_path, job.mesh_path});
+  out.files = write_map_report(folder.path(), out.result, ro);
+  folder.commit();
   return out;
 }
 
@@ -119,7 +124,11 @@ SpineJobResult run_spine_job(const SpineJob& job) {
   ro.formats = job.formats;
   ro.plots = job.plots;
   ro.options = job.options;
-  out.files = write_spine_report(job.out_dir, out.result, ro);
+  std::vector<std::string> inputs;
+  for (const auto& c : job.cases) inputs.insert(inputs.end(), {c.image, c.labels, c.centroids});
+  OutputFolder folder(job.out_dir, inputs);
+  out.files = write_spine_report(folder.path(), out.result, ro);
+  folder.commit();
   return out;
 }
 
@@ -149,7 +158,9 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
   ro.convention = job.convention;
   ro.formats = job.formats;
   ro.options = job.options;
-  out.files = write_followup_report(job.out_dir, out.result, ro);
+  OutputFolder folder(job.out_dir, {job.baseline_image, job.baseline_labels, job.followup_image, job.followup_labels});
+  out.files = write_followup_report(folder.path(), out.result, ro);
+  folder.commit();
   return out;
 }
 

@@ -407,3 +407,19 @@ TEST_CASE("cli map: bad input exits 2, names the culprit and writes nothing", "[
     expect_bad_input(d, base + " --mesh " + q(p), {p});
   }
 }
+
+TEST_CASE("cli map: --mesh D/bone.ply --out D is refused and writes nothing (regression, issue 17)", "[cli][map]") {
+  TempDir d("cli_map_over_input");
+  const Inputs in = write_inputs(d);
+  const fs::path meshes = d.path() / "m";
+  REQUIRE(run(d, "--quiet mesh --labels " + q(in.mask) + " --only 20 --format ply --out " + q(meshes.string())).rc == 0);
+  const fs::path bone = meshes / "label_20.ply";
+  const std::string before = read_text(bone);
+  const Run r = run(d, "--quiet map --image " + q(in.image) + " --mesh " + q(bone.string()) + " --out " +
+                           q(meshes.string()));
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.err, Contains("would replace the input"));
+  CHECK(read_text(bone) == before);
+  CHECK_FALSE(fs::exists(meshes / "texture.csv"));
+  CHECK(listing(meshes) == std::set<std::string>{"label_20.ply", "meshes.csv"});
+}

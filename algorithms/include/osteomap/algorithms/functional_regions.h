@@ -36,6 +36,7 @@
 //! Regions: 0 body (d < T1), 1 arch (T1 ≤ d < T2), 2 processes (d ≥ T2).
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -138,10 +139,12 @@ struct EnumNames<ThresholdStatus> {
 
 struct DensityThresholds {
   std::vector<InflectionPoint> inflections;  //!< every zero of f'', increasing
-  std::array<double, 3> t_mm{};              //!< T1 < T2 < T3, NaN unless status == "ok"
+  //! T1 < T2 < T3, NaN unless status == Ok (also when the analysis never ran, e.g. a failed vertebra)
+  std::array<double, 3> t_mm{std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
+                             std::numeric_limits<double>::quiet_NaN()};
   ThresholdStatus status = ThresholdStatus::FewerThan3Inflections;  //!< Ok: T1–T3 found
-  double first_mode_mm = 0.0;                //!< M (NaN when f has no significant maximum)
-  double bandwidth_mm = 0.0;                 //!< h used
+  double first_mode_mm = std::numeric_limits<double>::quiet_NaN();  //!< M (NaN: no significant maximum)
+  double bandwidth_mm = std::numeric_limits<double>::quiet_NaN();   //!< h used (NaN: not computed)
   double effective_sample_size = 0.0;        //!< n_eff
   DensityCurve curve;                        //!< the grid samples
 };

@@ -5,8 +5,10 @@
 //! command line runs. World millimetres throughout.
 //!
 //! Every job reads and checks all its inputs and computes everything before it writes anything: a bad input
-//! throws (osteomap::Error naming the file) and leaves no output. Errors about an option name the option
-//! field (InvalidOption::input()).
+//! throws (osteomap::Error naming the file) and leaves no output. The report is written into a temporary
+//! folder and moved into the output folder only when complete (output_folder.h), so a failure while writing
+//! (a full disk, a signal) leaves no partial set of outputs, and no output ever replaces an input. Errors
+//! about an option name the option field (InvalidOption::input()).
 #include <functional>
 #include <string>
 #include <vector>

@@ -9,7 +9,7 @@
 
 namespace osteomap::io {
 
-//! Writes into dir (created if needed), each file atomically:
+//! Writes into dir (created if needed) as a whole (output_folder.h: all files or none):
 //! - `phantom_ct.nii.gz`: CT in HU, INT16;
 //! - `phantom_seg-vert_msk.nii.gz`: vertebra labels, INT16;
 //! - `phantom_seg-regions_msk.nii.gz`: functional regions (1 body, 2 arch, 3 processes), UINT8;
@@ -19,7 +19,7 @@ namespace osteomap::io {
 //! \throw IoError when a file cannot be written.
 void write_spine_phantom(const SpinePhantom& phantom, const std::string& dir);
 
-//! Writes into dir (created if needed), each file atomically:
+//! Writes into dir (created if needed) as a whole (output_folder.h: all files or none):
 //! - `baseline_image.nii.gz`, `followup_image.nii.gz`: intensities, FLOAT32;
 //! - `baseline_labels.nii.gz`, `followup_labels.nii.gz`: bone labels 1–15, UINT8;
 //! - `followup_eroded_truth.nii.gz`: 1 = eroded voxel, UINT8, follow-up grid;
