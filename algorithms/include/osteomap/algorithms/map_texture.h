@@ -17,10 +17,15 @@
 //! so the result is the same for any thread count. A vertex outside the image (beyond half a voxel of its
 //! border), or with no suitable voxel within `search_radius_mm`, gets NaN and a status bit.
 //!
-//! Properties written on the mesh (names in property_names.h), for each requested criterion c:
-//! `v:hu_<c>` (float, grey level), `v:dist_<c>_mm` (float, vertex → voxel centre used, or the mean/max
-//! sample depth for normal), `v:voxel_<c>` (int, linear voxel index i + nx·(j + ny·k), −1 when none);
-//! and `v:map_status` (int, MapStatus bits, 0 = all found), `v:normal_out` (outward unit normal).
+//! Properties written on the mesh (names in property_names.h), and no others:
+//! - `v:map_status` (int, MapStatus bits, 0 = all found), always;
+//! - for each requested criterion c, in the order requested: `v:hu_<c>` (float, grey level),
+//!   `v:dist_<c>_mm` (float, vertex → voxel centre used, or the mean/max sample depth for normal),
+//!   `v:voxel_<c>` (int, linear voxel index i + nx·(j + ny·k), −1 when none);
+//! - `v:normal_out` (Vector_3, outward unit normal), with the normal criterion only.
+//! Properties already on the mesh are kept, except the `v:hu_<c>`, `v:dist_<c>_mm`, `v:voxel_<c>` of
+//! criteria not requested now (left by an earlier call, they would disagree with the new `v:map_status`),
+//! which are removed. When map_texture throws, no property has been added, changed or removed.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -41,47 +46,48 @@ const char* hu_property(MapCriterion c);
 //! Bits of `v:map_status`.
 enum MapStatus : int {
   kMapOk = 0,
-  kMapOutsideVolume = 1,      //!< the vertex lies outside the image
-  kMapNoEuclidean = 2,        //!< nothing found (euclidean)
-  kMapNoInternal = 4,         //!< no inside voxel within the search radius
-  kMapNoExternal = 8,         //!< no outside voxel within the search radius
-  kMapNormalOutside = 16,     //!< the whole normal profile lies outside the image
+  kMapOutsideVolume = 1,   //!< the vertex lies outside the image
+  kMapNoEuclidean = 2,     //!< nothing found (euclidean)
+  kMapNoInternal = 4,      //!< no inside voxel within the search radius
+  kMapNoExternal = 8,      //!< no outside voxel within the search radius
+  kMapNormalOutside = 16,  //!< the whole normal profile lies outside the image
 };
 
 struct NormalProfileOptions {
   enum class Reduce { Mean, Max, At };
-  double depth_min_mm = 0.0;  //!< first sample depth along the outward normal (negative: inward)
-  double depth_max_mm = 2.0;  //!< last sample depth
-  double step_mm = 0.25;      //!< sample spacing (the last sample is at depth_max_mm)
+  double depth_min_mm = 0.0;     //!< first sample depth along the outward normal (negative: inward)
+  double depth_max_mm = 2.0;     //!< last sample depth
+  double step_mm = 0.25;         //!< sample spacing (the last sample is at depth_max_mm)
   Reduce reduce = Reduce::Mean;  //!< At: the single depth depth_min_mm
 };
 
 struct MapTextureOptions {
   std::vector<MapCriterion> criteria{MapCriterion::Euclidean, MapCriterion::Internal, MapCriterion::External};
-  InsideOptions inside;               //!< how inside/outside is decided
-  double search_radius_mm = 5.0;      //!< the nearest inside/outside voxel is looked for within this distance
-  bool trilinear_euclidean = false;   //!< euclidean = trilinear interpolation at the vertex
-  NormalProfileOptions normal;        //!< the normal criterion
-  bool parallel = true;               //!< vertices in parallel (TBB); identical results either way
+  InsideOptions inside;              //!< how inside/outside is decided
+  double search_radius_mm = 5.0;     //!< the nearest inside/outside voxel is looked for within this distance
+  bool trilinear_euclidean = false;  //!< euclidean = trilinear interpolation at the vertex
+  NormalProfileOptions normal;       //!< the normal criterion
+  bool parallel = true;              //!< TBB; false: every step on the calling thread. Same bytes either way
 };
 
 //! Statistics of one criterion over the vertices with a value.
 struct CriterionStats {
   MapCriterion criterion = MapCriterion::Euclidean;
-  std::int64_t valid = 0;    //!< vertices with a value
-  std::int64_t missing = 0;  //!< vertices with NaN
+  std::int64_t valid = 0;                                 //!< vertices with a value
+  std::int64_t missing = 0;                               //!< vertices with NaN
   double mean = 0, median = 0, std = 0, p5 = 0, p95 = 0;  //!< grey levels (HU for CT)
 };
 
 struct MapTextureResult {
-  InsideMethod inside_method = InsideMethod::None;   //!< the method used (None: no criterion needed one)
-  std::string inside_reason;                         //!< why (auto)
-  std::vector<CriterionStats> stats;                 //!< one per requested criterion, in request order
+  InsideMethod inside_method = InsideMethod::None;  //!< the method used (None: no criterion needed one)
+  std::string inside_reason;                        //!< why (auto)
+  std::vector<CriterionStats> stats;                //!< one per requested criterion, in request order
   std::int64_t vertices = 0;
   std::int64_t vertices_outside_volume = 0;
 };
 
-//! Maps the image onto the mesh's vertices, writing the properties listed above.
+//! Maps the image onto the mesh's vertices, writing the properties listed above. A mesh with removed
+//! elements is garbage-collected first (its vertex indices then change).
 //! \pre mesh in world mm (same frame as the image's affine). For internal/external, an outward-oriented
 //!      surface (closed for the exact test).
 //! \throw InvalidInput (empty mesh or image, NaN vertex, bad options, image of ≥ 2^31 voxels, every vertex
@@ -89,7 +95,9 @@ struct MapTextureResult {
 //!        TopologyError (exact inside test on an open mesh).
 MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapTextureOptions& options = {});
 
-//! Percentiles (linear interpolation, p in [0, 100]) and moments of a sample, NaNs ignored.
+//! Moments and percentiles of a sample, NaNs ignored (counted as missing). p5, median, p95: linear
+//! interpolation between order statistics (numpy's default, Hyndman–Fan type 7), exact; std: n − 1
+//! denominator. All NaN when no value is left.
 CriterionStats describe_values(std::vector<double> values);
 
 //! Intensity normalisation to [0, 1] (MRI): min–max, or a percentile window clamped to [0, 1].
