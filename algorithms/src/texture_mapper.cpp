@@ -314,17 +314,7 @@ void TextureMapper::index_positions() {
 
 MapTextureResult TextureMapper::run() {
   build_side_lookup();
-  if (has(MapCriterion::Normal)) {
-    normals_ = vertex_normals(mesh_);
-    const auto& np = o_.normal;
-    if (np.reduce == NormalProfileOptions::Reduce::At) {
-      depths_.push_back(np.depth_min_mm);
-    } else {
-      const int steps = int(std::ceil((np.depth_max_mm - np.depth_min_mm) / np.step_mm - 1e-9));
-      for (int t = 0; t <= steps; ++t)
-        depths_.push_back(std::min(np.depth_min_mm + t * np.step_mm, np.depth_max_mm));
-    }
-  }
+  if (has(MapCriterion::Normal)) prepare_normal_profile();
   add_columns();
   for_each_index(
       nv_, o_.parallel, [&](std::size_t v) { search_vertex(v); }, 256);
@@ -585,6 +575,19 @@ void TextureMapper::search_shells(VertexSearch& s, std::int64_t r0) const {
       }
     update_done(s, r);
   }
+}
+
+// The outward vertex normals and the sample depths of the normal profile (the last one at depth_max).
+void TextureMapper::prepare_normal_profile() {
+  normals_ = vertex_normals(mesh_);
+  const auto& np = o_.normal;
+  if (np.reduce == NormalProfileOptions::Reduce::At) {
+    depths_.push_back(np.depth_min_mm);
+    return;
+  }
+  const int steps = int(std::ceil((np.depth_max_mm - np.depth_min_mm) / np.step_mm - 1e-9));
+  for (int t = 0; t <= steps; ++t)
+    depths_.push_back(std::min(np.depth_min_mm + t * np.step_mm, np.depth_max_mm));
 }
 
 // Trilinear samples at p + t·n, t from depth_min to depth_max; their mean, their max, or the single depth.

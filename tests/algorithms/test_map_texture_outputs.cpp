@@ -1,13 +1,16 @@
 // What map_texture leaves on a mesh (exactly the properties map_texture.h documents, for every criterion
 // set; nothing when it throws) and that parallel = false runs on the calling thread with the same bytes.
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 #include <tbb/task_scheduler_observer.h>
 
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstring>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "osteomap/algorithms/extract_surfaces.h"
@@ -204,6 +207,26 @@ TEST_CASE("map_texture: a call that throws leaves the mesh's properties as they 
   }
 }
 
+// The observer sees the workers of its arena: two tasks that wait (up to 10 s) for each other to run.
+TEST_CASE("map_texture: the worker observer of the tests sees workers", "[algorithms][map]") {
+  if (hardware_threads() < 2) return;
+  tbb::task_arena arena(2);
+  WorkerCount count(arena);
+  std::atomic<int> running{0};
+  arena.execute([&] {
+    tbb::parallel_for(
+        0, 2,
+        [&](int) {
+          ++running;
+          const auto t0 = std::chrono::steady_clock::now();
+          while (running < 2 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10))
+            std::this_thread::yield();
+        },
+        tbb::simple_partitioner());
+  });
+  CHECK(count.workers() > 0);
+}
+
 // Regression (issue 11): parallel = false was ignored (the index positions, the side bits, the statistics and
 // the inside classifier ran on TBB's workers).
 TEST_CASE("map_texture: parallel = false runs on the calling thread, same bytes", "[algorithms][map]") {
@@ -231,11 +254,10 @@ TEST_CASE("map_texture: parallel = false runs on the calling thread, same bytes"
       }
       return bytes;
     };
-    int serial_workers = -1, parallel_workers = -1;
+    int serial_workers = -1, parallel_workers = -1;  // the latter may be 0 on a loaded machine
     const auto serial = run(false, serial_workers);
     const auto parallel = run(true, parallel_workers);
     CHECK(serial_workers == 0);
     CHECK(serial == parallel);
-    if (hardware_threads() >= 2) CHECK(parallel_workers > 0);  // the observer does see workers
   }
 }

@@ -106,6 +106,7 @@ class TextureMapper {
   void update_done(VertexSearch& s, std::int64_t r) const;
   VoxelSide side_at(std::int64_t i, std::int64_t j, std::int64_t k) const;
   void store(const Column& col, const Best& b, int missing_bit, std::size_t v) const;
+  void prepare_normal_profile();
   void normal_profile(std::size_t v);
   Column& column(MapCriterion c);
 
