@@ -112,13 +112,9 @@ ImageVolume normalize_intensities(const ImageVolume& image, const NormalizeOptio
   } else {
     if (!(o.low_percentile >= 0 && o.high_percentile <= 100 && o.low_percentile < o.high_percentile))
       throw InvalidInput("percentile window must satisfy 0 ≤ low < high ≤ 100");
-    auto pct = [&](double p) {
-      const std::size_t idx = std::size_t(std::llround(p / 100.0 * double(v.size() - 1)));
-      std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(idx), v.end());
-      return double(v[idx]);
-    };
-    lo = pct(o.low_percentile);
-    hi = pct(o.high_percentile);
+    const auto q = internal::quantiles_in_place(v, {o.low_percentile / 100.0, o.high_percentile / 100.0});
+    lo = q[0];
+    hi = q[1];
   }
   if (!(hi > lo)) throw InvalidInput("image intensities are constant over the normalisation window");
   ImageVolume out(image.grid);

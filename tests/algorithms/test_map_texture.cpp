@@ -38,7 +38,8 @@ LabelVolume ball_mask(const Grid& g, const Vec3& c, double r) {
 }
 
 // Exhaustive nearest voxel (ties → lowest linear index) among those accepted by `ok`, within radius.
-std::int64_t brute_nearest(const Grid& g, const Vec3& p, double radius, const std::function<bool(std::int64_t)>& ok) {
+std::int64_t brute_nearest(const Grid& g, const Vec3& p, double radius,
+                           const std::function<bool(std::int64_t)>& ok) {
   // Distances within a relative 1e-10 are ties (rounding noise of exact ties), won by the lowest index.
   std::vector<std::pair<double, std::int64_t>> c;
   for (std::int64_t lin = 0; lin < g.size(); ++lin) {
@@ -83,8 +84,10 @@ void require_matches_brute_force(Mesh mesh, const ImageVolume& img, double radiu
     if (!in_volume) continue;
     ++checked;
     const auto e = brute_nearest(g, p, 1e9, [](std::int64_t) { return true; });
-    const auto i = brute_nearest(g, p, radius, [&](std::int64_t l) { return cls[std::size_t(l)] == CGAL::ON_BOUNDED_SIDE; });
-    const auto x = brute_nearest(g, p, radius, [&](std::int64_t l) { return cls[std::size_t(l)] == CGAL::ON_UNBOUNDED_SIDE; });
+    const auto i = brute_nearest(
+        g, p, radius, [&](std::int64_t l) { return cls[std::size_t(l)] == CGAL::ON_BOUNDED_SIDE; });
+    const auto x = brute_nearest(
+        g, p, radius, [&](std::int64_t l) { return cls[std::size_t(l)] == CGAL::ON_UNBOUNDED_SIDE; });
     REQUIRE(vE[v] == e);
     REQUIRE(vI[v] == i);
     REQUIRE(vX[v] == x);
@@ -174,7 +177,8 @@ TEST_CASE("map_texture: exact ties on a closed lattice box equal exhaustive sear
     for (double radius : {1.2, 3.0}) require_matches_brute_force(m, random_image(g, 5), radius);
 }
 
-TEST_CASE("map_texture: cortical-shell sphere — internal sees the shell, external the tissue", "[algorithms][map]") {
+TEST_CASE("map_texture: cortical-shell sphere — internal sees the shell, external the tissue",
+          "[algorithms][map]") {
   Mat4 oblique = Mat4::Identity();
   const double a = 0.5, b = 0.3;
   Mat3 rot;
@@ -193,7 +197,8 @@ TEST_CASE("map_texture: cortical-shell sphere — internal sees the shell, exter
   const double R = 10.0;
   for (const auto& cs : cases) {
     const Grid& g = cs.grid;
-    const Vec3 centre = g.to_world(Vec3(0.5 * double(g.nx() - 1), 0.5 * double(g.ny() - 1), 0.5 * double(g.nz() - 1)));
+    const Vec3 centre =
+        g.to_world(Vec3(0.5 * double(g.nx() - 1), 0.5 * double(g.ny() - 1), 0.5 * double(g.nz() - 1)));
     ImageVolume img(g);
     for (std::int64_t lin = 0; lin < g.size(); ++lin) {
       const auto ijk = g.index3(lin);
@@ -203,7 +208,8 @@ TEST_CASE("map_texture: cortical-shell sphere — internal sees the shell, exter
     const auto res = extract_surfaces(ball_mask(g, centre, R));
     Mesh mesh = *res.surfaces[0].mesh;
     MapTextureOptions o;
-    o.criteria = {MapCriterion::Euclidean, MapCriterion::Internal, MapCriterion::External, MapCriterion::Normal};
+    o.criteria = {MapCriterion::Euclidean, MapCriterion::Internal, MapCriterion::External,
+                  MapCriterion::Normal};
     o.normal.depth_min_mm = 2.0;
     o.normal.depth_max_mm = 4.0;
     const auto r = map_texture(mesh, img, o);
@@ -225,7 +231,8 @@ TEST_CASE("map_texture: cortical-shell sphere — internal sees the shell, exter
   }
 }
 
-TEST_CASE("map_texture: open meshes, meshes partly outside the volume, thread independence", "[algorithms][map]") {
+TEST_CASE("map_texture: open meshes, meshes partly outside the volume, thread independence",
+          "[algorithms][map]") {
   const Grid g = Grid::axis_aligned({30, 30, 30}, Vec3(1, 1, 1), Vec3(-14.5, -14.5, -14.5));
   const auto img = random_image(g, 3);
   const auto res = extract_surfaces(ball_mask(g, Vec3(0, 0, 0), 8.0));
@@ -286,7 +293,8 @@ TEST_CASE("map_texture: open meshes, meshes partly outside the volume, thread in
       ThreadLimit limit(threads);
       Mesh m = closed;
       MapTextureOptions o;
-      o.criteria = {MapCriterion::Euclidean, MapCriterion::Internal, MapCriterion::External, MapCriterion::Normal};
+      o.criteria = {MapCriterion::Euclidean, MapCriterion::Internal, MapCriterion::External,
+                    MapCriterion::Normal};
       map_texture(m, img, o);
       std::vector<float> out;
       for (const char* name : {prop::hu_euclidean, prop::hu_internal, prop::hu_external, prop::hu_normal,
@@ -392,4 +400,27 @@ TEST_CASE("map_texture: statistics and intensity normalisation", "[algorithms][m
   CHECK(p.data[50] == Approx(0.5));
   REQUIRE_THROWS_AS(normalize_intensities(ImageVolume(g, 3.f)), InvalidInput);
   REQUIRE_THROWS_AS(parse_criteria("euclidean,bogus"), InvalidInput);
+}
+
+// The percentile window is type 7 (linear interpolation between order statistics), as describe_values: on
+// 0, 10, 20, 40, …, 100 the 5th and 95th percentiles are 4.5 and 95.5 (the nearest order statistic gave 0
+// and 100).
+TEST_CASE("map_texture: normalisation window by interpolated percentiles", "[algorithms][map]") {
+  const Grid g = Grid::axis_aligned({11, 1, 1}, Vec3(1, 1, 1));
+  ImageVolume ramp(g);
+  for (int i = 0; i <= 10; ++i) ramp.data[std::size_t(i)] = float(10 * i);
+  ramp.data[3] = std::nanf("");  // not counted, and NaN in the output
+  NormalizeOptions pc;
+  pc.low_percentile = 5;
+  pc.high_percentile = 95;
+  // Finite values 0, 10, 20, 40, …, 100 (n = 10): h = 0.05·9 = 0.45 → 4.5; h = 0.95·9 = 8.55 → 95.5.
+  const auto n = normalize_intensities(ramp, pc);
+  const double lo = 4.5, hi = 95.5;
+  for (int i : {0, 1, 2, 4, 5, 9, 10}) {
+    INFO("voxel " << i);
+    CHECK(n.data[std::size_t(i)] == Approx(std::clamp((10.0 * i - lo) / (hi - lo), 0.0, 1.0)).margin(1e-6));
+  }
+  CHECK(std::isnan(n.data[3]));
+  CHECK(n.data[0] == 0.f);
+  CHECK(n.data[10] == 1.f);
 }

@@ -100,7 +100,9 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
 //! denominator. All NaN when no value is left.
 CriterionStats describe_values(std::vector<double> values);
 
-//! Intensity normalisation to [0, 1] (MRI): min–max, or a percentile window clamped to [0, 1].
+//! Intensity normalisation to [0, 1] (MRI): min–max, or a percentile window clamped to [0, 1]. The window's
+//! ends are the type-7 percentiles of the finite voxels (linear interpolation between order statistics, as
+//! describe_values; osteomap up to 63da027 took the nearest order statistic, rank round(p·(n − 1))).
 struct NormalizeOptions {
   enum class Method { MinMax, Percentile };
   Method method = Method::Percentile;
