@@ -419,9 +419,9 @@ void TextureMapper::search_vertex(std::size_t v) {
       store(col_euclidean_, s.any, kMapNoEuclidean, v);
     }
   }
-  if (has(MapCriterion::Internal)) store(col_internal_, s.inside, kMapNoInternal, v);
-  if (has(MapCriterion::External)) store(col_external_, s.outside, kMapNoExternal, v);
-  if (has(MapCriterion::Normal)) normal_profile(v);
+  if (col_internal_.hu) store(col_internal_, s.inside, kMapNoInternal, v);  // requested: a column
+  if (col_external_.hu) store(col_external_, s.outside, kMapNoExternal, v);
+  if (col_normal_.hu) normal_profile(v);
 }
 
 void TextureMapper::store(const Column& col, const Best& b, int missing_bit, std::size_t v) const {
@@ -624,15 +624,16 @@ void TextureMapper::normal_profile(std::size_t v) {
 // each).
 void TextureMapper::gather() {
   const float* data = image_.data.data();
-  std::vector<const Column*> cols;
-  if (search_euclidean_) cols.push_back(&col_euclidean_);
-  if (has(MapCriterion::Internal)) cols.push_back(&col_internal_);
-  if (has(MapCriterion::External)) cols.push_back(&col_external_);
+  const Column none;
+  const Column& e = search_euclidean_ ? col_euclidean_ : none;  // trilinear: the value is already there
+  const Column& i = col_internal_;
+  const Column& x = col_external_;
   for_each_index(
       nv_, o_.parallel,
       [&](std::size_t v) {
-        for (const Column* col : cols)
-          if (col->voxel[v] >= 0) col->hu[v] = data[std::size_t(col->voxel[v])];
+        if (e.voxel && e.voxel[v] >= 0) e.hu[v] = data[std::size_t(e.voxel[v])];
+        if (i.voxel && i.voxel[v] >= 0) i.hu[v] = data[std::size_t(i.voxel[v])];
+        if (x.voxel && x.voxel[v] >= 0) x.hu[v] = data[std::size_t(x.voxel[v])];
       },
       4096);
 }

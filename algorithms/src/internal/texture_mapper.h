@@ -3,11 +3,11 @@
 // grid geometry, inside classifier and side look-up, the property columns) and one method per stage and per
 // search path. map_texture() is TextureMapper(mesh, image, options).run().
 //
-// Stages of run(), in order:
+// Stages, in order (the constructor, then run()); with options.parallel = false every loop is serial:
 //   1. constructor: checks, garbage collection, continuous index position of every vertex, grid geometry;
 //      refuses a mesh wholly outside the image before anything is written;
 //   2. build_side_lookup: the inside classifier and, over the vertices' index box, SideBits (exact) or
-//      SideCache (winding);
+//      SideCache (winding); prepare_normal_profile: vertex normals and sample depths (normal criterion);
 //   3. add_columns: v:map_status and one (hu, dist, voxel) triple per criterion, stale ones removed;
 //   4. search_vertex for every vertex: the nearest voxel (any / inside / outside) — the 3×3×3 cube on
 //      orthogonal grids (search_cube_bits with packed sides or without sides, search_cube_offers with the

@@ -2,13 +2,15 @@
 // Voxel-side look-ups of the texture mapper over an index box of the image (the vertices' box, padded):
 // SideCache computes the winding-number side of a voxel on first use; SideBits holds the exact side of every
 // voxel of the box, two bits each. Outside the box both ask the classifier. Const queries are thread-safe.
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <atomic>
 #include <cstdint>
 #include <cstring>
 #include <memory>
 #include <vector>
 
-#include "internal/loops.h"
 #include "osteomap/algorithms/inside.h"
 
 namespace osteomap::internal {
@@ -54,19 +56,20 @@ class SideBits {
     for (int d = 0; d < 3; ++d) n_[d] = hi[std::size_t(d)] - lo[std::size_t(d)];
     row_bytes_ = 2 + (n_[2] + 3) / 4;
     bytes_.assign(std::size_t(row_bytes_ * (n_[0] + 2) * (n_[1] + 2) + 8), 0);  // +8: 64-bit reads at the end
-    const std::size_t blocks = std::size_t((n_[1] + 3) / 4);                    // 4 slices j per task
-    for_each_index(
-        blocks, parallel,
-        [&](std::size_t blk) {
-          std::vector<std::uint8_t> rows(std::size_t(n_[0] * n_[2]));
-          for (std::int64_t jj = 4 * std::int64_t(blk); jj < std::min(n_[1], 4 * std::int64_t(blk) + 4);
-               ++jj) {
-            cls.classify_rows({lo[0], lo[1] + jj, lo[2]}, {hi[0], lo[1] + jj + 1, hi[2]}, rows.data());
-            for (std::int64_t ii = 0; ii < n_[0]; ++ii)
-              pack(rows.data() + ii * n_[2], row(ii + 1, jj + 1) + 1);
-          }
-        },
-        1);
+    // Slices j0 ≤ jj < j1 of the box, through one row buffer.
+    auto classify_slices = [&](std::int64_t j0, std::int64_t j1) {
+      std::vector<std::uint8_t> rows(std::size_t(n_[0] * n_[2]));
+      for (std::int64_t jj = j0; jj < j1; ++jj) {
+        cls.classify_rows({lo[0], lo[1] + jj, lo[2]}, {hi[0], lo[1] + jj + 1, hi[2]}, rows.data());
+        for (std::int64_t ii = 0; ii < n_[0]; ++ii) pack(rows.data() + ii * n_[2], row(ii + 1, jj + 1) + 1);
+      }
+    };
+    if (parallel)
+      tbb::parallel_for(
+          tbb::blocked_range<std::int64_t>(0, n_[1], 4),
+          [&](const tbb::blocked_range<std::int64_t>& r) { classify_slices(r.begin(), r.end()); });
+    else
+      classify_slices(0, n_[1]);
   }
   //! The bits of voxels (i, j, k − 1), (i, j, k), (i, j, k + 1), two each (lowest first); (i, j, k) in the
   //! box or one voxel beyond it in i or j.
