@@ -79,10 +79,18 @@ std::vector<float> external_intensity(Mesh& mesh, const ImageVolume& img, const 
   mo.search_radius_mm = o.search_radius_mm;
   mo.normal = o.normal;
   mo.inside.check_self_intersections = false;  // surfaces from extract_surfaces
+  const std::vector<std::string> before = mesh.properties<VertexIndex>();
   map_texture(mesh, img, mo);
   const auto m = mesh.property_map<VertexIndex, float>(hu_property(mo.criteria.front()));
   std::vector<float> out(mesh.number_of_vertices());
   for (VertexIndex v : mesh.vertices()) out[std::size_t(v)] = m.first[v];
+  // Scratch: the follow-up meshes carry only the documented properties (v:intensity_* hold these values).
+  for (const std::string& name : mesh.properties<VertexIndex>())
+    if (std::find(before.begin(), before.end(), name) == before.end()) {
+      if (auto f = mesh.property_map<VertexIndex, float>(name); f.second) mesh.remove_property_map(f.first);
+      else if (auto i = mesh.property_map<VertexIndex, int>(name); i.second) mesh.remove_property_map(i.first);
+      else if (auto n = mesh.property_map<VertexIndex, Vector3>(name); n.second) mesh.remove_property_map(n.first);
+    }
   return out;
 }
 

@@ -7,7 +7,7 @@
 #include <random>
 #include <vector>
 
-#include "../../algorithms/src/internal/statistics.h"
+#include "internal/statistics.h"
 #include "osteomap/core/errors.h"
 #include "support.h"
 

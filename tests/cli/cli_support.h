@@ -107,4 +107,26 @@ inline Csv read_csv(const std::filesystem::path& p) {
   return csv;
 }
 
+//! The vertex property names of a PLY file (its header's `property` lines of the vertex element, without x, y,
+//! z), in file order: what a user's tool sees on our meshes.
+inline std::vector<std::string> ply_vertex_properties(const std::filesystem::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::vector<std::string> out;
+  std::string line;
+  bool vertex = false;
+  while (std::getline(f, line) && line != "end_header") {
+    std::istringstream is(line);
+    std::string w, type, name;
+    is >> w;
+    if (w == "element") {
+      is >> name;
+      vertex = name == "vertex";
+    } else if (w == "property" && vertex) {
+      is >> type >> name;
+      if (name != "x" && name != "y" && name != "z") out.push_back(name);
+    }
+  }
+  return out;
+}
+
 }  // namespace osteomap::test

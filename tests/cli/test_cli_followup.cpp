@@ -67,6 +67,12 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
     INFO(names[i]);
     CHECK((std::stoi(bones.rows[i].at("sites")) > 0) == (carved.count(label) == 1));
   }
+  // Exactly the documented per-vertex results, nothing of the steps behind them (issue 11: map_texture's
+  // external triple and v:map_status used to leak onto these meshes).
+  CHECK(ply_vertex_properties(out / "meshes" / "capitate.ply") ==
+        std::vector<std::string>{"dist_followup_mm", "followup_eps_0.2", "followup_eps_0.5", "followup_eps_1",
+                                 "followup_product", "geom_norm", "intensity_baseline", "intensity_followup",
+                                 "tex_diff"});
   osteomap::Mesh m;
   osteomap::io::read_mesh((out / "meshes" / "capitate.ply").string(), m);
   for (const char* p : {osteomap::prop::dist_followup_mm, osteomap::prop::geom_norm, osteomap::prop::tex_diff,

@@ -159,6 +159,11 @@ TEST_CASE("cli map: --image --labels writes meshes with the texture and texture.
   CHECK(listing(out) ==
         std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv", "summary.json", "texture.csv"});
 
+  // Exactly the documented per-vertex results of the requested criteria (issue 11).
+  CHECK(ply_vertex_properties(out / "L1.ply") ==
+        std::vector<std::string>{"dist_euclidean_mm", "dist_external_mm", "dist_internal_mm", "hu_euclidean",
+                                 "hu_external", "hu_internal", "map_status", "voxel_euclidean", "voxel_external",
+                                 "voxel_internal"});
   const Csv csv = read_csv(out / "texture.csv");
   CHECK(csv.header == kTextureColumns);
   REQUIRE(csv.rows.size() == 6);  // 2 bones × 3 default criteria, in request order

@@ -106,6 +106,7 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
   // Exactly these files: no temporary file is left behind.
   CHECK(listing(out) == std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv"});
 
+  CHECK(ply_vertex_properties(out / "L1.ply").empty());  // geometry only (issue 11)
   const Csv csv = read_csv(out / "meshes.csv");
   CHECK(csv.header == std::vector<std::string>{"label", "name", "file", "vertices", "faces", "area_mm2", "volume_mm3",
                                                "voxel_volume_mm3", "volume_diff_pct", "voxels", "components", "genus",

@@ -64,6 +64,11 @@ TEST_CASE("cli: osteomap spine on the phantom with its centroid file", "[cli][sp
       CHECK(fs::is_regular_file(out / (std::string(f) + name + (f[0] == 'm' ? ".ply" : ".svg"))));
   }
   CHECK(read_csv(out / "regions.csv").rows.size() == 5 * 3 * 3);
+  // Exactly the documented per-vertex results (issue 11).
+  CHECK(ply_vertex_properties(out / "meshes" / "L3.ply") ==
+        std::vector<std::string>{"dist_centroid_mm", "dist_euclidean_mm", "dist_external_mm", "dist_internal_mm",
+                                 "hu_euclidean", "hu_external", "hu_internal", "map_status", "region",
+                                 "voxel_euclidean", "voxel_external", "voxel_internal"});
   const Csv s = read_csv(out / "subjects.csv");
   REQUIRE(s.rows.size() == 1);
   CHECK(s.rows[0].at("status") == "ok");
