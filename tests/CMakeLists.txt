@@ -9,7 +9,8 @@ endif()
 add_executable(osteomap_tests ${test_srcs})
 target_link_libraries(osteomap_tests PRIVATE Catch2::Catch2 osteomap::algorithms osteomap::io osteomap::core
   CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json)
-target_include_directories(osteomap_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# algorithms/src: the tests of the shared internal helpers (internal/*.h) include them.
+target_include_directories(osteomap_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/algorithms/src)
 target_compile_definitions(osteomap_tests PRIVATE
   OSTEOMAP_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data"
   OSTEOMAP_EXE="$<TARGET_FILE:osteomap>")

@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "internal/mc_table.h"
+#include "internal/mesh_measures.h"
 #include "internal/union_find.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -285,8 +286,6 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
   return s;
 }
 
-double signed_volume6(const Vec3& a, const Vec3& b, const Vec3& c) { return a.dot(b.cross(c)); }
-
 // The iso-level c in [lo, hi] at which the enclosed volume equals `target` (mm³), or the bound nearest to it.
 // 6·V(c) = Σ det(p1(c), p2(c), p3(c)) is a cubic polynomial in c (each p is affine in c): its coefficients
 // are accumulated in one pass, then the root is found by bisection (V decreases as c grows).
@@ -294,14 +293,14 @@ double volume_preserving_iso(const IsoSoup& s, double target, double lo, double 
   if (s.triangles.empty()) return 0.5;
   const Vec3 ref = s.base[s.triangles[0][0]] + 0.5 * s.slope[s.triangles[0][0]];  // for conditioning
   double k[4] = {0, 0, 0, 0};
-  auto det = [](const Vec3& a, const Vec3& b, const Vec3& c) { return a.dot(b.cross(c)); };
+  using internal::signed_volume6;
   for (const auto& t : s.triangles) {
     const Vec3 a1 = s.base[t[0]] - ref, a2 = s.base[t[1]] - ref, a3 = s.base[t[2]] - ref;
     const Vec3 &b1 = s.slope[t[0]], &b2 = s.slope[t[1]], &b3 = s.slope[t[2]];
-    k[0] += det(a1, a2, a3);
-    k[1] += det(b1, a2, a3) + det(a1, b2, a3) + det(a1, a2, b3);
-    k[2] += det(b1, b2, a3) + det(b1, a2, b3) + det(a1, b2, b3);
-    k[3] += det(b1, b2, b3);
+    k[0] += signed_volume6(a1, a2, a3);
+    k[1] += signed_volume6(b1, a2, a3) + signed_volume6(a1, b2, a3) + signed_volume6(a1, a2, b3);
+    k[2] += signed_volume6(b1, b2, a3) + signed_volume6(b1, a2, b3) + signed_volume6(a1, b2, b3);
+    k[3] += signed_volume6(b1, b2, b3);
   }
   auto vol = [&](double c) { return (k[0] + c * (k[1] + c * (k[2] + c * k[3]))) / 6.0; };
   if (vol(lo) <= target) return lo;
@@ -366,10 +365,7 @@ struct EdgeRelaxation {
   }
   double volume(const std::vector<double>& tv, std::vector<Vec3>& p) const {
     positions(tv, p);
-    const Vec3 ref = p.empty() ? Vec3::Zero() : p[0];
-    double v6 = 0;
-    for (const auto& tr : s.triangles) v6 += (p[tr[0]] - ref).dot((p[tr[1]] - ref).cross(p[tr[2]] - ref));
-    return v6 / 6.0;
+    return internal::enclosed_volume(p, s.triangles, p.empty() ? Vec3::Zero() : p[0]);
   }
   std::vector<double> shifted(double delta) const {
     std::vector<double> out(t.size());
@@ -425,7 +421,7 @@ void keep_largest_component(Soup& s) {
     uf.unite(t[0], t[2]);
   }
   std::map<std::size_t, double> vol;
-  for (const auto& t : s.triangles) vol[uf.find(t[0])] += signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
+  for (const auto& t : s.triangles) vol[uf.find(t[0])] += internal::signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
   if (vol.size() <= 1) return;
   const auto best = std::max_element(vol.begin(), vol.end(), [](auto& a, auto& b) { return a.second < b.second; })->first;
   std::vector<std::int64_t> remap(s.points.size(), -1);
@@ -539,26 +535,19 @@ SurfaceStats surface_stats(const Mesh& mesh) {
   SurfaceStats st;
   st.vertices = std::int64_t(mesh.number_of_vertices());
   st.faces = std::int64_t(mesh.number_of_faces());
+  const internal::MeshTriangles mt = internal::mesh_triangles(mesh, internal::FirstCorner::Target, "surface_stats");
   internal::UnionFind uf(mesh.num_vertices());
-  double area = 0.0, vol6 = 0.0;
-  for (auto f : mesh.faces()) {
-    std::array<Vec3, 3> p;
-    std::array<std::size_t, 3> id;
-    int c = 0;
-    for (auto v : vertices_around_face(mesh.halfedge(f), mesh)) {
-      const auto& q = mesh.point(v);
-      id[std::size_t(c)] = std::size_t(v);
-      p[std::size_t(c++)] = Vec3(q.x(), q.y(), q.z());
-    }
-    uf.unite(id[0], id[1]);
-    uf.unite(id[0], id[2]);
-    area += 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).norm();
-    vol6 += signed_volume6(p[0], p[1], p[2]);
+  double area = 0.0;
+  for (const internal::Triangle& t : mt.tri) {
+    uf.unite(t[0], t[1]);
+    uf.unite(t[0], t[2]);
+    area += internal::triangle_area(mt.point[t[0]], mt.point[t[1]], mt.point[t[2]]);
   }
+  const double volume = internal::enclosed_volume(mt.point, mt.tri, Vec3::Zero());
   std::map<std::size_t, int> comps;
   for (auto v : mesh.vertices()) comps.emplace(uf.find(std::size_t(v)), 0);
   st.area_mm2 = area;
-  st.volume_mm3 = vol6 / 6.0;
+  st.volume_mm3 = volume;
   st.components = int(comps.size());
   const std::int64_t edges = std::int64_t(mesh.number_of_edges());
   const std::int64_t chi = st.vertices - edges + st.faces;

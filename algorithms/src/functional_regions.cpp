@@ -13,6 +13,7 @@
 #include <string>
 #include <utility>
 
+#include "internal/mesh_measures.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
@@ -315,24 +316,10 @@ DensityThresholds density_thresholds(const std::vector<double>& values, const st
 // --- mesh ------------------------------------------------------------------------------------------------
 
 std::vector<double> vertex_areas(const Mesh& mesh) {
-  std::vector<double> a(mesh.num_vertices(), 0.0);
-  for (FaceIndex f : mesh.faces()) {
-    std::array<VertexIndex, 3> v{};
-    int k = 0;
-    for (VertexIndex u : CGAL::vertices_around_face(mesh.halfedge(f), mesh)) {
-      if (k == 3)
-        throw InvalidInput("functional regions: face " + std::to_string(std::size_t(f)) +
-                           " is not a triangle");
-      v[std::size_t(k++)] = u;
-    }
-    if (k != 3)
-      throw InvalidInput("functional regions: face " + std::to_string(std::size_t(f)) + " is not a triangle");
-    const Vector3 e1 = mesh.point(v[1]) - mesh.point(v[0]);
-    const Vector3 e2 = mesh.point(v[2]) - mesh.point(v[0]);
-    const double area = 0.5 * std::sqrt(CGAL::cross_product(e1, e2).squared_length());
-    for (VertexIndex u : v) a[std::size_t(u)] += area / 3.0;
-  }
-  return a;
+  const internal::MeshTriangles mt = internal::mesh_triangles(mesh, internal::FirstCorner::Target, "functional regions");
+  std::vector<double> area(mt.point.size(), 0.0);
+  internal::add_vertex_areas(mt.point, mt.tri, area);
+  return area;
 }
 
 FunctionalRegionsResult functional_regions(Mesh& mesh, const Vec3& centroid_mm,

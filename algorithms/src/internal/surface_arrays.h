@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "internal/mesh_measures.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/volume.h"
@@ -36,7 +37,7 @@ struct SurfaceArrays {
   std::vector<double> vertex_area;     // compact i → one third of the incident face areas (mm²)
   std::vector<std::uint32_t> compact;  // std::size_t(vertex descriptor) → compact i
   std::vector<Vec3> face_normal;       // std::size_t(face descriptor) → unit normal (0: degenerate)
-  std::vector<std::array<std::uint32_t, 3>> tri;  // faces as compact vertex triples (source, target, next)
+  std::vector<Triangle> tri;           // faces as compact vertex triples, FirstCorner::Source
   std::vector<FaceIndex> face;                    // compact face → descriptor
   double area_mm2 = 0.0;
   std::int64_t border_edges = 0;
@@ -65,20 +66,15 @@ inline SurfaceArrays make_surface_arrays(const Mesh& m, const std::string& what,
   s.tri.reserve(m.number_of_faces());
   s.face.reserve(m.number_of_faces());
   for (FaceIndex f : m.faces()) {
-    const HalfedgeIndex h = m.halfedge(f);
-    if (m.next(m.next(m.next(h))) != h)
-      throw InvalidInput(what + ": face " + std::to_string(std::size_t(f)) + " is not a triangle");
-    const std::array<std::uint32_t, 3> t{s.compact[std::size_t(m.source(h))],
-                                         s.compact[std::size_t(m.target(h))],
-                                         s.compact[std::size_t(m.target(m.next(h)))]};
+    const std::array<VertexIndex, 3> v = face_triangle(m, f, FirstCorner::Source, what);
+    const Triangle t{s.compact[std::size_t(v[0])], s.compact[std::size_t(v[1])], s.compact[std::size_t(v[2])]};
     const Vec3 n = (s.point[t[1]] - s.point[t[0]]).cross(s.point[t[2]] - s.point[t[0]]);
-    const double a = 0.5 * n.norm();
+    const double a = triangle_area(s.point[t[0]], s.point[t[1]], s.point[t[2]]);  // ½|n|
     if (a > 0.0) s.face_normal[std::size_t(f)] = n / (2.0 * a);
-    for (std::uint32_t i : t) s.vertex_area[i] += a / 3.0;
-    s.area_mm2 += a;
     s.tri.push_back(t);
     s.face.push_back(f);
   }
+  s.area_mm2 = add_vertex_areas(s.point, s.tri, s.vertex_area);
   for (HalfedgeIndex h : m.halfedges()) s.border_edges += m.is_border(h);
   return s;
 }
