@@ -14,6 +14,7 @@
 #include <numeric>
 #include <stdexcept>
 
+#include "internal/gaussian_smoothing.h"
 #include "internal/mc_table.h"
 #include "internal/mesh_measures.h"
 #include "internal/union_find.h"
@@ -87,41 +88,6 @@ struct Field {
   std::int64_t lin(std::int64_t i, std::int64_t j, std::int64_t k) const { return i + n[0] * (j + n[1] * k); }
 };
 
-std::vector<float> gaussian_kernel(double sigma) {
-  const int r = int(std::ceil(3.0 * sigma));
-  std::vector<float> w(std::size_t(2 * r + 1));
-  double sum = 0.0;
-  for (int t = -r; t <= r; ++t) sum += std::exp(-0.5 * t * t / (sigma * sigma));
-  for (int t = -r; t <= r; ++t) w[std::size_t(t + r)] = float(std::exp(-0.5 * t * t / (sigma * sigma)) / sum);
-  return w;
-}
-
-// Convolves along one axis, treating values beyond the crop as zero. The data are seen as
-// [outer][len][inner] with inner = the axis stride; for y and z the inner loop runs over contiguous rows
-// or planes (vectorised), for x over one line at a time.
-void blur_axis(std::vector<float>& data, std::vector<float>& tmp, const Index3& n, int axis,
-               const std::vector<float>& w) {
-  const std::int64_t r = std::int64_t(w.size() / 2);
-  const std::int64_t len = n[std::size_t(axis)];
-  const std::int64_t inner = axis == 0 ? 1 : axis == 1 ? n[0] : n[0] * n[1];
-  const std::int64_t outer = n[0] * n[1] * n[2] / (len * inner);
-  tmp.assign(data.size(), 0.f);
-  for (std::int64_t o = 0; o < outer; ++o) {
-    const float* in = data.data() + o * len * inner;
-    float* out = tmp.data() + o * len * inner;
-    for (std::int64_t t = 0; t < len; ++t) {
-      const std::int64_t a = std::max<std::int64_t>(0, t - r), b = std::min<std::int64_t>(len - 1, t + r);
-      float* dst = out + t * inner;
-      for (std::int64_t u = a; u <= b; ++u) {
-        const float wu = w[std::size_t(u - t + r)];
-        const float* src = in + u * inner;
-        for (std::int64_t q = 0; q < inner; ++q) dst[q] += wu * src[q];
-      }
-    }
-  }
-  data.swap(tmp);
-}
-
 Field make_field(const LabelVolume& v, int label, const LabelBox& box, const ExtractSurfacesOptions& o) {
   const std::int64_t pad = 1 + (o.smoothing_sigma_vox > 0 ? std::int64_t(std::ceil(3.0 * o.smoothing_sigma_vox)) : 0);
   Field fd;
@@ -142,11 +108,10 @@ Field make_field(const LabelVolume& v, int label, const LabelBox& box, const Ext
           fd.f[std::size_t(base + i)] = 1.f;
         }
     }
-  if (o.smoothing_sigma_vox > 0) {
-    const auto w = gaussian_kernel(o.smoothing_sigma_vox);
-    std::vector<float> tmp;
-    for (int axis = 0; axis < 3; ++axis) blur_axis(fd.f, tmp, fd.n, axis, w);
-  }
+  // Zero beyond the crop, which is padded by the kernel radius: the same as smoothing the whole volume.
+  if (o.smoothing_sigma_vox > 0)
+    internal::gaussian_smooth(fd.f, fd.n, Vec3::Constant(o.smoothing_sigma_vox), internal::SmoothingBorder::Zero,
+                              internal::SmoothingSum::Float, false);
   const float hi = float(0.5 + o.clamp_margin), lo = float(0.5 - o.clamp_margin);
   for (std::size_t t = 0; t < total; ++t) fd.f[t] = fd.in[t] ? std::max(fd.f[t], hi) : std::min(std::max(fd.f[t], 0.f), lo);
   return fd;
