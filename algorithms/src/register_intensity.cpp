@@ -7,10 +7,9 @@
 #include <cmath>
 #include <vector>
 
-#include <Eigen/Eigenvalues>
-
 #include "internal/gaussian_smoothing.h"
 #include "internal/loops.h"
+#include "internal/robust_gauss_newton.h"
 #include "osteomap/core/errors.h"
 
 namespace osteomap {
@@ -20,7 +19,6 @@ using internal::for_each_index;
 using internal::format_number;
 
 using Vec8 = Eigen::Matrix<double, 8, 1>;
-using Mat8 = Eigen::Matrix<double, 8, 8>;
 
 constexpr std::size_t kChunk = 4096;  // voxels per partial sum of the normal equations
 
@@ -252,86 +250,137 @@ struct Samples {
   std::size_t sampled = 0;
 };
 
-}  // namespace
+//! Largest move between two T⁻¹ (ia, ib) of the follow-up points pf (moved by T⁻¹) and the baseline points
+//! pb (moved by T).
+double max_move_of(const std::vector<Vec3>& pf, const std::vector<Vec3>& pb, const RigidTransform& ia,
+                   const RigidTransform& ib) {
+  const RigidTransform fa = ia.inverse(), fb = ib.inverse();
+  double m = 0;
+  for (const Vec3& p : pf) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
+  for (const Vec3& p : pb) m = std::max(m, (fa.apply(p) - fb.apply(p)).norm());
+  return m;
+}
 
-IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
-                                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
-                                                 int label, const RigidTransform& initial,
-                                                 const IntensityRefinementOptions& o) {
-  check_options(o);
-  if (!followup_image.grid.same_as(followup_labels.grid))
-    throw InvalidInput("intensity refinement: follow-up image and mask are on different grids: " +
-                       followup_image.grid.describe_difference(followup_labels.grid));
-  if (o.symmetric && !baseline_image.grid.same_as(baseline_labels.grid))
-    throw InvalidInput("intensity refinement: baseline image and mask are on different grids: " +
-                       baseline_image.grid.describe_difference(baseline_labels.grid));
-  const Grid &gf = followup_image.grid, &gb = baseline_image.grid;
-  const Region rf = bone_region(followup_labels, label, o.ring_voxels, "follow-up");
-  const Region rb = o.symmetric ? bone_region(baseline_labels, label, o.ring_voxels, "baseline") : Region{};
+//! The corners of a region's index box, world mm (none for an empty region). |a(p) − b(p)| is convex in p,
+//! so its maximum over the box is at a corner: they bound every region voxel's move.
+std::vector<Vec3> box_corners(const Grid& g, const Region& r) {
+  std::vector<Vec3> c;
+  if (r.vox.empty()) return c;
+  for (int k = 0; k < 8; ++k)
+    c.push_back(g.to_world(Vec3(double(k & 1 ? r.hi[0] - 1 : r.lo[0]), double(k & 2 ? r.hi[1] - 1 : r.lo[1]),
+                                double(k & 4 ? r.hi[2] - 1 : r.lo[2]))));
+  return c;
+}
 
-  IntensityRefinementResult res;
-  res.initial = res.transform = res.refined = initial;
-  res.voxels = std::int64_t(rf.vox.size() + rb.vox.size());
-  Index3 flo, fhi, blo, bhi;
-  if (!crop_box(gb, rb, gf, &rf, initial.inverse(), o.max_change_mm, blo, bhi) ||
-      !crop_box(gf, rf, gb, o.symmetric ? &rb : nullptr, initial, o.max_change_mm, flo, fhi)) {
-    res.status = "failed: the bone maps outside the other exam's image";
+//! The refinement of one bone, one method per stage: the regions (constructor), the smoothed crops and the
+//! two sides, sampling at a transform, the residuals' robust scale and cost, the normal equations, the
+//! solve and update, the checks. refine_rigid_intensity is run() on a fresh object.
+class IntensityRefiner {
+ public:
+  //! Checks the inputs and finds the regions. \throw InvalidInput (see register_intensity.h)
+  IntensityRefiner(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
+                   const ImageVolume& followup_image, const LabelVolume& followup_labels, int label,
+                   const RigidTransform& initial, const IntensityRefinementOptions& o)
+      : bi_(baseline_image), fi_(followup_image), gb_(baseline_image.grid), gf_(followup_image.grid),
+        initial_(initial), o_(o) {
+    check_options(o);
+    if (!followup_image.grid.same_as(followup_labels.grid))
+      throw InvalidInput("intensity refinement: follow-up image and mask are on different grids: " +
+                         followup_image.grid.describe_difference(followup_labels.grid));
+    if (o.symmetric && !baseline_image.grid.same_as(baseline_labels.grid))
+      throw InvalidInput("intensity refinement: baseline image and mask are on different grids: " +
+                         baseline_image.grid.describe_difference(baseline_labels.grid));
+    rf_ = bone_region(followup_labels, label, o.ring_voxels, "follow-up");
+    if (o.symmetric) rb_ = bone_region(baseline_labels, label, o.ring_voxels, "baseline");
+  }
+
+  IntensityRefinementResult run() {
+    IntensityRefinementResult res;
+    res.initial = res.transform = res.refined = initial_;
+    res.voxels = std::int64_t(rf_.vox.size() + rb_.vox.size());
+    if (!prepare_sides()) {
+      res.status = "failed: the bone maps outside the other exam's image";
+      return res;
+    }
+    if (n_ == 0) {
+      res.status = "failed: empty region";
+      return res;
+    }
+    iterate(res);
+    finish(res);
     return res;
   }
-  const Vec3 sigma = Vec3::Constant(o.smoothing_sigma_vox);
-  const Crop fc = smoothed_crop(followup_image, flo, fhi, sigma, o.parallel);  // mapped by gain, offset when sampled
-  const Crop bc = smoothed_crop(baseline_image, blo, bhi, sigma, o.parallel);
-  const Side sf = make_side(rf, gf, fc), sb = make_side(rb, gb, bc);
-  const std::size_t nf = sf.p.size(), n = nf + sb.p.size();
-  // ∂/∂world = Aᵀ·∂/∂index, A the world → index matrix.
-  const Mat3 bt = gb.world_to_index().topLeftCorner<3, 3>().transpose();
-  const Mat3 ft = gf.world_to_index().topLeftCorner<3, 3>().transpose();
 
-  // inv = T⁻¹ (follow-up → baseline); the follow-up intensities mapped by gain·v + offset.
-  auto sample = [&](const RigidTransform& inv, double gain, double offset) {
+ private:
+  // ---- stage: smoothed crops and the two sides (false when the bone maps outside the other image)
+  bool prepare_sides() {
+    Index3 flo, fhi, blo, bhi;
+    if (!crop_box(gb_, rb_, gf_, &rf_, initial_.inverse(), o_.max_change_mm, blo, bhi) ||
+        !crop_box(gf_, rf_, gb_, o_.symmetric ? &rb_ : nullptr, initial_, o_.max_change_mm, flo, fhi))
+      return false;
+    const Vec3 sigma = Vec3::Constant(o_.smoothing_sigma_vox);
+    fc_ = smoothed_crop(fi_, flo, fhi, sigma, o_.parallel);  // mapped by gain, offset when sampled
+    bc_ = smoothed_crop(bi_, blo, bhi, sigma, o_.parallel);
+    sf_ = make_side(rf_, gf_, fc_);
+    sb_ = make_side(rb_, gb_, bc_);
+    nf_ = sf_.p.size();
+    n_ = nf_ + sb_.p.size();
+    // ∂/∂world = Aᵀ·∂/∂index, A the world → index matrix.
+    bt_ = gb_.world_to_index().topLeftCorner<3, 3>().transpose();
+    ft_ = gf_.world_to_index().topLeftCorner<3, 3>().transpose();
+    cf_ = box_corners(gf_, rf_);
+    cb_ = box_corners(gb_, rb_);
+    return true;
+  }
+
+  // ---- stage: sampling. inv = T⁻¹ (follow-up → baseline); the follow-up intensities mapped by gain·v + offset.
+  Samples sample(const RigidTransform& inv, double gain, double offset) const {
     Samples s;
-    s.r.assign(n, std::numeric_limits<double>::quiet_NaN());
-    s.y.assign(n, Vec3::Zero());
-    s.q.assign(n, Vec3::Zero());
-    s.f.assign(n, 0.0);
+    s.r.assign(n_, std::numeric_limits<double>::quiet_NaN());
+    s.y.assign(n_, Vec3::Zero());
+    s.q.assign(n_, Vec3::Zero());
+    s.f.assign(n_, 0.0);
     const RigidTransform fwd = inv.inverse();
-    for_each_index(n, o.parallel, [&](std::size_t t) {
+    for_each_index(n_, o_.parallel, [&](std::size_t t) {
       double v;
       Vec3 gi;
-      if (t < nf) {  // r = B(T⁻¹x) − (gain·F(x) + offset)
-        const Vec3 y = inv.apply(sf.p[t]);
+      if (t < nf_) {  // r = B(T⁻¹x) − (gain·F(x) + offset)
+        const Vec3 y = inv.apply(sf_.p[t]);
         s.y[t] = y;
-        if (sample_keys(bc, gb.to_index(y), v, gi)) {
-          s.r[t] = v - (gain * sf.v[t] + offset);
-          s.q[t] = bt * gi;
-          s.f[t] = -sf.v[t];
+        if (sample_keys(bc_, gb_.to_index(y), v, gi)) {
+          s.r[t] = v - (gain * sf_.v[t] + offset);
+          s.q[t] = bt_ * gi;
+          s.f[t] = -sf_.v[t];
         }
       } else {  // r = gain·F(T y) + offset − B(y); moving y by u in the baseline frame moves T y by R·u
-        const Vec3& y = sb.p[t - nf];
+        const Vec3& y = sb_.p[t - nf_];
         s.y[t] = y;
-        if (sample_keys(fc, gf.to_index(fwd.apply(y)), v, gi)) {
-          s.r[t] = gain * v + offset - sb.v[t - nf];
-          s.q[t] = -gain * (fwd.rotation.transpose() * (ft * gi));
+        if (sample_keys(fc_, gf_.to_index(fwd.apply(y)), v, gi)) {
+          s.r[t] = gain * v + offset - sb_.v[t - nf_];
+          s.q[t] = -gain * (fwd.rotation.transpose() * (ft_ * gi));
           s.f[t] = v;
         }
       }
     }, 512);
     for (double r : s.r) s.sampled += std::isfinite(r) ? 1 : 0;
     return s;
-  };
-  auto scale_of = [&](const Samples& s) {
+  }
+
+  // ---- stage: residuals. The Tukey scale (c·1.4826·median |r|, floored), the mean Tukey ρ (unsampled
+  // voxels count as ρ = 1/6) and the RMS of the inliers |r| < c.
+  double scale_of(const Samples& s) const {
     std::vector<double> a;
     a.reserve(s.sampled);
     for (double r : s.r)
       if (std::isfinite(r)) a.push_back(std::abs(r));
-    return std::max(o.kernel_c * 1.4826 * median_of(std::move(a)), o.min_kernel_scale);
-  };
-  auto cost_of = [&](const Samples& s, double c) {  // mean Tukey ρ (unsampled voxels count as ρ = 1/6)
+    return std::max(o_.kernel_c * 1.4826 * median_of(std::move(a)), o_.min_kernel_scale);
+  }
+  double cost_of(const Samples& s, double c) const {
     double sum = 0;
     for (double r : s.r) sum += std::isfinite(r) ? tukey_rho(r / c) : 1.0 / 6.0;
-    return sum / double(std::max<std::size_t>(1, n));
-  };
-  auto inlier_rms = [&](const Samples& s, double c, double* fraction) {
+    return sum / double(std::max<std::size_t>(1, n_));
+  }
+  static double inlier_rms(const Samples& s, double c, double* fraction) {
     double sq = 0;
     std::size_t k = 0;
     for (double r : s.r)
@@ -341,149 +390,149 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
       }
     if (fraction) *fraction = s.sampled ? double(k) / double(s.sampled) : 0.0;
     return k ? std::sqrt(sq / double(k)) : std::numeric_limits<double>::quiet_NaN();
-  };
-  // Largest move between two T⁻¹ (ia, ib) of the follow-up points pf and the baseline points pb.
-  auto max_move_of = [](const std::vector<Vec3>& pf, const std::vector<Vec3>& pb, const RigidTransform& ia,
-                        const RigidTransform& ib) {
-    const RigidTransform fa = ia.inverse(), fb = ib.inverse();
-    double m = 0;
-    for (const Vec3& p : pf) m = std::max(m, (ia.apply(p) - ib.apply(p)).norm());
-    for (const Vec3& p : pb) m = std::max(m, (fa.apply(p) - fb.apply(p)).norm());
-    return m;
-  };
-  // For the convergence test, bounded by the corners of the regions' index boxes (|a(p) − b(p)| is convex in
-  // p, so its maximum over a box is at a corner).
-  auto corners = [](const Grid& g, const Region& r) {
-    std::vector<Vec3> c;
-    if (r.vox.empty()) return c;
-    for (int k = 0; k < 8; ++k)
-      c.push_back(g.to_world(Vec3(double(k & 1 ? r.hi[0] - 1 : r.lo[0]), double(k & 2 ? r.hi[1] - 1 : r.lo[1]),
-                                  double(k & 4 ? r.hi[2] - 1 : r.lo[2]))));
-    return c;
-  };
-  const std::vector<Vec3> cf = corners(gf, rf), cbx = corners(gb, rb);
-  auto max_move = [&](const RigidTransform& ia, const RigidTransform& ib) { return max_move_of(cf, cbx, ia, ib); };
-
-  if (n == 0) {
-    res.status = "failed: empty region";
-    return res;
   }
-  const RigidTransform inv0 = initial.inverse();
-  double gain = o.followup_scale, offset = o.followup_offset;
-  const Samples s0 = sample(inv0, gain, offset);
-  RigidTransform inv = inv0;
-  std::vector<RigidTransform> history{inv};
-  double scale = scale_of(s0);
-  Samples s = s0;
-  for (int it = 0; it < o.max_iterations; ++it) {
-    if (s.sampled < 7) break;
-    scale = scale_of(s);
+
+  // ---- stage: normal equations of the 8 unknowns (ω·len, δ, gain, offset) about the sampled points'
+  // centroid m, the rotation scaled by their RMS radius len; rmax their largest radius.
+  struct Linearisation {
     Vec3 m = Vec3::Zero();
-    for (std::size_t t = 0; t < n; ++t)
-      if (std::isfinite(s.r[t])) m += s.y[t];
-    m /= double(s.sampled);
-    double rad2 = 0, rmax = 0;
-    for (std::size_t t = 0; t < n; ++t)
+    double len = 1, rmax = 0;
+    internal::NormalEquations<8> eq;
+  };
+  Linearisation linearise(const Samples& s, double scale) const {
+    Linearisation l;
+    for (std::size_t t = 0; t < n_; ++t)
+      if (std::isfinite(s.r[t])) l.m += s.y[t];
+    l.m /= double(s.sampled);
+    double rad2 = 0;
+    for (std::size_t t = 0; t < n_; ++t)
       if (std::isfinite(s.r[t])) {
-        rad2 += (s.y[t] - m).squaredNorm();
-        rmax = std::max(rmax, (s.y[t] - m).norm());
+        rad2 += (s.y[t] - l.m).squaredNorm();
+        l.rmax = std::max(l.rmax, (s.y[t] - l.m).norm());
       }
-    const double len = std::max(std::sqrt(rad2 / double(s.sampled)), 1e-9);
-    // Normal equations, summed over fixed chunks of voxels in parallel and then over the chunks in order:
-    // the same bytes for any thread count.
-    const std::size_t chunks = (n + kChunk - 1) / kChunk;
-    std::vector<Mat8> ca(chunks, Mat8::Zero());
-    std::vector<Vec8> cb(chunks, Vec8::Zero());
-    for_each_index(chunks, o.parallel, [&](std::size_t c) {
-      Mat8& a = ca[c];
-      Vec8& b = cb[c];
-      for (std::size_t t = c * kChunk; t < std::min(n, (c + 1) * kChunk); ++t) {
-        const double r = s.r[t];
-        if (!std::isfinite(r)) continue;
-        const double u = r / scale;
-        if (std::abs(u) >= 1) continue;
-        const double w = (1 - u * u) * (1 - u * u);
-        Vec8 j;
-        j.head<3>() = (s.y[t] - m).cross(s.q[t]) / len;
-        j.segment<3>(3) = s.q[t];
-        j[6] = s.f[t];
-        j[7] = t < nf ? -1.0 : 1.0;
-        a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
-        b += (w * r) * j;
-      }
-    }, 512);
-    Mat8 a8 = Mat8::Zero();
-    Vec8 b8 = Vec8::Zero();
-    for (std::size_t c = 0; c < chunks; ++c) {
-      a8 += ca[c];
-      b8 += cb[c];
-    }
-    a8 = a8.selfadjointView<Eigen::Lower>();
-    // The motion (6 unknowns) or the motion and the follow-up map (8), solved over the eigenvectors.
-    const int dims = o.fit_intensity_map ? 8 : 6;
-    const Eigen::MatrixXd a = a8.topLeftCorner(dims, dims);
-    const Eigen::VectorXd b = b8.head(dims);
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(a);
-    const double lmax = es.eigenvalues().maxCoeff();
-    Eigen::VectorXd z = Eigen::VectorXd::Zero(dims);
-    int kept = 0;
-    for (int k = 0; k < dims; ++k) {
-      const double l = es.eigenvalues()[k];
-      if (!(l > o.degenerate_ratio * lmax) || !(lmax > 0)) continue;
-      ++kept;
-      z -= (es.eigenvectors().col(k).dot(b) / l) * es.eigenvectors().col(k);
-    }
-    res.constrained_dofs = o.fit_intensity_map ? std::min(kept, 6) : kept;
-    if (o.fit_intensity_map) {
-      gain += z[6];
-      offset += z[7];
-    }
-    const Vec3 omega = z.head<3>() / len, delta = z.segment<3>(3);
-    const double angle = omega.norm();
-    RigidTransform inc;  // y ↦ y + ω×(y − m) + δ, exactly: rotation exp([ω]×) about m, then δ
-    if (angle > 0) inc.rotation = Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
-    inc.translation = m + delta - inc.rotation * m;
-    inv = compose(inc, inv);
-    res.iterations = it + 1;
-    history.push_back(inv);
-    s = sample(inv, gain, offset);
-    const double step = angle * rmax + delta.norm();  // bounds every region voxel's move in this step
-    if (step <= o.tolerance_mm) {
-      res.converged = true;
-      break;
-    }
-    if (history.size() > 5 && max_move(history[history.size() - 6], inv) <= 10 * o.tolerance_mm) {
-      res.converged = true;
-      break;
-    }
+    l.len = std::max(std::sqrt(rad2 / double(s.sampled)), 1e-9);
+    l.eq = internal::accumulate_normal_equations<8>(n_, kChunk, o_.parallel,
+                                                    [&](std::size_t t, Vec8& j, double& w, double& r) {
+      r = s.r[t];
+      if (!std::isfinite(r)) return false;
+      w = internal::tukey_weight(r / scale);
+      if (w == 0) return false;
+      internal::set_rigid_jacobian(j, s.y[t] - l.m, s.q[t], l.len);
+      j[6] = s.f[t];
+      j[7] = t < nf_ ? -1.0 : 1.0;
+      return true;
+    });
+    return l;
   }
-  res.refined = inv.inverse();
-  res.gain = gain;
-  res.offset = offset;
-  res.kernel_scale = scale;
-  res.sampled_fraction = double(s.sampled) / double(n);
-  res.rms_initial = inlier_rms(s0, scale, nullptr);
-  res.rms_final = inlier_rms(s, scale, &res.inlier_fraction);
-  res.change_mm = max_move_of(sf.p, sb.p, inv, inv0);  // exact, over the region voxels
-  res.change_deg = rotation_angle_deg(res.refined, initial);
 
-  std::vector<std::string> why;
-  if (!res.converged) why.push_back("did not converge in " + std::to_string(o.max_iterations) + " iterations");
-  if (res.sampled_fraction < 0.5) why.push_back("only " + format_number(100 * res.sampled_fraction) + " % of the region sampled");
-  const double c0 = cost_of(s0, scale), c1 = cost_of(s, scale);
-  if (!(c1 <= c0 * (1 + 1e-9))) why.push_back("robust cost rose from " + format_number(c0) + " to " + format_number(c1));
-  if (o.fit_intensity_map && !(gain > 0)) why.push_back("fitted a non-positive intensity gain (" + format_number(gain) + ")");
-  if (!(res.change_mm <= o.max_change_mm))
-    why.push_back("moved " + format_number(res.change_mm) + " mm from the initial transform (> " + format_number(o.max_change_mm) + " mm)");
-  if (why.empty()) {
-    res.ok = true;
-    res.status = "ok";
-    res.transform = res.refined;
-  } else {
-    res.status = "failed:";
-    for (std::size_t i = 0; i < why.size(); ++i) res.status += (i ? "; " : " ") + why[i];
+  // ---- stage: solve and update. The motion (6 unknowns) or the motion and the follow-up map (8), over
+  // the eigenvectors; inv_, gain_, offset_ updated. Returns the bound angle·rmax + |δ| on every sampled
+  // voxel's move in this step.
+  double update(const Linearisation& l, IntensityRefinementResult& res) {
+    const int dims = o_.fit_intensity_map ? 8 : 6;
+    const Eigen::MatrixXd a = l.eq.a.topLeftCorner(dims, dims);
+    const Eigen::VectorXd b = l.eq.b.head(dims);
+    int kept = 0;
+    const Eigen::VectorXd z = internal::solve_nondegenerate(a, b, o_.degenerate_ratio, kept);
+    res.constrained_dofs = o_.fit_intensity_map ? std::min(kept, 6) : kept;
+    if (o_.fit_intensity_map) {
+      gain_ += z[6];
+      offset_ += z[7];
+    }
+    // y ↦ y + ω×(y − m) + δ, exactly: rotation exp([ω]×) about m, then δ.
+    const internal::RigidIncrement inc = internal::rigid_increment(z, l.len, l.m);
+    inv_ = compose(inc.transform, inv_);
+    return inc.angle_rad * l.rmax + inc.shift_mm;
   }
-  return res;
+
+  // ---- the Gauss–Newton iteration from the initial transform
+  void iterate(IntensityRefinementResult& res) {
+    inv0_ = initial_.inverse();
+    inv_ = inv0_;
+    gain_ = o_.followup_scale;
+    offset_ = o_.followup_offset;
+    s0_ = sample(inv0_, gain_, offset_);
+    std::vector<RigidTransform> history{inv_};
+    scale_ = scale_of(s0_);
+    s_ = s0_;
+    for (int it = 0; it < o_.max_iterations; ++it) {
+      if (s_.sampled < 7) break;
+      scale_ = scale_of(s_);
+      const double step = update(linearise(s_, scale_), res);
+      res.iterations = it + 1;
+      history.push_back(inv_);
+      s_ = sample(inv_, gain_, offset_);
+      if (step <= o_.tolerance_mm) {
+        res.converged = true;
+        break;
+      }
+      // Settled: no region voxel moved more than 10 tolerances over the last five steps.
+      if (history.size() > 5 &&
+          max_move_of(cf_, cb_, history[history.size() - 6], inv_) <= 10 * o_.tolerance_mm) {
+        res.converged = true;
+        break;
+      }
+    }
+  }
+
+  // ---- stage: the figures and the checks at the final transform
+  void finish(IntensityRefinementResult& res) const {
+    res.refined = inv_.inverse();
+    res.gain = gain_;
+    res.offset = offset_;
+    res.kernel_scale = scale_;
+    res.sampled_fraction = double(s_.sampled) / double(n_);
+    res.rms_initial = inlier_rms(s0_, scale_, nullptr);
+    res.rms_final = inlier_rms(s_, scale_, &res.inlier_fraction);
+    res.change_mm = max_move_of(sf_.p, sb_.p, inv_, inv0_);  // exact, over the region voxels
+    res.change_deg = rotation_angle_deg(res.refined, initial_);
+
+    std::vector<std::string> why;
+    if (!res.converged) why.push_back("did not converge in " + std::to_string(o_.max_iterations) + " iterations");
+    if (res.sampled_fraction < 0.5)
+      why.push_back("only " + format_number(100 * res.sampled_fraction) + " % of the region sampled");
+    const double c0 = cost_of(s0_, scale_), c1 = cost_of(s_, scale_);
+    if (!(c1 <= c0 * (1 + 1e-9)))
+      why.push_back("robust cost rose from " + format_number(c0) + " to " + format_number(c1));
+    if (o_.fit_intensity_map && !(gain_ > 0))
+      why.push_back("fitted a non-positive intensity gain (" + format_number(gain_) + ")");
+    if (!(res.change_mm <= o_.max_change_mm))
+      why.push_back("moved " + format_number(res.change_mm) + " mm from the initial transform (> " +
+                    format_number(o_.max_change_mm) + " mm)");
+    if (why.empty()) {
+      res.ok = true;
+      res.status = "ok";
+      res.transform = res.refined;
+    } else {
+      res.status = "failed:";
+      for (std::size_t i = 0; i < why.size(); ++i) res.status += (i ? "; " : " ") + why[i];
+    }
+  }
+
+  const ImageVolume &bi_, &fi_;
+  const Grid &gb_, &gf_;
+  const RigidTransform initial_;
+  const IntensityRefinementOptions& o_;
+  Region rf_, rb_;                  // follow-up region; baseline region (symmetric only)
+  Crop fc_, bc_;                    // smoothed crops of the follow-up and baseline images
+  Side sf_, sb_;                    // the follow-up and baseline sides of the cost
+  std::size_t nf_ = 0, n_ = 0;      // follow-up samples; all samples (follow-up first)
+  Mat3 bt_, ft_;                    // index → world gradient maps of the baseline and follow-up grids
+  std::vector<Vec3> cf_, cb_;       // region box corners, for the settle test
+  RigidTransform inv0_, inv_;       // T⁻¹ at the start and now
+  double gain_ = 1, offset_ = 0;    // follow-up map now
+  double scale_ = 0;                // Tukey scale of the last step
+  Samples s0_, s_;                  // samples at the start and now
+};
+
+}  // namespace
+
+IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
+                                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
+                                                 int label, const RigidTransform& initial,
+                                                 const IntensityRefinementOptions& options) {
+  return IntensityRefiner(baseline_image, baseline_labels, followup_image, followup_labels, label, initial, options)
+      .run();
 }
 
 }  // namespace osteomap

@@ -9,6 +9,7 @@
 #include <numeric>
 
 #include "internal/loops.h"
+#include "internal/robust_gauss_newton.h"
 #include "internal/surface_arrays.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -27,7 +28,6 @@ namespace {
 using internal::for_each_index;
 using internal::format_number;
 
-using Mat7 = Eigen::Matrix<double, 7, 7>;
 using Vec7 = Eigen::Matrix<double, 7, 1>;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
@@ -239,9 +239,9 @@ class Icp {
       const double u = r[j] / s;
       double kw = 1.0;
       if (o_.kernel == RobustKernel::Tukey)
-        kw = u < 1.0 ? (1.0 - u * u) * (1.0 - u * u) : 0.0;
+        kw = internal::tukey_weight(u);
       else if (o_.kernel == RobustKernel::Huber)
-        kw = u <= 1.0 ? 1.0 : 1.0 / u;
+        kw = internal::huber_weight(u);
       w[j] = kw * kept[j].area;
       wsum += w[j];
       c += w[j] * kept[j].m->x;
@@ -251,45 +251,31 @@ class Icp {
     double l2 = 0.0;
     for (std::size_t j = 0; j < kept.size(); ++j) l2 += w[j] * (kept[j].m->x - c).squaredNorm();
     const double len = l2 > 0 ? std::sqrt(l2 / wsum) : 1.0;  // rotation unknowns scaled to mm at this radius
-    // Unknowns: ω·len, δ and (offset_invariant) a uniform normal offset o of the moving surface.
-    Mat7 a = Mat7::Zero();
-    Vec7 b = Vec7::Zero();
+    // Unknowns: ω·len, δ and (offset_invariant) a uniform normal offset o of the moving surface; the rows
+    // summed in order (one chunk, serially).
     const double ocol = o_.offset_invariant ? -1.0 : 0.0;
-    for (std::size_t j = 0; j < kept.size(); ++j) {
-      const Match& mk = *kept[j].m;
-      Vec7 jac;
-      jac.head<3>() = (mk.x - c).cross(mk.n) / len;
-      jac.segment<3>(3) = mk.n;
-      jac[6] = ocol;
-      a.selfadjointView<Eigen::Lower>().rankUpdate(jac, w[j]);
-      b += (w[j] * mk.r) * jac;
-    }
-    a = a.selfadjointView<Eigen::Lower>();
-    Eigen::SelfAdjointEigenSolver<Mat7> es(a);
-    const double lmax = es.eigenvalues().maxCoeff();
-    Vec7 z = Vec7::Zero();
-    int kept_dirs = 0;
-    for (int k = 0; k < 7; ++k) {
-      const double l = es.eigenvalues()[k];
-      if (!(l > o_.degenerate_ratio * lmax)) continue;  // an unconstrained motion: left alone
-      ++kept_dirs;
-      z -= (es.eigenvectors().col(k).dot(b) / l) * es.eigenvectors().col(k);
-    }
+    const internal::NormalEquations<7> eq = internal::accumulate_normal_equations<7>(
+        kept.size(), 0, false, [&](std::size_t j, Vec7& jac, double& wj, double& rj) {
+          const Match& mk = *kept[j].m;
+          internal::set_rigid_jacobian(jac, mk.x - c, mk.n, len);
+          jac[6] = ocol;
+          wj = w[j];
+          rj = mk.r;
+          return true;
+        });
+    int kept_dirs = 0;  // unconstrained motions are left alone
+    const Vec7 z = internal::solve_nondegenerate(eq.a, eq.b, o_.degenerate_ratio, kept_dirs);
     st.rank = kept_dirs - (o_.offset_invariant ? 1 : 0);
     st.offset = z[6];  // o, mm: after the step the residuals are r ≈ o
-    const Vec3 omega = z.head<3>() / len, delta = z.segment<3>(3);
-    const double angle = omega.norm();
-    RigidTransform inc;
-    if (angle > 0) inc.rotation = Eigen::AngleAxisd(angle, omega / angle).toRotationMatrix();
-    inc.translation = c + delta - inc.rotation * c;
-    T = compose(inc, T);
+    const internal::RigidIncrement inc = internal::rigid_increment(z, len, c);
+    T = compose(inc.transform, T);
     T.rotation = orthonormalise(T.rotation);
     st.ok = true;
-    st.rot = angle;
-    st.trans = delta.norm();
+    st.rot = inc.angle_rad;
+    st.trans = inc.shift_mm;
     double reach = 0.0;  // farthest moving vertex from the centre of rotation
     for (const Match& mk : dirs_[0].m) reach = std::max(reach, (mk.x - c).norm());
-    st.motion = angle * reach + st.trans;
+    st.motion = st.rot * reach + st.trans;
     return st;
   }
 
