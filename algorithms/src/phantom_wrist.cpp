@@ -221,6 +221,70 @@ constexpr std::uint64_t kSiteStream = 0x7369746573212121ull;    // "sites!!!"
 
 std::string num(double v) { return internal::format_number(v, "%.6g"); }
 
+void check_options(const WristPhantomOptions& o) {
+  for (int d = 0; d < 3; ++d)
+    if (!std::isfinite(o.spacing_mm[d]) || !(o.spacing_mm[d] > 0) || o.spacing_mm[d] > kMaxSpacingMm)
+      throw InvalidInput("wrist phantom: spacing must be finite and in (0, 2] mm along each axis, not " +
+                         num(o.spacing_mm[d]) + " mm along axis " + std::to_string(d));
+  if (!std::isfinite(o.noise_sigma) || o.noise_sigma < 0 || o.noise_sigma > kMaxNoise)
+    throw InvalidInput("wrist phantom: noise must be a number in [0, 0.25] (intensities are in [0, 1]), not " +
+                       num(o.noise_sigma));
+  if (o.erosions < 0 || o.erosions > kWristMaxErosions)
+    throw InvalidInput("wrist phantom: erosions must be 0-" + std::to_string(kWristMaxErosions) + ", not " +
+                       std::to_string(o.erosions));
+  if (!std::isfinite(o.max_rotation_deg) || o.max_rotation_deg < 0 || o.max_rotation_deg > kMaxRotationDeg)
+    throw InvalidInput("wrist phantom: max rotation must be in [0, 10] degrees, not " + num(o.max_rotation_deg));
+  if (!std::isfinite(o.max_translation_mm) || o.max_translation_mm < 0 || o.max_translation_mm > kMaxTranslationMm)
+    throw InvalidInput("wrist phantom: max translation must be in [0, 3] mm, not " + num(o.max_translation_mm));
+  if (o.supersampling < 1 || o.supersampling > 5)
+    throw InvalidInput("wrist phantom: supersampling must be 1-5, not " + std::to_string(o.supersampling));
+  if (o.noise_model != WristNoiseModel::Rician && o.noise_model != WristNoiseModel::Gaussian)
+    throw InvalidInput("wrist phantom: unknown noise model");
+}
+
+//! Grid of diag(spacing) whose voxel centres cover the field of view, centred on it to within a fixed
+//! fraction of a voxel. \throw InvalidInput when it would exceed 2^27 voxels.
+Grid wrist_grid(const Vec3& spacing, const WristPhantomLayout& L) {
+  const Vec3 c = 0.5 * (L.fov_mm[0] + L.fov_mm[1]);
+  const Vec3 half = 0.5 * (L.fov_mm[1] - L.fov_mm[0]);
+  const Vec3 delta(0.31, 0.37, 0.43);
+  Index3 dims;
+  Vec3 centre_index;
+  double voxels = 1;
+  for (int d = 0; d < 3; ++d) {
+    const double n = std::ceil(2 * half[d] / spacing[d] - 1e-9) + 2;
+    voxels *= n;
+    dims[std::size_t(d)] = n < 1e9 ? std::int64_t(n) : std::int64_t(1e9);
+    centre_index[d] = 0.5 * (n - 1) - delta[d];
+  }
+  if (voxels > double(kMaxPhantomVoxels))
+    throw InvalidInput("wrist phantom: grid " + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
+                       std::to_string(dims[2]) +
+                       " would have more than the 2^27 voxels allowed (use a coarser spacing)");
+  Mat4 a = Mat4::Identity();
+  a.topLeftCorner<3, 3>() = spacing.asDiagonal();
+  a.topRightCorner<3, 1>() = c - spacing.cwiseProduct(centre_index);
+  return Grid(dims, a);
+}
+
+//! The follow-up motion of one bone: rotation by scale·angle about `axis` through the bone's centre, then
+//! translation by scale·length along `direction`; scale starts at 1 and shrinks for pairs that come close.
+struct BoneMotion {
+  Vec3 axis = Vec3::UnitZ();
+  double angle = 0.0;  // rad
+  Vec3 direction = Vec3::UnitX();
+  double length = 0.0;  // mm
+  double scale = 1.0;
+  Mat3 rotation() const { return Mat3(Eigen::AngleAxisd(scale * angle, axis)); }
+  Vec3 translation() const { return scale * length * direction; }
+};
+
+//! A flat face of a bone's box that can hold a site: axis and sign of its outward normal (local frame).
+struct SiteFace {
+  int axis, sign;
+  double r_max;  // largest ball radius whose footprint fits
+};
+
 }  // namespace
 
 // ------------------------------------------------------------------------------------------------- model
@@ -370,63 +434,43 @@ struct WristPhantomModel::Impl {
     return ((m - pad).array() >= layout.fov_mm[0].array()).all() &&
            ((m + pad).array() <= layout.fov_mm[1].array()).all();
   }
+
+  // ---- construction stages, in the order the constructor runs them
+  void place_bones();                                  // shapes[0], checking the layout's gaps
+  std::vector<BoneMotion> draw_motions();               // shapes[1]
+  void describe_bones(const std::vector<BoneMotion>& motion);  // bones
+  std::vector<SiteFace> site_faces(int b, double r_min, double depth) const;
+  WristErosionSite place_site(int b, bool healing, Rng& rng) const;
+  void place_sites();                                  // sites
+  void carve_sites();                                  // balls, the bones' site lists and volumes
+  void set_up_partial_volume();                        // sub_offsets, margin, cap
+
+  // ---- sampling stages (sample())
+  //! The bones whose box comes within cap of the grid row through p (fixed y, z; x varies).
+  int row_candidates(int exam, const Vec3& row, int* cand) const;
+  //! Row (j, k) of one exam: noiseless intensities and labels, and for the follow-up the eroded and healed
+  //! truths; outline holds the outline's SDF per (i, j).
+  void rasterise_row(WristPhantom& out, int exam, std::int64_t j, std::int64_t k, const std::vector<double>& outline) const;
+  //! Noise on one exam's slice (n voxels from `v`), one engine per exam and slice, then the clamp to [0, 1].
+  void add_noise(float* v, std::size_t n, int exam, std::int64_t k) const;
 };
 
-namespace {
-
-//! Grid of diag(spacing) whose voxel centres cover the field of view, centred on it to within a fixed
-//! fraction of a voxel. \throw InvalidInput when it would exceed 2^27 voxels.
-Grid wrist_grid(const Vec3& spacing, const WristPhantomLayout& L) {
-  const Vec3 c = 0.5 * (L.fov_mm[0] + L.fov_mm[1]);
-  const Vec3 half = 0.5 * (L.fov_mm[1] - L.fov_mm[0]);
-  const Vec3 delta(0.31, 0.37, 0.43);
-  Index3 dims;
-  Vec3 centre_index;
-  double voxels = 1;
-  for (int d = 0; d < 3; ++d) {
-    const double n = std::ceil(2 * half[d] / spacing[d] - 1e-9) + 2;
-    voxels *= n;
-    dims[std::size_t(d)] = n < 1e9 ? std::int64_t(n) : std::int64_t(1e9);
-    centre_index[d] = 0.5 * (n - 1) - delta[d];
-  }
-  if (voxels > double(kMaxPhantomVoxels))
-    throw InvalidInput("wrist phantom: grid " + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
-                       std::to_string(dims[2]) +
-                       " would have more than the 2^27 voxels allowed (use a coarser spacing)");
-  Mat4 a = Mat4::Identity();
-  a.topLeftCorner<3, 3>() = spacing.asDiagonal();
-  a.topRightCorner<3, 1>() = c - spacing.cwiseProduct(centre_index);
-  return Grid(dims, a);
-}
-
-}  // namespace
-
 WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
+  check_options(options);
   auto impl = std::make_shared<Impl>();
   impl->options = options;
-  const WristPhantomOptions& o = impl->options;
-  for (int d = 0; d < 3; ++d)
-    if (!std::isfinite(o.spacing_mm[d]) || !(o.spacing_mm[d] > 0) || o.spacing_mm[d] > kMaxSpacingMm)
-      throw InvalidInput("wrist phantom: spacing must be finite and in (0, 2] mm along each axis, not " +
-                         num(o.spacing_mm[d]) + " mm along axis " + std::to_string(d));
-  if (!std::isfinite(o.noise_sigma) || o.noise_sigma < 0 || o.noise_sigma > kMaxNoise)
-    throw InvalidInput("wrist phantom: noise must be a number in [0, 0.25] (intensities are in [0, 1]), not " +
-                       num(o.noise_sigma));
-  if (o.erosions < 0 || o.erosions > kWristMaxErosions)
-    throw InvalidInput("wrist phantom: erosions must be 0-" + std::to_string(kWristMaxErosions) + ", not " +
-                       std::to_string(o.erosions));
-  if (!std::isfinite(o.max_rotation_deg) || o.max_rotation_deg < 0 || o.max_rotation_deg > kMaxRotationDeg)
-    throw InvalidInput("wrist phantom: max rotation must be in [0, 10] degrees, not " + num(o.max_rotation_deg));
-  if (!std::isfinite(o.max_translation_mm) || o.max_translation_mm < 0 || o.max_translation_mm > kMaxTranslationMm)
-    throw InvalidInput("wrist phantom: max translation must be in [0, 3] mm, not " + num(o.max_translation_mm));
-  if (o.supersampling < 1 || o.supersampling > 5)
-    throw InvalidInput("wrist phantom: supersampling must be 1-5, not " + std::to_string(o.supersampling));
-  if (o.noise_model != WristNoiseModel::Rician && o.noise_model != WristNoiseModel::Gaussian)
-    throw InvalidInput("wrist phantom: unknown noise model");
   impl->layout = layout_constant();
-  impl->grid = wrist_grid(o.spacing_mm, impl->layout);
+  impl->grid = wrist_grid(options.spacing_mm, impl->layout);
+  impl->place_bones();
+  impl->describe_bones(impl->draw_motions());
+  impl->place_sites();
+  impl->carve_sites();
+  impl->set_up_partial_volume();
+  impl_ = std::move(impl);
+}
 
-  // Baseline bones, and the layout's invariant: every pair at least kBaselineMinGapMm apart.
+//! Baseline bones, and the layout's invariant: every pair at least kBaselineMinGapMm apart.
+void WristPhantomModel::Impl::place_bones() {
   const std::vector<Shape> base = baseline_shapes();
   const int nb = int(base.size());
   for (int i = 0; i < nb; ++i)
@@ -437,24 +481,27 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
           throw std::logic_error("wrist phantom layout: bones " + std::to_string(i + 1) + " and " +
                                  std::to_string(j + 1) + " are " + num(g) + " mm apart");
       }
+  shapes[0] = base;
+}
 
-  // Follow-up motions: drawn per bone, then scaled down pairwise until every pair keeps kGapTargetMm.
+//! Follow-up motions: drawn per bone, then scaled down pairwise until every pair keeps kGapTargetMm.
+std::vector<BoneMotion> WristPhantomModel::Impl::draw_motions() {
+  const std::vector<Shape>& base = shapes[0];
+  const int nb = int(base.size());
+  const WristPhantomOptions& o = options;
   Rng motion_rng(splitmix64(splitmix64(o.seed) ^ kMotionStream));
-  std::vector<Vec3> axis(std::size_t(nb), Vec3::UnitZ()), tdir(std::size_t(nb), Vec3::UnitX());
-  std::vector<double> angle(std::size_t(nb), 0.0), tlen(std::size_t(nb), 0.0), scale(std::size_t(nb), 1.0);
-  for (int i = 0; i < nb; ++i) {
-    axis[std::size_t(i)] = motion_rng.unit();
-    angle[std::size_t(i)] = o.max_rotation_deg * motion_rng.uniform(0.4, 1.0) * kPi / 180.0;
-    tdir[std::size_t(i)] = motion_rng.unit();
-    tlen[std::size_t(i)] = o.max_translation_mm * motion_rng.uniform(0.4, 1.0);
+  std::vector<BoneMotion> motion(base.size());
+  for (BoneMotion& mo : motion) {
+    mo.axis = motion_rng.unit();
+    mo.angle = o.max_rotation_deg * motion_rng.uniform(0.4, 1.0) * kPi / 180.0;
+    mo.direction = motion_rng.unit();
+    mo.length = o.max_translation_mm * motion_rng.uniform(0.4, 1.0);
   }
-  auto rotation = [&](int i) {
-    return Mat3(Eigen::AngleAxisd(scale[std::size_t(i)] * angle[std::size_t(i)], axis[std::size_t(i)]));
-  };
-  auto translation = [&](int i) -> Vec3 { return scale[std::size_t(i)] * tlen[std::size_t(i)] * tdir[std::size_t(i)]; };
   std::vector<Shape> follow(base);
   for (int round = 0;; ++round) {
-    for (int i = 0; i < nb; ++i) follow[std::size_t(i)] = Impl::moved(base[std::size_t(i)], rotation(i), translation(i));
+    for (int i = 0; i < nb; ++i)
+      follow[std::size_t(i)] =
+          moved(base[std::size_t(i)], motion[std::size_t(i)].rotation(), motion[std::size_t(i)].translation());
     std::vector<char> close(std::size_t(nb), 0);
     bool any = false;
     for (int i = 0; i < nb; ++i)
@@ -468,168 +515,179 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
     if (!any) break;
     if (round > 300) throw std::logic_error("wrist phantom: follow-up motions do not keep the joint spaces");
     for (int i = 0; i < nb; ++i)
-      if (close[std::size_t(i)]) scale[std::size_t(i)] *= kMotionShrink;
+      if (close[std::size_t(i)]) motion[std::size_t(i)].scale *= kMotionShrink;
   }
-  impl->shapes[0] = base;
-  impl->shapes[1] = follow;
+  shapes[1] = follow;
+  return motion;
+}
 
-  for (int i = 0; i < nb; ++i) {
-    const Shape& s = base[std::size_t(i)];
+//! The bones' public description (labels 1–15): shape, analytic volume, follow-up transform.
+void WristPhantomModel::Impl::describe_bones(const std::vector<BoneMotion>& motion) {
+  for (std::size_t i = 0; i < shapes[0].size(); ++i) {
+    const Shape& s = shapes[0][i];
     WristPhantomBone b;
-    b.label = i + 1;
+    b.label = int(i) + 1;
     b.name = *label_name(b.label, LabelConvention::Wrist);
     b.centroid_mm = s.c;
     b.axes = s.R;
     b.half_extents_mm = s.e;
     b.rounding_mm = s.rho;
     b.volume_mm3 = s.volume();
-    const Mat3 R = rotation(i);
-    const Vec3 t = translation(i);
+    const Mat3 R = motion[i].rotation();
+    const Vec3 t = motion[i].translation();
     b.transform.topLeftCorner<3, 3>() = R;
     b.transform.topRightCorner<3, 1>() = s.c + t - R * s.c;
     b.followup_centroid_mm = s.c + t;
-    b.rotation_deg = scale[std::size_t(i)] * angle[std::size_t(i)] * 180.0 / kPi;
+    b.rotation_deg = motion[i].scale * motion[i].angle * 180.0 / kPi;
     b.translation_mm = t.norm();
-    impl->bones.push_back(b);
+    bones.push_back(b);
   }
+}
 
-  // Sites. Eligible faces of a bone: flat faces wide enough for a ball of the smallest radius whose centre
-  // ball passes the clearance test.
-  Impl& m = *impl;
-  m.balls[0].assign(std::size_t(nb), {});
-  m.balls[1].assign(std::size_t(nb), {});
-  m.moved_baseline_balls.assign(std::size_t(nb), {});
-  struct Face {
-    int axis, sign;
-    double r_max;  // largest ball radius whose footprint fits
-  };
-  auto faces = [&](int b, double r_min, double depth) {
-    std::vector<Face> out;
-    const Shape& s = follow[std::size_t(b)];
-    for (int f = 0; f < 6; ++f) {
-      const int a = f / 2, u = (a + 1) % 3, v = (a + 2) % 3;
-      const int sign = f % 2 == 0 ? 1 : -1;
-      if (cut_end(b + 1, a, sign)) continue;
-      const double r_max = std::min(kErosionRadius[1], std::min(s.e[u], s.e[v]) - kFaceMarginMm);
-      if (r_max < r_min) continue;
-      Vec3 q = Vec3::Zero(), nl = Vec3::Zero();
-      q[a] = sign * (s.e[a] + s.rho);
-      nl[a] = sign;
-      const Vec3 c = s.c + s.R * q, n = s.R * nl;
-      if (!m.ball_clear(b, 1, c + (r_min - depth) * n, r_min)) continue;
-      if (!m.ball_clear(b, 0, base[std::size_t(b)].c + base[std::size_t(b)].R * q + (r_min - depth) * (base[std::size_t(b)].R * nl),
-                        r_min))
-        continue;
-      out.push_back({a, sign, r_max});
+//! Eligible faces of bone b for a ball of radius r_min and depth `depth`: flat faces wide enough for it
+//! (not a cut end) whose ball passes the clearance test in both exams.
+std::vector<SiteFace> WristPhantomModel::Impl::site_faces(int b, double r_min, double depth) const {
+  std::vector<SiteFace> out;
+  const Shape& s = shapes[1][std::size_t(b)];
+  const Shape& s0 = shapes[0][std::size_t(b)];
+  for (int f = 0; f < 6; ++f) {
+    const int a = f / 2, u = (a + 1) % 3, v = (a + 2) % 3;
+    const int sign = f % 2 == 0 ? 1 : -1;
+    if (cut_end(b + 1, a, sign)) continue;
+    const double r_max = std::min(kErosionRadius[1], std::min(s.e[u], s.e[v]) - kFaceMarginMm);
+    if (r_max < r_min) continue;
+    Vec3 q = Vec3::Zero(), nl = Vec3::Zero();
+    q[a] = sign * (s.e[a] + s.rho);
+    nl[a] = sign;
+    const Vec3 c = s.c + s.R * q, n = s.R * nl;
+    if (!ball_clear(b, 1, c + (r_min - depth) * n, r_min)) continue;
+    if (!ball_clear(b, 0, s0.c + s0.R * q + (r_min - depth) * (s0.R * nl), r_min)) continue;
+    out.push_back({a, sign, r_max});
+  }
+  return out;
+}
+
+//! Draws a site on bone b: a face, r, the follow-up depth and (healing) the baseline depth, a position on
+//! the face whose ball footprint stays on its flat part; accepted when clear of other bones and sites.
+WristErosionSite WristPhantomModel::Impl::place_site(int b, bool healing, Rng& site_rng) const {
+  const double r_lo = healing ? kHealingRadius[0] : kErosionRadius[0];
+  const std::vector<SiteFace> fs =
+      site_faces(b, r_lo, healing ? kHealingBaselineDepth[1] * kHealingShrink : kErosionDepth[0]);
+  const Shape& s = shapes[1][std::size_t(b)];
+  const Mat3 R = bones[std::size_t(b)].transform.topLeftCorner<3, 3>();
+  const Vec3 tcol = bones[std::size_t(b)].transform.topRightCorner<3, 1>();
+  for (int attempt = 0; attempt < kSiteAttempts && !fs.empty(); ++attempt) {
+    const SiteFace& f = fs[std::size_t(site_rng.index(int(fs.size())))];
+    const double r =
+        site_rng.uniform(r_lo, std::max(r_lo, std::min(f.r_max, healing ? kHealingRadius[1] : kErosionRadius[1])));
+    double d0 = 0, d;
+    if (healing) {
+      d0 = site_rng.uniform(kHealingBaselineDepth[0], kHealingBaselineDepth[1]);
+      d = kHealingShrink * d0;
+    } else {
+      d = site_rng.uniform(kErosionDepth[0], kErosionDepth[1]);
     }
-    return out;
-  };
-  Rng site_rng(splitmix64(splitmix64(o.seed) ^ kSiteStream));
+    const int a = f.axis, u = (a + 1) % 3, v = (a + 2) % 3;
+    const double lu = s.e[u] - r - kFaceMarginMm, lv = s.e[v] - r - kFaceMarginMm;
+    Vec3 q = Vec3::Zero(), nl = Vec3::Zero();
+    q[a] = f.sign * (s.e[a] + s.rho);
+    q[u] = site_rng.uniform(-lu, lu);
+    q[v] = site_rng.uniform(-lv, lv);
+    nl[a] = f.sign;
+    WristErosionSite site;
+    site.bone = b + 1;
+    site.centre_mm = s.c + s.R * q;
+    site.normal = s.R * nl;
+    site.radius_mm = r;
+    site.depth_mm = d;
+    site.healing = healing;
+    site.baseline_depth_mm = d0;
+    site.baseline_centre_mm = R.transpose() * (site.centre_mm - tcol);
+    site.baseline_normal = R.transpose() * site.normal;
+    site.cavity_volume_mm3 = cap_volume(r, d);
+    site.baseline_cavity_volume_mm3 = healing ? cap_volume(r, d0) : 0.0;
+    const Vec3 mf = site.ball_centre_mm();
+    if (!ball_clear(b, 1, mf, r)) continue;
+    if (healing && !ball_clear(b, 0, site.baseline_ball_centre_mm(), r)) continue;
+    bool apart = true;
+    for (const WristErosionSite& other : sites)
+      if (other.bone == site.bone && (other.ball_centre_mm() - mf).norm() < other.radius_mm + r + kSiteSeparationMm)
+        apart = false;
+    if (!apart) continue;
+    return site;
+  }
+  throw InvalidInput("wrist phantom: could not place " + std::string(healing ? "the healing site" : "an erosion") +
+                     " on the " + bones[std::size_t(b)].name + " (seed " + std::to_string(options.seed) + ")");
+}
+
+//! The erosions on the eligible bones (shuffled, two or more sites per bone beyond two erosions), then the
+//! healing site on the first eligible bone beyond them that can hold one.
+void WristPhantomModel::Impl::place_sites() {
+  const int nb = int(shapes[0].size());
+  Rng site_rng(splitmix64(splitmix64(options.seed) ^ kSiteStream));
   std::vector<int> eligible;
   for (int b = 0; b < nb; ++b)
-    if (!faces(b, kErosionRadius[0], kErosionDepth[0]).empty()) eligible.push_back(b);
-  for (int i = int(eligible.size()) - 1; i > 0; --i) std::swap(eligible[std::size_t(i)], eligible[std::size_t(site_rng.index(i + 1))]);
-  const int K = o.erosions;
+    if (!site_faces(b, kErosionRadius[0], kErosionDepth[0]).empty()) eligible.push_back(b);
+  for (int i = int(eligible.size()) - 1; i > 0; --i)
+    std::swap(eligible[std::size_t(i)], eligible[std::size_t(site_rng.index(i + 1))]);
+  const int K = options.erosions;
   const int n_bones = K <= 2 ? K : 2 + (K - 1) / 2;
-  if (n_bones + (o.healing ? 1 : 0) > int(eligible.size()))
+  if (n_bones + (options.healing ? 1 : 0) > int(eligible.size()))
     throw InvalidInput("wrist phantom: " + std::to_string(K) + " erosions need " + std::to_string(n_bones) +
                        " bones with free faces, the layout has " + std::to_string(eligible.size()));
-
-  // Draws a site on bone b: a face, r, the follow-up depth and (healing) the baseline depth, a position on
-  // the face whose ball footprint stays on its flat part; accepted when clear of other bones and sites.
-  auto place = [&](int b, bool healing) {
-    const double r_lo = healing ? kHealingRadius[0] : kErosionRadius[0];
-    const std::vector<Face> fs = faces(b, r_lo, healing ? kHealingBaselineDepth[1] * kHealingShrink : kErosionDepth[0]);
-    const Shape& s = follow[std::size_t(b)];
-    const Mat3 R = m.bones[std::size_t(b)].transform.topLeftCorner<3, 3>();
-    const Vec3 tcol = m.bones[std::size_t(b)].transform.topRightCorner<3, 1>();
-    for (int attempt = 0; attempt < kSiteAttempts && !fs.empty(); ++attempt) {
-      const Face& f = fs[std::size_t(site_rng.index(int(fs.size())))];
-      const double r = site_rng.uniform(r_lo, std::max(r_lo, std::min(f.r_max, healing ? kHealingRadius[1] : kErosionRadius[1])));
-      double d0 = 0, d;
-      if (healing) {
-        d0 = site_rng.uniform(kHealingBaselineDepth[0], kHealingBaselineDepth[1]);
-        d = kHealingShrink * d0;
-      } else {
-        d = site_rng.uniform(kErosionDepth[0], kErosionDepth[1]);
-      }
-      const int a = f.axis, u = (a + 1) % 3, v = (a + 2) % 3;
-      const double lu = s.e[u] - r - kFaceMarginMm, lv = s.e[v] - r - kFaceMarginMm;
-      Vec3 q = Vec3::Zero(), nl = Vec3::Zero();
-      q[a] = f.sign * (s.e[a] + s.rho);
-      q[u] = site_rng.uniform(-lu, lu);
-      q[v] = site_rng.uniform(-lv, lv);
-      nl[a] = f.sign;
-      WristErosionSite site;
-      site.bone = b + 1;
-      site.centre_mm = s.c + s.R * q;
-      site.normal = s.R * nl;
-      site.radius_mm = r;
-      site.depth_mm = d;
-      site.healing = healing;
-      site.baseline_depth_mm = d0;
-      site.baseline_centre_mm = R.transpose() * (site.centre_mm - tcol);
-      site.baseline_normal = R.transpose() * site.normal;
-      site.cavity_volume_mm3 = cap_volume(r, d);
-      site.baseline_cavity_volume_mm3 = healing ? cap_volume(r, d0) : 0.0;
-      const Vec3 mf = site.ball_centre_mm();
-      if (!m.ball_clear(b, 1, mf, r)) continue;
-      if (healing && !m.ball_clear(b, 0, site.baseline_ball_centre_mm(), r)) continue;
-      bool apart = true;
-      for (const WristErosionSite& other : m.sites)
-        if (other.bone == site.bone &&
-            (other.ball_centre_mm() - mf).norm() < other.radius_mm + r + kSiteSeparationMm)
-          apart = false;
-      if (!apart) continue;
-      return site;
-    }
-    throw InvalidInput("wrist phantom: could not place " + std::string(healing ? "the healing site" : "an erosion") +
-                       " on the " + m.bones[std::size_t(b)].name + " (seed " + std::to_string(o.seed) + ")");
-  };
-  for (int k = 0; k < K; ++k) m.sites.push_back(place(eligible[std::size_t(k % n_bones)], false));
-  if (o.healing) {
-    // The first eligible bone beyond the eroded ones that can hold a healing-sized site.
+  for (int k = 0; k < K; ++k) sites.push_back(place_site(eligible[std::size_t(k % n_bones)], false, site_rng));
+  if (options.healing) {
     int hb = -1;
     for (std::size_t i = std::size_t(n_bones); i < eligible.size() && hb < 0; ++i)
-      if (!faces(eligible[i], kHealingRadius[0], kHealingBaselineDepth[1] * kHealingShrink).empty()) hb = eligible[i];
+      if (!site_faces(eligible[i], kHealingRadius[0], kHealingBaselineDepth[1] * kHealingShrink).empty())
+        hb = eligible[i];
     if (hb < 0) throw InvalidInput("wrist phantom: no bone left for the healing site");
-    m.sites.push_back(place(hb, true));
+    sites.push_back(place_site(hb, true, site_rng));
   }
-  for (std::size_t k = 0; k < m.sites.size(); ++k) {
-    const WristErosionSite& s = m.sites[k];
+}
+
+//! Each site's cavity balls (follow-up; baseline and moved baseline for the healing site) and the bones'
+//! site lists and cavity-reduced volumes.
+void WristPhantomModel::Impl::carve_sites() {
+  const std::size_t nb = shapes[0].size();
+  balls[0].assign(nb, {});
+  balls[1].assign(nb, {});
+  moved_baseline_balls.assign(nb, {});
+  for (std::size_t k = 0; k < sites.size(); ++k) {
+    const WristErosionSite& s = sites[k];
     const std::size_t b = std::size_t(s.bone - 1);
-    WristPhantomBone& bone = m.bones[b];
-    bone.sites.push_back(int(k));
+    bones[b].sites.push_back(int(k));
     const WristTissue fill = s.healing ? WristTissue::SoftTissue : WristTissue::Pannus;
-    m.balls[1][b].push_back({s.ball_centre_mm(), s.radius_mm, int(k), fill});
+    balls[1][b].push_back({s.ball_centre_mm(), s.radius_mm, int(k), fill});
     if (s.baseline_depth_mm > 0) {
-      m.balls[0][b].push_back({s.baseline_ball_centre_mm(), s.radius_mm, int(k), WristTissue::Pannus});
-      m.moved_baseline_balls[b].push_back({s.centre_mm + (s.radius_mm - s.baseline_depth_mm) * s.normal, s.radius_mm,
-                                           int(k), WristTissue::Pannus});
+      balls[0][b].push_back({s.baseline_ball_centre_mm(), s.radius_mm, int(k), WristTissue::Pannus});
+      moved_baseline_balls[b].push_back({s.centre_mm + (s.radius_mm - s.baseline_depth_mm) * s.normal, s.radius_mm,
+                                         int(k), WristTissue::Pannus});
     }
   }
-  for (WristPhantomBone& b : m.bones) {
+  for (WristPhantomBone& b : bones) {
     b.baseline_volume_mm3 = b.followup_volume_mm3 = b.volume_mm3;
     for (int k : b.sites) {
-      b.followup_volume_mm3 -= m.sites[std::size_t(k)].cavity_volume_mm3;
-      b.baseline_volume_mm3 -= m.sites[std::size_t(k)].baseline_cavity_volume_mm3;
+      b.followup_volume_mm3 -= sites[std::size_t(k)].cavity_volume_mm3;
+      b.baseline_volume_mm3 -= sites[std::size_t(k)].baseline_cavity_volume_mm3;
     }
   }
+}
 
-  // Partial volume: a voxel is sub-sampled when a boundary may pass within `margin` of its centre (the
-  // distance of its farthest sub-sample, plus a little).
-  const Mat3 l = m.grid.linear();
-  const int n = o.supersampling;
+//! Partial volume: a voxel is sub-sampled when a boundary may pass within `margin` of its centre (the
+//! distance of its farthest sub-sample, plus a little).
+void WristPhantomModel::Impl::set_up_partial_volume() {
+  const Mat3 l = grid.linear();
+  const int n = options.supersampling;
   double reach = 0;
   for (int sz = 0; sz < n; ++sz)
     for (int sy = 0; sy < n; ++sy)
       for (int sx = 0; sx < n; ++sx) {
-        m.sub_offsets.push_back(l * Vec3((sx + 0.5) / n - 0.5, (sy + 0.5) / n - 0.5, (sz + 0.5) / n - 0.5));
-        reach = std::max(reach, m.sub_offsets.back().norm());
+        sub_offsets.push_back(l * Vec3((sx + 0.5) / n - 0.5, (sy + 0.5) / n - 0.5, (sz + 0.5) / n - 0.5));
+        reach = std::max(reach, sub_offsets.back().norm());
       }
-  m.margin = reach + 1e-6;
-  m.cap = kWristJointWidthMm + 2 * m.margin + 1e-6;
-  impl_ = std::move(impl);
+  margin = reach + 1e-6;
+  cap = kWristJointWidthMm + 2 * margin + 1e-6;
 }
 
 WristPhantomModel::~WristPhantomModel() = default;
@@ -716,6 +774,65 @@ int WristPhantomModel::site_at(int label, const Vec3& p, double tolerance_mm, bo
   return best;
 }
 
+int WristPhantomModel::Impl::row_candidates(int exam, const Vec3& row, int* cand) const {
+  int nc = 0;
+  const std::vector<Shape>& sh = shapes[std::size_t(exam)];
+  for (std::size_t b = 0; b < sh.size(); ++b) {
+    const Aabb& box = sh[b].box;
+    const double dy = std::max({box.lo.y() - row.y(), row.y() - box.hi.y(), 0.0});
+    const double dz = std::max({box.lo.z() - row.z(), row.z() - box.hi.z(), 0.0});
+    if (dy * dy + dz * dz < cap * cap) cand[nc++] = int(b);
+  }
+  return nc;
+}
+
+void WristPhantomModel::Impl::rasterise_row(WristPhantom& out, int exam, std::int64_t j, std::int64_t k,
+                                            const std::vector<double>& outline) const {
+  const Grid& g = grid;
+  const std::int64_t nx = g.nx();
+  ImageVolume& image = exam == 0 ? out.baseline_image : out.followup_image;
+  LabelVolume& labels = exam == 0 ? out.baseline_labels : out.followup_labels;
+  const std::size_t base = std::size_t(g.linear_index(0, 0, k));
+  const double step = g.linear()(0, 0);  // the grid is diag(spacing)
+  int cand[kWristBoneCount];
+  const Vec3 row = g.to_world(0, j, k);
+  const int nc = row_candidates(exam, row, cand);
+  for (std::int64_t i = 0; i < nx; ++i) {
+    const std::size_t idx = base + std::size_t(i + nx * j);
+    const Vec3 p(row.x() + double(i) * step, row.y(), row.z());
+    const Probe r = probe(p, exam, cap, cand, nc, &outline[std::size_t(i + nx * j)]);
+    image.data[idx] = float(near_boundary(r) ? supersample(p, exam) : intensity(tissue(r, exam)));
+    const int lab = label(r);
+    labels.data[idx] = lab;
+    if (exam == 1 && r.d1 < 0) {
+      // Inside the intact follow-up bone = inside the moved intact baseline bone.
+      bool in_moved_baseline = true;
+      for (const Ball& b : moved_baseline_balls[std::size_t(r.b1)])
+        if ((p - b.m).norm() < b.r) in_moved_baseline = false;
+      out.eroded_truth.data[idx] = std::uint8_t(in_moved_baseline && lab == 0);
+      out.healed_truth.data[idx] = std::uint8_t(!in_moved_baseline && lab != 0);
+    }
+  }
+}
+
+void WristPhantomModel::Impl::add_noise(float* v, std::size_t n, int exam, std::int64_t k) const {
+  const double sigma = options.noise_sigma;
+  const bool rician = options.noise_model == WristNoiseModel::Rician;
+  Rng rng(splitmix64(splitmix64(options.seed) + std::uint64_t(k) + (std::uint64_t(exam) << 32)));
+  for (std::size_t q = 0; q < n; ++q) {
+    double x = v[q];
+    if (sigma > 0) {
+      if (rician) {
+        const double re = x + sigma * rng.normal(), im = sigma * rng.normal();
+        x = std::sqrt(re * re + im * im);
+      } else {
+        x += sigma * rng.normal();
+      }
+    }
+    v[q] = float(std::clamp(x, 0.0, 1.0));
+  }
+}
+
 WristPhantom WristPhantomModel::sample() const {
   const Impl& m = *impl_;
   const Grid& g = m.grid;
@@ -739,62 +856,15 @@ WristPhantom WristPhantomModel::sample() const {
       const Vec3 p = g.to_world(i, j, 0);
       outline[std::size_t(i + nx * j)] = outline_sdf(m.layout, p.x(), p.y());
     }
-  const double step = g.linear()(0, 0);  // the grid is diag(spacing)
-  const double sigma = m.options.noise_sigma;
-  const bool rician = m.options.noise_model == WristNoiseModel::Rician;
-  const std::uint64_t seed = splitmix64(m.options.seed);
+  // Slices in parallel; per slice and exam: the rows, then the noise (its own engine: same bytes for any
+  // thread count).
   tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, g.nz()), [&](const tbb::blocked_range<std::int64_t>& range) {
-    for (std::int64_t k = range.begin(); k != range.end(); ++k) {
-      const std::size_t base = std::size_t(g.linear_index(0, 0, k));
+    for (std::int64_t k = range.begin(); k != range.end(); ++k)
       for (int exam = 0; exam < 2; ++exam) {
+        for (std::int64_t j = 0; j < ny; ++j) m.rasterise_row(out, exam, j, k, outline);
         ImageVolume& image = exam == 0 ? out.baseline_image : out.followup_image;
-        LabelVolume& labels = exam == 0 ? out.baseline_labels : out.followup_labels;
-        const std::vector<Shape>& shapes = m.shapes[std::size_t(exam)];
-        for (std::int64_t j = 0; j < ny; ++j) {
-          // The bones that may come within cap of this row (fixed y, z; x varies).
-          int cand[kWristBoneCount];
-          int nc = 0;
-          const Vec3 row = g.to_world(0, j, k);
-          for (std::size_t b = 0; b < shapes.size(); ++b) {
-            const Aabb& box = shapes[b].box;
-            const double dy = std::max({box.lo.y() - row.y(), row.y() - box.hi.y(), 0.0});
-            const double dz = std::max({box.lo.z() - row.z(), row.z() - box.hi.z(), 0.0});
-            if (dy * dy + dz * dz < m.cap * m.cap) cand[nc++] = int(b);
-          }
-          for (std::int64_t i = 0; i < nx; ++i) {
-            const std::size_t idx = base + std::size_t(i + nx * j);
-            const Vec3 p(row.x() + double(i) * step, row.y(), row.z());
-            const Impl::Probe r = m.probe(p, exam, m.cap, cand, nc, &outline[std::size_t(i + nx * j)]);
-            image.data[idx] = float(m.near_boundary(r) ? m.supersample(p, exam) : Impl::intensity(m.tissue(r, exam)));
-            const int lab = m.label(r);
-            labels.data[idx] = lab;
-            if (exam == 1 && r.d1 < 0) {
-              // Inside the intact follow-up bone = inside the moved intact baseline bone.
-              bool in_moved_baseline = true;
-              for (const Impl::Ball& b : m.moved_baseline_balls[std::size_t(r.b1)])
-                if ((p - b.m).norm() < b.r) in_moved_baseline = false;
-              out.eroded_truth.data[idx] = std::uint8_t(in_moved_baseline && lab == 0);
-              out.healed_truth.data[idx] = std::uint8_t(!in_moved_baseline && lab != 0);
-            }
-          }
-        }
-        // Noise, one engine per exam and slice; then the clamp to [0, 1].
-        Rng rng(splitmix64(seed + std::uint64_t(k) + (std::uint64_t(exam) << 32)));
-        const std::size_t n = std::size_t(nx * ny);
-        for (std::size_t q = 0; q < n; ++q) {
-          double v = image.data[base + q];
-          if (sigma > 0) {
-            if (rician) {
-              const double re = v + sigma * rng.normal(), im = sigma * rng.normal();
-              v = std::sqrt(re * re + im * im);
-            } else {
-              v += sigma * rng.normal();
-            }
-          }
-          image.data[base + q] = float(std::clamp(v, 0.0, 1.0));
-        }
+        m.add_noise(&image.data[std::size_t(g.linear_index(0, 0, k))], std::size_t(nx * ny), exam, k);
       }
-    }
   });
   return out;
 }
