@@ -24,10 +24,12 @@ constexpr std::size_t kChunk = 4096;  // voxels per partial sum of the normal eq
 
 void check_options(const IntensityRefinementOptions& o) {
   auto bad = [](const std::string& what) { throw InvalidInput("intensity refinement: " + what); };
-  if (!(o.smoothing_sigma_vox >= 0 && o.smoothing_sigma_vox <= 4)) bad("smoothing sigma must be in [0, 4] voxels");
+  if (!(o.smoothing_sigma_vox >= 0 && o.smoothing_sigma_vox <= 4))
+    bad("smoothing sigma must be in [0, 4] voxels");
   if (o.ring_voxels < 0 || o.ring_voxels > 3) bad("ring must be 0-3 voxels");
   if (!(o.kernel_c > 0) || !std::isfinite(o.kernel_c)) bad("kernel constant must be > 0");
-  if (!(o.min_kernel_scale > 0) || !std::isfinite(o.min_kernel_scale)) bad("minimum kernel scale must be > 0");
+  if (!(o.min_kernel_scale > 0) || !std::isfinite(o.min_kernel_scale))
+    bad("minimum kernel scale must be > 0");
   if (o.max_iterations < 1) bad("max iterations must be >= 1");
   if (!(o.tolerance_mm > 0) || !std::isfinite(o.tolerance_mm)) bad("tolerance must be > 0 mm");
   if (!(o.max_change_mm > 0)) bad("max change must be > 0 mm");
@@ -40,7 +42,9 @@ void check_options(const IntensityRefinementOptions& o) {
 struct Crop {
   Index3 lo{}, n{};
   std::vector<float> v;
-  float at(std::int64_t i, std::int64_t j, std::int64_t k) const { return v[std::size_t(i + n[0] * (j + n[1] * k))]; }
+  float at(std::int64_t i, std::int64_t j, std::int64_t k) const {
+    return v[std::size_t(i + n[0] * (j + n[1] * k))];
+  }
 };
 
 //! Smoothed values of `im` (σ per grid axis, voxels) on the index box [lo, hi), clamped to the grid. The
@@ -61,22 +65,25 @@ Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigm
     out.n[d] = hi[d] - lo[d];
   }
   std::vector<float> a(std::size_t(en[0] * en[1] * en[2]));
-  for_each_index(std::size_t(en[1] * en[2]), parallel, [&](std::size_t jk) {
-    const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
-    const float* src = &im.data[std::size_t(im.grid.linear_index(elo[0], elo[1] + j, elo[2] + k))];
-    float* dst = &a[std::size_t(en[0] * std::int64_t(jk))];
-    std::copy(src, src + en[0], dst);
-  }, 512);
+  for_each_index(
+      std::size_t(en[1] * en[2]), parallel,
+      [&](std::size_t jk) {
+        const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
+        const float* src = &im.data[std::size_t(im.grid.linear_index(elo[0], elo[1] + j, elo[2] + k))];
+        float* dst = &a[std::size_t(en[0] * std::int64_t(jk))];
+        std::copy(src, src + en[0], dst);
+      },
+      512);
   // Beyond the *grid* the border value is replicated, beyond the extended box (which only happens more than
   // r voxels away from the requested box) as well, which the requested box never sees.
-  internal::gaussian_smooth(a, en, sigma_vox, internal::SmoothingBorder::Replicate, internal::SmoothingSum::Double,
-                            parallel);
+  internal::gaussian_smooth(a, en, sigma_vox, internal::SmoothingBorder::Replicate,
+                            internal::SmoothingSum::Double, parallel);
   out.v.resize(std::size_t(out.n[0] * out.n[1] * out.n[2]));
   for (std::int64_t k = 0; k < out.n[2]; ++k)
     for (std::int64_t j = 0; j < out.n[1]; ++j)
       for (std::int64_t i = 0; i < out.n[0]; ++i)
-        out.v[std::size_t(i + out.n[0] * (j + out.n[1] * k))] =
-            a[std::size_t((lo[0] - elo[0] + i) + en[0] * ((lo[1] - elo[1] + j) + en[1] * (lo[2] - elo[2] + k)))];
+        out.v[std::size_t(i + out.n[0] * (j + out.n[1] * k))] = a[std::size_t(
+            (lo[0] - elo[0] + i) + en[0] * ((lo[1] - elo[1] + j) + en[1] * (lo[2] - elo[2] + k)))];
   return out;
 }
 
@@ -96,7 +103,8 @@ inline void keys_weights(double t, double w[4], double dw[4]) {
 
 //! Value and index-space gradient of the crop at continuous grid index q; false when the support leaves it.
 bool sample_keys(const Crop& c, const Vec3& q, double& value, Vec3& grad) {
-  if (!(q.cwiseAbs().maxCoeff() < 1e9)) return false;  // NaN or absurd: outside any crop (and no overflow below)
+  if (!(q.cwiseAbs().maxCoeff() < 1e9))
+    return false;  // NaN or absurd: outside any crop (and no overflow below)
   const Vec3 f(std::floor(q.x()), std::floor(q.y()), std::floor(q.z()));
   const std::int64_t i0 = std::int64_t(f.x()) - 1 - c.lo[0], j0 = std::int64_t(f.y()) - 1 - c.lo[1],
                      k0 = std::int64_t(f.z()) - 1 - c.lo[2];
@@ -161,7 +169,8 @@ Region bone_region(const LabelVolume& lab, int label, std::int64_t ring, const c
         }
     }
   if (bhi[0] < 0)
-    throw InvalidInput("intensity refinement: label " + std::to_string(label) + " is not in the " + exam + " mask");
+    throw InvalidInput("intensity refinement: label " + std::to_string(label) + " is not in the " + exam +
+                       " mask");
   Region r;
   for (int d = 0; d < 3; ++d) {
     r.lo[d] = std::max<std::int64_t>(0, blo[d] - ring);
@@ -173,9 +182,12 @@ Region bone_region(const LabelVolume& lab, int label, std::int64_t ring, const c
         const int l = lab.at(i, j, k);
         bool take = l == label;
         if (!take && l == 0 && ring > 0)
-          for (std::int64_t c = std::max<std::int64_t>(0, k - ring); c <= std::min(n[2] - 1, k + ring) && !take; ++c)
-            for (std::int64_t b = std::max<std::int64_t>(0, j - ring); b <= std::min(n[1] - 1, j + ring) && !take; ++b)
-              for (std::int64_t a = std::max<std::int64_t>(0, i - ring); a <= std::min(n[0] - 1, i + ring); ++a)
+          for (std::int64_t c = std::max<std::int64_t>(0, k - ring);
+               c <= std::min(n[2] - 1, k + ring) && !take; ++c)
+            for (std::int64_t b = std::max<std::int64_t>(0, j - ring);
+                 b <= std::min(n[1] - 1, j + ring) && !take; ++b)
+              for (std::int64_t a = std::max<std::int64_t>(0, i - ring); a <= std::min(n[0] - 1, i + ring);
+                   ++a)
                 if (lab.at(a, b, c) == label) {
                   take = true;
                   break;
@@ -186,12 +198,13 @@ Region bone_region(const LabelVolume& lab, int label, std::int64_t ring, const c
 }
 
 //! Continuous index box, in grid `to`, of the index box [lo, hi) of grid `from` mapped by t.
-void mapped_box(const Grid& from, const Index3& lo, const Index3& hi, const RigidTransform& t, const Grid& to, Vec3& qlo,
-                Vec3& qhi) {
+void mapped_box(const Grid& from, const Index3& lo, const Index3& hi, const RigidTransform& t, const Grid& to,
+                Vec3& qlo, Vec3& qhi) {
   qlo = Vec3::Constant(std::numeric_limits<double>::infinity());
   qhi = -qlo;
   for (int c = 0; c < 8; ++c) {
-    const Vec3 ijk(double(c & 1 ? hi[0] - 1 : lo[0]), double(c & 2 ? hi[1] - 1 : lo[1]), double(c & 4 ? hi[2] - 1 : lo[2]));
+    const Vec3 ijk(double(c & 1 ? hi[0] - 1 : lo[0]), double(c & 2 ? hi[1] - 1 : lo[1]),
+                   double(c & 4 ? hi[2] - 1 : lo[2]));
     const Vec3 q = to.to_index(t.apply(from.to_world(ijk)));
     qlo = qlo.cwiseMin(q);
     qhi = qhi.cwiseMax(q);
@@ -214,7 +227,8 @@ bool crop_box(const Grid& grid, const Region& own, const Grid& other_grid, const
   const Vec3 sp = grid.spacing();
   for (int d = 0; d < 3; ++d) {
     const double m = max_change_mm / sp[d] + 3;
-    if (!std::isfinite(qlo[d]) || !std::isfinite(qhi[d]) || qhi[d] + m < 0 || qlo[d] - m > double(grid.dims()[d] - 1))
+    if (!std::isfinite(qlo[d]) || !std::isfinite(qhi[d]) || qhi[d] + m < 0 ||
+        qlo[d] - m > double(grid.dims()[d] - 1))
       return false;
     lo[d] = std::min(lo[d], std::int64_t(std::floor(qlo[d] - m)));
     hi[d] = std::max(hi[d], std::int64_t(std::ceil(qhi[d] + m)) + 1);
@@ -281,8 +295,12 @@ class IntensityRefiner {
   IntensityRefiner(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
                    const ImageVolume& followup_image, const LabelVolume& followup_labels, int label,
                    const RigidTransform& initial, const IntensityRefinementOptions& o)
-      : bi_(baseline_image), fi_(followup_image), gb_(baseline_image.grid), gf_(followup_image.grid),
-        initial_(initial), o_(o) {
+      : bi_(baseline_image),
+        fi_(followup_image),
+        gb_(baseline_image.grid),
+        gf_(followup_image.grid),
+        initial_(initial),
+        o_(o) {
     check_options(o);
     if (!followup_image.grid.same_as(followup_labels.grid))
       throw InvalidInput("intensity refinement: follow-up image and mask are on different grids: " +
@@ -333,7 +351,8 @@ class IntensityRefiner {
     return true;
   }
 
-  // ---- stage: sampling. inv = T⁻¹ (follow-up → baseline); the follow-up intensities mapped by gain·v + offset.
+  // ---- stage: sampling. inv = T⁻¹ (follow-up → baseline); the follow-up intensities mapped by gain·v +
+  // offset.
   Samples sample(const RigidTransform& inv, double gain, double offset) const {
     Samples s;
     s.r.assign(n_, std::numeric_limits<double>::quiet_NaN());
@@ -341,27 +360,30 @@ class IntensityRefiner {
     s.q.assign(n_, Vec3::Zero());
     s.f.assign(n_, 0.0);
     const RigidTransform fwd = inv.inverse();
-    for_each_index(n_, o_.parallel, [&](std::size_t t) {
-      double v;
-      Vec3 gi;
-      if (t < nf_) {  // r = B(T⁻¹x) − (gain·F(x) + offset)
-        const Vec3 y = inv.apply(sf_.p[t]);
-        s.y[t] = y;
-        if (sample_keys(bc_, gb_.to_index(y), v, gi)) {
-          s.r[t] = v - (gain * sf_.v[t] + offset);
-          s.q[t] = bt_ * gi;
-          s.f[t] = -sf_.v[t];
-        }
-      } else {  // r = gain·F(T y) + offset − B(y); moving y by u in the baseline frame moves T y by R·u
-        const Vec3& y = sb_.p[t - nf_];
-        s.y[t] = y;
-        if (sample_keys(fc_, gf_.to_index(fwd.apply(y)), v, gi)) {
-          s.r[t] = gain * v + offset - sb_.v[t - nf_];
-          s.q[t] = -gain * (fwd.rotation.transpose() * (ft_ * gi));
-          s.f[t] = v;
-        }
-      }
-    }, 512);
+    for_each_index(
+        n_, o_.parallel,
+        [&](std::size_t t) {
+          double v;
+          Vec3 gi;
+          if (t < nf_) {  // r = B(T⁻¹x) − (gain·F(x) + offset)
+            const Vec3 y = inv.apply(sf_.p[t]);
+            s.y[t] = y;
+            if (sample_keys(bc_, gb_.to_index(y), v, gi)) {
+              s.r[t] = v - (gain * sf_.v[t] + offset);
+              s.q[t] = bt_ * gi;
+              s.f[t] = -sf_.v[t];
+            }
+          } else {  // r = gain·F(T y) + offset − B(y); moving y by u in the baseline frame moves T y by R·u
+            const Vec3& y = sb_.p[t - nf_];
+            s.y[t] = y;
+            if (sample_keys(fc_, gf_.to_index(fwd.apply(y)), v, gi)) {
+              s.r[t] = gain * v + offset - sb_.v[t - nf_];
+              s.q[t] = -gain * (fwd.rotation.transpose() * (ft_ * gi));
+              s.f[t] = v;
+            }
+          }
+        },
+        512);
     for (double r : s.r) s.sampled += std::isfinite(r) ? 1 : 0;
     return s;
   }
@@ -411,17 +433,17 @@ class IntensityRefiner {
         l.rmax = std::max(l.rmax, (s.y[t] - l.m).norm());
       }
     l.len = std::max(std::sqrt(rad2 / double(s.sampled)), 1e-9);
-    l.eq = internal::accumulate_normal_equations<8>(n_, kChunk, o_.parallel,
-                                                    [&](std::size_t t, Vec8& j, double& w, double& r) {
-      r = s.r[t];
-      if (!std::isfinite(r)) return false;
-      w = internal::tukey_weight(r / scale);
-      if (w == 0) return false;
-      internal::set_rigid_jacobian(j, s.y[t] - l.m, s.q[t], l.len);
-      j[6] = s.f[t];
-      j[7] = t < nf_ ? -1.0 : 1.0;
-      return true;
-    });
+    l.eq = internal::accumulate_normal_equations<8>(
+        n_, kChunk, o_.parallel, [&](std::size_t t, Vec8& j, double& w, double& r) {
+          r = s.r[t];
+          if (!std::isfinite(r)) return false;
+          w = internal::tukey_weight(r / scale);
+          if (w == 0) return false;
+          internal::set_rigid_jacobian(j, s.y[t] - l.m, s.q[t], l.len);
+          j[6] = s.f[t];
+          j[7] = t < nf_ ? -1.0 : 1.0;
+          return true;
+        });
     return l;
   }
 
@@ -488,7 +510,8 @@ class IntensityRefiner {
     res.change_deg = rotation_angle_deg(res.refined, initial_);
 
     std::vector<std::string> why;
-    if (!res.converged) why.push_back("did not converge in " + std::to_string(o_.max_iterations) + " iterations");
+    if (!res.converged)
+      why.push_back("did not converge in " + std::to_string(o_.max_iterations) + " iterations");
     if (res.sampled_fraction < 0.5)
       why.push_back("only " + format_number(100 * res.sampled_fraction) + " % of the region sampled");
     const double c0 = cost_of(s0_, scale_), c1 = cost_of(s_, scale_);
@@ -513,25 +536,28 @@ class IntensityRefiner {
   const Grid &gb_, &gf_;
   const RigidTransform initial_;
   const IntensityRefinementOptions& o_;
-  Region rf_, rb_;                  // follow-up region; baseline region (symmetric only)
-  Crop fc_, bc_;                    // smoothed crops of the follow-up and baseline images
-  Side sf_, sb_;                    // the follow-up and baseline sides of the cost
-  std::size_t nf_ = 0, n_ = 0;      // follow-up samples; all samples (follow-up first)
-  Mat3 bt_, ft_;                    // index → world gradient maps of the baseline and follow-up grids
-  std::vector<Vec3> cf_, cb_;       // region box corners, for the settle test
-  RigidTransform inv0_, inv_;       // T⁻¹ at the start and now
-  double gain_ = 1, offset_ = 0;    // follow-up map now
-  double scale_ = 0;                // Tukey scale of the last step
-  Samples s0_, s_;                  // samples at the start and now
+  Region rf_, rb_;                // follow-up region; baseline region (symmetric only)
+  Crop fc_, bc_;                  // smoothed crops of the follow-up and baseline images
+  Side sf_, sb_;                  // the follow-up and baseline sides of the cost
+  std::size_t nf_ = 0, n_ = 0;    // follow-up samples; all samples (follow-up first)
+  Mat3 bt_, ft_;                  // index → world gradient maps of the baseline and follow-up grids
+  std::vector<Vec3> cf_, cb_;     // region box corners, for the settle test
+  RigidTransform inv0_, inv_;     // T⁻¹ at the start and now
+  double gain_ = 1, offset_ = 0;  // follow-up map now
+  double scale_ = 0;              // Tukey scale of the last step
+  Samples s0_, s_;                // samples at the start and now
 };
 
 }  // namespace
 
-IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
-                                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
-                                                 int label, const RigidTransform& initial,
+IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image,
+                                                 const LabelVolume& baseline_labels,
+                                                 const ImageVolume& followup_image,
+                                                 const LabelVolume& followup_labels, int label,
+                                                 const RigidTransform& initial,
                                                  const IntensityRefinementOptions& options) {
-  return IntensityRefiner(baseline_image, baseline_labels, followup_image, followup_labels, label, initial, options)
+  return IntensityRefiner(baseline_image, baseline_labels, followup_image, followup_labels, label, initial,
+                          options)
       .run();
 }
 

@@ -1,6 +1,5 @@
 // internal/gaussian_smoothing.h against a brute-force 3D convolution, both borders and both precisions.
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <cstdint>
 #include <random>
@@ -15,7 +14,8 @@ using internal::SmoothingSum;
 namespace {
 
 //! Σ_{a,b,c} w0_a w1_b w2_c · x(i + a, j + b, k + c), in long double, beyond the array zero or clamped.
-std::vector<double> brute_force(const std::vector<float>& x, const Index3& n, const Vec3& sigma, SmoothingBorder border) {
+std::vector<double> brute_force(const std::vector<float>& x, const Index3& n, const Vec3& sigma,
+                                SmoothingBorder border) {
   std::vector<double> w[3];
   for (int d = 0; d < 3; ++d) w[d] = internal::gaussian_kernel(sigma[d]);
   const int r0 = int(w[0].size() / 2), r1 = int(w[1].size() / 2), r2 = int(w[2].size() / 2);
@@ -37,7 +37,8 @@ std::vector<double> brute_force(const std::vector<float>& x, const Index3& n, co
               bool inside;
               const long double v = at(i + a, j + b, k + c, inside);
               if (!inside && border == SmoothingBorder::Zero) continue;
-              s += (long double)w[0][std::size_t(a + r0)] * w[1][std::size_t(b + r1)] * w[2][std::size_t(c + r2)] * v;
+              s += (long double)w[0][std::size_t(a + r0)] * w[1][std::size_t(b + r1)] *
+                   w[2][std::size_t(c + r2)] * v;
             }
         out[std::size_t(i + n[0] * (j + n[1] * k))] = double(s);
       }
@@ -66,7 +67,8 @@ TEST_CASE("gaussian smoothing: the kernel", "[gaussian_smoothing]") {
     CHECK(sum == Approx(1.0).epsilon(1e-15));
     for (int t = -r; t <= r; ++t) {
       CHECK(w[std::size_t(t + r)] == w[std::size_t(r - t)]);
-      CHECK(w[std::size_t(t + r)] / w[std::size_t(r)] == Approx(std::exp(-0.5 * t * t / (sigma * sigma))).epsilon(1e-14));
+      CHECK(w[std::size_t(t + r)] / w[std::size_t(r)] ==
+            Approx(std::exp(-0.5 * t * t / (sigma * sigma))).epsilon(1e-14));
     }
   }
 }
@@ -80,7 +82,8 @@ TEST_CASE("gaussian smoothing: equals the brute-force 3D convolution", "[gaussia
       for (SmoothingSum sum : {SmoothingSum::Float, SmoothingSum::Double}) {
         std::vector<float> y = x;
         internal::gaussian_smooth(y, n, sigma, border, sum, false);
-        // Float sums: ≤ ~25 terms of ≤ 1 per axis in float, three axes; double sums round to float once per axis.
+        // Float sums: ≤ ~25 terms of ≤ 1 per axis in float, three axes; double sums round to float once per
+        // axis.
         const double tol = sum == SmoothingSum::Float ? 2e-6 : 4e-7;
         double worst = 0;
         for (std::size_t t = 0; t < y.size(); ++t) worst = std::max(worst, std::abs(double(y[t]) - ref[t]));
@@ -90,10 +93,12 @@ TEST_CASE("gaussian smoothing: equals the brute-force 3D convolution", "[gaussia
     }
 }
 
-TEST_CASE("gaussian smoothing: a constant field stays constant with the replicated border only", "[gaussian_smoothing]") {
+TEST_CASE("gaussian smoothing: a constant field stays constant with the replicated border only",
+          "[gaussian_smoothing]") {
   const Index3 n{8, 8, 8};
   std::vector<float> rep(512, 3.0f), zero(512, 3.0f);
-  internal::gaussian_smooth(rep, n, Vec3(1.5, 1.5, 1.5), SmoothingBorder::Replicate, SmoothingSum::Double, false);
+  internal::gaussian_smooth(rep, n, Vec3(1.5, 1.5, 1.5), SmoothingBorder::Replicate, SmoothingSum::Double,
+                            false);
   internal::gaussian_smooth(zero, n, Vec3(1.5, 1.5, 1.5), SmoothingBorder::Zero, SmoothingSum::Double, false);
   for (float v : rep) CHECK(v == Approx(3.0).epsilon(1e-6));
   // A corner sees the centre and one side of each axis' kernel (radius 5 < 8).

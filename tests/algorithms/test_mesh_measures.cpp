@@ -1,9 +1,9 @@
 // internal/mesh_measures.h: triangle and per-vertex areas, enclosed volumes, against CGAL's PMP and exact
 // (integer-coordinate) shapes; surface_stats and vertex_areas on a mesh that is not triangulated.
-#include <catch2/catch.hpp>
-
 #include <CGAL/Polygon_mesh_processing/measure.h>
 #include <CGAL/Polygon_mesh_processing/orientation.h>
+
+#include <catch2/catch.hpp>
 #include <cmath>
 
 #include "algorithms/synthetic_shapes.h"
@@ -23,8 +23,10 @@ Mesh box_mesh(double a, double b, double c, const Vec3& shift = Vec3::Zero()) {
   Mesh m;
   VertexIndex v[8];
   for (int k = 0; k < 8; ++k)
-    v[k] = m.add_vertex(Point3(shift.x() + (k & 1 ? a : 0), shift.y() + (k & 2 ? b : 0), shift.z() + (k & 4 ? c : 0)));
-  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+    v[k] = m.add_vertex(
+        Point3(shift.x() + (k & 1 ? a : 0), shift.y() + (k & 2 ? b : 0), shift.z() + (k & 4 ? c : 0)));
+  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                           {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
   for (const auto& q : quads) {
     m.add_face(v[q[0]], v[q[1]], v[q[2]]);
     m.add_face(v[q[0]], v[q[2]], v[q[3]]);
@@ -34,7 +36,8 @@ Mesh box_mesh(double a, double b, double c, const Vec3& shift = Vec3::Zero()) {
 
 }  // namespace
 
-TEST_CASE("mesh measures: with the first corner at the source, areas are PMP's to the last bit", "[mesh_measures]") {
+TEST_CASE("mesh measures: with the first corner at the source, areas are PMP's to the last bit",
+          "[mesh_measures]") {
   const Mesh m = test::star_mesh(12, test::bone_radius(), Vec3(120.5, -80.25, 33.0));
   const internal::MeshTriangles mt = internal::mesh_triangles(m, internal::FirstCorner::Source, "test");
   REQUIRE(mt.tri.size() == m.number_of_faces());

@@ -1,10 +1,9 @@
 // internal/robust_gauss_newton.h: the normal equations against a direct product, the eigenvector solve
 // against closed-form (pseudo-inverse) least squares, the rigid increment against Rodrigues' formula, and
 // the whole step recovering a known rigid motion of a point-to-plane problem.
-#include <catch2/catch.hpp>
-
 #include <Eigen/QR>
 #include <Eigen/SVD>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <random>
 
@@ -62,7 +61,8 @@ TEST_CASE("robust Gauss-Newton: weights", "[robust_gauss_newton]") {
   CHECK(internal::huber_weight(-4.0) == 0.25);
 }
 
-TEST_CASE("robust Gauss-Newton: normal equations equal JᵀWJ and JᵀWr; chunks and threads", "[robust_gauss_newton]") {
+TEST_CASE("robust Gauss-Newton: normal equations equal JᵀWJ and JᵀWr; chunks and threads",
+          "[robust_gauss_newton]") {
   const Problem p = random_problem(10007, 8, 3);
   const Eigen::MatrixXd a = p.j.transpose() * p.w.asDiagonal() * p.j;
   const Eigen::VectorXd b = p.j.transpose() * (p.w.array() * p.r.array()).matrix();
@@ -77,7 +77,8 @@ TEST_CASE("robust Gauss-Newton: normal equations equal JᵀWJ and JᵀWr; chunks
   CHECK((chunked.a - serial.a).cwiseAbs().maxCoeff() <= 1e-10 * a.cwiseAbs().maxCoeff());
   // Rows left out count for nothing.
   const auto even = internal::accumulate_normal_equations<8>(
-      std::size_t(p.j.rows()), 0, false, [&](std::size_t t, Eigen::Matrix<double, 8, 1>& row, double& w, double& r) {
+      std::size_t(p.j.rows()), 0, false,
+      [&](std::size_t t, Eigen::Matrix<double, 8, 1>& row, double& w, double& r) {
         if (t % 2) return false;
         row = p.j.row(Eigen::Index(t)).transpose();
         w = p.w[Eigen::Index(t)];
@@ -101,7 +102,8 @@ TEST_CASE("robust Gauss-Newton: the solve is weighted least squares, minimum-nor
     const auto eq = accumulate<6>(p, 0, false);
     int kept = -1;
     const Vec6 z = internal::solve_nondegenerate(eq.a, eq.b, 1e-6, kept);
-    const Eigen::VectorXd ref = (sw.asDiagonal() * p.j).colPivHouseholderQr().solve(-(sw.array() * p.r.array()).matrix());
+    const Eigen::VectorXd ref =
+        (sw.asDiagonal() * p.j).colPivHouseholderQr().solve(-(sw.array() * p.r.array()).matrix());
     CHECK(kept == 6);
     CHECK((z - ref).norm() <= 1e-12 * ref.norm());
     // The dynamic-size instantiation (register_intensity's) gives the same step.
@@ -126,13 +128,15 @@ TEST_CASE("robust Gauss-Newton: the solve is weighted least squares, minimum-nor
     CHECK(std::abs(z[1] - z[4]) <= 1e-12 * z.norm());
     // Nothing at all: no step.
     int k0 = -1;
-    const Vec6 z0 = internal::solve_nondegenerate(Eigen::Matrix<double, 6, 6>::Zero().eval(), Vec6::Zero().eval(), 1e-4, k0);
+    const Vec6 z0 = internal::solve_nondegenerate(Eigen::Matrix<double, 6, 6>::Zero().eval(),
+                                                  Vec6::Zero().eval(), 1e-4, k0);
     CHECK(k0 == 0);
     CHECK(z0.isZero(0));
   }
 }
 
-TEST_CASE("robust Gauss-Newton: the rigid increment is the exact rotation about the centre", "[robust_gauss_newton]") {
+TEST_CASE("robust Gauss-Newton: the rigid increment is the exact rotation about the centre",
+          "[robust_gauss_newton]") {
   const Vec3 c(12.0, -3.0, 40.0), omega(0.02, -0.05, 0.03), delta(0.4, 0.1, -0.7);
   const double len = 25.0;
   Vec6 z;
@@ -161,7 +165,8 @@ TEST_CASE("robust Gauss-Newton: point-to-plane steps recover a known rigid motio
   // that T puts every x_i on its plane. 5 % gross outliers, 5 mm off their plane, get Tukey weight 0.
   std::mt19937 g(17);
   std::normal_distribution<double> nd;
-  const RigidTransform truth = RigidTransform::about_point(Vec3(0.3, -0.8, 0.5), 0.12, Vec3(5, 6, 7), Vec3(1.5, -0.8, 2.2));
+  const RigidTransform truth =
+      RigidTransform::about_point(Vec3(0.3, -0.8, 0.5), 0.12, Vec3(5, 6, 7), Vec3(1.5, -0.8, 2.2));
   const RigidTransform inv = truth.inverse();
   const int n = 2000;
   std::vector<Vec3> x(n), q(n), nrm(n);
@@ -180,13 +185,13 @@ TEST_CASE("robust Gauss-Newton: point-to-plane steps recover a known rigid motio
     Vec3 c = Vec3::Zero();
     for (int i = 0; i < n; ++i) c += (xt[i] = T.apply(x[i]));
     c /= double(n);
-    const auto eq = internal::accumulate_normal_equations<6>(std::size_t(n), 256, true,
-                                                             [&](std::size_t i, Vec6& j, double& w, double& r) {
-      r = (xt[i] - q[i]).dot(nrm[i]);
-      w = internal::tukey_weight(r / 2.0);
-      internal::set_rigid_jacobian(j, xt[i] - c, nrm[i], 20.0);
-      return w > 0;
-    });
+    const auto eq = internal::accumulate_normal_equations<6>(
+        std::size_t(n), 256, true, [&](std::size_t i, Vec6& j, double& w, double& r) {
+          r = (xt[i] - q[i]).dot(nrm[i]);
+          w = internal::tukey_weight(r / 2.0);
+          internal::set_rigid_jacobian(j, xt[i] - c, nrm[i], 20.0);
+          return w > 0;
+        });
     int kept = 0;
     const Vec6 z = internal::solve_nondegenerate(eq.a, eq.b, 1e-6, kept);
     REQUIRE(kept == 6);

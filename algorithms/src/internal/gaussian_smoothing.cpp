@@ -40,8 +40,10 @@ void smooth_axis(const std::vector<float>& in, std::vector<float>& out, const In
       const float* line = in.data() + o * len * inner;
       float* dst = out.data() + row * inner;
       Acc* acc;
-      if constexpr (std::is_same_v<Acc, float>) acc = dst;
-      else acc = scratch.data();
+      if constexpr (std::is_same_v<Acc, float>)
+        acc = dst;
+      else
+        acc = scratch.data();
       std::fill(acc, acc + inner, Acc(0));
       for (std::int64_t u = -r; u <= r; ++u) {
         std::int64_t s = t + u;

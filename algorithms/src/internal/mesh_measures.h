@@ -63,7 +63,8 @@ inline double add_vertex_areas(const std::vector<Vec3>& point, const std::vector
 //! Enclosed (signed) volume of a closed, outward-oriented triangle surface, mm³:
 //! Σ (a − ref)·((b − ref) × (c − ref)) / 6 over the triangles in order. Every ref gives the same volume up
 //! to rounding; a point of the surface conditions the sum better than the origin far away.
-inline double enclosed_volume(const std::vector<Vec3>& point, const std::vector<Triangle>& tri, const Vec3& ref) {
+inline double enclosed_volume(const std::vector<Vec3>& point, const std::vector<Triangle>& tri,
+                              const Vec3& ref) {
   double v6 = 0.0;
   for (const Triangle& t : tri) v6 += signed_volume6(point[t[0]] - ref, point[t[1]] - ref, point[t[2]] - ref);
   return v6 / 6.0;

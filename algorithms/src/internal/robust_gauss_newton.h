@@ -113,7 +113,8 @@ RigidIncrement rigid_increment(const Vector& z, double len, const Vec3& c) {
   RigidIncrement inc;
   const Vec3 omega = z.template head<3>() / len, delta = z.template segment<3>(3);
   inc.angle_rad = omega.norm();
-  if (inc.angle_rad > 0) inc.transform.rotation = Eigen::AngleAxisd(inc.angle_rad, omega / inc.angle_rad).toRotationMatrix();
+  if (inc.angle_rad > 0)
+    inc.transform.rotation = Eigen::AngleAxisd(inc.angle_rad, omega / inc.angle_rad).toRotationMatrix();
   inc.transform.translation = c + delta - inc.transform.rotation * c;
   inc.shift_mm = delta.norm();
   return inc;

@@ -38,7 +38,7 @@ struct SurfaceArrays {
   std::vector<std::uint32_t> compact;  // std::size_t(vertex descriptor) → compact i
   std::vector<Vec3> face_normal;       // std::size_t(face descriptor) → unit normal (0: degenerate)
   std::vector<Triangle> tri;           // faces as compact vertex triples, FirstCorner::Source
-  std::vector<FaceIndex> face;                    // compact face → descriptor
+  std::vector<FaceIndex> face;         // compact face → descriptor
   double area_mm2 = 0.0;
   std::int64_t border_edges = 0;
 };
@@ -67,7 +67,8 @@ inline SurfaceArrays make_surface_arrays(const Mesh& m, const std::string& what,
   s.face.reserve(m.number_of_faces());
   for (FaceIndex f : m.faces()) {
     const std::array<VertexIndex, 3> v = face_triangle(m, f, FirstCorner::Source, what);
-    const Triangle t{s.compact[std::size_t(v[0])], s.compact[std::size_t(v[1])], s.compact[std::size_t(v[2])]};
+    const Triangle t{s.compact[std::size_t(v[0])], s.compact[std::size_t(v[1])],
+                     s.compact[std::size_t(v[2])]};
     const Vec3 n = (s.point[t[1]] - s.point[t[0]]).cross(s.point[t[2]] - s.point[t[0]]);
     const double a = triangle_area(s.point[t[0]], s.point[t[1]], s.point[t[2]]);  // ½|n|
     if (a > 0.0) s.face_normal[std::size_t(f)] = n / (2.0 * a);
