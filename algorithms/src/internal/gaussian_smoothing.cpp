@@ -33,10 +33,32 @@ void smooth_axis(const std::vector<float>& in, std::vector<float>& out, const In
   const std::int64_t inner = axis == 0 ? 1 : axis == 1 ? n[0] : n[0] * n[1];
   const std::int64_t rows = n[0] * n[1] * n[2] / inner;  // outer × len
   const std::vector<Acc> wa(w.begin(), w.end());
+  // Rows r0…r1−1, (o, t) stepped along without divisions.
   auto run = [&](std::int64_t r0, std::int64_t r1) {
+    std::int64_t o = r0 / len, t = r0 % len;
+    if (inner == 1) {  // x: one value per row
+      for (std::int64_t row = r0; row < r1; ++row) {
+        const float* line = in.data() + o * len;
+        Acc acc = 0;
+        if (t >= r && t + r < len) {
+          for (std::int64_t u = -r; u <= r; ++u) acc += wa[std::size_t(u + r)] * Acc(line[t + u]);
+        } else {
+          for (std::int64_t u = -r; u <= r; ++u) {
+            std::int64_t s = t + u;
+            if (s < 0 || s >= len) {
+              if (border == SmoothingBorder::Zero) continue;
+              s = std::clamp<std::int64_t>(s, 0, len - 1);
+            }
+            acc += wa[std::size_t(u + r)] * Acc(line[s]);
+          }
+        }
+        out[std::size_t(row)] = float(acc);
+        if (++t == len) t = 0, ++o;
+      }
+      return;
+    }
     std::vector<Acc> scratch(std::is_same_v<Acc, float> ? 0 : std::size_t(inner));
     for (std::int64_t row = r0; row < r1; ++row) {
-      const std::int64_t o = row / len, t = row % len;
       const float* line = in.data() + o * len * inner;
       float* dst = out.data() + row * inner;
       Acc* acc;
@@ -57,6 +79,7 @@ void smooth_axis(const std::vector<float>& in, std::vector<float>& out, const In
       }
       if constexpr (!std::is_same_v<Acc, float>)
         for (std::int64_t q = 0; q < inner; ++q) dst[q] = float(acc[q]);
+      if (++t == len) t = 0, ++o;
     }
   };
   const std::int64_t grain = std::max<std::int64_t>(1, 4096 / inner);  // ≥ 4096 outputs per task
