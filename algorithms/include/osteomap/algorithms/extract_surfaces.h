@@ -72,6 +72,7 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
 std::vector<int> labels_present(const LabelVolume& labels);
 
 //! Surface statistics of any closed mesh (voxel fields left zero).
+//! \throw InvalidInput on a face that is not a triangle ("surface_stats: face N is not a triangle").
 SurfaceStats surface_stats(const Mesh& mesh);
 
 }  // namespace osteomap
