@@ -1,12 +1,12 @@
 #include "osteomap/algorithms/extract_surfaces.h"
 
+#include <CGAL/Polygon_mesh_processing/remesh.h>
+#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Count_ratio_stop_predicate.h>
+#include <CGAL/Surface_mesh_simplification/edge_collapse.h>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
-#include <CGAL/Polygon_mesh_processing/remesh.h>
-#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Count_ratio_stop_predicate.h>
-#include <CGAL/Surface_mesh_simplification/edge_collapse.h>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -14,7 +14,9 @@
 #include <numeric>
 #include <stdexcept>
 
+#include "internal/gaussian_smoothing.h"
 #include "internal/mc_table.h"
+#include "internal/mesh_measures.h"
 #include "internal/union_find.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -54,8 +56,8 @@ std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
         const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(0, j, k))];
         std::int64_t i = 0;
         while (i < nx) {
-          while (i + 8 <= nx && (row[i] | row[i + 1] | row[i + 2] | row[i + 3] | row[i + 4] | row[i + 5] | row[i + 6] |
-                                 row[i + 7]) == 0)
+          while (i + 8 <= nx && (row[i] | row[i + 1] | row[i + 2] | row[i + 3] | row[i + 4] | row[i + 5] |
+                                 row[i + 6] | row[i + 7]) == 0)
             i += 8;
           if (i == nx) break;
           const std::int32_t l = row[i];
@@ -79,50 +81,16 @@ std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
 // ---------------------------------------------------------------------------------------------------------
 // The clamped scalar field of one label on its padded crop.
 struct Field {
-  Index3 lo;                    // volume index of crop voxel (0,0,0); may be negative (virtual padding)
-  Index3 n;                     // crop size
-  std::vector<float> f;         // field value, ≥ ½+m inside, ≤ ½−m outside
+  Index3 lo;                     // volume index of crop voxel (0,0,0); may be negative (virtual padding)
+  Index3 n;                      // crop size
+  std::vector<float> f;          // field value, ≥ ½+m inside, ≤ ½−m outside
   std::vector<std::uint8_t> in;  // 1 where the voxel belongs to the label
   std::int64_t lin(std::int64_t i, std::int64_t j, std::int64_t k) const { return i + n[0] * (j + n[1] * k); }
 };
 
-std::vector<float> gaussian_kernel(double sigma) {
-  const int r = int(std::ceil(3.0 * sigma));
-  std::vector<float> w(std::size_t(2 * r + 1));
-  double sum = 0.0;
-  for (int t = -r; t <= r; ++t) sum += std::exp(-0.5 * t * t / (sigma * sigma));
-  for (int t = -r; t <= r; ++t) w[std::size_t(t + r)] = float(std::exp(-0.5 * t * t / (sigma * sigma)) / sum);
-  return w;
-}
-
-// Convolves along one axis, treating values beyond the crop as zero. The data are seen as
-// [outer][len][inner] with inner = the axis stride; for y and z the inner loop runs over contiguous rows
-// or planes (vectorised), for x over one line at a time.
-void blur_axis(std::vector<float>& data, std::vector<float>& tmp, const Index3& n, int axis,
-               const std::vector<float>& w) {
-  const std::int64_t r = std::int64_t(w.size() / 2);
-  const std::int64_t len = n[std::size_t(axis)];
-  const std::int64_t inner = axis == 0 ? 1 : axis == 1 ? n[0] : n[0] * n[1];
-  const std::int64_t outer = n[0] * n[1] * n[2] / (len * inner);
-  tmp.assign(data.size(), 0.f);
-  for (std::int64_t o = 0; o < outer; ++o) {
-    const float* in = data.data() + o * len * inner;
-    float* out = tmp.data() + o * len * inner;
-    for (std::int64_t t = 0; t < len; ++t) {
-      const std::int64_t a = std::max<std::int64_t>(0, t - r), b = std::min<std::int64_t>(len - 1, t + r);
-      float* dst = out + t * inner;
-      for (std::int64_t u = a; u <= b; ++u) {
-        const float wu = w[std::size_t(u - t + r)];
-        const float* src = in + u * inner;
-        for (std::int64_t q = 0; q < inner; ++q) dst[q] += wu * src[q];
-      }
-    }
-  }
-  data.swap(tmp);
-}
-
 Field make_field(const LabelVolume& v, int label, const LabelBox& box, const ExtractSurfacesOptions& o) {
-  const std::int64_t pad = 1 + (o.smoothing_sigma_vox > 0 ? std::int64_t(std::ceil(3.0 * o.smoothing_sigma_vox)) : 0);
+  const std::int64_t pad =
+      1 + (o.smoothing_sigma_vox > 0 ? std::int64_t(std::ceil(3.0 * o.smoothing_sigma_vox)) : 0);
   Field fd;
   for (int d = 0; d < 3; ++d) {
     fd.lo[std::size_t(d)] = box.lo[std::size_t(d)] - pad;
@@ -133,7 +101,8 @@ Field make_field(const LabelVolume& v, int label, const LabelBox& box, const Ext
   fd.f.assign(total, 0.f);
   for (std::int64_t k = pad; k < fd.n[2] - pad; ++k)
     for (std::int64_t j = pad; j < fd.n[1] - pad; ++j) {
-      const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(fd.lo[0] + pad, fd.lo[1] + j, fd.lo[2] + k))];
+      const std::int32_t* row =
+          &v.data[std::size_t(v.grid.linear_index(fd.lo[0] + pad, fd.lo[1] + j, fd.lo[2] + k))];
       const std::int64_t base = fd.lin(0, j, k);
       for (std::int64_t i = pad; i < fd.n[0] - pad; ++i)
         if (row[i - pad] == label) {
@@ -141,13 +110,13 @@ Field make_field(const LabelVolume& v, int label, const LabelBox& box, const Ext
           fd.f[std::size_t(base + i)] = 1.f;
         }
     }
-  if (o.smoothing_sigma_vox > 0) {
-    const auto w = gaussian_kernel(o.smoothing_sigma_vox);
-    std::vector<float> tmp;
-    for (int axis = 0; axis < 3; ++axis) blur_axis(fd.f, tmp, fd.n, axis, w);
-  }
+  // Zero beyond the crop, which is padded by the kernel radius: the same as smoothing the whole volume.
+  if (o.smoothing_sigma_vox > 0)
+    internal::gaussian_smooth(fd.f, fd.n, Vec3::Constant(o.smoothing_sigma_vox),
+                              internal::SmoothingBorder::Zero, internal::SmoothingSum::Float, false);
   const float hi = float(0.5 + o.clamp_margin), lo = float(0.5 - o.clamp_margin);
-  for (std::size_t t = 0; t < total; ++t) fd.f[t] = fd.in[t] ? std::max(fd.f[t], hi) : std::min(std::max(fd.f[t], 0.f), lo);
+  for (std::size_t t = 0; t < total; ++t)
+    fd.f[t] = fd.in[t] ? std::max(fd.f[t], hi) : std::min(std::max(fd.f[t], 0.f), lo);
   return fd;
 }
 
@@ -246,7 +215,8 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
           for (std::uint8_t e : loop) {
             const int a = internal::kEdgeCorners[e][0];
             const int axis = e / 4;
-            const std::int64_t corner = base + (a & 1) * step[0] + ((a >> 1) & 1) * step[1] + ((a >> 2) & 1) * step[2];
+            const std::int64_t corner =
+                base + (a & 1) * step[0] + ((a >> 1) & 1) * step[1] + ((a >> 2) & 1) * step[2];
             ids.push_back(std::uint32_t(edge_vertex[std::size_t(axis)][std::size_t(corner)]));
           }
           if (ids.size() == 3) {
@@ -285,8 +255,6 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
   return s;
 }
 
-double signed_volume6(const Vec3& a, const Vec3& b, const Vec3& c) { return a.dot(b.cross(c)); }
-
 // The iso-level c in [lo, hi] at which the enclosed volume equals `target` (mm³), or the bound nearest to it.
 // 6·V(c) = Σ det(p1(c), p2(c), p3(c)) is a cubic polynomial in c (each p is affine in c): its coefficients
 // are accumulated in one pass, then the root is found by bisection (V decreases as c grows).
@@ -294,14 +262,14 @@ double volume_preserving_iso(const IsoSoup& s, double target, double lo, double 
   if (s.triangles.empty()) return 0.5;
   const Vec3 ref = s.base[s.triangles[0][0]] + 0.5 * s.slope[s.triangles[0][0]];  // for conditioning
   double k[4] = {0, 0, 0, 0};
-  auto det = [](const Vec3& a, const Vec3& b, const Vec3& c) { return a.dot(b.cross(c)); };
+  using internal::signed_volume6;
   for (const auto& t : s.triangles) {
     const Vec3 a1 = s.base[t[0]] - ref, a2 = s.base[t[1]] - ref, a3 = s.base[t[2]] - ref;
     const Vec3 &b1 = s.slope[t[0]], &b2 = s.slope[t[1]], &b3 = s.slope[t[2]];
-    k[0] += det(a1, a2, a3);
-    k[1] += det(b1, a2, a3) + det(a1, b2, a3) + det(a1, a2, b3);
-    k[2] += det(b1, b2, a3) + det(b1, a2, b3) + det(a1, b2, b3);
-    k[3] += det(b1, b2, b3);
+    k[0] += signed_volume6(a1, a2, a3);
+    k[1] += signed_volume6(b1, a2, a3) + signed_volume6(a1, b2, a3) + signed_volume6(a1, a2, b3);
+    k[2] += signed_volume6(b1, b2, a3) + signed_volume6(b1, a2, b3) + signed_volume6(a1, b2, b3);
+    k[3] += signed_volume6(b1, b2, b3);
   }
   auto vol = [&](double c) { return (k[0] + c * (k[1] + c * (k[2] + c * k[3]))) / 6.0; };
   if (vol(lo) <= target) return lo;
@@ -324,7 +292,8 @@ struct EdgeRelaxation {
 
   EdgeRelaxation(const IsoSoup& soup, const Soup& start) : s(soup), t(soup.edge_vertices) {
     for (std::size_t v = 0; v < t.size(); ++v)
-      t[v] = std::clamp((start.points[v] - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps, 1 - eps);
+      t[v] = std::clamp((start.points[v] - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps,
+                        1 - eps);
   }
   void positions(const std::vector<double>& tv, std::vector<Vec3>& p) const {
     p.resize(s.base.size());
@@ -358,7 +327,8 @@ struct EdgeRelaxation {
         Vec3 m = Vec3::Zero();
         for (std::uint32_t q = begin[v]; q < begin[v + 1]; ++q) m += p[nb[q]];
         m /= double(begin[v + 1] - begin[v]);
-        const double target = std::clamp((m - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps, 1 - eps);
+        const double target =
+            std::clamp((m - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps, 1 - eps);
         next[v] = t[v] + lambda * (target - t[v]);
       }
       t.swap(next);
@@ -366,10 +336,7 @@ struct EdgeRelaxation {
   }
   double volume(const std::vector<double>& tv, std::vector<Vec3>& p) const {
     positions(tv, p);
-    const Vec3 ref = p.empty() ? Vec3::Zero() : p[0];
-    double v6 = 0;
-    for (const auto& tr : s.triangles) v6 += (p[tr[0]] - ref).dot((p[tr[1]] - ref).cross(p[tr[2]] - ref));
-    return v6 / 6.0;
+    return internal::enclosed_volume(p, s.triangles, p.empty() ? Vec3::Zero() : p[0]);
   }
   std::vector<double> shifted(double delta) const {
     std::vector<double> out(t.size());
@@ -425,9 +392,11 @@ void keep_largest_component(Soup& s) {
     uf.unite(t[0], t[2]);
   }
   std::map<std::size_t, double> vol;
-  for (const auto& t : s.triangles) vol[uf.find(t[0])] += signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
+  for (const auto& t : s.triangles)
+    vol[uf.find(t[0])] += internal::signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
   if (vol.size() <= 1) return;
-  const auto best = std::max_element(vol.begin(), vol.end(), [](auto& a, auto& b) { return a.second < b.second; })->first;
+  const auto best =
+      std::max_element(vol.begin(), vol.end(), [](auto& a, auto& b) { return a.second < b.second; })->first;
   std::vector<std::int64_t> remap(s.points.size(), -1);
   Soup out;
   for (const auto& t : s.triangles) {
@@ -460,7 +429,8 @@ std::shared_ptr<Mesh> to_mesh(const Soup& s, int label) {
   std::vector<std::uint32_t> fill(offset.begin(), offset.end() - 1);
   std::vector<std::uint32_t> out_slot(3 * nf);  // CSR position → directed edge slot 3f + c (edge t[c]→t[c+1])
   for (std::size_t f = 0; f < nf; ++f)
-    for (int c = 0; c < 3; ++c) out_slot[fill[s.triangles[f][std::size_t(c)]]++] = std::uint32_t(3 * f + std::size_t(c));
+    for (int c = 0; c < 3; ++c)
+      out_slot[fill[s.triangles[f][std::size_t(c)]]++] = std::uint32_t(3 * f + std::size_t(c));
   auto target = [&](std::uint32_t slot) { return s.triangles[slot / 3][(slot % 3 + 1) % 3]; };
   auto source = [&](std::uint32_t slot) { return s.triangles[slot / 3][slot % 3]; };
 
@@ -517,7 +487,8 @@ void postprocess(Mesh& mesh, const ExtractSurfacesOptions& o) {
 
 void validate(const ExtractSurfacesOptions& o) {
   if (!(o.smoothing_sigma_vox >= 0.0 && o.smoothing_sigma_vox <= 5.0))
-    throw InvalidInput("smoothing sigma must be in [0, 5] voxels, got " + std::to_string(o.smoothing_sigma_vox));
+    throw InvalidInput("smoothing sigma must be in [0, 5] voxels, got " +
+                       std::to_string(o.smoothing_sigma_vox));
   if (!(o.clamp_margin > 0.0 && o.clamp_margin < 0.5))
     throw InvalidInput("clamp margin must be in (0, 0.5), got " + std::to_string(o.clamp_margin));
   if (!(o.decimate_ratio > 0.0 && o.decimate_ratio <= 1.0))
@@ -539,26 +510,20 @@ SurfaceStats surface_stats(const Mesh& mesh) {
   SurfaceStats st;
   st.vertices = std::int64_t(mesh.number_of_vertices());
   st.faces = std::int64_t(mesh.number_of_faces());
+  const internal::MeshTriangles mt =
+      internal::mesh_triangles(mesh, internal::FirstCorner::Target, "surface_stats");
   internal::UnionFind uf(mesh.num_vertices());
-  double area = 0.0, vol6 = 0.0;
-  for (auto f : mesh.faces()) {
-    std::array<Vec3, 3> p;
-    std::array<std::size_t, 3> id;
-    int c = 0;
-    for (auto v : vertices_around_face(mesh.halfedge(f), mesh)) {
-      const auto& q = mesh.point(v);
-      id[std::size_t(c)] = std::size_t(v);
-      p[std::size_t(c++)] = Vec3(q.x(), q.y(), q.z());
-    }
-    uf.unite(id[0], id[1]);
-    uf.unite(id[0], id[2]);
-    area += 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).norm();
-    vol6 += signed_volume6(p[0], p[1], p[2]);
+  double area = 0.0;
+  for (const internal::Triangle& t : mt.tri) {
+    uf.unite(t[0], t[1]);
+    uf.unite(t[0], t[2]);
+    area += internal::triangle_area(mt.point[t[0]], mt.point[t[1]], mt.point[t[2]]);
   }
+  const double volume = internal::enclosed_volume(mt.point, mt.tri, Vec3::Zero());
   std::map<std::size_t, int> comps;
   for (auto v : mesh.vertices()) comps.emplace(uf.find(std::size_t(v)), 0);
   st.area_mm2 = area;
-  st.volume_mm3 = vol6 / 6.0;
+  st.volume_mm3 = volume;
   st.components = int(comps.size());
   const std::int64_t edges = std::int64_t(mesh.number_of_edges());
   const std::int64_t chi = st.vertices - edges + st.faces;
