@@ -1,0 +1,174 @@
+#pragma once
+//! \file vertebra_regions.h
+//! \brief Functional regions of a vertebra (0 body, 1 arch, 2 processes) from its anatomy: the vertebral
+//! canal as the landmark, the body as the thick part in front of it, the arch as the bony ring around it and
+//! the processes as what extends beyond that ring ("canal" method).
+//!
+//! All positions and lengths are world millimetres (NIfTI RAS+ scanner frame, through the mask's full
+//! affine). Method, on the voxels of one label (cropped, cavities filled):
+//! 1. **Frame.** e_ap = the unit vector from the body centroid c to the centre of mass of the label's voxels
+//!    (the posterior elements put the centre of mass behind the body); e_lr and e_si = the principal axes of
+//!    the voxel centres projected on the plane ⟂ e_ap, e_lr the one of larger variance (a vertebra is wider
+//!    than high); e_si·z ≥ 0, e_lr = e_ap × e_si. Frame coordinates (u, v, w) = (e_lr, e_ap, e_si)·(x − c):
+//!    v > 0 is posterior of the centroid.
+//! 2. **Canal.** The label is resampled (nearest voxel) on a grid aligned with the frame (spacing
+//!    `frame_spacing_mm`, default the finest voxel spacing of the mask). In every axial slice (w constant)
+//!    the holes of the bone (background not 4-connected to the slice border) are found; their 6-connected
+//!    3-D components whose centre lies posterior of the centroid (v > 0) and on the midline (|u| ≤ R_b, see
+//!    3) are candidates, and the canal is the largest. When there is none, gaps of the ring are closed (2-D
+//!    morphological closing by a disc of 1, 2, … `max_closing_voxels` cells) and the search is repeated.
+//!    Landmarks: the canal's centre, its *front* (the `canal_front_percentile` percentile of v over the
+//!    canal's cells: the posterior wall of the body), its footprint F (the union of its cross-sections,
+//!    projected along e_si).
+//! 3. **Body.** R_b = the largest inscribed-ball radius of the label (its maximal Euclidean distance to the
+//!    background: the body is the thickest part of a vertebra). The body is the 26-connected component at c
+//!    of the morphological opening of the label by a ball of radius r = `body_ball_fraction` × R_b (the
+//!    union of all balls of radius r inside the bone: pedicles, laminae and processes, thinner than r, drop
+//!    out), grown back by `rim_fraction` × r within the label (the opening cuts the body's rims: a
+//!    right-angled rim lies (√2 − 1) r from it), and cut at the canal's front (v ≤ front: the pedicles start
+//!    at the posterior wall of the body).
+//! 4. **Arch and processes.** The ring thickness t is the median, over rays cast in the axial slices from the
+//!    canal's wall outward (away from its centre; not toward the body), of twice the largest inscribed-disc
+//!    radius along the ray's first run of bone. The arch's height is that of the body (the
+//!    `body_height_percentile` and 100 − that percentile of w over the body's voxels: pedicles and laminae
+//!    sit behind the body). A voxel that is not body is arch when its distance to the canal prism F × [w_lo,
+//!    w_hi] is at most t, else a process (spinous, transverse, articular: they extend beyond the ring).
+//! 5. **Pieces attached only to the body.** A 6-connected component of the non-body voxels without an arch
+//!    voxel (a rim lip, an osteophyte: it touches nothing but the body) is body.
+//! 6. **Surface.** Each vertex takes the region of the nearest voxel centre of the label (ties: lowest linear
+//!    index), as the reference regions of an expert mask are compared with a surface.
+//! The result does not depend on the number of threads.
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "osteomap/core/mesh_fwd.h"
+#include "osteomap/core/volume.h"
+
+namespace osteomap {
+
+//! How the canal method ended (first = success).
+enum class VertebraRegionsStatus { Ok, NoAxis, NoCanal, NoRing };
+
+struct VertebraRegionsStatusName {
+  VertebraRegionsStatus value;
+  const char* name;    //!< snake_case, for tables and reports
+  const char* reason;  //!< one line, what happened
+};
+inline constexpr std::array<VertebraRegionsStatusName, 4> kVertebraRegionsStatusNames{{
+    {VertebraRegionsStatus::Ok, "ok", "regions from the canal, the body's thickness and the ring"},
+    {VertebraRegionsStatus::NoAxis, "no_axis",
+     "the body centroid is at the vertebra's centre of mass: no anterior-posterior axis, no regions"},
+    {VertebraRegionsStatus::NoCanal, "no_canal",
+     "no vertebral canal: the bony ring is open in every axial slice even with its gaps closed, no regions"},
+    {VertebraRegionsStatus::NoRing, "no_ring",
+     "no bone around the canal to measure the ring's thickness, no regions"},
+}};
+const char* to_string(VertebraRegionsStatus s);  //!< "ok", "no_axis", "no_canal", "no_ring"
+const char* reason(VertebraRegionsStatus s);     //!< the one-line reason of the table
+//! \throw InvalidInput on a name that is not in the table.
+VertebraRegionsStatus parse_vertebra_regions_status(const std::string& name);
+
+struct VertebraRegionsOptions {
+  double body_ball_fraction = 0.5;  //!< r / R_b in (0, 1): ball of the opening that keeps the body
+  double rim_fraction = 0.5;        //!< in [0, 2]: the opened body is grown back by this × r
+  double frame_spacing_mm = 0.0;    //!< cell of the frame-aligned grid, mm; 0 = finest voxel spacing
+  int max_closing_voxels = 2;       //!< in [0, 5]: largest gap of the ring (cells) closed to find the canal
+  double canal_front_percentile = 5.0;  //!< in [0, 50]: percentile of v over the canal's cells = its front
+  double body_height_percentile = 2.0;  //!< in [0, 50): arch height = this … 100 − this percentile of w
+  bool parallel = true;                 //!< distance transforms in parallel (TBB); same result either way
+};
+
+//! The landmarks and thresholds the canal method used (world mm; frame coordinates relative to the centroid).
+struct VertebraLandmarks {
+  Vec3 centroid_mm = Vec3::Zero();      //!< body centroid c (origin of the frame)
+  Vec3 mass_centre_mm = Vec3::Zero();   //!< centre of mass of the label's voxels (cavities filled)
+  Mat3 axes = Mat3::Identity();         //!< rows e_lr, e_ap (toward posterior), e_si (e_si·z ≥ 0)
+  double body_radius_mm = 0.0;          //!< R_b, largest distance of a voxel centre to the background
+  double ball_radius_mm = 0.0;          //!< r = body_ball_fraction × R_b
+  Vec3 canal_centre_mm = Vec3::Zero();  //!< centre of the canal's cells, world
+  double canal_front_mm = 0.0;          //!< v of the canal's front (the body's posterior wall)
+  double canal_area_mm2 = 0.0;          //!< area of the footprint F
+  double canal_volume_mm3 = 0.0;        //!< volume of the canal's cells (the closed-ring part of the canal)
+  double ring_thickness_mm = 0.0;       //!< t
+  std::int64_t ring_rays = 0;           //!< rays that measured t
+  double arch_w_lo_mm = 0.0;            //!< w range of the arch (the body's height)
+  double arch_w_hi_mm = 0.0;
+  int closing_voxels = 0;         //!< gap closing that was needed to find the canal (0 = none)
+  double frame_spacing_mm = 0.0;  //!< cell of the frame grid used
+};
+
+//! The voxel classification: one region per voxel of a crop of the label's bounding box.
+struct VertebraRegionVoxels {
+  VertebraRegionsStatus status = VertebraRegionsStatus::Ok;
+  VertebraLandmarks landmarks;
+  Grid grid;        //!< the crop (its affine in world mm), the bounding box padded by one voxel
+  Index3 offset{};  //!< index of the crop's voxel (0, 0, 0) in the label volume (may be −1 at a border)
+  //! Per crop voxel (x-fastest): −1 not in the label (nor a cavity of it), else 0 body, 1 arch, 2 processes;
+  //! all −1 when status != Ok.
+  std::vector<std::int8_t> region;
+  //! Per crop voxel: 1 for the thick body of step 3 before the cut at the canal's front (computed whenever
+  //! the frame is, i.e. also for NoCanal and NoRing), else 0. Used for a body ROI when the canal fails.
+  std::vector<std::uint8_t> thick_body;
+  std::vector<std::uint8_t> label_voxel;        //!< per crop voxel: 1 when it carries the label (cavities 0)
+  std::array<std::int64_t, 3> region_voxels{};  //!< label voxels (cavities excluded) per region
+};
+
+//! Steps 1–5 of the file comment on the voxels of `label`.
+//! \param centroid_mm  body centroid, world mm (a VerSe centroid or estimate_body_centroid)
+//! \throw InvalidInput when the label is absent ("label 22: not present in the mask"), the centroid is not
+//!        finite, or an option is out of range. An anatomy the method cannot read is a status, not a throw.
+VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label, const Vec3& centroid_mm,
+                                            const VertebraRegionsOptions& options = {});
+
+struct VertebraRegionsResult {
+  VertebraRegionsStatus status = VertebraRegionsStatus::Ok;
+  VertebraLandmarks landmarks;
+  std::array<double, 3> region_area_mm2{};        //!< vertex areas per region (0 body, 1 arch, 2 processes)
+  std::array<std::int64_t, 3> region_vertices{};  //!< vertices per region
+  std::array<std::int64_t, 3> region_voxels{};    //!< label voxels per region
+  std::int64_t unassigned_vertices =
+      0;  //!< vertices with no label voxel within 3 voxels (mesh of another mask)
+};
+
+//! The canal method on a vertebra's surface: vertebra_region_voxels, then every vertex takes the region of
+//! the nearest voxel centre of the label.
+//! Writes on the mesh (property_names.h): `v:region` (int: 0 body, 1 arch, 2 processes; −1 on every vertex
+//! when status != Ok, and on unassigned vertices). An existing map of that name is overwritten.
+//! \param mesh  the label's surface in world mm (extract_surfaces of the same mask)
+//! \throw InvalidInput as vertebra_region_voxels, or a mesh without vertices or with a non-finite vertex.
+VertebraRegionsResult vertebra_regions(Mesh& mesh, const LabelVolume& labels, int label,
+                                       const Vec3& centroid_mm, const VertebraRegionsOptions& options = {});
+
+//! Region of each vertex (index = vertex index) from a voxel classification: the region of the nearest voxel
+//! centre carrying the label within 3 voxels (ties: lowest linear index), −1 when none.
+std::vector<int> regions_at_vertices(const Mesh& mesh, const VertebraRegionVoxels& voxels);
+
+//! Area-weighted agreement of a surface's regions with a reference.
+struct RegionAgreement {
+  double agreement = 0.0;  //!< agreeing area / compared area (NaN when nothing is compared)
+  double compared_area_mm2 = 0.0;
+  double unmatched_area_mm2 = 0.0;  //!< vertices without a reference (no reference voxel within 3 voxels)
+  //! Area (mm²) by [reference region][region of the method]; a method's −1 counts in no column.
+  std::array<std::array<double, 3>, 3> confusion_mm2{};
+};
+
+//! Agreement of per-vertex regions (#V, 0 body, 1 arch, 2 processes, −1 none) with a reference subregion
+//! mask: each vertex takes the class of the nearest voxel centre of `label` in `vertebrae` whose value in
+//! `reference` is one of reference_values[k] (class k); agreement is weighted by the vertex areas.
+//! Example, the TPTBox/SPINEPS subregions: {{49, 50}, {41}, {42, 43, 44, 45, 46, 47, 48}}.
+//! 	hrow InvalidInput when the sizes or the grids differ, or the label has no reference voxel.
+RegionAgreement region_agreement(const Mesh& mesh, const std::vector<int>& vertex_regions,
+                                 const LabelVolume& vertebrae, int label, const LabelVolume& reference,
+                                 const std::array<std::vector<int>, 3>& reference_values);
+
+//! Area-weighted agreement of two per-vertex region assignments of the same mesh (#V each); a vertex with
+//! −1 in either agrees only with −1.
+//! 	hrow InvalidInput on a size mismatch.
+double region_agreement(const Mesh& mesh, const std::vector<int>& a, const std::vector<int>& b);
+
+//! The `v:region` map of a mesh as a vector indexed by vertex index. 	hrow InvalidInput when it is absent.
+std::vector<int> vertex_regions_of(const Mesh& mesh);
+
+}  // namespace osteomap

@@ -1,0 +1,463 @@
+// The canal method on voxels (vertebra_regions.h, steps 1–5): frame, canal, thick body, ring, regions.
+// No CGAL here; the surface part is in vertebra_regions.cpp.
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "internal/vertebra_frame.h"
+#include "osteomap/algorithms/body_centroid.h"
+#include "osteomap/algorithms/vertebra_regions.h"
+#include "osteomap/core/errors.h"
+
+namespace osteomap {
+
+namespace {
+
+using internal::FrameGrid;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+//! The label's bounding box padded by one voxel, as a crop grid and a 0/1 mask (voxels outside the volume
+//! are background).
+struct LabelCrop {
+  Grid grid;
+  Index3 offset{};
+  std::vector<std::uint8_t> label;   // the label's voxels
+  std::vector<std::uint8_t> filled;  // the same with cavities (background not 6-connected to the border)
+};
+
+LabelCrop crop_label(const LabelVolume& labels, int label) {
+  const Grid& g = labels.grid;
+  Index3 lo{g.nx(), g.ny(), g.nz()}, hi{-1, -1, -1};
+  for (std::int64_t k = 0; k < g.nz(); ++k)
+    for (std::int64_t j = 0; j < g.ny(); ++j)
+      for (std::int64_t i = 0; i < g.nx(); ++i)
+        if (labels.data[std::size_t(g.linear_index(i, j, k))] == label) {
+          lo = {std::min(lo[0], i), std::min(lo[1], j), std::min(lo[2], k)};
+          hi = {std::max(hi[0], i), std::max(hi[1], j), std::max(hi[2], k)};
+        }
+  if (hi[0] < 0) throw InvalidInput("label " + std::to_string(label) + ": not present in the mask");
+  LabelCrop c;
+  Index3 dims{};
+  for (std::size_t a = 0; a < 3; ++a) {
+    c.offset[a] = lo[a] - 1;
+    dims[a] = hi[a] - lo[a] + 3;
+  }
+  Mat4 aff = g.index_to_world();
+  aff.topRightCorner<3, 1>() =
+      g.to_world(Vec3(double(c.offset[0]), double(c.offset[1]), double(c.offset[2])));
+  c.grid = Grid(dims, aff);
+  c.label.assign(std::size_t(c.grid.size()), 0);
+  for (std::int64_t k = 1; k + 1 < dims[2]; ++k)
+    for (std::int64_t j = 1; j + 1 < dims[1]; ++j)
+      for (std::int64_t i = 1; i + 1 < dims[0]; ++i)
+        if (labels.at(i + c.offset[0], j + c.offset[1], k + c.offset[2]) == label)
+          c.label[std::size_t(c.grid.linear_index(i, j, k))] = 1;
+  // Cavities: background voxels not 6-connected to the crop's border.
+  std::vector<std::uint8_t> bg(c.label.size());
+  for (std::size_t i = 0; i < bg.size(); ++i) bg[i] = !c.label[i];
+  std::vector<int> comp;
+  internal::connected_components(bg, dims, false, comp);
+  const int outside = comp[0];  // voxel (0,0,0) is padding, hence background
+  c.filled = c.label;
+  for (std::size_t i = 0; i < bg.size(); ++i)
+    if (bg[i] && comp[i] != outside) c.filled[i] = 1;
+  return c;
+}
+
+//! 2-D helpers on one axial slice of the frame grid (nu × nv cells, u fastest).
+struct Slice2D {
+  std::int64_t nu = 0, nv = 0;
+  std::int64_t size() const { return nu * nv; }
+};
+
+//! Background cells of a slice not 4-connected to its border.
+std::vector<std::uint8_t> holes_2d(const std::vector<std::uint8_t>& bone, const Slice2D& sl) {
+  std::vector<std::uint8_t> reach(bone.size(), 0);
+  std::vector<std::int64_t> stack;
+  auto push = [&](std::int64_t i, std::int64_t j) {
+    const std::int64_t p = i + sl.nu * j;
+    if (!bone[std::size_t(p)] && !reach[std::size_t(p)]) {
+      reach[std::size_t(p)] = 1;
+      stack.push_back(p);
+    }
+  };
+  for (std::int64_t i = 0; i < sl.nu; ++i) push(i, 0), push(i, sl.nv - 1);
+  for (std::int64_t j = 0; j < sl.nv; ++j) push(0, j), push(sl.nu - 1, j);
+  while (!stack.empty()) {
+    const std::int64_t p = stack.back();
+    stack.pop_back();
+    const std::int64_t i = p % sl.nu, j = p / sl.nu;
+    if (i > 0) push(i - 1, j);
+    if (i + 1 < sl.nu) push(i + 1, j);
+    if (j > 0) push(i, j - 1);
+    if (j + 1 < sl.nv) push(i, j + 1);
+  }
+  std::vector<std::uint8_t> h(bone.size(), 0);
+  for (std::size_t p = 0; p < h.size(); ++p) h[p] = !bone[p] && !reach[p];
+  return h;
+}
+
+//! Morphological closing of a slice by a disc of radius k cells (exact Euclidean discs).
+std::vector<std::uint8_t> close_2d(const std::vector<std::uint8_t>& bone, const Slice2D& sl, int k) {
+  const Index3 dims{sl.nu, sl.nv, 1};
+  const double r2 = double(k) * double(k) + 1e-9;
+  std::vector<std::uint8_t> inv(bone.size());
+  for (std::size_t p = 0; p < bone.size(); ++p) inv[p] = !bone[p];
+  // Dilation: cells within k of a bone cell.
+  const auto d_bone = squared_distance_transform(inv, dims, Vec3(1, 1, 1), false);
+  std::vector<std::uint8_t> dil(bone.size());
+  for (std::size_t p = 0; p < bone.size(); ++p) dil[p] = bone[p] || d_bone[p] <= r2;
+  // Erosion of the dilation: cells farther than k from every non-dilated cell. Cells near the slice border
+  // count as if the outside were background (the slice has a margin of empty cells).
+  const auto d_out = squared_distance_transform(dil, dims, Vec3(1, 1, 1), false);
+  std::vector<std::uint8_t> out(bone.size());
+  for (std::size_t p = 0; p < bone.size(); ++p) out[p] = dil[p] && d_out[p] > r2;
+  for (std::size_t p = 0; p < bone.size(); ++p) out[p] = out[p] || bone[p];
+  return out;
+}
+
+}  // namespace
+
+const char* to_string(VertebraRegionsStatus s) {
+  for (const auto& n : kVertebraRegionsStatusNames)
+    if (n.value == s) return n.name;
+  return "?";
+}
+
+const char* reason(VertebraRegionsStatus s) {
+  for (const auto& n : kVertebraRegionsStatusNames)
+    if (n.value == s) return n.reason;
+  return "?";
+}
+
+VertebraRegionsStatus parse_vertebra_regions_status(const std::string& name) {
+  for (const auto& n : kVertebraRegionsStatusNames)
+    if (name == n.name) return n.value;
+  throw InvalidInput("unknown canal-regions status '" + name + "'");
+}
+
+VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label, const Vec3& centroid_mm,
+                                            const VertebraRegionsOptions& o) {
+  const std::string who = "canal regions: label " + std::to_string(label) + ": ";
+  if (!centroid_mm.allFinite()) throw InvalidInput(who + "the body centroid is not finite");
+  if (!(o.body_ball_fraction > 0.0 && o.body_ball_fraction < 1.0))
+    throw InvalidInput(who + "body_ball_fraction must be in (0, 1)");
+  if (!(o.rim_fraction >= 0.0 && o.rim_fraction <= 2.0))
+    throw InvalidInput(who + "rim_fraction must be in [0, 2]");
+  if (!(o.frame_spacing_mm >= 0.0) || !std::isfinite(o.frame_spacing_mm))
+    throw InvalidInput(who + "frame_spacing_mm must be finite and >= 0");
+  if (o.max_closing_voxels < 0 || o.max_closing_voxels > 5)
+    throw InvalidInput(who + "max_closing_voxels must be in [0, 5]");
+  if (!(o.canal_front_percentile >= 0.0 && o.canal_front_percentile <= 50.0))
+    throw InvalidInput(who + "canal_front_percentile must be in [0, 50]");
+  if (!(o.body_height_percentile >= 0.0 && o.body_height_percentile < 50.0))
+    throw InvalidInput(who + "body_height_percentile must be in [0, 50)");
+
+  const LabelCrop crop = crop_label(labels, label);
+  const Grid& cg = crop.grid;
+  const Index3 cd = cg.dims();
+  const std::size_t nvox = std::size_t(cg.size());
+  const Vec3 spacing = cg.spacing();
+
+  VertebraRegionVoxels out;
+  out.grid = cg;
+  out.offset = crop.offset;
+  out.label_voxel = crop.label;
+  out.region.assign(nvox, -1);
+  out.thick_body.assign(nvox, 0);
+  VertebraLandmarks& L = out.landmarks;
+  L.centroid_mm = centroid_mm;
+  L.canal_front_mm = L.ring_thickness_mm = L.arch_w_lo_mm = L.arch_w_hi_mm = kNaN;
+  L.canal_area_mm2 = L.canal_volume_mm3 = kNaN;
+  L.canal_centre_mm = Vec3::Constant(kNaN);
+
+  // --- thickness: R_b, the opening, the thick body --------------------------------------------------------
+  const std::vector<double> edt2 = squared_distance_transform(crop.filled, cd, spacing, o.parallel);
+  double max_d2 = 0.0;
+  for (std::size_t p = 0; p < nvox; ++p)
+    if (crop.filled[p]) max_d2 = std::max(max_d2, edt2[p]);
+  L.body_radius_mm = std::sqrt(max_d2);
+  const double r = o.body_ball_fraction * L.body_radius_mm;
+  L.ball_radius_mm = r;
+  std::vector<std::uint8_t> not_eroded(nvox);
+  for (std::size_t p = 0; p < nvox; ++p) not_eroded[p] = !(crop.filled[p] && edt2[p] >= r * r);
+  const std::vector<double> to_eroded = squared_distance_transform(not_eroded, cd, spacing, o.parallel);
+  std::vector<std::uint8_t> opened(nvox);
+  for (std::size_t p = 0; p < nvox; ++p) opened[p] = crop.filled[p] && to_eroded[p] <= r * r * (1.0 + 1e-12);
+  std::vector<int> comp;
+  internal::connected_components(opened, cd, true, comp);
+  // The component at the centroid, or the opened voxel nearest to it.
+  int body_comp = 0;
+  {
+    const Index3 c = cg.nearest_voxel(centroid_mm);
+    if (cg.contains(c[0], c[1], c[2])) body_comp = comp[std::size_t(cg.linear_index(c[0], c[1], c[2]))];
+    if (body_comp == 0) {
+      double best = std::numeric_limits<double>::infinity();
+      for (std::int64_t k = 0; k < cd[2]; ++k)
+        for (std::int64_t j = 0; j < cd[1]; ++j)
+          for (std::int64_t i = 0; i < cd[0]; ++i) {
+            const std::size_t p = std::size_t(cg.linear_index(i, j, k));
+            if (!opened[p]) continue;
+            const double d = (cg.to_world(i, j, k) - centroid_mm).squaredNorm();
+            if (d < best) best = d, body_comp = comp[p];
+          }
+    }
+  }
+  {
+    std::vector<std::uint8_t> not_comp(nvox);
+    for (std::size_t p = 0; p < nvox; ++p) not_comp[p] = comp[p] != body_comp || body_comp == 0;
+    const std::vector<double> to_comp = squared_distance_transform(not_comp, cd, spacing, o.parallel);
+    const double g = o.rim_fraction * r;
+    for (std::size_t p = 0; p < nvox; ++p)
+      out.thick_body[p] = crop.filled[p] && (!not_comp[p] || to_comp[p] <= g * g * (1.0 + 1e-12));
+  }
+
+  // --- frame ----------------------------------------------------------------------------------------------
+  std::vector<Vec3> pts;
+  pts.reserve(nvox / 4);
+  for (std::int64_t k = 0; k < cd[2]; ++k)
+    for (std::int64_t j = 0; j < cd[1]; ++j)
+      for (std::int64_t i = 0; i < cd[0]; ++i)
+        if (crop.filled[std::size_t(cg.linear_index(i, j, k))]) pts.push_back(cg.to_world(i, j, k));
+  Vec3 mass = Vec3::Zero();
+  for (const Vec3& p : pts) mass += p;
+  mass /= double(pts.size());
+  L.mass_centre_mm = mass;
+  const Vec3 ap_raw = mass - centroid_mm;
+  if (ap_raw.norm() < 0.5 * spacing.minCoeff()) {
+    out.status = VertebraRegionsStatus::NoAxis;
+    return out;
+  }
+  const Vec3 e_ap = ap_raw.normalized();
+  Mat3 cov = Mat3::Zero();
+  for (const Vec3& p : pts) {
+    Vec3 q = p - mass;
+    q -= q.dot(e_ap) * e_ap;
+    cov += q * q.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Mat3> es(cov);
+  // Of the three eigenvectors, the one most parallel to e_ap is its own (variance 0); the largest of the
+  // other two variances is e_lr.
+  int ia = 0;
+  for (int a = 1; a < 3; ++a)
+    if (std::abs(es.eigenvectors().col(a).dot(e_ap)) > std::abs(es.eigenvectors().col(ia).dot(e_ap))) ia = a;
+  int ilr = -1, isi = -1;
+  for (int a = 0; a < 3; ++a) {
+    if (a == ia) continue;
+    if (ilr < 0 || es.eigenvalues()[a] > es.eigenvalues()[ilr]) {
+      if (ilr >= 0) isi = ilr;
+      ilr = a;
+    } else {
+      isi = a;
+    }
+  }
+  Vec3 e_si = es.eigenvectors().col(isi);
+  e_si = (e_si - e_si.dot(e_ap) * e_ap).normalized();
+  if (e_si.z() < 0.0) e_si = -e_si;
+  const Vec3 e_lr = e_ap.cross(e_si).normalized();
+  L.axes.row(0) = e_lr.transpose();
+  L.axes.row(1) = e_ap.transpose();
+  L.axes.row(2) = e_si.transpose();
+
+  // --- frame grid -----------------------------------------------------------------------------------------
+  Vec3 fmin = Vec3::Constant(std::numeric_limits<double>::infinity()), fmax = -fmin;
+  for (const Vec3& p : pts) {
+    const Vec3 f = L.axes * (p - centroid_mm);
+    fmin = fmin.cwiseMin(f);
+    fmax = fmax.cwiseMax(f);
+  }
+  const double s0 = o.frame_spacing_mm > 0.0 ? o.frame_spacing_mm : spacing.minCoeff();
+  const FrameGrid fg = internal::make_frame_grid(centroid_mm, L.axes, fmin, fmax, s0);
+  L.frame_spacing_mm = fg.s;
+  const Index3 fd = fg.dims;
+  std::vector<std::uint8_t> fbone(std::size_t(fg.size()), 0);
+  for (std::int64_t k = 0; k < fd[2]; ++k)
+    for (std::int64_t j = 0; j < fd[1]; ++j)
+      for (std::int64_t i = 0; i < fd[0]; ++i) {
+        const Index3 c = cg.nearest_voxel(fg.to_world(fg.cell_frame(i, j, k)));
+        if (cg.contains(c[0], c[1], c[2]) && crop.filled[std::size_t(cg.linear_index(c[0], c[1], c[2]))])
+          fbone[std::size_t(fg.index(i, j, k))] = 1;
+      }
+
+  // --- canal: the largest midline hole posterior of the centroid, closing gaps if needed ------------------
+  const Slice2D sl{fd[0], fd[1]};
+  std::vector<std::uint8_t> canal;  // frame cells
+  for (int closing = 0; closing <= o.max_closing_voxels && canal.empty(); ++closing) {
+    std::vector<std::uint8_t> holes(fbone.size(), 0);
+    std::vector<std::uint8_t> slice(std::size_t(sl.size()));
+    for (std::int64_t k = 0; k < fd[2]; ++k) {
+      bool any = false;
+      for (std::int64_t p = 0; p < sl.size(); ++p) {
+        slice[std::size_t(p)] = fbone[std::size_t(p + sl.size() * k)];
+        any = any || slice[std::size_t(p)];
+      }
+      if (!any) continue;
+      const std::vector<std::uint8_t> h = holes_2d(closing > 0 ? close_2d(slice, sl, closing) : slice, sl);
+      for (std::int64_t p = 0; p < sl.size(); ++p) holes[std::size_t(p + sl.size() * k)] = h[std::size_t(p)];
+    }
+    std::vector<int> hc;
+    const int nh = internal::connected_components(holes, fd, false, hc);
+    std::vector<double> cnt(std::size_t(nh) + 1, 0.0), su(cnt.size(), 0.0), sv(cnt.size(), 0.0);
+    for (std::int64_t k = 0; k < fd[2]; ++k)
+      for (std::int64_t j = 0; j < fd[1]; ++j)
+        for (std::int64_t i = 0; i < fd[0]; ++i) {
+          const int c = hc[std::size_t(fg.index(i, j, k))];
+          if (!c) continue;
+          const Vec3 f = fg.cell_frame(i, j, k);
+          cnt[std::size_t(c)] += 1.0;
+          su[std::size_t(c)] += f[0];
+          sv[std::size_t(c)] += f[1];
+        }
+    int best = 0;
+    for (int c = 1; c <= nh; ++c) {
+      const double u = su[std::size_t(c)] / cnt[std::size_t(c)], v = sv[std::size_t(c)] / cnt[std::size_t(c)];
+      if (!(v > 0.0) || std::abs(u) > L.body_radius_mm) continue;
+      if (best == 0 || cnt[std::size_t(c)] > cnt[std::size_t(best)]) best = c;
+    }
+    if (best != 0) {
+      canal.assign(fbone.size(), 0);
+      for (std::size_t p = 0; p < canal.size(); ++p) canal[p] = hc[p] == best;
+      L.closing_voxels = closing;
+    }
+  }
+  if (canal.empty()) {
+    out.status = VertebraRegionsStatus::NoCanal;
+    return out;
+  }
+
+  // Canal landmarks and footprint.
+  std::vector<std::uint8_t> foot(std::size_t(sl.size()), 0);
+  std::vector<double> canal_v;
+  Vec3 cc = Vec3::Zero();
+  std::int64_t ncanal = 0;
+  for (std::int64_t k = 0; k < fd[2]; ++k)
+    for (std::int64_t j = 0; j < fd[1]; ++j)
+      for (std::int64_t i = 0; i < fd[0]; ++i)
+        if (canal[std::size_t(fg.index(i, j, k))]) {
+          const Vec3 f = fg.cell_frame(i, j, k);
+          cc += f;
+          ++ncanal;
+          canal_v.push_back(f[1]);
+          foot[std::size_t(i + fd[0] * j)] = 1;
+        }
+  cc /= double(ncanal);
+  L.canal_centre_mm = fg.to_world(cc);
+  L.canal_front_mm = internal::percentile(canal_v, o.canal_front_percentile);
+  L.canal_volume_mm3 = double(ncanal) * fg.s * fg.s * fg.s;
+  {
+    std::int64_t nf = 0;
+    for (auto x : foot) nf += x;
+    L.canal_area_mm2 = double(nf) * fg.s * fg.s;
+  }
+  std::vector<std::uint8_t> not_foot(foot.size());
+  for (std::size_t p = 0; p < foot.size(); ++p) not_foot[p] = !foot[p];
+  const std::vector<double> foot_d2 =
+      squared_distance_transform(not_foot, {fd[0], fd[1], 1}, Vec3::Constant(fg.s), false);
+
+  // --- ring thickness: rays from the canal's wall outward, in the slices that hold the canal ---------------
+  std::vector<double> ring;
+  {
+    std::vector<std::uint8_t> slice(std::size_t(sl.size()));
+    for (std::int64_t k = 0; k < fd[2]; ++k) {
+      bool has = false;
+      for (std::int64_t p = 0; p < sl.size() && !has; ++p) has = canal[std::size_t(p + sl.size() * k)];
+      if (!has) continue;
+      for (std::int64_t p = 0; p < sl.size(); ++p)
+        slice[std::size_t(p)] = fbone[std::size_t(p + sl.size() * k)];
+      const std::vector<double> e2 =
+          squared_distance_transform(slice, {fd[0], fd[1], 1}, Vec3::Constant(fg.s), false);
+      auto in_canal = [&](std::int64_t i, std::int64_t j) {
+        return i >= 0 && j >= 0 && i < fd[0] && j < fd[1] && canal[std::size_t(fg.index(i, j, k))];
+      };
+      for (std::int64_t j = 0; j < fd[1]; ++j)
+        for (std::int64_t i = 0; i < fd[0]; ++i) {
+          if (!in_canal(i, j)) continue;
+          if (in_canal(i - 1, j) && in_canal(i + 1, j) && in_canal(i, j - 1) && in_canal(i, j + 1)) continue;
+          const Vec3 f = fg.cell_frame(i, j, k);
+          Eigen::Vector2d d(f[0] - cc[0], f[1] - cc[1]);
+          if (d.norm() < 1e-9) continue;
+          d.normalize();
+          if (d.y() < -0.5) continue;  // toward the body
+          const double step = 0.5 * fg.s;
+          const double reach = fg.s * double(fd[0] + fd[1]);
+          bool started = false;
+          double emax = 0.0;
+          for (double t = step; t < reach; t += step) {
+            const double x = f[0] + t * d.x(), y = f[1] + t * d.y();
+            const std::int64_t a = std::int64_t(std::llround((x - fg.lo[0]) / fg.s));
+            const std::int64_t b = std::int64_t(std::llround((y - fg.lo[1]) / fg.s));
+            if (a < 0 || b < 0 || a >= fd[0] || b >= fd[1]) break;
+            const std::size_t q = std::size_t(a + fd[0] * b);
+            if (slice[q]) {
+              started = true;
+              emax = std::max(emax, e2[q]);
+            } else if (started) {
+              break;
+            }
+          }
+          if (started) ring.push_back(2.0 * std::sqrt(emax));
+        }
+    }
+  }
+  L.ring_rays = std::int64_t(ring.size());
+  if (ring.empty()) {
+    out.status = VertebraRegionsStatus::NoRing;
+    return out;
+  }
+  const double t = internal::percentile(ring, 50.0);
+  L.ring_thickness_mm = t;
+
+  // --- regions
+  // ----------------------------------------------------------------------------------------------
+  std::vector<Vec3> frame_pos(nvox);
+  std::vector<double> body_w;
+  std::vector<std::uint8_t> is_body(nvox, 0);
+  for (std::int64_t k = 0; k < cd[2]; ++k)
+    for (std::int64_t j = 0; j < cd[1]; ++j)
+      for (std::int64_t i = 0; i < cd[0]; ++i) {
+        const std::size_t p = std::size_t(cg.linear_index(i, j, k));
+        if (!crop.filled[p]) continue;
+        frame_pos[p] = fg.to_frame(cg.to_world(i, j, k));
+        if (out.thick_body[p] && frame_pos[p][1] <= L.canal_front_mm) {
+          is_body[p] = 1;
+          body_w.push_back(frame_pos[p][2]);
+        }
+      }
+  L.arch_w_lo_mm = internal::percentile(body_w, o.body_height_percentile);
+  L.arch_w_hi_mm = internal::percentile(body_w, 100.0 - o.body_height_percentile);
+  std::vector<std::uint8_t> rest(nvox, 0), arch(nvox, 0);
+  for (std::size_t p = 0; p < nvox; ++p) {
+    if (!crop.filled[p]) continue;
+    if (is_body[p]) {
+      out.region[p] = 0;
+      continue;
+    }
+    rest[p] = 1;
+    const Vec3& f = frame_pos[p];
+    const Index3 c = fg.nearest_cell(f);
+    const double d2 = foot_d2[std::size_t(c[0] + fd[0] * c[1])];
+    const double dw = std::max({0.0, L.arch_w_lo_mm - f[2], f[2] - L.arch_w_hi_mm});
+    const bool a = d2 + dw * dw <= t * t;
+    out.region[p] = a ? 1 : 2;
+    arch[p] = a;
+  }
+  // Pieces of the rest that touch no arch voxel: attached to the body only.
+  internal::connected_components(rest, cd, false, comp);
+  int ncomp = 0;
+  for (int c : comp) ncomp = std::max(ncomp, c);
+  std::vector<std::uint8_t> has_arch(std::size_t(ncomp) + 1, 0);
+  for (std::size_t p = 0; p < nvox; ++p)
+    if (arch[p]) has_arch[std::size_t(comp[p])] = 1;
+  for (std::size_t p = 0; p < nvox; ++p)
+    if (rest[p] && !has_arch[std::size_t(comp[p])]) out.region[p] = 0;
+  for (std::size_t p = 0; p < nvox; ++p)
+    if (crop.label[p] && out.region[p] >= 0) ++out.region_voxels[std::size_t(out.region[p])];
+  out.status = VertebraRegionsStatus::Ok;
+  return out;
+}
+
+}  // namespace osteomap
