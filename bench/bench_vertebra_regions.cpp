@@ -25,6 +25,7 @@
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/algorithms/paper_regions.h"
 #include "osteomap/algorithms/phantom.h"
+#include "osteomap/algorithms/region_stability.h"
 #include "osteomap/algorithms/vertebra_regions.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/core/mesh.h"
@@ -139,6 +140,364 @@ void evaluate_agreement(const std::string& data) {
   agreement_row("tptbox_mri C6, estimated centroid", *mesh, vert, 6, sub, kTptboxClasses, c);
 }
 
+// --- evaluation: plausibility on real vertebrae without reference
+// -------------------------------------------
+
+struct RealVertebra {
+  std::string set, name;
+  int label = 0;
+  bool file_centroid = false;
+  Vec3 centroid = Vec3::Zero();
+};
+
+struct RealSet {
+  std::string tag;
+  LabelVolume labels;
+  std::vector<RealVertebra> vertebrae;
+};
+
+std::vector<RealSet> real_sets(const std::string& data) {
+  std::vector<RealSet> out;
+  if (data.empty()) return out;
+  {
+    RealSet s;
+    s.tag = "verse004";
+    s.labels = io::read_labels(data + "/verse/sub-verse004_seg-vert_msk.nii.gz");
+    const auto ctd =
+        io::read_verse_centroids(data + "/verse/sub-verse004_seg-subreg_ctd.json", s.labels.grid);
+    for (const auto& c : ctd)
+      s.vertebrae.push_back({s.tag, label_stem(c.label, LabelConvention::Verse), c.label, true, c.world_mm});
+    out.push_back(std::move(s));
+  }
+  {
+    RealSet s;
+    s.tag = "totalseg";
+    s.labels = io::read_labels(data + "/totalsegmentator/example_ct_vertebrae.nii.gz");
+    for (int l = 31; l >= 27; --l)  // L1–L5 (T12 touches the volume's border, T11 is cut, S1 is no vertebra)
+      s.vertebrae.push_back({s.tag, label_stem(l, LabelConvention::TotalSeg), l, false,
+                             estimate_body_centroid(s.labels, l).centroid_mm});
+    out.push_back(std::move(s));
+  }
+  {
+    RealSet s;
+    s.tag = "tptbox";
+    s.labels = io::read_labels(data + "/tptbox_mri/sub-mri_seg-vert_label-6_msk.nii.gz");
+    s.vertebrae.push_back({s.tag, "C6", 6, false, estimate_body_centroid(s.labels, 6).centroid_mm});
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+void evaluate_plausibility(const std::vector<RealSet>& sets) {
+  std::printf("\n### Real vertebrae without reference: region area fractions (body / arch / processes)\n\n");
+  std::printf(
+      "| set | vertebra | centroid | paper: status, T1/T2/T3 mm, fractions | canal: status, fractions, R_b, "
+      "r, t, canal area mm2, closing |\n|---|---|---|---|---|\n");
+  for (const RealSet& s : sets)
+    for (const RealVertebra& v : s.vertebrae) {
+      auto mesh = surface_of(s.labels, v.label);
+      const Run p = run_paper(*mesh, v.centroid);
+      const auto fp = fractions(*mesh, p.regions);
+      const VertebraRegionsResult k = vertebra_regions(*mesh, s.labels, v.label, v.centroid);
+      const auto fk = fractions(*mesh, vertex_regions_of(*mesh));
+      const auto& L = k.landmarks;
+      std::printf(
+          "| %s | %s | %s | %s, %.1f/%.1f/%.1f, %.2f/%.2f/%.2f | %s, %.2f/%.2f/%.2f, %.1f, %.1f, %.1f, %.0f, "
+          "%d |\n",
+          s.tag.c_str(), v.name.c_str(), v.file_centroid ? "file" : "estimated", p.status.c_str(),
+          p.thresholds[0], p.thresholds[1], p.thresholds[2], fp[0], fp[1], fp[2], to_string(k.status), fk[0],
+          fk[1], fk[2], L.body_radius_mm, L.ball_radius_mm, L.ring_thickness_mm, L.canal_area_mm2,
+          L.closing_voxels);
+    }
+}
+
+// --- evaluation: stability --------------------------------------------------------------------------------
+
+using SearchTraits = CGAL::Search_traits_adapter<std::size_t, CGAL::Pointer_property_map<Point3>::type,
+                                                 CGAL::Search_traits_3<Kernel>>;
+using Tree = CGAL::Orthogonal_k_neighbor_search<SearchTraits>;
+
+//! Regions of `from` carried to the vertices of `to` by nearest vertex.
+std::vector<int> transfer(const Mesh& from, const std::vector<int>& reg, const Mesh& to) {
+  std::vector<Point3> pts;
+  for (VertexIndex v : from.vertices()) pts.push_back(from.point(v));
+  std::vector<std::size_t> ids(pts.size());
+  for (std::size_t i = 0; i < ids.size(); ++i) ids[i] = i;
+  auto ppmap = CGAL::make_property_map(pts);
+  Tree::Tree tree(ids.begin(), ids.end(), Tree::Splitter(), SearchTraits(ppmap));
+  Tree::Distance dist(ppmap);
+  std::vector<int> out(to.num_vertices(), -1);
+  for (VertexIndex v : to.vertices()) {
+    Tree search(tree, to.point(v), 1, 0, true, dist);
+    out[std::size_t(v)] = reg[search.begin()->first];
+  }
+  return out;
+}
+
+//! Nearest-neighbour resampling of a mask onto an isotropic grid of the same orientation and extent.
+LabelVolume resample_labels(const LabelVolume& in, double spacing) {
+  const Grid& g = in.grid;
+  const Vec3 sp = g.spacing();
+  Index3 dims{};
+  Mat4 a = g.index_to_world();
+  for (int k = 0; k < 3; ++k) {
+    const double len = sp[k] * double(g.dims()[std::size_t(k)]);
+    dims[std::size_t(k)] = std::max<std::int64_t>(1, std::int64_t(std::llround(len / spacing)));
+    a.block<3, 1>(0, k) = g.linear().col(k) / sp[k] * spacing;
+  }
+  // Same outer box: the first voxel's outer corner stays where it was.
+  const Vec3 corner = g.to_world(Vec3(-0.5, -0.5, -0.5));
+  a.topRightCorner<3, 1>() = corner + a.topLeftCorner<3, 3>() * Vec3(0.5, 0.5, 0.5);
+  LabelVolume out{Grid(dims, a)};
+  for (std::int64_t k = 0; k < dims[2]; ++k)
+    for (std::int64_t j = 0; j < dims[1]; ++j)
+      for (std::int64_t i = 0; i < dims[0]; ++i) {
+        const Index3 c = g.nearest_voxel(out.grid.to_world(i, j, k));
+        if (g.contains(c[0], c[1], c[2])) out.at(i, j, k) = in.at(c[0], c[1], c[2]);
+      }
+  return out;
+}
+
+//! One-voxel boundary noise: every voxel of `label` with a 6-neighbour outside it, and every background
+//! voxel with a 6-neighbour in it, flips (label ↔ background) with probability p.
+LabelVolume boundary_noise(const LabelVolume& in, int label, double p, std::uint64_t seed) {
+  LabelVolume out = in;
+  std::mt19937_64 rng(seed);
+  const Grid& g = in.grid;
+  for (std::int64_t k = 0; k < g.nz(); ++k)
+    for (std::int64_t j = 0; j < g.ny(); ++j)
+      for (std::int64_t i = 0; i < g.nx(); ++i) {
+        const int v = in.at(i, j, k);
+        if (v != label && v != 0) continue;
+        bool boundary = false;
+        const int d[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+        for (const auto& e : d) {
+          const std::int64_t a = i + e[0], b = j + e[1], c = k + e[2];
+          const int w = g.contains(a, b, c) ? in.at(a, b, c) : 0;
+          if ((v == label) != (w == label)) boundary = true;
+        }
+        if (!boundary) continue;
+        const double u = double(rng() >> 11) * 0x1.0p-53;
+        if (u < p) out.at(i, j, k) = v == label ? 0 : label;
+      }
+  return out;
+}
+
+//! Collected comparisons of one (set, perturbation) cell of the table, per method.
+struct Tally {
+  std::vector<double> dt, agree;
+  int runs = 0, status_changes = 0;
+  void add(const Run& base, const Run& pert, const std::vector<double>& tb, const std::vector<double>& tp,
+           double agreement) {
+    ++runs;
+    if (base.status != pert.status) ++status_changes;
+    for (std::size_t k = 0; k < tb.size(); ++k)
+      if (std::isfinite(tb[k]) && std::isfinite(tp[k])) dt.push_back(std::abs(tb[k] - tp[k]));
+    agree.push_back(agreement);
+  }
+  static double median(std::vector<double> v) {
+    if (v.empty()) return std::nan("");
+    std::sort(v.begin(), v.end());
+    const std::size_t n = v.size();
+    return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+  }
+  std::string text() const {
+    char b[200];
+    const double mx = dt.empty() ? std::nan("") : *std::max_element(dt.begin(), dt.end());
+    const double mn = agree.empty() ? std::nan("") : *std::min_element(agree.begin(), agree.end());
+    std::snprintf(b, sizeof b, "%.2f / %.1f | %.1f / %.1f %% | %d/%d", median(dt), mx, 100 * median(agree),
+                  100 * mn, status_changes, runs);
+    return b;
+  }
+};
+
+struct Subject {
+  std::string name;
+  std::shared_ptr<Mesh> mesh;
+  Run paper, canal;
+  VertebraRegionsResult canal_result;
+};
+
+Subject analyse(const std::string& name, const LabelVolume& labels, int label, const Vec3& c) {
+  Subject s;
+  s.name = name;
+  s.mesh = surface_of(labels, label);
+  s.paper = run_paper(*s.mesh, c);
+  s.canal_result = vertebra_regions(*s.mesh, labels, label, c);
+  s.canal.ok = s.canal_result.status == VertebraRegionsStatus::Ok;
+  s.canal.status = to_string(s.canal_result.status);
+  s.canal.regions = vertex_regions_of(*s.mesh);
+  return s;
+}
+
+//! Compares a perturbed analysis with the unperturbed one (regions carried over by nearest vertex).
+void compare(const Subject& base, const Subject& pert, Tally& tp, Tally& tk, bool verbose) {
+  const std::vector<int> rp = transfer(*pert.mesh, pert.paper.regions, *base.mesh);
+  const std::vector<int> rk = transfer(*pert.mesh, pert.canal.regions, *base.mesh);
+  const double ap = region_agreement(*base.mesh, base.paper.regions, rp);
+  const double ak = region_agreement(*base.mesh, base.canal.regions, rk);
+  const std::vector<double> pb{base.paper.thresholds[0], base.paper.thresholds[1], base.paper.thresholds[2]};
+  const std::vector<double> pp{pert.paper.thresholds[0], pert.paper.thresholds[1], pert.paper.thresholds[2]};
+  tp.add(base.paper, pert.paper, pb, pp, ap);
+  const auto kb = canal_thresholds(base.canal_result.landmarks, base.canal_result.landmarks);
+  const auto kp = canal_thresholds(pert.canal_result.landmarks, base.canal_result.landmarks);
+  tk.add(base.canal, pert.canal, kb, kp, ak);
+  if (verbose)
+    std::printf(
+        "    %s: paper %s→%s T %.1f/%.1f/%.1f → %.1f/%.1f/%.1f agree %.1f %%; canal %s→%s "
+        "front/t/wlo/whi %.1f/%.1f/%.1f/%.1f → %.1f/%.1f/%.1f/%.1f agree %.1f %%\n",
+        pert.name.c_str(), base.paper.status.c_str(), pert.paper.status.c_str(), pb[0], pb[1], pb[2], pp[0],
+        pp[1], pp[2], 100 * ap, base.canal.status.c_str(), pert.canal.status.c_str(), kb[0], kb[1], kb[2],
+        kb[3], kp[0], kp[1], kp[2], kp[3], 100 * ak);
+}
+
+void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
+  std::printf("\n### Stability (median / max |ΔT| mm | median / min agreement | status changes / runs)\n\n");
+  std::printf(
+      "| set | perturbation | paper |ΔT| | paper agreement | paper status | canal |ΔT| | canal agreement | "
+      "canal status |\n|---|---|---|---|---|---|---|---|\n");
+  struct Case {
+    std::string tag;
+    LabelVolume labels;  // unperturbed
+    std::vector<std::pair<std::string, int>> vertebrae;
+    std::map<int, Vec3> file_centroids;      // fixed world centroids (VerSe); others estimated on each mask
+    double resample_mm = 0;                  // the resampled spacing for (a)
+    std::function<LabelVolume()> resampled;  // or a generator (the phantom sampled at another spacing)
+  };
+  std::vector<Case> cases;
+  {
+    Case c;
+    c.tag = "phantom 1.5 mm (fractured L2)";
+    SpinePhantomOptions po;
+    po.spacing_mm = Vec3::Constant(1.5);
+    po.fractured = {"L2"};
+    c.labels = make_spine_phantom(po).labels;
+    for (const auto& [l, n] :
+         std::vector<std::pair<int, std::string>>{{20, "L1"}, {21, "L2"}, {22, "L3"}, {23, "L4"}, {24, "L5"}})
+      c.vertebrae.push_back({n, l});
+    c.resampled = [] {
+      SpinePhantomOptions q;
+      q.spacing_mm = Vec3::Constant(3.0);
+      q.fractured = {"L2"};
+      return make_spine_phantom(q).labels;
+    };
+    c.resample_mm = 3.0;
+    cases.push_back(std::move(c));
+  }
+  for (const RealSet& s : sets) {
+    Case c;
+    c.tag = s.tag;
+    c.labels = s.labels;
+    for (const RealVertebra& v : s.vertebrae) {
+      c.vertebrae.push_back({v.name, v.label});
+      if (v.file_centroid) c.file_centroids[v.label] = v.centroid;
+    }
+    c.resample_mm = s.tag == "totalseg" ? 1.5 : s.tag == "tptbox" ? 3.0 : 1.5;
+    const LabelVolume* lp = &s.labels;
+    const double mm = c.resample_mm;
+    c.resampled = [lp, mm] { return resample_labels(*lp, mm); };
+    cases.push_back(std::move(c));
+  }
+  for (Case& c : cases) {
+    auto centroid = [&](const LabelVolume& lab, int l) {
+      auto it = c.file_centroids.find(l);
+      return it != c.file_centroids.end() ? it->second : estimate_body_centroid(lab, l).centroid_mm;
+    };
+    std::vector<Subject> base;
+    for (const auto& [n, l] : c.vertebrae) base.push_back(analyse(n, c.labels, l, centroid(c.labels, l)));
+    // (a) resampling
+    {
+      Tally tp, tk;
+      const LabelVolume r = c.resampled();
+      for (std::size_t i = 0; i < base.size(); ++i) {
+        const int l = c.vertebrae[i].second;
+        const Subject p = analyse(base[i].name + " resampled", r, l, centroid(r, l));
+        compare(base[i], p, tp, tk, verbose);
+      }
+      std::printf("| %s | resampled to %g mm | %s | %s |\n", c.tag.c_str(), c.resample_mm, tp.text().c_str(),
+                  tk.text().c_str());
+    }
+    // (b) centroid moved by 1.5 mm along ±x, ±y, ±z
+    {
+      Tally tp, tk;
+      for (std::size_t i = 0; i < base.size(); ++i) {
+        const int l = c.vertebrae[i].second;
+        const Vec3 c0 = centroid(c.labels, l);
+        for (int a = 0; a < 3; ++a)
+          for (int sgn : {1, -1}) {
+            Vec3 cc = c0;
+            cc[a] += 1.5 * sgn;
+            Subject p;
+            p.name = base[i].name + " centroid " + (sgn > 0 ? "+" : "-") + "xyz"[a];
+            p.mesh = base[i].mesh;
+            Mesh m = *base[i].mesh;
+            p.paper = run_paper(m, cc);
+            p.canal_result = vertebra_regions(m, c.labels, l, cc);
+            p.canal.status = to_string(p.canal_result.status);
+            p.canal.regions = vertex_regions_of(m);
+            compare(base[i], p, tp, tk, verbose);
+          }
+      }
+      std::printf("| %s | centroid ±1.5 mm (6 directions) | %s | %s |\n", c.tag.c_str(), tp.text().c_str(),
+                  tk.text().c_str());
+    }
+    // (c) boundary noise
+    for (double pr : {0.25, 0.5}) {
+      Tally tp, tk;
+      for (std::size_t i = 0; i < base.size(); ++i) {
+        const int l = c.vertebrae[i].second;
+        for (std::uint64_t seed = 1; seed <= 2; ++seed) {
+          const LabelVolume n = boundary_noise(c.labels, l, pr, seed * 7919 + std::uint64_t(l));
+          const Subject p = analyse(base[i].name + " noise", n, l, centroid(n, l));
+          compare(base[i], p, tp, tk, verbose);
+        }
+      }
+      std::printf("| %s | boundary noise p = %.2f (2 seeds) | %s | %s |\n", c.tag.c_str(), pr,
+                  tp.text().c_str(), tk.text().c_str());
+    }
+  }
+}
+
+void print_landmarks(const char* what, const VertebraRegionsResult& r) {
+  const auto& L = r.landmarks;
+  std::printf(
+      "%s: %s R_b %.2f r %.2f canal c %.1f,%.1f,%.1f front %.2f area %.0f vol %.0f t %.2f rays %lld w "
+      "%.1f..%.1f "
+      "closing %d voxels %lld/%lld/%lld\n",
+      what, to_string(r.status), L.body_radius_mm, L.ball_radius_mm, L.canal_centre_mm[0],
+      L.canal_centre_mm[1], L.canal_centre_mm[2], L.canal_front_mm, L.canal_area_mm2, L.canal_volume_mm3,
+      L.ring_thickness_mm, (long long)L.ring_rays, L.arch_w_lo_mm, L.arch_w_hi_mm, L.closing_voxels,
+      (long long)r.region_voxels[0], (long long)r.region_voxels[1], (long long)r.region_voxels[2]);
+}
+
+void evaluate_debug() {
+  SpinePhantomOptions po;
+  po.spacing_mm = Vec3::Constant(1.5);
+  po.fractured = {"L2"};
+  const SpinePhantom ph = make_spine_phantom(po);
+  const int l = 21;
+  const Vec3 c0 = estimate_body_centroid(ph.labels, l).centroid_mm;
+  auto mesh = surface_of(ph.labels, l);
+  print_landmarks("base", vertebra_regions(*mesh, ph.labels, l, c0));
+  Vec3 c = c0;
+  c[2] -= 1.5;
+  print_landmarks("centroid -z", vertebra_regions(*mesh, ph.labels, l, c));
+  for (std::uint64_t seed = 1; seed <= 2; ++seed)
+    for (double pr : {0.25, 0.5}) {
+      const LabelVolume n = boundary_noise(ph.labels, l, pr, seed * 7919 + std::uint64_t(l));
+      auto m = surface_of(n, l);
+      char b[64];
+      std::snprintf(b, sizeof b, "noise %.2f seed %d", pr, int(seed));
+      print_landmarks(b, vertebra_regions(*m, n, l, estimate_body_centroid(n, l).centroid_mm));
+    }
+  SpinePhantomOptions q = po;
+  q.spacing_mm = Vec3::Constant(3.0);
+  const SpinePhantom p3 = make_spine_phantom(q);
+  auto m3 = surface_of(p3.labels, l);
+  print_landmarks("3 mm",
+                  vertebra_regions(*m3, p3.labels, l, estimate_body_centroid(p3.labels, l).centroid_mm));
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -152,7 +511,16 @@ int main(int argc, char** argv) {
   }
   if (evaluate) {
     const std::string data = shared_dir();
-    evaluate_agreement(data);
+    const bool verbose = std::getenv("OSTEOMAP_EVAL_VERBOSE") != nullptr;
+    const std::string only = std::getenv("OSTEOMAP_EVAL_ONLY") ? std::getenv("OSTEOMAP_EVAL_ONLY") : "";
+    if (only == "debug") {
+      evaluate_debug();
+      return 0;
+    }
+    if (only.empty() || only == "agreement") evaluate_agreement(data);
+    const std::vector<RealSet> sets = real_sets(data);
+    if (only.empty() || only == "plausibility") evaluate_plausibility(sets);
+    if (only.empty() || only == "stability") evaluate_stability(sets, verbose);
     return 0;
   }
   int n = int(rest.size());

@@ -1,12 +1,12 @@
 #include "osteomap/algorithms/extract_surfaces.h"
 
+#include <CGAL/Polygon_mesh_processing/remesh.h>
+#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Count_ratio_stop_predicate.h>
+#include <CGAL/Surface_mesh_simplification/edge_collapse.h>
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
-#include <CGAL/Polygon_mesh_processing/remesh.h>
-#include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/Count_ratio_stop_predicate.h>
-#include <CGAL/Surface_mesh_simplification/edge_collapse.h>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -54,8 +54,8 @@ std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
         const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(0, j, k))];
         std::int64_t i = 0;
         while (i < nx) {
-          while (i + 8 <= nx && (row[i] | row[i + 1] | row[i + 2] | row[i + 3] | row[i + 4] | row[i + 5] | row[i + 6] |
-                                 row[i + 7]) == 0)
+          while (i + 8 <= nx && (row[i] | row[i + 1] | row[i + 2] | row[i + 3] | row[i + 4] | row[i + 5] |
+                                 row[i + 6] | row[i + 7]) == 0)
             i += 8;
           if (i == nx) break;
           const std::int32_t l = row[i];
@@ -79,9 +79,9 @@ std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
 // ---------------------------------------------------------------------------------------------------------
 // The clamped scalar field of one label on its padded crop.
 struct Field {
-  Index3 lo;                    // volume index of crop voxel (0,0,0); may be negative (virtual padding)
-  Index3 n;                     // crop size
-  std::vector<float> f;         // field value, ≥ ½+m inside, ≤ ½−m outside
+  Index3 lo;                     // volume index of crop voxel (0,0,0); may be negative (virtual padding)
+  Index3 n;                      // crop size
+  std::vector<float> f;          // field value, ≥ ½+m inside, ≤ ½−m outside
   std::vector<std::uint8_t> in;  // 1 where the voxel belongs to the label
   std::int64_t lin(std::int64_t i, std::int64_t j, std::int64_t k) const { return i + n[0] * (j + n[1] * k); }
 };
@@ -122,7 +122,8 @@ void blur_axis(std::vector<float>& data, std::vector<float>& tmp, const Index3& 
 }
 
 Field make_field(const LabelVolume& v, int label, const LabelBox& box, const ExtractSurfacesOptions& o) {
-  const std::int64_t pad = 1 + (o.smoothing_sigma_vox > 0 ? std::int64_t(std::ceil(3.0 * o.smoothing_sigma_vox)) : 0);
+  const std::int64_t pad =
+      1 + (o.smoothing_sigma_vox > 0 ? std::int64_t(std::ceil(3.0 * o.smoothing_sigma_vox)) : 0);
   Field fd;
   for (int d = 0; d < 3; ++d) {
     fd.lo[std::size_t(d)] = box.lo[std::size_t(d)] - pad;
@@ -133,7 +134,8 @@ Field make_field(const LabelVolume& v, int label, const LabelBox& box, const Ext
   fd.f.assign(total, 0.f);
   for (std::int64_t k = pad; k < fd.n[2] - pad; ++k)
     for (std::int64_t j = pad; j < fd.n[1] - pad; ++j) {
-      const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(fd.lo[0] + pad, fd.lo[1] + j, fd.lo[2] + k))];
+      const std::int32_t* row =
+          &v.data[std::size_t(v.grid.linear_index(fd.lo[0] + pad, fd.lo[1] + j, fd.lo[2] + k))];
       const std::int64_t base = fd.lin(0, j, k);
       for (std::int64_t i = pad; i < fd.n[0] - pad; ++i)
         if (row[i - pad] == label) {
@@ -147,7 +149,8 @@ Field make_field(const LabelVolume& v, int label, const LabelBox& box, const Ext
     for (int axis = 0; axis < 3; ++axis) blur_axis(fd.f, tmp, fd.n, axis, w);
   }
   const float hi = float(0.5 + o.clamp_margin), lo = float(0.5 - o.clamp_margin);
-  for (std::size_t t = 0; t < total; ++t) fd.f[t] = fd.in[t] ? std::max(fd.f[t], hi) : std::min(std::max(fd.f[t], 0.f), lo);
+  for (std::size_t t = 0; t < total; ++t)
+    fd.f[t] = fd.in[t] ? std::max(fd.f[t], hi) : std::min(std::max(fd.f[t], 0.f), lo);
   return fd;
 }
 
@@ -246,7 +249,8 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
           for (std::uint8_t e : loop) {
             const int a = internal::kEdgeCorners[e][0];
             const int axis = e / 4;
-            const std::int64_t corner = base + (a & 1) * step[0] + ((a >> 1) & 1) * step[1] + ((a >> 2) & 1) * step[2];
+            const std::int64_t corner =
+                base + (a & 1) * step[0] + ((a >> 1) & 1) * step[1] + ((a >> 2) & 1) * step[2];
             ids.push_back(std::uint32_t(edge_vertex[std::size_t(axis)][std::size_t(corner)]));
           }
           if (ids.size() == 3) {
@@ -285,7 +289,9 @@ IsoSoup marching_cubes(const Field& fd, const Grid& grid) {
   return s;
 }
 
-double signed_volume6(const Vec3& a, const Vec3& b, const Vec3& c) { return a.dot(b.cross(c)); }
+double signed_volume6(const Vec3& a, const Vec3& b, const Vec3& c) {
+  return a.dot(b.cross(c));
+}
 
 // The iso-level c in [lo, hi] at which the enclosed volume equals `target` (mm³), or the bound nearest to it.
 // 6·V(c) = Σ det(p1(c), p2(c), p3(c)) is a cubic polynomial in c (each p is affine in c): its coefficients
@@ -324,7 +330,8 @@ struct EdgeRelaxation {
 
   EdgeRelaxation(const IsoSoup& soup, const Soup& start) : s(soup), t(soup.edge_vertices) {
     for (std::size_t v = 0; v < t.size(); ++v)
-      t[v] = std::clamp((start.points[v] - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps, 1 - eps);
+      t[v] = std::clamp((start.points[v] - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps,
+                        1 - eps);
   }
   void positions(const std::vector<double>& tv, std::vector<Vec3>& p) const {
     p.resize(s.base.size());
@@ -358,7 +365,8 @@ struct EdgeRelaxation {
         Vec3 m = Vec3::Zero();
         for (std::uint32_t q = begin[v]; q < begin[v + 1]; ++q) m += p[nb[q]];
         m /= double(begin[v + 1] - begin[v]);
-        const double target = std::clamp((m - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps, 1 - eps);
+        const double target =
+            std::clamp((m - s.edge_a[v]).dot(s.edge_dir[v]) / s.edge_dir[v].squaredNorm(), eps, 1 - eps);
         next[v] = t[v] + lambda * (target - t[v]);
       }
       t.swap(next);
@@ -425,9 +433,11 @@ void keep_largest_component(Soup& s) {
     uf.unite(t[0], t[2]);
   }
   std::map<std::size_t, double> vol;
-  for (const auto& t : s.triangles) vol[uf.find(t[0])] += signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
+  for (const auto& t : s.triangles)
+    vol[uf.find(t[0])] += signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
   if (vol.size() <= 1) return;
-  const auto best = std::max_element(vol.begin(), vol.end(), [](auto& a, auto& b) { return a.second < b.second; })->first;
+  const auto best =
+      std::max_element(vol.begin(), vol.end(), [](auto& a, auto& b) { return a.second < b.second; })->first;
   std::vector<std::int64_t> remap(s.points.size(), -1);
   Soup out;
   for (const auto& t : s.triangles) {
@@ -460,7 +470,8 @@ std::shared_ptr<Mesh> to_mesh(const Soup& s, int label) {
   std::vector<std::uint32_t> fill(offset.begin(), offset.end() - 1);
   std::vector<std::uint32_t> out_slot(3 * nf);  // CSR position → directed edge slot 3f + c (edge t[c]→t[c+1])
   for (std::size_t f = 0; f < nf; ++f)
-    for (int c = 0; c < 3; ++c) out_slot[fill[s.triangles[f][std::size_t(c)]]++] = std::uint32_t(3 * f + std::size_t(c));
+    for (int c = 0; c < 3; ++c)
+      out_slot[fill[s.triangles[f][std::size_t(c)]]++] = std::uint32_t(3 * f + std::size_t(c));
   auto target = [&](std::uint32_t slot) { return s.triangles[slot / 3][(slot % 3 + 1) % 3]; };
   auto source = [&](std::uint32_t slot) { return s.triangles[slot / 3][slot % 3]; };
 
@@ -517,7 +528,8 @@ void postprocess(Mesh& mesh, const ExtractSurfacesOptions& o) {
 
 void validate(const ExtractSurfacesOptions& o) {
   if (!(o.smoothing_sigma_vox >= 0.0 && o.smoothing_sigma_vox <= 5.0))
-    throw InvalidInput("smoothing sigma must be in [0, 5] voxels, got " + std::to_string(o.smoothing_sigma_vox));
+    throw InvalidInput("smoothing sigma must be in [0, 5] voxels, got " +
+                       std::to_string(o.smoothing_sigma_vox));
   if (!(o.clamp_margin > 0.0 && o.clamp_margin < 0.5))
     throw InvalidInput("clamp margin must be in (0, 0.5), got " + std::to_string(o.clamp_margin));
   if (!(o.decimate_ratio > 0.0 && o.decimate_ratio <= 1.0))

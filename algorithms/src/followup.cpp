@@ -126,9 +126,8 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
   for (std::size_t i = 0; i < b.sites.size(); ++i) b.sites[i].id = int(i + 1);
 }
 
-void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels, const ImageVolume& fu_img,
-                  const LabelVolume& fu_labels,
-                  const FollowupOptions& o,
+void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels,
+                  const ImageVolume& fu_img, const LabelVolume& fu_labels, const FollowupOptions& o,
                   const RigidRegistrationOptions& reg, double h_scale, double h_offset) {
   b.registration = register_rigid(*b.baseline, *b.followup, reg);
   b.transform = b.registration.transform;
@@ -140,7 +139,8 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
     IntensityRefinementOptions io = o.intensity;
     io.followup_scale = h_scale;
     io.followup_offset = h_offset;
-    b.intensity = refine_rigid_intensity(base_img, base_labels, fu_img, fu_labels, b.label, b.registration.transform, io);
+    b.intensity = refine_rigid_intensity(base_img, base_labels, fu_img, fu_labels, b.label,
+                                         b.registration.transform, io);
     if (b.intensity.ok) {
       b.transform = b.intensity.transform;
       b.intensity_refined = true;
@@ -168,7 +168,8 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
   auto pr = fu.add_property_map<VertexIndex, float>(prop::followup_product, kNaNf).first;
   const auto gn = fu.property_map<VertexIndex, float>(prop::geom_norm).first;
   std::vector<Mesh::Property_map<VertexIndex, float>> eps;
-  for (double e : o.epsilons) eps.push_back(fu.add_property_map<VertexIndex, float>(eps_name(e), kNaNf).first);
+  for (double e : o.epsilons)
+    eps.push_back(fu.add_property_map<VertexIndex, float>(eps_name(e), kNaNf).first);
   std::vector<float> score(fu.number_of_vertices(), kNaNf);
   double sum = 0;
   std::int64_t valid = 0;
@@ -195,14 +196,17 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
   if (!valid) b.max_tex_diff = std::numeric_limits<double>::quiet_NaN();
   find_sites(b, fu, score, o);
   for (const auto& s : b.sites) b.eroded_volume_mm3 += s.volume_mm3;
-  b.eroded_percent = b.baseline_surface.volume_mm3 > 0 ? 100.0 * b.eroded_volume_mm3 / b.baseline_surface.volume_mm3 : 0;
+  b.eroded_percent =
+      b.baseline_surface.volume_mm3 > 0 ? 100.0 * b.eroded_volume_mm3 / b.baseline_surface.volume_mm3 : 0;
   b.ramris_estimate = ramris_step(b.eroded_percent);
   b.status = "ok";
 }
 
 }  // namespace
 
-const char* to_string(FollowupTexture t) { return t == FollowupTexture::External ? "external" : "normal"; }
+const char* to_string(FollowupTexture t) {
+  return t == FollowupTexture::External ? "external" : "normal";
+}
 
 int ramris_step(double p) {
   if (!(p > 0)) return 0;
@@ -238,8 +242,10 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
   if (!followup_image.grid.same_as(followup_labels.grid))
     throw InvalidInput("follow-up image and mask are on different grids: " +
                        followup_image.grid.describe_difference(followup_labels.grid));
-  if (!(o.site_threshold > -2 && o.site_threshold < 3) || !(o.min_site_area_mm2 >= 0) || !(o.search_radius_mm > 0))
-    throw InvalidInput("follow-up: site_threshold must lie in (-2, 3), min_site_area_mm2 >= 0, search_radius_mm > 0");
+  if (!(o.site_threshold > -2 && o.site_threshold < 3) || !(o.min_site_area_mm2 >= 0) ||
+      !(o.search_radius_mm > 0))
+    throw InvalidInput(
+        "follow-up: site_threshold must lie in (-2, 3), min_site_area_mm2 >= 0, search_radius_mm > 0");
   for (double e : o.epsilons)
     if (!std::isfinite(e) || e < 0) throw InvalidInput("follow-up: every epsilon must be finite and >= 0");
   require_unit_range(baseline_image, "baseline");
@@ -290,7 +296,8 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     d.max_rmse_mm = std::numeric_limits<double>::infinity();  // a start only: the bones move apart
     d.min_inlier_fraction = 0.0;
     r.district = register_rigid(ub, uf, d);
-    if (!r.district.ok) throw InvalidInput("district-level alignment of the two exams failed: " + r.district.status);
+    if (!r.district.ok)
+      throw InvalidInput("district-level alignment of the two exams failed: " + r.district.status);
     reg.initial_alignment = InitialAlignment::Given;
     reg.initial = r.district.transform;
   }
@@ -302,7 +309,8 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     b.baseline_surface = sb_.surfaces[i].stats;
     b.followup_surface = sf_.surfaces[i].stats;
     try {
-      analyse_bone(b, baseline_image, baseline_labels, followup_image, followup_labels, o, reg, scale, offset);
+      analyse_bone(b, baseline_image, baseline_labels, followup_image, followup_labels, o, reg, scale,
+                   offset);
     } catch (const Error& e) {
       b.status = std::string("failed: ") + e.what();
     }

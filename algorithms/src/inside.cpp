@@ -1,15 +1,15 @@
 #include "osteomap/algorithms/inside.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
-#include <tbb/parallel_reduce.h>
-
 #include <CGAL/AABB_face_graph_triangle_primitive.h>
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
 #include <CGAL/Polygon_mesh_processing/manifoldness.h>
 #include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Side_of_triangle_mesh.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
 #include <algorithm>
 #include <cmath>
 #include <functional>
@@ -46,8 +46,8 @@ int orient2d_sos(CGAL::Orientation o, const P2& a, const P2& b) {
 }
 
 struct Crossing {
-  double z;         // depth along axis k (index units), approximate
-  double err;       // bound on |z − exact depth|
+  double z;    // depth along axis k (index units), approximate
+  double err;  // bound on |z − exact depth|
   std::uint32_t tri;
   std::int8_t sigma;  // +1: triangle faces +k (normal's k-component > 0), −1 otherwise
 };
@@ -56,10 +56,10 @@ struct Crossing {
 // Bounding volume hierarchy for the generalised winding number.
 struct WindingTree {
   struct Node {
-    Vec3 lo, hi;        // box
-    Vec3 centre;        // area-weighted centroid
-    Vec3 normal_area;   // Σ ½ (b − a) × (c − a)
-    double radius = 0;  // max distance from centre to the box corners
+    Vec3 lo, hi;                       // box
+    Vec3 centre;                       // area-weighted centroid
+    Vec3 normal_area;                  // Σ ½ (b − a) × (c − a)
+    double radius = 0;                 // max distance from centre to the box corners
     std::uint32_t begin = 0, end = 0;  // triangle range (leaves), children otherwise
     std::int32_t left = -1, right = -1;
   };
@@ -106,7 +106,8 @@ struct WindingTree {
     }
     n.centre = area > 0 ? Vec3(wc / area) : Vec3(0.5 * (n.lo + n.hi));
     for (int k = 0; k < 8; ++k) {
-      const Vec3 corner((k & 1) ? n.hi[0] : n.lo[0], (k & 2) ? n.hi[1] : n.lo[1], (k & 4) ? n.hi[2] : n.lo[2]);
+      const Vec3 corner((k & 1) ? n.hi[0] : n.lo[0], (k & 2) ? n.hi[1] : n.lo[1],
+                        (k & 4) ? n.hi[2] : n.lo[2]);
       n.radius = std::max(n.radius, (corner - n.centre).norm());
     }
     if (e - b <= 8) {
@@ -116,9 +117,10 @@ struct WindingTree {
       int axis;
       (n.hi - n.lo).maxCoeff(&axis);
       const std::uint32_t mid = b + (e - b) / 2;
-      std::nth_element(order.begin() + b, order.begin() + mid, order.begin() + e, [&](std::uint32_t x, std::uint32_t y) {
-        return c[x][axis] < c[y][axis] || (c[x][axis] == c[y][axis] && x < y);
-      });
+      std::nth_element(order.begin() + b, order.begin() + mid, order.begin() + e,
+                       [&](std::uint32_t x, std::uint32_t y) {
+                         return c[x][axis] < c[y][axis] || (c[x][axis] == c[y][axis] && x < y);
+                       });
       n.left = build_node(order, c, b, mid);
       n.right = build_node(order, c, mid, e);
     }
@@ -168,7 +170,9 @@ struct VoxelClassifier::Impl {
   std::string reason;
   // Exact: triangles in index coordinates and the crossings of every row (i, j) of the mesh's index box.
   std::vector<P3> uvert;  // vertices in continuous index coordinates (Exact)
-  std::array<P3, 3> utri(std::size_t t) const { return {uvert[tris[t][0]], uvert[tris[t][1]], uvert[tris[t][2]]}; }
+  std::array<P3, 3> utri(std::size_t t) const {
+    return {uvert[tris[t][0]], uvert[tris[t][1]], uvert[tris[t][2]]};
+  }
   std::int64_t i0 = 0, j0 = 0, ni = 0, nj = 0;
   std::vector<std::uint32_t> row_begin;  // CSR, size ni·nj + 1
   std::vector<Crossing> crossings;
@@ -194,7 +198,8 @@ struct VoxelClassifier::Impl {
           wvert[v] = grid.to_world(Vec3(uvert[v].x(), uvert[v].y(), uvert[v].z()));
       }
       std::vector<std::array<Vec3, 3>> t(tris.size());
-      for (std::size_t f = 0; f < tris.size(); ++f) t[f] = {wvert[tris[f][0]], wvert[tris[f][1]], wvert[tris[f][2]]};
+      for (std::size_t f = 0; f < tris.size(); ++f)
+        t[f] = {wvert[tris[f][0]], wvert[tris[f][1]], wvert[tris[f][2]]};
       tree.build(std::move(t), options.winding_accuracy);
     });
     return tree;
@@ -202,8 +207,8 @@ struct VoxelClassifier::Impl {
 
   void build_exact();
   template <class Emit>
-  void walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1, std::vector<std::int64_t>& events,
-                Emit&& emit) const;
+  void walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1,
+                std::vector<std::int64_t>& events, Emit&& emit) const;
   VoxelSide side_exact(std::int64_t i, std::int64_t j, std::int64_t k) const;
 };
 
@@ -211,15 +216,16 @@ void VoxelClassifier::Impl::build_exact() {
   double lo[2] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
   double hi[2] = {-lo[0], -lo[1]};
   for (const auto& p : uvert)
-      for (int d = 0; d < 2; ++d) {
-        lo[d] = std::min(lo[d], p[d]);
-        hi[d] = std::max(hi[d], p[d]);
-      }
+    for (int d = 0; d < 2; ++d) {
+      lo[d] = std::min(lo[d], p[d]);
+      hi[d] = std::max(hi[d], p[d]);
+    }
   i0 = std::int64_t(std::ceil(lo[0]));
   j0 = std::int64_t(std::ceil(lo[1]));
   ni = std::max<std::int64_t>(0, std::int64_t(std::floor(hi[0])) - i0 + 1);
   nj = std::max<std::int64_t>(0, std::int64_t(std::floor(hi[1])) - j0 + 1);
-  if (double(ni) * double(nj) > 4e8) throw InvalidInput("mesh spans too many voxel rows for the exact classifier");
+  if (double(ni) * double(nj) > 4e8)
+    throw InvalidInput("mesh spans too many voxel rows for the exact classifier");
   const std::size_t nrows = std::size_t(ni * nj);
 
   // One pass over the lattice points (i, j) under every triangle's projection, in triangle order
@@ -232,61 +238,62 @@ void VoxelClassifier::Impl::build_exact() {
   std::vector<std::vector<std::pair<std::uint32_t, Crossing>>> cross_blocks(nblocks);  // (row, crossing)
   std::vector<std::vector<std::pair<std::uint32_t, Vertical>>> touch_blocks(nblocks);
   tbb::parallel_for(std::size_t(0), nblocks, [&](std::size_t blk) {
-  auto& cross = cross_blocks[blk];
-  auto& touch = touch_blocks[blk];
-  const std::uint32_t t_end = std::uint32_t(std::min(tris.size(), (blk + 1) * kBlock));
-  for (std::uint32_t t = std::uint32_t(blk * kBlock); t < t_end; ++t) {
-    const P3& u0 = uvert[tris[t][0]];
-    const P3& u1 = uvert[tris[t][1]];
-    const P3& u2 = uvert[tris[t][2]];
-    // Most triangles hold no lattice point of the (i, j) plane: rejected on their box alone.
-    const std::int64_t ia =
-        std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({u0.x(), u1.x(), u2.x()}))));
-    const std::int64_t ib =
-        std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({u0.x(), u1.x(), u2.x()}))));
-    if (ia > ib) continue;
-    const std::int64_t ja =
-        std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({u0.y(), u1.y(), u2.y()}))));
-    const std::int64_t jb =
-        std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({u0.y(), u1.y(), u2.y()}))));
-    if (ja > jb) continue;
-    const P2 a(u0.x(), u0.y()), b(u1.x(), u1.y()), c(u2.x(), u2.y());
-    const auto sigma = CGAL::orientation(a, b, c);
-    const double zlo = std::min({u0.z(), u1.z(), u2.z()}), zhi = std::max({u0.z(), u1.z(), u2.z()});
-    const Vec3 p0(u0.x(), u0.y(), u0.z()), p1(u1.x(), u1.y(), u1.z()), p2(u2.x(), u2.y(), u2.z());
-    const Vec3 n = (p1 - p0).cross(p2 - p0);
-    const double span = (p1 - p0).cwiseAbs().maxCoeff() + (p2 - p0).cwiseAbs().maxCoeff();
-    const double amp = n.norm() / std::abs(n[2]);  // 1/|cos| of the normal's angle to the rays
-    // A touch only matters to voxel centres (integer k) within its depth range: others are not kept.
-    auto touches_centre = [](double lo, double hi) { return std::ceil(lo) <= std::floor(hi); };
-    for (std::int64_t j = ja; j <= jb; ++j)
-      for (std::int64_t i = ia; i <= ib; ++i) {
-        const P2 q(static_cast<double>(i), static_cast<double>(j));
-        const auto o0 = orient2(a, b, q), o1 = orient2(b, c, q), o2 = orient2(c, a, q);
-        const std::uint32_t row = std::uint32_t((i - i0) + ni * (j - j0));
-        if (sigma == CGAL::COLLINEAR) {  // parallel to the rays: never crossed, maybe touched
-          if (o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR &&
-              touches_centre(zlo, zhi))
-            touch.push_back({row, Vertical{zlo, zhi, t}});
-          continue;
-        }
-        const bool on_edge = o0 == CGAL::COLLINEAR || o1 == CGAL::COLLINEAR || o2 == CGAL::COLLINEAR;
-        const auto ok = [&](CGAL::Orientation o) { return o == CGAL::COLLINEAR || o == sigma; };
-        if (!(ok(o0) && ok(o1) && ok(o2))) continue;  // outside the closed projection
-        const double dx = double(i) - p0[0], dy = double(j) - p0[1];
-        const double z = p0[2] - (n[0] * dx + n[1] * dy) / n[2];
-        // Generous bound on the rounding error of z (a few ulps of each term, amplified by 1/|n_k|).
-        const double err = 1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * amp;
-        if (on_edge) {
-          // The row meets the closed triangle in one point, at depth z: only a voxel centre there can lie on it.
-          if (touches_centre(z - err, z + err)) touch.push_back({row, Vertical{z - err, z + err, t}});
-          const int s = int(sigma);
-          if (orient2d_sos(o0, a, b) != s || orient2d_sos(o1, b, c) != s || orient2d_sos(o2, c, a) != s)
+    auto& cross = cross_blocks[blk];
+    auto& touch = touch_blocks[blk];
+    const std::uint32_t t_end = std::uint32_t(std::min(tris.size(), (blk + 1) * kBlock));
+    for (std::uint32_t t = std::uint32_t(blk * kBlock); t < t_end; ++t) {
+      const P3& u0 = uvert[tris[t][0]];
+      const P3& u1 = uvert[tris[t][1]];
+      const P3& u2 = uvert[tris[t][2]];
+      // Most triangles hold no lattice point of the (i, j) plane: rejected on their box alone.
+      const std::int64_t ia =
+          std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({u0.x(), u1.x(), u2.x()}))));
+      const std::int64_t ib =
+          std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({u0.x(), u1.x(), u2.x()}))));
+      if (ia > ib) continue;
+      const std::int64_t ja =
+          std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({u0.y(), u1.y(), u2.y()}))));
+      const std::int64_t jb =
+          std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({u0.y(), u1.y(), u2.y()}))));
+      if (ja > jb) continue;
+      const P2 a(u0.x(), u0.y()), b(u1.x(), u1.y()), c(u2.x(), u2.y());
+      const auto sigma = CGAL::orientation(a, b, c);
+      const double zlo = std::min({u0.z(), u1.z(), u2.z()}), zhi = std::max({u0.z(), u1.z(), u2.z()});
+      const Vec3 p0(u0.x(), u0.y(), u0.z()), p1(u1.x(), u1.y(), u1.z()), p2(u2.x(), u2.y(), u2.z());
+      const Vec3 n = (p1 - p0).cross(p2 - p0);
+      const double span = (p1 - p0).cwiseAbs().maxCoeff() + (p2 - p0).cwiseAbs().maxCoeff();
+      const double amp = n.norm() / std::abs(n[2]);  // 1/|cos| of the normal's angle to the rays
+      // A touch only matters to voxel centres (integer k) within its depth range: others are not kept.
+      auto touches_centre = [](double lo, double hi) { return std::ceil(lo) <= std::floor(hi); };
+      for (std::int64_t j = ja; j <= jb; ++j)
+        for (std::int64_t i = ia; i <= ib; ++i) {
+          const P2 q(static_cast<double>(i), static_cast<double>(j));
+          const auto o0 = orient2(a, b, q), o1 = orient2(b, c, q), o2 = orient2(c, a, q);
+          const std::uint32_t row = std::uint32_t((i - i0) + ni * (j - j0));
+          if (sigma == CGAL::COLLINEAR) {  // parallel to the rays: never crossed, maybe touched
+            if (o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR &&
+                touches_centre(zlo, zhi))
+              touch.push_back({row, Vertical{zlo, zhi, t}});
             continue;
+          }
+          const bool on_edge = o0 == CGAL::COLLINEAR || o1 == CGAL::COLLINEAR || o2 == CGAL::COLLINEAR;
+          const auto ok = [&](CGAL::Orientation o) { return o == CGAL::COLLINEAR || o == sigma; };
+          if (!(ok(o0) && ok(o1) && ok(o2))) continue;  // outside the closed projection
+          const double dx = double(i) - p0[0], dy = double(j) - p0[1];
+          const double z = p0[2] - (n[0] * dx + n[1] * dy) / n[2];
+          // Generous bound on the rounding error of z (a few ulps of each term, amplified by 1/|n_k|).
+          const double err = 1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * amp;
+          if (on_edge) {
+            // The row meets the closed triangle in one point, at depth z: only a voxel centre there can lie
+            // on it.
+            if (touches_centre(z - err, z + err)) touch.push_back({row, Vertical{z - err, z + err, t}});
+            const int s = int(sigma);
+            if (orient2d_sos(o0, a, b) != s || orient2d_sos(o1, b, c) != s || orient2d_sos(o2, c, a) != s)
+              continue;
+          }
+          cross.push_back({row, Crossing{z, err, t, std::int8_t(int(sigma))}});
         }
-        cross.push_back({row, Crossing{z, err, t, std::int8_t(int(sigma))}});
-      }
-  }
+    }
   });
   std::vector<std::pair<std::uint32_t, Crossing>> cross;
   std::vector<std::pair<std::uint32_t, Vertical>> touch;
@@ -308,7 +315,9 @@ void VoxelClassifier::Impl::build_exact() {
   row_err.assign(nrows, 0.0);
   tbb::parallel_for(std::size_t(0), nrows, [&](std::size_t r) {
     auto b = crossings.begin() + row_begin[r], e = crossings.begin() + row_begin[r + 1];
-    std::sort(b, e, [](const Crossing& x, const Crossing& y) { return x.z < y.z || (x.z == y.z && x.tri < y.tri); });
+    std::sort(b, e, [](const Crossing& x, const Crossing& y) {
+      return x.z < y.z || (x.z == y.z && x.tri < y.tri);
+    });
     double m = 0;
     for (auto it = b; it != e; ++it) m = std::max(m, it->err);
     row_err[r] = m;
@@ -403,10 +412,14 @@ InsideMethod parse_inside_method(const std::string& s) {
 
 const char* to_string(InsideMethod m) {
   switch (m) {
-    case InsideMethod::Auto: return "auto";
-    case InsideMethod::Exact: return "exact";
-    case InsideMethod::Winding: return "winding";
-    case InsideMethod::None: return "none";
+    case InsideMethod::Auto:
+      return "auto";
+    case InsideMethod::Exact:
+      return "exact";
+    case InsideMethod::Winding:
+      return "winding";
+    case InsideMethod::None:
+      return "none";
   }
   return "?";
 }
@@ -431,14 +444,16 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     triangles = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, nf), true,
         [&](const tbb::blocked_range<std::size_t>& r, bool ok) {
-          for (std::size_t f = r.begin(); f < r.end() && ok; ++f) ok = mesh.degree(FaceIndex(Mesh::size_type(f))) == 3;
+          for (std::size_t f = r.begin(); f < r.end() && ok; ++f)
+            ok = mesh.degree(FaceIndex(Mesh::size_type(f))) == 3;
           return ok;
         },
         [](bool a, bool b) { return a && b; });
     border = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, nh), std::int64_t(0),
         [&](const tbb::blocked_range<std::size_t>& r, std::int64_t n) {
-          for (std::size_t h = r.begin(); h < r.end(); ++h) n += mesh.is_border(HalfedgeIndex(Mesh::size_type(h)));
+          for (std::size_t h = r.begin(); h < r.end(); ++h)
+            n += mesh.is_border(HalfedgeIndex(Mesh::size_type(h)));
           return n;
         },
         std::plus<std::int64_t>());
@@ -505,7 +520,8 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     im.tris.resize(mesh.number_of_faces());
     tbb::parallel_for(std::size_t(0), im.tris.size(), [&](std::size_t f) {
       const HalfedgeIndex h = mesh.halfedge(FaceIndex(Mesh::size_type(f)));
-      im.tris[f] = {std::uint32_t(mesh.source(h)), std::uint32_t(mesh.target(h)), std::uint32_t(mesh.target(mesh.next(h)))};
+      im.tris[f] = {std::uint32_t(mesh.source(h)), std::uint32_t(mesh.target(h)),
+                    std::uint32_t(mesh.target(mesh.next(h)))};
     });
   } else {
     im.tris.reserve(mesh.number_of_faces());
@@ -539,7 +555,8 @@ Volume<std::uint8_t> VoxelClassifier::classify_box(const Index3& lo, const Index
   if (impl_->method != InsideMethod::Exact) {
     tbb::parallel_for(std::int64_t(0), n[2], [&](std::int64_t k) {
       for (std::int64_t j = 0; j < n[1]; ++j)
-        for (std::int64_t i = 0; i < n[0]; ++i) out.at(i, j, k) = std::uint8_t(side(lo[0] + i, lo[1] + j, lo[2] + k));
+        for (std::int64_t i = 0; i < n[0]; ++i)
+          out.at(i, j, k) = std::uint8_t(side(lo[0] + i, lo[1] + j, lo[2] + k));
     });
     return out;
   }
@@ -562,9 +579,10 @@ void VoxelClassifier::classify_rows(const Index3& lo, const Index3& hi, std::uin
     for (std::int64_t ii = 0; ii < n0; ++ii) {
       std::uint8_t* row = out + (ii + n0 * jj) * n2 - lo[2];
       if (impl_->method == InsideMethod::Exact) {
-        impl_->walk_row(lo[0] + ii, lo[1] + jj, lo[2], hi[2], events, [&](std::int64_t ka, std::int64_t kb, VoxelSide s) {
-          std::fill(row + ka, row + kb, std::uint8_t(s));
-        });
+        impl_->walk_row(lo[0] + ii, lo[1] + jj, lo[2], hi[2], events,
+                        [&](std::int64_t ka, std::int64_t kb, VoxelSide s) {
+                          std::fill(row + ka, row + kb, std::uint8_t(s));
+                        });
       } else {
         for (std::int64_t k = lo[2]; k < hi[2]; ++k) row[k] = std::uint8_t(side(lo[0] + ii, lo[1] + jj, k));
       }
@@ -572,8 +590,12 @@ void VoxelClassifier::classify_rows(const Index3& lo, const Index3& hi, std::uin
   });
 }
 
-InsideMethod VoxelClassifier::method() const { return impl_->method; }
-const std::string& VoxelClassifier::reason() const { return impl_->reason; }
+InsideMethod VoxelClassifier::method() const {
+  return impl_->method;
+}
+const std::string& VoxelClassifier::reason() const {
+  return impl_->reason;
+}
 
 // -------------------------------------------------------------------------------------------------------------
 struct PointSide::Impl {
@@ -584,7 +606,8 @@ struct PointSide::Impl {
 PointSide::PointSide(const Mesh& mesh) {
   std::int64_t border = 0;
   for (auto h : mesh.halfedges()) border += mesh.is_border(h);
-  if (border > 0) throw TopologyError("point side test needs a closed mesh: " + std::to_string(border) + " border edges");
+  if (border > 0)
+    throw TopologyError("point side test needs a closed mesh: " + std::to_string(border) + " border edges");
   impl_ = std::make_unique<Impl>(mesh);
 }
 
@@ -592,9 +615,12 @@ PointSide::~PointSide() = default;
 
 VoxelSide PointSide::operator()(const Vec3& p) const {
   switch (impl_->side(P3(p[0], p[1], p[2]))) {
-    case CGAL::ON_BOUNDED_SIDE: return VoxelSide::Inside;
-    case CGAL::ON_BOUNDARY: return VoxelSide::Boundary;
-    default: return VoxelSide::Outside;
+    case CGAL::ON_BOUNDED_SIDE:
+      return VoxelSide::Inside;
+    case CGAL::ON_BOUNDARY:
+      return VoxelSide::Boundary;
+    default:
+      return VoxelSide::Outside;
   }
 }
 

@@ -150,9 +150,11 @@ double trilinear(const ImageVolume& img, const Vec3& u) {
   }
   double s = 0.0;
   for (int c = 0; c < 8; ++c) {
-    const std::int64_t i = std::min(b[0] + (c & 1), g.nx() - 1), j = std::min(b[1] + ((c >> 1) & 1), g.ny() - 1),
+    const std::int64_t i = std::min(b[0] + (c & 1), g.nx() - 1),
+                       j = std::min(b[1] + ((c >> 1) & 1), g.ny() - 1),
                        k = std::min(b[2] + ((c >> 2) & 1), g.nz() - 1);
-    const double wt = ((c & 1) ? w[0] : 1 - w[0]) * (((c >> 1) & 1) ? w[1] : 1 - w[1]) * (((c >> 2) & 1) ? w[2] : 1 - w[2]);
+    const double wt =
+        ((c & 1) ? w[0] : 1 - w[0]) * (((c >> 1) & 1) ? w[1] : 1 - w[1]) * (((c >> 2) & 1) ? w[2] : 1 - w[2]);
     if (wt != 0.0) s += wt * double(img.at(i, j, k));
   }
   return s;
@@ -173,7 +175,8 @@ std::vector<Vec3> vertex_normals(const Mesh& mesh) {
     for (std::size_t t = 1; t + 1 < vs.size(); ++t) {
       const auto& p1 = mesh.point(vs[t]);
       const auto& p2 = mesh.point(vs[t + 1]);
-      const Vec3 a(p1.x() - p0.x(), p1.y() - p0.y(), p1.z() - p0.z()), b(p2.x() - p0.x(), p2.y() - p0.y(), p2.z() - p0.z());
+      const Vec3 a(p1.x() - p0.x(), p1.y() - p0.y(), p1.z() - p0.z()),
+          b(p2.x() - p0.x(), p2.y() - p0.y(), p2.z() - p0.z());
       const Vec3 fn = a.cross(b);  // twice the area times the unit normal: area weighting
       n[std::size_t(vs[0])] += fn;
       n[std::size_t(vs[t])] += fn;
@@ -202,8 +205,12 @@ struct Column {
   }
 };
 
-std::string dist_name(MapCriterion c) { return std::string("v:dist_") + to_string(c) + "_mm"; }
-std::string voxel_name(MapCriterion c) { return std::string("v:voxel_") + to_string(c); }
+std::string dist_name(MapCriterion c) {
+  return std::string("v:dist_") + to_string(c) + "_mm";
+}
+std::string voxel_name(MapCriterion c) {
+  return std::string("v:voxel_") + to_string(c);
+}
 
 void validate(const Mesh& mesh, const ImageVolume& image, const MapTextureOptions& o) {
   if (mesh.number_of_faces() == 0 || mesh.number_of_vertices() == 0) throw InvalidInput("mesh is empty");
@@ -268,20 +275,28 @@ bool order_statistics(const std::vector<double>& v, const std::size_t (&r)[6], d
 
 const char* to_string(MapCriterion c) {
   switch (c) {
-    case MapCriterion::Euclidean: return "euclidean";
-    case MapCriterion::Internal: return "internal";
-    case MapCriterion::External: return "external";
-    case MapCriterion::Normal: return "normal";
+    case MapCriterion::Euclidean:
+      return "euclidean";
+    case MapCriterion::Internal:
+      return "internal";
+    case MapCriterion::External:
+      return "external";
+    case MapCriterion::Normal:
+      return "normal";
   }
   return "?";
 }
 
 const char* hu_property(MapCriterion c) {
   switch (c) {
-    case MapCriterion::Euclidean: return prop::hu_euclidean;
-    case MapCriterion::Internal: return prop::hu_internal;
-    case MapCriterion::External: return prop::hu_external;
-    case MapCriterion::Normal: return prop::hu_normal;
+    case MapCriterion::Euclidean:
+      return prop::hu_euclidean;
+    case MapCriterion::Internal:
+      return prop::hu_internal;
+    case MapCriterion::External:
+      return prop::hu_external;
+    case MapCriterion::Normal:
+      return prop::hu_normal;
   }
   return "";
 }
@@ -292,11 +307,17 @@ std::vector<MapCriterion> parse_criteria(const std::string& list) {
   while (start <= list.size()) {
     const auto end = std::min(list.find(',', start), list.size());
     const std::string w = list.substr(start, end - start);
-    if (w == "euclidean") out.push_back(MapCriterion::Euclidean);
-    else if (w == "internal") out.push_back(MapCriterion::Internal);
-    else if (w == "external") out.push_back(MapCriterion::External);
-    else if (w == "normal") out.push_back(MapCriterion::Normal);
-    else throw InvalidInput("unknown mapping criterion '" + w + "' (expected euclidean, internal, external, normal)");
+    if (w == "euclidean")
+      out.push_back(MapCriterion::Euclidean);
+    else if (w == "internal")
+      out.push_back(MapCriterion::Internal);
+    else if (w == "external")
+      out.push_back(MapCriterion::External);
+    else if (w == "normal")
+      out.push_back(MapCriterion::Normal);
+    else
+      throw InvalidInput("unknown mapping criterion '" + w +
+                         "' (expected euclidean, internal, external, normal)");
     if (std::find(out.begin(), out.end() - 1, out.back()) != out.end() - 1)
       throw InvalidInput("mapping criterion '" + w + "' is listed twice");
     start = end + 1;
@@ -307,7 +328,8 @@ std::vector<MapCriterion> parse_criteria(const std::string& list) {
 CriterionStats describe_values(std::vector<double> values) {
   CriterionStats s;
   const auto total = values.size();
-  values.erase(std::remove_if(values.begin(), values.end(), [](double x) { return std::isnan(x); }), values.end());
+  values.erase(std::remove_if(values.begin(), values.end(), [](double x) { return std::isnan(x); }),
+               values.end());
   s.valid = std::int64_t(values.size());
   s.missing = std::int64_t(total - values.size());
   if (values.empty()) {
@@ -366,10 +388,13 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
   const Mat3 L = g.linear();
   const double smin = Eigen::JacobiSVD<Mat3>(L).singularValues().minCoeff();
   const Vec3 L0 = L.col(0), L1 = L.col(1), L2 = L.col(2), sp = g.spacing();
-  const bool orthogonal = std::abs(L0.dot(L1)) <= 1e-12 * sp[0] * sp[1] && std::abs(L0.dot(L2)) <= 1e-12 * sp[0] * sp[2] &&
+  const bool orthogonal = std::abs(L0.dot(L1)) <= 1e-12 * sp[0] * sp[1] &&
+                          std::abs(L0.dot(L2)) <= 1e-12 * sp[0] * sp[2] &&
                           std::abs(L1.dot(L2)) <= 1e-12 * sp[1] * sp[2];
   const std::size_t nv = mesh.num_vertices();
-  auto has = [&](MapCriterion c) { return std::find(o.criteria.begin(), o.criteria.end(), c) != o.criteria.end(); };
+  auto has = [&](MapCriterion c) {
+    return std::find(o.criteria.begin(), o.criteria.end(), c) != o.criteria.end();
+  };
   const bool need_side = has(MapCriterion::Internal) || has(MapCriterion::External);
 
   auto point = [&](std::size_t v) {
@@ -430,7 +455,8 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
                   : c == MapCriterion::External ? colX
                                                 : colN;
     col.hu_map =
-        mesh.add_property_map<VertexIndex, float>(hu_property(c), std::numeric_limits<float>::quiet_NaN()).first;
+        mesh.add_property_map<VertexIndex, float>(hu_property(c), std::numeric_limits<float>::quiet_NaN())
+            .first;
     col.dist_map =
         mesh.add_property_map<VertexIndex, float>(dist_name(c), std::numeric_limits<float>::quiet_NaN())
             .first;
@@ -470,7 +496,8 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
       double bound = smin * (double(r) + 0.5);
       if (orthogonal) {
         double ob = std::numeric_limits<double>::infinity();
-        for (int d = 0; d < 3; ++d) ob = std::min(ob, sp[d] * (double(r) + 1 - std::abs(u[d] - double(c[std::size_t(d)]))));
+        for (int d = 0; d < 3; ++d)
+          ob = std::min(ob, sp[d] * (double(r) + 1 - std::abs(u[d] - double(c[std::size_t(d)]))));
         bound = std::max(bound, ob);
       }
       return bound * bound;
@@ -719,7 +746,8 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
         depths.push_back(np.depth_min_mm);
       } else {
         const int steps = int(std::ceil((np.depth_max_mm - np.depth_min_mm) / np.step_mm - 1e-9));
-        for (int s = 0; s <= steps; ++s) depths.push_back(std::min(np.depth_min_mm + s * np.step_mm, np.depth_max_mm));
+        for (int s = 0; s <= steps; ++s)
+          depths.push_back(std::min(np.depth_min_mm + s * np.step_mm, np.depth_max_mm));
       }
       double acc = 0, best = -std::numeric_limits<double>::infinity(), best_t = 0, sum_t = 0;
       int cnt = 0;
@@ -747,9 +775,10 @@ MapTextureResult map_texture(Mesh& mesh, const ImageVolume& image, const MapText
     }
   };
   if (o.parallel)
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nv, 256), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t v = r.begin(); v < r.end(); ++v) work(v);
-    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nv, 256),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t v = r.begin(); v < r.end(); ++v) work(v);
+                      });
   else
     for (std::size_t v = 0; v < nv; ++v) work(v);
   // The grey levels of the voxels found, in one pass of independent loads (the search would wait for each).

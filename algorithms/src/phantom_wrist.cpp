@@ -12,9 +12,9 @@
 #include <random>
 #include <stdexcept>
 
-#include "osteomap/algorithms/wrist_phantom.h"
 #include "internal/loops.h"
 #include "internal/phantom_random.h"
+#include "osteomap/algorithms/wrist_phantom.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/io/atomic_file.h"
@@ -30,25 +30,26 @@ constexpr double kMaxSpacingMm = 2.0;
 constexpr double kMaxNoise = 0.25;
 constexpr double kMaxRotationDeg = 10.0;
 constexpr double kMaxTranslationMm = 3.0;
-constexpr double kBaselineMinGapMm = 2.0;    // design invariant of the layout, checked at construction
+constexpr double kBaselineMinGapMm = 2.0;  // design invariant of the layout, checked at construction
 constexpr double kGapTargetMm = kWristMinGapMm + 0.1;  // what the follow-up motions are scaled to keep
-constexpr double kMotionShrink = 0.8;         // factor on both motions of a pair that comes too close
-constexpr double kSoftMarginMm = 6.0;         // soft tissue between the bones' extent and the fat layer
-constexpr double kAirMarginMm = 1.5;          // air between the outline and the field of view's x/y edges
-constexpr double kZMarginMm = 4.0;            // soft tissue beyond the bones along z, to the field of view's ends
+constexpr double kMotionShrink = 0.8;  // factor on both motions of a pair that comes too close
+constexpr double kSoftMarginMm = 6.0;  // soft tissue between the bones' extent and the fat layer
+constexpr double kAirMarginMm = 1.5;   // air between the outline and the field of view's x/y edges
+constexpr double kZMarginMm = 4.0;     // soft tissue beyond the bones along z, to the field of view's ends
 constexpr double kOutlineCornerMm = 12.0;
-constexpr double kFaceMarginMm = 0.2;         // a site ball's footprint keeps this far inside the flat face
-constexpr double kSiteSeparationMm = 1.0;     // between the balls of two sites on one bone
+constexpr double kFaceMarginMm = 0.2;      // a site ball's footprint keeps this far inside the flat face
+constexpr double kSiteSeparationMm = 1.0;  // between the balls of two sites on one bone
 constexpr double kErosionRadius[2] = {2.0, 3.5};
 constexpr double kErosionDepth[2] = {1.5, 3.0};
 constexpr double kHealingRadius[2] = {2.5, 3.5};
 constexpr double kHealingBaselineDepth[2] = {2.2, 3.0};
-constexpr double kHealingShrink = 0.4;        // follow-up depth / baseline depth of the healing site
+constexpr double kHealingShrink = 0.4;  // follow-up depth / baseline depth of the healing site
 constexpr int kSiteAttempts = 4000;
 
-const char* const kFiles[] = {"baseline_image.nii.gz", "baseline_labels.nii.gz", "followup_image.nii.gz",
-                              "followup_labels.nii.gz", "followup_eroded_truth.nii.gz", "followup_healed_truth.nii.gz",
-                              "wrist_phantom.json"};
+const char* const kFiles[] = {
+    "baseline_image.nii.gz",  "baseline_labels.nii.gz",       "followup_image.nii.gz",
+    "followup_labels.nii.gz", "followup_eroded_truth.nii.gz", "followup_healed_truth.nii.gz",
+    "wrist_phantom.json"};
 
 // --------------------------------------------------------------------------------------------- geometry
 
@@ -198,10 +199,10 @@ WristPhantomLayout make_layout() {
                        0.5 * (all.hi.y() - all.lo.y()) + kSoftMarginMm + kWristFatMm};
   L.outline_corner_mm = kOutlineCornerMm;
   L.fat_mm = kWristFatMm;
-  L.fov_mm[0] = Vec3(mid.x() - L.outline_half_mm[0] - kAirMarginMm, mid.y() - L.outline_half_mm[1] - kAirMarginMm,
-                     all.lo.z() - kZMarginMm);
-  L.fov_mm[1] = Vec3(mid.x() + L.outline_half_mm[0] + kAirMarginMm, mid.y() + L.outline_half_mm[1] + kAirMarginMm,
-                     all.hi.z() + kZMarginMm);
+  L.fov_mm[0] = Vec3(mid.x() - L.outline_half_mm[0] - kAirMarginMm,
+                     mid.y() - L.outline_half_mm[1] - kAirMarginMm, all.lo.z() - kZMarginMm);
+  L.fov_mm[1] = Vec3(mid.x() + L.outline_half_mm[0] + kAirMarginMm,
+                     mid.y() + L.outline_half_mm[1] + kAirMarginMm, all.hi.z() + kZMarginMm);
   return L;
 }
 
@@ -219,7 +220,9 @@ using Rng = internal::PhantomRng;
 constexpr std::uint64_t kMotionStream = 0x6D6F74696F6E2121ull;  // "motion!!"
 constexpr std::uint64_t kSiteStream = 0x7369746573212121ull;    // "sites!!!"
 
-std::string num(double v) { return internal::format_number(v, "%.6g"); }
+std::string num(double v) {
+  return internal::format_number(v, "%.6g");
+}
 
 }  // namespace
 
@@ -302,13 +305,20 @@ struct WristPhantomModel::Impl {
 
   static double intensity(WristTissue t) {
     switch (t) {
-      case WristTissue::Cortex: return WristIntensity::cortex;
-      case WristTissue::Marrow: return WristIntensity::marrow;
-      case WristTissue::Joint: return WristIntensity::joint;
-      case WristTissue::SoftTissue: return WristIntensity::soft_tissue;
-      case WristTissue::Fat: return WristIntensity::fat;
-      case WristTissue::Pannus: return WristIntensity::pannus;
-      case WristTissue::Air: break;
+      case WristTissue::Cortex:
+        return WristIntensity::cortex;
+      case WristTissue::Marrow:
+        return WristIntensity::marrow;
+      case WristTissue::Joint:
+        return WristIntensity::joint;
+      case WristTissue::SoftTissue:
+        return WristIntensity::soft_tissue;
+      case WristTissue::Fat:
+        return WristIntensity::fat;
+      case WristTissue::Pannus:
+        return WristIntensity::pannus;
+      case WristTissue::Air:
+        break;
     }
     return WristIntensity::air;
   }
@@ -347,17 +357,22 @@ struct WristPhantomModel::Impl {
     return label - 1;
   }
 
-  double intact_sdf(int b, int exam, const Vec3& p) const { return shapes[std::size_t(exam)][std::size_t(b)].sdf(p); }
+  double intact_sdf(int b, int exam, const Vec3& p) const {
+    return shapes[std::size_t(exam)][std::size_t(b)].sdf(p);
+  }
   double bone_sdf(int b, int exam, const Vec3& p) const {
     double d = intact_sdf(b, exam, p);
-    for (const Ball& ball : balls[std::size_t(exam)][std::size_t(b)]) d = std::max(d, ball.r - (p - ball.m).norm());
+    for (const Ball& ball : balls[std::size_t(exam)][std::size_t(b)])
+      d = std::max(d, ball.r - (p - ball.m).norm());
     return d;
   }
 
   // ---- construction helpers
 
   //! Follow-up shape of a baseline shape under x ↦ R(x − c) + c + t (c = the shape's centre).
-  static Shape moved(const Shape& s, const Mat3& R, const Vec3& t) { return Shape(s.c + t, R * s.R, s.e, s.rho); }
+  static Shape moved(const Shape& s, const Mat3& R, const Vec3& t) {
+    return Shape(s.c + t, R * s.R, s.e, s.rho);
+  }
 
   //! True when a site ball (centre m, radius r) on bone b of exam `exam` faces soft tissue: every other bone
   //! at least r + joint width away, the ball 0.5 mm inside the fat layer and the field of view.
@@ -390,8 +405,8 @@ Grid wrist_grid(const Vec3& spacing, const WristPhantomLayout& L) {
     centre_index[d] = 0.5 * (n - 1) - delta[d];
   }
   if (voxels > double(kMaxPhantomVoxels))
-    throw InvalidInput("wrist phantom: grid " + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
-                       std::to_string(dims[2]) +
+    throw InvalidInput("wrist phantom: grid " + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) +
+                       "x" + std::to_string(dims[2]) +
                        " would have more than the 2^27 voxels allowed (use a coarser spacing)");
   Mat4 a = Mat4::Identity();
   a.topLeftCorner<3, 3>() = spacing.asDiagonal();
@@ -410,15 +425,19 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
       throw InvalidInput("wrist phantom: spacing must be finite and in (0, 2] mm along each axis, not " +
                          num(o.spacing_mm[d]) + " mm along axis " + std::to_string(d));
   if (!std::isfinite(o.noise_sigma) || o.noise_sigma < 0 || o.noise_sigma > kMaxNoise)
-    throw InvalidInput("wrist phantom: noise must be a number in [0, 0.25] (intensities are in [0, 1]), not " +
-                       num(o.noise_sigma));
+    throw InvalidInput(
+        "wrist phantom: noise must be a number in [0, 0.25] (intensities are in [0, 1]), not " +
+        num(o.noise_sigma));
   if (o.erosions < 0 || o.erosions > kWristMaxErosions)
     throw InvalidInput("wrist phantom: erosions must be 0-" + std::to_string(kWristMaxErosions) + ", not " +
                        std::to_string(o.erosions));
   if (!std::isfinite(o.max_rotation_deg) || o.max_rotation_deg < 0 || o.max_rotation_deg > kMaxRotationDeg)
-    throw InvalidInput("wrist phantom: max rotation must be in [0, 10] degrees, not " + num(o.max_rotation_deg));
-  if (!std::isfinite(o.max_translation_mm) || o.max_translation_mm < 0 || o.max_translation_mm > kMaxTranslationMm)
-    throw InvalidInput("wrist phantom: max translation must be in [0, 3] mm, not " + num(o.max_translation_mm));
+    throw InvalidInput("wrist phantom: max rotation must be in [0, 10] degrees, not " +
+                       num(o.max_rotation_deg));
+  if (!std::isfinite(o.max_translation_mm) || o.max_translation_mm < 0 ||
+      o.max_translation_mm > kMaxTranslationMm)
+    throw InvalidInput("wrist phantom: max translation must be in [0, 3] mm, not " +
+                       num(o.max_translation_mm));
   if (o.supersampling < 1 || o.supersampling > 5)
     throw InvalidInput("wrist phantom: supersampling must be 1-5, not " + std::to_string(o.supersampling));
   if (o.noise_model != WristNoiseModel::Rician && o.noise_model != WristNoiseModel::Gaussian)
@@ -451,10 +470,13 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
   auto rotation = [&](int i) {
     return Mat3(Eigen::AngleAxisd(scale[std::size_t(i)] * angle[std::size_t(i)], axis[std::size_t(i)]));
   };
-  auto translation = [&](int i) -> Vec3 { return scale[std::size_t(i)] * tlen[std::size_t(i)] * tdir[std::size_t(i)]; };
+  auto translation = [&](int i) -> Vec3 {
+    return scale[std::size_t(i)] * tlen[std::size_t(i)] * tdir[std::size_t(i)];
+  };
   std::vector<Shape> follow(base);
   for (int round = 0;; ++round) {
-    for (int i = 0; i < nb; ++i) follow[std::size_t(i)] = Impl::moved(base[std::size_t(i)], rotation(i), translation(i));
+    for (int i = 0; i < nb; ++i)
+      follow[std::size_t(i)] = Impl::moved(base[std::size_t(i)], rotation(i), translation(i));
     std::vector<char> close(std::size_t(nb), 0);
     bool any = false;
     for (int i = 0; i < nb; ++i)
@@ -517,7 +539,9 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
       nl[a] = sign;
       const Vec3 c = s.c + s.R * q, n = s.R * nl;
       if (!m.ball_clear(b, 1, c + (r_min - depth) * n, r_min)) continue;
-      if (!m.ball_clear(b, 0, base[std::size_t(b)].c + base[std::size_t(b)].R * q + (r_min - depth) * (base[std::size_t(b)].R * nl),
+      if (!m.ball_clear(b, 0,
+                        base[std::size_t(b)].c + base[std::size_t(b)].R * q +
+                            (r_min - depth) * (base[std::size_t(b)].R * nl),
                         r_min))
         continue;
       out.push_back({a, sign, r_max});
@@ -528,7 +552,8 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
   std::vector<int> eligible;
   for (int b = 0; b < nb; ++b)
     if (!faces(b, kErosionRadius[0], kErosionDepth[0]).empty()) eligible.push_back(b);
-  for (int i = int(eligible.size()) - 1; i > 0; --i) std::swap(eligible[std::size_t(i)], eligible[std::size_t(site_rng.index(i + 1))]);
+  for (int i = int(eligible.size()) - 1; i > 0; --i)
+    std::swap(eligible[std::size_t(i)], eligible[std::size_t(site_rng.index(i + 1))]);
   const int K = o.erosions;
   const int n_bones = K <= 2 ? K : 2 + (K - 1) / 2;
   if (n_bones + (o.healing ? 1 : 0) > int(eligible.size()))
@@ -539,13 +564,15 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
   // the face whose ball footprint stays on its flat part; accepted when clear of other bones and sites.
   auto place = [&](int b, bool healing) {
     const double r_lo = healing ? kHealingRadius[0] : kErosionRadius[0];
-    const std::vector<Face> fs = faces(b, r_lo, healing ? kHealingBaselineDepth[1] * kHealingShrink : kErosionDepth[0]);
+    const std::vector<Face> fs =
+        faces(b, r_lo, healing ? kHealingBaselineDepth[1] * kHealingShrink : kErosionDepth[0]);
     const Shape& s = follow[std::size_t(b)];
     const Mat3 R = m.bones[std::size_t(b)].transform.topLeftCorner<3, 3>();
     const Vec3 tcol = m.bones[std::size_t(b)].transform.topRightCorner<3, 1>();
     for (int attempt = 0; attempt < kSiteAttempts && !fs.empty(); ++attempt) {
       const Face& f = fs[std::size_t(site_rng.index(int(fs.size())))];
-      const double r = site_rng.uniform(r_lo, std::max(r_lo, std::min(f.r_max, healing ? kHealingRadius[1] : kErosionRadius[1])));
+      const double r = site_rng.uniform(
+          r_lo, std::max(r_lo, std::min(f.r_max, healing ? kHealingRadius[1] : kErosionRadius[1])));
       double d0 = 0, d;
       if (healing) {
         d0 = site_rng.uniform(kHealingBaselineDepth[0], kHealingBaselineDepth[1]);
@@ -583,15 +610,17 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
       if (!apart) continue;
       return site;
     }
-    throw InvalidInput("wrist phantom: could not place " + std::string(healing ? "the healing site" : "an erosion") +
-                       " on the " + m.bones[std::size_t(b)].name + " (seed " + std::to_string(o.seed) + ")");
+    throw InvalidInput("wrist phantom: could not place " +
+                       std::string(healing ? "the healing site" : "an erosion") + " on the " +
+                       m.bones[std::size_t(b)].name + " (seed " + std::to_string(o.seed) + ")");
   };
   for (int k = 0; k < K; ++k) m.sites.push_back(place(eligible[std::size_t(k % n_bones)], false));
   if (o.healing) {
     // The first eligible bone beyond the eroded ones that can hold a healing-sized site.
     int hb = -1;
     for (std::size_t i = std::size_t(n_bones); i < eligible.size() && hb < 0; ++i)
-      if (!faces(eligible[i], kHealingRadius[0], kHealingBaselineDepth[1] * kHealingShrink).empty()) hb = eligible[i];
+      if (!faces(eligible[i], kHealingRadius[0], kHealingBaselineDepth[1] * kHealingShrink).empty())
+        hb = eligible[i];
     if (hb < 0) throw InvalidInput("wrist phantom: no bone left for the healing site");
     m.sites.push_back(place(hb, true));
   }
@@ -604,8 +633,8 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
     m.balls[1][b].push_back({s.ball_centre_mm(), s.radius_mm, int(k), fill});
     if (s.baseline_depth_mm > 0) {
       m.balls[0][b].push_back({s.baseline_ball_centre_mm(), s.radius_mm, int(k), WristTissue::Pannus});
-      m.moved_baseline_balls[b].push_back({s.centre_mm + (s.radius_mm - s.baseline_depth_mm) * s.normal, s.radius_mm,
-                                           int(k), WristTissue::Pannus});
+      m.moved_baseline_balls[b].push_back({s.centre_mm + (s.radius_mm - s.baseline_depth_mm) * s.normal,
+                                           s.radius_mm, int(k), WristTissue::Pannus});
     }
   }
   for (WristPhantomBone& b : m.bones) {
@@ -663,7 +692,8 @@ WristPoint WristPhantomModel::evaluate(const Vec3& p, bool followup) const {
   out.tissue = m.tissue(r, exam);
   out.intensity = Impl::intensity(out.tissue);
   out.label = m.label(r);
-  if (r.d1 < 0 && r.ball < 0) out.site = m.balls[std::size_t(exam)][std::size_t(r.b1)][std::size_t(r.ball_index)].site;
+  if (r.d1 < 0 && r.ball < 0)
+    out.site = m.balls[std::size_t(exam)][std::size_t(r.b1)][std::size_t(r.ball_index)].site;
   out.sdf_mm = std::numeric_limits<double>::infinity();
   for (int b = 0; b < kWristBoneCount; ++b) out.sdf_mm = std::min(out.sdf_mm, m.bone_sdf(b, exam, p));
   return out;
@@ -679,7 +709,9 @@ double WristPhantomModel::intact_bone_sdf(int label, bool followup, const Vec3& 
 
 double WristPhantomModel::gap_mm(int a, int b, bool followup) const {
   const int ia = impl_->bone_index(a), ib = impl_->bone_index(b);
-  if (ia == ib) throw InvalidInput("wrist phantom: gap_mm needs two different bones, not " + std::to_string(a) + " twice");
+  if (ia == ib)
+    throw InvalidInput("wrist phantom: gap_mm needs two different bones, not " + std::to_string(a) +
+                       " twice");
   const auto& sh = impl_->shapes[followup ? 1 : 0];
   return shape_gap(sh[std::size_t(ia)], sh[std::size_t(ib)]);
 }
@@ -743,59 +775,61 @@ WristPhantom WristPhantomModel::sample() const {
   const double sigma = m.options.noise_sigma;
   const bool rician = m.options.noise_model == WristNoiseModel::Rician;
   const std::uint64_t seed = splitmix64(m.options.seed);
-  tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, g.nz()), [&](const tbb::blocked_range<std::int64_t>& range) {
-    for (std::int64_t k = range.begin(); k != range.end(); ++k) {
-      const std::size_t base = std::size_t(g.linear_index(0, 0, k));
-      for (int exam = 0; exam < 2; ++exam) {
-        ImageVolume& image = exam == 0 ? out.baseline_image : out.followup_image;
-        LabelVolume& labels = exam == 0 ? out.baseline_labels : out.followup_labels;
-        const std::vector<Shape>& shapes = m.shapes[std::size_t(exam)];
-        for (std::int64_t j = 0; j < ny; ++j) {
-          // The bones that may come within cap of this row (fixed y, z; x varies).
-          int cand[kWristBoneCount];
-          int nc = 0;
-          const Vec3 row = g.to_world(0, j, k);
-          for (std::size_t b = 0; b < shapes.size(); ++b) {
-            const Aabb& box = shapes[b].box;
-            const double dy = std::max({box.lo.y() - row.y(), row.y() - box.hi.y(), 0.0});
-            const double dz = std::max({box.lo.z() - row.z(), row.z() - box.hi.z(), 0.0});
-            if (dy * dy + dz * dz < m.cap * m.cap) cand[nc++] = int(b);
-          }
-          for (std::int64_t i = 0; i < nx; ++i) {
-            const std::size_t idx = base + std::size_t(i + nx * j);
-            const Vec3 p(row.x() + double(i) * step, row.y(), row.z());
-            const Impl::Probe r = m.probe(p, exam, m.cap, cand, nc, &outline[std::size_t(i + nx * j)]);
-            image.data[idx] = float(m.near_boundary(r) ? m.supersample(p, exam) : Impl::intensity(m.tissue(r, exam)));
-            const int lab = m.label(r);
-            labels.data[idx] = lab;
-            if (exam == 1 && r.d1 < 0) {
-              // Inside the intact follow-up bone = inside the moved intact baseline bone.
-              bool in_moved_baseline = true;
-              for (const Impl::Ball& b : m.moved_baseline_balls[std::size_t(r.b1)])
-                if ((p - b.m).norm() < b.r) in_moved_baseline = false;
-              out.eroded_truth.data[idx] = std::uint8_t(in_moved_baseline && lab == 0);
-              out.healed_truth.data[idx] = std::uint8_t(!in_moved_baseline && lab != 0);
+  tbb::parallel_for(
+      tbb::blocked_range<std::int64_t>(0, g.nz()), [&](const tbb::blocked_range<std::int64_t>& range) {
+        for (std::int64_t k = range.begin(); k != range.end(); ++k) {
+          const std::size_t base = std::size_t(g.linear_index(0, 0, k));
+          for (int exam = 0; exam < 2; ++exam) {
+            ImageVolume& image = exam == 0 ? out.baseline_image : out.followup_image;
+            LabelVolume& labels = exam == 0 ? out.baseline_labels : out.followup_labels;
+            const std::vector<Shape>& shapes = m.shapes[std::size_t(exam)];
+            for (std::int64_t j = 0; j < ny; ++j) {
+              // The bones that may come within cap of this row (fixed y, z; x varies).
+              int cand[kWristBoneCount];
+              int nc = 0;
+              const Vec3 row = g.to_world(0, j, k);
+              for (std::size_t b = 0; b < shapes.size(); ++b) {
+                const Aabb& box = shapes[b].box;
+                const double dy = std::max({box.lo.y() - row.y(), row.y() - box.hi.y(), 0.0});
+                const double dz = std::max({box.lo.z() - row.z(), row.z() - box.hi.z(), 0.0});
+                if (dy * dy + dz * dz < m.cap * m.cap) cand[nc++] = int(b);
+              }
+              for (std::int64_t i = 0; i < nx; ++i) {
+                const std::size_t idx = base + std::size_t(i + nx * j);
+                const Vec3 p(row.x() + double(i) * step, row.y(), row.z());
+                const Impl::Probe r = m.probe(p, exam, m.cap, cand, nc, &outline[std::size_t(i + nx * j)]);
+                image.data[idx] =
+                    float(m.near_boundary(r) ? m.supersample(p, exam) : Impl::intensity(m.tissue(r, exam)));
+                const int lab = m.label(r);
+                labels.data[idx] = lab;
+                if (exam == 1 && r.d1 < 0) {
+                  // Inside the intact follow-up bone = inside the moved intact baseline bone.
+                  bool in_moved_baseline = true;
+                  for (const Impl::Ball& b : m.moved_baseline_balls[std::size_t(r.b1)])
+                    if ((p - b.m).norm() < b.r) in_moved_baseline = false;
+                  out.eroded_truth.data[idx] = std::uint8_t(in_moved_baseline && lab == 0);
+                  out.healed_truth.data[idx] = std::uint8_t(!in_moved_baseline && lab != 0);
+                }
+              }
+            }
+            // Noise, one engine per exam and slice; then the clamp to [0, 1].
+            Rng rng(splitmix64(seed + std::uint64_t(k) + (std::uint64_t(exam) << 32)));
+            const std::size_t n = std::size_t(nx * ny);
+            for (std::size_t q = 0; q < n; ++q) {
+              double v = image.data[base + q];
+              if (sigma > 0) {
+                if (rician) {
+                  const double re = v + sigma * rng.normal(), im = sigma * rng.normal();
+                  v = std::sqrt(re * re + im * im);
+                } else {
+                  v += sigma * rng.normal();
+                }
+              }
+              image.data[base + q] = float(std::clamp(v, 0.0, 1.0));
             }
           }
         }
-        // Noise, one engine per exam and slice; then the clamp to [0, 1].
-        Rng rng(splitmix64(seed + std::uint64_t(k) + (std::uint64_t(exam) << 32)));
-        const std::size_t n = std::size_t(nx * ny);
-        for (std::size_t q = 0; q < n; ++q) {
-          double v = image.data[base + q];
-          if (sigma > 0) {
-            if (rician) {
-              const double re = v + sigma * rng.normal(), im = sigma * rng.normal();
-              v = std::sqrt(re * re + im * im);
-            } else {
-              v += sigma * rng.normal();
-            }
-          }
-          image.data[base + q] = float(std::clamp(v, 0.0, 1.0));
-        }
-      }
-    }
-  });
+      });
   return out;
 }
 
@@ -834,8 +868,10 @@ ojson phantom_json(const WristPhantom& ph) {
   ojson j = ojson::object();
   j["generator"] = std::string("osteomap ") + OSTEOMAP_VERSION + " phantom wrist";
   j["units"] =
-      "world millimetres, NIfTI RAS+ frame of the grid (+x radial, +y palmar, +z distal for this left wrist); "
-      "volumes mm^3, angles degrees, intensities in [0, 1]; each transform maps baseline world mm to follow-up "
+      "world millimetres, NIfTI RAS+ frame of the grid (+x radial, +y palmar, +z distal for this left "
+      "wrist); "
+      "volumes mm^3, angles degrees, intensities in [0, 1]; each transform maps baseline world mm to "
+      "follow-up "
       "world mm: (x_f, 1) = transform * (x_b, 1), rows listed top to bottom";
   j["seed"] = o.seed;
   ojson opt = ojson::object();
@@ -874,7 +910,8 @@ ojson phantom_json(const WristPhantom& ph) {
   geo["fov_max_mm"] = vec(ph.layout.fov_mm[1]);
   geo["bone_shape"] = "box of half extents e dilated by a ball of radius rho (rounded box), axes = columns";
   geo["cavity"] =
-      "bone intersected with the ball of radius r centred at centre + (r - depth) * normal: a spherical cap of "
+      "bone intersected with the ball of radius r centred at centre + (r - depth) * normal: a spherical cap "
+      "of "
       "height depth, volume pi depth^2 (3 r - depth) / 3";
   j["geometry"] = geo;
   ojson files = ojson::object();

@@ -3,11 +3,10 @@
 // baseline image sampled by Keys cubic convolution at T⁻¹ of them.
 #include "osteomap/algorithms/register_intensity.h"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <vector>
-
-#include <Eigen/Eigenvalues>
 
 #include "internal/loops.h"
 #include "osteomap/core/errors.h"
@@ -25,10 +24,12 @@ constexpr std::size_t kChunk = 4096;  // voxels per partial sum of the normal eq
 
 void check_options(const IntensityRefinementOptions& o) {
   auto bad = [](const std::string& what) { throw InvalidInput("intensity refinement: " + what); };
-  if (!(o.smoothing_sigma_vox >= 0 && o.smoothing_sigma_vox <= 4)) bad("smoothing sigma must be in [0, 4] voxels");
+  if (!(o.smoothing_sigma_vox >= 0 && o.smoothing_sigma_vox <= 4))
+    bad("smoothing sigma must be in [0, 4] voxels");
   if (o.ring_voxels < 0 || o.ring_voxels > 3) bad("ring must be 0-3 voxels");
   if (!(o.kernel_c > 0) || !std::isfinite(o.kernel_c)) bad("kernel constant must be > 0");
-  if (!(o.min_kernel_scale > 0) || !std::isfinite(o.min_kernel_scale)) bad("minimum kernel scale must be > 0");
+  if (!(o.min_kernel_scale > 0) || !std::isfinite(o.min_kernel_scale))
+    bad("minimum kernel scale must be > 0");
   if (o.max_iterations < 1) bad("max iterations must be >= 1");
   if (!(o.tolerance_mm > 0) || !std::isfinite(o.tolerance_mm)) bad("tolerance must be > 0 mm");
   if (!(o.max_change_mm > 0)) bad("max change must be > 0 mm");
@@ -41,7 +42,9 @@ void check_options(const IntensityRefinementOptions& o) {
 struct Crop {
   Index3 lo{}, n{};
   std::vector<float> v;
-  float at(std::int64_t i, std::int64_t j, std::int64_t k) const { return v[std::size_t(i + n[0] * (j + n[1] * k))]; }
+  float at(std::int64_t i, std::int64_t j, std::int64_t k) const {
+    return v[std::size_t(i + n[0] * (j + n[1] * k))];
+  }
 };
 
 std::vector<double> gaussian(double sigma) {
@@ -76,12 +79,15 @@ Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigm
     out.n[d] = hi[d] - lo[d];
   }
   std::vector<float> a(std::size_t(en[0] * en[1] * en[2])), b(a.size());
-  for_each_index(std::size_t(en[1] * en[2]), parallel, [&](std::size_t jk) {
-    const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
-    const float* src = &im.data[std::size_t(im.grid.linear_index(elo[0], elo[1] + j, elo[2] + k))];
-    float* dst = &a[std::size_t(en[0] * std::int64_t(jk))];
-    std::copy(src, src + en[0], dst);
-  }, 512);
+  for_each_index(
+      std::size_t(en[1] * en[2]), parallel,
+      [&](std::size_t jk) {
+        const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
+        const float* src = &im.data[std::size_t(im.grid.linear_index(elo[0], elo[1] + j, elo[2] + k))];
+        float* dst = &a[std::size_t(en[0] * std::int64_t(jk))];
+        std::copy(src, src + en[0], dst);
+      },
+      512);
   // One axis at a time; beyond the *grid* the border value is replicated, beyond the extended box (which
   // only happens more than r voxels away from the requested box) as well, which the requested box never sees.
   for (int axis = 0; axis < 3; ++axis) {
@@ -91,28 +97,34 @@ Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigm
     const std::int64_t stride = axis == 0 ? 1 : axis == 1 ? en[0] : en[0] * en[1];
     const std::int64_t len = en[axis];
     const std::int64_t lines = en[0] * en[1] * en[2] / len;
-    for_each_index(std::size_t(lines), parallel, [&](std::size_t line) {
-      std::int64_t base;
-      if (axis == 0) base = std::int64_t(line) * en[0];
-      else if (axis == 1) base = std::int64_t(line) % en[0] + (std::int64_t(line) / en[0]) * en[0] * en[1];
-      else base = std::int64_t(line);
-      for (std::int64_t t = 0; t < len; ++t) {
-        double acc = 0;
-        for (std::int64_t u = -r; u <= r; ++u) {
-          const std::int64_t s = std::clamp<std::int64_t>(t + u, 0, len - 1);
-          acc += w[std::size_t(u + r)] * double(a[std::size_t(base + s * stride)]);
-        }
-        b[std::size_t(base + t * stride)] = float(acc);
-      }
-    }, 512);
+    for_each_index(
+        std::size_t(lines), parallel,
+        [&](std::size_t line) {
+          std::int64_t base;
+          if (axis == 0)
+            base = std::int64_t(line) * en[0];
+          else if (axis == 1)
+            base = std::int64_t(line) % en[0] + (std::int64_t(line) / en[0]) * en[0] * en[1];
+          else
+            base = std::int64_t(line);
+          for (std::int64_t t = 0; t < len; ++t) {
+            double acc = 0;
+            for (std::int64_t u = -r; u <= r; ++u) {
+              const std::int64_t s = std::clamp<std::int64_t>(t + u, 0, len - 1);
+              acc += w[std::size_t(u + r)] * double(a[std::size_t(base + s * stride)]);
+            }
+            b[std::size_t(base + t * stride)] = float(acc);
+          }
+        },
+        512);
     a.swap(b);
   }
   out.v.resize(std::size_t(out.n[0] * out.n[1] * out.n[2]));
   for (std::int64_t k = 0; k < out.n[2]; ++k)
     for (std::int64_t j = 0; j < out.n[1]; ++j)
       for (std::int64_t i = 0; i < out.n[0]; ++i)
-        out.v[std::size_t(i + out.n[0] * (j + out.n[1] * k))] =
-            a[std::size_t((lo[0] - elo[0] + i) + en[0] * ((lo[1] - elo[1] + j) + en[1] * (lo[2] - elo[2] + k)))];
+        out.v[std::size_t(i + out.n[0] * (j + out.n[1] * k))] = a[std::size_t(
+            (lo[0] - elo[0] + i) + en[0] * ((lo[1] - elo[1] + j) + en[1] * (lo[2] - elo[2] + k)))];
   return out;
 }
 
@@ -132,7 +144,8 @@ inline void keys_weights(double t, double w[4], double dw[4]) {
 
 //! Value and index-space gradient of the crop at continuous grid index q; false when the support leaves it.
 bool sample_keys(const Crop& c, const Vec3& q, double& value, Vec3& grad) {
-  if (!(q.cwiseAbs().maxCoeff() < 1e9)) return false;  // NaN or absurd: outside any crop (and no overflow below)
+  if (!(q.cwiseAbs().maxCoeff() < 1e9))
+    return false;  // NaN or absurd: outside any crop (and no overflow below)
   const Vec3 f(std::floor(q.x()), std::floor(q.y()), std::floor(q.z()));
   const std::int64_t i0 = std::int64_t(f.x()) - 1 - c.lo[0], j0 = std::int64_t(f.y()) - 1 - c.lo[1],
                      k0 = std::int64_t(f.z()) - 1 - c.lo[2];
@@ -197,7 +210,8 @@ Region bone_region(const LabelVolume& lab, int label, std::int64_t ring, const c
         }
     }
   if (bhi[0] < 0)
-    throw InvalidInput("intensity refinement: label " + std::to_string(label) + " is not in the " + exam + " mask");
+    throw InvalidInput("intensity refinement: label " + std::to_string(label) + " is not in the " + exam +
+                       " mask");
   Region r;
   for (int d = 0; d < 3; ++d) {
     r.lo[d] = std::max<std::int64_t>(0, blo[d] - ring);
@@ -209,9 +223,12 @@ Region bone_region(const LabelVolume& lab, int label, std::int64_t ring, const c
         const int l = lab.at(i, j, k);
         bool take = l == label;
         if (!take && l == 0 && ring > 0)
-          for (std::int64_t c = std::max<std::int64_t>(0, k - ring); c <= std::min(n[2] - 1, k + ring) && !take; ++c)
-            for (std::int64_t b = std::max<std::int64_t>(0, j - ring); b <= std::min(n[1] - 1, j + ring) && !take; ++b)
-              for (std::int64_t a = std::max<std::int64_t>(0, i - ring); a <= std::min(n[0] - 1, i + ring); ++a)
+          for (std::int64_t c = std::max<std::int64_t>(0, k - ring);
+               c <= std::min(n[2] - 1, k + ring) && !take; ++c)
+            for (std::int64_t b = std::max<std::int64_t>(0, j - ring);
+                 b <= std::min(n[1] - 1, j + ring) && !take; ++b)
+              for (std::int64_t a = std::max<std::int64_t>(0, i - ring); a <= std::min(n[0] - 1, i + ring);
+                   ++a)
                 if (lab.at(a, b, c) == label) {
                   take = true;
                   break;
@@ -222,12 +239,13 @@ Region bone_region(const LabelVolume& lab, int label, std::int64_t ring, const c
 }
 
 //! Continuous index box, in grid `to`, of the index box [lo, hi) of grid `from` mapped by t.
-void mapped_box(const Grid& from, const Index3& lo, const Index3& hi, const RigidTransform& t, const Grid& to, Vec3& qlo,
-                Vec3& qhi) {
+void mapped_box(const Grid& from, const Index3& lo, const Index3& hi, const RigidTransform& t, const Grid& to,
+                Vec3& qlo, Vec3& qhi) {
   qlo = Vec3::Constant(std::numeric_limits<double>::infinity());
   qhi = -qlo;
   for (int c = 0; c < 8; ++c) {
-    const Vec3 ijk(double(c & 1 ? hi[0] - 1 : lo[0]), double(c & 2 ? hi[1] - 1 : lo[1]), double(c & 4 ? hi[2] - 1 : lo[2]));
+    const Vec3 ijk(double(c & 1 ? hi[0] - 1 : lo[0]), double(c & 2 ? hi[1] - 1 : lo[1]),
+                   double(c & 4 ? hi[2] - 1 : lo[2]));
     const Vec3 q = to.to_index(t.apply(from.to_world(ijk)));
     qlo = qlo.cwiseMin(q);
     qhi = qhi.cwiseMax(q);
@@ -250,7 +268,8 @@ bool crop_box(const Grid& grid, const Region& own, const Grid& other_grid, const
   const Vec3 sp = grid.spacing();
   for (int d = 0; d < 3; ++d) {
     const double m = max_change_mm / sp[d] + 3;
-    if (!std::isfinite(qlo[d]) || !std::isfinite(qhi[d]) || qhi[d] + m < 0 || qlo[d] - m > double(grid.dims()[d] - 1))
+    if (!std::isfinite(qlo[d]) || !std::isfinite(qhi[d]) || qhi[d] + m < 0 ||
+        qlo[d] - m > double(grid.dims()[d] - 1))
       return false;
     lo[d] = std::min(lo[d], std::int64_t(std::floor(qlo[d] - m)));
     hi[d] = std::max(hi[d], std::int64_t(std::ceil(qhi[d] + m)) + 1);
@@ -288,9 +307,11 @@ struct Samples {
 
 }  // namespace
 
-IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
-                                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
-                                                 int label, const RigidTransform& initial,
+IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image,
+                                                 const LabelVolume& baseline_labels,
+                                                 const ImageVolume& followup_image,
+                                                 const LabelVolume& followup_labels, int label,
+                                                 const RigidTransform& initial,
                                                  const IntensityRefinementOptions& o) {
   check_options(o);
   if (!followup_image.grid.same_as(followup_labels.grid))
@@ -313,7 +334,8 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     return res;
   }
   const Vec3 sigma = Vec3::Constant(o.smoothing_sigma_vox);
-  const Crop fc = smoothed_crop(followup_image, flo, fhi, sigma, o.parallel);  // mapped by gain, offset when sampled
+  const Crop fc =
+      smoothed_crop(followup_image, flo, fhi, sigma, o.parallel);  // mapped by gain, offset when sampled
   const Crop bc = smoothed_crop(baseline_image, blo, bhi, sigma, o.parallel);
   const Side sf = make_side(rf, gf, fc), sb = make_side(rb, gb, bc);
   const std::size_t nf = sf.p.size(), n = nf + sb.p.size();
@@ -329,27 +351,30 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     s.q.assign(n, Vec3::Zero());
     s.f.assign(n, 0.0);
     const RigidTransform fwd = inv.inverse();
-    for_each_index(n, o.parallel, [&](std::size_t t) {
-      double v;
-      Vec3 gi;
-      if (t < nf) {  // r = B(T⁻¹x) − (gain·F(x) + offset)
-        const Vec3 y = inv.apply(sf.p[t]);
-        s.y[t] = y;
-        if (sample_keys(bc, gb.to_index(y), v, gi)) {
-          s.r[t] = v - (gain * sf.v[t] + offset);
-          s.q[t] = bt * gi;
-          s.f[t] = -sf.v[t];
-        }
-      } else {  // r = gain·F(T y) + offset − B(y); moving y by u in the baseline frame moves T y by R·u
-        const Vec3& y = sb.p[t - nf];
-        s.y[t] = y;
-        if (sample_keys(fc, gf.to_index(fwd.apply(y)), v, gi)) {
-          s.r[t] = gain * v + offset - sb.v[t - nf];
-          s.q[t] = -gain * (fwd.rotation.transpose() * (ft * gi));
-          s.f[t] = v;
-        }
-      }
-    }, 512);
+    for_each_index(
+        n, o.parallel,
+        [&](std::size_t t) {
+          double v;
+          Vec3 gi;
+          if (t < nf) {  // r = B(T⁻¹x) − (gain·F(x) + offset)
+            const Vec3 y = inv.apply(sf.p[t]);
+            s.y[t] = y;
+            if (sample_keys(bc, gb.to_index(y), v, gi)) {
+              s.r[t] = v - (gain * sf.v[t] + offset);
+              s.q[t] = bt * gi;
+              s.f[t] = -sf.v[t];
+            }
+          } else {  // r = gain·F(T y) + offset − B(y); moving y by u in the baseline frame moves T y by R·u
+            const Vec3& y = sb.p[t - nf];
+            s.y[t] = y;
+            if (sample_keys(fc, gf.to_index(fwd.apply(y)), v, gi)) {
+              s.r[t] = gain * v + offset - sb.v[t - nf];
+              s.q[t] = -gain * (fwd.rotation.transpose() * (ft * gi));
+              s.f[t] = v;
+            }
+          }
+        },
+        512);
     for (double r : s.r) s.sampled += std::isfinite(r) ? 1 : 0;
     return s;
   };
@@ -391,12 +416,15 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     std::vector<Vec3> c;
     if (r.vox.empty()) return c;
     for (int k = 0; k < 8; ++k)
-      c.push_back(g.to_world(Vec3(double(k & 1 ? r.hi[0] - 1 : r.lo[0]), double(k & 2 ? r.hi[1] - 1 : r.lo[1]),
-                                  double(k & 4 ? r.hi[2] - 1 : r.lo[2]))));
+      c.push_back(
+          g.to_world(Vec3(double(k & 1 ? r.hi[0] - 1 : r.lo[0]), double(k & 2 ? r.hi[1] - 1 : r.lo[1]),
+                          double(k & 4 ? r.hi[2] - 1 : r.lo[2]))));
     return c;
   };
   const std::vector<Vec3> cf = corners(gf, rf), cbx = corners(gb, rb);
-  auto max_move = [&](const RigidTransform& ia, const RigidTransform& ib) { return max_move_of(cf, cbx, ia, ib); };
+  auto max_move = [&](const RigidTransform& ia, const RigidTransform& ib) {
+    return max_move_of(cf, cbx, ia, ib);
+  };
 
   if (n == 0) {
     res.status = "failed: empty region";
@@ -428,24 +456,27 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
     const std::size_t chunks = (n + kChunk - 1) / kChunk;
     std::vector<Mat8> ca(chunks, Mat8::Zero());
     std::vector<Vec8> cb(chunks, Vec8::Zero());
-    for_each_index(chunks, o.parallel, [&](std::size_t c) {
-      Mat8& a = ca[c];
-      Vec8& b = cb[c];
-      for (std::size_t t = c * kChunk; t < std::min(n, (c + 1) * kChunk); ++t) {
-        const double r = s.r[t];
-        if (!std::isfinite(r)) continue;
-        const double u = r / scale;
-        if (std::abs(u) >= 1) continue;
-        const double w = (1 - u * u) * (1 - u * u);
-        Vec8 j;
-        j.head<3>() = (s.y[t] - m).cross(s.q[t]) / len;
-        j.segment<3>(3) = s.q[t];
-        j[6] = s.f[t];
-        j[7] = t < nf ? -1.0 : 1.0;
-        a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
-        b += (w * r) * j;
-      }
-    }, 512);
+    for_each_index(
+        chunks, o.parallel,
+        [&](std::size_t c) {
+          Mat8& a = ca[c];
+          Vec8& b = cb[c];
+          for (std::size_t t = c * kChunk; t < std::min(n, (c + 1) * kChunk); ++t) {
+            const double r = s.r[t];
+            if (!std::isfinite(r)) continue;
+            const double u = r / scale;
+            if (std::abs(u) >= 1) continue;
+            const double w = (1 - u * u) * (1 - u * u);
+            Vec8 j;
+            j.head<3>() = (s.y[t] - m).cross(s.q[t]) / len;
+            j.segment<3>(3) = s.q[t];
+            j[6] = s.f[t];
+            j[7] = t < nf ? -1.0 : 1.0;
+            a.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
+            b += (w * r) * j;
+          }
+        },
+        512);
     Mat8 a8 = Mat8::Zero();
     Vec8 b8 = Vec8::Zero();
     for (std::size_t c = 0; c < chunks; ++c) {
@@ -502,13 +533,18 @@ IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_ima
   res.change_deg = rotation_angle_deg(res.refined, initial);
 
   std::vector<std::string> why;
-  if (!res.converged) why.push_back("did not converge in " + std::to_string(o.max_iterations) + " iterations");
-  if (res.sampled_fraction < 0.5) why.push_back("only " + format_number(100 * res.sampled_fraction) + " % of the region sampled");
+  if (!res.converged)
+    why.push_back("did not converge in " + std::to_string(o.max_iterations) + " iterations");
+  if (res.sampled_fraction < 0.5)
+    why.push_back("only " + format_number(100 * res.sampled_fraction) + " % of the region sampled");
   const double c0 = cost_of(s0, scale), c1 = cost_of(s, scale);
-  if (!(c1 <= c0 * (1 + 1e-9))) why.push_back("robust cost rose from " + format_number(c0) + " to " + format_number(c1));
-  if (o.fit_intensity_map && !(gain > 0)) why.push_back("fitted a non-positive intensity gain (" + format_number(gain) + ")");
+  if (!(c1 <= c0 * (1 + 1e-9)))
+    why.push_back("robust cost rose from " + format_number(c0) + " to " + format_number(c1));
+  if (o.fit_intensity_map && !(gain > 0))
+    why.push_back("fitted a non-positive intensity gain (" + format_number(gain) + ")");
   if (!(res.change_mm <= o.max_change_mm))
-    why.push_back("moved " + format_number(res.change_mm) + " mm from the initial transform (> " + format_number(o.max_change_mm) + " mm)");
+    why.push_back("moved " + format_number(res.change_mm) + " mm from the initial transform (> " +
+                  format_number(o.max_change_mm) + " mm)");
   if (why.empty()) {
     res.ok = true;
     res.status = "ok";

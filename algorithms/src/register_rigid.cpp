@@ -1,6 +1,5 @@
 #include "osteomap/algorithms/register_rigid.h"
 
-
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <algorithm>
@@ -531,15 +530,17 @@ RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed,
   if (lost) why.push_back("no correspondences within " + format_number(o.max_correspondence_mm) + " mm");
   if (o.require_convergence && !res.converged && !lost)
     why.push_back("not converged after " + std::to_string(res.iterations) + " iterations (last step " +
-                  format_number(res.last_rotation_step_rad) + " rad, " + format_number(res.last_translation_step_mm) +
-                  " mm, moving " + format_number(res.last_motion_mm) + " mm)");
+                  format_number(res.last_rotation_step_rad) + " rad, " +
+                  format_number(res.last_translation_step_mm) + " mm, moving " +
+                  format_number(res.last_motion_mm) + " mm)");
   if (res.inlier_fraction < o.min_inlier_fraction)
-    why.push_back("inlier fraction " + format_number(res.inlier_fraction) + " < " + format_number(o.min_inlier_fraction));
+    why.push_back("inlier fraction " + format_number(res.inlier_fraction) + " < " +
+                  format_number(o.min_inlier_fraction));
   if (!(res.rmse_mm <= o.max_rmse_mm))
-    why.push_back(
-        "RMSE " +
-        (std::isnan(res.rmse_mm) ? std::string("undefined (no inliers)") : format_number(res.rmse_mm) + " mm") + " > " +
-        format_number(o.max_rmse_mm) + " mm");
+    why.push_back("RMSE " +
+                  (std::isnan(res.rmse_mm) ? std::string("undefined (no inliers)")
+                                           : format_number(res.rmse_mm) + " mm") +
+                  " > " + format_number(o.max_rmse_mm) + " mm");
   res.ok = why.empty();
   if (res.ok) {
     res.status = "ok";

@@ -1,4 +1,5 @@
-// Single-exam spine characterisation: surfaces, body centroids, texture, functional regions, region statistics.
+// Single-exam spine characterisation: surfaces, body centroids, texture, functional regions, region
+// statistics.
 #include "osteomap/algorithms/spine.h"
 
 #include <algorithm>
@@ -49,7 +50,8 @@ std::array<RegionStats, 3> region_statistics(const Mesh& mesh, const std::vector
   return out;
 }
 
-SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels, const SpineOptions& options) {
+SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
+                            const SpineOptions& options) {
   if (!image.grid.same_as(labels.grid))
     throw InvalidInput("analyse_spine: the image and the mask are on different grids: " +
                        image.grid.describe_difference(labels.grid));

@@ -46,9 +46,9 @@ std::vector<double> robust_z(const std::vector<double>& x, const std::vector<dou
   for (double v : r) dev.push_back(std::abs(v - med));
   const double s = std::max(1.4826 * median(dev), floor);
   for (std::size_t j = 0; j < ok.size(); ++j)
-    z[ok[j]] = s > 0                ? (r[j] - med) / s
-               : r[j] == med        ? 0.0
-                                    : std::copysign(std::numeric_limits<double>::infinity(), r[j] - med);
+    z[ok[j]] = s > 0         ? (r[j] - med) / s
+               : r[j] == med ? 0.0
+                             : std::copysign(std::numeric_limits<double>::infinity(), r[j] - med);
   return z;
 }
 
@@ -77,8 +77,9 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
                                             const SpineOutlierOptions& o) {
   if (!(o.threshold > 0) || !(o.t_floor_mm > 0) || !(o.hu_floor >= 0) || !(o.hu_floor_relative >= 0) ||
       o.min_group < 2 || o.detrend_min < 3)
-    throw InvalidInput("spine_outliers: threshold and t_floor_mm must be > 0, floors >= 0, min_group >= 2, "
-                       "detrend_min >= 3");
+    throw InvalidInput(
+        "spine_outliers: threshold and t_floor_mm must be > 0, floors >= 0, min_group >= 2, "
+        "detrend_min >= 3");
   const std::size_t n = vertebrae.size();
   const std::size_t nc = n ? vertebrae.front().mean_by_criterion.size() : 0;
   for (const auto& v : vertebrae)

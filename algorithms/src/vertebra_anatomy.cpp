@@ -120,6 +120,35 @@ std::vector<std::uint8_t> close_2d(const std::vector<std::uint8_t>& bone, const 
   return out;
 }
 
+//! Binary closing by the 6-neighbourhood cross (one voxel): fills one-voxel dents of the boundary.
+std::vector<std::uint8_t> close_cross(const std::vector<std::uint8_t>& m, const Index3& d) {
+  auto idx = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+    return std::size_t(i + d[0] * (j + d[1] * k));
+  };
+  auto in = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+    return i >= 0 && j >= 0 && k >= 0 && i < d[0] && j < d[1] && k < d[2];
+  };
+  const int nb[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+  std::vector<std::uint8_t> dil(m.size(), 0), out(m.size(), 0);
+  for (std::int64_t k = 0; k < d[2]; ++k)
+    for (std::int64_t j = 0; j < d[1]; ++j)
+      for (std::int64_t i = 0; i < d[0]; ++i) {
+        bool v = m[idx(i, j, k)];
+        for (const auto& e : nb)
+          if (!v && in(i + e[0], j + e[1], k + e[2])) v = m[idx(i + e[0], j + e[1], k + e[2])];
+        dil[idx(i, j, k)] = v;
+      }
+  for (std::int64_t k = 0; k < d[2]; ++k)
+    for (std::int64_t j = 0; j < d[1]; ++j)
+      for (std::int64_t i = 0; i < d[0]; ++i) {
+        bool v = dil[idx(i, j, k)];
+        for (const auto& e : nb)
+          if (v) v = in(i + e[0], j + e[1], k + e[2]) && dil[idx(i + e[0], j + e[1], k + e[2])];
+        out[idx(i, j, k)] = v || m[idx(i, j, k)];
+      }
+  return out;
+}
+
 }  // namespace
 
 const char* to_string(VertebraRegionsStatus s) {
@@ -176,15 +205,18 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
   L.canal_centre_mm = Vec3::Constant(kNaN);
 
   // --- thickness: R_b, the opening, the thick body --------------------------------------------------------
-  const std::vector<double> edt2 = squared_distance_transform(crop.filled, cd, spacing, o.parallel);
+  // Thickness is measured on the label closed by one voxel: an inscribed ball shrinks at every one-voxel dent
+  // of the boundary (and grows at no bump), so boundary noise would bias every thickness down.
+  const std::vector<std::uint8_t> thick_src = close_cross(crop.filled, cd);
+  const std::vector<double> edt2 = squared_distance_transform(thick_src, cd, spacing, o.parallel);
   double max_d2 = 0.0;
   for (std::size_t p = 0; p < nvox; ++p)
-    if (crop.filled[p]) max_d2 = std::max(max_d2, edt2[p]);
+    if (thick_src[p]) max_d2 = std::max(max_d2, edt2[p]);
   L.body_radius_mm = std::sqrt(max_d2);
   const double r = o.body_ball_fraction * L.body_radius_mm;
   L.ball_radius_mm = r;
   std::vector<std::uint8_t> not_eroded(nvox);
-  for (std::size_t p = 0; p < nvox; ++p) not_eroded[p] = !(crop.filled[p] && edt2[p] >= r * r);
+  for (std::size_t p = 0; p < nvox; ++p) not_eroded[p] = !(thick_src[p] && edt2[p] >= r * r);
   const std::vector<double> to_eroded = squared_distance_transform(not_eroded, cd, spacing, o.parallel);
   std::vector<std::uint8_t> opened(nvox);
   for (std::size_t p = 0; p < nvox; ++p) opened[p] = crop.filled[p] && to_eroded[p] <= r * r * (1.0 + 1e-12);
@@ -283,35 +315,27 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
           fbone[std::size_t(fg.index(i, j, k))] = 1;
       }
 
-  // --- canal: the largest midline hole posterior of the centroid, closing gaps if needed ------------------
+  // --- canal: the largest midline hole of the bone's projection along e_si, closing gaps if needed --------
   const Slice2D sl{fd[0], fd[1]};
-  std::vector<std::uint8_t> canal;  // frame cells
-  for (int closing = 0; closing <= o.max_closing_voxels && canal.empty(); ++closing) {
-    std::vector<std::uint8_t> holes(fbone.size(), 0);
-    std::vector<std::uint8_t> slice(std::size_t(sl.size()));
-    for (std::int64_t k = 0; k < fd[2]; ++k) {
-      bool any = false;
-      for (std::int64_t p = 0; p < sl.size(); ++p) {
-        slice[std::size_t(p)] = fbone[std::size_t(p + sl.size() * k)];
-        any = any || slice[std::size_t(p)];
-      }
-      if (!any) continue;
-      const std::vector<std::uint8_t> h = holes_2d(closing > 0 ? close_2d(slice, sl, closing) : slice, sl);
-      for (std::int64_t p = 0; p < sl.size(); ++p) holes[std::size_t(p + sl.size() * k)] = h[std::size_t(p)];
-    }
+  std::vector<std::uint8_t> proj(std::size_t(sl.size()), 0);
+  for (std::int64_t k = 0; k < fd[2]; ++k)
+    for (std::int64_t p = 0; p < sl.size(); ++p)
+      proj[std::size_t(p)] |= fbone[std::size_t(p + sl.size() * k)];
+  std::vector<std::uint8_t> foot;  // the canal's cells of the projection
+  for (int closing = 0; closing <= o.max_closing_voxels && foot.empty(); ++closing) {
+    const std::vector<std::uint8_t> holes = holes_2d(closing > 0 ? close_2d(proj, sl, closing) : proj, sl);
     std::vector<int> hc;
-    const int nh = internal::connected_components(holes, fd, false, hc);
+    const int nh = internal::connected_components(holes, {fd[0], fd[1], 1}, false, hc);
     std::vector<double> cnt(std::size_t(nh) + 1, 0.0), su(cnt.size(), 0.0), sv(cnt.size(), 0.0);
-    for (std::int64_t k = 0; k < fd[2]; ++k)
-      for (std::int64_t j = 0; j < fd[1]; ++j)
-        for (std::int64_t i = 0; i < fd[0]; ++i) {
-          const int c = hc[std::size_t(fg.index(i, j, k))];
-          if (!c) continue;
-          const Vec3 f = fg.cell_frame(i, j, k);
-          cnt[std::size_t(c)] += 1.0;
-          su[std::size_t(c)] += f[0];
-          sv[std::size_t(c)] += f[1];
-        }
+    for (std::int64_t j = 0; j < fd[1]; ++j)
+      for (std::int64_t i = 0; i < fd[0]; ++i) {
+        const int c = hc[std::size_t(i + fd[0] * j)];
+        if (!c) continue;
+        const Vec3 f = fg.cell_frame(i, j, 0);
+        cnt[std::size_t(c)] += 1.0;
+        su[std::size_t(c)] += f[0];
+        sv[std::size_t(c)] += f[1];
+      }
     int best = 0;
     for (int c = 1; c <= nh; ++c) {
       const double u = su[std::size_t(c)] / cnt[std::size_t(c)], v = sv[std::size_t(c)] / cnt[std::size_t(c)];
@@ -319,100 +343,34 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
       if (best == 0 || cnt[std::size_t(c)] > cnt[std::size_t(best)]) best = c;
     }
     if (best != 0) {
-      canal.assign(fbone.size(), 0);
-      for (std::size_t p = 0; p < canal.size(); ++p) canal[p] = hc[p] == best;
+      foot.assign(proj.size(), 0);
+      for (std::size_t p = 0; p < foot.size(); ++p) foot[p] = hc[p] == best;
       L.closing_voxels = closing;
     }
   }
-  if (canal.empty()) {
+  if (foot.empty()) {
     out.status = VertebraRegionsStatus::NoCanal;
     return out;
   }
-
-  // Canal landmarks and footprint.
-  std::vector<std::uint8_t> foot(std::size_t(sl.size()), 0);
+  Eigen::Vector2d cc(0.0, 0.0);
   std::vector<double> canal_v;
-  Vec3 cc = Vec3::Zero();
-  std::int64_t ncanal = 0;
-  for (std::int64_t k = 0; k < fd[2]; ++k)
-    for (std::int64_t j = 0; j < fd[1]; ++j)
-      for (std::int64_t i = 0; i < fd[0]; ++i)
-        if (canal[std::size_t(fg.index(i, j, k))]) {
-          const Vec3 f = fg.cell_frame(i, j, k);
-          cc += f;
-          ++ncanal;
-          canal_v.push_back(f[1]);
-          foot[std::size_t(i + fd[0] * j)] = 1;
-        }
-  cc /= double(ncanal);
-  L.canal_centre_mm = fg.to_world(cc);
+  for (std::int64_t j = 0; j < fd[1]; ++j)
+    for (std::int64_t i = 0; i < fd[0]; ++i)
+      if (foot[std::size_t(i + fd[0] * j)]) {
+        const Vec3 f = fg.cell_frame(i, j, 0);
+        cc += Eigen::Vector2d(f[0], f[1]);
+        canal_v.push_back(f[1]);
+      }
+  L.canal_area_mm2 = double(canal_v.size()) * fg.s * fg.s;
+  cc /= double(canal_v.size());
   L.canal_front_mm = internal::percentile(canal_v, o.canal_front_percentile);
-  L.canal_volume_mm3 = double(ncanal) * fg.s * fg.s * fg.s;
-  {
-    std::int64_t nf = 0;
-    for (auto x : foot) nf += x;
-    L.canal_area_mm2 = double(nf) * fg.s * fg.s;
-  }
   std::vector<std::uint8_t> not_foot(foot.size());
   for (std::size_t p = 0; p < foot.size(); ++p) not_foot[p] = !foot[p];
   const std::vector<double> foot_d2 =
       squared_distance_transform(not_foot, {fd[0], fd[1], 1}, Vec3::Constant(fg.s), false);
 
-  // --- ring thickness: rays from the canal's wall outward, in the slices that hold the canal ---------------
-  std::vector<double> ring;
-  {
-    std::vector<std::uint8_t> slice(std::size_t(sl.size()));
-    for (std::int64_t k = 0; k < fd[2]; ++k) {
-      bool has = false;
-      for (std::int64_t p = 0; p < sl.size() && !has; ++p) has = canal[std::size_t(p + sl.size() * k)];
-      if (!has) continue;
-      for (std::int64_t p = 0; p < sl.size(); ++p)
-        slice[std::size_t(p)] = fbone[std::size_t(p + sl.size() * k)];
-      const std::vector<double> e2 =
-          squared_distance_transform(slice, {fd[0], fd[1], 1}, Vec3::Constant(fg.s), false);
-      auto in_canal = [&](std::int64_t i, std::int64_t j) {
-        return i >= 0 && j >= 0 && i < fd[0] && j < fd[1] && canal[std::size_t(fg.index(i, j, k))];
-      };
-      for (std::int64_t j = 0; j < fd[1]; ++j)
-        for (std::int64_t i = 0; i < fd[0]; ++i) {
-          if (!in_canal(i, j)) continue;
-          if (in_canal(i - 1, j) && in_canal(i + 1, j) && in_canal(i, j - 1) && in_canal(i, j + 1)) continue;
-          const Vec3 f = fg.cell_frame(i, j, k);
-          Eigen::Vector2d d(f[0] - cc[0], f[1] - cc[1]);
-          if (d.norm() < 1e-9) continue;
-          d.normalize();
-          if (d.y() < -0.5) continue;  // toward the body
-          const double step = 0.5 * fg.s;
-          const double reach = fg.s * double(fd[0] + fd[1]);
-          bool started = false;
-          double emax = 0.0;
-          for (double t = step; t < reach; t += step) {
-            const double x = f[0] + t * d.x(), y = f[1] + t * d.y();
-            const std::int64_t a = std::int64_t(std::llround((x - fg.lo[0]) / fg.s));
-            const std::int64_t b = std::int64_t(std::llround((y - fg.lo[1]) / fg.s));
-            if (a < 0 || b < 0 || a >= fd[0] || b >= fd[1]) break;
-            const std::size_t q = std::size_t(a + fd[0] * b);
-            if (slice[q]) {
-              started = true;
-              emax = std::max(emax, e2[q]);
-            } else if (started) {
-              break;
-            }
-          }
-          if (started) ring.push_back(2.0 * std::sqrt(emax));
-        }
-    }
-  }
-  L.ring_rays = std::int64_t(ring.size());
-  if (ring.empty()) {
-    out.status = VertebraRegionsStatus::NoRing;
-    return out;
-  }
-  const double t = internal::percentile(ring, 50.0);
-  L.ring_thickness_mm = t;
-
-  // --- regions
-  // ----------------------------------------------------------------------------------------------
+  // --- body and its height
+  // ----------------------------------------------------------------------------------
   std::vector<Vec3> frame_pos(nvox);
   std::vector<double> body_w;
   std::vector<std::uint8_t> is_body(nvox, 0);
@@ -427,8 +385,80 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
           body_w.push_back(frame_pos[p][2]);
         }
       }
+  if (body_w.empty()) {
+    out.status = VertebraRegionsStatus::NoRing;
+    return out;
+  }
   L.arch_w_lo_mm = internal::percentile(body_w, o.body_height_percentile);
   L.arch_w_hi_mm = internal::percentile(body_w, 100.0 - o.body_height_percentile);
+  L.canal_centre_mm = fg.to_world(Vec3(cc.x(), cc.y(), 0.5 * (L.arch_w_lo_mm + L.arch_w_hi_mm)));
+  L.canal_volume_mm3 = L.canal_area_mm2 * (L.arch_w_hi_mm - L.arch_w_lo_mm);
+
+  // --- ring thickness: rays from the canal's wall outward in the axial slices of the body's height
+  // ---------- In every slice, from each boundary cell of the footprint, away from its centre (not toward the
+  // body): the first run of bone when it starts at the wall (within two cells), and twice the largest
+  // distance of its cells to the background (3-D, at the crop's resolution).
+  std::vector<double> ring;
+  {
+    auto in_foot = [&](std::int64_t i, std::int64_t j) {
+      return i >= 0 && j >= 0 && i < fd[0] && j < fd[1] && foot[std::size_t(i + fd[0] * j)];
+    };
+    const std::int64_t k_lo =
+        std::max<std::int64_t>(0, std::int64_t(std::ceil((L.arch_w_lo_mm - fg.lo[2]) / fg.s)));
+    const std::int64_t k_hi =
+        std::min<std::int64_t>(fd[2] - 1, std::int64_t(std::floor((L.arch_w_hi_mm - fg.lo[2]) / fg.s)));
+    const double step = 0.5 * fg.s;
+    const double reach = fg.s * double(fd[0] + fd[1]);
+    for (std::int64_t k = k_lo; k <= k_hi; ++k)
+      for (std::int64_t j = 0; j < fd[1]; ++j)
+        for (std::int64_t i = 0; i < fd[0]; ++i) {
+          if (!in_foot(i, j)) continue;
+          if (in_foot(i - 1, j) && in_foot(i + 1, j) && in_foot(i, j - 1) && in_foot(i, j + 1)) continue;
+          const Vec3 f = fg.cell_frame(i, j, k);
+          Eigen::Vector2d d(f[0] - cc.x(), f[1] - cc.y());
+          if (d.norm() < 1e-9) continue;
+          d.normalize();
+          if (d.y() < -0.5) continue;  // toward the body
+          bool started = false;
+          double emax = 0.0, gap = 0.0;
+          for (double t = step; t < reach; t += step) {
+            const Vec3 q(f[0] + t * d.x(), f[1] + t * d.y(), f[2]);
+            const std::int64_t a = std::llround((q[0] - fg.lo[0]) / fg.s),
+                               b = std::llround((q[1] - fg.lo[1]) / fg.s);
+            if (a < 0 || b < 0 || a >= fd[0] || b >= fd[1]) break;
+            if (fbone[std::size_t(fg.index(a, b, k))]) {
+              started = true;
+              const Index3 c = cg.nearest_voxel(fg.to_world(q));
+              if (cg.contains(c[0], c[1], c[2]))
+                emax = std::max(emax, edt2[std::size_t(cg.linear_index(c[0], c[1], c[2]))]);
+            } else if (started) {
+              break;
+            } else if (!in_foot(a, b)) {
+              gap += step;
+              if (gap > 2.0 * fg.s) break;  // no wall here: this slice's ring is open in this direction
+            }
+          }
+          if (started) ring.push_back(2.0 * std::sqrt(emax));
+        }
+  }
+  L.ring_rays = std::int64_t(ring.size());
+  if (ring.empty()) {
+    out.status = VertebraRegionsStatus::NoRing;
+    return out;
+  }
+  // Interquartile mean: robust to the rays that run along a process, and continuous (a median of
+  // voxel-quantised distances jumps by whole voxels).
+  std::sort(ring.begin(), ring.end());
+  {
+    const std::size_t n = ring.size(), q1 = n / 4, q3 = n - n / 4;
+    double sum = 0.0;
+    for (std::size_t k = q1; k < q3; ++k) sum += ring[k];
+    L.ring_thickness_mm = sum / double(q3 - q1);
+  }
+  const double t = L.ring_thickness_mm;
+
+  // --- regions
+  // ----------------------------------------------------------------------------------------------
   std::vector<std::uint8_t> rest(nvox, 0), arch(nvox, 0);
   for (std::size_t p = 0; p < nvox; ++p) {
     if (!crop.filled[p]) continue;
