@@ -26,6 +26,7 @@
 #include "osteomap/algorithms/paper_regions.h"
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/algorithms/region_stability.h"
+#include "osteomap/algorithms/trabecular.h"
 #include "osteomap/algorithms/vertebra_regions.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/core/mesh.h"
@@ -458,6 +459,59 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
   }
 }
 
+// --- evaluation: trabecular density ------------------------------------------------------------------------
+
+void trabecular_row(const std::string& set, const std::string& name, const ImageVolume& img,
+                    const LabelVolume& lab, int label, const Vec3& c, const std::string& truth) {
+  const TrabecularResult t = trabecular_density(img, lab, label, c);
+  std::printf("| %s | %s | %s | %.1f | %.1f | %.1f | %lld | %.0f | %.0f | %s |\n", set.c_str(), name.c_str(),
+              to_string(t.status), t.mean, t.median, t.std, (long long)t.voxels, t.volume_mm3,
+              t.body_volume_mm3, truth.c_str());
+}
+
+void evaluate_trabecular(const std::string& data) {
+  std::printf(
+      "\n### Trabecular density (cancellous ROI of the body: >= 3 mm from its walls, >= 5 mm from the "
+      "endplates)\n\n");
+  std::printf(
+      "| set | vertebra | status | mean | median | std | voxels | ROI mm3 | body mm3 | truth |\n"
+      "|---|---|---|---|---|---|---|---|---|---|\n");
+  {
+    SpinePhantomOptions po;  // default grid 0.5 x 0.5 x 1 mm, noise 20 HU
+    po.osteoporotic = {"L3", "L4"};
+    po.fractured = {"L2", "L4"};
+    const SpinePhantom ph = make_spine_phantom(po);
+    for (const auto& vt : ph.vertebrae) {
+      char truth[96];
+      std::snprintf(truth, sizeof truth, "%.0f HU%s%s", vt.body_cancellous_hu,
+                    vt.osteoporotic ? ", osteoporotic" : "", vt.fractured ? ", fractured" : "");
+      trabecular_row("phantom 0.5x0.5x1, noise 20 HU", vt.name, ph.ct, ph.labels, vt.label,
+                     estimate_body_centroid(ph.labels, vt.label).centroid_mm, truth);
+    }
+  }
+  if (data.empty()) return;
+  {
+    const ImageVolume ct = io::read_image(data + "/totalsegmentator/example_ct.nii.gz");
+    const LabelVolume lab = io::read_labels(data + "/totalsegmentator/example_ct_vertebrae.nii.gz");
+    for (int l = 32; l >= 26; --l)
+      trabecular_row("totalseg example_ct (3 mm)", label_stem(l, LabelConvention::TotalSeg), ct, lab, l,
+                     estimate_body_centroid(lab, l).centroid_mm, l == 32 ? "touches the volume's top" : "");
+  }
+  {
+    const ImageVolume ct = io::read_image(data + "/totalsegmentator/example_ct_dicom_converted.nii.gz");
+    const LabelVolume lab = io::read_labels(data + "/totalsegmentator/example_seg_dicom.nii.gz");
+    for (int l : {32, 33})
+      trabecular_row("totalseg dicom (0.98x0.98x2 mm)", label_stem(l, LabelConvention::TotalSeg), ct, lab, l,
+                     estimate_body_centroid(lab, l).centroid_mm, "cut by the field of view");
+  }
+  {
+    const ImageVolume mr = io::read_image(data + "/tptbox_mri/sub-mri_label-6_T2w.nii.gz");
+    const LabelVolume lab = io::read_labels(data + "/tptbox_mri/sub-mri_seg-vert_label-6_msk.nii.gz");
+    trabecular_row("tptbox T2w MRI (raw intensity)", "C6", mr, lab, 6,
+                   estimate_body_centroid(lab, 6).centroid_mm, "");
+  }
+}
+
 void print_landmarks(const char* what, const VertebraRegionsResult& r) {
   const auto& L = r.landmarks;
   std::printf(
@@ -520,6 +574,7 @@ int main(int argc, char** argv) {
     if (only.empty() || only == "agreement") evaluate_agreement(data);
     const std::vector<RealSet> sets = real_sets(data);
     if (only.empty() || only == "plausibility") evaluate_plausibility(sets);
+    if (only.empty() || only == "trabecular") evaluate_trabecular(data);
     if (only.empty() || only == "stability") evaluate_stability(sets, verbose);
     return 0;
   }
