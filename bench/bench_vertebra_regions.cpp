@@ -364,6 +364,7 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
     std::map<int, Vec3> file_centroids;      // fixed world centroids (VerSe); others estimated on each mask
     double resample_mm = 0;                  // the resampled spacing for (a)
     std::function<LabelVolume()> resampled;  // or a generator (the phantom sampled at another spacing)
+    LabelVolume truth, resampled_truth;      // the phantom's true regions (empty for real data)
   };
   std::vector<Case> cases;
   {
@@ -372,16 +373,23 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
     SpinePhantomOptions po;
     po.spacing_mm = Vec3::Constant(1.5);
     po.fractured = {"L2"};
-    c.labels = make_spine_phantom(po).labels;
+    const SpinePhantom ph = make_spine_phantom(po);
+    c.labels = ph.labels;
+    c.truth = LabelVolume(ph.labels.grid);
+    for (std::size_t i = 0; i < c.truth.data.size(); ++i) c.truth.data[i] = ph.regions.data[i];
     for (const auto& [l, n] :
          std::vector<std::pair<int, std::string>>{{20, "L1"}, {21, "L2"}, {22, "L3"}, {23, "L4"}, {24, "L5"}})
       c.vertebrae.push_back({n, l});
-    c.resampled = [] {
+    {
       SpinePhantomOptions q;
       q.spacing_mm = Vec3::Constant(3.0);
       q.fractured = {"L2"};
-      return make_spine_phantom(q).labels;
-    };
+      const SpinePhantom p3 = make_spine_phantom(q);
+      c.resampled_truth = LabelVolume(p3.labels.grid);
+      for (std::size_t i = 0; i < p3.regions.data.size(); ++i) c.resampled_truth.data[i] = p3.regions.data[i];
+      const LabelVolume l3 = p3.labels;
+      c.resampled = [l3] { return l3; };
+    }
     c.resample_mm = 3.0;
     cases.push_back(std::move(c));
   }
@@ -406,17 +414,35 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
     };
     std::vector<Subject> base;
     for (const auto& [n, l] : c.vertebrae) base.push_back(analyse(n, c.labels, l, centroid(c.labels, l)));
+    const bool has_truth = !c.truth.data.empty();
+    // The truth's own agreement between the unperturbed and the perturbed surface: the floor that the
+    // comparison of two surfaces by nearest vertex leaves to any method.
+    auto truth_floor = [&](const Subject& b, const Subject& p, const LabelVolume& plab, const LabelVolume& ptruth,
+                           int l, std::vector<double>& out) {
+      if (!has_truth) return;
+      const auto tb = reference_regions_at_vertices(*b.mesh, c.labels, l, c.truth, kPhantomClasses);
+      const auto tp = reference_regions_at_vertices(*p.mesh, plab, l, ptruth, kPhantomClasses);
+      out.push_back(region_agreement(*b.mesh, tb, transfer(*p.mesh, tp, *b.mesh)));
+    };
+    auto floor_text = [&](const std::vector<double>& v) {
+      if (v.empty()) return std::string();
+      char b[64];
+      std::snprintf(b, sizeof b, " truth: %.1f / %.1f %%", 100 * Tally::median(v), 100 * *std::min_element(v.begin(), v.end()));
+      return std::string(b);
+    };
     // (a) resampling
     {
       Tally tp, tk;
+      std::vector<double> fl;
       const LabelVolume r = c.resampled();
       for (std::size_t i = 0; i < base.size(); ++i) {
         const int l = c.vertebrae[i].second;
         const Subject p = analyse(base[i].name + " resampled", r, l, centroid(r, l));
         compare(base[i], p, tp, tk, verbose);
+        truth_floor(base[i], p, r, c.resampled_truth, l, fl);
       }
-      std::printf("| %s | resampled to %g mm | %s | %s |\n", c.tag.c_str(), c.resample_mm, tp.text().c_str(),
-                  tk.text().c_str());
+      std::printf("| %s | resampled to %g mm%s | %s | %s |\n", c.tag.c_str(), c.resample_mm, floor_text(fl).c_str(),
+                  tp.text().c_str(), tk.text().c_str());
     }
     // (b) centroid moved by 1.5 mm along ±x, ±y, ±z
     {
@@ -445,15 +471,17 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
     // (c) boundary noise
     for (double pr : {0.25, 0.5}) {
       Tally tp, tk;
+      std::vector<double> fl;
       for (std::size_t i = 0; i < base.size(); ++i) {
         const int l = c.vertebrae[i].second;
         for (std::uint64_t seed = 1; seed <= 2; ++seed) {
           const LabelVolume n = boundary_noise(c.labels, l, pr, seed * 7919 + std::uint64_t(l));
           const Subject p = analyse(base[i].name + " noise", n, l, centroid(n, l));
           compare(base[i], p, tp, tk, verbose);
+          truth_floor(base[i], p, n, c.truth, l, fl);
         }
       }
-      std::printf("| %s | boundary noise p = %.2f (2 seeds) | %s | %s |\n", c.tag.c_str(), pr,
+      std::printf("| %s | boundary noise p = %.2f (2 seeds)%s | %s | %s |\n", c.tag.c_str(), pr, floor_text(fl).c_str(),
                   tp.text().c_str(), tk.text().c_str());
     }
   }

@@ -91,12 +91,9 @@ VertebraRegionsResult vertebra_regions(Mesh& mesh, const LabelVolume& labels, in
   return r;
 }
 
-RegionAgreement region_agreement(const Mesh& mesh, const std::vector<int>& vertex_regions,
-                                 const LabelVolume& vertebrae, int label, const LabelVolume& reference,
-                                 const std::array<std::vector<int>, 3>& reference_values) {
-  if (vertex_regions.size() != mesh.num_vertices())
-    throw InvalidInput("region agreement: " + std::to_string(vertex_regions.size()) + " regions for " +
-                       std::to_string(mesh.num_vertices()) + " vertices");
+std::vector<int> reference_regions_at_vertices(const Mesh& mesh, const LabelVolume& vertebrae, int label,
+                                               const LabelVolume& reference,
+                                               const std::array<std::vector<int>, 3>& reference_values) {
   if (!vertebrae.grid.same_as(reference.grid))
     throw InvalidInput("region agreement: the vertebra mask and the reference are on different grids: " +
                        vertebrae.grid.describe_difference(reference.grid));
@@ -117,7 +114,16 @@ RegionAgreement region_agreement(const Mesh& mesh, const std::vector<int>& verte
   }
   if (n == 0)
     throw InvalidInput("region agreement: label " + std::to_string(label) + " has no reference voxel");
-  const std::vector<int> truth = regions_at_vertices(mesh, ref);
+  return regions_at_vertices(mesh, ref);
+}
+
+RegionAgreement region_agreement(const Mesh& mesh, const std::vector<int>& vertex_regions,
+                                 const LabelVolume& vertebrae, int label, const LabelVolume& reference,
+                                 const std::array<std::vector<int>, 3>& reference_values) {
+  if (vertex_regions.size() != mesh.num_vertices())
+    throw InvalidInput("region agreement: " + std::to_string(vertex_regions.size()) + " regions for " +
+                       std::to_string(mesh.num_vertices()) + " vertices");
+  const std::vector<int> truth = reference_regions_at_vertices(mesh, vertebrae, label, reference, reference_values);
   const std::vector<double> area = vertex_areas(mesh);
   RegionAgreement r;
   double agree = 0.0;

@@ -28,23 +28,22 @@
 namespace osteomap {
 
 //! How the paper's rule ended (first = success).
-enum class PaperRuleStatus { Ok, NoT3, OnlyT1, NoInflection };
+//! (At least one falling-flank inflection always exists: the density's last tail, beyond the largest value.)
+enum class PaperRuleStatus { Ok, NoT3, OnlyT1 };
 
 struct PaperRuleStatusName {
   PaperRuleStatus value;
   const char* name;    //!< snake_case, for tables and reports
   const char* reason;  //!< one line, what happened
 };
-inline constexpr std::array<PaperRuleStatusName, 4> kPaperRuleStatusNames{{
+inline constexpr std::array<PaperRuleStatusName, 3> kPaperRuleStatusNames{{
     {PaperRuleStatus::Ok, "ok", "T1, T2 and T3 found"},
     {PaperRuleStatus::NoT3, "no_t3",
      "two falling-flank inflections beyond the body's mode: regions from T1 and T2, no T3"},
     {PaperRuleStatus::OnlyT1, "only_t1",
      "one falling-flank inflection beyond the body's mode: T1 only, no regions"},
-    {PaperRuleStatus::NoInflection, "no_inflection",
-     "no falling-flank inflection beyond the body's mode: no thresholds, no regions"},
 }};
-const char* to_string(PaperRuleStatus s);  //!< "ok", "no_t3", "only_t1", "no_inflection"
+const char* to_string(PaperRuleStatus s);  //!< "ok", "no_t3", "only_t1"
 const char* reason(PaperRuleStatus s);     //!< the one-line reason of the table
 //! \throw InvalidInput on a name that is not in the table.
 PaperRuleStatus parse_paper_rule_status(const std::string& name);
@@ -61,7 +60,7 @@ struct PaperRuleOptions {
 };
 
 struct PaperThresholds {
-  PaperRuleStatus status = PaperRuleStatus::NoInflection;
+  PaperRuleStatus status = PaperRuleStatus::OnlyT1;
   std::array<double, 3> t_mm{};  //!< T1 < T2 < T3; NaN where not found
   double body_mode_mm = 0.0;     //!< M
   double bandwidth_mm = 0.0;     //!< h used (after bandwidth_scale)

@@ -154,6 +154,13 @@ struct RegionAgreement {
   std::array<std::array<double, 3>, 3> confusion_mm2{};
 };
 
+//! Reference class of each vertex (#V): the class k of the nearest voxel centre of `label` in `vertebrae`
+//! whose value in `reference` is one of reference_values[k], within 3 voxels (−1 when none).
+//! \throw InvalidInput when the grids differ or the label has no reference voxel.
+std::vector<int> reference_regions_at_vertices(const Mesh& mesh, const LabelVolume& vertebrae, int label,
+                                               const LabelVolume& reference,
+                                               const std::array<std::vector<int>, 3>& reference_values);
+
 //! Agreement of per-vertex regions (#V, 0 body, 1 arch, 2 processes, −1 none) with a reference subregion
 //! mask: each vertex takes the class of the nearest voxel centre of `label` in `vertebrae` whose value in
 //! `reference` is one of reference_values[k] (class k); agreement is weighted by the vertex areas.

@@ -1,0 +1,240 @@
+// The canal method (vertebra_regions.h): the spine phantom's true regions and landmarks, an oblique grid, the
+// statuses, the nearest-voxel transfer against brute force, thread-count invariance, and the real C6 with
+// expert subregions (tptbox_mri) against the bar.
+#include <Eigen/Geometry>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "osteomap/algorithms/body_centroid.h"
+#include "osteomap/algorithms/extract_surfaces.h"
+#include "osteomap/algorithms/phantom.h"
+#include "osteomap/algorithms/vertebra_regions.h"
+#include "osteomap/core/errors.h"
+#include "osteomap/core/mesh.h"
+#include "osteomap/core/property_names.h"
+#include "osteomap/io/nifti.h"
+#include "support.h"
+
+using namespace osteomap;
+
+namespace {
+
+const std::array<std::vector<int>, 3> kPhantomClasses{{{1}, {2}, {3}}};
+const std::array<std::vector<int>, 3> kTptboxClasses{{{49, 50}, {41}, {42, 43, 44, 45, 46, 47, 48}}};
+
+struct Phantom1mm {
+  SpinePhantom ph;
+  LabelVolume truth;
+  std::map<int, std::shared_ptr<Mesh>> meshes;
+};
+
+//! The phantom on a 1 mm grid (or the given grid), noise-free, with a fractured L2; cached.
+const Phantom1mm& phantom(bool oblique = false) {
+  static std::map<bool, std::unique_ptr<Phantom1mm>> cache;
+  auto& slot = cache[oblique];
+  if (slot) return *slot;
+  slot = std::make_unique<Phantom1mm>();
+  SpinePhantomOptions po;
+  po.spacing_mm = Vec3(1, 1, 1);
+  po.noise_hu = 0.0;
+  po.supersampling = 1;
+  po.fractured = {"L2"};
+  if (oblique) {
+    const Mat3 rot = Eigen::AngleAxisd(0.35, Vec3(0.2, -0.6, 0.77).normalized()).toRotationMatrix();
+    po.grid = spine_phantom_grid(rot * Vec3(1.0, 1.1, 0.9).asDiagonal());
+  }
+  slot->ph = make_spine_phantom(po);
+  slot->truth = LabelVolume(slot->ph.labels.grid);
+  for (std::size_t i = 0; i < slot->truth.data.size(); ++i) slot->truth.data[i] = slot->ph.regions.data[i];
+  for (auto& s : extract_surfaces(slot->ph.labels).surfaces) slot->meshes[s.label] = s.mesh;
+  return *slot;
+}
+
+//! A mask on a 1 mm grid: label 1 where inside(x) holds.
+template <class F>
+LabelVolume shape(const F& inside, const Index3& dims = {70, 70, 40},
+                  const Vec3& origin = Vec3(-35, -35, -20)) {
+  LabelVolume v(Grid::axis_aligned(dims, Vec3(1, 1, 1), origin));
+  for (std::int64_t k = 0; k < v.grid.nz(); ++k)
+    for (std::int64_t j = 0; j < v.grid.ny(); ++j)
+      for (std::int64_t i = 0; i < v.grid.nx(); ++i)
+        if (inside(v.grid.to_world(i, j, k))) v.at(i, j, k) = 1;
+  return v;
+}
+
+Mesh surface(const LabelVolume& lab, int label) {
+  ExtractSurfacesOptions eo;
+  eo.labels = {label};
+  return *extract_surfaces(lab, eo).surfaces.at(0).mesh;
+}
+
+}  // namespace
+
+TEST_CASE("canal regions: the spine phantom's true regions and landmarks", "[spine][canal]") {
+  const Phantom1mm& p = phantom();
+  for (const auto& vt : p.ph.vertebrae) {
+    for (bool estimated : {false, true}) {
+      Mesh mesh = *p.meshes.at(vt.label);
+      const Vec3 c =
+          estimated ? estimate_body_centroid(p.ph.labels, vt.label).centroid_mm : vt.body_centroid_mm;
+      const VertebraRegionsResult r = vertebra_regions(mesh, p.ph.labels, vt.label, c);
+      const RegionAgreement a =
+          region_agreement(mesh, vertex_regions_of(mesh), p.ph.labels, vt.label, p.truth, kPhantomClasses);
+      const auto& L = r.landmarks;
+      INFO(vt.name << (estimated ? " estimated" : " true") << " centroid: " << to_string(r.status)
+                   << ", agreement " << a.agreement << ", R_b " << L.body_radius_mm << ", t "
+                   << L.ring_thickness_mm << ", front " << L.canal_front_mm << ", canal centre "
+                   << L.canal_centre_mm.transpose() << ", w " << L.arch_w_lo_mm << ".." << L.arch_w_hi_mm);
+      REQUIRE(r.status == VertebraRegionsStatus::Ok);
+      // The bar (>= 90 %) is for the healthy vertebrae; the wedge-fractured L2 is reported (measured 90.9 %).
+      CHECK(a.agreement >= (vt.fractured ? 0.85 : 0.90));
+      CHECK(r.unassigned_vertices == 0);
+      // Frame: the phantom's posterior is −y, its axis +z; e_ap points at the centre of mass, which the
+      // spinous process (tilted 20° inferior) lowers: 7° of tilt, 13° with the wedge fracture.
+      CHECK(L.axes.row(1).dot(Vec3(0, -1, 0).transpose()) > (vt.fractured ? 0.97 : 0.99));
+      CHECK(L.axes.row(2).dot(Vec3(0, 0, 1).transpose()) > (vt.fractured ? 0.97 : 0.99));
+      // The canal: 16 mm wide, between the body's posterior wall (14 mm behind the vertebra's origin) and the
+      // lamina (18 mm further back).
+      const Vec3 rel = L.canal_centre_mm - vt.origin_mm;
+      CHECK(std::abs(rel.x()) < 1.5);
+      CHECK(rel.y() < -14.0);
+      CHECK(rel.y() > -32.0);
+      // Its front is the posterior wall: 14 mm behind the origin, seen from the centroid, plus half a cell.
+      const double wall = (vt.origin_mm.y() - 14.0 - c.y()) * -1.0;
+      if (!vt.fractured) CHECK(L.canal_front_mm == Approx(wall + 0.5).margin(1.5));
+      // The ring: laminae 3.5 mm thick, pedicles 6 mm wide.
+      CHECK(L.ring_thickness_mm > 3.0);
+      CHECK(L.ring_thickness_mm < 7.0);
+      CHECK(r.region_area_mm2[0] + r.region_area_mm2[1] + r.region_area_mm2[2] ==
+            Approx(surface_stats(mesh).area_mm2));
+    }
+  }
+}
+
+TEST_CASE("canal regions: an oblique, anisotropic grid", "[spine][canal]") {
+  const Phantom1mm& p = phantom(true);
+  for (const auto& vt : p.ph.vertebrae) {
+    Mesh mesh = *p.meshes.at(vt.label);
+    const VertebraRegionsResult r = vertebra_regions(
+        mesh, p.ph.labels, vt.label, estimate_body_centroid(p.ph.labels, vt.label).centroid_mm);
+    const RegionAgreement a =
+        region_agreement(mesh, vertex_regions_of(mesh), p.ph.labels, vt.label, p.truth, kPhantomClasses);
+    INFO(vt.name << ": " << to_string(r.status) << ", agreement " << a.agreement);
+    REQUIRE(r.status == VertebraRegionsStatus::Ok);
+    CHECK(a.agreement >= (vt.fractured ? 0.85 : 0.90));  // fractured L2: measured 89.4 %
+    CHECK(r.landmarks.axes.row(2).dot(Vec3(0, 0, 1).transpose()) > (vt.fractured ? 0.97 : 0.99));
+  }
+}
+
+TEST_CASE("canal regions: the same regions for any thread count", "[spine][canal]") {
+  const Phantom1mm& p = phantom();
+  const auto& vt = p.ph.vertebrae[2];
+  VertebraRegionsOptions serial;
+  serial.parallel = false;
+  const VertebraRegionVoxels a = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, serial);
+  const VertebraRegionVoxels b = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm);
+  CHECK(a.region == b.region);
+  CHECK(a.landmarks.ring_thickness_mm == b.landmarks.ring_thickness_mm);
+  CHECK(a.landmarks.canal_front_mm == b.landmarks.canal_front_mm);
+}
+
+TEST_CASE("canal regions: each vertex takes the region of the nearest voxel of the label", "[spine][canal]") {
+  const Phantom1mm& p = phantom(true);  // oblique, anisotropic: the index box must be the world ball's
+  const auto& vt = p.ph.vertebrae[0];
+  const Mesh& mesh = *p.meshes.at(vt.label);
+  const VertebraRegionVoxels vox = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm);
+  REQUIRE(vox.status == VertebraRegionsStatus::Ok);
+  const std::vector<int> reg = regions_at_vertices(mesh, vox);
+  std::vector<std::pair<Vec3, std::int64_t>> voxels;
+  for (std::int64_t k = 0; k < vox.grid.nz(); ++k)
+    for (std::int64_t j = 0; j < vox.grid.ny(); ++j)
+      for (std::int64_t i = 0; i < vox.grid.nx(); ++i) {
+        const std::int64_t lin = vox.grid.linear_index(i, j, k);
+        if (vox.label_voxel[std::size_t(lin)]) voxels.emplace_back(vox.grid.to_world(i, j, k), lin);
+      }
+  int checked = 0;
+  for (VertexIndex v : mesh.vertices()) {
+    if (std::size_t(v) % 37 != 0) continue;
+    const Point3& q = mesh.point(v);
+    const Vec3 x(q.x(), q.y(), q.z());
+    double best = std::numeric_limits<double>::infinity();
+    std::int64_t best_lin = -1;
+    for (const auto& [w, lin] : voxels) {
+      const double d = (w - x).squaredNorm();
+      if (d < best || (d == best && lin < best_lin)) best = d, best_lin = lin;
+    }
+    REQUIRE(reg[std::size_t(v)] == vox.region[std::size_t(best_lin)]);
+    ++checked;
+  }
+  CHECK(checked > 100);
+}
+
+TEST_CASE("canal regions: statuses no_axis and no_canal leave no regions", "[spine][canal]") {
+  SECTION("a ball around its own centroid: no anterior-posterior axis") {
+    const LabelVolume lab = shape([](const Vec3& x) { return x.norm() <= 12.0; });
+    Mesh mesh = surface(lab, 1);
+    const VertebraRegionsResult r = vertebra_regions(mesh, lab, 1, Vec3::Zero());
+    CHECK(r.status == VertebraRegionsStatus::NoAxis);
+    for (int k : vertex_regions_of(mesh)) REQUIRE(k == -1);
+  }
+  SECTION("a body with a solid posterior block: no canal") {
+    const LabelVolume lab = shape([](const Vec3& x) {
+      const bool body = x.x() * x.x() / 400.0 + x.y() * x.y() / 225.0 <= 1.0 && std::abs(x.z()) <= 11.0;
+      const bool block =
+          std::abs(x.x()) <= 10.0 && x.y() <= -10.0 && x.y() >= -30.0 && std::abs(x.z()) <= 5.0;
+      return body || block;
+    });
+    Mesh mesh = surface(lab, 1);
+    const VertebraRegionsResult r = vertebra_regions(mesh, lab, 1, Vec3(0, 2, 0));
+    CHECK(r.status == VertebraRegionsStatus::NoCanal);
+    for (int k : vertex_regions_of(mesh)) REQUIRE(k == -1);
+    CHECK(std::string(to_string(r.status)) == "no_canal");
+    CHECK(parse_vertebra_regions_status("no_ring") == VertebraRegionsStatus::NoRing);
+    CHECK_THROWS_AS(parse_vertebra_regions_status("nope"), InvalidInput);
+    // The thick body is still there (a trabecular ROI can use it).
+    const VertebraRegionVoxels vox = vertebra_region_voxels(lab, 1, Vec3(0, 2, 0));
+    std::int64_t thick = 0;
+    for (auto t : vox.thick_body) thick += t;
+    CHECK(thick > 5000);
+  }
+}
+
+TEST_CASE("canal regions: bad input throws", "[spine][canal]") {
+  const Phantom1mm& p = phantom();
+  const auto& vt = p.ph.vertebrae[0];
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, 99, vt.body_centroid_mm), InvalidInput);
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, Vec3(NAN, 0, 0)), InvalidInput);
+  VertebraRegionsOptions o;
+  o.body_ball_fraction = 1.0;
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  o = {};
+  o.max_closing_voxels = 9;
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  Mesh empty;
+  CHECK_THROWS_AS(vertebra_regions(empty, p.ph.labels, vt.label, vt.body_centroid_mm), InvalidInput);
+  const Mesh& m = *p.meshes.at(vt.label);
+  const std::vector<int> a(m.num_vertices(), 1);
+  CHECK(region_agreement(m, a, a) == Approx(1.0));
+  CHECK_THROWS_AS(region_agreement(m, a, std::vector<int>(3, 0)), InvalidInput);
+}
+
+TEST_CASE("canal regions: tptbox_mri C6 against its expert subregions (>= 85 %)",
+          "[spine][canal][realdata]") {
+  const std::string vp = test::shared_file("tptbox_mri/sub-mri_seg-vert_label-6_msk.nii.gz");
+  const std::string sp = test::shared_file("tptbox_mri/sub-mri_seg-subreg_label-6_msk.nii.gz");
+  if (vp.empty() || sp.empty()) return;
+  const LabelVolume vert = io::read_labels(vp), sub = io::read_labels(sp);
+  Mesh mesh = surface(vert, 6);
+  const VertebraRegionsResult r =
+      vertebra_regions(mesh, vert, 6, estimate_body_centroid(vert, 6).centroid_mm);
+  const RegionAgreement a = region_agreement(mesh, vertex_regions_of(mesh), vert, 6, sub, kTptboxClasses);
+  INFO("C6: " << to_string(r.status) << ", agreement " << a.agreement << ", t "
+              << r.landmarks.ring_thickness_mm);
+  if (test::report_enabled()) WARN("canal method on C6: agreement " << a.agreement);
+  REQUIRE(r.status == VertebraRegionsStatus::Ok);
+  CHECK(a.agreement >= 0.85);
+  CHECK(a.unmatched_area_mm2 == 0.0);
+}
