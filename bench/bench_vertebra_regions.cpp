@@ -9,6 +9,7 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -30,6 +31,7 @@
 #include "osteomap/algorithms/vertebra_regions.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/core/mesh.h"
+#include "osteomap/io/mesh_io.h"
 #include "osteomap/io/nifti.h"
 #include "osteomap/io/verse.h"
 
@@ -98,21 +100,42 @@ std::array<double, 3> fractions(const Mesh& mesh, const std::vector<int>& reg) {
 
 // --- evaluation: agreement --------------------------------------------------------------------------------
 
+std::string confusion_text(const RegionAgreement& a) {
+  // Rows: reference body, arch, processes; entries: % of the compared area given body / arch / processes.
+  std::string out;
+  for (int r = 0; r < 3; ++r) {
+    char b[64];
+    std::snprintf(
+        b, sizeof b, "%s%.1f/%.1f/%.1f", r ? "; " : "", 100 * a.confusion_mm2[r][0] / a.compared_area_mm2,
+        100 * a.confusion_mm2[r][1] / a.compared_area_mm2, 100 * a.confusion_mm2[r][2] / a.compared_area_mm2);
+    out += b;
+  }
+  return out;
+}
+
 void agreement_row(const std::string& name, Mesh& mesh, const LabelVolume& labels, int label,
                    const LabelVolume& ref, const std::array<std::vector<int>, 3>& classes, const Vec3& c) {
   const Run p = run_paper(mesh, c);
   const RegionAgreement ap = region_agreement(mesh, p.regions, labels, label, ref, classes);
   const Run k = run_canal(mesh, labels, label, c);
   const RegionAgreement ak = region_agreement(mesh, k.regions, labels, label, ref, classes);
-  const auto fr = fractions(mesh, k.regions);
-  std::printf("| %s | %s %.1f %% (T %.1f / %.1f / %.1f) | %s %.1f %% | %.2f / %.2f / %.2f |\n", name.c_str(),
+  if (const char* dir = std::getenv("OSTEOMAP_EVAL_MESHES")) {
+    fs::create_directories(dir);
+    std::string fn = name;
+    for (char& ch : fn)
+      if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+    io::write_mesh(std::string(dir) + "/" + fn + ".ply", mesh);
+  }
+  std::printf("| %s | %s %.1f %% (T %.1f / %.1f / %.1f) | %s %.1f %% | %s |\n", name.c_str(),
               p.status.c_str(), 100 * ap.agreement, p.thresholds[0], p.thresholds[1], p.thresholds[2],
-              k.status.c_str(), 100 * ak.agreement, fr[0], fr[1], fr[2]);
+              k.status.c_str(), 100 * ak.agreement, confusion_text(ak).c_str());
 }
 
 void evaluate_agreement(const std::string& data) {
   std::printf("\n### Agreement with reference regions (area-weighted, 3 classes)\n\n");
-  std::printf("| case | paper rule | canal method | canal fractions body/arch/proc |\n|---|---|---|---|\n");
+  std::printf(
+      "| case | paper rule | canal method | canal: %% of the area, reference body / arch / processes rows, "
+      "given body/arch/processes |\n|---|---|---|---|\n");
   for (const Vec3& sp : {Vec3(1, 1, 1), Vec3(0.5, 0.5, 1.0)}) {
     SpinePhantomOptions po;
     po.spacing_mm = sp;
@@ -201,6 +224,10 @@ void evaluate_plausibility(const std::vector<RealSet>& sets) {
       const auto fp = fractions(*mesh, p.regions);
       const VertebraRegionsResult k = vertebra_regions(*mesh, s.labels, v.label, v.centroid);
       const auto fk = fractions(*mesh, vertex_regions_of(*mesh));
+      if (const char* dir = std::getenv("OSTEOMAP_EVAL_MESHES")) {
+        fs::create_directories(dir);
+        io::write_mesh(std::string(dir) + "/" + s.tag + "_" + v.name + ".ply", *mesh);
+      }
       const auto& L = k.landmarks;
       std::printf(
           "| %s | %s | %s | %s, %.1f/%.1f/%.1f, %.2f/%.2f/%.2f | %s, %.2f/%.2f/%.2f, %.1f, %.1f, %.1f, %.0f, "
@@ -417,8 +444,8 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
     const bool has_truth = !c.truth.data.empty();
     // The truth's own agreement between the unperturbed and the perturbed surface: the floor that the
     // comparison of two surfaces by nearest vertex leaves to any method.
-    auto truth_floor = [&](const Subject& b, const Subject& p, const LabelVolume& plab, const LabelVolume& ptruth,
-                           int l, std::vector<double>& out) {
+    auto truth_floor = [&](const Subject& b, const Subject& p, const LabelVolume& plab,
+                           const LabelVolume& ptruth, int l, std::vector<double>& out) {
       if (!has_truth) return;
       const auto tb = reference_regions_at_vertices(*b.mesh, c.labels, l, c.truth, kPhantomClasses);
       const auto tp = reference_regions_at_vertices(*p.mesh, plab, l, ptruth, kPhantomClasses);
@@ -427,7 +454,8 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
     auto floor_text = [&](const std::vector<double>& v) {
       if (v.empty()) return std::string();
       char b[64];
-      std::snprintf(b, sizeof b, " truth: %.1f / %.1f %%", 100 * Tally::median(v), 100 * *std::min_element(v.begin(), v.end()));
+      std::snprintf(b, sizeof b, " truth: %.1f / %.1f %%", 100 * Tally::median(v),
+                    100 * *std::min_element(v.begin(), v.end()));
       return std::string(b);
     };
     // (a) resampling
@@ -441,8 +469,8 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
         compare(base[i], p, tp, tk, verbose);
         truth_floor(base[i], p, r, c.resampled_truth, l, fl);
       }
-      std::printf("| %s | resampled to %g mm%s | %s | %s |\n", c.tag.c_str(), c.resample_mm, floor_text(fl).c_str(),
-                  tp.text().c_str(), tk.text().c_str());
+      std::printf("| %s | resampled to %g mm%s | %s | %s |\n", c.tag.c_str(), c.resample_mm,
+                  floor_text(fl).c_str(), tp.text().c_str(), tk.text().c_str());
     }
     // (b) centroid moved by 1.5 mm along ±x, ±y, ±z
     {
@@ -481,8 +509,8 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
           truth_floor(base[i], p, n, c.truth, l, fl);
         }
       }
-      std::printf("| %s | boundary noise p = %.2f (2 seeds)%s | %s | %s |\n", c.tag.c_str(), pr, floor_text(fl).c_str(),
-                  tp.text().c_str(), tk.text().c_str());
+      std::printf("| %s | boundary noise p = %.2f (2 seeds)%s | %s | %s |\n", c.tag.c_str(), pr,
+                  floor_text(fl).c_str(), tp.text().c_str(), tk.text().c_str());
     }
   }
 }
@@ -539,6 +567,62 @@ void evaluate_trabecular(const std::string& data) {
                    estimate_body_centroid(lab, 6).centroid_mm, "");
   }
 }
+
+// --- speed -------------------------------------------------------------------------------------------------
+
+struct SpeedCase {
+  SpinePhantom ph;
+  std::shared_ptr<Mesh> mesh;
+  Vec3 c;
+};
+
+const SpeedCase& speed_case(int spacing_code) {
+  static std::map<int, std::unique_ptr<SpeedCase>> cache;
+  auto& slot = cache[spacing_code];
+  if (!slot) {
+    slot = std::make_unique<SpeedCase>();
+    SpinePhantomOptions po;  // 1: 1 mm isotropic; 0: the default 0.5 x 0.5 x 1 mm
+    if (spacing_code == 1) po.spacing_mm = Vec3(1, 1, 1);
+    slot->ph = make_spine_phantom(po);
+    slot->mesh = surface_of(slot->ph.labels, 22);
+    slot->c = estimate_body_centroid(slot->ph.labels, 22).centroid_mm;
+  }
+  return *slot;
+}
+
+void BM_paper_regions(benchmark::State& state) {
+  const SpeedCase& s = speed_case(int(state.range(0)));
+  Mesh m = *s.mesh;
+  paper_regions(m, s.c);
+  for (auto _ : state) benchmark::DoNotOptimize(paper_regions(m, s.c));
+  state.counters["vertices"] = double(m.number_of_vertices());
+}
+BENCHMARK(BM_paper_regions)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_vertebra_regions(benchmark::State& state) {
+  const SpeedCase& s = speed_case(int(state.range(0)));
+  Mesh m = *s.mesh;
+  vertebra_regions(m, s.ph.labels, 22, s.c);
+  for (auto _ : state) benchmark::DoNotOptimize(vertebra_regions(m, s.ph.labels, 22, s.c));
+  state.counters["vertices"] = double(m.number_of_vertices());
+}
+BENCHMARK(BM_vertebra_regions)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_trabecular_density(benchmark::State& state) {
+  const SpeedCase& s = speed_case(int(state.range(0)));
+  trabecular_density(s.ph.ct, s.ph.labels, 22, s.c);
+  for (auto _ : state) benchmark::DoNotOptimize(trabecular_density(s.ph.ct, s.ph.labels, 22, s.c));
+}
+BENCHMARK(BM_trabecular_density)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+void BM_region_stability(benchmark::State& state) {
+  const SpeedCase& s = speed_case(1);
+  Mesh m = *s.mesh;
+  const RegionMethod method = state.range(0) ? RegionMethod::Canal : RegionMethod::Paper;
+  region_stability(m, s.ph.labels, 22, s.c, method);
+  for (auto _ : state) benchmark::DoNotOptimize(region_stability(m, s.ph.labels, 22, s.c, method));
+}
+BENCHMARK(BM_region_stability)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void print_landmarks(const char* what, const VertebraRegionsResult& r) {
   const auto& L = r.landmarks;

@@ -2,6 +2,7 @@
 // No CGAL here; the surface part is in vertebra_regions.cpp.
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -399,6 +400,12 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
   // body): the first run of bone when it starts at the wall (within two cells), and twice the largest
   // distance of its cells to the background (3-D, at the crop's resolution).
   std::vector<double> ring;
+  constexpr int kBins = 16;  // angular sectors around the canal's centre
+  std::array<std::vector<double>, kBins> ring_bin;
+  auto bin_of = [&](double du, double dv) {
+    const double a = std::atan2(dv, du);  // (−π, π]
+    return std::clamp(int(std::floor((a + M_PI) / (2.0 * M_PI) * kBins)), 0, kBins - 1);
+  };
   {
     auto in_foot = [&](std::int64_t i, std::int64_t j) {
       return i >= 0 && j >= 0 && i < fd[0] && j < fd[1] && foot[std::size_t(i + fd[0] * j)];
@@ -438,7 +445,10 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
               if (gap > 2.0 * fg.s) break;  // no wall here: this slice's ring is open in this direction
             }
           }
-          if (started) ring.push_back(2.0 * std::sqrt(emax));
+          if (started) {
+            ring.push_back(2.0 * std::sqrt(emax));
+            ring_bin[std::size_t(bin_of(d.x(), d.y()))].push_back(2.0 * std::sqrt(emax));
+          }
         }
   }
   L.ring_rays = std::int64_t(ring.size());
@@ -456,6 +466,13 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
     L.ring_thickness_mm = sum / double(q3 - q1);
   }
   const double t = L.ring_thickness_mm;
+  // The ring's local thickness per sector (pedicles are wider than laminae): the median of its rays, or t
+  // where fewer than kMinSectorRays rays measured it (toward the body, or an open side of the ring).
+  constexpr std::size_t kMinSectorRays = 5;
+  L.ring_sector_thickness_mm.assign(kBins, t);
+  for (int b = 0; b < kBins; ++b)
+    if (ring_bin[std::size_t(b)].size() >= kMinSectorRays)
+      L.ring_sector_thickness_mm[std::size_t(b)] = internal::percentile(ring_bin[std::size_t(b)], 50.0);
 
   // --- regions
   // ----------------------------------------------------------------------------------------------
@@ -471,7 +488,10 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
     const Index3 c = fg.nearest_cell(f);
     const double d2 = foot_d2[std::size_t(c[0] + fd[0] * c[1])];
     const double dw = std::max({0.0, L.arch_w_lo_mm - f[2], f[2] - L.arch_w_hi_mm});
-    const bool a = d2 + dw * dw <= t * t;
+    // The canal's wall lies half a cell beyond its last cell: a ring of thickness t reaches t + s/2 from it.
+    const double tl =
+        L.ring_sector_thickness_mm[std::size_t(bin_of(f[0] - cc.x(), f[1] - cc.y()))] + 0.5 * fg.s;
+    const bool a = d2 + dw * dw <= tl * tl;
     out.region[p] = a ? 1 : 2;
     arch[p] = a;
   }

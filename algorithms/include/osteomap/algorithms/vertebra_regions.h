@@ -11,15 +11,15 @@
 //!    the voxel centres projected on the plane ⟂ e_ap, e_lr the one of larger variance (a vertebra is wider
 //!    than high); e_si·z ≥ 0, e_lr = e_ap × e_si. Frame coordinates (u, v, w) = (e_lr, e_ap, e_si)·(x − c):
 //!    v > 0 is posterior of the centroid.
-//! 2. **Canal.** The label is resampled (nearest voxel) on a grid aligned with the frame (spacing
-//!    `frame_spacing_mm`, default the finest voxel spacing of the mask). In every axial slice (w constant)
-//!    the holes of the bone (background not 4-connected to the slice border) are found; their 6-connected
-//!    3-D components whose centre lies posterior of the centroid (v > 0) and on the midline (|u| ≤ R_b, see
-//!    3) are candidates, and the canal is the largest. When there is none, gaps of the ring are closed (2-D
-//!    morphological closing by a disc of 1, 2, … `max_closing_voxels` cells) and the search is repeated.
-//!    Landmarks: the canal's centre, its *front* (the `canal_front_percentile` percentile of v over the
-//!    canal's cells: the posterior wall of the body), its footprint F (the union of its cross-sections,
-//!    projected along e_si).
+//! 2. **Canal.** The label is resampled (nearest voxel) on a grid aligned with the frame (spacing s =
+//!    `frame_spacing_mm`, default the finest voxel spacing of the mask) and projected along e_si (a cell of
+//!    the (u, v) plane is bone when any cell of its column is): a ring closed at any height, even in a
+//!    tilted or noisy slice, is closed in the projection. Its holes (background not 4-connected to the
+//!    border) whose centre lies posterior of the centroid (v > 0) and on the midline (|u| ≤ R_b, see 3) are
+//!    candidates; the canal's footprint F is the largest. When there is none, gaps of the ring are closed
+//!    (2-D morphological closing by a disc of 1, 2, … `max_closing_voxels` cells) and the search repeated.
+//!    The canal's *front* is the `canal_front_percentile` percentile of v over F's cells: the posterior
+//!    wall of the body.
 //! 3. **Body.** R_b = the largest inscribed-ball radius of the label (its maximal Euclidean distance to the
 //!    background: the body is the thickest part of a vertebra). The body is the 26-connected component at c
 //!    of the morphological opening of the label by a ball of radius r = `body_ball_fraction` × R_b (the
@@ -27,12 +27,17 @@
 //!    out), grown back by `rim_fraction` × r within the label (the opening cuts the body's rims: a
 //!    right-angled rim lies (√2 − 1) r from it), and cut at the canal's front (v ≤ front: the pedicles start
 //!    at the posterior wall of the body).
-//! 4. **Arch and processes.** The ring thickness t is the median, over rays cast in the axial slices from the
-//!    canal's wall outward (away from its centre; not toward the body), of twice the largest inscribed-disc
-//!    radius along the ray's first run of bone. The arch's height is that of the body (the
-//!    `body_height_percentile` and 100 − that percentile of w over the body's voxels: pedicles and laminae
-//!    sit behind the body). A voxel that is not body is arch when its distance to the canal prism F × [w_lo,
-//!    w_hi] is at most t, else a process (spinous, transverse, articular: they extend beyond the ring).
+//! 4. **Arch and processes.** Rays are cast in every axial slice of the body's height (below) from each
+//!    boundary cell of F outward, away from F's centre (not toward the body); a ray that meets bone within
+//!    two cells of the wall measures twice the largest distance to the background (3-D Euclidean distance
+//!    transform of the label closed by one voxel: an inscribed ball shrinks at every one-voxel dent) along
+//!    its first run of bone: the ring's thickness there. t = the interquartile mean of all rays; the local
+//!    thickness t_k = the median of the rays of each 22.5° sector around F's centre (t where fewer than 5):
+//!    pedicles are wider than laminae. The arch's height is that of the body (the `body_height_percentile`
+//!    and 100 − that percentile of w over the body's voxels: pedicles and laminae sit behind the body). A
+//!    voxel that is not body is arch when its distance to the canal prism F × [w_lo, w_hi] (from the cells of
+//!    F) is at most t_k + s/2 for its sector k (F's wall lies half a cell s beyond its cells), else a process
+//!    (spinous, transverse, articular: they extend beyond the ring).
 //! 5. **Pieces attached only to the body.** A 6-connected component of the non-body voxels without an arch
 //!    voxel (a rim lip, an osteophyte: it touches nothing but the body) is body.
 //! 6. **Surface.** Each vertex takes the region of the nearest voxel centre of the label (ties: lowest linear
@@ -87,13 +92,17 @@ struct VertebraLandmarks {
   Mat3 axes = Mat3::Identity();         //!< rows e_lr, e_ap (toward posterior), e_si (e_si·z ≥ 0)
   double body_radius_mm = 0.0;          //!< R_b, largest distance of a voxel centre to the background
   double ball_radius_mm = 0.0;          //!< r = body_ball_fraction × R_b
-  Vec3 canal_centre_mm = Vec3::Zero();  //!< centre of the canal's cells, world
+  Vec3 canal_centre_mm = Vec3::Zero();  //!< centre of F at mid-height of the arch, world
   double canal_front_mm = 0.0;          //!< v of the canal's front (the body's posterior wall)
   double canal_area_mm2 = 0.0;          //!< area of the footprint F
-  double canal_volume_mm3 = 0.0;        //!< volume of the canal's cells (the closed-ring part of the canal)
-  double ring_thickness_mm = 0.0;       //!< t
-  std::int64_t ring_rays = 0;           //!< rays that measured t
-  double arch_w_lo_mm = 0.0;            //!< w range of the arch (the body's height)
+  double canal_volume_mm3 = 0.0;        //!< area of F × the arch height (w_hi − w_lo)
+  double ring_thickness_mm = 0.0;       //!< t, over all rays
+  //! The ring's local thickness t_k in 16 sectors of 22.5° around the canal's centre in the (u, v) plane,
+  //! sector k covering atan2(v − v_c, u − u_c) in [−π + kπ/8, −π + (k+1)π/8); t where too few rays measured
+  //! it.
+  std::vector<double> ring_sector_thickness_mm;
+  std::int64_t ring_rays = 0;  //!< rays that measured t
+  double arch_w_lo_mm = 0.0;   //!< w range of the arch (the body's height)
   double arch_w_hi_mm = 0.0;
   int closing_voxels = 0;         //!< gap closing that was needed to find the canal (0 = none)
   double frame_spacing_mm = 0.0;  //!< cell of the frame grid used
