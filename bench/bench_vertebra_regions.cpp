@@ -239,6 +239,42 @@ void evaluate_plausibility(const std::vector<RealSet>& sets) {
     }
 }
 
+void evaluate_stability_measure(const std::vector<RealSet>& sets) {
+  std::printf(
+      "\n### The per-vertebra stability measure (region_stability, defaults: centroid +-1 mm, scale +-10 "
+      "%%)\n\n");
+  std::printf(
+      "| set | vertebra | paper: stable, min agreement, max dT mm, worst | canal: stable, min agreement, max "
+      "dT mm, "
+      "worst |\n|---|---|---|---|\n");
+  int ps = 0, ks = 0, pd = 0, kd = 0, n = 0;
+  auto cell = [](const RegionStabilityResult& r) {
+    char b[160];
+    std::snprintf(b, sizeof b, "%s, %.1f %%, %.1f, %s", r.stable ? "stable" : "**unstable**",
+                  100 * r.min_agreement, r.max_threshold_change_mm, r.worst.empty() ? "-" : r.worst.c_str());
+    return std::string(b);
+  };
+  for (const RealSet& s : sets)
+    for (const RealVertebra& v : s.vertebrae) {
+      auto mesh = surface_of(s.labels, v.label);
+      const auto p = region_stability(*mesh, s.labels, v.label, v.centroid, RegionMethod::Paper);
+      const auto k = region_stability(*mesh, s.labels, v.label, v.centroid, RegionMethod::Canal);
+      RegionStabilityOptions strict;
+      strict.min_agreement = 0.95;
+      strict.threshold_change_voxels = 0.0;
+      ps += !region_stability(*mesh, s.labels, v.label, v.centroid, RegionMethod::Paper, strict).stable;
+      ks += !region_stability(*mesh, s.labels, v.label, v.centroid, RegionMethod::Canal, strict).stable;
+      pd += !p.stable;
+      kd += !k.stable;
+      ++n;
+      std::printf("| %s | %s | %s | %s |\n", s.tag.c_str(), v.name.c_str(), cell(p).c_str(), cell(k).c_str());
+    }
+  std::printf(
+      "\nUnstable with the defaults: paper %d/%d, canal %d/%d; with 95 %% and 1.5 mm: paper %d/%d, canal "
+      "%d/%d\n",
+      pd, n, kd, n, ps, n, ks, n);
+}
+
 // --- evaluation: stability --------------------------------------------------------------------------------
 
 using SearchTraits = CGAL::Search_traits_adapter<std::size_t, CGAL::Pointer_property_map<Point3>::type,
@@ -687,6 +723,7 @@ int main(int argc, char** argv) {
     const std::vector<RealSet> sets = real_sets(data);
     if (only.empty() || only == "plausibility") evaluate_plausibility(sets);
     if (only.empty() || only == "trabecular") evaluate_trabecular(data);
+    if (only.empty() || only == "measure") evaluate_stability_measure(sets);
     if (only.empty() || only == "stability") evaluate_stability(sets, verbose);
     return 0;
   }

@@ -124,7 +124,9 @@ PaperThresholds paper_thresholds(const std::vector<double>& values, const std::v
   // 3. T1, T2, T3.
   const auto& fi = r.falling_inflections_mm;
   for (std::size_t k = 0; k < 3 && k < fi.size(); ++k) r.t_mm[k] = fi[k];
-  r.status = fi.size() >= 3 ? PaperRuleStatus::Ok : fi.size() == 2 ? PaperRuleStatus::NoT3 : PaperRuleStatus::OnlyT1;
+  r.status = fi.size() >= 3   ? PaperRuleStatus::Ok
+             : fi.size() == 2 ? PaperRuleStatus::NoT3
+                              : PaperRuleStatus::OnlyT1;
   return r;
 }
 

@@ -79,6 +79,8 @@ RegionStabilityResult region_stability(Mesh& mesh, const LabelVolume& labels, in
     throw InvalidInput("region stability: min_agreement must be in [0, 1]");
   if (!(o.max_threshold_change_mm >= 0.0))
     throw InvalidInput("region stability: max_threshold_change_mm must be >= 0");
+  if (!(o.threshold_change_voxels >= 0.0))
+    throw InvalidInput("region stability: threshold_change_voxels must be >= 0");
 
   const Outcome base = run(mesh, labels, label, centroid_mm, method, o.paper, o.canal);
   std::vector<float> base_dist;
@@ -125,8 +127,10 @@ RegionStabilityResult region_stability(Mesh& mesh, const LabelVolume& labels, in
         std::string(method == RegionMethod::Paper ? "bandwidth" : "ball") + " x" + internal::format_number(f),
         run(mesh, labels, label, centroid_mm, method, po, co));
   }
+  r.threshold_limit_mm =
+      std::max(o.max_threshold_change_mm, o.threshold_change_voxels * labels.grid.spacing().maxCoeff());
   r.stable = r.status_changes == 0 && r.min_agreement >= o.min_agreement &&
-             r.max_threshold_change_mm <= o.max_threshold_change_mm;
+             r.max_threshold_change_mm <= r.threshold_limit_mm;
   if (r.stable) r.worst.clear();
   // Leave the mesh as the unperturbed run wrote it.
   auto rmap = mesh.property_map<VertexIndex, int>(prop::region).first;

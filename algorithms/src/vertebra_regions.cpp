@@ -123,7 +123,8 @@ RegionAgreement region_agreement(const Mesh& mesh, const std::vector<int>& verte
   if (vertex_regions.size() != mesh.num_vertices())
     throw InvalidInput("region agreement: " + std::to_string(vertex_regions.size()) + " regions for " +
                        std::to_string(mesh.num_vertices()) + " vertices");
-  const std::vector<int> truth = reference_regions_at_vertices(mesh, vertebrae, label, reference, reference_values);
+  const std::vector<int> truth =
+      reference_regions_at_vertices(mesh, vertebrae, label, reference, reference_values);
   const std::vector<double> area = vertex_areas(mesh);
   RegionAgreement r;
   double agree = 0.0;

@@ -10,11 +10,14 @@
 //!   ball r for the canal method (2 runs).
 //! Each run is compared with the unperturbed one: the area-weighted share of the surface whose region is
 //! unchanged (agreement), and the change of every threshold that both runs have (paper: T1, T2, T3; canal:
-//! canal front, ring thickness, arch height limits w_lo and w_hi). The vertebra is **unstable** when some run
-//! agrees on less than min_agreement of the area, moves a threshold by more than max_threshold_change_mm, or
-//! ends with another status (regions gained or lost). The defaults are the bars of the project's stability
-//! study (median |ΔT| ≤ 1.5 mm, agreement ≥ 95 % under resampling, centroid moves and boundary noise; see
-//! bench/README.md), applied here to the worst run.
+//! canal front, ring thickness, arch height limits w_lo and w_hi, as positions in the unperturbed frame).
+//! The vertebra is **unstable** when some run agrees on less than min_agreement of the area, moves a
+//! threshold by more than max(max_threshold_change_mm, threshold_change_voxels × the mask's largest voxel
+//! spacing), or ends with another status (regions gained or lost). Defaults: the worst of the 8 runs must
+//! keep 90 % of the area and move no threshold by more than 1.5 mm or one voxel (a threshold read from a mask
+//! cannot be finer than its voxels). The project's stability study (bench/README.md) asks a median agreement
+//! of 95 % over many perturbations; on the real vertebrae in ../shared/data the worst of these 8 runs is then
+//! 3–5 points lower for the canal method, while an unstable rule loses 15–50 points or moves T by 9–19 mm.
 #include <array>
 #include <string>
 #include <vector>
@@ -45,8 +48,9 @@ RegionMethod parse_region_method(const std::string& name);
 struct RegionStabilityOptions {
   double centroid_shift_mm = 1.0;        //!< > 0: centroid moves along ±x, ±y, ±z
   double scale_change = 0.1;             //!< in (0, 0.5): h or r × (1 ± this)
-  double min_agreement = 0.95;           //!< unstable below this agreement in some run
-  double max_threshold_change_mm = 1.5;  //!< unstable above this |ΔT| in some run
+  double min_agreement = 0.90;           //!< unstable below this agreement in some run
+  double max_threshold_change_mm = 1.5;  //!< unstable above max(this, …) |ΔT| in some run
+  double threshold_change_voxels = 1.0;  //!< … and this × the largest voxel spacing of the mask
   PaperRuleOptions paper;                //!< the unperturbed options of the paper rule
   VertebraRegionsOptions canal;          //!< the unperturbed options of the canal method
 };
@@ -64,8 +68,10 @@ struct RegionStabilityResult {
   std::string status;          //!< the unperturbed status name
   double min_agreement = 1.0;  //!< over the runs
   double max_threshold_change_mm = 0.0;
-  int status_changes = 0;             //!< runs that ended with another status
-  std::string worst;                  //!< the perturbation of the lowest agreement ("" when stable)
+  double threshold_limit_mm =
+      0.0;                 //!< the |ΔT| limit applied: max(max_threshold_change_mm, voxels × spacing)
+  int status_changes = 0;  //!< runs that ended with another status
+  std::string worst;       //!< the perturbation of the lowest agreement ("" when stable)
   std::vector<StabilityRun> runs;     //!< 8 runs, in the order of the file comment
   std::vector<double> thresholds_mm;  //!< the unperturbed thresholds (NaN where absent)
 };
