@@ -17,6 +17,7 @@
 
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/algorithms/spine.h"
+#include "osteomap/algorithms/spine_dataset.h"
 #include "osteomap/algorithms/spine_outliers.h"
 #include "osteomap/core/parallel.h"
 #include "osteomap/io/nifti.h"
@@ -76,17 +77,10 @@ void BM_spine_phantom_library(benchmark::State& state) {
     const double r = ms_since(t);
     t = Clock::now();
     const SpineAnalysis a = analyse_spine(ct, mask);
-    std::vector<VertebraPairs> pairs;
-    for (const auto& v : a.vertebrae) {
-      VertebraPairs p;
-      p.level = v.label;
-      p.t_mm = v.regions.density.t_mm;
-      for (std::size_t c = 0; c < a.criteria.size(); ++c)
-        p.mean_by_criterion.push_back({v.region_stats[0].criteria[c].mean, v.region_stats[1].criteria[c].mean,
-                                       v.region_stats[2].criteria[c].mean});
-      pairs.push_back(p);
-    }
-    benchmark::DoNotOptimize(spine_outliers(pairs));
+    std::vector<SpineCaseResult> cases(1);
+    cases[0].analysis = a;
+    score_spine_outliers(cases, {}, a.criteria, LabelConvention::Verse);
+    benchmark::DoNotOptimize(cases);
     return std::pair<double, double>(r, ms_since(t));
   };
   once();  // warm-up

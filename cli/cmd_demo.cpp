@@ -100,8 +100,8 @@ void add_demo_command(CLI::App& app) {
     sj.progress = progress_printer();
     const io::SpineJobResult sr = io::run_spine_job(sj);
     std::cout << "\nspine characterisation (osteomap spine), centroids estimated from the mask:\n"
-                 "  vertebra  state         centroid   T1 mm   T2 mm   T3 mm   internal mean HU          region  outlier\n"
-                 "                          error mm                           body    arch    proc.     agree %\n";
+                 "  vertebra  state         centroid   T1 mm   T2 mm   T3 mm   internal mean HU       trabecular  region  outlier\n"
+                 "                          error mm                           body    arch    proc.  mean HU   agree %\n";
     const auto& sc = sr.result.cases.at(0);
     for (std::size_t j = 0; j < sc.analysis.vertebrae.size(); ++j) {
       const auto& v = sc.analysis.vertebrae[j];
@@ -121,13 +121,13 @@ void add_demo_command(CLI::App& app) {
           if (int(phantom.regions.data[std::size_t(vox[x])]) == reg[x] + 1) agree += area[std::size_t(x)];
         }
       }
-      const auto& t = v.regions.density.t_mm;
+      const auto& t = v.density.density.t_mm;
       const auto& rs = v.region_stats;
+      auto internal_mean = [](const RegionStats& r) { return r.criteria.size() > 1 ? r.criteria[1].mean : NAN; };
       char line[512];
-      std::snprintf(line, sizeof line, "  %-8s  %-12s %8.2f %7.2f %7.2f %7.2f %7.1f %7.1f %7.1f %9.1f   %s\n",
+      std::snprintf(line, sizeof line, "  %-8s  %-12s %8.2f %7.2f %7.2f %7.2f %7.1f %7.1f %7.1f %8.1f %9.1f   %s\n",
                     v.name.c_str(), state.c_str(), (v.centroid_mm - truth->body_centroid_mm).norm(), t[0], t[1], t[2],
-                    rs[0].criteria.at(1).mean, rs[1].criteria.at(1).mean, rs[2].criteria.at(1).mean,
-                    total > 0 ? 100.0 * agree / total : 0.0,
+                    internal_mean(rs[0]), internal_mean(rs[1]), internal_mean(rs[2]), v.trabecular.mean, total > 0 ? 100.0 * agree / total : 0.0,
                     sc.within[j].outlier ? ("yes: " + sc.within[j].reason).c_str() : "no");
       std::cout << line;
     }

@@ -120,6 +120,7 @@ void add_followup_command(CLI::App& app) {
       j.progress = progress_printer();
       const io::FollowupJobResult r = io::run_followup_job(j);
       print_followup_table(std::cout, r.result, j.convention);
+      warn_truncated(r.truncated, j.convention);
       std::cout << "wrote " << (fs::path(j.out_dir) / "bones.csv").string() << ", sites.csv, summary.json, meshes/\n";
     });
   });

@@ -22,7 +22,7 @@ void add_mesh_command(CLI::App& app) {
   cmd->add_option("--labels", job->labels_path, "Label mask (NIfTI .nii/.nii.gz)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--image", job->image_path, "Image on the same grid (checked, optional)")->check(CLI::ExistingFile);
   cmd->add_option("--only", job->extract.labels, "Labels to extract (comma separated); default: all")->delimiter(',');
-  cmd->add_option("--convention", *conv, "Label names: verse, totalseg, wrist (the wrist phantom) or none")
+  cmd->add_option("--convention", *conv, "Label names: verse, totalseg, total_mr, wrist (the wrist phantom) or none")
       ->check(CLI::IsMember(enum_choices<LabelConvention>()))
       ->default_val(*conv);
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj (comma separated)")->default_val(*fmt);
@@ -41,6 +41,7 @@ void add_mesh_command(CLI::App& app) {
                   << s.stats.faces << " faces, volume " << io::format_number(s.stats.volume_mm3, 1)
                   << " mm3 (voxels " << io::format_number(s.stats.voxel_volume_mm3, 1) << "), genus " << s.stats.genus
                   << "\n";
+      warn_truncated(r.truncated, j.report.convention);
     });
   });
 }

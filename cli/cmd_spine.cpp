@@ -35,8 +35,10 @@ void run(const Args& a) {
   so.extract = a.extract;
   so.map.criteria = parse_criteria(a.criteria);
   so.map.inside.method = parse_inside_method(a.inside);
-  so.regions.weights = parse_density_weights(a.weights);
-  so.regions.density.kde.bandwidth = parse_bandwidth(a.bandwidth, &so.regions.density.kde.fixed_bandwidth_mm);
+  so.region_method = parse_enum<RegionMethod>(a.regions, "--regions");
+  so.paper.weights = parse_density_weights(a.weights);
+  so.paper.kde.bandwidth = parse_bandwidth(a.bandwidth, &so.paper.kde.fixed_bandwidth_mm);
+  so.stability = !a.no_stability;
   job.formats = a.formats == "none" ? std::vector<std::string>{} : io::parse_mesh_formats(a.formats);
   job.plots = !a.no_plots;
   job.progress = progress_printer();
@@ -44,7 +46,7 @@ void run(const Args& a) {
   const auto& res = r.result;
   std::cout << "spine: " << res.cases.size() << " case(s), " << res.failed_cases << " failed; wrote "
             << (fs::path(job.out_dir) / "vertebrae.csv").string() << "\n";
-  std::cout << "  subject               vertebra  status     centroid    T1 mm   T2 mm   T3 mm  outlier\n";
+  std::cout << "  subject               vertebra  status     centroid    T1 mm   T2 mm   T3 mm  trab.  stability  outlier\n";
   for (const auto& c : res.cases) {
     if (c.status != CaseStatus::Ok) {
       std::cout << "  " << c.subject << ": " << describe_outcome(c.status, c.reason) << "\n";
@@ -52,14 +54,26 @@ void run(const Args& a) {
     }
     for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
       const auto& v = c.analysis.vertebrae[j];
-      const auto& t = v.regions.density.t_mm;
+      const bool analysed = v.status != VertebraStatus::Failed;
+      const auto t = analysed ? v.density.density.t_mm : std::array<double, 3>{NAN, NAN, NAN};
+      const char* stab = !v.stability_checked ? "-" : v.stability.stable ? "stable" : "unstable";
       char line[512];
-      std::snprintf(line, sizeof line, "  %-21s %-9s %-10s %-10s %7.2f %7.2f %7.2f  %s\n", c.subject.c_str(),
-                    v.name.c_str(), describe_outcome(v.status, v.reason).substr(0, 10).c_str(),
-                    to_string(v.centroid_source), t[0], t[1], t[2],
+      std::snprintf(line, sizeof line, "  %-21s %-9s %-10s %-10s %7.2f %7.2f %7.2f %6.1f  %-9s  %s\n",
+                    c.subject.c_str(), v.name.c_str(), to_string(v.status), to_string(v.centroid_source), t[0], t[1],
+                    t[2], analysed ? v.trabecular.mean : NAN, stab,
                     c.within[j].outlier ? ("yes (" + c.within[j].reason + ")").c_str() : "no");
       std::cout << line;
+      if (v.status == VertebraStatus::Truncated || v.status == VertebraStatus::Failed)
+        std::cerr << "osteomap: " << c.subject << " " << v.name << ": " << describe_outcome(v.status, v.reason)
+                  << "\n";
     }
+  }
+  std::size_t vertebrae = 0, failed = 0;
+  for (const auto& c : res.cases)
+    for (const auto& v : c.analysis.vertebrae) ++vertebrae, failed += v.status == VertebraStatus::Failed;
+  if (vertebrae > 0 && failed == vertebrae) {
+    std::cerr << "osteomap: every vertebra failed (see vertebrae.csv)\n";
+    throw PartialFailure();
   }
   if (res.failed_cases > 0) {
     std::cerr << "osteomap: " << res.failed_cases << " of " << res.cases.size() << " subjects failed (see subjects.csv)\n";
@@ -77,6 +91,8 @@ void add_spine_command(CLI::App& app) {
     std::string convention = "verse";
     std::string criteria = "euclidean,internal,external";
     std::string weights = "area";
+    std::string regions = "canal";
+    bool no_stability = false;
     std::string bandwidth = "silverman";
     std::string inside = "auto";
     std::string formats = "ply,vtk";
@@ -89,15 +105,21 @@ void add_spine_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("spine", "Vertebrae: functional regions, region grey levels, (T, HU) outliers");
   cmd->footer(
       "Per vertebra: surface (world mm), body centroid (from --centroids, else estimated from the mask),\n"
-      "texture mapping (euclidean, internal, external), density of the vertex distances from the centroid\n"
-      "(Gaussian KDE, analytic derivatives), its inflection points and T1 < T2 < T3: body d < T1, arch\n"
-      "T1 <= d < T2, processes d >= T2; per region and criterion area, vertices, mean/median/std grey level;\n"
-      "the pairs (T_k, mean HU_k) scored against the other vertebrae (robust z-scores, Theil-Sen trend).\n"
-      "Non-vertebra labels (ribs, organs) are ignored. Writes DIR/vertebrae.csv, regions.csv, subjects.csv,\n"
+      "texture mapping (euclidean, internal, external), the density of the vertex distances from the centroid\n"
+      "and its falling-flank inflections T1 < T2 < T3 (the paper's rule); regions body / arch / processes by\n"
+      "--regions: canal (default: the canal, the body's thickness and the ring) or paper (d < T1, T1 <= d < T2,\n"
+      "beyond); per region and criterion area, vertices, mean/median/std grey level; the trabecular density\n"
+      "(cancellous core of the body, >= 3 mm from its walls, >= 5 mm from its endplates); the stability of the\n"
+      "regions (8 reruns: centroid +-1 mm, scale +-10 %); outliers against the other vertebrae (robust\n"
+      "z-scores, Theil-Sen trend) from the region means, the trabecular mean and, under --regions paper, stable\n"
+      "T_k. A vertebra touching the volume's border is 'truncated' (written, not compared); S1/sacrum are not\n"
+      "compared. Non-vertebra labels (ribs, organs) are ignored; labels the convention does not name, or a mask\n"
+      "that looks like an image, are refused. Writes DIR/vertebrae.csv, regions.csv, subjects.csv,\n"
       "summary.json, meshes/<name>.ply|vtk (v:region, v:dist_centroid_mm, v:hu_*), plots/density_<name>.svg,\n"
-      "plots/th_<criterion>.svg. With --verse or --manifest, each subject's meshes and density plots go to\n"
-      "DIR/<subject>/.\n"
-      "Exit codes: 0 done, 2 bad input, 3 some subjects of a data set failed (the others are written).\n"
+      "plots/th_<criterion>.svg, plots/trabecular.svg. With --verse or --manifest, each subject's meshes and\n"
+      "density plots go to DIR/<subject>/.\n"
+      "Exit codes: 0 done, 2 bad input, 3 some subjects of a data set failed or every vertebra failed (what\n"
+      "could be done is written).\n"
       "Examples:\n"
       "  osteomap spine --image sub-01_ct.nii.gz --labels sub-01_seg-vert_msk.nii.gz \\\n"
       "                 --centroids sub-01_seg-subreg_ctd.json --out spine\n"
@@ -116,11 +138,15 @@ void add_spine_command(CLI::App& app) {
   auto* manifest = cmd->add_option("--manifest", a->manifest, "A CSV manifest: subject,image,labels[,centroids]")
                        ->check(CLI::ExistingFile);
   manifest->excludes(image)->excludes(labels)->excludes(verse);
-  cmd->add_option("--convention", a->convention, "Label ids: verse or totalseg")
-      ->check(CLI::IsMember({"verse", "totalseg"}))
+  cmd->add_option("--convention", a->convention, "Label ids: verse, totalseg or total_mr (refused: one label for all vertebrae)")
+      ->check(CLI::IsMember({"verse", "totalseg", "total_mr"}))
       ->default_val(a->convention);
   cmd->add_option("--only", a->only, "Vertebra labels to analyse (comma separated); default: all")->delimiter(',');
   cmd->add_option("--criteria", a->criteria, "Mapping criteria (comma separated)")->default_val(a->criteria);
+  cmd->add_option("--regions", a->regions, "Region method: canal (default) or paper")
+      ->check(CLI::IsMember(enum_choices<RegionMethod>()))
+      ->default_val(a->regions);
+  cmd->add_flag("--no-stability", a->no_stability, "Do not rerun the region method to measure its stability");
   cmd->add_option("--weights", a->weights, "Density weights: area (per vertex area) or vertex (as in the paper)")
       ->check(CLI::IsMember({"area", "vertex"}))
       ->default_val(a->weights);

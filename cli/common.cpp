@@ -1,6 +1,8 @@
 // Pieces shared by the subcommands.
 #include "common.h"
 
+#include <iostream>
+
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <ostream>
@@ -51,6 +53,16 @@ void print_followup_table(std::ostream& os, const FollowupResult& r, LabelConven
                   b.distance.min_mm, b.max_tex_diff, b.sites.size(), area, b.ramris_estimate,
                   ok ? "" : ("  (" + describe_outcome(b.status, b.reason) + ")").c_str());
     os << line;
+  }
+}
+
+void warn_truncated(const std::map<int, std::vector<std::string>>& truncated, LabelConvention convention) {
+  for (const auto& [label, axes] : truncated) {
+    std::string where;
+    for (const auto& a : axes) where += (where.empty() ? "" : ", ") + a;
+    std::cerr << "osteomap: " << label_stem(label, convention) << " (label " << label
+              << ") touches the volume's border (" << where
+              << "): cut by the field of view; its figures are flagged in the tables' truncated_at column\n";
   }
 }
 

@@ -30,4 +30,8 @@ void with_flags(const std::map<std::string, std::string>& flags, const std::func
 //! One line per bone: registration, Hausdorff, distances, texture change, sites, RAMRIS estimate.
 void print_followup_table(std::ostream& os, const FollowupResult& r, LabelConvention convention);
 
+//! One stderr line per bone cut by the field of view ("osteomap: L5 (label 24) touches the volume's border
+//! (k=0): cut by the field of view, its figures are flagged truncated_at").
+void warn_truncated(const std::map<int, std::vector<std::string>>& truncated, LabelConvention convention);
+
 }  // namespace osteomap::cli

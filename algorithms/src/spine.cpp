@@ -5,6 +5,7 @@
 #include <cmath>
 #include <set>
 
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
@@ -49,13 +50,58 @@ std::array<RegionStats, 3> region_statistics(const Mesh& mesh, const std::vector
   return out;
 }
 
+namespace {
+
+//! Steps 4–8 of the file comment on one vertebra whose surface, centroid and texture are done.
+void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const LabelVolume& labels,
+                         const SpineOptions& o) {
+  Mesh& mesh = *v.mesh;
+  v.density = paper_regions(mesh, v.centroid_mm, o.paper);  // v:dist_centroid_mm, T1–T3 (and v:region)
+  std::string no_regions;
+  if (o.region_method == RegionMethod::Paper) {
+    v.has_regions = has_regions(v.density.density.status);
+    if (!v.has_regions)
+      no_regions = std::string("paper rule: ") + reason(v.density.density.status);
+  } else {
+    v.canal = vertebra_regions(mesh, labels, v.label, v.centroid_mm, o.canal);
+    v.has_regions = v.canal.status == VertebraRegionsStatus::Ok;
+    if (!v.has_regions) no_regions = std::string("canal method: ") + reason(v.canal.status);
+  }
+  if (v.has_regions) v.region_stats = region_statistics(mesh, o.map.criteria);
+  TrabecularOptions to = o.trabecular;
+  to.regions = o.canal;
+  v.trabecular = trabecular_density(image, labels, v.label, v.centroid_mm, to);
+  if (o.stability && v.has_regions) {
+    RegionStabilityOptions so = o.stability_options;
+    so.paper = o.paper;
+    so.canal = o.canal;
+    v.stability = region_stability(mesh, labels, v.label, v.centroid_mm, o.region_method, so);
+    v.stability_checked = true;
+  }
+  if (!v.border_axes.empty()) {
+    v.status = VertebraStatus::Truncated;
+    v.reason = "the label touches the volume's border (" + join_border_axes(v.border_axes) +
+               "): cut by the field of view" + (no_regions.empty() ? "" : "; " + no_regions);
+  } else if (!v.has_regions) {
+    v.status = VertebraStatus::NoRegions;
+    v.reason = no_regions;
+  } else {
+    v.status = VertebraStatus::Ok;
+  }
+}
+
+}  // namespace
+
 SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels, const SpineOptions& options) {
   if (!image.grid.same_as(labels.grid))
     throw InvalidInput("analyse_spine: the image and the mask are on different grids: " +
                        image.grid.describe_difference(labels.grid));
+  require_label_map(labels);
   SpineAnalysis result;
   result.criteria = options.map.criteria;
+  result.region_method = options.region_method;
   const std::vector<int> present = labels_present(labels);
+  require_spine_convention(present, options.convention);
   std::vector<int> wanted;
   for (int l : present) {
     if (is_vertebra(l, options.convention))
@@ -76,6 +122,13 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
     wanted = keep;
   }
   if (wanted.empty()) throw InvalidInput("the mask holds no vertebra label under this label convention");
+  {
+    std::vector<int> all_vertebrae;
+    for (int l : present)
+      if (is_vertebra(l, options.convention)) all_vertebrae.push_back(l);
+    require_vertebra_order(labels, all_vertebrae, options.convention);
+  }
+  const auto at_border = labels_at_border(labels);
 
   ExtractSurfacesOptions eo = options.extract;
   eo.labels = wanted;
@@ -91,6 +144,7 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
     v.name = label_stem(s.label, options.convention);
     v.mesh = s.mesh;
     v.surface = s.stats;
+    if (auto it = at_border.find(s.label); it != at_border.end()) v.border_axes = it->second;
     try {
       if (auto it = options.centroids_mm.find(s.label); it != options.centroids_mm.end()) {
         v.centroid_mm = it->second;
@@ -102,13 +156,7 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
       const Index3 c = labels.grid.nearest_voxel(v.centroid_mm);
       v.centroid_in_label = labels.grid.contains(c[0], c[1], c[2]) && labels.at(c[0], c[1], c[2]) == s.label;
       v.texture = map_texture(*s.mesh, image, map_options);
-      v.regions = functional_regions(*s.mesh, v.centroid_mm, options.regions);
-      if (v.regions.density.status == ThresholdStatus::Ok) {
-        v.region_stats = region_statistics(*s.mesh, options.map.criteria);
-        v.status = VertebraStatus::Ok;
-      } else {
-        v.status = VertebraStatus::FewerThan3Inflections;
-      }
+      regions_and_density(v, image, labels, options);
     } catch (const Error& e) {
       v.status = VertebraStatus::Failed;
       v.reason = e.what();

@@ -41,13 +41,22 @@ void score_spine_outliers(std::vector<SpineCaseResult>& cases, const SpineOutlie
       p.group = cases[i].subject;
       p.level = spine_level(v.label, convention);
       const bool ok = v.status == VertebraStatus::Ok;
-      for (int k = 0; k < 3; ++k) p.t_mm[std::size_t(k)] = ok ? v.regions.density.t_mm[std::size_t(k)] : NAN;
+      // T_k enter only when they make the regions (the paper rule) and are stable.
+      const bool use_t = ok && a.region_method == RegionMethod::Paper && (!v.stability_checked || v.stability.stable);
+      for (int k = 0; k < 3; ++k) p.t_mm[std::size_t(k)] = use_t ? v.density.density.t_mm[std::size_t(k)] : NAN;
       for (std::size_t q = 0; q < a.criteria.size(); ++q) {
         std::array<double, 3> m{NAN, NAN, NAN};
         if (ok)
           for (int k = 0; k < 3; ++k) m[std::size_t(k)] = v.region_stats[std::size_t(k)].criteria[q].mean;
         p.mean_by_criterion.push_back(m);
       }
+      if (v.status == VertebraStatus::Ok || v.status == VertebraStatus::NoRegions) p.trabecular_mean = v.trabecular.mean;
+      if (v.status == VertebraStatus::Truncated)
+        p.excluded = "truncated: cut by the field of view";
+      else if (v.status == VertebraStatus::Failed)
+        p.excluded = "failed";
+      else if (p.level >= 26)  // S1 / sacrum (VerSe ids), not a free vertebra of the lumbar trend
+        p.excluded = "sacral: not compared with the free vertebrae";
       within.push_back(p);
       p.group = v.name;
       across.push_back(p);

@@ -76,7 +76,7 @@ std::array<double, 2> theil_sen(const std::vector<double>& x, const std::vector<
 std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& vertebrae,
                                             const SpineOutlierOptions& o) {
   if (!(o.threshold > 0) || !(o.t_floor_mm > 0) || !(o.hu_floor >= 0) || !(o.hu_floor_relative >= 0) ||
-      o.min_group < 2 || o.detrend_min < 3)
+      o.min_group < 2 || o.detrend_min < 3 || !(o.trabecular_floor_relative >= 0))
     throw InvalidInput("spine_outliers: threshold and t_floor_mm must be > 0, floors >= 0, min_group >= 2, "
                        "detrend_min >= 3");
   const std::size_t n = vertebrae.size();
@@ -94,9 +94,16 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
     out[i].z_t.fill(kNaN);
     out[i].z_mean.assign(nc, {kNaN, kNaN, kNaN});
     out[i].score = kNaN;
-    const bool has_t = std::isfinite(v.t_mm[0]) && std::isfinite(v.t_mm[1]) && std::isfinite(v.t_mm[2]);
-    if (!has_t) {
-      out[i].status = OutlierStatus::NoThresholds;
+    if (!v.excluded.empty()) {
+      out[i].status = OutlierStatus::Excluded;
+      out[i].reason = v.excluded;
+      continue;
+    }
+    bool any = std::isfinite(v.trabecular_mean);
+    for (const auto& m : v.mean_by_criterion)
+      for (double x : m) any = any || std::isfinite(x);
+    if (!any) {
+      out[i].status = OutlierStatus::NoFeatures;
       continue;
     }
     groups[v.group].push_back(i);
@@ -123,15 +130,32 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
         const auto z = robust_z(x, level, idx, std::isfinite(floor) ? floor : o.hu_floor, o.detrend_min);
         for (std::size_t i : idx) out[i].z_mean[c][std::size_t(k)] = z[i];
       }
+    {
+      std::vector<double> vals;
+      for (std::size_t i : idx) {
+        x[i] = vertebrae[i].trabecular_mean;
+        if (std::isfinite(x[i])) vals.push_back(x[i]);
+      }
+      // Not detrended: the cancellous density does not grow along the spine as the vertebrae's size does,
+      // and a trend line through five vertebrae with two abnormal ones would absorb both.
+      const double floor = std::max(o.hu_floor, o.trabecular_floor_relative * std::abs(median(vals)));
+      const auto z = robust_z(x, level, idx, std::isfinite(floor) ? floor : o.hu_floor,
+                              std::numeric_limits<int>::max());
+      for (std::size_t i : idx) out[i].z_trabecular = z[i];
+    }
     for (std::size_t i : idx) {
       auto& r = out[i];
       r.status = OutlierStatus::Ok;
       r.score = 0.0;
+      if (std::isfinite(r.z_trabecular)) {
+        r.score = std::abs(r.z_trabecular);
+        r.reason = "trabecular: z=" + signed_text(r.z_trabecular);
+      }
       for (std::size_t c = 0; c < nc; ++c)
         for (int k = 0; k < 3; ++k) {
           const double zt = r.z_t[std::size_t(k)], zm = r.z_mean[c][std::size_t(k)];
-          if (!std::isfinite(zt) || !std::isfinite(zm)) continue;
-          const double d = std::hypot(zt, zm);
+          if (!std::isfinite(zm)) continue;
+          const double d = std::isfinite(zt) ? std::hypot(zt, zm) : std::abs(zm);
           if (d > r.score) {
             r.score = d;
             r.worst_criterion = int(c);
@@ -139,7 +163,8 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
             static const char* const kRegion[3] = {"body", "arch", "processes"};
             const std::string cname =
                 c < o.criterion_names.size() ? o.criterion_names[c] : "criterion " + std::to_string(c);
-            r.reason = cname + " " + kRegion[k] + ": z_T=" + signed_text(zt) + " z_mean=" + signed_text(zm);
+            r.reason = cname + " " + kRegion[k] + ": " + (std::isfinite(zt) ? "z_T=" + signed_text(zt) + " " : "") +
+                       "z_mean=" + signed_text(zm);
           }
         }
       r.outlier = r.score > o.threshold;

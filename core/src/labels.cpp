@@ -20,10 +20,31 @@ std::optional<std::string> verse_name(int l) {
   return std::nullopt;
 }
 
-// TotalSegmentator v2 `total` task: 25 sacrum, 26 S1, 27 L5 … 31 L1, 32 T12 … 43 T1, 44 C7 … 50 C1,
-// 69/70 humerus, 71/72 scapula, 73/74 clavicle, 75/76 femur, 77/78 hip, 92–103 left ribs 1–12,
-// 104–115 right ribs 1–12, 116 sternum, 117 costal cartilages.
+// TotalSegmentator v2 `total` task (117 classes): 1–24 abdominal and thoracic organs, 25 sacrum, 26 S1,
+// 27 L5 … 31 L1, 32 T12 … 43 T1, 44 C7 … 50 C1, 51–68 heart and vessels, 69/70 humerus, 71/72 scapula,
+// 73/74 clavicle, 75/76 femur, 77/78 hip, 79 spinal cord, 80–89 muscles, 90 brain, 91 skull,
+// 92–103 left ribs 1–12, 104–115 right ribs 1–12, 116 sternum, 117 costal cartilages.
 std::optional<std::string> totalseg_name(int l) {
+  static const char* const organs[] = {
+      "spleen", "kidney_right", "kidney_left", "gallbladder", "liver", "stomach", "pancreas",
+      "adrenal_gland_right", "adrenal_gland_left", "lung_upper_lobe_left", "lung_lower_lobe_left",
+      "lung_upper_lobe_right", "lung_middle_lobe_right", "lung_lower_lobe_right", "esophagus", "trachea",
+      "thyroid_gland", "small_bowel", "duodenum", "colon", "urinary_bladder", "prostate", "kidney_cyst_left",
+      "kidney_cyst_right"};
+  static const char* const vessels[] = {"heart", "aorta", "pulmonary_vein", "brachiocephalic_trunk",
+                                        "subclavian_artery_right", "subclavian_artery_left",
+                                        "common_carotid_artery_right", "common_carotid_artery_left",
+                                        "brachiocephalic_vein_left", "brachiocephalic_vein_right",
+                                        "atrial_appendage_left", "superior_vena_cava", "inferior_vena_cava",
+                                        "portal_vein_and_splenic_vein", "iliac_artery_left",
+                                        "iliac_artery_right", "iliac_vena_left", "iliac_vena_right"};
+  static const char* const soft[] = {"spinal_cord", "gluteus_maximus_left", "gluteus_maximus_right",
+                                     "gluteus_medius_left", "gluteus_medius_right", "gluteus_minimus_left",
+                                     "gluteus_minimus_right", "autochthon_left", "autochthon_right",
+                                     "iliopsoas_left", "iliopsoas_right", "brain", "skull"};
+  if (l >= 1 && l <= 24) return std::string(organs[l - 1]);
+  if (l >= 51 && l <= 68) return std::string(vessels[l - 51]);
+  if (l >= 79 && l <= 91) return std::string(soft[l - 79]);
   if (l == 25) return std::string("sacrum");
   if (l == 26) return std::string("S1");
   if (l >= 27 && l <= 31) return "L" + std::to_string(32 - l);
@@ -49,6 +70,22 @@ std::optional<std::string> totalseg_name(int l) {
   return std::nullopt;
 }
 
+// TotalSegmentator v2 `total_mr` task (MR): 1–50.
+std::optional<std::string> total_mr_name(int l) {
+  static const char* const names[] = {
+      "spleen", "kidney_right", "kidney_left", "gallbladder", "liver", "stomach", "pancreas",
+      "adrenal_gland_right", "adrenal_gland_left", "lung_left", "lung_right", "esophagus", "small_bowel",
+      "duodenum", "colon", "urinary_bladder", "prostate", "sacrum", "vertebrae", "intervertebral_discs",
+      "spinal_cord", "heart", "aorta", "inferior_vena_cava", "portal_vein_and_splenic_vein",
+      "iliac_artery_left", "iliac_artery_right", "iliac_vena_left", "iliac_vena_right", "humerus_left",
+      "humerus_right", "scapula_left", "scapula_right", "clavicula_left", "clavicula_right", "femur_left",
+      "femur_right", "hip_left", "hip_right", "gluteus_maximus_left", "gluteus_maximus_right",
+      "gluteus_medius_left", "gluteus_medius_right", "gluteus_minimus_left", "gluteus_minimus_right",
+      "autochthon_left", "autochthon_right", "iliopsoas_left", "iliopsoas_right", "brain"};
+  if (l >= 1 && l <= 50) return std::string(names[l - 1]);
+  return std::nullopt;
+}
+
 // The wrist phantom (algorithms/wrist_phantom.h): 1–8 carpal bones, 9 radius, 10 ulna, 11–15 metacarpal bases.
 std::optional<std::string> wrist_name(int l) {
   static const char* const names[] = {"scaphoid", "lunate",  "triquetrum", "pisiform", "trapezium",
@@ -64,6 +101,7 @@ std::optional<std::string> label_name(int label, LabelConvention c) {
   switch (c) {
     case LabelConvention::Verse: return verse_name(label);
     case LabelConvention::TotalSeg: return totalseg_name(label);
+    case LabelConvention::TotalMr: return total_mr_name(label);
     case LabelConvention::Wrist: return wrist_name(label);
     case LabelConvention::None: break;
   }
@@ -74,11 +112,14 @@ bool is_vertebra(int label, LabelConvention c) {
   switch (c) {
     case LabelConvention::Verse: return (label >= 1 && label <= 25) || label == 28;
     case LabelConvention::TotalSeg: return label >= 26 && label <= 50;
+    case LabelConvention::TotalMr:
     case LabelConvention::Wrist:
     case LabelConvention::None: break;
   }
   return false;
 }
+
+bool is_merged_vertebrae(int label, LabelConvention c) { return c == LabelConvention::TotalMr && label == 19; }
 
 double spine_level(int label, LabelConvention conv) {
   static const std::map<std::string, double> by_name = [] {

@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <map>
 
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/io/cases.h"
@@ -48,8 +49,25 @@ ImageVolume read_image_normalised(const std::string& path, const std::string& ho
   }
 }
 
+//! read_labels, then refuses a volume that is not a label mask (an image given as --labels).
+LabelVolume read_label_mask(const std::string& path) {
+  LabelVolume labels = read_labels(path);
+  try {
+    require_label_map(labels);
+  } catch (const InvalidInput& e) {
+    e.reraise_within(path);
+  }
+  return labels;
+}
+
+//! The labels of `wanted` (all when empty) that touch the border, with `prefix` before each contact.
+void add_truncated(TruncatedLabels& out, const LabelVolume& labels, const std::string& prefix) {
+  for (auto& [l, axes] : labels_at_border(labels))
+    for (const auto& a : axes) out[l].push_back(prefix + a);
+}
+
 MeshJobResult run_mesh_job(const MeshJob& job) {
-  const LabelVolume labels = read_labels(job.labels_path);
+  const LabelVolume labels = read_label_mask(job.labels_path);
   if (!job.image_path.empty()) {
     const ImageVolume image = read_image(job.image_path);
     require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
@@ -61,9 +79,15 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
   } catch (const InvalidInput& e) {
     e.reraise_within(job.labels_path);
   }
+  TruncatedLabels border;
+  add_truncated(border, labels, "");
+  for (const auto& s : out.surfaces.surfaces)
+    if (auto it = border.find(s.label); it != border.end()) out.truncated.insert(*it);
   // Everything is computed: only now create the folder and write, each file atomically.
   OutputFolder folder(job.out_dir, {job.labels_path, job.image_path});
-  out.files = write_mesh_report(folder.path(), out.surfaces.surfaces, job.report);
+  MeshReportOptions ro = job.report;
+  ro.truncated = out.truncated;
+  out.files = write_mesh_report(folder.path(), out.surfaces.surfaces, ro);
   folder.commit();
   return out;
 }
@@ -93,7 +117,7 @@ MapJobResult run_map_job(const MapJob& job) {
     out.result.surfaces.push_back(std::move(m));
     ro.mesh_stem = out.mesh_stem;
   } else {
-    const LabelVolume labels = read_labels(job.labels_path);
+    const LabelVolume labels = read_label_mask(job.labels_path);
     require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
     MapSurfacesOptions o = job.options;
     o.labels_input = job.labels_path;
@@ -134,10 +158,10 @@ SpineJobResult run_spine_job(const SpineJob& job) {
 
 FollowupJobResult run_followup_job(const FollowupJob& job) {
   const ImageVolume bi = read_image_normalised(job.baseline_image, job.normalize);
-  const LabelVolume bl = read_labels(job.baseline_labels);
+  const LabelVolume bl = read_label_mask(job.baseline_labels);
   require_same_grid(bi.grid, job.baseline_image, bl.grid, job.baseline_labels);
   const ImageVolume fi = read_image_normalised(job.followup_image, job.normalize);
-  const LabelVolume fl = read_labels(job.followup_labels);
+  const LabelVolume fl = read_label_mask(job.followup_labels);
   require_same_grid(fi.grid, job.followup_image, fl.grid, job.followup_labels);
   say(job.progress, "follow-up: " + bl.grid.dims_string() + " baseline and " + fl.grid.dims_string() + " follow-up voxels");
   FollowupJobResult out;
@@ -158,6 +182,14 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
   ro.convention = job.convention;
   ro.formats = job.formats;
   ro.options = job.options;
+  {
+    TruncatedLabels border;
+    add_truncated(border, bl, "baseline ");
+    add_truncated(border, fl, "follow-up ");
+    for (const auto& b : out.result.bones)
+      if (auto it = border.find(b.label); it != border.end()) out.truncated.insert(*it);
+    ro.truncated = out.truncated;
+  }
   OutputFolder folder(job.out_dir, {job.baseline_image, job.baseline_labels, job.followup_image, job.followup_labels});
   out.files = write_followup_report(folder.path(), out.result, ro);
   folder.commit();

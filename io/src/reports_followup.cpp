@@ -2,6 +2,7 @@
 #include <filesystem>
 
 #include "internal/report_table.h"
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/reports.h"
@@ -26,12 +27,17 @@ double site_area(const FollowupBone& b) {
   return area;
 }
 
-ReportTable<const FollowupBone*> bone_table(LabelConvention conv) {
+ReportTable<const FollowupBone*> bone_table(LabelConvention conv,
+                                            const std::map<int, std::vector<std::string>>& truncated) {
   using R = const FollowupBone*;
   ReportTable<R> t;
   t.add("label", [](R b) { return integer(b->label); })
       .add("name", [conv](R b) { return text(label_name(b->label, conv).value_or("")); })
       .add("status", [](R b) { return text(describe_outcome(b->status, b->reason)); })
+      .add("truncated_at", [&truncated](R b) {
+        const auto it = truncated.find(b->label);
+        return text(it == truncated.end() ? "" : join_border_axes(it->second));
+      })
       .add("registration", [](R b) { return text(b->registration.status); })
       .add("rmse_mm", [](R b) { return real(b->registration.rmse_mm, 4); })
       .add("inlier_fraction", [](R b) { return real(b->registration.inlier_fraction, 4); })
@@ -97,7 +103,7 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
   ensure_directory(dir);
   ensure_directory((out / "meshes").string());
   const FollowupOptions& fo = o.options;
-  const auto bt = bone_table(o.convention);
+  const auto bt = bone_table(o.convention, o.truncated);
   const auto st = site_table(o.convention);
   std::vector<const FollowupBone*> brows;
   std::vector<SiteRow> srows;

@@ -2,6 +2,7 @@
 #include <filesystem>
 
 #include "internal/report_table.h"
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/mesh_io.h"
@@ -70,7 +71,11 @@ ReportTable<SurfaceRow> surface_table(const MeshReportOptions& o) {
       .add("voxels", [](const SurfaceRow& r) { return integer(r.stats->voxels); })
       .add("components", [](const SurfaceRow& r) { return integer(r.stats->components); })
       .add("genus", [](const SurfaceRow& r) { return integer(r.stats->genus); })
-      .add("iso_level", [](const SurfaceRow& r) { return real(r.iso_level, 4); });
+      .add("iso_level", [](const SurfaceRow& r) { return real(r.iso_level, 4); })
+      .add("truncated_at", [&o](const SurfaceRow& r) {
+        const auto it = o.truncated.find(r.label);
+        return text(it == o.truncated.end() ? "" : join_border_axes(it->second));
+      });
   return t;
 }
 

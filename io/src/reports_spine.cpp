@@ -1,8 +1,11 @@
 // Report of `osteomap spine`: vertebrae.csv, regions.csv, subjects.csv, summary.json, meshes, SVG plots.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
 #include "internal/report_table.h"
+#include "osteomap/algorithms/label_checks.h"
+#include "osteomap/core/labels.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/mesh_io.h"
@@ -25,8 +28,19 @@ std::string join_numbers(const std::vector<double>& v, int decimals) {
   return s;
 }
 
-SvgPlot density_plot(const std::string& subject, const VertebraAnalysis& v, DensityWeights weights) {
-  const auto& d = v.regions.density;
+//! f at d on the sampled curve (linear interpolation; NaN outside).
+double curve_at(const DensityCurve& c, double d) {
+  const auto it = std::lower_bound(c.d_mm.begin(), c.d_mm.end(), d);
+  if (it == c.d_mm.end() || c.d_mm.empty()) return NAN;
+  const std::size_t i = std::size_t(it - c.d_mm.begin());
+  if (i == 0) return c.f[0];
+  const double t = (d - c.d_mm[i - 1]) / (c.d_mm[i] - c.d_mm[i - 1]);
+  return c.f[i - 1] + t * (c.f[i] - c.f[i - 1]);
+}
+
+SvgPlot density_plot(const std::string& subject, const VertebraAnalysis& v, DensityWeights weights,
+                     RegionMethod method) {
+  const auto& d = v.density.density;
   SvgPlot p;
   p.title = (subject.empty() ? "" : subject + " ") + v.name + ": density of vertex distances from the body centroid";
   p.x_label = "distance from the body centroid (mm)";
@@ -42,7 +56,7 @@ SvgPlot density_plot(const std::string& subject, const VertebraAnalysis& v, Dens
   infl.style = SvgSeries::Style::Markers;
   infl.color = "#888888";
   infl.width = 3;
-  for (const auto& ip : d.inflections) infl.x.push_back(ip.d_mm), infl.y.push_back(ip.f);
+  for (double x : d.inflections_mm) infl.x.push_back(x), infl.y.push_back(curve_at(d.curve, x));
   p.series.push_back(infl);
   for (int k = 0; k < 3; ++k) {
     if (!std::isfinite(d.t_mm[std::size_t(k)])) continue;
@@ -53,15 +67,64 @@ SvgPlot density_plot(const std::string& subject, const VertebraAnalysis& v, Dens
     l.width = 1.5;
     p.vlines.push_back(l);
   }
-  if (std::isfinite(d.first_mode_mm)) {
+  if (std::isfinite(d.body_mode_mm)) {
     SvgVLine m;
-    m.x = d.first_mode_mm;
+    m.x = d.body_mode_mm;
     m.dash = "3,3";
     m.color = "#999999";
     p.vlines.push_back(m);
   }
-  p.note = "status " + describe_outcome(v.status, v.reason) +
-           "; regions: body d < T1 (red), arch T1 <= d < T2 (green), processes d >= T2 (blue); dashed: first mode";
+  p.note = "status " + describe_outcome(v.status, v.reason) + "; T1-T3: falling-flank inflections (paper rule)" +
+           (method == RegionMethod::Paper ? ", regions d < T1 body, T1 <= d < T2 arch, beyond processes"
+                                          : "; regions by the canal method, not by T") +
+           "; dashed: the body's mode";
+  return p;
+}
+
+//! Trabecular mean grey level per vertebra, cranial to caudal, with the CT screening thresholds on L1.
+SvgPlot trabecular_plot(const SpineDatasetResult& r, LabelConvention convention) {
+  SvgPlot p;
+  p.title = "Trabecular density of the vertebral bodies (cancellous core, >= 3 mm from the walls)";
+  p.x_label = "level along the spine (VerSe ids: T12 = 19, L1 = 20, ..., L5 = 24)";
+  p.y_label = "mean grey level of the core (HU for CT)";
+  const bool many = r.cases.size() > 1;
+  SvgSeries s;
+  s.name = "trabecular mean";
+  s.style = SvgSeries::Style::Markers;
+  s.color = "#d62728";
+  s.width = 4;
+  double lo = INFINITY, hi = -INFINITY;
+  for (const auto& c : r.cases)
+    for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
+      const auto& v = c.analysis.vertebrae[j];
+      if (!std::isfinite(v.trabecular.mean)) continue;
+      const double x = spine_level(v.label, convention);
+      s.x.push_back(x);
+      s.y.push_back(v.trabecular.mean);
+      s.labels.push_back((many ? c.subject + " " : "") + v.name +
+                         (v.status == VertebraStatus::Truncated ? " (truncated)" : ""));
+      s.highlight.push_back(j < c.within.size() && c.within[j].outlier);
+      lo = std::min(lo, x), hi = std::max(hi, x);
+    }
+  p.series.push_back(s);
+  if (std::isfinite(lo)) {
+    const struct {
+      double hu;
+      const char* name;
+      const char* color;
+    } lines[2] = {{110, "CT, L1: <= 110 HU likely osteoporosis", "#ff7f0e"},
+                  {160, "CT, L1: >= 160 HU likely normal", "#2ca02c"}};
+    for (const auto& l : lines) {
+      SvgSeries h;
+      h.name = l.name;
+      h.x = {lo - 0.5, hi + 0.5};
+      h.y = {l.hu, l.hu};
+      h.color = l.color;
+      h.dash = "5,4";
+      p.series.push_back(h);
+    }
+  }
+  p.note = "ringed: outlier vertebra within its subject; the screening lines apply to CT in HU only";
   return p;
 }
 
@@ -81,7 +144,7 @@ SvgPlot th_plot(const SpineDatasetResult& r, std::size_t q, const std::string& c
       for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
         const auto& v = c.analysis.vertebrae[j];
         if (v.status != VertebraStatus::Ok) continue;
-        s.x.push_back(v.regions.density.t_mm[std::size_t(k)]);
+        s.x.push_back(v.density.density.t_mm[std::size_t(k)]);
         s.y.push_back(v.region_stats[std::size_t(k)].criteria[q].mean);
         s.labels.push_back(many ? c.subject + " " + v.name : v.name);
         s.highlight.push_back(j < c.within.size() && c.within[j].outlier);
@@ -114,15 +177,40 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
   t.add("centroid_in_label", [](const R& r) { return flag(r.v().centroid_in_label); })
       .add("vertices", [](const R& r) { return integer(r.v().surface.vertices); })
       .add("area_mm2", [](const R& r) { return real(r.v().surface.area_mm2, 2); })
-      .add("bandwidth_mm", [](const R& r) { return real(r.v().regions.density.bandwidth_mm, 4); })
-      .add("inflections", [](const R& r) { return integer((long long)r.v().regions.density.inflections.size()); })
-      .add("inflection_points_mm", [](const R& r) {
-        std::vector<double> ips;
-        for (const auto& ip : r.v().regions.density.inflections) ips.push_back(ip.d_mm);
-        return text(join_numbers(ips, 3));
-      });
+      .add("truncated_at", [](const R& r) { return text(join_border_axes(r.v().border_axes)); })
+      .add("region_method", [](const R& r) { return text(to_string(r.c->analysis.region_method)); })
+      .add("regions_status",
+           [](const R& r) {
+             const auto& v = r.v();
+             if (!v.mesh || v.status == VertebraStatus::Failed) return text("");
+             return text(r.c->analysis.region_method == RegionMethod::Paper ? to_string(v.density.density.status)
+                                                                            : to_string(v.canal.status));
+           })
+      .add("density_status", [](const R& r) { return text(r.v().status != VertebraStatus::Failed ? to_string(r.v().density.density.status) : ""); })
+      .add("bandwidth_mm", [](const R& r) { return real(r.v().density.density.bandwidth_mm, 4); })
+      .add("inflections", [](const R& r) { return integer((long long)r.v().density.density.inflections_mm.size()); })
+      .add("inflection_points_mm", [](const R& r) { return text(join_numbers(r.v().density.density.inflections_mm, 3)); });
   for (int k = 0; k < 3; ++k)
-    t.add("T" + std::to_string(k + 1) + "_mm", [k](const R& r) { return real(r.v().regions.density.t_mm[k], 3); });
+    t.add("T" + std::to_string(k + 1) + "_mm", [k](const R& r) {
+      return real(r.v().status != VertebraStatus::Failed ? r.v().density.density.t_mm[k] : NAN, 3);
+    });
+  auto canal = [](const R& r, double VertebraLandmarks::*m) {
+    const bool has = r.c->analysis.region_method == RegionMethod::Canal && r.v().has_regions;
+    return real(has ? r.v().canal.landmarks.*m : NAN, 3);
+  };
+  t.add("canal_front_mm", [canal](const R& r) { return canal(r, &VertebraLandmarks::canal_front_mm); })
+      .add("canal_area_mm2", [canal](const R& r) { return canal(r, &VertebraLandmarks::canal_area_mm2); })
+      .add("ring_thickness_mm", [canal](const R& r) { return canal(r, &VertebraLandmarks::ring_thickness_mm); })
+      .add("body_radius_mm", [canal](const R& r) { return canal(r, &VertebraLandmarks::body_radius_mm); })
+      .add("stability",
+           [](const R& r) {
+             return text(!r.v().stability_checked ? "not_checked" : r.v().stability.stable ? "stable" : "unstable");
+           })
+      .add("stability_min_agreement",
+           [](const R& r) { return real(r.v().stability_checked ? r.v().stability.min_agreement : NAN, 4); })
+      .add("stability_max_dT_mm",
+           [](const R& r) { return real(r.v().stability_checked ? r.v().stability.max_threshold_change_mm : NAN, 3); })
+      .add("stability_worst", [](const R& r) { return text(r.v().stability_checked ? r.v().stability.worst : ""); });
   for (int k = 0; k < 3; ++k) {
     const std::string reg = kRegionName[k];
     t.add(reg + "_area_mm2", [k](const R& r) { return real(r.v().region_stats[k].area_mm2, 2); });
@@ -133,6 +221,15 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
         return real(q < rs.criteria.size() ? rs.criteria[q].mean : NAN, 2);
       });
   }
+  auto trab_ok = [](const R& r) { return r.v().status != VertebraStatus::Failed; };
+  t.add("trabecular_status",
+        [trab_ok](const R& r) { return text(trab_ok(r) ? to_string(r.v().trabecular.status) : ""); })
+      .add("trabecular_mean", [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.mean : NAN, 2); })
+      .add("trabecular_median", [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.median : NAN, 2); })
+      .add("trabecular_std", [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.std : NAN, 2); })
+      .add("trabecular_voxels", [trab_ok](const R& r) { return integer(trab_ok(r) ? r.v().trabecular.voxels : 0); })
+      .add("trabecular_volume_mm3",
+           [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.volume_mm3 : NAN, 1); });
   t.add("outlier", [](const R& r) { return flag(r.within().outlier); })
       .add("outlier_score", [](const R& r) { return real(r.within().score, 3); })
       .add("outlier_reason", [](const R& r) { return text(r.within().reason); })
@@ -187,6 +284,12 @@ ReportTable<SubjectRow> subject_table() {
              for (const auto& v : r.c->analysis.vertebrae) n += v.status == VertebraStatus::Ok;
              return integer(n);
            })
+      .add("truncated",
+           [](const R& r) {
+             long long n = 0;
+             for (const auto& v : r.c->analysis.vertebrae) n += v.status == VertebraStatus::Truncated;
+             return integer(n);
+           })
       .add("outliers",
            [](const R& r) {
              long long n = 0;
@@ -235,11 +338,21 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
   summary["units"] = "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
   summary["criteria"] = ojson::array();
   for (MapCriterion m : criteria) summary["criteria"].push_back(to_string(m));
-  summary["density_weights"] = to_string(so.regions.weights);
-  summary["bandwidth"] = to_string(so.regions.density.kde.bandwidth);
+  summary["region_method"] = to_string(so.region_method);
+  summary["density_weights"] = to_string(so.paper.weights);
+  summary["bandwidth"] = to_string(so.paper.kde.bandwidth);
+  summary["trabecular_roi"] = {{"cortex_margin_mm", so.trabecular.cortex_margin_mm},
+                               {"endplate_margin_mm", so.trabecular.endplate_margin_mm}};
+  summary["stability_rule"] = {{"checked", so.stability},
+                               {"centroid_shift_mm", so.stability_options.centroid_shift_mm},
+                               {"scale_change", so.stability_options.scale_change},
+                               {"min_agreement", so.stability_options.min_agreement},
+                               {"max_threshold_change_mm", so.stability_options.max_threshold_change_mm},
+                               {"threshold_change_voxels", so.stability_options.threshold_change_voxels}};
   const SpineOutlierOptions& oo = o.options.outliers;
   summary["outlier_rule"] = {{"threshold", oo.threshold},     {"t_floor_mm", oo.t_floor_mm},
                              {"hu_floor", oo.hu_floor},       {"hu_floor_relative", oo.hu_floor_relative},
+                             {"trabecular_floor_relative", oo.trabecular_floor_relative},
                              {"min_group", oo.min_group},     {"detrend_min", oo.detrend_min}};
   summary["subjects"] = ojson::array();
   for (std::size_t i = 0; i < res.cases.size(); ++i) {
@@ -251,16 +364,21 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
     js["vertebrae"] = ojson::array();
     for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
       const VertebraAnalysis& v = c.analysis.vertebrae[j];
-      const auto& d = v.regions.density;
+      const auto& d = v.density.density;
       vrows.push_back({&c, j});
       ojson jv = vt.json(vrows.back());
       jv["volume_mm3"] = v.surface.volume_mm3;
       jv["inside_test"] = to_string(v.texture.inside_method);
-      jv["first_mode_mm"] = json_number(d.first_mode_mm);
-      jv["inflection_points"] = ojson::array();
-      for (const auto& ip : d.inflections)
-        jv["inflection_points"].push_back({{"d_mm", ip.d_mm}, {"candidate", ip.falling_steepest},
-                                           {"prominence", ip.prominence}, {"significant", ip.significant}});
+      jv["body_mode_mm"] = json_number(v.status != VertebraStatus::Failed ? d.body_mode_mm : NAN);
+      jv["falling_inflections_mm"] = d.falling_inflections_mm;
+      if (v.stability_checked) {
+        jv["stability_runs"] = ojson::array();
+        for (const auto& run : v.stability.runs)
+          jv["stability_runs"].push_back({{"perturbation", run.perturbation},
+                                          {"status", run.status},
+                                          {"agreement", json_number(run.agreement)},
+                                          {"max_dT_mm", json_number(run.max_threshold_change_mm)}});
+      }
       jv["regions"] = ojson::array();
       for (int k = 0; k < 3; ++k)
         for (const auto& cs : v.region_stats[std::size_t(k)].criteria) {
@@ -284,7 +402,8 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
         const fs::path pdir = sdir / "plots";
         ensure_directory(pdir.string());
         const fs::path p = pdir / ("density_" + v.name + ".svg");
-        write_svg(p.string(), density_plot(res.cases.size() > 1 ? c.subject : "", v, so.regions.weights));
+        write_svg(p.string(),
+                  density_plot(res.cases.size() > 1 ? c.subject : "", v, so.paper.weights, so.region_method));
         jv["files"].push_back(rel(p));
         files.push_back(rel(p));
       }
@@ -304,6 +423,15 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
         write_svg(p.string(), th_plot(res, q, to_string(criteria[q]), oo.threshold));
         files.push_back(rel(p));
       }
+    }
+    bool any_trab = false;
+    for (const auto& c : res.cases)
+      for (const auto& v : c.analysis.vertebrae) any_trab = any_trab || std::isfinite(v.trabecular.mean);
+    if (any_trab) {
+      ensure_directory((out / "plots").string());
+      const fs::path p = out / "plots" / "trabecular.svg";
+      write_svg(p.string(), trabecular_plot(res, so.convention));
+      files.push_back(rel(p));
     }
   }
   vt.csv(vrows).write((out / "vertebrae.csv").string());

@@ -1,5 +1,5 @@
 // Single-exam spine analysis: region statistics against brute force, the phantom's ground truth (centroids,
-// regions, the fractured vertebra as the outlier), non-vertebra labels, given centroids, a rigid motion of the
+// regions, the fractured and the osteoporotic vertebrae as the outliers), non-vertebra labels, given centroids, a rigid motion of the
 // whole case, and the real data (skipped when ../shared/data is absent).
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -9,6 +9,7 @@
 
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/algorithms/spine.h"
+#include "osteomap/algorithms/spine_dataset.h"
 #include "osteomap/algorithms/spine_outliers.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -48,19 +49,12 @@ const SpineAnalysis& analysis_1mm() {
   return a;
 }
 
-std::vector<osteomap::VertebraPairs> pairs_of(const SpineAnalysis& a, const std::string& group) {
-  std::vector<osteomap::VertebraPairs> out;
-  for (const auto& v : a.vertebrae) {
-    osteomap::VertebraPairs p;
-    p.group = group;
-    p.level = v.label;
-    p.t_mm = v.regions.density.t_mm;
-    for (std::size_t c = 0; c < a.criteria.size(); ++c)
-      p.mean_by_criterion.push_back(
-          {v.region_stats[0].criteria[c].mean, v.region_stats[1].criteria[c].mean, v.region_stats[2].criteria[c].mean});
-    out.push_back(p);
-  }
-  return out;
+std::vector<osteomap::VertebraOutlier> outliers_of(const SpineAnalysis& a) {
+  std::vector<osteomap::SpineCaseResult> cases(1);
+  cases[0].subject = "phantom";
+  cases[0].analysis = a;
+  osteomap::score_spine_outliers(cases, {}, a.criteria, osteomap::LabelConvention::Verse);
+  return cases[0].within;
 }
 
 }  // namespace
@@ -104,7 +98,7 @@ TEST_CASE("spine: region statistics equal a brute-force computation", "[spine]")
   CHECK_THROWS_AS(osteomap::region_statistics(m, {MapCriterion::Euclidean}), osteomap::InvalidInput);
 }
 
-TEST_CASE("spine: the phantom's centroids, regions and its fractured vertebra as the only outlier", "[spine]") {
+TEST_CASE("spine: the phantom's centroids, regions, trabecular density; its fractured and osteoporotic vertebrae as the outliers", "[spine]") {
   const SpinePhantom& ph = phantom_1mm();
   const SpineAnalysis& a = analysis_1mm();
   REQUIRE(a.vertebrae.size() == 5);
@@ -112,14 +106,14 @@ TEST_CASE("spine: the phantom's centroids, regions and its fractured vertebra as
   for (std::size_t i = 0; i < 5; ++i) {
     const auto& v = a.vertebrae[i];
     const auto& t = ph.vertebrae[i];
-    INFO(v.name << ": " << v.status << ", T " << v.regions.density.t_mm[0] << " / " << v.regions.density.t_mm[1]
-                << " / " << v.regions.density.t_mm[2]);
+    INFO(v.name << ": " << v.status << ", T " << v.density.density.t_mm[0] << " / " << v.density.density.t_mm[1]
+                << " / " << v.density.density.t_mm[2]);
     REQUIRE(v.status == osteomap::VertebraStatus::Ok);
     CHECK(v.name == t.name);
     CHECK(v.centroid_source == osteomap::CentroidSource::Estimated);
     CHECK(v.centroid_in_label);
     CHECK((v.centroid_mm - t.body_centroid_mm).norm() < 3.0);
-    CHECK(std::abs(v.regions.density.t_mm[0] - t.t1_mm) < 2.0);
+    CHECK(std::abs(v.density.density.t_mm[0] - t.t1_mm) < 2.0);
     // Region areas add up to the surface; the body is the largest region.
     const auto& rs = v.region_stats;
     CHECK(rs[0].area_mm2 + rs[1].area_mm2 + rs[2].area_mm2 == Approx(v.surface.area_mm2).epsilon(1e-9));
@@ -131,34 +125,40 @@ TEST_CASE("spine: the phantom's centroids, regions and its fractured vertebra as
       CHECK(rs[std::size_t(k)].criteria[0].mean > rs[std::size_t(k)].criteria[2].mean);
     }
   }
-  const auto out = osteomap::spine_outliers(pairs_of(a, "phantom"));
+  // The fractured L2 (its compacted body) and the osteoporotic L4 (its trabecular density, 90 vs 220 HU).
+  const auto out = outliers_of(a);
   for (std::size_t i = 0; i < 5; ++i) {
-    INFO(a.vertebrae[i].name << ": score " << out[i].score << " (" << out[i].reason << ")");
+    INFO(a.vertebrae[i].name << ": score " << out[i].score << " (" << out[i].reason << "), trabecular "
+                             << a.vertebrae[i].trabecular.mean);
     CHECK(out[i].status == osteomap::OutlierStatus::Ok);
-    CHECK(out[i].outlier == ph.vertebrae[i].fractured);
+    CHECK(out[i].outlier == (ph.vertebrae[i].fractured || ph.vertebrae[i].osteoporotic));
+    CHECK(a.vertebrae[i].trabecular.mean ==
+          Approx(ph.vertebrae[i].osteoporotic ? 90.0 : ph.vertebrae[i].fractured ? 350.0 : 220.0).margin(3.0));
+    CHECK(a.vertebrae[i].stability_checked);
+    CHECK(a.vertebrae[i].stability.stable);
   }
 }
 
 TEST_CASE("spine: given centroids are used, other labels are ignored, bad input", "[spine]") {
   const SpinePhantom& ph = phantom_1mm();
   LabelVolume labels = ph.labels;
-  // A "rib" (label 100, not a vertebra in VerSe ids) beside the spine.
+  // A "sacrum" (VerSe label 26: named by the convention, not a vertebra) beside the spine.
   for (std::int64_t k = 10; k < 20; ++k)
     for (std::int64_t j = 5; j < 10; ++j)
-      for (std::int64_t i = 5; i < 10; ++i) labels.at(i, j, k) = 100;
+      for (std::int64_t i = 5; i < 10; ++i) labels.at(i, j, k) = 26;
   SpineOptions o;
   o.only = {22, 23};
   o.centroids_mm[22] = ph.vertebrae[2].body_centroid_mm;
   const SpineAnalysis a = osteomap::analyse_spine(ph.ct, labels, o);
   REQUIRE(a.vertebrae.size() == 2);
-  CHECK(a.ignored_labels == std::vector<int>{100});
+  CHECK(a.ignored_labels == std::vector<int>{26});
   CHECK(a.vertebrae[0].centroid_source == osteomap::CentroidSource::File);
   CHECK(a.vertebrae[0].centroid_mm == ph.vertebrae[2].body_centroid_mm);
   CHECK(a.vertebrae[1].centroid_source == osteomap::CentroidSource::Estimated);
   // The true centroid gives thresholds close to the estimated one's (same vertebra shape as L3 at 1 mm).
-  CHECK(std::abs(a.vertebrae[0].regions.density.t_mm[0] - analysis_1mm().vertebrae[2].regions.density.t_mm[0]) < 1.0);
+  CHECK(std::abs(a.vertebrae[0].density.density.t_mm[0] - analysis_1mm().vertebrae[2].density.density.t_mm[0]) < 1.0);
 
-  o.only = {100};
+  o.only = {26};
   CHECK_THROWS_AS(osteomap::analyse_spine(ph.ct, labels, o), osteomap::InvalidInput);
   o.only = {7};
   CHECK_THROWS_AS(osteomap::analyse_spine(ph.ct, labels, o), osteomap::InvalidInput);
@@ -185,17 +185,17 @@ TEST_CASE("spine: a rigid motion of the whole case changes T_k by < 0.5 mm; thre
   REQUIRE(b.vertebrae.size() == 5);
   for (std::size_t i = 0; i < 5; ++i) {
     for (int k = 0; k < 3; ++k) {
-      INFO(a.vertebrae[i].name << " T" << k + 1 << ": " << a.vertebrae[i].regions.density.t_mm[std::size_t(k)]
-                               << " vs " << b.vertebrae[i].regions.density.t_mm[std::size_t(k)]);
-      CHECK(std::abs(a.vertebrae[i].regions.density.t_mm[std::size_t(k)] -
-                     b.vertebrae[i].regions.density.t_mm[std::size_t(k)]) < 0.5);
+      INFO(a.vertebrae[i].name << " T" << k + 1 << ": " << a.vertebrae[i].density.density.t_mm[std::size_t(k)]
+                               << " vs " << b.vertebrae[i].density.density.t_mm[std::size_t(k)]);
+      CHECK(std::abs(a.vertebrae[i].density.density.t_mm[std::size_t(k)] -
+                     b.vertebrae[i].density.density.t_mm[std::size_t(k)]) < 0.5);
     }
   }
   // One thread: the same numbers to the last bit.
   osteomap::ThreadLimit one(1);
   const SpineAnalysis c = osteomap::analyse_spine(straight.ct, straight.labels);
   for (std::size_t i = 0; i < 5; ++i) {
-    CHECK(c.vertebrae[i].regions.density.t_mm == a.vertebrae[i].regions.density.t_mm);
+    CHECK(c.vertebrae[i].density.density.t_mm == a.vertebrae[i].density.density.t_mm);
     CHECK(c.vertebrae[i].centroid_mm == a.vertebrae[i].centroid_mm);
     for (int k = 0; k < 3; ++k)
       for (std::size_t q = 0; q < 3; ++q)
@@ -216,16 +216,21 @@ TEST_CASE("spine: the TotalSegmentator example end to end (real data)", "[spine]
   CHECK(a.ignored_labels.size() >= 40);
   int ok = 0;
   for (const auto& v : a.vertebrae) {
-    INFO(v.name << ": " << v.status << ", T1 " << v.regions.density.t_mm[0]);
+    INFO(v.name << ": " << v.status << ", T1 " << v.density.density.t_mm[0]);
     CHECK(v.centroid_in_label);
     CHECK(v.status != osteomap::VertebraStatus::Failed);
     if (v.status != osteomap::VertebraStatus::Ok) continue;
+    CHECK(v.trabecular.mean > 60.0);  // bench/README: 104–136 HU
+    CHECK(v.trabecular.mean < 250.0);
     ++ok;
-    CHECK(v.regions.density.t_mm[0] < v.regions.density.t_mm[1]);
+    CHECK(v.density.density.t_mm[0] < v.density.density.t_mm[1]);
     // Body mean internal HU above its external mean (bone inside, soft tissue outside).
     CHECK(v.region_stats[0].criteria[1].mean > v.region_stats[0].criteria[2].mean);
   }
-  CHECK(ok >= 7);  // T11 is cut by the field of view (76 voxels)
+  CHECK(ok == 6);  // S1, L5–L1
+  // T12 and T11 touch the top of the volume: cut by the field of view, flagged, not compared.
+  for (const auto& v : a.vertebrae)
+    CHECK((v.status == osteomap::VertebraStatus::Truncated) == (v.name == "T12" || v.name == "T11"));
 }
 
 TEST_CASE("spine: estimated body centroids of the VerSe sample lie near its centroid file's (real data)",

@@ -98,9 +98,12 @@ TEST_CASE("spine outliers: groups are scored separately; too few vertebrae and m
   std::vector<VertebraPairs> vs;
   for (int level = 18; level <= 24; ++level) vs.push_back(vertebra("a", level));
   for (int level = 20; level <= 22; ++level) vs.push_back(vertebra("b", level, 500.0));  // 3 < min_group
-  VertebraPairs none = vertebra("a", 25);
-  none.t_mm[1] = NAN;
+  VertebraPairs none = vertebra("a", 25);  // no region mean, no trabecular mean
+  for (auto& m : none.mean_by_criterion) m = {NAN, NAN, NAN};
   vs.push_back(none);
+  VertebraPairs cut = vertebra("a", 26, 5000.0);  // excluded: never scored, whatever its values
+  cut.excluded = "truncated";
+  vs.push_back(cut);
   const auto r = osteomap::spine_outliers(vs);
   for (std::size_t i = 0; i < 7; ++i) {
     CHECK(r[i].status == osteomap::OutlierStatus::Ok);
@@ -111,8 +114,38 @@ TEST_CASE("spine outliers: groups are scored separately; too few vertebrae and m
     CHECK(std::isnan(r[i].score));
     CHECK_FALSE(r[i].outlier);
   }
-  CHECK(r[10].status == osteomap::OutlierStatus::NoThresholds);
+  CHECK(r[10].status == osteomap::OutlierStatus::NoFeatures);
   CHECK_FALSE(r[10].outlier);
+  CHECK(r[11].status == osteomap::OutlierStatus::Excluded);
+  CHECK(r[11].reason == "truncated");
+  CHECK_FALSE(r[11].outlier);
+}
+
+TEST_CASE("spine outliers: without T the pair is the mean alone; the trabecular mean is not detrended", "[spine]") {
+  // Five vertebrae, two abnormal (40 %): a Theil-Sen line through five points would absorb both, so the
+  // trabecular mean is compared with the median directly (issue 10: the demo's osteoporotic L4 was missed).
+  std::vector<VertebraPairs> vs;
+  const double trab[5] = {220, 350, 220, 90, 220};
+  for (int i = 0; i < 5; ++i) {
+    VertebraPairs v = vertebra("p", 20 + i);
+    v.t_mm = {NAN, NAN, NAN};
+    v.trabecular_mean = trab[i];
+    vs.push_back(v);
+  }
+  const auto r = osteomap::spine_outliers(vs);
+  for (int i = 0; i < 5; ++i) {
+    INFO(i << ": " << r[std::size_t(i)].score << " " << r[std::size_t(i)].reason);
+    CHECK(r[std::size_t(i)].status == osteomap::OutlierStatus::Ok);
+    CHECK(r[std::size_t(i)].outlier == (i == 1 || i == 3));
+    CHECK(std::isnan(r[std::size_t(i)].z_t[0]));
+  }
+  // scale = max(1, 0.05 × median 220) = 11 HU (MAD 0): z = (90 − 220) / 11.
+  CHECK(r[3].z_trabecular == Approx(-130.0 / 11.0));
+  CHECK(r[3].reason == "trabecular: z=-11.8");
+  // Real-like spread (TotalSegmentator example L1–L5: 108–115 HU) flags nothing.
+  const double real[5] = {108.4, 113.5, 108.1, 110.8, 115.3};
+  for (int i = 0; i < 5; ++i) vs[std::size_t(i)].trabecular_mean = real[i];
+  for (const auto& o : osteomap::spine_outliers(vs)) CHECK_FALSE(o.outlier);
 }
 
 TEST_CASE("spine outliers: a threshold shift alone flags a vertebra; bad input", "[spine]") {

@@ -110,7 +110,7 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
   const Csv csv = read_csv(out / "meshes.csv");
   CHECK(csv.header == std::vector<std::string>{"label", "name", "file", "vertices", "faces", "area_mm2", "volume_mm3",
                                                "voxel_volume_mm3", "volume_diff_pct", "voxels", "components", "genus",
-                                               "iso_level"});
+                                               "iso_level", "truncated_at"});
   REQUIRE(csv.rows.size() == 2);
   const std::map<int, std::string> names{{20, "L1"}, {22, "L3"}};
   int i = 0;
@@ -215,6 +215,34 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
   }
 }
 
+TEST_CASE("cli: a CT given as --labels is refused; a bone at the border is flagged truncated", "[cli]") {
+  // Issue 10: a CT passed as the mask ran for 93 s and wrote 5 195 files.
+  TempDir d("cli_mesh_bad_mask");
+  LabelVolume ct(Grid::axis_aligned({30, 30, 30}, Vec3(1, 1, 1)));
+  for (std::size_t t = 0; t < ct.data.size(); ++t) ct.data[t] = std::int32_t(t % 1500) - 1000;
+  const std::string ct_path = d.str("ct_as_mask.nii.gz");
+  io::write_labels(ct_path, ct);
+  const Run bad = run(d, "mesh --labels " + q(ct_path) + " --out " + q(d.str("out_bad")));
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.err, Contains(ct_path) && Contains("is this an image rather than a label mask?"));
+  CHECK_FALSE(fs::exists(d.path() / "out_bad"));
+  // A box touching k = 0 (cut by the field of view) and one inside.
+  LabelVolume m(Grid::axis_aligned({20, 20, 20}, Vec3(1, 1, 1)));
+  for (std::int64_t k = 0; k < 6; ++k)
+    for (std::int64_t j = 4; j < 9; ++j)
+      for (std::int64_t i = 4; i < 9; ++i) m.at(i, j, k) = 20, m.at(i + 8, j + 8, k + 10) = 21;
+  const std::string mp = d.str("cut.nii.gz");
+  io::write_labels(mp, m);
+  const Run ok = run(d, "mesh --labels " + q(mp) + " --convention verse --out " + q(d.str("out")));
+  REQUIRE(ok.rc == 0);
+  CHECK_THAT(ok.err, Contains("L1 (label 20) touches the volume's border (k=0)"));
+  CHECK(ok.err.find("label 21") == std::string::npos);
+  const Csv csv = read_csv(d.path() / "out" / "meshes.csv");
+  REQUIRE(csv.rows.size() == 2);
+  CHECK(csv.rows[0].at("truncated_at") == "k=0");
+  CHECK(csv.rows[1].at("truncated_at") == "");
+}
+
 TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a table of L1-L5", "[cli][slow]") {
   TempDir d("cli_demo");
   const fs::path out = d.path() / "demo";
@@ -260,20 +288,23 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
     CHECK(m[0] > m[2]);
   }
   CHECK(fs::is_regular_file(out / "texture" / "texture.csv"));
-  // Spine table: state, centroid error (mm), T1 T2 T3, internal body/arch/processes HU, agreement %, outlier.
+  // Spine table: state, centroid error (mm), T1 T2 T3, internal body/arch/processes HU, trabecular HU,
+  // agreement %, outlier.
   REQUIRE(spine.size() == 5);
   for (const auto& [name, row] : spine) {
     INFO(row);
     std::istringstream w(row);
     std::string n, st, flag;
-    double err = 0, t1 = 0, t2 = 0, t3 = 0, hb = 0, ha = 0, hp = 0, agree = 0;
-    w >> n >> st >> err >> t1 >> t2 >> t3 >> hb >> ha >> hp >> agree >> flag;
+    double err = 0, t1 = 0, t2 = 0, t3 = 0, hb = 0, ha = 0, hp = 0, trab = 0, agree = 0;
+    w >> n >> st >> err >> t1 >> t2 >> t3 >> hb >> ha >> hp >> trab >> agree >> flag;
     CHECK(st == state.at(name));
     CHECK(err < 3.0);
     CHECK(t1 < t2);
     CHECK(t2 < t3);
     CHECK(agree > 90.0);
-    CHECK(flag == (name == "L2" ? "yes:" : "no"));
+    // The fractured L2 and the osteoporotic L4 (trabecular 90 vs 220 HU) stand out (issue 10).
+    CHECK(flag == (name == "L2" || name == "L4" ? "yes:" : "no"));
+    CHECK(trab == Approx(name == "L4" ? 90.0 : name == "L2" ? 350.0 : 220.0).margin(3.0));
   }
   CHECK(fs::is_regular_file(out / "spine" / "vertebrae.csv"));
   CHECK(fs::is_regular_file(out / "spine" / "summary.json"));

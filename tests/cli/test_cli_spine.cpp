@@ -107,6 +107,47 @@ TEST_CASE("cli: osteomap spine on the phantom with its centroid file", "[cli][sp
   }
 }
 
+TEST_CASE("cli: osteomap spine flags an osteoporotic vertebra by its trabecular density (issue 10)", "[cli][spine]") {
+  TempDir d("cli_spine_osteoporotic");
+  const fs::path ph = d.path() / "ph";
+  REQUIRE(run(d, "--quiet phantom spine --out " + q(ph.string()) + " --spacing 1,1,1 --seed 3 --osteoporotic L3").rc ==
+          0);
+  const fs::path out = d.path() / "out";
+  const Run r = run(d, "--quiet spine " + case_args(ph, false) + " --format none --out " + q(out.string()));
+  INFO(r.out << r.err);
+  REQUIRE(r.rc == 0);
+  const Csv v = read_csv(out / "vertebrae.csv");
+  REQUIRE(v.rows.size() == 5);
+  for (const auto& row : v.rows) {
+    const bool l3 = row.at("name") == "L3";
+    INFO(row.at("name") << ": trabecular " << row.at("trabecular_mean") << ", " << row.at("outlier_reason"));
+    CHECK(row.at("region_method") == "canal");
+    CHECK(row.at("trabecular_status") == "ok");
+    CHECK(std::stod(row.at("trabecular_mean")) == Approx(l3 ? 90.0 : 220.0).margin(3.0));  // the phantom's truth
+    CHECK(row.at("outlier") == (l3 ? "1" : "0"));
+    if (l3) CHECK_THAT(row.at("outlier_reason"), Contains("trabecular"));
+    CHECK(row.at("stability") == "stable");
+    CHECK(row.at("truncated_at") == "");
+  }
+  CHECK(fs::is_regular_file(out / "plots" / "trabecular.svg"));
+  // The paper's rule on request: the same T1–T3 columns, regions from them.
+  const Run p = run(d, "--quiet spine " + case_args(ph, false) + " --regions paper --no-stability --format none --out " +
+                           q((d.path() / "paper").string()));
+  REQUIRE(p.rc == 0);
+  const Csv vp = read_csv(d.path() / "paper" / "vertebrae.csv");
+  for (std::size_t i = 0; i < 5; ++i) {
+    CHECK(vp.rows[i].at("region_method") == "paper");
+    CHECK(vp.rows[i].at("stability") == "not_checked");
+    CHECK(vp.rows[i].at("T2_mm") == v.rows[i].at("T2_mm"));
+  }
+  // A VerSe mask under --convention totalseg is refused, naming the mask and the convention that fits.
+  const Run bad = run(d, "--quiet spine " + case_args(ph, false) + " --convention totalseg --out " +
+                             q((d.path() / "bad").string()));
+  CHECK(bad.rc == 2);
+  CHECK_THAT(bad.err, Contains("phantom_seg-vert_msk.nii.gz") && Contains("--convention verse"));
+  CHECK_FALSE(fs::exists(d.path() / "bad"));
+}
+
 TEST_CASE("cli: osteomap spine --verse processes every subject; a failing one is reported", "[cli][spine]") {
   TempDir d("cli_spine_verse");
   const fs::path ph = phantom_dir();

@@ -24,6 +24,7 @@
 
 #include "osteomap/algorithms/paper_regions.h"
 #include "osteomap/algorithms/vertebra_regions.h"
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
@@ -41,6 +42,12 @@ inline constexpr std::array<RegionMethodName, 2> kRegionMethodNames{{
     {RegionMethod::Paper, "paper",
      "first falling-flank inflections of the distance density (paper_regions.h)"},
 }};
+template <>
+struct EnumNames<RegionMethod> {  // for parse_enum / enum_choices (the command line's --regions)
+  static constexpr const char* what = "region method";
+  static constexpr std::array<EnumName<RegionMethod>, 2> names{
+      {{RegionMethod::Canal, "canal"}, {RegionMethod::Paper, "paper"}}};
+};
 const char* to_string(RegionMethod m);  //!< "canal", "paper"
 //! \throw InvalidInput on another name.
 RegionMethod parse_region_method(const std::string& name);

@@ -12,12 +12,24 @@
 //! 2. body centroid: the centroid given for L (a VerSe centroid file), else estimate_body_centroid (the
 //!    thickest part of the vertebra); `centroid_source` says which ("file" or "estimated");
 //! 3. texture: map_texture with the requested criteria (default euclidean, internal, external);
-//! 4. regions: functional_regions (v:dist_centroid_mm, v:region, T1–T3; see functional_regions.h);
-//! 5. statistics: region_statistics — per region (0 body d < T1, 1 arch T1 ≤ d < T2, 2 processes d ≥ T2)
-//!    area (mm², one third of the adjacent faces' area per vertex), vertices, and per criterion the mean,
-//!    median and standard deviation of the grey level over the region's vertices with a value.
-//! A vertebra whose analysis fails (no surface, no mapped vertex, …) gets status Failed with the reason and
-//! the others go on; FewerThan3Inflections keeps the surface and texture but has no regions.
+//! 4. density thresholds: the paper's rule (paper_regions.h) on v:dist_centroid_mm — T1–T3, the first
+//!    falling-flank inflections of the area-weighted density of distances to the centroid — always computed
+//!    and reported, whatever the region method;
+//! 5. regions (v:region: 0 body, 1 arch, 2 processes) by `region_method`: Canal (default; the canal, the
+//!    body's thickness and the ring, vertebra_regions.h: 86.7 % area agreement on the real C6 with expert
+//!    subregions against 62.9 % for the paper's rule, bench/README.md) or Paper (radial shells d < T1,
+//!    T1 ≤ d < T2, d ≥ T2);
+//! 6. statistics: region_statistics — per region area (mm², one third of the adjacent faces' area per
+//!    vertex), vertices, and per criterion the mean, median and standard deviation of the grey level;
+//! 7. trabecular density (trabecular.h): grey levels of the cancellous core of the body (≥ 3 mm from its
+//!    walls, ≥ 5 mm from its endplates), the figure CT osteoporosis screening reads;
+//! 8. stability (region_stability.h, when `stability`): the method rerun with the centroid moved by ±1 mm and
+//!    its scale by ±10 %; an unstable vertebra is reported as such (its thresholds are not used to score
+//!    outliers).
+//! A vertebra whose label touches the border of the volume is cut by the field of view: status Truncated,
+//! its figures are computed and written, and it is left out of the outlier statistics. A vertebra whose
+//! method finds no regions gets NoRegions (surface, texture, density and trabecular figures kept); one whose
+//! analysis fails (no surface, no mapped vertex, …) gets Failed with the reason, and the others go on.
 //! The result does not depend on the number of threads.
 #include <array>
 #include <cstdint>
@@ -28,8 +40,11 @@
 
 #include "osteomap/algorithms/body_centroid.h"
 #include "osteomap/algorithms/extract_surfaces.h"
-#include "osteomap/algorithms/functional_regions.h"
 #include "osteomap/algorithms/map_texture.h"
+#include "osteomap/algorithms/paper_regions.h"
+#include "osteomap/algorithms/region_stability.h"
+#include "osteomap/algorithms/trabecular.h"
+#include "osteomap/algorithms/vertebra_regions.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
@@ -61,23 +76,30 @@ struct SpineOptions {
   std::map<int, Vec3> centroids_mm;
   ExtractSurfacesOptions extract;      //!< surfaces (its `labels` is set from the vertebrae found)
   MapTextureOptions map;               //!< texture mapping (criteria, inside test, search radius)
-  FunctionalRegionsOptions regions;    //!< density weights, bandwidth, T rule
+  RegionMethod region_method = RegionMethod::Canal;  //!< how v:region is made (see the file comment)
+  PaperRuleOptions paper;              //!< density thresholds T1–T3 (and the regions of RegionMethod::Paper)
+  VertebraRegionsOptions canal;        //!< the canal method (regions and the trabecular ROI's body)
+  TrabecularOptions trabecular;        //!< trabecular ROI margins (its `regions` is replaced by `canal`)
+  bool stability = true;               //!< rerun the region method under small perturbations (8 runs)
+  RegionStabilityOptions stability_options;  //!< its limits (its paper/canal options are replaced by ours)
   BodyCentroidOptions centroid;        //!< centroid estimate
 };
 
 //! How a vertebra's analysis ended.
 enum class VertebraStatus {
-  Ok,                     //!< regions and their statistics
-  FewerThan3Inflections,  //!< surface and texture, no T1–T3, no regions
-  Failed                  //!< `reason` says why (no surface, no mapped vertex, …)
+  Ok,         //!< regions and their statistics
+  NoRegions,  //!< surface, texture, density and trabecular figures; the method found no regions (`reason`)
+  Truncated,  //!< the label touches the volume's border (cut by the field of view): figures computed, not
+              //!< compared with the other vertebrae
+  Failed      //!< `reason` says why (no surface, no mapped vertex, …)
 };
 template <>
 struct EnumNames<VertebraStatus> {
   static constexpr const char* what = "vertebra status";
-  static constexpr std::array<EnumName<VertebraStatus>, 3> names{
-      {{VertebraStatus::Ok, "ok"},
-       {VertebraStatus::FewerThan3Inflections, "fewer_than_3_inflections"},
-       {VertebraStatus::Failed, "failed"}}};
+  static constexpr std::array<EnumName<VertebraStatus>, 4> names{{{VertebraStatus::Ok, "ok"},
+                                                                  {VertebraStatus::NoRegions, "no_regions"},
+                                                                  {VertebraStatus::Truncated, "truncated"},
+                                                                  {VertebraStatus::Failed, "failed"}}};
 };
 
 //! Where a body centroid comes from.
@@ -101,14 +123,21 @@ struct VertebraAnalysis {
   std::shared_ptr<Mesh> mesh;              //!< with v:hu_*, v:dist_centroid_mm, v:region (null when failed)
   SurfaceStats surface;
   MapTextureResult texture;
-  FunctionalRegionsResult regions;
+  bool has_regions = false;                 //!< v:region holds regions (Ok, or Truncated with regions)
+  PaperRegionsResult density;               //!< the paper's T1–T3 (and its regions under RegionMethod::Paper)
+  VertebraRegionsResult canal;              //!< landmarks and status of the canal method (when it ran)
   std::array<RegionStats, 3> region_stats;  //!< 0 body, 1 arch, 2 processes (zeros without regions)
+  TrabecularResult trabecular;              //!< cancellous core of the body (grey levels as in the image)
+  bool stability_checked = false;           //!< `stability` holds a result
+  RegionStabilityResult stability;
+  std::vector<std::string> border_axes;     //!< "i=0", "k=max", … where the label touches the border
 };
 
 struct SpineAnalysis {
   std::vector<VertebraAnalysis> vertebrae;  //!< in increasing label order
   std::vector<int> ignored_labels;          //!< labels present that are not vertebrae under the convention
   std::vector<MapCriterion> criteria;       //!< as mapped
+  RegionMethod region_method = RegionMethod::Canal;
 };
 
 //! Analyses every vertebra of a case (see the file comment).

@@ -10,10 +10,12 @@
 //! the error's text and the others go on (with `fail_fast`, the first such error is thrown instead); any other
 //! exception is a bug and propagates.
 //!
-//! Outliers (spine_outliers.h): within a subject, every vertebra with status Ok is one VertebraPairs of
-//! group = subject and level = spine_level(label) (VerSe ids: C1 = 1 … L6 = 25, S1 = 26); across subjects,
-//! group = the vertebra's name (all L1s together, …). Thresholds and region means of vertebrae without
-//! regions are NaN, which spine_outliers reports as NoThresholds.
+//! Outliers (spine_outliers.h): within a subject, every vertebra is one VertebraPairs of group = subject and
+//! level = spine_level(label) (VerSe ids: C1 = 1 … L6 = 25, S1 = 26); across subjects, group = the
+//! vertebra's name (all L1s together, …). Features: the region means (vertebrae with status Ok), the
+//! trabecular mean (Ok or NoRegions), and T1–T3 only under RegionMethod::Paper when the vertebra is stable
+//! (the canal method's regions are not made by T_k; unstable thresholds would make false outliers).
+//! Truncated and failed vertebrae and the sacral ones (level ≥ 26: S1, sacrum) are Excluded.
 #include <functional>
 #include <map>
 #include <string>

@@ -10,6 +10,7 @@
 //! (a full disk, a signal) leaves no partial set of outputs, and no output ever replaces an input. Errors
 //! about an option name the option field (InvalidOption::input()).
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -38,9 +39,14 @@ struct MeshJob {
   ExtractSurfacesOptions extract;  //!< its `labels`: which labels (empty = all)
   Progress progress;
 };
+//! Label → where it touches the volume's border ("i=0", "k=max", …; followup: "baseline k=max"): a bone cut
+//! by the field of view. Its figures are written, flagged in the tables' `truncated_at` column.
+using TruncatedLabels = std::map<int, std::vector<std::string>>;
+
 struct MeshJobResult {
   ExtractSurfacesResult surfaces;
   std::vector<std::string> files;  //!< relative to out_dir
+  TruncatedLabels truncated;       //!< the extracted labels that touch the border
 };
 MeshJobResult run_mesh_job(const MeshJob& job);
 
@@ -94,6 +100,7 @@ struct FollowupJob {
 struct FollowupJobResult {
   FollowupResult result;
   std::vector<std::string> files;
+  TruncatedLabels truncated;  //!< bones that touch the border of either exam
 };
 FollowupJobResult run_followup_job(const FollowupJob& job);
 

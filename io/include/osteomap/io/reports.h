@@ -7,6 +7,7 @@
 //! Units everywhere: world millimetres in the NIfTI RAS+ scanner frame, mm² and mm³, grey levels as stored in
 //! the image (HU for CT). Every file is written atomically (temporary file, then rename), so a file is
 //! either complete or absent. Paths returned are relative to the report folder.
+#include <map>
 #include <string>
 #include <vector>
 
@@ -27,6 +28,7 @@ std::vector<std::string> parse_mesh_formats(const std::string& comma_list);
 struct MeshReportOptions {
   LabelConvention convention = LabelConvention::None;  //!< file stems and names (label_stem)
   std::vector<std::string> formats{"ply", "vtk"};      //!< mesh files per surface
+  std::map<int, std::vector<std::string>> truncated;    //!< label → border contacts (column truncated_at)
 };
 
 //! DIR/<stem>.<ext> per surface and DIR/meshes.csv (label, name, file, vertices, faces, area_mm2,
@@ -85,6 +87,7 @@ struct FollowupReportOptions {
   LabelConvention convention = LabelConvention::None;
   std::vector<std::string> formats{"ply", "vtk"};
   FollowupOptions options;  //!< as run
+  std::map<int, std::vector<std::string>> truncated;  //!< label → border contacts (column truncated_at)
 };
 
 //! DIR/bones.csv, DIR/sites.csv, DIR/summary.json, DIR/meshes/<bone>.<ext> (the follow-up surfaces with every

@@ -1,0 +1,56 @@
+#pragma once
+//! \file label_checks.h
+//! \brief Checks that a label volume is what a command assumes: a label mask (not an image), labels of the
+//! chosen convention, and bones that the field of view does not cut. Each check either throws a one-line
+//! InvalidInput that says what is wrong and what would fit, or returns what it found for the caller to flag.
+//! No geometry here: voxel indices only (the volume's own i, j, k).
+#include <map>
+#include <string>
+#include <vector>
+
+#include "osteomap/core/labels.h"
+#include "osteomap/core/volume.h"
+
+namespace osteomap {
+
+//! Limits of a plausible label mask.
+struct LabelMapLimits {
+  int max_labels = 500;  //!< more distinct non-zero values than this: an image, not a mask
+};
+
+//! Throws when the volume does not look like a label mask: negative values (CT in HU has them, masks do not)
+//! or more than `max_labels` distinct non-zero values ("is this an image?"). Non-integer values never reach
+//! a LabelVolume (read_labels refuses them). The message starts with what was found, e.g.
+//! "holds 2113 distinct values, 1024 of them negative (min -1024): is this an image rather than a label mask?".
+//! \throw InvalidInput (no input set: the caller names the file with reraise_within).
+void require_label_map(const LabelVolume& labels, const LabelMapLimits& limits = {});
+
+//! Per label present, where it touches the border of the volume: "i=0", "i=max", "j=0", … (labels that do
+//! not touch it are absent). A bone that touches the border is cut by the field of view.
+std::map<int, std::vector<std::string>> labels_at_border(const LabelVolume& labels);
+
+//! "i=0, k=max" (for messages and reports).
+std::string join_border_axes(const std::vector<std::string>& axes);
+
+//! The conventions (other than None) under which every label of `present` has a name and at least one is a
+//! vertebra, in the table's order.
+std::vector<LabelConvention> spine_conventions_that_fit(const std::vector<int>& present);
+
+//! Throws when the labels do not fit `convention` for a spine analysis: a label the convention does not name
+//! (listed, with the conventions that would fit), a merged-vertebrae label (total_mr: "per-level analysis
+//! needs a per-level mask"), or no vertebra at all. Labels the convention names but that are not vertebrae
+//! (ribs, organs) are fine: the analysis ignores them.
+//! \throw InvalidInput
+void require_spine_convention(const std::vector<int>& present, LabelConvention convention);
+
+//! Throws when vertebrae of the convention do not lie in cranio-caudal order: for the labels `vertebrae`
+//! sorted by spine_level, each centroid (mean of its voxel centres, world mm, RAS+: z superior) must lie at
+//! least `min_step_mm` above the next one. Adjacent vertebral centroids are ≥ 10 mm apart along the spine
+//! (the smallest adult vertebral bodies, cervical, are ~14 mm high with their disc), so ≥ 5 mm in z with the
+//! spine tilted by up to 60°. Catches masks of another convention whose ids happen to be vertebra ids there
+//! (a `total_mr` mask read as `totalseg`: left/right back muscles become C2–C5 side by side).
+//! \throw InvalidInput naming the two labels and their heights.
+void require_vertebra_order(const LabelVolume& labels, const std::vector<int>& vertebrae,
+                            LabelConvention convention, double min_step_mm = 5.0);
+
+}  // namespace osteomap

@@ -1,0 +1,152 @@
+// Is a label volume a mask of the chosen convention, and which bones does the field of view cut?
+#include "osteomap/algorithms/label_checks.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <set>
+
+#include "osteomap/algorithms/extract_surfaces.h"  // labels_present
+#include "osteomap/core/errors.h"
+
+namespace osteomap {
+
+namespace {
+
+std::string list_labels(const std::vector<int>& l, std::size_t most = 12) {
+  std::string s;
+  for (std::size_t i = 0; i < l.size() && i < most; ++i) s += (i ? ", " : "") + std::to_string(l[i]);
+  if (l.size() > most) s += ", … (" + std::to_string(l.size()) + " in all)";
+  return s;
+}
+
+std::string list_conventions(const std::vector<LabelConvention>& c) {
+  std::string s;
+  for (std::size_t i = 0; i < c.size(); ++i)
+    s += std::string(i == 0 ? "" : i + 1 == c.size() ? " or " : ", ") + "--convention " + to_string(c[i]);
+  return s;
+}
+
+}  // namespace
+
+void require_label_map(const LabelVolume& labels, const LabelMapLimits& limits) {
+  std::set<std::int32_t> distinct;
+  std::int64_t negative = 0;
+  std::int32_t lo = 0;
+  for (std::int32_t v : labels.data) {
+    if (v == 0) continue;
+    if (v < 0) ++negative, lo = std::min(lo, v);
+    if (distinct.size() <= std::size_t(limits.max_labels)) distinct.insert(v);
+  }
+  const bool too_many = distinct.size() > std::size_t(limits.max_labels);
+  if (!negative && !too_many) return;
+  std::string what = too_many ? "holds more than " + std::to_string(limits.max_labels) + " distinct values"
+                              : "holds " + std::to_string(distinct.size()) + " distinct values";
+  if (negative)
+    what += std::string(too_many ? ", " : ", ") + std::to_string(negative) + " voxels negative (min " +
+            std::to_string(lo) + ")";
+  throw InvalidInput(what + ": is this an image rather than a label mask?");
+}
+
+std::map<int, std::vector<std::string>> labels_at_border(const LabelVolume& labels) {
+  std::map<int, std::vector<std::string>> out;
+  const auto& d = labels.grid.dims();
+  static const char* const kAxis[3] = {"i", "j", "k"};
+  for (int a = 0; a < 3; ++a)
+    for (int side = 0; side < 2; ++side) {
+      if (side == 1 && d[a] == 1) continue;  // one slice: both faces are the same
+      const std::int64_t fixed = side ? d[a] - 1 : 0;
+      const int b = (a + 1) % 3, c = (a + 2) % 3;
+      std::set<int> seen;
+      for (std::int64_t u = 0; u < d[b]; ++u)
+        for (std::int64_t w = 0; w < d[c]; ++w) {
+          std::int64_t idx[3];
+          idx[a] = fixed, idx[b] = u, idx[c] = w;
+          const int l = labels.at(idx[0], idx[1], idx[2]);
+          if (l != 0) seen.insert(l);
+        }
+      for (int l : seen) out[l].push_back(std::string(kAxis[a]) + (side ? "=max" : "=0"));
+    }
+  return out;
+}
+
+std::string join_border_axes(const std::vector<std::string>& axes) {
+  std::string s;
+  for (const auto& a : axes) s += (s.empty() ? "" : ", ") + a;
+  return s;
+}
+
+std::vector<LabelConvention> spine_conventions_that_fit(const std::vector<int>& present) {
+  std::vector<LabelConvention> out;
+  for (const auto& n : EnumNames<LabelConvention>::names) {
+    if (n.value == LabelConvention::None) continue;
+    bool all_named = !present.empty(), any_vertebra = false;
+    for (int l : present) {
+      all_named = all_named && label_name(l, n.value).has_value();
+      any_vertebra = any_vertebra || is_vertebra(l, n.value);
+    }
+    if (all_named && any_vertebra) out.push_back(n.value);
+  }
+  return out;
+}
+
+void require_spine_convention(const std::vector<int>& present, LabelConvention convention) {
+  const std::string conv = std::string("--convention ") + to_string(convention);
+  for (int l : present)
+    if (is_merged_vertebrae(l, convention))
+      throw InvalidInput("label " + std::to_string(l) + " holds every vertebra as one label under " + conv +
+                         ": a per-vertebra analysis needs a mask with one label per vertebral level "
+                         "(VerSe or TotalSegmentator `total` ids)");
+  if (convention == LabelConvention::None) return;  // labels taken as they are (is_vertebra is false)
+  std::vector<int> unnamed;
+  bool any_vertebra = false;
+  for (int l : present) {
+    if (!label_name(l, convention)) unnamed.push_back(l);
+    any_vertebra = any_vertebra || is_vertebra(l, convention);
+  }
+  if (unnamed.empty() && any_vertebra) return;
+  const auto fit = spine_conventions_that_fit(present);
+  const std::string hint = fit.empty() ? " (no convention osteomap knows names every label)"
+                                       : " (the labels fit " + list_conventions(fit) + ")";
+  if (!unnamed.empty())
+    throw InvalidInput("labels " + list_labels(unnamed) + " are not labels of " + conv + hint);
+  throw InvalidInput("the mask holds no vertebra label under " + conv + hint);
+}
+
+void require_vertebra_order(const LabelVolume& labels, const std::vector<int>& vertebrae,
+                            LabelConvention convention, double min_step_mm) {
+  if (vertebrae.size() < 2) return;
+  std::map<int, std::pair<Vec3, std::int64_t>> sum;
+  for (int l : vertebrae) sum[l] = {Vec3::Zero(), 0};
+  const auto& d = labels.grid.dims();
+  for (std::int64_t k = 0; k < d[2]; ++k)
+    for (std::int64_t j = 0; j < d[1]; ++j)
+      for (std::int64_t i = 0; i < d[0]; ++i) {
+        const auto it = sum.find(labels.at(i, j, k));
+        if (it == sum.end()) continue;
+        it->second.first += Vec3(double(i), double(j), double(k));
+        ++it->second.second;
+      }
+  std::vector<std::pair<double, int>> by_level;
+  for (int l : vertebrae) by_level.emplace_back(spine_level(l, convention), l);
+  std::sort(by_level.begin(), by_level.end());
+  auto height = [&](int l) {
+    const auto& s = sum.at(l);
+    const Vec3 c = s.first / double(std::max<std::int64_t>(s.second, 1));
+    return labels.grid.to_world(c).z();
+  };
+  for (std::size_t n = 0; n + 1 < by_level.size(); ++n) {
+    const int a = by_level[n].second, b = by_level[n + 1].second;
+    if (!sum.at(a).second || !sum.at(b).second) continue;
+    const double za = height(a), zb = height(b);
+    if (za - zb >= min_step_mm) continue;
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "%.1f and %.1f", za, zb);
+    throw InvalidInput("labels " + std::to_string(a) + " (" + label_stem(a, convention) + ") and " +
+                       std::to_string(b) + " (" + label_stem(b, convention) + ") are not in cranio-caudal order " +
+                       "(centroid heights z = " + buf + " mm, the first must lie >= " +
+                       std::to_string(int(min_step_mm)) + " mm above): the mask does not hold vertebrae of " +
+                       "--convention " + to_string(convention));
+  }
+}
+
+}  // namespace osteomap

@@ -1,0 +1,131 @@
+// Label checks (issue 10 part 4): an image given as a mask, labels of another convention, merged vertebrae,
+// vertebrae out of cranio-caudal order, bones cut by the field of view. Oracle: hand-built volumes and the
+// real masks of ../shared/data (skipped when absent).
+#include <string>
+#include <vector>
+
+#include "osteomap/algorithms/extract_surfaces.h"
+#include "osteomap/algorithms/label_checks.h"
+#include "osteomap/algorithms/phantom.h"
+#include "osteomap/algorithms/spine.h"
+#include "osteomap/core/errors.h"
+#include "osteomap/io/nifti.h"
+#include "support.h"
+
+using osteomap::Grid;
+using osteomap::LabelConvention;
+using osteomap::LabelVolume;
+using osteomap::Vec3;
+
+namespace {
+
+std::string message_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const osteomap::InvalidInput& e) {
+    return e.what();
+  }
+  return "";
+}
+
+//! A column of boxes along z, label per box (top box first = most superior).
+LabelVolume column(const std::vector<int>& top_to_bottom, std::int64_t box = 6) {
+  const std::int64_t n = std::int64_t(top_to_bottom.size());
+  LabelVolume v(Grid::axis_aligned({10, 10, n * box + 2}, Vec3(2, 2, 2)));
+  for (std::int64_t b = 0; b < n; ++b)
+    for (std::int64_t k = 1 + b * box; k < 1 + (b + 1) * box - 1; ++k)
+      for (std::int64_t j = 2; j < 8; ++j)
+        for (std::int64_t i = 2; i < 8; ++i)
+          v.at(i, j, 1 + n * box - 1 - (k - 1)) = top_to_bottom[std::size_t(b)];  // box 0 at the top (high k)
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("label checks: an image is not a label mask", "[labels]") {
+  LabelVolume ct(Grid::axis_aligned({20, 20, 20}, Vec3(1, 1, 1)));
+  for (std::size_t t = 0; t < ct.data.size(); ++t) ct.data[t] = std::int32_t(t % 2000) - 1024;  // HU-like
+  const std::string m = message_of([&] { osteomap::require_label_map(ct); });
+  INFO(m);
+  CHECK(m.find("is this an image rather than a label mask?") != std::string::npos);
+  CHECK(m.find("negative (min -1024)") != std::string::npos);
+  // Unsigned image data: no negatives, but 2000 distinct values.
+  for (auto& v : ct.data) v += 1024;
+  CHECK(message_of([&] { osteomap::require_label_map(ct); }).find("more than 500 distinct values") != std::string::npos);
+  // A real mask: 500 labels is still a mask (TotalSegmentator has 117).
+  for (std::size_t t = 0; t < ct.data.size(); ++t) ct.data[t] = std::int32_t(t % 501);
+  CHECK_NOTHROW(osteomap::require_label_map(ct));
+  CHECK_NOTHROW(osteomap::require_label_map(osteomap::make_spine_phantom({}).labels));
+}
+
+TEST_CASE("label checks: bones at the volume's border", "[labels]") {
+  LabelVolume v(Grid::axis_aligned({8, 9, 10}, Vec3(1, 1, 1)));
+  v.at(0, 4, 4) = 3;  // i = 0
+  v.at(4, 4, 9) = 3;  // k = max
+  v.at(4, 4, 4) = 5;  // inside
+  v.at(7, 8, 0) = 6;  // a corner: i = max, j = max, k = 0
+  const auto b = osteomap::labels_at_border(v);
+  REQUIRE(b.size() == 2);
+  CHECK(b.at(3) == std::vector<std::string>{"i=0", "k=max"});
+  CHECK(b.at(6) == std::vector<std::string>{"i=max", "j=max", "k=0"});
+  CHECK(osteomap::join_border_axes(b.at(3)) == "i=0, k=max");
+}
+
+TEST_CASE("label checks: labels of another convention are refused with the one that fits", "[labels]") {
+  // TotalSegmentator ids (L1–L5 = 31…27, organs) under the VerSe convention (27 is no VerSe id, 28 is T13).
+  const std::vector<int> tseg{1, 5, 27, 28, 29, 30, 31, 92};
+  const std::string m = message_of([&] { osteomap::require_spine_convention(tseg, LabelConvention::Verse); });
+  INFO(m);
+  CHECK(m.find("labels 27, 29, 30, 31, 92 are not labels of --convention verse") != std::string::npos);
+  CHECK(m.find("fit --convention totalseg") != std::string::npos);
+  CHECK_NOTHROW(osteomap::require_spine_convention(tseg, LabelConvention::TotalSeg));
+  // VerSe ids L1–L5 under totalseg: organs there, no vertebra.
+  const std::string v = message_of([&] { osteomap::require_spine_convention({20, 21, 22, 23, 24}, LabelConvention::TotalSeg); });
+  CHECK(v.find("no vertebra label under --convention totalseg") != std::string::npos);
+  CHECK(v.find("--convention verse") != std::string::npos);
+  // total_mr: one label for every vertebra.
+  const std::string mr = message_of([&] { osteomap::require_spine_convention({18, 19, 20}, LabelConvention::TotalMr); });
+  CHECK(mr.find("holds every vertebra as one label") != std::string::npos);
+  CHECK(osteomap::label_name(19, LabelConvention::TotalMr) == std::string("vertebrae"));
+  CHECK_FALSE(osteomap::is_vertebra(19, LabelConvention::TotalMr));
+}
+
+TEST_CASE("label checks: vertebrae must descend cranio-caudally", "[labels]") {
+  // VerSe L1 (20) above L2 (21) above L3 (22): fine; swapped: refused, naming both.
+  CHECK_NOTHROW(osteomap::require_vertebra_order(column({20, 21, 22}), {20, 21, 22}, LabelConvention::Verse));
+  const std::string m = message_of(
+      [&] { osteomap::require_vertebra_order(column({20, 22, 21}), {20, 21, 22}, LabelConvention::Verse); });
+  INFO(m);
+  CHECK(m.find("labels 21 (L2) and 22 (L3) are not in cranio-caudal order") != std::string::npos);
+  // Side by side (left/right muscles read as C4/C5 under totalseg): the same height is refused too.
+  LabelVolume side(Grid::axis_aligned({20, 10, 10}, Vec3(1, 1, 1)));
+  for (std::int64_t k = 2; k < 8; ++k)
+    for (std::int64_t j = 2; j < 8; ++j) {
+      for (std::int64_t i = 1; i < 8; ++i) side.at(i, j, k) = 46;
+      for (std::int64_t i = 12; i < 19; ++i) side.at(i, j, k) = 47;
+    }
+  CHECK_THROWS_AS(osteomap::require_vertebra_order(side, {46, 47}, LabelConvention::TotalSeg), osteomap::InvalidInput);
+}
+
+TEST_CASE("label checks: the real total_mr mask and the TPTBox crop (real data)", "[labels][real]") {
+  const std::string mr = osteomap::test::shared_file("totalsegmentator/example_seg_mr.nii.gz");
+  if (!mr.empty()) {
+    const LabelVolume m = osteomap::io::read_labels(mr);
+    const osteomap::ImageVolume img(m.grid);
+    for (auto conv : {LabelConvention::Verse, LabelConvention::TotalSeg, LabelConvention::TotalMr}) {
+      osteomap::SpineOptions o;
+      o.convention = conv;
+      const std::string msg = message_of([&] { osteomap::analyse_spine(img, m, o); });
+      INFO(osteomap::to_string(conv) << ": " << msg);
+      CHECK_FALSE(msg.empty());  // never analysed as vertebrae
+    }
+  }
+  const std::string tpt = osteomap::test::shared_file("tptbox_mri/sub-mri_seg-vert_label-6_msk.nii.gz");
+  if (!tpt.empty()) {
+    // C5 and C7 are cut by the crop, C6 is whole (shared/data/README.md).
+    const auto b = osteomap::labels_at_border(osteomap::io::read_labels(tpt));
+    CHECK(b.count(5) == 1);
+    CHECK(b.count(7) == 1);
+    CHECK(b.count(6) == 0);
+  }
+}
