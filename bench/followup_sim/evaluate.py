@@ -1,0 +1,205 @@
+#!/usr/bin/python3
+"""Evaluation of `osteomap followup` on the independent simulator (simulate.py): per case, ROC AUC of every
+per-vertex score over each eroded bone's follow-up vertices, and erosion sites found / missed / false.
+
+    /usr/bin/python3 bench/followup_sim/evaluate.py --subjects control,injury --seeds 1,2 --contrasts t1,stir,ct \
+        --runner cli --osteomap build/osteomap --work /tmp/followup_sim
+
+Cases are simulated into --work (kept and reused when truth.json exists). Runners:
+- `cli`: `osteomap followup … --format ply` with --extra arguments, as a user runs it;
+- `driver`: bench/followup_sim/followup_sim_driver (built with the benches), which calls analyse_followup with
+  options osteomap's command line does not have yet (--extra passes them, see the driver's --help).
+Both write meshes/<bone>.ply (binary PLY, every v: property) and sites.csv, which this script reads.
+
+Truth per follow-up vertex p of an eroded bone (world mm): eroded when |p − m| ≤ r + tol_in for a carved ball
+(centre m, radius r) of that bone; unchanged when |p − m| > r + tol_out for all of them; vertices in between
+(the cavity's rim, within the surfaces' placement error) are left out. AUC: pairwise (Mann–Whitney, ties ½) over
+the eroded bones' vertices pooled per case; per bone in the CSV. A reported site matches a carved site of the
+same bone when its centroid is within r + match_mm of m; unmatched reported sites are false sites; a clean bone
+with any reported site is a false bone.
+"""
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import plyio  # noqa: E402
+
+WRIST_STEMS = {1: "scaphoid", 2: "lunate", 4: "pisiform", 7: "capitate", 13: "mc3"}
+DEFAULT_SCORES = ["v:geom_norm", "v:tex_diff", "v:followup_eps_1", "v:followup_product"]
+
+
+def auc(scores, truth):
+    s = np.asarray(scores, float)
+    t = np.asarray(truth, bool)
+    ok = np.isfinite(s)
+    s, t = s[ok], t[ok]
+    npos, nneg = int(t.sum()), int((~t).sum())
+    if npos == 0 or nneg == 0:
+        return float("nan")
+    order = np.argsort(s, kind="mergesort")
+    ss = s[order]
+    ranks = np.empty(len(s))
+    # average ranks of ties
+    i = 0
+    uniq, first, counts = np.unique(ss, return_index=True, return_counts=True)
+    avg = first + (counts + 1) / 2.0
+    ranks[order] = np.repeat(avg, counts)
+    return float((ranks[t].sum() - npos * (npos + 1) / 2.0) / (npos * nneg))
+
+
+def simulate_case(work, subject, seed, spacing, contrasts, sim_args):
+    tag = "iso" if spacing == [0.4, 0.4, 0.4] else "x".join(f"{s:g}" for s in spacing)
+    d = os.path.join(work, f"{subject}_s{seed}_{tag}")
+    if not os.path.exists(os.path.join(d, "truth.json")):
+        cmd = [sys.executable, os.path.join(HERE, "simulate.py"), "--subject", subject, "--seed", str(seed), "--out", d,
+               "--spacing", *[str(s) for s in spacing], "--contrasts", ",".join(contrasts), "--quiet"] + sim_args
+        subprocess.run(cmd, check=True)
+    return d, tag
+
+
+def run_followup(args, case_dir, contrast, out):
+    if os.path.exists(os.path.join(out, "sites.csv")) and not args.rerun:
+        return 0.0
+    inputs = ["--baseline-image", os.path.join(case_dir, contrast, "baseline_image.nii.gz"),
+              "--baseline-labels", os.path.join(case_dir, "baseline_labels.nii.gz"),
+              "--followup-image", os.path.join(case_dir, contrast, "followup_image.nii.gz"),
+              "--followup-labels", os.path.join(case_dir, "followup_labels.nii.gz"), "--out", out]
+    if args.runner == "cli":
+        cmd = [args.osteomap, "--quiet", "--threads", str(args.threads), "followup", *inputs, "--format", "ply",
+               "--convention", "wrist"]
+    else:
+        cmd = [args.driver, "--threads", str(args.threads), *inputs]
+    cmd += args.extra.split()
+    t0 = time.time()
+    r = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)}\nexit {r.returncode}: {r.stderr[-2000:]}")
+    return time.time() - t0
+
+
+def read_sites(out):
+    sites = []
+    with open(os.path.join(out, "sites.csv")) as f:
+        for row in csv.DictReader(f):
+            sites.append(dict(label=int(row["label"]), area=float(row["area_mm2"]),
+                              centroid=np.array([float(row[f"centroid_{a}_mm"]) for a in "xyz"]),
+                              max_depth=float(row["max_depth_mm"]), mean_score=float(row["mean_score"])))
+    return sites
+
+
+def mesh_path(out, label):
+    for stem in (WRIST_STEMS.get(label, ""), f"label_{label}", str(label)):
+        p = os.path.join(out, "meshes", stem + ".ply")
+        if stem and os.path.exists(p):
+            return p
+    raise FileNotFoundError(f"{out}/meshes: no mesh for label {label}")
+
+
+def evaluate_case(args, truth, out, score_names):
+    per_bone = []
+    pooled = {}
+    pooled_truth = []
+    sites_by_bone = {}
+    for s in truth["sites"]:
+        sites_by_bone.setdefault(s["bone"], []).append(s)
+    for b in truth["bones"]:
+        if not b["eroded"]:
+            continue
+        raw, _ = plyio.read_ply(mesh_path(out, b["label"]))
+        # The PLY writer drops the "v:" of property names; put it back so names match property_names.h.
+        props = {(k if k in "xyz" else "v:" + k): v for k, v in raw.items()}
+        P = np.stack([props["x"], props["y"], props["z"]], axis=1).astype(float)
+        dmin = np.full(len(P), np.inf)
+        for s in sites_by_bone[b["label"]]:
+            dmin = np.minimum(dmin, np.linalg.norm(P - np.array(s["ball_centre_mm"]), axis=1) - s["radius_mm"])
+        pos = dmin <= args.tol_in
+        neg = dmin > args.tol_out
+        keep = pos | neg
+        row = dict(label=b["label"], name=b["name"], positives=int(pos.sum()), negatives=int(neg.sum()))
+        names = score_names or sorted(k for k in props if k.startswith("v:"))
+        for k in names:
+            if k not in props:
+                continue
+            row[k] = auc(props[k][keep], pos[keep])
+            pooled.setdefault(k, []).append(props[k][keep])
+        pooled_truth.append(pos[keep])
+        per_bone.append(row)
+    t = np.concatenate(pooled_truth)
+    aucs = {k: auc(np.concatenate(v), t) for k, v in pooled.items() if len(v) == len(pooled_truth)}
+    # sites
+    reported = read_sites(out)
+    found, missed, false_sites = 0, 0, 0
+    for s in truth["sites"]:
+        m = np.array(s["ball_centre_mm"])
+        hit = any(r["label"] == s["bone"] and np.linalg.norm(r["centroid"] - m) <= s["radius_mm"] + args.match_mm
+                  for r in reported)
+        found += hit
+        missed += not hit
+    for r in reported:
+        ok = any(r["label"] == s["bone"] and np.linalg.norm(r["centroid"] - np.array(s["ball_centre_mm"]))
+                 <= s["radius_mm"] + args.match_mm for s in truth["sites"])
+        false_sites += not ok
+    false_bones = sorted({r["label"] for r in reported if r["label"] in truth["clean_bones"]})
+    return dict(auc=aucs, per_bone=per_bone, found=found, missed=missed, false_sites=false_sites,
+                false_bones=false_bones, reported=len(reported))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--subjects", default="control,injury")
+    p.add_argument("--seeds", default="1,2")
+    p.add_argument("--contrasts", default="t1,stir,ct")
+    p.add_argument("--spacings", default="0.4,0.4,0.4", help="';'-separated voxel sizes, e.g. '0.4,0.4,0.4;0.4,0.4,0.8'")
+    p.add_argument("--work", default="/tmp/osteomap_followup_sim")
+    p.add_argument("--runner", choices=["cli", "driver"], default="cli")
+    p.add_argument("--osteomap", default=os.path.join(HERE, "..", "..", "build", "osteomap"))
+    p.add_argument("--driver", default=os.path.join(HERE, "..", "..", "build", "bench", "followup_sim_driver"))
+    p.add_argument("--extra", default="", help="more arguments for the runner (one string)")
+    p.add_argument("--tag", default="", help="name of this configuration (output folder); default from --extra")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--scores", default=",".join(DEFAULT_SCORES), help="properties to score; 'all' = every v: one")
+    p.add_argument("--tol-in", type=float, default=0.0, help="eroded: within r + this of a ball centre, mm")
+    p.add_argument("--tol-out", type=float, default=0.0, help="unchanged: farther than r + this, mm")
+    p.add_argument("--match-mm", type=float, default=1.0)
+    p.add_argument("--sim-args", default="", help="more arguments for simulate.py")
+    p.add_argument("--rerun", action="store_true", help="run osteomap again even when its outputs exist")
+    p.add_argument("--json", help="write every figure here")
+    args = p.parse_args(argv)
+    args.osteomap, args.driver = os.path.abspath(args.osteomap), os.path.abspath(args.driver)
+    score_names = None if args.scores == "all" else args.scores.split(",")
+    contrasts = args.contrasts.split(",")
+    tag = args.tag or (args.runner + ("_" + "_".join(x.lstrip("-") for x in args.extra.split()) if args.extra else ""))
+    results = []
+    for spacing_s in args.spacings.split(";"):
+        spacing = [float(x) for x in spacing_s.split(",")]
+        for subject in args.subjects.split(","):
+            for seed in [int(x) for x in args.seeds.split(",")]:
+                case_dir, stag = simulate_case(args.work, subject, seed, spacing, ["t1", "stir", "ct"],
+                                               args.sim_args.split())
+                truth = json.load(open(os.path.join(case_dir, "truth.json")))
+                for c in contrasts:
+                    out = os.path.join(case_dir, "runs", tag, c)
+                    secs = run_followup(args, case_dir, c, out)
+                    r = evaluate_case(args, truth, out, score_names)
+                    r.update(subject=subject, seed=seed, spacing=stag, contrast=c, seconds=secs)
+                    results.append(r)
+                    a = r["auc"]
+                    print(f"{subject:8s} s{seed:<2d} {stag:11s} {c:5s} " +
+                          " ".join(f"{k.replace('v:', '')}={a[k]:.3f}" for k in (score_names or sorted(a)) if k in a) +
+                          f"  sites {r['found']}/{r['found'] + r['missed']} false {r['false_sites']}"
+                          f" false_bones {r['false_bones']}", flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(dict(config=vars(args), results=results), f, indent=1, default=float)
+
+
+if __name__ == "__main__":
+    main()
