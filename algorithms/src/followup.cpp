@@ -2,10 +2,12 @@
 #include "osteomap/algorithms/followup.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <set>
+#include <unordered_map>
 
 #include "osteomap/algorithms/functional_regions.h"  // vertex_areas
 #include "osteomap/core/errors.h"
@@ -17,6 +19,7 @@ namespace osteomap {
 namespace {
 
 constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 void require_unit_range(const ImageVolume& img, const char* which) {
   float lo = std::numeric_limits<float>::infinity(), hi = -lo;
@@ -81,21 +84,29 @@ std::vector<float> external_intensity(Mesh& mesh, const ImageVolume& img, const 
   return out;
 }
 
-void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score, const FollowupOptions& o) {
+//! Connected patches (edge-connected) of the vertices with `candidate` set, of area ≥ min_site_area_mm2 and
+//! maximum score ≥ min_peak, by decreasing area; `score` gives each site its mean and maximum. Replaces
+//! b.sites; site_of (when given) receives each vertex's site id, 0 for none.
+void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
+                const std::vector<std::uint8_t>& candidate, double min_peak, const FollowupOptions& o,
+                std::vector<int>* site_of = nullptr) {
+  b.sites.clear();
   const auto d = m.property_map<VertexIndex, float>(prop::dist_followup_mm).first;
   const std::vector<double> area = vertex_areas(m);
-  const std::size_t n = m.number_of_vertices();
+  const std::size_t n = m.num_vertices();
   std::vector<int> comp(n, -1);
+  std::vector<std::vector<VertexIndex>> members;
   std::vector<VertexIndex> queue;
   for (VertexIndex s : m.vertices()) {
     const std::size_t si = std::size_t(s);
-    if (comp[si] >= 0 || !(score[si] >= o.site_threshold)) continue;
+    if (comp[si] >= 0 || !candidate[si]) continue;
     ErosionSite site;
     site.bone = b.label;
     comp[si] = 1;
     queue.assign(1, s);
     double sum_score = 0;
     site.max_depth_mm = -std::numeric_limits<double>::infinity();
+    site.max_score = -std::numeric_limits<double>::infinity();
     for (std::size_t q = 0; q < queue.size(); ++q) {
       const VertexIndex v = queue[q];
       const std::size_t vi = std::size_t(v);
@@ -110,20 +121,165 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
       ++site.vertices;
       for (VertexIndex w : CGAL::vertices_around_target(m.halfedge(v), m)) {
         const std::size_t wi = std::size_t(w);
-        if (comp[wi] < 0 && score[wi] >= o.site_threshold) {
+        if (comp[wi] < 0 && candidate[wi]) {
           comp[wi] = 1;
           queue.push_back(w);
         }
       }
     }
-    if (site.area_mm2 < o.min_site_area_mm2) continue;
+    if (site.area_mm2 < o.min_site_area_mm2 || site.max_score < min_peak) continue;
     site.centroid_mm /= site.area_mm2;
     site.mean_score = sum_score / double(site.vertices);
     b.sites.push_back(site);
+    members.push_back(queue);
   }
-  std::stable_sort(b.sites.begin(), b.sites.end(),
-                   [](const ErosionSite& x, const ErosionSite& y) { return x.area_mm2 > y.area_mm2; });
-  for (std::size_t i = 0; i < b.sites.size(); ++i) b.sites[i].id = int(i + 1);
+  std::vector<std::size_t> order(b.sites.size());
+  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t x, std::size_t y) { return b.sites[x].area_mm2 > b.sites[y].area_mm2; });
+  std::vector<ErosionSite> sorted;
+  if (site_of) site_of->assign(n, 0);
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    sorted.push_back(b.sites[order[i]]);
+    sorted.back().id = int(i + 1);
+    if (site_of)
+      for (VertexIndex v : members[order[i]]) (*site_of)[std::size_t(v)] = int(i + 1);
+  }
+  b.sites = std::move(sorted);
+}
+
+//! Marks the vertices within r_mm (Euclidean) of any vertex with mark set.
+std::vector<std::uint8_t> near_marked(const Mesh& m, const std::vector<int>& mark, double r_mm) {
+  std::vector<std::uint8_t> out(m.num_vertices(), 0);
+  if (!(r_mm > 0)) {
+    for (VertexIndex v : m.vertices()) out[std::size_t(v)] = mark[std::size_t(v)] != 0;
+    return out;
+  }
+  auto cell = [&](const Vec3& p) {
+    return std::array<std::int64_t, 3>{std::int64_t(std::floor(p[0] / r_mm)),
+                                       std::int64_t(std::floor(p[1] / r_mm)),
+                                       std::int64_t(std::floor(p[2] / r_mm))};
+  };
+  auto key = [](const std::array<std::int64_t, 3>& c) {
+    return (std::uint64_t(c[0]) * 73856093u) ^ (std::uint64_t(c[1]) * 19349663u) ^
+           (std::uint64_t(c[2]) * 83492791u);
+  };
+  std::unordered_map<std::uint64_t, std::vector<Vec3>> grid;
+  for (VertexIndex v : m.vertices())
+    if (mark[std::size_t(v)]) {
+      const auto& q = m.point(v);
+      const Vec3 p(q.x(), q.y(), q.z());
+      grid[key(cell(p))].push_back(p);
+    }
+  for (VertexIndex v : m.vertices()) {
+    const auto& q = m.point(v);
+    const Vec3 p(q.x(), q.y(), q.z());
+    const auto c = cell(p);
+    bool hit = false;
+    for (int dz = -1; dz <= 1 && !hit; ++dz)
+      for (int dy = -1; dy <= 1 && !hit; ++dy)
+        for (int dx = -1; dx <= 1 && !hit; ++dx) {
+          const auto it = grid.find(key({c[0] + dx, c[1] + dy, c[2] + dz}));
+          if (it == grid.end()) continue;
+          for (const Vec3& s : it->second)
+            if ((s - p).squaredNorm() <= r_mm * r_mm) {
+              hit = true;
+              break;
+            }
+        }
+    out[std::size_t(v)] = hit;
+  }
+  return out;
+}
+
+//! Quantile q ∈ [0, 1] of the finite values, linear between order statistics (NaN when there are none).
+double quantile(std::vector<double> v, double q) {
+  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
+  if (v.empty()) return kNaN;
+  std::sort(v.begin(), v.end());
+  const double pos = q * double(v.size() - 1);
+  const std::size_t lo = std::size_t(std::floor(pos)), hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
+}
+
+//! The noise-calibrated cues of a bone and its evidence sites, in two rounds. Round 0: the cues' noise from
+//! every vertex, the candidate patches (vertices with evidence ≥ site_evidence and z_g ≥ site_min_loss_z,
+//! area ≥ min_site_area_mm2); the background = the vertices farther than noise_exclusion_mm from all of them.
+//! Round 1: the noise from the background, the candidate patches again, and the sites = those whose peak
+//! evidence reaches site_peak_factor × the site_noise_quantile of the evidence over the background.
+void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& loss,
+                        const std::vector<double>& tex, const std::vector<float>& paper_score,
+                        const FollowupOptions& o) {
+  const std::size_t n = fu.num_vertices();
+  std::vector<double> zg(n, kNaN), zt(n, kNaN);
+  std::vector<float> ev(n, kNaNf);
+  std::vector<std::uint8_t> cand(n, 0), background(n, 1);
+  std::vector<int> site_of(n, 0);
+  for (int round = 0; round < 2; ++round) {
+    std::vector<double> l, t;
+    for (VertexIndex v : fu.vertices()) {
+      const std::size_t i = std::size_t(v);
+      if (!background[i]) continue;
+      l.push_back(loss[i]);
+      t.push_back(tex[i]);
+    }
+    if (l.size() < n / 4) break;  // most of the bone changed: keep the estimate from every vertex
+    b.loss_noise = robust_noise(l, o.min_loss_sigma_mm);
+    bool any_tex = false;
+    for (double x : t) any_tex = any_tex || std::isfinite(x);
+    b.texture_noise = any_tex ? robust_noise(t, o.min_texture_sigma) : CueNoise{};
+    b.max_evidence = 0;
+    for (VertexIndex v : fu.vertices()) {
+      const std::size_t i = std::size_t(v);
+      zg[i] = (loss[i] - b.loss_noise.median) / b.loss_noise.sigma;
+      zt[i] =
+          std::isfinite(tex[i]) && any_tex ? (tex[i] - b.texture_noise.median) / b.texture_noise.sigma : kNaN;
+      const double e = loss_evidence(zg[i], zt[i], o.evidence_gate_z);
+      ev[i] = float(e);
+      b.max_evidence = std::max(b.max_evidence, e);
+      cand[i] = e >= o.site_evidence && zg[i] >= o.site_min_loss_z;
+    }
+    FollowupBone patches;
+    find_sites(patches, fu, ev, cand, -std::numeric_limits<double>::infinity(), o, &site_of);
+    if (round == 0) {
+      const std::vector<std::uint8_t> near = near_marked(fu, site_of, o.noise_exclusion_mm);
+      for (std::size_t i = 0; i < n; ++i) background[i] = !near[i];
+    }
+  }
+  std::vector<double> e_bg;
+  for (VertexIndex v : fu.vertices())
+    if (background[std::size_t(v)]) e_bg.push_back(ev[std::size_t(v)]);
+  if (e_bg.size() < n / 4)
+    for (VertexIndex v : fu.vertices()) e_bg.push_back(ev[std::size_t(v)]);
+  b.evidence_noise_quantile = quantile(e_bg, o.site_noise_quantile);
+  b.site_peak_threshold = std::max(o.site_evidence, o.site_peak_factor * b.evidence_noise_quantile);
+  if (o.site_score == SiteScore::Evidence) {
+    find_sites(b, fu, ev, cand, b.site_peak_threshold, o, &site_of);
+    // Each site keeps only its vertices with evidence ≥ site_extent_fraction × its peak: two erosions joined
+    // by a band of registration residue come apart, each part that still reaches the threshold a site.
+    std::vector<std::uint8_t> core(n, 0);
+    for (VertexIndex v : fu.vertices()) {
+      const std::size_t i = std::size_t(v);
+      if (site_of[i] > 0)
+        core[i] = ev[i] >= o.site_extent_fraction * b.sites[std::size_t(site_of[i] - 1)].max_score;
+    }
+    find_sites(b, fu, ev, core, b.site_peak_threshold, o, &site_of);
+  } else {
+    std::vector<std::uint8_t> c(n, 0);
+    for (std::size_t i = 0; i < n; ++i) c[i] = paper_score[i] >= o.site_threshold;
+    find_sites(b, fu, paper_score, c, -std::numeric_limits<double>::infinity(), o, &site_of);
+  }
+  auto pzg = fu.add_property_map<VertexIndex, float>(prop::geom_z, kNaNf).first;
+  auto pzt = fu.add_property_map<VertexIndex, float>(prop::tex_change_z, kNaNf).first;
+  auto pev = fu.add_property_map<VertexIndex, float>(prop::followup_evidence, kNaNf).first;
+  auto pst = fu.add_property_map<VertexIndex, int>(prop::followup_site, 0).first;
+  for (VertexIndex v : fu.vertices()) {
+    const std::size_t i = std::size_t(v);
+    pzg[v] = float(zg[i]);
+    pzt[v] = float(zt[i]);
+    pev[v] = ev[i];
+    pst[v] = site_of[i];
+  }
 }
 
 void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels, const ImageVolume& fu_img,
@@ -186,14 +342,37 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
     td[v] = float(t);
     pr[v] = float(g * t);
     for (std::size_t k = 0; k < eps.size(); ++k) eps[k][v] = float(t + o.epsilons[k] * g);
-    score[i] = o.site_score == SiteScore::Product ? float(g * t) : float(t + o.site_epsilon * g);
+    score[i] = o.site_score == SiteScore::Epsilon ? float(t + o.site_epsilon * g) : float(g * t);
     sum += t;
     ++valid;
     b.max_tex_diff = std::max(b.max_tex_diff, t);
   }
   b.mean_tex_diff = valid ? sum / double(valid) : std::numeric_limits<double>::quiet_NaN();
   if (!valid) b.max_tex_diff = std::numeric_limits<double>::quiet_NaN();
-  find_sites(b, fu, score, o);
+
+  // Texture change (the evidence's texture cue), noise-calibrated cues, evidence, sites.
+  const std::size_t nv = fu.num_vertices();
+  std::vector<double> tex(nv, kNaN), loss(nv, kNaN);
+  const auto dist = fu.property_map<VertexIndex, float>(prop::dist_followup_mm).first;
+  if (o.texture_change == TextureChange::Profile) {
+    TextureChangeOptions to = o.profile;
+    const bool fitted = b.intensity_refined && o.intensity.fit_intensity_map;
+    to.followup_scale = fitted ? b.intensity.gain : h_scale;
+    to.followup_offset = fitted ? b.intensity.offset : h_offset;
+    tex = texture_change(fu, b.label, b.transform, base_img, base_labels, fu_img, fu_labels, to).change;
+  } else {
+    for (VertexIndex v : fu.vertices())
+      tex[std::size_t(v)] =
+          o.texture_change == TextureChange::Signed ? double(td[v]) : std::abs(double(td[v]));
+  }
+  auto tc = fu.add_property_map<VertexIndex, float>(prop::tex_change, kNaNf).first;
+  for (VertexIndex v : fu.vertices()) {
+    const std::size_t i = std::size_t(v);
+    tc[v] = float(tex[i]);
+    loss[i] = -double(dist[v]);
+    b.tex_change_missing += std::isfinite(tex[i]) ? 0 : 1;
+  }
+  evidence_and_sites(b, fu, loss, tex, score, o);
   for (const auto& s : b.sites) b.eroded_volume_mm3 += s.volume_mm3;
   b.eroded_percent = b.baseline_surface.volume_mm3 > 0 ? 100.0 * b.eroded_volume_mm3 / b.baseline_surface.volume_mm3 : 0;
   b.ramris_estimate = ramris_step(b.eroded_percent);
@@ -203,6 +382,57 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
 }  // namespace
 
 const char* to_string(FollowupTexture t) { return t == FollowupTexture::External ? "external" : "normal"; }
+
+const char* to_string(TextureChange t) {
+  switch (t) {
+    case TextureChange::Profile:
+      return "profile";
+    case TextureChange::Absolute:
+      return "absolute";
+    case TextureChange::Signed:
+      return "signed";
+  }
+  return "?";
+}
+
+const char* to_string(SiteScore s) {
+  switch (s) {
+    case SiteScore::Evidence:
+      return "evidence";
+    case SiteScore::Product:
+      return "product";
+    case SiteScore::Epsilon:
+      return "epsilon";
+  }
+  return "?";
+}
+
+double loss_evidence(double zg, double zt, double gate_z) {
+  if (!std::isfinite(zg)) return kNaN;
+  const double t = std::isfinite(zt) ? std::max(0.0, zt) : 0.0;
+  const double gate = 0.5 * std::erfc(-(zg - gate_z) / std::sqrt(2.0));  // Φ(zg − gate_z)
+  return std::max(0.0, zg) + gate * t;
+}
+
+CueNoise robust_noise(const std::vector<double>& values, double min_sigma) {
+  std::vector<double> v;
+  for (double x : values)
+    if (std::isfinite(x)) v.push_back(x);
+  if (v.empty()) throw InvalidInput("robust_noise: no finite value");
+  auto median = [](std::vector<double>& a) {
+    const std::size_t h = a.size() / 2;
+    std::nth_element(a.begin(), a.begin() + std::ptrdiff_t(h), a.end());
+    const double hi = a[h];
+    if (a.size() % 2) return hi;
+    return 0.5 * (hi + *std::max_element(a.begin(), a.begin() + std::ptrdiff_t(h)));
+  };
+  CueNoise r;
+  r.vertices = std::int64_t(v.size());
+  r.median = median(v);
+  for (double& x : v) x = std::abs(x - r.median);
+  r.sigma = std::max(1.4826 * median(v), min_sigma);
+  return r;
+}
 
 int ramris_step(double p) {
   if (!(p > 0)) return 0;
@@ -242,6 +472,17 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     throw InvalidInput("follow-up: site_threshold must lie in (-2, 3), min_site_area_mm2 >= 0, search_radius_mm > 0");
   for (double e : o.epsilons)
     if (!std::isfinite(e) || e < 0) throw InvalidInput("follow-up: every epsilon must be finite and >= 0");
+  if (!(o.site_noise_quantile >= 0 && o.site_noise_quantile <= 1) || !(o.site_peak_factor >= 0) ||
+      !std::isfinite(o.site_peak_factor))
+    throw InvalidInput(
+        "follow-up: site_noise_quantile must lie in [0, 1] and site_peak_factor be finite and >= 0");
+  if (!(o.site_extent_fraction >= 0 && o.site_extent_fraction < 1))
+    throw InvalidInput("follow-up: site_extent_fraction must lie in [0, 1)");
+  if (!(o.min_loss_sigma_mm > 0) || !(o.min_texture_sigma > 0) || !std::isfinite(o.site_evidence) ||
+      !std::isfinite(o.site_min_loss_z) || !std::isfinite(o.evidence_gate_z) || !(o.noise_exclusion_mm >= 0))
+    throw InvalidInput(
+        "follow-up: min_loss_sigma_mm and min_texture_sigma must be > 0, site_evidence, site_min_loss_z and "
+        "evidence_gate_z finite, noise_exclusion_mm >= 0");
   require_unit_range(baseline_image, "baseline");
   require_unit_range(followup_image, "follow-up");
 

@@ -55,23 +55,45 @@ def auc(scores, truth):
     return float((ranks[t].sum() - npos * (npos + 1) / 2.0) / (npos * nneg))
 
 
-def simulate_case(work, subject, seed, spacing, contrasts, sim_args):
+def simulate_case(work, subject, seed, spacing, sim_args):
+    """A simulated case: (case dir, spacing tag, truth, {contrast: (baseline image, follow-up image)}, labels)."""
     tag = "iso" if spacing == [0.4, 0.4, 0.4] else "x".join(f"{s:g}" for s in spacing)
-    d = os.path.join(work, f"{subject}_s{seed}_{tag}")
+    d = os.path.join(work, f"{subject}_s{seed}_{tag}" + ("_" + "_".join(a.lstrip("-") for a in sim_args)
+                                                         if sim_args else ""))
     if not os.path.exists(os.path.join(d, "truth.json")):
         cmd = [sys.executable, os.path.join(HERE, "simulate.py"), "--subject", subject, "--seed", str(seed), "--out", d,
-               "--spacing", *[str(s) for s in spacing], "--contrasts", ",".join(contrasts), "--quiet"] + sim_args
+               "--spacing", *[str(s) for s in spacing], "--quiet"] + sim_args
         subprocess.run(cmd, check=True)
-    return d, tag
+    truth = json.load(open(os.path.join(d, "truth.json")))
+    images = {c: (os.path.join(d, c, "baseline_image.nii.gz"), os.path.join(d, c, "followup_image.nii.gz"))
+              for c in truth["contrasts"]}
+    labels = (os.path.join(d, "baseline_labels.nii.gz"), os.path.join(d, "followup_labels.nii.gz"))
+    return d, tag, truth, images, labels
 
 
-def run_followup(args, case_dir, contrast, out):
+def phantom_case(work, osteomap, seed):
+    """osteomap's own wrist phantom (T1-like, 0.4 × 0.4 × 0.8 mm), its truth in the simulator's form: erosion
+    sites (not the healing one) with their ball centres and radii; bones without an erosion are clean."""
+    d = os.path.join(work, f"phantom_s{seed}")
+    if not os.path.exists(os.path.join(d, "wrist_phantom.json")):
+        subprocess.run([osteomap, "--quiet", "phantom", "wrist", "--seed", str(seed), "--out", d], check=True,
+                       stdout=subprocess.DEVNULL)
+    w = json.load(open(os.path.join(d, "wrist_phantom.json")))
+    sites = [dict(bone=s["bone"], ball_centre_mm=s["ball_centre_mm"], radius_mm=s["radius_mm"],
+                  depth_mm=s["depth_mm"], kind="erosion") for s in w["sites"] if not s["healing"]]
+    eroded = sorted({s["bone"] for s in sites})
+    truth = dict(bones=[dict(label=b["label"], name=b["name"], eroded=b["label"] in eroded) for b in w["bones"]],
+                 sites=sites, eroded_bones=eroded, clean_bones=[b["label"] for b in w["bones"] if b["label"] not in eroded])
+    images = {"t1": (os.path.join(d, "baseline_image.nii.gz"), os.path.join(d, "followup_image.nii.gz"))}
+    labels = (os.path.join(d, "baseline_labels.nii.gz"), os.path.join(d, "followup_labels.nii.gz"))
+    return d, "0.4x0.4x0.8", truth, images, labels
+
+
+def run_followup(args, images, labels, out):
     if os.path.exists(os.path.join(out, "sites.csv")) and not args.rerun:
         return 0.0
-    inputs = ["--baseline-image", os.path.join(case_dir, contrast, "baseline_image.nii.gz"),
-              "--baseline-labels", os.path.join(case_dir, "baseline_labels.nii.gz"),
-              "--followup-image", os.path.join(case_dir, contrast, "followup_image.nii.gz"),
-              "--followup-labels", os.path.join(case_dir, "followup_labels.nii.gz"), "--out", out]
+    inputs = ["--baseline-image", images[0], "--baseline-labels", labels[0], "--followup-image", images[1],
+              "--followup-labels", labels[1], "--out", out]
     if args.runner == "cli":
         cmd = [args.osteomap, "--quiet", "--threads", str(args.threads), "followup", *inputs, "--format", "ply",
                "--convention", "wrist"]
@@ -95,8 +117,8 @@ def read_sites(out):
     return sites
 
 
-def mesh_path(out, label):
-    for stem in (WRIST_STEMS.get(label, ""), f"label_{label}", str(label)):
+def mesh_path(out, label, name=""):
+    for stem in (WRIST_STEMS.get(label, ""), name.lower(), f"label_{label}", str(label)):
         p = os.path.join(out, "meshes", stem + ".ply")
         if stem and os.path.exists(p):
             return p
@@ -113,7 +135,7 @@ def evaluate_case(args, truth, out, score_names):
     for b in truth["bones"]:
         if not b["eroded"]:
             continue
-        raw, _ = plyio.read_ply(mesh_path(out, b["label"]))
+        raw, _ = plyio.read_ply(mesh_path(out, b["label"], b["name"]))
         # The PLY writer drops the "v:" of property names; put it back so names match property_names.h.
         props = {(k if k in "xyz" else "v:" + k): v for k, v in raw.items()}
         P = np.stack([props["x"], props["y"], props["z"]], axis=1).astype(float)
@@ -166,9 +188,13 @@ def main(argv=None):
     p.add_argument("--tag", default="", help="name of this configuration (output folder); default from --extra")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--scores", default=",".join(DEFAULT_SCORES), help="properties to score; 'all' = every v: one")
+    p.add_argument("--single-cues", default="v:geom_norm,v:geom_z,v:tex_diff,v:tex_change",
+                   help="the single cues the site score is compared with")
+    p.add_argument("--site-score-property", default="v:followup_evidence")
     p.add_argument("--tol-in", type=float, default=0.0, help="eroded: within r + this of a ball centre, mm")
     p.add_argument("--tol-out", type=float, default=0.0, help="unchanged: farther than r + this, mm")
     p.add_argument("--match-mm", type=float, default=1.0)
+    p.add_argument("--phantom-seeds", default="", help="also osteomap's wrist phantom at these seeds (T1 only)")
     p.add_argument("--sim-args", default="", help="more arguments for simulate.py")
     p.add_argument("--rerun", action="store_true", help="run osteomap again even when its outputs exist")
     p.add_argument("--json", help="write every figure here")
@@ -178,24 +204,34 @@ def main(argv=None):
     contrasts = args.contrasts.split(",")
     tag = args.tag or (args.runner + ("_" + "_".join(x.lstrip("-") for x in args.extra.split()) if args.extra else ""))
     results = []
-    for spacing_s in args.spacings.split(";"):
+    cases = []
+    for spacing_s in [x for x in args.spacings.split(";") if x]:
         spacing = [float(x) for x in spacing_s.split(",")]
-        for subject in args.subjects.split(","):
-            for seed in [int(x) for x in args.seeds.split(",")]:
-                case_dir, stag = simulate_case(args.work, subject, seed, spacing, ["t1", "stir", "ct"],
-                                               args.sim_args.split())
-                truth = json.load(open(os.path.join(case_dir, "truth.json")))
-                for c in contrasts:
-                    out = os.path.join(case_dir, "runs", tag, c)
-                    secs = run_followup(args, case_dir, c, out)
-                    r = evaluate_case(args, truth, out, score_names)
-                    r.update(subject=subject, seed=seed, spacing=stag, contrast=c, seconds=secs)
-                    results.append(r)
-                    a = r["auc"]
-                    print(f"{subject:8s} s{seed:<2d} {stag:11s} {c:5s} " +
-                          " ".join(f"{k.replace('v:', '')}={a[k]:.3f}" for k in (score_names or sorted(a)) if k in a) +
-                          f"  sites {r['found']}/{r['found'] + r['missed']} false {r['false_sites']}"
-                          f" false_bones {r['false_bones']}", flush=True)
+        for subject in [x for x in args.subjects.split(",") if x]:
+            for seed in [int(x) for x in args.seeds.split(",") if x]:
+                cases.append((subject, seed) + simulate_case(args.work, subject, seed, spacing, args.sim_args.split()))
+    for seed in [int(x) for x in args.phantom_seeds.split(",") if x]:
+        cases.append(("phantom", seed) + phantom_case(args.work, args.osteomap, seed))
+    for subject, seed, case_dir, stag, truth, images, labels in cases:
+        for c in contrasts:
+            if c not in images:
+                continue
+            out = os.path.join(case_dir, "runs", tag, c)
+            secs = run_followup(args, images[c], labels, out)
+            r = evaluate_case(args, truth, out, score_names)
+            r.update(subject=subject, seed=seed, spacing=stag, contrast=c, seconds=secs)
+            results.append(r)
+            a = r["auc"]
+            singles = [a[k] for k in args.single_cues.split(",") if k in a]
+            best = max(singles) if singles else float("nan")
+            site_auc = a.get(args.site_score_property, float("nan"))
+            r["best_single"] = best
+            r["bar"] = bool(site_auc >= 0.95 and site_auc >= best and not r["false_bones"] and not r["missed"])
+            print(f"{subject:8s} s{seed:<2d} {stag:11s} {c:5s} " +
+                  " ".join(f"{k.replace('v:', '')}={a[k]:.4f}" for k in (score_names or sorted(a)) if k in a) +
+                  f"  sites {r['found']}/{r['found'] + r['missed']} false {r['false_sites']}"
+                  f" false_bones {r['false_bones']} best_single {best:.4f} bar {'met' if r['bar'] else 'NOT met'}",
+                  flush=True)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(dict(config=vars(args), results=results), f, indent=1, default=float)

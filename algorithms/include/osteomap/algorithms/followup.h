@@ -24,14 +24,34 @@
 //!    bone: outside it the baseline shows bone (bright marrow on T1) and the follow-up pannus (dark), so the
 //!    difference is positive. Optional harmonisation maps the follow-up intensities linearly so that their
 //!    5th and 95th percentiles (over voxels within 10 mm of any bone) equal the baseline's;
-//! 4. **integration**: `v:followup_product` = geom_norm × tex_diff and `v:followup_eps_<ε>` = tex_diff +
-//!    ε·geom_norm for each ε (default 1, 0.5, 0.2 as in the paper; <ε> printed with %g);
-//! 5. **erosion sites**: the connected patches (edge-connected vertices) of the follow-up surface whose score
-//!    (site_score, default the product) is ≥ site_threshold (default 0.1: e.g. 0.5 mm of loss with an
-//!    intensity drop of 0.4, while registration residue (≤ 0.1 mm → 0.05) times noise (≈ 0.03) stays
-//!    below 0.002), with area ≥ min_site_area_mm2 (default 1 mm²). Per site: area mm², maximum depth mm
-//!    (max −d), area-weighted centroid, mean and maximum score, and the volume between the surfaces over the
-//!    patch, ∫ max(0, −d) dA;
+//!    **texture change** `v:tex_change` (texture_change option): by default the change of the baseline
+//!    bone's own grey levels along each vertex's normal (texture_change.h), whose size carries the erosion
+//!    whatever the contrast (the sign of tex_diff flips between sequences and, on T1, with the erosion's
+//!    depth against the dark cortex); or |tex_diff|, or tex_diff itself. Its follow-up intensities are
+//!    mapped by the bone's fitted gain and offset when the refinement fitted them, else by the harmonisation;
+//! 4. **integration**: the paper's `v:followup_product` = geom_norm × tex_diff and `v:followup_eps_<ε>` =
+//!    tex_diff + ε·geom_norm for each ε (default 1, 0.5, 0.2; <ε> printed with %g); and the evidence of bone
+//!    loss in units of each cue's own noise on this bone: with the loss ℓ = −v:dist_followup_mm and the
+//!    texture change c, z_g = (ℓ − median ℓ)/σ_ℓ (`v:geom_z`) and z_t = (c − median c)/σ_c (`v:tex_change_z`;
+//!    NaN where c is missing), σ = 1.4826 × the median absolute deviation (floored at min_loss_sigma_mm,
+//!    min_texture_sigma), medians and deviations over the bone's background (below); then
+//!    `v:followup_evidence` = loss_evidence(z_g, z_t) = max(0, z_g) + Φ(z_g − evidence_gate_z)·max(0, z_t),
+//!    Φ the standard normal distribution: the texture counts in proportion to how sure the geometry is that
+//!    bone was lost (half at evidence_gate_z = 1 noise unit of loss), so a change of grey levels without
+//!    loss (healing, oedema) is not read as erosion;
+//! 5. **erosion sites**: connected patches (edge-connected vertices) of the follow-up surface, of area ≥
+//!    min_site_area_mm2 (default 1 mm²). Rule (site_score): Evidence (default): the candidate patches, of
+//!    vertices with evidence ≥ site_evidence and z_g ≥ site_min_loss_z (bone was lost), whose peak evidence
+//!    reaches site_peak_factor × the site_noise_quantile of the evidence over the bone's background — a
+//!    threshold from this bone's own noise tail, which surfaces from masks and registration residue make
+//!    heavier than Gaussian and different from bone to bone. The background: the vertices farther than
+//!    noise_exclusion_mm from every candidate patch found with the noise of all vertices (a first round);
+//!    the noise is then estimated again on it. A site keeps its vertices with evidence ≥
+//!    site_extent_fraction × its peak (each part that still reaches the threshold a site of its own, so two
+//!    erosions joined by a band of registration residue come apart). Product or Epsilon (the paper's
+//!    scores): score ≥ site_threshold (0.1: e.g. 0.5 mm of loss with an intensity drop of 0.4). Per site:
+//!    area mm², maximum depth mm (max −d), area-weighted centroid, mean and maximum score, and the volume
+//!    between the surfaces over the patch, ∫ max(0, −d) dA; `v:followup_site` = its id (0 = none);
 //! 6. **RAMRIS-style estimate (an estimate, not a reading)**: the eroded volume Σ site volumes relative to the
 //!    baseline bone volume, in RAMRIS erosion steps of 10 % (0: none; 1: up to 10 %; … 10: over 90 %).
 //! Results do not depend on the number of threads.
@@ -45,6 +65,7 @@
 #include "osteomap/algorithms/register_intensity.h"
 #include "osteomap/algorithms/register_rigid.h"
 #include "osteomap/algorithms/surface_distance.h"
+#include "osteomap/algorithms/texture_change.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
@@ -53,7 +74,14 @@ namespace osteomap {
 enum class FollowupTexture { External, NormalProfile };
 const char* to_string(FollowupTexture t);  //!< "external", "normal"
 
-enum class SiteScore { Product, Epsilon };
+//! What `v:tex_change` holds (the texture cue of the evidence): the profile change of the baseline bone's
+//! voxels (texture_change.h), |tex_diff|, or tex_diff.
+enum class TextureChange { Profile, Absolute, Signed };
+const char* to_string(TextureChange t);  //!< "profile", "absolute", "signed"
+
+//! Which score finds erosion sites (file comment, step 5).
+enum class SiteScore { Evidence, Product, Epsilon };
+const char* to_string(SiteScore s);  //!< "evidence", "product", "epsilon"
 
 struct FollowupOptions {
   static RigidRegistrationOptions default_registration() {
@@ -91,9 +119,20 @@ struct FollowupOptions {
   double search_radius_mm = 5.0;         //!< nearest outside voxel within this distance
   bool harmonise = false;                //!< linear p5/p95 match of the follow-up to the baseline
   std::vector<double> epsilons{1.0, 0.5, 0.2};
-  SiteScore site_score = SiteScore::Product;
+  TextureChange texture_change = TextureChange::Profile;  //!< what `v:tex_change` holds
+  TextureChangeOptions profile;          //!< for Profile; its follow-up map is set per bone (file comment)
+  double noise_exclusion_mm = 3.0;       //!< the background: vertices farther than this from candidate patches
+  double min_loss_sigma_mm = 0.02;       //!< floor of σ_ℓ, mm (> 0)
+  double min_texture_sigma = 0.005;      //!< floor of σ_c, intensity units (> 0)
+  double evidence_gate_z = 1.0;          //!< the texture counts with weight Φ(z_g − this)
+  SiteScore site_score = SiteScore::Evidence;
+  double site_evidence = 6.0;            //!< Evidence: a site vertex's evidence, noise units
+  double site_min_loss_z = 2.0;          //!< Evidence: and its loss z_g (bone was lost beyond the noise)
+  double site_noise_quantile = 0.99;     //!< Evidence: quantile of the evidence over the background …
+  double site_peak_factor = 6.0;         //!< … times this: the peak evidence a site reaches
+  double site_extent_fraction = 0.1;     //!< Evidence: a site's vertices reach this share of its peak
   double site_epsilon = 1.0;             //!< the ε whose score finds sites when site_score == Epsilon
-  double site_threshold = 0.1;
+  double site_threshold = 0.1;           //!< Product, Epsilon: a site vertex's score
   double min_site_area_mm2 = 1.0;
 };
 
@@ -106,6 +145,13 @@ struct ErosionSite {
   Vec3 centroid_mm = Vec3::Zero();  //!< area-weighted, follow-up world
   double mean_score = 0.0, max_score = 0.0;
   std::int64_t vertices = 0;
+};
+
+//! Noise of one per-vertex cue on one bone: robust location and scale over the vertices used.
+struct CueNoise {
+  double median = 0.0;
+  double sigma = 0.0;         //!< 1.4826 × median absolute deviation, floored (FollowupOptions)
+  std::int64_t vertices = 0;  //!< vertices used (with a finite value, away from first-pass sites)
 };
 
 struct FollowupBone {
@@ -124,6 +170,12 @@ struct FollowupBone {
   double harmonise_scale = 1.0, harmonise_offset = 0.0;  //!< follow-up intensity ↦ scale·x + offset
   double mean_tex_diff = 0.0, max_tex_diff = 0.0;  //!< over vertices with a value
   std::int64_t texture_missing = 0;                //!< vertices without an outside voxel in either exam
+  std::int64_t tex_change_missing = 0;             //!< vertices without a `v:tex_change`
+  CueNoise loss_noise;                             //!< of the loss −v:dist_followup_mm, mm
+  CueNoise texture_noise;                          //!< of v:tex_change
+  double max_evidence = 0.0;                       //!< max of v:followup_evidence, noise units
+  double evidence_noise_quantile = 0.0;  //!< site_noise_quantile of the evidence over the background
+  double site_peak_threshold = 0.0;      //!< the peak evidence a site had to reach on this bone
   std::vector<ErosionSite> sites;
   double eroded_volume_mm3 = 0.0;
   double eroded_percent = 0.0;  //!< of the baseline bone volume
@@ -145,6 +197,14 @@ struct FollowupResult {
 FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
                                 const FollowupOptions& options = {});
+
+//! Evidence of bone loss at a vertex from its noise-normalised loss z_g and texture change z_t (NaN: none):
+//! max(0, z_g) + Φ(z_g − gate_z)·max(0, z_t) (file comment, step 4); NaN when z_g is not finite.
+double loss_evidence(double z_geometry, double z_texture, double gate_z = 0.0);
+
+//! Median and 1.4826 × median absolute deviation of the finite values (the median of an even count: the mean
+//! of the two middle values), sigma floored at min_sigma. \throw InvalidInput when no value is finite.
+CueNoise robust_noise(const std::vector<double>& values, double min_sigma = 0.0);
 
 //! RAMRIS erosion step of an eroded share of the bone volume (percent): 0 for ≤ 0, else ⌈p/10⌉ capped at 10.
 int ramris_step(double eroded_percent);

@@ -37,5 +37,10 @@ inline constexpr const char* intensity_followup = "v:intensity_followup";  //!< 
 inline constexpr const char* tex_diff = "v:tex_diff";                  //!< baseline − follow-up, [-1,1]
 inline constexpr const char* followup_product = "v:followup_product";  //!< geom_norm × tex_diff
 inline constexpr const char* followup_eps_prefix = "v:followup_eps_";  //!< + ε, e.g. "v:followup_eps_0.5"
+inline constexpr const char* tex_change = "v:tex_change";              //!< texture change (followup.h)
+inline constexpr const char* geom_z = "v:geom_z";                      //!< bone loss in noise units
+inline constexpr const char* tex_change_z = "v:tex_change_z";          //!< texture change in noise units
+inline constexpr const char* followup_evidence = "v:followup_evidence";  //!< evidence of loss, noise units
+inline constexpr const char* followup_site = "v:followup_site";        //!< erosion site id (int), 0 = none
 
 }  // namespace osteomap::prop
