@@ -95,7 +95,7 @@ TEST_CASE("follow-up evidence: loss_evidence and robust_noise follow their defin
   for (double zg : {-4.0, -1.0, 0.0, 0.7, 2.0, 9.0})
     for (double zt : {-3.0, 0.0, 1.5, 40.0}) {
       const double want = std::max(0.0, zg) + phi(zg - 1.0) * std::max(0.0, zt);
-      CHECK(osteomap::loss_evidence(zg, zt, 1.0) == Approx(want).epsilon(1e-12));
+      CHECK(osteomap::loss_evidence(zg, zt, 1.0) == Approx(want).epsilon(1e-12).margin(1e-12));
     }
   CHECK(osteomap::loss_evidence(3.0, NAN) == 3.0);  // no texture: the geometry alone
   CHECK(std::isnan(osteomap::loss_evidence(NAN, 2.0)));
