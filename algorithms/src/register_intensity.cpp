@@ -10,7 +10,6 @@
 #include <Eigen/Eigenvalues>
 
 #include "internal/loops.h"
-#include "internal/smoothed_crop.h"
 #include "osteomap/core/errors.h"
 
 namespace osteomap {
@@ -18,8 +17,6 @@ namespace {
 
 using internal::for_each_index;
 using internal::format_number;
-using internal::Crop;
-using internal::smoothed_crop;
 
 using Vec8 = Eigen::Matrix<double, 8, 1>;
 using Mat8 = Eigen::Matrix<double, 8, 8>;
@@ -38,6 +35,85 @@ void check_options(const IntensityRefinementOptions& o) {
   if (!(o.degenerate_ratio >= 0 && o.degenerate_ratio < 1)) bad("degenerate ratio must be in [0, 1)");
   if (!std::isfinite(o.followup_scale) || !std::isfinite(o.followup_offset) || o.followup_scale == 0)
     bad("follow-up scale must be finite and non-zero, offset finite");
+}
+
+//! A Gaussian-smoothed crop [lo, lo + n) of an image (voxels beyond the grid replicate its border).
+struct Crop {
+  Index3 lo{}, n{};
+  std::vector<float> v;
+  float at(std::int64_t i, std::int64_t j, std::int64_t k) const { return v[std::size_t(i + n[0] * (j + n[1] * k))]; }
+};
+
+std::vector<double> gaussian(double sigma) {
+  if (!(sigma > 0)) return {1.0};
+  const int r = int(std::ceil(3.0 * sigma));
+  std::vector<double> w(std::size_t(2 * r + 1));
+  double sum = 0;
+  for (int t = -r; t <= r; ++t) sum += w[std::size_t(t + r)] = std::exp(-0.5 * t * t / (sigma * sigma));
+  for (double& x : w) x /= sum;
+  return w;
+}
+
+//! Smoothed values of `im` (σ per grid axis, voxels) on the index box [lo, hi), clamped to the grid. The
+//! box is first grown by the kernel radius so that its values equal those of smoothing the whole image.
+Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigma_vox, bool parallel) {
+  const Index3& dims = im.grid.dims();
+  std::vector<double> ws[3];
+  std::int64_t rs[3];
+  for (int d = 0; d < 3; ++d) {
+    ws[d] = gaussian(sigma_vox[d]);
+    rs[d] = std::int64_t(ws[d].size() / 2);
+  }
+  Crop out;
+  Index3 elo{}, en{};
+  for (int d = 0; d < 3; ++d) {
+    const std::int64_t r = rs[d];
+    lo[d] = std::clamp<std::int64_t>(lo[d], 0, dims[d] - 1);
+    hi[d] = std::clamp<std::int64_t>(hi[d], lo[d] + 1, dims[d]);
+    elo[d] = std::max<std::int64_t>(0, lo[d] - r);
+    en[d] = std::min<std::int64_t>(dims[d], hi[d] + r) - elo[d];
+    out.lo[d] = lo[d];
+    out.n[d] = hi[d] - lo[d];
+  }
+  std::vector<float> a(std::size_t(en[0] * en[1] * en[2])), b(a.size());
+  for_each_index(std::size_t(en[1] * en[2]), parallel, [&](std::size_t jk) {
+    const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
+    const float* src = &im.data[std::size_t(im.grid.linear_index(elo[0], elo[1] + j, elo[2] + k))];
+    float* dst = &a[std::size_t(en[0] * std::int64_t(jk))];
+    std::copy(src, src + en[0], dst);
+  }, 512);
+  // One axis at a time; beyond the *grid* the border value is replicated, beyond the extended box (which
+  // only happens more than r voxels away from the requested box) as well, which the requested box never sees.
+  for (int axis = 0; axis < 3; ++axis) {
+    const std::int64_t r = rs[axis];
+    const std::vector<double>& w = ws[axis];
+    if (r == 0) continue;
+    const std::int64_t stride = axis == 0 ? 1 : axis == 1 ? en[0] : en[0] * en[1];
+    const std::int64_t len = en[axis];
+    const std::int64_t lines = en[0] * en[1] * en[2] / len;
+    for_each_index(std::size_t(lines), parallel, [&](std::size_t line) {
+      std::int64_t base;
+      if (axis == 0) base = std::int64_t(line) * en[0];
+      else if (axis == 1) base = std::int64_t(line) % en[0] + (std::int64_t(line) / en[0]) * en[0] * en[1];
+      else base = std::int64_t(line);
+      for (std::int64_t t = 0; t < len; ++t) {
+        double acc = 0;
+        for (std::int64_t u = -r; u <= r; ++u) {
+          const std::int64_t s = std::clamp<std::int64_t>(t + u, 0, len - 1);
+          acc += w[std::size_t(u + r)] * double(a[std::size_t(base + s * stride)]);
+        }
+        b[std::size_t(base + t * stride)] = float(acc);
+      }
+    }, 512);
+    a.swap(b);
+  }
+  out.v.resize(std::size_t(out.n[0] * out.n[1] * out.n[2]));
+  for (std::int64_t k = 0; k < out.n[2]; ++k)
+    for (std::int64_t j = 0; j < out.n[1]; ++j)
+      for (std::int64_t i = 0; i < out.n[0]; ++i)
+        out.v[std::size_t(i + out.n[0] * (j + out.n[1] * k))] =
+            a[std::size_t((lo[0] - elo[0] + i) + en[0] * ((lo[1] - elo[1] + j) + en[1] * (lo[2] - elo[2] + k)))];
+  return out;
 }
 
 //! Keys cubic convolution weights (a = −½) of the four samples at offsets −1, 0, 1, 2 from floor(x), for

@@ -148,10 +148,13 @@ def evaluate_case(args, truth, out, score_names):
         row = dict(label=b["label"], name=b["name"], positives=int(pos.sum()), negatives=int(neg.sum()))
         names = score_names or sorted(k for k in props if k.startswith("v:"))
         for k in names:
-            if k not in props:
+            # abs(v:name): the magnitude of a signed score (e.g. abs(v:tex_diff), TextureChange::Absolute)
+            inner = k[4:-1] if k.startswith("abs(") and k.endswith(")") else k
+            if inner not in props:
                 continue
-            row[k] = auc(props[k][keep], pos[keep])
-            pooled.setdefault(k, []).append(props[k][keep])
+            val = np.abs(props[inner]) if inner != k else props[k]
+            row[k] = auc(val[keep], pos[keep])
+            pooled.setdefault(k, []).append(val[keep])
         pooled_truth.append(pos[keep])
         per_bone.append(row)
     t = np.concatenate(pooled_truth)
@@ -187,7 +190,8 @@ def main(argv=None):
     p.add_argument("--extra", default="", help="more arguments for the runner (one string)")
     p.add_argument("--tag", default="", help="name of this configuration (output folder); default from --extra")
     p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--scores", default=",".join(DEFAULT_SCORES), help="properties to score; 'all' = every v: one")
+    p.add_argument("--scores", default=",".join(DEFAULT_SCORES),
+                   help="properties to score, abs(v:name) for a magnitude; 'all' = every v: one")
     p.add_argument("--single-cues", default="v:geom_norm,v:geom_z,v:tex_diff,v:tex_change",
                    help="the single cues the site score is compared with")
     p.add_argument("--site-score-property", default="v:followup_evidence")

@@ -8,7 +8,8 @@
 //                       evidence|product|epsilon]
 //                       [--site-evidence Z] [--site-min-loss-z Z] [--site-threshold S] [--min-site-area MM2]
 //                       [--site-peak-factor F] [--site-noise-quantile Q] [--site-extent-fraction F]
-//                       [--evidence-gate-z Z] [--noise-exclusion MM] [--profile-depth MIN,MAX]
+//                       [--site-epsilon E] [--evidence-gate-z Z] [--noise-exclusion MM] [--profile-depth
+//                       MIN,MAX]
 //                       [--profile-smoothing VOX] [--profile-margin MM] [--registration intensity|surface]
 //                       [--fit-intensity] [--harmonise]
 #include <cstdio>
@@ -87,6 +88,14 @@ int main(int argc, char** argv) {
       o.site_evidence = number(k, v);
     else if (k == "--site-min-loss-z")
       o.site_min_loss_z = number(k, v);
+    else if (k == "--site-peak-factor")
+      o.site_peak_factor = number(k, v);
+    else if (k == "--site-noise-quantile")
+      o.site_noise_quantile = number(k, v);
+    else if (k == "--site-extent-fraction")
+      o.site_extent_fraction = number(k, v);
+    else if (k == "--site-epsilon")
+      o.site_epsilon = number(k, v);
     else if (k == "--site-threshold")
       o.site_threshold = number(k, v);
     else if (k == "--min-site-area")

@@ -1,7 +1,10 @@
 #pragma once
-// Gaussian-smoothed crops of an image (register_intensity.cpp, texture_change.cpp): both images of a
+// Gaussian-smoothed crops of an image and their trilinear sampler (texture_change.cpp): both images of a
 // follow-up are smoothed before they are compared, which suppresses noise and the interpolation error of
-// thick slices.
+// thick slices. The smoothing is register_intensity.cpp's crop smoothing at 63da027, copied so that this
+// branch leaves register_intensity.cpp alone; main has since made internal/gaussian_smoothing.h the one
+// implementation (replicated border, double sums): on merging, smoothed_crop's three axis passes become
+// gaussian_smooth(a, en, sigma_vox, SmoothingBorder::Replicate, SmoothingSum::Double, parallel).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
