@@ -53,9 +53,9 @@ def main():
         print(f"| {name} | {r['contrast']} | {f(A.get('v:geom_norm'))} | {f(A.get('v:tex_diff'))} | "
               f"{f(A.get('abs(v:tex_diff)'))} | {f(A.get('v:tex_change'))} | {f(A.get('v:followup_product'))} | "
               f"{f(A.get('v:followup_eps_1'))} | {sites(b) if b else '–'} | **{f(ev)}** | {f(best)} | "
-              f"{ev - best:+.4f} | {sites(r)} | {'met' if ok_auc and ok_sites else 'not met'} |")
+              f"{ev - best:+.5f} | {sites(r)} | {'met' if ok_auc and ok_sites else 'not met'} |")
     print(f"\nRows: {len(after)}. Site score AUC ≥ 0.95 on {n_095}; ≥ the best single cue as well on {n_auc}"
-          + (f" (short by {min(shortfalls):.4f}–{max(shortfalls):.4f} on the other {len(shortfalls)})" if shortfalls
+          + (f" (short by {min(shortfalls):.5f}–{max(shortfalls):.5f} on the other {len(shortfalls)})" if shortfalls
              else "")
           + f"; every carved site found and no false bone on {n_sites}; the whole bar on {n_bar}.")
     tot = lambda rs, k: sum(r[k] for r in rs)
