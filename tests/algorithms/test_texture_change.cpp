@@ -201,7 +201,7 @@ TEST_CASE("texture_change: samples outside the baseline bone are not compared", 
   CHECK(worst < 2e-5);
 }
 
-TEST_CASE("texture_change: the same numbers on one thread; bad input", "[texture_change]") {
+TEST_CASE("texture_change: the same numbers on one thread, and bad input refused", "[texture_change]") {
   const Case c = make_case(0.03);
   TextureChangeOptions o;
   const auto two = osteomap::texture_change(c.mesh, 1, c.t, c.bi, c.bl, c.fi, c.fl, o);

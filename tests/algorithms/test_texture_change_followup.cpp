@@ -159,7 +159,9 @@ TEST_CASE("follow-up evidence: the texture change carries the erosions whatever 
 
 TEST_CASE("follow-up sites: every carved site, none on a clean bone, over phantom seeds",
           "[followup][evidence][slow]") {
-  for (std::uint64_t seed : {2u, 4u, 7u}) {
+  // Seed 4: the lowest AUC of seeds 1-10; seed 8: the largest noise peak relative to its bone's noise tail
+  // (bench/README, site rule calibration). Seed 1 is checked above (on 5 bones, both contrasts).
+  for (std::uint64_t seed : {4u, 8u}) {
     osteomap::WristPhantomOptions po;
     po.seed = seed;
     const WristPhantom ph = osteomap::make_wrist_phantom(po);
@@ -170,7 +172,8 @@ TEST_CASE("follow-up sites: every carved site, none on a clean bone, over phanto
   }
 }
 
-TEST_CASE("follow-up sites: the paper's product rule stays available; bad options", "[followup][evidence]") {
+TEST_CASE("follow-up sites: the paper's product rule stays available, and bad options are refused",
+          "[followup][evidence]") {
   const WristPhantom ph = osteomap::make_wrist_phantom();
   FollowupOptions o;
   o.only = {7};
