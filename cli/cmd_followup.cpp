@@ -26,6 +26,8 @@ void add_followup_command(CLI::App& app) {
   auto hausdorff = std::make_shared<std::string>(to_string(HausdorffMethod::VertexToSurface));
   auto conv = std::make_shared<std::string>("none");
   auto registration = std::make_shared<std::string>("intensity");
+  auto tex_change = std::make_shared<std::string>(to_string(TextureChange::Profile));
+  auto site_score = std::make_shared<std::string>(to_string(SiteScore::Evidence));
   auto* cmd = app.add_subcommand("followup", "Baseline vs follow-up exam: registration, bone change, erosion sites");
   cmd->footer(
       "Per bone (same label in both masks): rigid registration of the baseline surface onto the follow-up one\n"
@@ -33,11 +35,15 @@ void add_followup_command(CLI::App& app) {
       "bone's voxels (sub-voxel; --registration surface skips it), symmetric Hausdorff distance, signed distance of each\n"
       "follow-up vertex to the registered baseline (negative = bone lost), normalised to [0,1]; both images\n"
       "mapped onto the follow-up surface with the external criterion and their difference baseline - follow-up\n"
-      "in [-1,1]; product and texture + eps*geometry per vertex; erosion sites = connected patches whose score\n"
-      "passes --site-threshold. Images must hold intensities in [0,1] (--normalize percentile for raw MRI).\n"
-      "Writes DIR/bones.csv, DIR/sites.csv, DIR/summary.json, DIR/meshes/<bone>.ply|vtk (follow-up surface with\n"
-      "v:dist_followup_mm, v:geom_norm, v:intensity_baseline, v:intensity_followup, v:tex_diff,\n"
-      "v:followup_product, v:followup_eps_<eps>). World mm throughout.\n"
+      "in [-1,1]; product and texture + eps*geometry per vertex (the paper's scores); the change of the\n"
+      "baseline bone's own grey levels along each normal (--texture-change profile, whatever the contrast);\n"
+      "the evidence = loss z + gated texture z in noise units of the bone; erosion sites (--site-score evidence:\n"
+      "patches whose peak evidence passes --site-peak-factor x the bone's noise quantile; product|epsilon:\n"
+      "patches whose score passes --site-threshold). Images must hold intensities in [0,1] (--normalize\n"
+      "percentile for raw MRI). Writes DIR/bones.csv, DIR/sites.csv, DIR/summary.json,\n"
+      "DIR/meshes/<bone>.ply|vtk (follow-up surface with v:dist_followup_mm, v:geom_norm, v:intensity_baseline,\n"
+      "v:intensity_followup, v:tex_diff, v:tex_change, v:geom_z, v:tex_change_z, v:followup_evidence,\n"
+      "v:followup_site, v:followup_product, v:followup_eps_<eps>). World mm throughout.\n"
       "Example:\n"
       "  osteomap followup --baseline-image t1.nii.gz --baseline-labels t1_mask.nii.gz \\\n"
       "                    --followup-image t2.nii.gz --followup-labels t2_mask.nii.gz --out change\n");
@@ -81,14 +87,36 @@ void add_followup_command(CLI::App& app) {
   cmd->add_option("--normalize", job->normalize, "Intensity normalisation of both images first: none, minmax, percentile")
       ->check(CLI::IsMember({"none", "minmax", "percentile"}))
       ->default_val(job->normalize);
-  cmd->add_option("--site-threshold", job->options.site_threshold, "Score (geometry x texture) a site vertex reaches")
+  cmd->add_option("--texture-change", *tex_change,
+                  "What v:tex_change holds: profile (baseline bone's voxels along the normal), absolute or signed")
+      ->check(CLI::IsMember(enum_choices<TextureChange>()))
+      ->default_val(*tex_change);
+  cmd->add_option("--site-score", *site_score, "Score that finds sites: evidence (default), product or epsilon (the paper)")
+      ->check(CLI::IsMember(enum_choices<SiteScore>()))
+      ->default_val(*site_score);
+  cmd->add_option("--site-peak-factor", job->options.site_peak_factor,
+                  "Evidence: a site's peak reaches this x the bone's noise quantile of the evidence")
+      ->default_val(job->options.site_peak_factor);
+  cmd->add_option("--site-noise-quantile", job->options.site_noise_quantile,
+                  "Evidence: the quantile of the evidence over the bone's background")
+      ->default_val(job->options.site_noise_quantile);
+  cmd->add_option("--site-evidence", job->options.site_evidence, "Evidence: a site vertex's evidence, noise units")
+      ->default_val(job->options.site_evidence);
+  cmd->add_option("--site-epsilon", job->options.site_epsilon, "Epsilon: the eps whose score finds sites")
+      ->default_val(job->options.site_epsilon);
+  cmd->add_option("--site-threshold", job->options.site_threshold,
+                  "Product/epsilon site scores: the score a site vertex reaches")
       ->default_val(job->options.site_threshold);
   cmd->add_option("--min-site-area", job->options.min_site_area_mm2, "Smallest site area, mm2")
       ->default_val(job->options.min_site_area_mm2);
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
-  cmd->callback([job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration] {
+  cmd->callback([job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration, tex_change,
+                 site_score] {
     const std::map<std::string, std::string> flags{{"formats", "--format"},          {"epsilons", "--epsilon"},
+                                                   {"site_peak_factor", "--site-peak-factor"},
+                                                   {"site_noise_quantile", "--site-noise-quantile"},
+                                                   {"site_evidence", "--site-evidence"},
                                                    {"site_threshold", "--site-threshold"},
                                                    {"min_site_area_mm2", "--min-site-area"},
                                                    {"geometry.cap_mm", "--cap"},      {"search_radius_mm", "--radius"}};
@@ -117,6 +145,8 @@ void add_followup_command(CLI::App& app) {
       j.options.hausdorff.method = parse_enum<HausdorffMethod>(*hausdorff, "--hausdorff");
       j.options.intensity_refinement = *registration == "intensity";
       j.options.texture = parse_enum<FollowupTexture>(*texture, "--texture");
+      j.options.texture_change = parse_enum<TextureChange>(*tex_change, "--texture-change");
+      j.options.site_score = parse_enum<SiteScore>(*site_score, "--site-score");
       j.progress = progress_printer();
       const io::FollowupJobResult r = io::run_followup_job(j);
       print_followup_table(std::cout, r.result, j.convention);

@@ -16,7 +16,9 @@ target_compile_definitions(osteomap_tests PRIVATE
   OSTEOMAP_EXE="$<TARGET_FILE:osteomap>")
 add_dependencies(osteomap_tests osteomap)
 osteomap_warnings(osteomap_tests)
-catch_discover_tests(osteomap_tests)
+# Real-data tests print "skipped: real data … not found" (support.h) when ../shared/data is absent: ctest
+# reports them as skipped, not passed.
+catch_discover_tests(osteomap_tests PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: real data")
 
 # The installed package works for a user's project: cmake --install into a scratch prefix, then configure,
 # build and run tests/install/ against it (find_package(osteomap)). Slow (a CGAL translation unit): `ctest -LE slow`

@@ -62,6 +62,12 @@ ReportTable<const FollowupBone*> bone_table(LabelConvention conv,
       .add("mean_tex_diff", [](R b) { return real(b->mean_tex_diff, 4); })
       .add("max_tex_diff", [](R b) { return real(b->max_tex_diff, 4); })
       .add("texture_missing", [](R b) { return integer(b->texture_missing); })
+      .add("loss_noise_mm", [](R b) { return real(b->loss_noise.sigma, 4); })
+      .add("texture_noise", [](R b) { return real(b->texture_noise.sigma, 5); })
+      .add("max_evidence", [](R b) { return real(b->max_evidence, 3); })
+      .add("evidence_noise_quantile", [](R b) { return real(b->evidence_noise_quantile, 3); })
+      .add("site_peak_threshold", [](R b) { return real(b->site_peak_threshold, 3); })
+      .add("tex_change_missing", [](R b) { return integer(b->tex_change_missing); })
       .add("sites", [](R b) { return integer((long long)b->sites.size()); })
       .add("site_area_mm2", [](R b) { return real(site_area(*b), 2); })
       .add("eroded_volume_mm3", [](R b) { return real(b->eroded_volume_mm3, 2); })
@@ -127,6 +133,14 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
                         {"fit_intensity", fo.intensity.fit_intensity_map},
                         {"normalize", o.normalize},
                         {"site_score", to_string(fo.site_score)},
+                        {"texture_change", to_string(fo.texture_change)},
+                        {"site_evidence", fo.site_evidence},
+                        {"site_min_loss_z", fo.site_min_loss_z},
+                        {"site_noise_quantile", fo.site_noise_quantile},
+                        {"site_peak_factor", fo.site_peak_factor},
+                        {"site_extent_fraction", fo.site_extent_fraction},
+                        {"site_epsilon", fo.site_epsilon},
+                        {"evidence_gate_z", fo.evidence_gate_z},
                         {"site_threshold", fo.site_threshold},
                         {"min_site_area_mm2", fo.min_site_area_mm2}};
   summary["baseline_only_labels"] = r.baseline_only;

@@ -59,7 +59,7 @@ constexpr double kRimDepthMm = 0.25;
 
 }  // namespace
 
-TEST_CASE("follow-up: ROC AUC equals the pairwise count; RAMRIS steps", "[followup]") {
+TEST_CASE("follow-up: ROC AUC equals the pairwise count, RAMRIS steps", "[followup]") {
   std::mt19937 rng(3);
   std::vector<double> s;
   std::vector<bool> t;
@@ -221,7 +221,7 @@ TEST_CASE("follow-up: the healing site gives a negative texture change", "[follo
   }
 }
 
-TEST_CASE("follow-up: one thread gives the same numbers; bad input", "[followup]") {
+TEST_CASE("follow-up: one thread gives the same numbers, bad input", "[followup]") {
   const auto& ph = phantom();
   FollowupOptions o;
   o.only = {2, 7};  // lunate (healing) and capitate (two erosions)

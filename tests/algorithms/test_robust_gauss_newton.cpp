@@ -61,7 +61,7 @@ TEST_CASE("robust Gauss-Newton: weights", "[robust_gauss_newton]") {
   CHECK(internal::huber_weight(-4.0) == 0.25);
 }
 
-TEST_CASE("robust Gauss-Newton: normal equations equal JᵀWJ and JᵀWr; chunks and threads",
+TEST_CASE("robust Gauss-Newton: normal equations equal JᵀWJ and JᵀWr, chunks and threads",
           "[robust_gauss_newton]") {
   const Problem p = random_problem(10007, 8, 3);
   const Eigen::MatrixXd a = p.j.transpose() * p.w.asDiagonal() * p.j;

@@ -94,7 +94,7 @@ TEST_CASE("spine outliers: a trend along the spine is not an outlier, a deviatio
   CHECK_FALSE(f[13].outlier);
 }
 
-TEST_CASE("spine outliers: groups are scored separately; too few vertebrae and missing thresholds", "[spine]") {
+TEST_CASE("spine outliers: groups are scored separately, too few vertebrae and missing thresholds", "[spine]") {
   std::vector<VertebraPairs> vs;
   for (int level = 18; level <= 24; ++level) vs.push_back(vertebra("a", level));
   for (int level = 20; level <= 22; ++level) vs.push_back(vertebra("b", level, 500.0));  // 3 < min_group
@@ -121,7 +121,7 @@ TEST_CASE("spine outliers: groups are scored separately; too few vertebrae and m
   CHECK_FALSE(r[11].outlier);
 }
 
-TEST_CASE("spine outliers: without T the pair is the mean alone; the trabecular mean is not detrended", "[spine]") {
+TEST_CASE("spine outliers: without T the pair is the mean alone, the trabecular mean is not detrended", "[spine]") {
   // Five vertebrae, two abnormal (40 %): a Theil-Sen line through five points would absorb both, so the
   // trabecular mean is compared with the median directly (issue 10: the demo's osteoporotic L4 was missed).
   std::vector<VertebraPairs> vs;
@@ -148,7 +148,7 @@ TEST_CASE("spine outliers: without T the pair is the mean alone; the trabecular 
   for (const auto& o : osteomap::spine_outliers(vs)) CHECK_FALSE(o.outlier);
 }
 
-TEST_CASE("spine outliers: a threshold shift alone flags a vertebra; bad input", "[spine]") {
+TEST_CASE("spine outliers: a threshold shift alone flags a vertebra, bad input", "[spine]") {
   std::vector<VertebraPairs> vs;
   for (int level = 16; level <= 24; ++level) vs.push_back(vertebra("s", level, 0.0, level == 19 ? 6.0 : 0.0));
   const auto r = osteomap::spine_outliers(vs);

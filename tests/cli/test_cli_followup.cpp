@@ -71,7 +71,8 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
   // external triple and v:map_status used to leak onto these meshes).
   CHECK(ply_vertex_properties(out / "meshes" / "capitate.ply") ==
         std::vector<std::string>{"dist_followup_mm", "followup_eps_0.2", "followup_eps_0.5", "followup_eps_1",
-                                 "followup_product", "geom_norm", "intensity_baseline", "intensity_followup",
+                                 "followup_evidence", "followup_product", "followup_site", "geom_norm", "geom_z",
+                                 "intensity_baseline", "intensity_followup", "tex_change", "tex_change_z",
                                  "tex_diff"});
   osteomap::Mesh m;
   osteomap::io::read_mesh((out / "meshes" / "capitate.ply").string(), m);

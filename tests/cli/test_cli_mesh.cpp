@@ -215,7 +215,7 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
   }
 }
 
-TEST_CASE("cli: a CT given as --labels is refused; a bone at the border is flagged truncated", "[cli]") {
+TEST_CASE("cli: a CT given as --labels is refused, a bone at the border is flagged truncated", "[cli]") {
   // Issue 10: a CT passed as the mask ran for 93 s and wrote 5 195 files.
   TempDir d("cli_mesh_bad_mask");
   LabelVolume ct(Grid::axis_aligned({30, 30, 30}, Vec3(1, 1, 1)));

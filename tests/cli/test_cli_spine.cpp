@@ -148,7 +148,7 @@ TEST_CASE("cli: osteomap spine flags an osteoporotic vertebra by its trabecular 
   CHECK_FALSE(fs::exists(d.path() / "bad"));
 }
 
-TEST_CASE("cli: osteomap spine --verse processes every subject; a failing one is reported", "[cli][spine]") {
+TEST_CASE("cli: osteomap spine --verse processes every subject, a failing one is reported", "[cli][spine]") {
   TempDir d("cli_spine_verse");
   const fs::path ph = phantom_dir();
   const fs::path root = d.path() / "verse";

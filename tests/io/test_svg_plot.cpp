@@ -41,7 +41,7 @@ TEST_CASE("svg plot: nice ticks", "[svg]") {
   CHECK_THROWS_AS(io::nice_ticks(0.0, NAN), osteomap::InvalidInput);
 }
 
-TEST_CASE("svg plot: markers land at their data coordinates; labels are escaped; same plot, same bytes", "[svg]") {
+TEST_CASE("svg plot: markers land at their data coordinates, labels are escaped, same plot, same bytes", "[svg]") {
   io::SvgPlot p;
   p.title = "T <vs> HU & more";
   p.x_label = "T (mm)";
@@ -76,7 +76,7 @@ TEST_CASE("svg plot: markers land at their data coordinates; labels are escaped;
   CHECK(svg.substr(svg.size() - 7) == "</svg>\n");
 }
 
-TEST_CASE("svg plot: a line breaks at NaN; nothing to plot is an error; written atomically", "[svg]") {
+TEST_CASE("svg plot: a line breaks at NaN, nothing to plot is an error, written atomically", "[svg]") {
   io::SvgPlot p;
   io::SvgSeries l;
   l.x = {0, 1, 2, 3, 4};
