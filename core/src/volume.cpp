@@ -26,8 +26,10 @@ Grid::Grid() : dims_{0, 0, 0}, a_(Mat4::Identity()), a_inv_(Mat4::Identity()) {}
 Grid::Grid(const Index3& dims, const Mat4& index_to_world) : dims_(dims), a_(index_to_world) {
   std::int64_t n = 1;
   for (int d = 0; d < 3; ++d) {
-    if (dims[d] < 1) throw InvalidInput("grid dimension " + std::to_string(d) + " is " + std::to_string(dims[d]));
-    if (n > kMaxVoxels / dims[d]) throw InvalidInput("grid " + dims_string() + " is too large (over 2^34 voxels)");
+    if (dims[d] < 1)
+      throw InvalidInput("grid dimension " + std::to_string(d) + " is " + std::to_string(dims[d]));
+    if (n > kMaxVoxels / dims[d])
+      throw InvalidInput("grid " + dims_string() + " is too large (over 2^34 voxels)");
     n *= dims[d];
   }
   if (!a_.allFinite()) throw InvalidInput("grid affine has non-finite entries");
@@ -61,8 +63,7 @@ Vec3 Grid::spacing() const {
 
 Index3 Grid::nearest_voxel(const Vec3& p) const {
   const Vec3 c = to_index(p);
-  return {std::int64_t(std::floor(c[0] + 0.5)), std::int64_t(std::floor(c[1] + 0.5)),
-          std::int64_t(std::floor(c[2] + 0.5))};
+  return {floor_index(c[0] + 0.5), floor_index(c[1] + 0.5), floor_index(c[2] + 0.5)};
 }
 
 Index3 Grid::index3(std::int64_t linear) const {
@@ -82,7 +83,9 @@ std::array<Vec3, 2> Grid::world_bounds() const {
   return {lo, hi};
 }
 
-bool Grid::same_as(const Grid& o, double tol_mm) const { return describe_difference(o, tol_mm).empty(); }
+bool Grid::same_as(const Grid& o, double tol_mm) const {
+  return describe_difference(o, tol_mm).empty();
+}
 
 std::string Grid::describe_difference(const Grid& o, double tol_mm) const {
   std::ostringstream s;
@@ -98,8 +101,8 @@ std::string Grid::describe_difference(const Grid& o, double tol_mm) const {
   if (worst > tol_mm) {
     if (s.tellp() > 0) s << "; ";
     s << "affines differ by up to " << worst << " mm over the grid (spacing " << vec_str(spacing()) << " vs "
-      << vec_str(o.spacing()) << " mm, origin " << vec_str(to_world(0, 0, 0)) << " vs " << vec_str(o.to_world(0, 0, 0))
-      << " mm)";
+      << vec_str(o.spacing()) << " mm, origin " << vec_str(to_world(0, 0, 0)) << " vs "
+      << vec_str(o.to_world(0, 0, 0)) << " mm)";
   }
   return s.str();
 }
@@ -110,7 +113,9 @@ Grid Grid::crop(const Index3& lo, const Index3& hi) const {
   return Grid({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]}, a);
 }
 
-double Grid::voxel_volume() const { return std::abs(linear().determinant()); }
+double Grid::voxel_volume() const {
+  return std::abs(linear().determinant());
+}
 
 std::string Grid::dims_string() const {
   return std::to_string(dims_[0]) + "x" + std::to_string(dims_[1]) + "x" + std::to_string(dims_[2]);

@@ -11,6 +11,7 @@
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -21,6 +22,35 @@ using Vec3 = Eigen::Vector3d;
 using Mat3 = Eigen::Matrix3d;
 using Mat4 = Eigen::Matrix4d;
 using Index3 = std::array<std::int64_t, 3>;
+
+//! \name The world → index guard
+//! Every conversion of a continuous voxel index (Grid::to_index of a world point) to an integer goes through
+//! these: a double beyond the int64 range (a vertex at 1e20 mm) or NaN converted with a plain cast is
+//! undefined behaviour. Within ±kMaxIndex (2^40 voxels, beyond any grid: dims are at most 2^34 voxels in
+//! total) integer index arithmetic cannot overflow; beyond it a point is far outside every grid.
+//! @{
+inline constexpr double kMaxIndex = 1099511627776.0;  // 2^40
+//! True when c is finite and |c| ≤ kMaxIndex (false for NaN).
+inline bool index_in_range(double c) {
+  return std::abs(c) <= kMaxIndex;
+}
+inline bool index_in_range(const Eigen::Vector3d& c) {
+  return index_in_range(c[0]) && index_in_range(c[1]) && index_in_range(c[2]);
+}
+//! floor(c) as an integer, saturated: below −kMaxIndex it is −2^40 − 1, above kMaxIndex (and for NaN)
+//! 2^40 + 1, an index outside every grid, so the caller's contains() test rejects it.
+inline std::int64_t floor_index(double c) {
+  constexpr std::int64_t beyond = std::int64_t(1) << 40;
+  if (index_in_range(c)) return std::int64_t(std::floor(c));
+  return c < 0 ? -beyond - 1 : beyond + 1;
+}
+//! ceil(c) as an integer, saturated as floor_index.
+inline std::int64_t ceil_index(double c) {
+  constexpr std::int64_t beyond = std::int64_t(1) << 40;
+  if (index_in_range(c)) return std::int64_t(std::ceil(c));
+  return c < 0 ? -beyond - 1 : beyond + 1;
+}
+//! @}
 
 //! A regular grid of nx × ny × nz voxels and its index→world affine (millimetres).
 class Grid {
@@ -51,8 +81,11 @@ class Grid {
     return to_world(Vec3(double(i), double(j), double(k)));
   }
   //! Continuous index of world point p (mm).
-  Vec3 to_index(const Vec3& p) const { return a_inv_.topLeftCorner<3, 3>() * p + a_inv_.topRightCorner<3, 1>(); }
-  //! Nearest voxel index of world point p; may be outside the grid (check with contains()).
+  Vec3 to_index(const Vec3& p) const {
+    return a_inv_.topLeftCorner<3, 3>() * p + a_inv_.topRightCorner<3, 1>();
+  }
+  //! Nearest voxel index of world point p; may be outside the grid (check with contains()). Saturated by
+  //! floor_index: a point beyond the index range (or NaN) gives an index outside every grid.
   Index3 nearest_voxel(const Vec3& p) const;
   bool contains(std::int64_t i, std::int64_t j, std::int64_t k) const {
     return i >= 0 && j >= 0 && k >= 0 && i < dims_[0] && j < dims_[1] && k < dims_[2];
@@ -89,7 +122,9 @@ struct Volume {
 
   Volume() = default;
   explicit Volume(const Grid& g, T fill = T{}) : grid(g), data(std::size_t(g.size()), fill) {}
-  T& at(std::int64_t i, std::int64_t j, std::int64_t k) { return data[std::size_t(grid.linear_index(i, j, k))]; }
+  T& at(std::int64_t i, std::int64_t j, std::int64_t k) {
+    return data[std::size_t(grid.linear_index(i, j, k))];
+  }
   const T& at(std::int64_t i, std::int64_t j, std::int64_t k) const {
     return data[std::size_t(grid.linear_index(i, j, k))];
   }
