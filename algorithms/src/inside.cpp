@@ -1,17 +1,18 @@
 #include "osteomap/algorithms/inside.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
-#include <tbb/parallel_reduce.h>
-
 #include <CGAL/AABB_face_graph_triangle_primitive.h>
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
 #include <CGAL/Polygon_mesh_processing/manifoldness.h>
 #include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Side_of_triangle_mesh.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <iterator>
 #include <mutex>
@@ -46,8 +47,8 @@ int orient2d_sos(CGAL::Orientation o, const P2& a, const P2& b) {
 }
 
 struct Crossing {
-  double z;         // depth along axis k (index units), approximate
-  double err;       // bound on |z − exact depth|
+  double z;    // depth along axis k (index units), approximate
+  double err;  // bound on |z − exact depth|
   std::uint32_t tri;
   std::int8_t sigma;  // +1: triangle faces +k (normal's k-component > 0), −1 otherwise
 };
@@ -56,10 +57,10 @@ struct Crossing {
 // Bounding volume hierarchy for the generalised winding number.
 struct WindingTree {
   struct Node {
-    Vec3 lo, hi;        // box
-    Vec3 centre;        // area-weighted centroid
-    Vec3 normal_area;   // Σ ½ (b − a) × (c − a)
-    double radius = 0;  // max distance from centre to the box corners
+    Vec3 lo, hi;                       // box
+    Vec3 centre;                       // area-weighted centroid
+    Vec3 normal_area;                  // Σ ½ (b − a) × (c − a)
+    double radius = 0;                 // max distance from centre to the box corners
     std::uint32_t begin = 0, end = 0;  // triangle range (leaves), children otherwise
     std::int32_t left = -1, right = -1;
   };
@@ -106,7 +107,8 @@ struct WindingTree {
     }
     n.centre = area > 0 ? Vec3(wc / area) : Vec3(0.5 * (n.lo + n.hi));
     for (int k = 0; k < 8; ++k) {
-      const Vec3 corner((k & 1) ? n.hi[0] : n.lo[0], (k & 2) ? n.hi[1] : n.lo[1], (k & 4) ? n.hi[2] : n.lo[2]);
+      const Vec3 corner((k & 1) ? n.hi[0] : n.lo[0], (k & 2) ? n.hi[1] : n.lo[1],
+                        (k & 4) ? n.hi[2] : n.lo[2]);
       n.radius = std::max(n.radius, (corner - n.centre).norm());
     }
     if (e - b <= 8) {
@@ -116,9 +118,10 @@ struct WindingTree {
       int axis;
       (n.hi - n.lo).maxCoeff(&axis);
       const std::uint32_t mid = b + (e - b) / 2;
-      std::nth_element(order.begin() + b, order.begin() + mid, order.begin() + e, [&](std::uint32_t x, std::uint32_t y) {
-        return c[x][axis] < c[y][axis] || (c[x][axis] == c[y][axis] && x < y);
-      });
+      std::nth_element(order.begin() + b, order.begin() + mid, order.begin() + e,
+                       [&](std::uint32_t x, std::uint32_t y) {
+                         return c[x][axis] < c[y][axis] || (c[x][axis] == c[y][axis] && x < y);
+                       });
       n.left = build_node(order, c, b, mid);
       n.right = build_node(order, c, mid, e);
     }
@@ -158,7 +161,79 @@ struct WindingTree {
   }
 };
 
+//! "(1.5, -2, 1e+20)" with 6 significant digits: short, whatever the magnitude.
+std::string point_text(const P3& p) {
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "(%.6g, %.6g, %.6g)", p.x(), p.y(), p.z());
+  return buf;
+}
+
+std::string short_number(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+std::int64_t valence(const Mesh& mesh, VertexIndex v) {
+  std::int64_t d = 0;
+  for (auto h : CGAL::halfedges_around_target(mesh.halfedge(v), mesh)) {
+    (void)h;
+    ++d;
+  }
+  return d;
+}
+
+//! Σ over vertices of C(valence, 2): a lower bound of the face pairs CGAL's self-intersection test compares.
+std::int64_t shared_vertex_pairs(const Mesh& mesh) {
+  std::int64_t pairs = 0;
+  for (auto v : mesh.vertices()) {
+    if (mesh.halfedge(v) == Mesh::null_halfedge()) continue;
+    const std::int64_t d = valence(mesh, v);
+    pairs += d * (d - 1) / 2;
+  }
+  return pairs;
+}
+
+std::int64_t max_valence(const Mesh& mesh) {
+  std::int64_t m = 0;
+  for (auto v : mesh.vertices())
+    if (mesh.halfedge(v) != Mesh::null_halfedge()) m = std::max(m, valence(mesh, v));
+  return m;
+}
+
+//! Signed volume (mm³) enclosed by the faces (fan-triangulated), about the area centroid of the surface (for
+//! a closed mesh the reference point does not matter). Serial sum in face order: deterministic.
+double mesh_signed_volume(const Mesh& mesh) {
+  Vec3 c = Vec3::Zero();
+  double area = 0.0;
+  auto fan = [&](auto&& f) {
+    for (auto fc : mesh.faces()) {
+      const HalfedgeIndex h0 = mesh.halfedge(fc);
+      const auto& a = mesh.point(mesh.source(h0));
+      for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
+        f(Vec3(a.x(), a.y(), a.z()),
+          Vec3(mesh.point(mesh.target(h)).x(), mesh.point(mesh.target(h)).y(),
+               mesh.point(mesh.target(h)).z()),
+          Vec3(mesh.point(mesh.target(mesh.next(h))).x(), mesh.point(mesh.target(mesh.next(h))).y(),
+               mesh.point(mesh.target(mesh.next(h))).z()));
+    }
+  };
+  fan([&](const Vec3& a, const Vec3& b, const Vec3& d) {
+    const double w = 0.5 * (b - a).cross(d - a).norm();
+    area += w;
+    c += w * (a + b + d) / 3.0;
+  });
+  if (area > 0) c /= area;
+  double v6 = 0.0;
+  fan([&](const Vec3& a, const Vec3& b, const Vec3& d) { v6 += (a - c).dot((b - c).cross(d - c)); });
+  return v6 / 6.0;
+}
+
 }  // namespace
+
+std::int64_t self_intersection_pair_budget(std::int64_t faces) {
+  return 32 * faces + 1000000;
+}
 
 // -------------------------------------------------------------------------------------------------------------
 struct VoxelClassifier::Impl {
@@ -166,9 +241,14 @@ struct VoxelClassifier::Impl {
   InsideOptions options;
   InsideMethod method = InsideMethod::Exact;
   std::string reason;
+  double signed_volume = 0.0;
+  bool inverted = false;
+  double winding_sign = 1.0;  // −1 for an inverted mesh
   // Exact: triangles in index coordinates and the crossings of every row (i, j) of the mesh's index box.
   std::vector<P3> uvert;  // vertices in continuous index coordinates (Exact)
-  std::array<P3, 3> utri(std::size_t t) const { return {uvert[tris[t][0]], uvert[tris[t][1]], uvert[tris[t][2]]}; }
+  std::array<P3, 3> utri(std::size_t t) const {
+    return {uvert[tris[t][0]], uvert[tris[t][1]], uvert[tris[t][2]]};
+  }
   std::int64_t i0 = 0, j0 = 0, ni = 0, nj = 0;
   std::vector<std::uint32_t> row_begin;  // CSR, size ni·nj + 1
   std::vector<Crossing> crossings;
@@ -194,7 +274,8 @@ struct VoxelClassifier::Impl {
           wvert[v] = grid.to_world(Vec3(uvert[v].x(), uvert[v].y(), uvert[v].z()));
       }
       std::vector<std::array<Vec3, 3>> t(tris.size());
-      for (std::size_t f = 0; f < tris.size(); ++f) t[f] = {wvert[tris[f][0]], wvert[tris[f][1]], wvert[tris[f][2]]};
+      for (std::size_t f = 0; f < tris.size(); ++f)
+        t[f] = {wvert[tris[f][0]], wvert[tris[f][1]], wvert[tris[f][2]]};
       tree.build(std::move(t), options.winding_accuracy);
     });
     return tree;
@@ -202,8 +283,8 @@ struct VoxelClassifier::Impl {
 
   void build_exact();
   template <class Emit>
-  void walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1, std::vector<std::int64_t>& events,
-                Emit&& emit) const;
+  void walk_row(std::int64_t i, std::int64_t j, std::int64_t k0, std::int64_t k1,
+                std::vector<std::int64_t>& events, Emit&& emit) const;
   VoxelSide side_exact(std::int64_t i, std::int64_t j, std::int64_t k) const;
 };
 
@@ -211,15 +292,17 @@ void VoxelClassifier::Impl::build_exact() {
   double lo[2] = {std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity()};
   double hi[2] = {-lo[0], -lo[1]};
   for (const auto& p : uvert)
-      for (int d = 0; d < 2; ++d) {
-        lo[d] = std::min(lo[d], p[d]);
-        hi[d] = std::max(hi[d], p[d]);
-      }
-  i0 = std::int64_t(std::ceil(lo[0]));
-  j0 = std::int64_t(std::ceil(lo[1]));
-  ni = std::max<std::int64_t>(0, std::int64_t(std::floor(hi[0])) - i0 + 1);
-  nj = std::max<std::int64_t>(0, std::int64_t(std::floor(hi[1])) - j0 + 1);
-  if (double(ni) * double(nj) > 4e8) throw InvalidInput("mesh spans too many voxel rows for the exact classifier");
+    for (int d = 0; d < 2; ++d) {
+      lo[d] = std::min(lo[d], p[d]);
+      hi[d] = std::max(hi[d], p[d]);
+    }
+  // The vertices passed the index guard (constructor): these conversions are within ±2^40.
+  i0 = ceil_index(lo[0]);
+  j0 = ceil_index(lo[1]);
+  ni = std::max<std::int64_t>(0, floor_index(hi[0]) - i0 + 1);
+  nj = std::max<std::int64_t>(0, floor_index(hi[1]) - j0 + 1);
+  if (double(ni) * double(nj) > 4e8)
+    throw InvalidInput("mesh spans too many voxel rows for the exact classifier");
   const std::size_t nrows = std::size_t(ni * nj);
 
   // One pass over the lattice points (i, j) under every triangle's projection, in triangle order
@@ -232,61 +315,64 @@ void VoxelClassifier::Impl::build_exact() {
   std::vector<std::vector<std::pair<std::uint32_t, Crossing>>> cross_blocks(nblocks);  // (row, crossing)
   std::vector<std::vector<std::pair<std::uint32_t, Vertical>>> touch_blocks(nblocks);
   tbb::parallel_for(std::size_t(0), nblocks, [&](std::size_t blk) {
-  auto& cross = cross_blocks[blk];
-  auto& touch = touch_blocks[blk];
-  const std::uint32_t t_end = std::uint32_t(std::min(tris.size(), (blk + 1) * kBlock));
-  for (std::uint32_t t = std::uint32_t(blk * kBlock); t < t_end; ++t) {
-    const P3& u0 = uvert[tris[t][0]];
-    const P3& u1 = uvert[tris[t][1]];
-    const P3& u2 = uvert[tris[t][2]];
-    // Most triangles hold no lattice point of the (i, j) plane: rejected on their box alone.
-    const std::int64_t ia =
-        std::max<std::int64_t>(i0, std::int64_t(std::ceil(std::min({u0.x(), u1.x(), u2.x()}))));
-    const std::int64_t ib =
-        std::min<std::int64_t>(i0 + ni - 1, std::int64_t(std::floor(std::max({u0.x(), u1.x(), u2.x()}))));
-    if (ia > ib) continue;
-    const std::int64_t ja =
-        std::max<std::int64_t>(j0, std::int64_t(std::ceil(std::min({u0.y(), u1.y(), u2.y()}))));
-    const std::int64_t jb =
-        std::min<std::int64_t>(j0 + nj - 1, std::int64_t(std::floor(std::max({u0.y(), u1.y(), u2.y()}))));
-    if (ja > jb) continue;
-    const P2 a(u0.x(), u0.y()), b(u1.x(), u1.y()), c(u2.x(), u2.y());
-    const auto sigma = CGAL::orientation(a, b, c);
-    const double zlo = std::min({u0.z(), u1.z(), u2.z()}), zhi = std::max({u0.z(), u1.z(), u2.z()});
-    const Vec3 p0(u0.x(), u0.y(), u0.z()), p1(u1.x(), u1.y(), u1.z()), p2(u2.x(), u2.y(), u2.z());
-    const Vec3 n = (p1 - p0).cross(p2 - p0);
-    const double span = (p1 - p0).cwiseAbs().maxCoeff() + (p2 - p0).cwiseAbs().maxCoeff();
-    const double amp = n.norm() / std::abs(n[2]);  // 1/|cos| of the normal's angle to the rays
-    // A touch only matters to voxel centres (integer k) within its depth range: others are not kept.
-    auto touches_centre = [](double lo, double hi) { return std::ceil(lo) <= std::floor(hi); };
-    for (std::int64_t j = ja; j <= jb; ++j)
-      for (std::int64_t i = ia; i <= ib; ++i) {
-        const P2 q(static_cast<double>(i), static_cast<double>(j));
-        const auto o0 = orient2(a, b, q), o1 = orient2(b, c, q), o2 = orient2(c, a, q);
-        const std::uint32_t row = std::uint32_t((i - i0) + ni * (j - j0));
-        if (sigma == CGAL::COLLINEAR) {  // parallel to the rays: never crossed, maybe touched
-          if (o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR &&
-              touches_centre(zlo, zhi))
-            touch.push_back({row, Vertical{zlo, zhi, t}});
-          continue;
-        }
-        const bool on_edge = o0 == CGAL::COLLINEAR || o1 == CGAL::COLLINEAR || o2 == CGAL::COLLINEAR;
-        const auto ok = [&](CGAL::Orientation o) { return o == CGAL::COLLINEAR || o == sigma; };
-        if (!(ok(o0) && ok(o1) && ok(o2))) continue;  // outside the closed projection
-        const double dx = double(i) - p0[0], dy = double(j) - p0[1];
-        const double z = p0[2] - (n[0] * dx + n[1] * dy) / n[2];
-        // Generous bound on the rounding error of z (a few ulps of each term, amplified by 1/|n_k|).
-        const double err = 1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * amp;
-        if (on_edge) {
-          // The row meets the closed triangle in one point, at depth z: only a voxel centre there can lie on it.
-          if (touches_centre(z - err, z + err)) touch.push_back({row, Vertical{z - err, z + err, t}});
-          const int s = int(sigma);
-          if (orient2d_sos(o0, a, b) != s || orient2d_sos(o1, b, c) != s || orient2d_sos(o2, c, a) != s)
+    auto& cross = cross_blocks[blk];
+    auto& touch = touch_blocks[blk];
+    const std::uint32_t t_end = std::uint32_t(std::min(tris.size(), (blk + 1) * kBlock));
+    for (std::uint32_t t = std::uint32_t(blk * kBlock); t < t_end; ++t) {
+      const P3& u0 = uvert[tris[t][0]];
+      const P3& u1 = uvert[tris[t][1]];
+      const P3& u2 = uvert[tris[t][2]];
+      // Most triangles hold no lattice point of the (i, j) plane: rejected on their box alone.
+      const std::int64_t ia = std::max<std::int64_t>(i0, ceil_index(std::min({u0.x(), u1.x(), u2.x()})));
+      const std::int64_t ib =
+          std::min<std::int64_t>(i0 + ni - 1, floor_index(std::max({u0.x(), u1.x(), u2.x()})));
+      if (ia > ib) continue;
+      const std::int64_t ja = std::max<std::int64_t>(j0, ceil_index(std::min({u0.y(), u1.y(), u2.y()})));
+      const std::int64_t jb =
+          std::min<std::int64_t>(j0 + nj - 1, floor_index(std::max({u0.y(), u1.y(), u2.y()})));
+      if (ja > jb) continue;
+      const P2 a(u0.x(), u0.y()), b(u1.x(), u1.y()), c(u2.x(), u2.y());
+      const auto sigma = CGAL::orientation(a, b, c);
+      const double zlo = std::min({u0.z(), u1.z(), u2.z()}), zhi = std::max({u0.z(), u1.z(), u2.z()});
+      const Vec3 p0(u0.x(), u0.y(), u0.z()), p1(u1.x(), u1.y(), u1.z()), p2(u2.x(), u2.y(), u2.z());
+      const Vec3 n = (p1 - p0).cross(p2 - p0);
+      const double span = (p1 - p0).cwiseAbs().maxCoeff() + (p2 - p0).cwiseAbs().maxCoeff();
+      const double amp = n.norm() / std::abs(n[2]);  // 1/|cos| of the normal's angle to the rays
+      // A touch only matters to voxel centres (integer k) within its depth range: others are not kept.
+      auto touches_centre = [](double lo, double hi) { return ceil_index(lo) <= floor_index(hi); };
+      for (std::int64_t j = ja; j <= jb; ++j)
+        for (std::int64_t i = ia; i <= ib; ++i) {
+          const P2 q(static_cast<double>(i), static_cast<double>(j));
+          const auto o0 = orient2(a, b, q), o1 = orient2(b, c, q), o2 = orient2(c, a, q);
+          const std::uint32_t row = std::uint32_t((i - i0) + ni * (j - j0));
+          if (sigma == CGAL::COLLINEAR) {  // parallel to the rays: never crossed, maybe touched
+            if (o0 == CGAL::COLLINEAR && o1 == CGAL::COLLINEAR && o2 == CGAL::COLLINEAR &&
+                touches_centre(zlo, zhi))
+              touch.push_back({row, Vertical{zlo, zhi, t}});
             continue;
+          }
+          const bool on_edge = o0 == CGAL::COLLINEAR || o1 == CGAL::COLLINEAR || o2 == CGAL::COLLINEAR;
+          const auto ok = [&](CGAL::Orientation o) { return o == CGAL::COLLINEAR || o == sigma; };
+          if (!(ok(o0) && ok(o1) && ok(o2))) continue;  // outside the closed projection
+          const double dx = double(i) - p0[0], dy = double(j) - p0[1];
+          // Within the triangle's depth range (rounding of a nearly vertical triangle could leave it).
+          const double z = std::clamp(p0[2] - (n[0] * dx + n[1] * dy) / n[2], zlo, zhi);
+          // Generous bound on the rounding error of z (a few ulps of each term, amplified by 1/|n_k|).
+          // (NaN or inf for a nearly vertical triangle: capped to its depth range, then every voxel centre in
+          // that range is decided exactly.)
+          double err = 1e-9 * (1.0 + std::abs(p0[2]) + span + std::abs(dx) + std::abs(dy)) * amp;
+          if (!(err <= zhi - zlo + 1.0)) err = zhi - zlo + 1.0;
+          if (on_edge) {
+            // The row meets the closed triangle in one point, at depth z: only a voxel centre there can lie
+            // on it.
+            if (touches_centre(z - err, z + err)) touch.push_back({row, Vertical{z - err, z + err, t}});
+            const int s = int(sigma);
+            if (orient2d_sos(o0, a, b) != s || orient2d_sos(o1, b, c) != s || orient2d_sos(o2, c, a) != s)
+              continue;
+          }
+          cross.push_back({row, Crossing{z, err, t, std::int8_t(int(sigma))}});
         }
-        cross.push_back({row, Crossing{z, err, t, std::int8_t(int(sigma))}});
-      }
-  }
+    }
   });
   std::vector<std::pair<std::uint32_t, Crossing>> cross;
   std::vector<std::pair<std::uint32_t, Vertical>> touch;
@@ -308,7 +394,9 @@ void VoxelClassifier::Impl::build_exact() {
   row_err.assign(nrows, 0.0);
   tbb::parallel_for(std::size_t(0), nrows, [&](std::size_t r) {
     auto b = crossings.begin() + row_begin[r], e = crossings.begin() + row_begin[r + 1];
-    std::sort(b, e, [](const Crossing& x, const Crossing& y) { return x.z < y.z || (x.z == y.z && x.tri < y.tri); });
+    std::sort(b, e, [](const Crossing& x, const Crossing& y) {
+      return x.z < y.z || (x.z == y.z && x.tri < y.tri);
+    });
     double m = 0;
     for (auto it = b; it != e; ++it) m = std::max(m, it->err);
     row_err[r] = m;
@@ -330,12 +418,12 @@ void VoxelClassifier::Impl::walk_row(std::int64_t i, std::int64_t j, std::int64_
   const Crossing* ce = crossings.data() + row_begin[r + 1];
   events.clear();
   for (const Crossing* c = cb; c != ce; ++c)
-    for (std::int64_t k = std::max(k0, std::int64_t(std::ceil(c->z - c->err)));
-         k <= std::min(k1 - 1, std::int64_t(std::floor(c->z + c->err))); ++k)
+    for (std::int64_t k = std::max(k0, ceil_index(c->z - c->err));
+         k <= std::min(k1 - 1, floor_index(c->z + c->err)); ++k)
       events.push_back(k);
   for (std::uint32_t v = vrow_begin[r]; v < vrow_begin[r + 1]; ++v)
-    for (std::int64_t k = std::max(k0, std::int64_t(std::ceil(verticals[v].zlo)));
-         k <= std::min(k1 - 1, std::int64_t(std::floor(verticals[v].zhi))); ++k)
+    for (std::int64_t k = std::max(k0, ceil_index(verticals[v].zlo));
+         k <= std::min(k1 - 1, floor_index(verticals[v].zhi)); ++k)
       events.push_back(k);
   std::sort(events.begin(), events.end());
   events.erase(std::unique(events.begin(), events.end()), events.end());
@@ -351,7 +439,7 @@ void VoxelClassifier::Impl::walk_row(std::int64_t i, std::int64_t j, std::int64_
         ++c;
       }
       std::int64_t stop = ev;
-      if (c != ce) stop = std::min(stop, std::int64_t(std::ceil(c->z)));  // next crossing ends the run
+      if (c != ce) stop = std::min(stop, ceil_index(c->z));  // next crossing ends the run
       stop = std::max(stop, k + 1);
       emit(k, stop, (below & 1) ? VoxelSide::Inside : VoxelSide::Outside);
       k = stop;
@@ -403,10 +491,14 @@ InsideMethod parse_inside_method(const std::string& s) {
 
 const char* to_string(InsideMethod m) {
   switch (m) {
-    case InsideMethod::Auto: return "auto";
-    case InsideMethod::Exact: return "exact";
-    case InsideMethod::Winding: return "winding";
-    case InsideMethod::None: return "none";
+    case InsideMethod::Auto:
+      return "auto";
+    case InsideMethod::Exact:
+      return "exact";
+    case InsideMethod::Winding:
+      return "winding";
+    case InsideMethod::None:
+      return "none";
   }
   return "?";
 }
@@ -417,10 +509,15 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
   im.grid = grid;
   im.options = options;
   if (mesh.number_of_faces() == 0) throw InvalidInput("mesh has no faces");
+  // The world → index guard (volume.h): every vertex must have finite coordinates and a continuous index
+  // within ±kMaxIndex, so that no conversion below can overflow.
   for (auto v : mesh.vertices()) {
     const auto& p = mesh.point(v);
     if (!std::isfinite(p.x()) || !std::isfinite(p.y()) || !std::isfinite(p.z()))
       throw InvalidInput("mesh vertex " + std::to_string(std::size_t(v)) + " has non-finite coordinates");
+    if (!index_in_range(grid.to_index(Vec3(p.x(), p.y(), p.z()))))
+      throw InvalidInput("mesh vertex " + std::to_string(std::size_t(v)) + " at " + point_text(p) +
+                         " mm lies beyond the image's index range (more than 2^40 voxels away)");
   }
   // Counts over the faces and halfedges (integer sums: deterministic in parallel).
   const bool compact = !mesh.has_garbage();
@@ -431,14 +528,16 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     triangles = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, nf), true,
         [&](const tbb::blocked_range<std::size_t>& r, bool ok) {
-          for (std::size_t f = r.begin(); f < r.end() && ok; ++f) ok = mesh.degree(FaceIndex(Mesh::size_type(f))) == 3;
+          for (std::size_t f = r.begin(); f < r.end() && ok; ++f)
+            ok = mesh.degree(FaceIndex(Mesh::size_type(f))) == 3;
           return ok;
         },
         [](bool a, bool b) { return a && b; });
     border = tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, nh), std::int64_t(0),
         [&](const tbb::blocked_range<std::size_t>& r, std::int64_t n) {
-          for (std::size_t h = r.begin(); h < r.end(); ++h) n += mesh.is_border(HalfedgeIndex(Mesh::size_type(h)));
+          for (std::size_t h = r.begin(); h < r.end(); ++h)
+            n += mesh.is_border(HalfedgeIndex(Mesh::size_type(h)));
           return n;
         },
         std::plus<std::int64_t>());
@@ -464,6 +563,8 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
   } else {
     std::vector<HalfedgeIndex> nm;
     CGAL::Polygon_mesh_processing::non_manifold_vertices(mesh, std::back_inserter(nm));
+    const std::int64_t pairs = shared_vertex_pairs(mesh);
+    const std::int64_t budget = self_intersection_pair_budget(std::int64_t(mesh.number_of_faces()));
     if (!triangles) {
       im.method = InsideMethod::Winding;
       im.reason = "not a triangle mesh";
@@ -473,6 +574,13 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     } else if (!nm.empty()) {
       im.method = InsideMethod::Winding;
       im.reason = std::to_string(nm.size()) + " non-manifold vertices";
+    } else if (options.check_self_intersections && pairs > budget) {
+      // CGAL's test compares every pair of faces sharing a vertex: quadratic in the valence (a vertex of
+      // valence 20 000 took 51 s). Winding numbers need no such test.
+      im.method = InsideMethod::Winding;
+      im.reason = "self-intersections not tested (" + std::to_string(pairs) +
+                  " pairs of faces share a vertex, over the budget of " + std::to_string(budget) +
+                  "; maximum valence " + std::to_string(max_valence(mesh)) + ")";
     } else if (options.check_self_intersections &&
                CGAL::Polygon_mesh_processing::does_self_intersect<CGAL::Parallel_if_available_tag>(mesh)) {
       im.method = InsideMethod::Winding;
@@ -505,7 +613,8 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
     im.tris.resize(mesh.number_of_faces());
     tbb::parallel_for(std::size_t(0), im.tris.size(), [&](std::size_t f) {
       const HalfedgeIndex h = mesh.halfedge(FaceIndex(Mesh::size_type(f)));
-      im.tris[f] = {std::uint32_t(mesh.source(h)), std::uint32_t(mesh.target(h)), std::uint32_t(mesh.target(mesh.next(h)))};
+      im.tris[f] = {std::uint32_t(mesh.source(h)), std::uint32_t(mesh.target(h)),
+                    std::uint32_t(mesh.target(mesh.next(h)))};
     });
   } else {
     im.tris.reserve(mesh.number_of_faces());
@@ -515,6 +624,18 @@ VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const Insid
       for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
         im.tris.push_back({a, std::uint32_t(mesh.target(h)), std::uint32_t(mesh.target(mesh.next(h)))});
     }
+  }
+  // Orientation: a mesh whose faces point inward has w = −1 inside. Its signed volume (closed: the enclosed
+  // volume; open: about the surface's area centroid) is negative; the winding numbers are then negated. The
+  // ray parity of Exact does not depend on the orientation.
+  im.signed_volume = mesh_signed_volume(mesh);
+  im.inverted = im.signed_volume < 0;
+  if (im.inverted) {
+    im.winding_sign = -1.0;
+    im.reason += "; inverted mesh (faces point inward, signed volume " + short_number(im.signed_volume) +
+                 " mm^3): " +
+                 (im.method == InsideMethod::Exact ? std::string("the parity test does not depend on it")
+                                                   : std::string("winding numbers negated"));
   }
   if (im.method == InsideMethod::Exact) im.build_exact();
   if (im.method == InsideMethod::Winding) im.winding_tree();
@@ -530,7 +651,7 @@ VoxelSide VoxelClassifier::side(std::int64_t i, std::int64_t j, std::int64_t k) 
 }
 
 double VoxelClassifier::winding_number(std::int64_t i, std::int64_t j, std::int64_t k) const {
-  return impl_->winding_tree().winding(impl_->grid.to_world(i, j, k));
+  return impl_->winding_sign * impl_->winding_tree().winding(impl_->grid.to_world(i, j, k));
 }
 
 Volume<std::uint8_t> VoxelClassifier::classify_box(const Index3& lo, const Index3& hi) const {
@@ -539,7 +660,8 @@ Volume<std::uint8_t> VoxelClassifier::classify_box(const Index3& lo, const Index
   if (impl_->method != InsideMethod::Exact) {
     tbb::parallel_for(std::int64_t(0), n[2], [&](std::int64_t k) {
       for (std::int64_t j = 0; j < n[1]; ++j)
-        for (std::int64_t i = 0; i < n[0]; ++i) out.at(i, j, k) = std::uint8_t(side(lo[0] + i, lo[1] + j, lo[2] + k));
+        for (std::int64_t i = 0; i < n[0]; ++i)
+          out.at(i, j, k) = std::uint8_t(side(lo[0] + i, lo[1] + j, lo[2] + k));
     });
     return out;
   }
@@ -562,9 +684,10 @@ void VoxelClassifier::classify_rows(const Index3& lo, const Index3& hi, std::uin
     for (std::int64_t ii = 0; ii < n0; ++ii) {
       std::uint8_t* row = out + (ii + n0 * jj) * n2 - lo[2];
       if (impl_->method == InsideMethod::Exact) {
-        impl_->walk_row(lo[0] + ii, lo[1] + jj, lo[2], hi[2], events, [&](std::int64_t ka, std::int64_t kb, VoxelSide s) {
-          std::fill(row + ka, row + kb, std::uint8_t(s));
-        });
+        impl_->walk_row(lo[0] + ii, lo[1] + jj, lo[2], hi[2], events,
+                        [&](std::int64_t ka, std::int64_t kb, VoxelSide s) {
+                          std::fill(row + ka, row + kb, std::uint8_t(s));
+                        });
       } else {
         for (std::int64_t k = lo[2]; k < hi[2]; ++k) row[k] = std::uint8_t(side(lo[0] + ii, lo[1] + jj, k));
       }
@@ -572,8 +695,18 @@ void VoxelClassifier::classify_rows(const Index3& lo, const Index3& hi, std::uin
   });
 }
 
-InsideMethod VoxelClassifier::method() const { return impl_->method; }
-const std::string& VoxelClassifier::reason() const { return impl_->reason; }
+InsideMethod VoxelClassifier::method() const {
+  return impl_->method;
+}
+bool VoxelClassifier::inverted() const {
+  return impl_->inverted;
+}
+double VoxelClassifier::signed_volume_mm3() const {
+  return impl_->signed_volume;
+}
+const std::string& VoxelClassifier::reason() const {
+  return impl_->reason;
+}
 
 // -------------------------------------------------------------------------------------------------------------
 struct PointSide::Impl {
@@ -584,7 +717,8 @@ struct PointSide::Impl {
 PointSide::PointSide(const Mesh& mesh) {
   std::int64_t border = 0;
   for (auto h : mesh.halfedges()) border += mesh.is_border(h);
-  if (border > 0) throw TopologyError("point side test needs a closed mesh: " + std::to_string(border) + " border edges");
+  if (border > 0)
+    throw TopologyError("point side test needs a closed mesh: " + std::to_string(border) + " border edges");
   impl_ = std::make_unique<Impl>(mesh);
 }
 
@@ -592,9 +726,12 @@ PointSide::~PointSide() = default;
 
 VoxelSide PointSide::operator()(const Vec3& p) const {
   switch (impl_->side(P3(p[0], p[1], p[2]))) {
-    case CGAL::ON_BOUNDED_SIDE: return VoxelSide::Inside;
-    case CGAL::ON_BOUNDARY: return VoxelSide::Boundary;
-    default: return VoxelSide::Outside;
+    case CGAL::ON_BOUNDED_SIDE:
+      return VoxelSide::Inside;
+    case CGAL::ON_BOUNDARY:
+      return VoxelSide::Boundary;
+    default:
+      return VoxelSide::Outside;
   }
 }
 

@@ -4,10 +4,12 @@
 #include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Polygon_mesh_processing/shape_predicates.h>
 #include <CGAL/tags.h>
+
 #include <iterator>
 #include <sstream>
 #include <vector>
 
+#include "osteomap/algorithms/inside.h"
 #include "osteomap/core/mesh.h"
 
 namespace osteomap {
@@ -15,7 +17,7 @@ namespace osteomap {
 namespace PMP = CGAL::Polygon_mesh_processing;
 
 std::string MeshCheckReport::describe() const {
-  if (valid()) return "valid";
+  if (valid()) return self_intersections_checked ? "valid" : "valid (self-intersections not checked)";
   std::ostringstream s;
   const char* sep = "";
   auto item = [&](bool bad, const std::string& what) {
@@ -46,8 +48,18 @@ MeshCheckReport check_mesh(const Mesh& mesh, const MeshCheckOptions& options) {
   std::vector<HalfedgeIndex> nm;
   PMP::non_manifold_vertices(mesh, std::back_inserter(nm));
   r.non_manifold_vertices = std::int64_t(nm.size());
-  if (options.self_intersections && r.triangle_mesh)
-    r.self_intersecting = PMP::does_self_intersect<CGAL::Parallel_if_available_tag>(mesh);
+  if (options.self_intersections && r.triangle_mesh) {
+    std::int64_t pairs = 0;
+    for (auto v : mesh.vertices()) {
+      if (mesh.halfedge(v) == Mesh::null_halfedge()) continue;
+      const std::int64_t d = std::int64_t(CGAL::halfedges_around_target(mesh.halfedge(v), mesh).size());
+      pairs += d * (d - 1) / 2;
+    }
+    if (pairs <= self_intersection_pair_budget(std::int64_t(mesh.number_of_faces()))) {
+      r.self_intersecting = PMP::does_self_intersect<CGAL::Parallel_if_available_tag>(mesh);
+      r.self_intersections_checked = true;
+    }
+  }
   if (r.closed() && r.triangle_mesh) {
     // Signed enclosed volume (divergence theorem), positive for outward faces.
     double v6 = 0.0;

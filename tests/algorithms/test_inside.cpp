@@ -1,9 +1,11 @@
 // Tests of algorithms/inside: the exact scanline classifier against CGAL::Side_of_triangle_mesh on every
 // voxel centre (degenerate rays included), the winding-number mode, and the auto choice.
+#include <CGAL/Polygon_mesh_processing/orientation.h>
 #include <CGAL/Polygon_mesh_processing/triangulate_faces.h>
 #include <CGAL/Side_of_triangle_mesh.h>
 #include <CGAL/convex_hull_3.h>
 
+#include <cmath>
 #include <random>
 
 #include "osteomap/algorithms/extract_surfaces.h"
@@ -38,7 +40,9 @@ void require_agrees_with_cgal(const Mesh& mesh, const Grid& g, std::int64_t* bou
                                                           : VoxelSide::Outside;
         boundary += want == VoxelSide::Boundary;
         if (cls.side(i, j, k) != want) {
-          if (mismatches < 5) WARN("voxel " << i << " " << j << " " << k << " cgal " << int(want) << " ours " << int(cls.side(i, j, k)));
+          if (mismatches < 5)
+            WARN("voxel " << i << " " << j << " " << k << " cgal " << int(want) << " ours "
+                          << int(cls.side(i, j, k)));
           ++mismatches;
         }
       }
@@ -73,7 +77,8 @@ Mesh lattice_polytope(const Grid& g, std::mt19937_64& rng, int n) {
 
 }  // namespace
 
-TEST_CASE("inside: exact scanline equals Side_of_triangle_mesh on marching-cubes meshes", "[algorithms][inside]") {
+TEST_CASE("inside: exact scanline equals Side_of_triangle_mesh on marching-cubes meshes",
+          "[algorithms][inside]") {
   Mat4 oblique = Mat4::Identity();
   const double t = 0.4;
   oblique.topLeftCorner<3, 3>() << std::cos(t), 0, std::sin(t), 0, 1, 0, -std::sin(t), 0, std::cos(t);
@@ -176,4 +181,97 @@ TEST_CASE("inside: winding numbers of a closed mesh are 1 inside and 0 outside",
         REQUIRE(w.side(i, j, k) == (ball.at(i, j, k) ? VoxelSide::Inside : VoxelSide::Outside));
       }
   CHECK(worst < 0.05);
+}
+
+TEST_CASE("inside: an inside-out mesh is detected; winding numbers are negated back, exact parity unchanged",
+          "[algorithms][inside][regression]") {
+  // Regression (issues 15, 17): an inverted mesh gave w = −1 inside, so winding put every voxel outside
+  // (100 % NaN internal values, exit 0).
+  const Grid g = Grid::axis_aligned({20, 20, 20}, Vec3(1, 1, 1), Vec3(-9.5, -9.5, -9.5));
+  LabelVolume ball(g, 0);
+  for (std::int64_t k = 0; k < 20; ++k)
+    for (std::int64_t j = 0; j < 20; ++j)
+      for (std::int64_t i = 0; i < 20; ++i) ball.at(i, j, k) = g.to_world(i, j, k).norm() < 7.0;
+  const Mesh outward = *extract_surfaces(ball).surfaces[0].mesh;
+  Mesh inverted = outward;
+  CGAL::Polygon_mesh_processing::reverse_face_orientations(inverted);
+  for (const InsideMethod method : {InsideMethod::Winding, InsideMethod::Exact, InsideMethod::Auto}) {
+    INFO(to_string(method));
+    VoxelClassifier good(outward, g, {method});
+    VoxelClassifier bad(inverted, g, {method});
+    CHECK_FALSE(good.inverted());
+    CHECK(bad.inverted());
+    CHECK(bad.signed_volume_mm3() == Approx(-good.signed_volume_mm3()).epsilon(1e-12));
+    CHECK(good.signed_volume_mm3() > 0);
+    CHECK_THAT(bad.reason(), Catch::Contains("inverted mesh (faces point inward"));
+    const Index3 lo{0, 0, 0}, hi{20, 20, 20};
+    CHECK(bad.classify_box(lo, hi).data == good.classify_box(lo, hi).data);
+    for (std::int64_t k = 0; k < 20; ++k)
+      for (std::int64_t j = 0; j < 20; ++j)
+        for (std::int64_t i = 0; i < 20; ++i)
+          REQUIRE(bad.side(i, j, k) == (ball.at(i, j, k) ? VoxelSide::Inside : VoxelSide::Outside));
+    CHECK(bad.winding_number(10, 10, 10) == Approx(1.0).margin(0.05));
+  }
+}
+
+TEST_CASE("inside: a vertex of huge valence skips the quadratic self-intersection test (auto → winding)",
+          "[algorithms][inside][regression]") {
+  // Regression (issue 17): `--inside auto` took 51 s on a closed mesh with one vertex of valence 20 000
+  // (CGAL's self-intersection test compares every pair of faces sharing a vertex).
+  const std::size_t N = 3000;
+  std::vector<Point3> pts = {{0, 0, 8}, {0, 0, -8}};
+  for (std::size_t i = 0; i < N; ++i)
+    pts.emplace_back(8 * std::cos(2 * M_PI * double(i) / double(N)),
+                     8 * std::sin(2 * M_PI * double(i) / double(N)), 0);
+  Mesh m;
+  for (const Point3& p : pts) m.add_vertex(p);
+  for (std::size_t i = 0; i < N; ++i) {
+    const auto a = VertexIndex(Mesh::size_type(2 + i)), b = VertexIndex(Mesh::size_type(2 + (i + 1) % N));
+    m.add_face(VertexIndex(0), a, b);
+    m.add_face(VertexIndex(1), b, a);
+  }
+  REQUIRE(m.number_of_faces() == 2 * N);
+  const Grid g = Grid::axis_aligned({20, 20, 20}, Vec3(1, 1, 1), Vec3(-9.5, -9.5, -9.5));
+  VoxelClassifier c(m, g, {InsideMethod::Auto});
+  CHECK(c.method() == InsideMethod::Winding);
+  CHECK_THAT(c.reason(),
+             Catch::Contains("self-intersections not tested") && Catch::Contains("maximum valence 3000"));
+  // 2·C(3000, 2) pairs against 32·6000 + 10^6.
+  CHECK(self_intersection_pair_budget(6000) == 1192000);
+  // The answer is still right: the bipyramid |x|/8·… ; voxel centres well inside and outside.
+  CHECK(c.side(10, 10, 10) == VoxelSide::Inside);   // (0.5, 0.5, 0.5)
+  CHECK(c.side(10, 10, 17) == VoxelSide::Outside);  // z = 7.5: above the cone at r ≈ 0.7
+  CHECK(c.side(0, 0, 10) == VoxelSide::Outside);
+  // An ordinary closed mesh is still tested and classified exactly.
+  LabelVolume ball(g, 0);
+  for (std::int64_t k = 0; k < 20; ++k)
+    for (std::int64_t j = 0; j < 20; ++j)
+      for (std::int64_t i = 0; i < 20; ++i) ball.at(i, j, k) = g.to_world(i, j, k).norm() < 7.0;
+  VoxelClassifier s(*extract_surfaces(ball).surfaces[0].mesh, g, {InsideMethod::Auto});
+  CHECK(s.method() == InsideMethod::Exact);
+  CHECK(s.reason() == "closed 2-manifold, no self-intersections");
+}
+
+TEST_CASE("inside: a vertex beyond the index range is refused before any integer conversion",
+          "[algorithms][inside][regression]") {
+  // Regression (issue 17): a vertex at 1e20–1e308 mm was converted to int64 indices (undefined behaviour).
+  const Grid g = Grid::axis_aligned({10, 10, 10}, Vec3(1, 1, 1));
+  for (const double far : {1e20, -1e300, 1.7e308}) {
+    Mesh m;
+    const auto a = m.add_vertex(Point3(0, 0, 0)), b = m.add_vertex(Point3(5, 0, 0)),
+               c = m.add_vertex(Point3(0, far, 0)), d = m.add_vertex(Point3(0, 0, 5));
+    m.add_face(a, c, b);
+    m.add_face(a, b, d);
+    m.add_face(a, d, c);
+    m.add_face(b, c, d);
+    for (const InsideMethod method : {InsideMethod::Exact, InsideMethod::Winding, InsideMethod::Auto}) {
+      try {
+        VoxelClassifier cls(m, g, {method});
+        FAIL("accepted a vertex at " << far);
+      } catch (const InvalidInput& e) {
+        CHECK_THAT(e.what(), Catch::Contains("mesh vertex 2 at (0, ") &&
+                                 Catch::Contains("beyond the image's index range"));
+      }
+    }
+  }
 }

@@ -20,7 +20,17 @@
 //!   hierarchy whose far clusters use their dipole expansion (Barill et al. 2018) and whose near field is
 //!   summed exactly.
 //! - **Auto**: Exact when the mesh is a closed 2-manifold triangle mesh without self-intersections,
-//!   Winding otherwise; reason() says which and why.
+//!   Winding otherwise; reason() says which and why. CGAL's self-intersection test compares every pair of
+//!   faces that share a vertex, which is quadratic in the valence: when Σ_v C(valence(v), 2) exceeds
+//!   self_intersection_pair_budget(faces) the test is skipped and Winding is used (the reason says so).
+//!
+//! Orientation: the signed volume of the faces is computed for every method; when it is negative (an
+//! inside-out mesh, whose winding number is −1 inside) inverted() is true, the winding numbers are negated
+//! (so Winding still finds the inside), and reason() says so. Exact ray parity does not depend on the
+//! orientation.
+//!
+//! Index guard: every vertex must map to a continuous voxel index within ±kMaxIndex (volume.h), else the
+//! constructor throws InvalidInput naming the vertex; no double is converted to an integer beyond that.
 //! `CGAL::Side_of_triangle_mesh` (AABB tree) is exposed for arbitrary points of closed meshes.
 #include <cstdint>
 #include <memory>
@@ -67,13 +77,22 @@ class VoxelClassifier {
   //! k fastest (rows along array axis k). `out` holds (hi − lo) voxels.
   void classify_rows(const Index3& lo, const Index3& hi, std::uint8_t* out) const;
 
-  InsideMethod method() const;   //!< Exact or Winding (never Auto)
+  InsideMethod method() const;        //!< Exact or Winding (never Auto)
   const std::string& reason() const;  //!< why this method (for Auto), e.g. "closed, no self-intersections"
+  //! True when the faces point inward (signed volume < 0); winding numbers are then negated.
+  bool inverted() const;
+  //! Signed volume of the faces, mm³ (closed mesh: the enclosed volume, negative when inside-out; open mesh:
+  //! about the area centroid of the surface).
+  double signed_volume_mm3() const;
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+//! Largest Σ_v C(valence(v), 2) for which the self-intersection test is run (Auto, and check_mesh): 32 per
+//! face plus 10^6 — about four times what a marching-cubes mesh has, so that test stays near-linear.
+std::int64_t self_intersection_pair_budget(std::int64_t faces);
 
 //! CGAL::Side_of_triangle_mesh for arbitrary world points (mm) of a closed mesh.
 class PointSide {
