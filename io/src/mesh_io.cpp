@@ -15,12 +15,22 @@
 //! - STL is read with CGAL::IO::read_STL, then merged and oriented with Polygon_mesh_processing
 //!   (repair_polygon_soup, orient_polygon_soup). OFF and OBJ are written with CGAL::IO::write_OFF / write_OBJ
 //!   at 17 significant digits, so coordinates round-trip exactly.
-//! - Every other format must describe an oriented 2-manifold as it is: a face with a repeated vertex, an edge
-//!   shared by three faces, two faces running along an edge in the same direction (inconsistent orientation)
-//!   or a vertex where several fans of faces meet is InvalidInput, naming the face or vertex. Nothing is
-//!   silently re-oriented, because per-vertex properties must stay on the vertex they were written for.
-//! - Vertex order is preserved (vertex i of the file is Vertex_index(i)); unreferenced vertices are kept as
-//!   isolated vertices. Face and vertex numbers in messages are 0-based.
+//! - Polygons are triangulated here (triangulate_polygon), not by PMP::triangulate_faces, which computes a
+//!   face normal that overflows to NaN for coordinates near 1e308 (or 6.5e19, 1e150, subnormals) and then
+//!   crashes in GMP or the constrained triangulation.
+//! - The Surface_mesh is built directly in its halfedge arrays (build_surface_mesh) once the soup is known
+//!   to be an oriented 2-manifold: PMP::polygon_soup_to_polygon_mesh goes through Euler::add_face, which is
+//!   quadratic in the valence of a vertex.
+//! - Strict mode (the default): the file must describe an oriented 2-manifold as it is: a face with a
+//! repeated
+//!   vertex, an edge shared by three faces, two faces running along an edge in the same direction
+//!   (inconsistent orientation) or a vertex where several fans of faces meet is InvalidInput, naming the face
+//!   or vertex. Repair mode (MeshReadOptions) repairs such soups with orient_polygon_soup and reports what it
+//!   did; per-vertex properties follow their vertex (a duplicated vertex copies its original's values).
+//! - An inside-out closed mesh (negative enclosed volume) is refused or reoriented (every face reversed), as
+//!   the options say; it is never taken silently.
+//! - Vertex order is preserved (vertex i of the file is Vertex_index(i); repair mode appends duplicates);
+//!   unreferenced vertices are kept as isolated vertices. Face and vertex numbers in messages are 0-based.
 //! - read_mesh builds into a fresh mesh and moves it into the caller's only on success.
 //!
 //! Type rule for vertex properties read from PLY and VTK (so that our own output round-trips):
@@ -29,14 +39,13 @@
 //!   (a value outside the int32 range is InvalidInput).
 //! A property whose "v:" name is taken by Surface_mesh (v:point, v:connectivity, v:removed), or by the
 //! normals, or repeats an earlier one, is not imported. PLY list properties of vertices, VTK arrays with more
-//! than one component (except NORMALS, which become v:normal_out), cell data and field data are skipped.
+//! than one component (except NORMALS, which become v:normal_out), cell data and FIELD arrays outside
+//! POINT_DATA are skipped (a FIELD block under POINT_DATA, the layout osteomap writes, is read).
 #include "osteomap/io/mesh_io.h"
 
 #include <CGAL/IO/STL.h>
 #include <CGAL/Polygon_mesh_processing/orient_polygon_soup.h>
-#include <CGAL/Polygon_mesh_processing/polygon_soup_to_polygon_mesh.h>
 #include <CGAL/Polygon_mesh_processing/repair_polygon_soup.h>
-#include <CGAL/Polygon_mesh_processing/triangulate_faces.h>
 #include <CGAL/Surface_mesh/IO/OFF.h>
 #include <CGAL/boost/graph/IO/OBJ.h>
 #include <CGAL/exceptions.h>
@@ -47,6 +56,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -117,6 +127,13 @@ std::string quote(std::string_view s) {
   for (char c : s.substr(0, 40)) out += (c >= 0x20 && c < 0x7f) ? c : '?';
   if (s.size() > 40) out += "...";
   return "'" + out + "'";
+}
+
+//! A double for a one-line message: at most 10 significant digits ("1e+308", not 309 digits).
+std::string num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.10g", v);
+  return buf;
 }
 
 //! Parses a whole token as a double ("nan" and "inf" included; out-of-range values become ±inf or 0).
@@ -344,6 +361,7 @@ struct RawMesh {
   std::vector<Polygon> polygons;
   std::vector<RawProperty> properties;
   std::vector<Vector3> normals;  // empty or one per point
+  std::string header_text;       // comments and titles, where a SPACE=RAS / SPACE=LPS tag is looked for
 };
 
 //! Names a file reader must not import as "v:<name>".
@@ -492,6 +510,7 @@ class PlyReader {
     }
     r_.where = {};
     if (!have_vertex) r_.fail("no 'vertex' element in the PLY header");
+    m.header_text = header_text_;
     return m;
   }
 
@@ -505,7 +524,10 @@ class PlyReader {
       const auto t = split(l);
       if (t.empty()) continue;
       if (t[0] == "end_header") break;
-      if (t[0] == "comment" || t[0] == "obj_info") continue;
+      if (t[0] == "comment" || t[0] == "obj_info") {
+        header_text_.append(l).push_back('\n');
+        continue;
+      }
       if (t[0] == "format") {
         if (t.size() < 2) r_.fail("corrupt PLY header line " + quote(l));
         if (t[1] == "ascii") {
@@ -677,9 +699,8 @@ class PlyReader {
         Polygon poly(n);
         for (std::uint64_t k = 0; k < n; ++k) {
           const double x = value(p.type);
-          if (x != std::floor(x))
-            r_.fail("corrupt: vertex index " + std::to_string(x) + " is not an integer");
-          if (x < 0) r_.invalid("vertex index " + std::to_string(std::int64_t(x)) + " out of range");
+          if (x != std::floor(x)) r_.fail("corrupt: vertex index " + num(x) + " is not an integer");
+          if (x < 0) r_.invalid("vertex index " + num(x) + " out of range");
           poly[k] = to_index(x);
         }
         m.polygons.push_back(std::move(poly));
@@ -692,11 +713,30 @@ class PlyReader {
   bool binary_ = false;
   bool big_endian_ = false;
   std::vector<PlyElement> elements_;
+
+ public:
+  std::string header_text_;
 };
 
 // ---------------------------------------------------------------------------------------------------------
 // Legacy VTK polydata (classic and 5.1 cell layouts, ASCII and big-endian BINARY)
 // ---------------------------------------------------------------------------------------------------------
+
+//! VTK's escaping of array names: '%' and characters that are not printable ASCII as "%XX".
+std::string vtk_encode_name(const std::string& s) {
+  std::string out;
+  for (const char c : s) {
+    const auto u = static_cast<unsigned char>(c);
+    if (u <= 0x20 || u >= 0x7f || c == '%' || c == '"') {
+      char buf[4];
+      std::snprintf(buf, sizeof buf, "%%%02X", unsigned(u));
+      out += buf;
+    } else {
+      out += c;
+    }
+  }
+  return out;
+}
 
 //! "%20" style escapes of VTK array names.
 std::string vtk_decode_name(std::string_view s) {
@@ -721,7 +761,7 @@ class VtkReader {
     const std::string_view first = r_.line();
     if (first.size() < 22 || !iequals(first.substr(0, 22), "# vtk DataFile Version"))
       r_.fail("not a legacy VTK file (the first line is not '# vtk DataFile Version ...')");
-    r_.line();  // title
+    const std::string title(r_.line());
     const std::string_view enc = trim(r_.line());
     if (iequals(enc, "BINARY"))
       binary_ = true;
@@ -843,6 +883,7 @@ class VtkReader {
       }
     }
     if (!have_points) r_.fail("no POINTS section");
+    m.header_text = title;
     return m;
   }
 
@@ -911,7 +952,7 @@ class VtkReader {
     auto to_indices = [&](const std::vector<double>& v, std::vector<std::size_t>& out) {
       out.reserve(v.size());
       for (const double x : v) {
-        if (x < 0) r_.invalid(what + ": negative index " + std::to_string(std::int64_t(x)));
+        if (x < 0) r_.invalid(what + ": negative index " + num(x));
         out.push_back(to_index(x));
       }
     };
@@ -951,7 +992,7 @@ class VtkReader {
         r_.fail("corrupt: " + what + " cell " + std::to_string(c) + " runs past the end of its list");
       const auto k = static_cast<std::size_t>(v[pos++]);
       for (std::size_t j = 0; j < k; ++j) {
-        if (v[pos] < 0) r_.invalid(what + ": negative index " + std::to_string(std::int64_t(v[pos])));
+        if (v[pos] < 0) r_.invalid(what + ": negative index " + num(v[pos]));
         conn.push_back(to_index(v[pos++]));
       }
       offsets.push_back(conn.size());
@@ -1106,10 +1147,18 @@ void check_points_and_faces(const std::string& path, const RawMesh& m) {
   }
 }
 
-//! The soup must be an oriented 2-manifold as given; throws InvalidInput naming the first offending element.
-void check_manifold(const std::string& path, const std::vector<Polygon>& polygons, std::size_t n) {
+//! What the manifold test found besides its verdict.
+struct ManifoldStats {
+  std::int64_t border_edges = 0;  //!< undirected edges with one face
+};
+
+//! "" when the soup is an oriented 2-manifold as given (every face ≥ 3 distinct vertices, every edge in at
+//! most two faces that run along it in opposite directions, every vertex a single fan); else the first
+//! offending element, in words. O(Σ face sizes · log) whatever the valences.
+std::string manifold_problem(const std::vector<Polygon>& polygons, std::size_t n,
+                             ManifoldStats* stats = nullptr) {
   if (n >= (std::size_t(1) << 32) || polygons.size() >= (std::size_t(1) << 32))
-    invalid(path, "too many vertices or faces");
+    return "too many vertices or faces";
   struct HalfEdge {
     std::uint64_t key;  // min << 32 | max
     std::uint32_t face;
@@ -1118,14 +1167,23 @@ void check_manifold(const std::string& path, const std::vector<Polygon>& polygon
   std::vector<HalfEdge> edges;
   std::vector<std::uint32_t> degree(n, 0);
   std::size_t total = 0;
+  std::vector<std::size_t> sorted;
   for (std::size_t f = 0; f < polygons.size(); ++f) {
     const Polygon& p = polygons[f];
-    if (p.size() < 3) invalid(path, "face " + std::to_string(f) + " has fewer than 3 vertices");
+    if (p.size() < 3) return "face " + std::to_string(f) + " has fewer than 3 vertices";
     total += p.size();
-    for (std::size_t i = 0; i < p.size(); ++i)
-      for (std::size_t j = i + 1; j < p.size(); ++j)
-        if (p[i] == p[j])
-          invalid(path, "face " + std::to_string(f) + " uses vertex " + std::to_string(p[i]) + " twice");
+    if (p.size() <= 8) {
+      for (std::size_t i = 0; i < p.size(); ++i)
+        for (std::size_t j = i + 1; j < p.size(); ++j)
+          if (p[i] == p[j])
+            return "face " + std::to_string(f) + " uses vertex " + std::to_string(p[i]) + " twice";
+    } else {
+      sorted.assign(p.begin(), p.end());
+      std::sort(sorted.begin(), sorted.end());
+      const auto d = std::adjacent_find(sorted.begin(), sorted.end());
+      if (d != sorted.end())
+        return "face " + std::to_string(f) + " uses vertex " + std::to_string(*d) + " twice";
+    }
   }
   edges.reserve(total);
   for (std::size_t f = 0; f < polygons.size(); ++f) {
@@ -1139,6 +1197,7 @@ void check_manifold(const std::string& path, const std::vector<Polygon>& polygon
   std::sort(edges.begin(), edges.end(), [](const HalfEdge& x, const HalfEdge& y) {
     return x.key != y.key ? x.key < y.key : x.face < y.face;
   });
+  std::int64_t border = 0;
   for (std::size_t i = 0; i < edges.size();) {
     std::size_t j = i;
     while (j < edges.size() && edges[j].key == edges[i].key) ++j;
@@ -1147,16 +1206,20 @@ void check_manifold(const std::string& path, const std::vector<Polygon>& polygon
              ")";
     };
     if (j - i > 2)
-      invalid(path, "non-manifold edge " + edge() + ": shared by " + std::to_string(j - i) + " faces (" +
-                        std::to_string(edges[i].face) + ", " + std::to_string(edges[i + 1].face) + ", " +
-                        std::to_string(edges[i + 2].face) + ")");
+      return "non-manifold edge " + edge() + ": shared by " + std::to_string(j - i) + " faces (" +
+             std::to_string(edges[i].face) + ", " + std::to_string(edges[i + 1].face) + ", " +
+             std::to_string(edges[i + 2].face) + ")";
     if (j - i == 2 && edges[i].forward == edges[i + 1].forward)
-      invalid(path, "faces " + std::to_string(edges[i].face) + " and " + std::to_string(edges[i + 1].face) +
-                        " run along edge " + edge() + " in the same direction (inconsistent orientation)");
+      return "faces " + std::to_string(edges[i].face) + " and " + std::to_string(edges[i + 1].face) +
+             " run along edge " + edge() + " in the same direction (inconsistent orientation)";
+    if (j - i == 1) ++border;
     i = j;
   }
+  if (stats) stats->border_edges = border;
   // Each vertex: its link (prev → next of every incident face) must be a single path or cycle. Directed edges
-  // are unique now, so the link is a disjoint union of paths and cycles: walk one and count.
+  // are unique now, so within one vertex's link every "from" and every "to" occurs once: the link is a
+  // disjoint union of paths and cycles. Sorted by "from", a walk from a path start (a "from" that is no
+  // "to") counts the faces of one fan in O(d log d).
   std::vector<std::size_t> start(n + 1, 0);
   for (std::size_t v = 0; v < n; ++v) start[v + 1] = start[v] + degree[v];
   std::vector<std::array<std::size_t, 2>> link(total);
@@ -1164,93 +1227,390 @@ void check_manifold(const std::string& path, const std::vector<Polygon>& polygon
   for (const Polygon& p : polygons)
     for (std::size_t i = 0; i < p.size(); ++i)
       link[fill[p[i]]++] = {p[(i + p.size() - 1) % p.size()], p[(i + 1) % p.size()]};
+  std::vector<std::size_t> tos;
   for (std::size_t v = 0; v < n; ++v) {
     const std::size_t b = start[v], e = start[v + 1];
     if (e - b <= 1) continue;
+    const auto lb = link.begin() + std::ptrdiff_t(b), le = link.begin() + std::ptrdiff_t(e);
+    std::sort(lb, le);  // by "from" (unique), then "to"
+    tos.clear();
+    for (auto it = lb; it != le; ++it) tos.push_back((*it)[1]);
+    std::sort(tos.begin(), tos.end());
     auto find_from = [&](std::size_t from) -> std::size_t {
-      for (std::size_t k = b; k < e; ++k)
-        if (link[k][0] == from) return k;
-      return e;
+      const auto it = std::lower_bound(
+          lb, le, from, [](const std::array<std::size_t, 2>& l, std::size_t x) { return l[0] < x; });
+      return it != le && (*it)[0] == from ? std::size_t(it - link.begin()) : e;
     };
     std::size_t first = b;  // a path starts where no link edge ends
-    for (std::size_t k = b; k < e; ++k) {
-      bool has_incoming = false;
-      for (std::size_t q = b; q < e && !has_incoming; ++q) has_incoming = link[q][1] == link[k][0];
-      if (!has_incoming) {
+    for (std::size_t k = b; k < e; ++k)
+      if (!std::binary_search(tos.begin(), tos.end(), link[k][0])) {
         first = k;
         break;
       }
-    }
     std::size_t steps = 1;
     for (std::size_t k = find_from(link[first][1]); k != e && k != first && steps <= e - b;
          k = find_from(link[k][1]))
       ++steps;
     if (steps != e - b)
-      invalid(path, "non-manifold vertex " + std::to_string(v) + ": its " + std::to_string(e - b) +
-                        " faces form several fans");
+      return "non-manifold vertex " + std::to_string(v) + ": its " + std::to_string(e - b) +
+             " faces form several fans";
   }
+  return {};
 }
 
+//! The soup must be an oriented 2-manifold as given; throws InvalidInput naming the first offending element.
+ManifoldStats check_manifold(const std::string& path, const std::vector<Polygon>& polygons, std::size_t n,
+                             const std::string& when = "") {
+  ManifoldStats stats;
+  const std::string problem = manifold_problem(polygons, n, &stats);
+  if (!problem.empty()) invalid(path, when + problem);
+  return stats;
+}
+
+// ------------------------------------------------------------------------------------------ triangulation
+
+//! Polygons above this size are refused unless they are convex (ear clipping is O(n · reflex vertices)).
+constexpr std::size_t kMaxNonConvexPolygon = 4096;
+
+//! Splits a polygon (≥ 4 vertices) into triangles of the same orientation, whatever its coordinates: the
+//! plane of projection comes from a scaled Newell normal (no overflow for coordinates up to DBL_MAX, no
+//! NaN), every decision after that is an exact 2D orientation predicate on the coordinates as they are.
+//! Convex polygons are split as CGAL's triangulate_faces would (quads along the diagonal whose two triangle
+//! normals have the larger dot product, ties along 0–2; larger polygons as a fan from their first vertex);
+//! others by ear clipping. \return "" on success, else why the polygon cannot be triangulated.
+std::string triangulate_polygon(const std::vector<Point3>& pts, const Polygon& poly,
+                                std::vector<Polygon>& out) {
+  const std::size_t n = poly.size();
+  // Scaled coordinates relative to the first vertex: halves first (no overflow in the difference).
+  const Point3& o = pts[poly[0]];
+  std::vector<Vec3> d(n);
+  double m = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Point3& p = pts[poly[i]];
+    d[i] = Vec3(p.x() * 0.5 - o.x() * 0.5, p.y() * 0.5 - o.y() * 0.5, p.z() * 0.5 - o.z() * 0.5);
+    m = std::max(m, d[i].cwiseAbs().maxCoeff());
+  }
+  if (!(m > 0) || !std::isfinite(m)) return "all its vertices coincide";
+  for (Vec3& x : d) x /= m;
+  Vec3 normal = Vec3::Zero();  // Newell
+  for (std::size_t i = 0; i < n; ++i) normal += d[i].cross(d[(i + 1) % n]);
+  int axis = 0;
+  normal.cwiseAbs().maxCoeff(&axis);
+  if (!(std::abs(normal[axis]) > 0) || !normal.allFinite()) return "it has zero area";
+  const int ax = (axis + 1) % 3, ay = (axis + 2) % 3;  // (ax, ay, axis) is right-handed
+  std::vector<Kernel::Point_2> q(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Point3& p = pts[poly[i]];
+    q[i] = Kernel::Point_2(p[ax], p[ay]);
+  }
+  auto orient = [&](std::size_t a, std::size_t b, std::size_t c) {
+    return CGAL::orientation(q[a], q[b], q[c]);
+  };
+  // Orientation of the projected polygon: at its lexicographically lowest vertex (exact), else Newell's.
+  std::size_t low = 0;
+  for (std::size_t i = 1; i < n; ++i)
+    if (q[i] < q[low]) low = i;
+  CGAL::Orientation s = orient((low + n - 1) % n, low, (low + 1) % n);
+  if (s == CGAL::COLLINEAR) s = normal[axis] > 0 ? CGAL::LEFT_TURN : CGAL::RIGHT_TURN;
+
+  // Convex: every turn is s and the boundary runs monotonically in x on two chains (so it winds once).
+  bool convex = true;
+  for (std::size_t i = 0; i < n && convex; ++i) convex = orient(i, (i + 1) % n, (i + 2) % n) == s;
+  if (convex) {
+    int changes = 0, last = 0;
+    for (std::size_t i = 0; i <= n; ++i) {
+      const auto& a = q[i % n];
+      const auto& b = q[(i + 1) % n];
+      const int dir = b.x() > a.x() ? 1 : b.x() < a.x() ? -1 : 0;
+      if (dir == 0) continue;
+      if (last != 0 && dir != last) ++changes;
+      last = dir;
+    }
+    convex = changes <= 2;  // n transitions around the cycle: a convex polygon turns back in x twice
+  }
+  if (convex) {
+    if (n == 4) {
+      // CGAL's rule: the diagonal whose two triangles' normals have the larger dot product.
+      auto tri_n = [&](std::size_t a, std::size_t b, std::size_t c) {
+        return (d[b] - d[a]).cross(d[c] - d[a]);
+      };
+      const double p0p2 = tri_n(0, 1, 2).dot(tri_n(2, 3, 0));
+      const double p1p3 = tri_n(1, 2, 3).dot(tri_n(3, 0, 1));
+      if (p1p3 > p0p2) {
+        out.push_back({poly[1], poly[2], poly[3]});
+        out.push_back({poly[1], poly[3], poly[0]});
+      } else {
+        out.push_back({poly[0], poly[1], poly[2]});
+        out.push_back({poly[0], poly[2], poly[3]});
+      }
+      return {};
+    }
+    for (std::size_t i = 1; i + 1 < n; ++i) out.push_back({poly[0], poly[i], poly[i + 1]});
+    return {};
+  }
+  if (n > kMaxNonConvexPolygon)
+    return "a non-convex polygon of " + std::to_string(n) + " vertices (at most " +
+           std::to_string(kMaxNonConvexPolygon) + " are triangulated)";
+
+  // Simple? (exact segment tests; O(n²), n ≤ 4096): ear clipping would cut a self-intersecting polygon
+  // into overlapping triangles without noticing.
+  {
+    using Seg = Kernel::Segment_2;
+    auto seg = [&](std::size_t i) { return Seg(q[i], q[(i + 1) % n]); };
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j = i + 1; j < n; ++j) {
+        const bool adjacent = j == i + 1 || (i == 0 && j == n - 1);
+        if (!adjacent) {
+          if (CGAL::do_intersect(seg(i), seg(j))) return "it is self-intersecting in its plane";
+          continue;
+        }
+        // Adjacent edges meet at their shared vertex only: not folded back onto each other.
+        const std::size_t a = j == i + 1 ? i : j, b = (a + 1) % n, c = (a + 2) % n;  // edges a→b, b→c
+        if (q[a] == q[b]) return "two consecutive vertices project to one point";
+        if (orient(a, b, c) == CGAL::COLLINEAR && q[b] != q[c] &&
+            !CGAL::collinear_are_ordered_along_line(q[a], q[b], q[c]))
+          return "it folds back onto itself at vertex " + std::to_string(b);
+      }
+  }
+
+  // Ear clipping on a circular list. Clipping an ear only shrinks the angles at its two neighbours, so a
+  // vertex that is strictly convex stays so, and only the vertices that were not strictly convex at the
+  // start can lie inside an ear.
+  std::vector<std::size_t> prv(n), nxt(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    prv[i] = (i + n - 1) % n;
+    nxt[i] = (i + 1) % n;
+  }
+  std::vector<char> alive(n, 1), convex_v(n, 0);
+  std::vector<std::size_t> reflex;
+  for (std::size_t i = 0; i < n; ++i) {
+    convex_v[i] = orient(prv[i], i, nxt[i]) == s;
+    if (!convex_v[i]) reflex.push_back(i);
+  }
+  auto in_closed_triangle = [&](std::size_t a, std::size_t b, std::size_t c, std::size_t r) {
+    const CGAL::Orientation bad = CGAL::Orientation(-int(s));
+    return orient(a, b, r) != bad && orient(b, c, r) != bad && orient(c, a, r) != bad;
+  };
+  auto is_ear = [&](std::size_t i) {
+    if (!convex_v[i]) return false;
+    const std::size_t a = prv[i], c = nxt[i];
+    for (const std::size_t r : reflex)
+      if (alive[r] && !convex_v[r] && r != a && r != c && r != i && in_closed_triangle(a, i, c, r))
+        return false;
+    return true;
+  };
+  std::vector<char> ear(n, 0);
+  for (std::size_t i = 0; i < n; ++i) ear[i] = is_ear(i);
+  std::size_t left = n, cur = 0, since = 0;
+  while (left > 3) {
+    if (!ear[cur]) {
+      cur = nxt[cur];
+      if (++since > left) return "it is self-intersecting or degenerate in its plane";
+      continue;
+    }
+    const std::size_t a = prv[cur], c = nxt[cur];
+    out.push_back({poly[a], poly[cur], poly[c]});
+    alive[cur] = 0;
+    nxt[a] = c;
+    prv[c] = a;
+    --left;
+    for (const std::size_t v : {a, c}) convex_v[v] = orient(prv[v], v, nxt[v]) == s;
+    for (const std::size_t v : {a, c}) ear[v] = is_ear(v);
+    cur = c;
+    since = 0;
+  }
+  out.push_back({poly[prv[cur]], poly[cur], poly[nxt[cur]]});
+  return {};
+}
+
+//! Every face as triangles (file order; a polygon's triangles in its place). Strict: a polygon that cannot be
+//! triangulated is InvalidInput; otherwise it is left out and counted.
+std::vector<Polygon> triangulate_all(const std::string& path, const RawMesh& m, bool strict,
+                                     MeshReadReport& rep) {
+  const bool polygonal =
+      std::any_of(m.polygons.begin(), m.polygons.end(), [](const Polygon& p) { return p.size() > 3; });
+  if (!polygonal) return m.polygons;
+  std::vector<Polygon> tris;
+  tris.reserve(m.polygons.size() * 2);
+  for (std::size_t f = 0; f < m.polygons.size(); ++f) {
+    const Polygon& p = m.polygons[f];
+    if (p.size() <= 3) {
+      tris.push_back(p);
+      continue;
+    }
+    const std::string why = triangulate_polygon(m.points, p, tris);
+    if (why.empty()) {
+      ++rep.polygons_triangulated;
+      continue;
+    }
+    if (strict)
+      invalid(path, "face " + std::to_string(f) + " (" + std::to_string(p.size()) +
+                        " vertices) cannot be triangulated: " + why);
+    ++rep.polygons_removed;
+  }
+  return tris;
+}
+
+// ------------------------------------------------------------------------------------------ orientation
+
+//! Signed volume (mm³) of triangles about their area centroid (for a closed surface, the enclosed volume).
+double soup_signed_volume(const std::vector<Point3>& pts, const std::vector<Polygon>& tris) {
+  auto P = [&](std::size_t i) { return Vec3(pts[i].x(), pts[i].y(), pts[i].z()); };
+  Vec3 c = Vec3::Zero();
+  double area = 0.0;
+  for (const Polygon& t : tris) {
+    const Vec3 a = P(t[0]), b = P(t[1]), d = P(t[2]);
+    const double w = 0.5 * (b - a).cross(d - a).norm();
+    area += w;
+    c += w * (a + b + d) / 3.0;
+  }
+  if (area > 0) c /= area;
+  double v6 = 0.0;
+  for (const Polygon& t : tris) v6 += (P(t[0]) - c).dot((P(t[1]) - c).cross(P(t[2]) - c));
+  return v6 / 6.0;
+}
+
+//! An inside-out closed surface (negative enclosed volume) is refused or turned outward, as the options say;
+//! a repaired soup (closed or not) is turned outward when its signed volume is negative.
+void orient_outward(const std::string& path, std::vector<Polygon>& tris, const std::vector<Point3>& pts,
+                    bool closed, bool repaired, const MeshReadOptions& options, MeshReadReport& rep) {
+  if (!closed && !repaired) return;
+  const double v = soup_signed_volume(pts, tris);
+  rep.signed_volume_mm3 = v;
+  if (!(v < 0)) return;
+  if (options.inverted == MeshReadOptions::Inverted::Refuse)
+    invalid(path, std::string(closed ? "closed" : "repaired") +
+                      " mesh is inside-out: its faces point inward (signed volume " + num(v) +
+                      " mm^3); reorient it or read it with reorientation");
+  for (Polygon& t : tris) std::reverse(t.begin(), t.end());
+  rep.reoriented = true;
+  rep.signed_volume_mm3 = -v;
+  rep.notes.push_back(std::string(closed ? "inside-out closed mesh" : "repaired mesh pointing inward") +
+                      " (signed volume " + num(v) + " mm^3): every face reversed");
+}
+
+// ------------------------------------------------------------------------------------------ building
+
 template <class T>
-void attach(const std::string& path, Mesh& mesh, const RawProperty& p) {
+void attach(const std::string& path, Mesh& mesh, const RawProperty& p,
+            const std::vector<std::size_t>& source) {
   auto map = mesh.add_property_map<VertexIndex, T>("v:" + p.name, T()).first;
-  for (std::size_t i = 0; i < p.values.size(); ++i) {
-    const double x = p.values[i];
+  for (std::size_t i = 0; i < source.size(); ++i) {
+    const double x = p.values[source[i]];
     if constexpr (std::is_same_v<T, std::int32_t>) {
       if (!(x >= -2147483648.0 && x <= 2147483647.0))
-        invalid(path, "vertex " + std::to_string(i) + ": value " + std::to_string(x) +
+        invalid(path, "vertex " + std::to_string(source[i]) + ": value " + num(x) +
                           " of property v:" + p.name + " does not fit in int32");
     }
     map[VertexIndex(static_cast<Mesh::size_type>(i))] = static_cast<T>(x);
   }
 }
 
-Mesh to_mesh(const std::string& path, const RawMesh& m) {
+//! The Surface_mesh of a soup that manifold_problem() accepted (vertex i = point i, face f = triangle f),
+//! built directly in its halfedge arrays in O(Σ face sizes · log): CGAL's Euler::add_face searches the
+//! halfedges around each vertex, which is quadratic in the valence (97 s for one vertex of valence 200 000).
+//! The layout follows add_face: edges numbered in order of first use, an edge's first halfedge running as
+//! the face that created it, halfedge(f) ending at the face's first vertex.
+Mesh build_surface_mesh(const std::vector<Point3>& points, const std::vector<Polygon>& faces) {
   Mesh mesh;
-  try {
-    PMP::polygon_soup_to_polygon_mesh(m.points, m.polygons, mesh);
-  } catch (const CGAL::Failure_exception& e) {
-    invalid(path, std::string("polygons do not form a surface mesh: ") + e.what());
-  }
-  if (mesh.number_of_vertices() != m.points.size() || mesh.number_of_faces() != m.polygons.size())
-    invalid(path, "polygons do not form a surface mesh");
-  const bool polygonal =
-      std::any_of(m.polygons.begin(), m.polygons.end(), [](const Polygon& p) { return p.size() > 3; });
-  if (polygonal) {
-    bool ok = false;
-    try {
-      ok = PMP::triangulate_faces(mesh);
-    } catch (const CGAL::Failure_exception&) {
-      ok = false;
+  std::size_t total = 0;
+  for (const Polygon& p : faces) total += p.size();
+  // Directed corner edges, grouped by undirected edge (sorted by key, then by first use).
+  struct Corner {
+    std::uint64_t key;
+    std::uint64_t order;  // face-corner position in the input, for first-use numbering
+  };
+  std::vector<Corner> corners;
+  corners.reserve(total);
+  std::vector<std::size_t> face_begin(faces.size() + 1, 0);
+  for (std::size_t f = 0; f < faces.size(); ++f) {
+    const Polygon& p = faces[f];
+    face_begin[f + 1] = face_begin[f] + p.size();
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      const std::uint64_t a = p[i], b = p[(i + 1) % p.size()];
+      corners.push_back({std::min(a, b) << 32 | std::max(a, b), face_begin[f] + i});
     }
-    if (!ok) invalid(path, "a polygon could not be triangulated (degenerate polygon)");
+  }
+  std::sort(corners.begin(), corners.end(), [](const Corner& x, const Corner& y) {
+    return x.key != y.key ? x.key < y.key : x.order < y.order;
+  });
+  // Edge number of each undirected edge = rank of its first use; halfedge of each corner.
+  std::vector<std::pair<std::uint64_t, std::size_t>> firsts;  // (first use, group start)
+  for (std::size_t i = 0; i < corners.size();) {
+    std::size_t j = i;
+    while (j < corners.size() && corners[j].key == corners[i].key) ++j;
+    firsts.emplace_back(corners[i].order, i);
+    i = j;
+  }
+  std::sort(firsts.begin(), firsts.end());
+  const std::size_t ne = firsts.size();
+  mesh.reserve(Mesh::size_type(points.size()), Mesh::size_type(ne), Mesh::size_type(faces.size()));
+  for (const Point3& p : points) mesh.add_vertex(p);
+  std::vector<HalfedgeIndex> corner_h(total);  // by input order
+  for (std::size_t e = 0; e < ne; ++e) {
+    const HalfedgeIndex h = mesh.add_edge();
+    const std::size_t g = firsts[e].second;
+    corner_h[std::size_t(corners[g].order)] = h;  // the first use runs along h
+    if (g + 1 < corners.size() && corners[g + 1].key == corners[g].key)
+      corner_h[std::size_t(corners[g + 1].order)] = mesh.opposite(h);
+  }
+  std::vector<char> has_face(2 * ne, 0);
+  for (std::size_t f = 0; f < faces.size(); ++f) {
+    const Polygon& p = faces[f];
+    const FaceIndex fi = mesh.add_face();
+    const std::size_t b = face_begin[f], k = p.size();
+    for (std::size_t i = 0; i < k; ++i) {
+      const HalfedgeIndex h = corner_h[b + i];
+      mesh.set_target(h, VertexIndex(Mesh::size_type(p[(i + 1) % k])));
+      mesh.set_face(h, fi);
+      mesh.set_next(h, corner_h[b + (i + 1) % k]);
+      mesh.set_halfedge(VertexIndex(Mesh::size_type(p[(i + 1) % k])), h);
+      has_face[std::size_t(h)] = 1;
+    }
+    mesh.set_halfedge(fi, corner_h[b + k - 1]);
+  }
+  // Border halfedges: the opposites of edges with one face. Each border vertex has one outgoing border
+  // halfedge (the soup is manifold), which follows the incoming one; halfedge(v) is the incoming one.
+  std::vector<HalfedgeIndex> out_border(points.size(), Mesh::null_halfedge());
+  std::vector<HalfedgeIndex> border;
+  for (std::size_t h = 0; h < 2 * ne; ++h) {
+    if (has_face[h]) continue;
+    const HalfedgeIndex bh(static_cast<Mesh::size_type>(h));
+    const HalfedgeIndex o = mesh.opposite(bh);
+    mesh.set_target(bh, mesh.target(mesh.prev(o)));  // the source of its face halfedge
+    mesh.set_face(bh, Mesh::null_face());
+    out_border[std::size_t(mesh.target(o))] = bh;
+    border.push_back(bh);
+  }
+  for (const HalfedgeIndex bh : border) {
+    const VertexIndex t = mesh.target(bh);
+    mesh.set_next(bh, out_border[std::size_t(t)]);
+    mesh.set_halfedge(t, bh);
   }
   return mesh;
 }
 
-//! Validates, builds and attaches the properties (strict: the soup must be a mesh as it is).
-Mesh build_mesh(const std::string& path, const RawMesh& m) {
-  check_points_and_faces(path, m);
-  // check_manifold tests what PMP::is_polygon_soup_a_polygon_mesh does (3× faster, and names the element);
-  // to_mesh still checks that every face was added.
-  check_manifold(path, m.polygons, m.points.size());
-  Mesh mesh = to_mesh(path, m);
+//! The Surface_mesh of a soup that is an oriented 2-manifold (vertex i = point i), with the properties of
+//! the raw vertex source[i].
+Mesh to_mesh(const std::string& path, const std::vector<Point3>& points, const std::vector<Polygon>& tris,
+             const RawMesh& m, const std::vector<std::size_t>& source) {
+  Mesh mesh = build_surface_mesh(points, tris);
   for (const RawProperty& p : m.properties) {
     if (p.values.size() != m.points.size())
       throw IoError(path + ": property " + p.name + " has " + std::to_string(p.values.size()) +
                     " values for " + std::to_string(m.points.size()) + " vertices");
     switch (p.kind) {
       case PropKind::Float:
-        attach<float>(path, mesh, p);
+        attach<float>(path, mesh, p, source);
         break;
       case PropKind::Double:
-        attach<double>(path, mesh, p);
+        attach<double>(path, mesh, p, source);
         break;
       case PropKind::Int32:
-        attach<std::int32_t>(path, mesh, p);
+        attach<std::int32_t>(path, mesh, p, source);
         break;
       case PropKind::UInt8:
-        attach<std::uint8_t>(path, mesh, p);
+        attach<std::uint8_t>(path, mesh, p, source);
         break;
       case PropKind::Normal:
         break;
@@ -1258,25 +1618,137 @@ Mesh build_mesh(const std::string& path, const RawMesh& m) {
   }
   if (!m.normals.empty()) {
     auto map = mesh.add_property_map<VertexIndex, Vector3>(prop::vertex_normal, Vector3(0, 0, 0)).first;
-    for (std::size_t i = 0; i < m.normals.size(); ++i)
-      map[VertexIndex(static_cast<Mesh::size_type>(i))] = m.normals[i];
+    for (std::size_t i = 0; i < source.size(); ++i)
+      map[VertexIndex(static_cast<Mesh::size_type>(i))] = m.normals[source[i]];
   }
   return mesh;
 }
 
-//! STL: a triangle soup without connectivity; merge, drop degenerate triangles, orient, then build.
-Mesh build_mesh_from_stl(const std::string& path, RawMesh& m) {
+std::vector<std::size_t> identity(std::size_t n) {
+  std::vector<std::size_t> v(n);
+  for (std::size_t i = 0; i < n; ++i) v[i] = i;
+  return v;
+}
+
+//! Strict: the soup must be an oriented 2-manifold as it is (polygons are triangulated).
+Mesh build_mesh(const std::string& path, const RawMesh& m, const MeshReadOptions& options,
+                MeshReadReport& rep) {
   check_points_and_faces(path, m);
+  // check_manifold tests what PMP::is_polygon_soup_a_polygon_mesh does (3× faster, and names the element).
+  ManifoldStats stats = check_manifold(path, m.polygons, m.points.size());
+  std::vector<Polygon> tris = triangulate_all(path, m, true, rep);
+  if (rep.polygons_triangulated > 0)
+    stats = check_manifold(path, tris, m.points.size(), "after triangulating its polygons: ");
+  orient_outward(path, tris, m.points, stats.border_edges == 0, false, options, rep);
+  return to_mesh(path, m.points, tris, m, identity(m.points.size()));
+}
+
+//! Counts what orient_polygon_soup does.
+struct OrientVisitor : public PMP::Default_orientation_visitor {
+  MeshReadReport* rep = nullptr;
+  std::vector<std::size_t>* source = nullptr;
+  void non_manifold_edge(std::size_t, std::size_t, std::size_t) { ++rep->non_manifold_edges; }
+  void non_manifold_vertex(std::size_t, std::size_t) { ++rep->non_manifold_vertices; }
+  void duplicated_vertex(std::size_t from, std::size_t to) {
+    ++rep->vertices_duplicated;
+    if (source->size() <= to) source->resize(to + 1);
+    (*source)[to] = (*source)[from];
+  }
+  void polygon_orientation_reversed(std::size_t) { ++rep->faces_reversed; }
+};
+
+//! Repair: faces with a repeated vertex are dropped, polygons triangulated (those that cannot be are
+//! dropped), the orientation made consistent and non-manifold vertices duplicated (CGAL orient_polygon_soup;
+//! a duplicate carries the properties of its original), then turned outward. A soup that is a mesh already is
+//! built as it is.
+Mesh build_mesh_repaired(const std::string& path, const RawMesh& raw, const MeshReadOptions& options,
+                         MeshReadReport& rep) {
+  check_points_and_faces(path, raw);
+  RawMesh m;
+  m.points = raw.points;
+  m.polygons.reserve(raw.polygons.size());
+  for (const Polygon& p : raw.polygons) {
+    Polygon q = p;
+    std::sort(q.begin(), q.end());
+    if (p.size() < 3 || std::adjacent_find(q.begin(), q.end()) != q.end()) {
+      ++rep.degenerate_faces_removed;
+      continue;
+    }
+    m.polygons.push_back(p);
+  }
+  std::vector<Polygon> tris = triangulate_all(path, m, false, rep);
+  if (tris.empty()) invalid(path, "no faces left after removing degenerate ones");
+  ManifoldStats stats;
+  const std::string problem = manifold_problem(tris, m.points.size(), &stats);
+  std::vector<Point3> points = m.points;
+  std::vector<std::size_t> source = identity(points.size());
+  if (!problem.empty()) {
+    rep.repaired = true;
+    rep.notes.push_back("not an oriented 2-manifold as given (" + problem + "): repaired");
+    OrientVisitor vis;
+    vis.rep = &rep;
+    vis.source = &source;
+    try {
+      PMP::orient_polygon_soup(points, tris, CGAL::parameters::visitor(vis));
+    } catch (const CGAL::Failure_exception& e) {
+      invalid(path, std::string("cannot repair the faces into a mesh: ") + e.what());
+    }
+    source.resize(points.size());
+    const std::string still = manifold_problem(tris, points.size(), &stats);
+    if (!still.empty()) invalid(path, "cannot repair the faces into a mesh: " + still);
+  }
+  if (rep.degenerate_faces_removed > 0)
+    rep.notes.push_back(std::to_string(rep.degenerate_faces_removed) +
+                        " faces with a repeated vertex removed");
+  if (rep.polygons_removed > 0)
+    rep.notes.push_back(std::to_string(rep.polygons_removed) +
+                        " polygons that cannot be triangulated removed");
+  if (rep.faces_reversed > 0)
+    rep.notes.push_back(std::to_string(rep.faces_reversed) + " faces reversed for a consistent orientation");
+  if (rep.vertices_duplicated > 0)
+    rep.notes.push_back(std::to_string(rep.vertices_duplicated) + " vertices duplicated at " +
+                        std::to_string(rep.non_manifold_vertices) + " non-manifold vertices and " +
+                        std::to_string(rep.non_manifold_edges) + " non-manifold edges");
+  orient_outward(path, tris, points, stats.border_edges == 0, rep.repaired, options, rep);
+  return to_mesh(path, points, tris, raw, source);  // the file's properties, by source vertex
+}
+
+//! STL: a triangle soup without connectivity; merge, drop degenerate triangles, orient, then build.
+Mesh build_mesh_from_stl(const std::string& path, RawMesh& m, const MeshReadOptions& options,
+                         MeshReadReport& rep) {
+  check_points_and_faces(path, m);
+  const std::size_t points_before = m.points.size(), faces_before = m.polygons.size();
+  std::vector<std::size_t> unused;
+  OrientVisitor vis;
+  vis.rep = &rep;
+  vis.source = &unused;
   try {
     PMP::repair_polygon_soup(m.points, m.polygons);
-    PMP::orient_polygon_soup(m.points, m.polygons);
+    unused = identity(m.points.size());
+    PMP::orient_polygon_soup(m.points, m.polygons, CGAL::parameters::visitor(vis));
   } catch (const CGAL::Failure_exception& e) {
     invalid(path, std::string("cannot merge the STL triangles into a mesh: ") + e.what());
   }
   if (m.polygons.empty()) invalid(path, "no faces left after removing degenerate STL triangles");
-  if (!PMP::is_polygon_soup_a_polygon_mesh(m.polygons))
-    invalid(path, "the STL triangles do not form a surface mesh, even after merging and orienting");
-  return to_mesh(path, m);
+  rep.repaired = true;
+  rep.degenerate_faces_removed = std::int64_t(faces_before - m.polygons.size());
+  rep.notes.push_back("STL triangles merged: " + std::to_string(points_before) + " corners into " +
+                      std::to_string(m.points.size() - std::size_t(rep.vertices_duplicated)) + " vertices");
+  if (rep.degenerate_faces_removed > 0)
+    rep.notes.push_back(std::to_string(rep.degenerate_faces_removed) +
+                        " degenerate or duplicate STL triangles removed");
+  if (rep.faces_reversed > 0)
+    rep.notes.push_back(std::to_string(rep.faces_reversed) + " faces reversed for a consistent orientation");
+  if (rep.vertices_duplicated > 0)
+    rep.notes.push_back(std::to_string(rep.vertices_duplicated) +
+                        " vertices duplicated at non-manifold places");
+  ManifoldStats stats;
+  const std::string problem = manifold_problem(m.polygons, m.points.size(), &stats);
+  if (!problem.empty())
+    invalid(path, "the STL triangles do not form a surface mesh, even after merging and orienting (" +
+                      problem + ")");
+  orient_outward(path, m.polygons, m.points, stats.border_edges == 0, false, options, rep);
+  return to_mesh(path, m.points, m.polygons, m, identity(m.points.size()));
 }
 
 //! STL through CGAL::IO::read_STL, after checking a binary file's size against its triangle count (CGAL
@@ -1318,6 +1790,89 @@ std::string load_file(const std::string& path) {
 }
 
 // ---------------------------------------------------------------------------------------------------------
+// Coordinate tags (3D Slicer's convention) and input properties named like osteomap's results
+// ---------------------------------------------------------------------------------------------------------
+
+//! The '#' comments of a text file (OBJ, OFF), where Slicer puts "SPACE=RAS"; at most 1 MiB of them.
+std::string hash_comments(const std::string& data) {
+  std::string out;
+  std::size_t pos = 0;
+  while (pos < data.size() && out.size() < (std::size_t(1) << 20)) {
+    const std::size_t h = data.find('#', pos);
+    if (h == std::string::npos) break;
+    std::size_t e = data.find('\n', h);
+    if (e == std::string::npos) e = data.size();
+    out.append(data, h, e - h).push_back('\n');
+    pos = e;
+  }
+  return out;
+}
+
+//! The header of an STL file: the first line of an ASCII file, the 80-byte header of a binary one.
+std::string stl_header(const std::string& data) {
+  if (data.compare(0, 5, "solid") == 0) return data.substr(0, std::min(data.find('\n'), std::size_t(1024)));
+  return data.substr(0, std::min<std::size_t>(80, data.size()));
+}
+
+//! Slicer (vtkMRMLModelStorageNode::GetCoordinateSystemFromFileHeader) looks for "SPACE=RAS", then
+//! "SPACE=LPS", anywhere in the header text.
+CoordinateSpace space_tag(const std::string& header) {
+  if (header.find("SPACE=RAS") != std::string::npos) return CoordinateSpace::Ras;
+  if (header.find("SPACE=LPS") != std::string::npos) return CoordinateSpace::Lps;
+  return CoordinateSpace::Unknown;
+}
+
+//! LPS → RAS: x and y (and the normals' x and y) change sign.
+void apply_space(RawMesh& m, const MeshReadOptions& options, MeshReadReport& rep) {
+  rep.space_tag = space_tag(m.header_text);
+  const CoordinateSpace space = rep.space_tag == CoordinateSpace::Unknown ? options.untagged : rep.space_tag;
+  if (rep.space_tag == CoordinateSpace::Unknown)
+    rep.notes.push_back(std::string("no SPACE tag in the file: coordinates taken as ") + to_string(space));
+  if (space != CoordinateSpace::Lps) return;
+  for (Point3& p : m.points) p = Point3(-p.x(), -p.y(), p.z());
+  for (Vector3& n : m.normals) n = Vector3(-n.x(), -n.y(), n.z());
+  rep.mirrored_from_lps = true;
+  rep.notes.push_back("coordinates in LPS: x and y negated to RAS");
+}
+
+bool starts_with(const std::string& s, const char* prefix) {
+  return s.rfind(prefix, 0) == 0;
+}
+
+}  // namespace
+
+bool is_reserved_property_name(const std::string& name) {
+  const std::string n = starts_with(name, "v:") ? name.substr(2) : name;
+  static const char* const exact[] = {"label",           "component",          "region",
+                                      "map_status",      "geom_norm",          "tex_diff",
+                                      "normal_out",      "intensity_baseline", "intensity_followup",
+                                      "followup_product"};
+  static const char* const prefixes[] = {"hu_", "dist_", "voxel_", "followup_", "match_", "tie_"};
+  for (const char* e : exact)
+    if (n == e) return true;
+  for (const char* p : prefixes)
+    if (starts_with(n, p)) return true;
+  return false;
+}
+
+namespace {
+
+void rename_reserved(RawMesh& m, MeshReadReport& rep) {
+  std::set<std::string> names;
+  for (const RawProperty& p : m.properties) names.insert(p.name);
+  for (RawProperty& p : m.properties) {
+    if (!is_reserved_property_name(p.name)) continue;
+    std::string to = "in_" + p.name;
+    while (names.count(to)) to = "in_" + to;
+    names.insert(to);
+    rep.renamed_properties.emplace_back("v:" + p.name, "v:" + to);
+    rep.notes.push_back("input property v:" + p.name + " renamed v:" + to +
+                        " (the name of an osteomap result)");
+    p.name = to;
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------------
 // Writers
 // ---------------------------------------------------------------------------------------------------------
 
@@ -1331,11 +1886,17 @@ bool has(const Mesh& mesh, const std::string& name) {
   return mesh.property_map<VertexIndex, T>(name).second;
 }
 
-std::vector<Export> collect_exports(const Mesh& mesh) {
+//! \throw IoError (naming `path` when given) when two vertex properties have the same name (Surface_mesh
+//! allows it for different value types): the file would hold the name twice and could not be read back.
+std::vector<Export> collect_exports(const Mesh& mesh, const std::string& path = "") {
   std::vector<Export> out;
   bool normal = false;
   std::vector<std::string> names = mesh.properties<VertexIndex>();
   std::sort(names.begin(), names.end());
+  const auto dup = std::adjacent_find(names.begin(), names.end());
+  if (dup != names.end())
+    throw IoError((path.empty() ? std::string() : path + ": ") + "two vertex properties are named '" + *dup +
+                  "' (of different value types): the file could not be read back");
   for (const std::string& n : names) {
     if (n.size() <= 2 || n.compare(0, 2, "v:") != 0) continue;
     if (n == "v:point" || n == "v:connectivity" || n == "v:removed") continue;
@@ -1438,11 +1999,12 @@ void put_properties(std::string& out, const Mesh& mesh, const Indexed& ix, const
 }
 
 std::string ply_bytes(const std::string& path, const Mesh& mesh) {
-  const std::vector<Export> ex = collect_exports(mesh);
+  const std::vector<Export> ex = collect_exports(mesh, path);
   check_writable(path, ex);
   const Indexed ix = index_mesh(path, mesh);
   std::ostringstream h;
-  h << "ply\nformat binary_little_endian 1.0\ncomment osteomap mesh, coordinates in world mm\n"
+  h << "ply\nformat binary_little_endian 1.0\ncomment osteomap mesh, coordinates in world mm\ncomment "
+       "SPACE=RAS\n"
     << "element vertex " << ix.vertices.size()
     << "\nproperty double x\nproperty double y\nproperty double z\n";
   for (const Export& e : ex) {
@@ -1484,7 +2046,7 @@ std::string ply_bytes(const std::string& path, const Mesh& mesh) {
 }
 
 std::string vtk_bytes(const std::string& path, const Mesh& mesh) {
-  const std::vector<Export> ex = collect_exports(mesh);
+  const std::vector<Export> ex = collect_exports(mesh, path);
   check_writable(path, ex);
   const Indexed ix = index_mesh(path, mesh);
   std::size_t size = 0;
@@ -1492,7 +2054,8 @@ std::string vtk_bytes(const std::string& path, const Mesh& mesh) {
   if (size > std::size_t(std::numeric_limits<std::int32_t>::max()))
     throw IoError(path + ": too many faces for a legacy VTK file");
   std::string out =
-      "# vtk DataFile Version 4.2\nosteomap mesh, coordinates in world mm\nBINARY\nDATASET POLYDATA\n";
+      "# vtk DataFile Version 4.2\nosteomap mesh, coordinates in world mm, SPACE=RAS\nBINARY\nDATASET "
+      "POLYDATA\n";
   out += "POINTS " + std::to_string(ix.vertices.size()) + " double\n";
   for (const VertexIndex v : ix.vertices)
     for (int k = 0; k < 3; ++k) put<double>(out, mesh.point(v)[k], true);
@@ -1502,14 +2065,24 @@ std::string vtk_bytes(const std::string& path, const Mesh& mesh) {
     for (const std::uint32_t v : f) put<std::int32_t>(out, std::int32_t(v), true);
   }
   out += "\n";
+  // Every scalar array in one FIELD block (a default vtkPolyDataReader exposes all of them, where it keeps
+  // only one SCALARS block), the normals as NORMALS.
   if (!ex.empty()) {
     out += "POINT_DATA " + std::to_string(ix.vertices.size()) + "\n";
+    const auto scalars =
+        std::count_if(ex.begin(), ex.end(), [](const Export& e) { return e.kind != PropKind::Normal; });
+    if (scalars > 0) out += "FIELD FieldData " + std::to_string(scalars) + "\n";
     for (const Export& e : ex) {
       static const char* type[] = {"float", "double", "int", "unsigned_char"};
-      if (e.kind == PropKind::Normal)
-        out += "NORMALS normals float\n";
-      else
-        out += "SCALARS " + e.name.substr(2) + " " + type[int(e.kind)] + " 1\nLOOKUP_TABLE default\n";
+      if (e.kind == PropKind::Normal) continue;
+      out += vtk_encode_name(e.name.substr(2)) + " 1 " + std::to_string(ix.vertices.size()) + " " +
+             type[int(e.kind)] + "\n";
+      put_properties(out, mesh, ix, e, true);
+      out += "\n";
+    }
+    for (const Export& e : ex) {
+      if (e.kind != PropKind::Normal) continue;
+      out += "NORMALS normals float\n";
       put_properties(out, mesh, ix, e, true);
       out += "\n";
     }
@@ -1519,10 +2092,17 @@ std::string vtk_bytes(const std::string& path, const Mesh& mesh) {
 
 std::string cgal_text(const std::string& path, const Mesh& mesh, bool off) {
   std::ostringstream os;
+  if (!off) os << "# osteomap mesh, coordinates in world mm, SPACE=RAS\n";
   const bool ok = off ? CGAL::IO::write_OFF(os, mesh, CGAL::parameters::stream_precision(17))
                       : CGAL::IO::write_OBJ(os, mesh, CGAL::parameters::stream_precision(17));
   if (!ok) throw IoError(path + ": cannot format the mesh");
-  return os.str();
+  std::string text = os.str();
+  if (off) {  // the comment goes after the OFF keyword line, which must come first
+    const std::size_t eol = text.find('\n');
+    if (eol != std::string::npos)
+      text.insert(eol + 1, "# osteomap mesh, coordinates in world mm, SPACE=RAS\n");
+  }
+  return text;
 }
 
 [[noreturn]] void unknown_extension(const std::string& path, const std::string& ext, bool writing) {
@@ -1533,24 +2113,83 @@ std::string cgal_text(const std::string& path, const Mesh& mesh, bool off) {
 }  // namespace
 
 void read_mesh(const std::string& path, Mesh& mesh) {
+  read_mesh(path, mesh, MeshReadOptions{}, nullptr);
+}
+
+void read_mesh(const std::string& path, Mesh& mesh, const MeshReadOptions& options, MeshReadReport* report) {
   const std::string ext = lower_extension(path);
   if (ext != ".ply" && ext != ".vtk" && ext != ".off" && ext != ".obj" && ext != ".stl")
     unknown_extension(path, ext, false);
   const std::string data = load_file(path);
-  Mesh result;
+  MeshReadReport rep;
+  RawMesh m;
   if (ext == ".ply") {
-    result = build_mesh(path, PlyReader(path, data).read());
+    m = PlyReader(path, data).read();
   } else if (ext == ".vtk") {
-    result = build_mesh(path, VtkReader(path, data).read());
+    m = VtkReader(path, data).read();
   } else if (ext == ".obj") {
-    result = build_mesh(path, read_obj(path, data));
+    m = read_obj(path, data);
+    m.header_text = hash_comments(data);
   } else if (ext == ".off") {
-    result = build_mesh(path, read_off(path, data));
+    m = read_off(path, data);
+    m.header_text = hash_comments(data);
   } else {
-    RawMesh m = read_stl(path, data);
-    result = build_mesh_from_stl(path, m);
+    m = read_stl(path, data);
+    m.header_text = stl_header(data);
   }
+  apply_space(m, options, rep);
+  if (options.rename_reserved_properties) rename_reserved(m, rep);
+  Mesh result;
+  try {
+    if (ext == ".stl")
+      result = build_mesh_from_stl(path, m, options, rep);
+    else if (options.topology == MeshReadOptions::Topology::Repair)
+      result = build_mesh_repaired(path, m, options, rep);
+    else
+      result = build_mesh(path, m, options, rep);
+  } catch (const std::bad_alloc&) {
+    throw IoError(path + ": out of memory building the mesh (" + std::to_string(m.points.size()) +
+                  " vertices, " + std::to_string(m.polygons.size()) + " faces)");
+  }
+  if (rep.polygons_triangulated > 0)
+    rep.notes.push_back(std::to_string(rep.polygons_triangulated) +
+                        " polygons of more than 3 vertices triangulated");
   mesh = std::move(result);
+  if (report) *report = std::move(rep);
+}
+
+const char* to_string(CoordinateSpace s) {
+  switch (s) {
+    case CoordinateSpace::Ras:
+      return "RAS";
+    case CoordinateSpace::Lps:
+      return "LPS";
+    case CoordinateSpace::Unknown:
+      break;
+  }
+  return "unknown";
+}
+
+MirrorCheck check_lps_mirror(const Mesh& mesh, const Grid& grid) {
+  MirrorCheck c;
+  std::int64_t n = 0, in = 0, in_mirror = 0;
+  auto inside = [&](const Vec3& p) {
+    const Vec3 u = grid.to_index(p);
+    for (int d = 0; d < 3; ++d)
+      if (!(u[d] >= -0.5 && u[d] <= double(grid.dims()[std::size_t(d)]) - 0.5)) return false;
+    return true;
+  };
+  for (const VertexIndex v : mesh.vertices()) {
+    const Point3& p = mesh.point(v);
+    ++n;
+    in += inside(Vec3(p.x(), p.y(), p.z()));
+    in_mirror += inside(Vec3(-p.x(), -p.y(), p.z()));
+  }
+  if (n > 0) {
+    c.inside_fraction = double(in) / double(n);
+    c.mirrored_inside_fraction = double(in_mirror) / double(n);
+  }
+  return c;
 }
 
 void write_mesh(const std::string& path, const Mesh& mesh) {
@@ -1572,6 +2211,7 @@ void write_mesh(const std::string& path, const Mesh& mesh) {
 }
 
 std::vector<std::string> exported_vertex_properties(const Mesh& mesh) {
+  // (collect_exports throws IoError on two properties of one name, as write_mesh would)
   std::vector<std::string> names;
   for (const Export& e : collect_exports(mesh)) names.push_back(e.name);
   return names;

@@ -312,9 +312,12 @@ TEST_CASE("mesh_io: VTK round trip keeps coordinates exactly, faces and every pr
     CHECK(s.rfind("# vtk DataFile Version 4.2\n", 0) == 0);
     CHECK_THAT(s, Contains("\nBINARY\nDATASET POLYDATA\nPOINTS 162 double\n"));
     CHECK_THAT(s, Contains("\nPOLYGONS 320 1280\n"));
-    CHECK_THAT(s, Contains("\nPOINT_DATA 162\nSCALARS dist_followup_mm double 1\nLOOKUP_TABLE default\n"));
-    CHECK_THAT(s, Contains("\nSCALARS flags unsigned_char 1\nLOOKUP_TABLE default\n"));
-    CHECK_THAT(s, Contains("\nSCALARS label int 1\nLOOKUP_TABLE default\n"));
+    // Every array in one FIELD block (a default vtkPolyDataReader sees them all), normals as NORMALS.
+    CHECK_THAT(s, Contains("\nPOINT_DATA 162\nFIELD FieldData 5\n"));
+    CHECK_THAT(s, Contains("\ndist_followup_mm 1 162 double\n"));
+    CHECK_THAT(s, Contains("\nflags 1 162 unsigned_char\n"));
+    CHECK_THAT(s, Contains("\nlabel 1 162 int\n"));
+    CHECK(s.find("SCALARS") == std::string::npos);
     CHECK_THAT(s, Contains("\nNORMALS normals float\n"));
     CHECK(s.find("v:") == std::string::npos);
     // Big-endian: the first POINTS double is the x of vertex 0.
