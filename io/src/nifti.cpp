@@ -7,6 +7,7 @@
 #include <tbb/parallel_pipeline.h>
 #include <tbb/task_arena.h>
 #include <tbb/task_group.h>
+#include <unistd.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -16,6 +17,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -50,6 +52,13 @@ template <class E>
 std::string num(double v) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.10g", v);
+  return buf;
+}
+
+//! 6 significant digits, for limits in messages ("1e-10", "1.69528").
+std::string short_num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
   return buf;
 }
 
@@ -169,6 +178,11 @@ struct RawHeader {
   int nbyper = 0;
   std::int64_t nvox = 0;        // voxels of the 3D volume
   std::int64_t data_bytes = 0;  // nvox · nbyper
+  int qform_code = 0, sform_code = 0;
+  double quatern[3] = {};  // b, c, d
+  double qoffset[3] = {};
+  double srow[3][4] = {};
+  char magic[4] = {};
 };
 
 template <class Hdr>
@@ -181,6 +195,20 @@ void copy_common(const Hdr& h, RawHeader& r) {
   r.vox_offset = double(h.vox_offset);
   r.scl_slope = double(h.scl_slope);
   r.scl_inter = double(h.scl_inter);
+  r.qform_code = int(h.qform_code);
+  r.sform_code = int(h.sform_code);
+  r.quatern[0] = double(h.quatern_b);
+  r.quatern[1] = double(h.quatern_c);
+  r.quatern[2] = double(h.quatern_d);
+  r.qoffset[0] = double(h.qoffset_x);
+  r.qoffset[1] = double(h.qoffset_y);
+  r.qoffset[2] = double(h.qoffset_z);
+  for (int c = 0; c < 4; ++c) {
+    r.srow[0][c] = double(h.srow_x[c]);
+    r.srow[1][c] = double(h.srow_y[c]);
+    r.srow[2][c] = double(h.srow_z[c]);
+  }
+  std::memcpy(r.magic, h.magic, 4);
 }
 
 std::int32_t byteswap32(std::int32_t v) {
@@ -292,6 +320,12 @@ RawHeader read_raw_header(const std::string& path) {
   }
 
   const bool one_file = ends_with(name, ".nii") || ends_with(name, ".nii.gz");
+  if (one_file && r.magic[1] == 'i')  // "ni1" / "ni2": the voxels are in a separate .img file
+    fail<IoError>(path,
+                  std::string("the header's magic \"") + r.magic[0] + r.magic[1] + r.magic[2] +
+                      "\" says the voxels are in a separate .img file (a .hdr/.img pair), but this is a "
+                      "single-file .nii name: rename the pair to .hdr/.img, or fix the magic to \"n+" +
+                      r.magic[2] + "\"");
   const double min_offset = one_file ? double(sizeof_hdr) : 0.0;
   if (!std::isfinite(r.vox_offset) || r.vox_offset < min_offset || r.vox_offset != std::floor(r.vox_offset))
     fail<IoError>(path, "corrupt header: vox_offset = " + num(r.vox_offset));
@@ -329,6 +363,55 @@ void resize_large(std::vector<T>& v, std::size_t n) {
   }
 #endif
   v.resize(n);
+}
+
+// ------------------------------------------------------------------------------------------------ memory
+// budget
+
+//! What a volume may take in memory: MemAvailable of /proc/meminfo (Linux), else the physical memory;
+//! lowered to $OSTEOMAP_MAX_MEMORY_MB when that is set to a positive number.
+std::uint64_t memory_budget_bytes() {
+  std::uint64_t budget = 0;
+  if (std::FILE* f = std::fopen("/proc/meminfo", "r")) {
+    char line[256];
+    while (std::fgets(line, sizeof line, f)) {
+      unsigned long long kb = 0;
+      if (std::sscanf(line, "MemAvailable: %llu kB", &kb) == 1) {
+        budget = std::uint64_t(kb) * 1024u;
+        break;
+      }
+    }
+    std::fclose(f);
+  }
+  if (budget == 0) {
+    const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGESIZE);
+    if (pages > 0 && page > 0) budget = std::uint64_t(pages) * std::uint64_t(page);
+  }
+  if (const char* env = std::getenv("OSTEOMAP_MAX_MEMORY_MB")) {
+    char* end = nullptr;
+    const double mb = std::strtod(env, &end);
+    if (end != env && mb > 0 && mb < 1e12) {
+      const auto cap = std::uint64_t(mb * 1048576.0);
+      budget = budget == 0 ? cap : std::min(budget, cap);
+    }
+  }
+  return budget;
+}
+
+//! Refuses, before anything is allocated, a volume whose values (bytes_per_value each, plus the read
+//! buffers) would not fit the memory budget: a 440 KB .nii.gz of zeros can declare 768³ voxels (1.8 GB as
+//! float32), an 8 MB one 32 GB.
+void require_memory(const std::string& path, const RawHeader& raw, int bytes_per_value) {
+  const std::uint64_t need =
+      std::uint64_t(raw.nvox) * std::uint64_t(bytes_per_value) + 2 * (std::uint64_t(4) << 20);
+  const std::uint64_t budget = memory_budget_bytes();
+  if (budget > 0 && need > budget)
+    fail<InvalidInput>(path, "the volume needs " + short_num(double(need) / 1073741824.0) +
+                                 " GiB in memory (" + std::to_string(raw.dim[1]) + "x" +
+                                 std::to_string(raw.dim[2]) + "x" + std::to_string(raw.dim[3]) +
+                                 " voxels of " + std::to_string(bytes_per_value) + " bytes), more than the " +
+                                 short_num(double(budget) / 1073741824.0) +
+                                 " GiB available (free memory available, or $OSTEOMAP_MAX_MEMORY_MB)");
 }
 
 // ------------------------------------------------------------------------------------------------ reading
@@ -456,6 +539,36 @@ nifti_dmat44 to_nifti(const Mat4& a) {
   return m;
 }
 
+//! Limits of the affines osteomap accepts (docs/limits.md): voxel spacing (norm of each column) within
+//! [1e-6, 1e6] mm, the unit axes not (nearly) linearly dependent, the origin within 1e9 mm of the scanner
+//! origin. Beyond them world ↔ index conversions lose every digit. \throw InvalidInput saying which.
+void check_affine(const std::string& path, const std::string& source, const Mat4& a) {
+  if (!a.topRows<3>().allFinite()) fail<InvalidInput>(path, source + ": the affine has non-finite entries");
+  Mat3 unit;
+  for (int c = 0; c < 3; ++c) {
+    const double sp = a.block<3, 1>(0, c).norm();
+    if (!(sp >= 1e-6))
+      fail<InvalidInput>(path, source + ": voxel spacing along array axis " + std::to_string(c) + " is " +
+                                   short_num(sp) + " mm, below the 1e-6 mm osteomap accepts");
+    if (!(sp <= 1e6))
+      fail<InvalidInput>(path, source + ": voxel spacing along array axis " + std::to_string(c) + " is " +
+                                   short_num(sp) + " mm, above the 1e6 mm osteomap accepts");
+    unit.col(c) = a.block<3, 1>(0, c) / sp;
+  }
+  const double det = unit.determinant();
+  if (!(std::abs(det) > 1e-6))
+    fail<InvalidInput>(path,
+                       source +
+                           ": singular affine: its axes are (nearly) linearly dependent (the determinant of "
+                           "the unit axes is " +
+                           short_num(det) + ")");
+  const double origin = a.block<3, 1>(0, 3).norm();
+  if (!(origin <= 1e9))
+    fail<InvalidInput>(path, source + ": the origin lies " + short_num(origin) +
+                                 " mm from the scanner origin, beyond the "
+                                 "1e9 mm osteomap accepts");
+}
+
 //! The first voxel that cannot be converted: its index and what is wrong with it (" holds ..."). The
 //! message is made once the grid is known, after the voxel data (truncation is reported first).
 struct BadVoxel {
@@ -488,15 +601,36 @@ Loaded load(const std::string& path, Prepare&& prepare, Sink&& sink, const BadVo
 
   Mat4 a = Mat4::Identity();
   if (nim.sform_code > 0) {
+    // niftilib copies the rows as they are; checked here so that the message names the field.
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c)
+        if (!std::isfinite(raw.srow[r][c]))
+          fail<InvalidInput>(path, std::string("invalid sform: srow_") + "xyz"[r] + "[" + std::to_string(c) +
+                                       "] = " + num(raw.srow[r][c]));
     a = to_eigen(nim.sto_xyz);
     out.affine_source = "sform";
   } else if (nim.qform_code > 0) {
+    // niftilib reads a NaN quaternion or offset as 0 (a silently moved or rotated image): refused.
+    static const char* const qn[3] = {"quatern_b", "quatern_c", "quatern_d"};
+    static const char* const on[3] = {"qoffset_x", "qoffset_y", "qoffset_z"};
+    for (int k = 0; k < 3; ++k) {
+      if (!std::isfinite(raw.quatern[k]))
+        fail<InvalidInput>(path, std::string("invalid qform: ") + qn[k] + " = " + num(raw.quatern[k]));
+      if (!std::isfinite(raw.qoffset[k]))
+        fail<InvalidInput>(path, std::string("invalid qform: ") + on[k] + " = " + num(raw.qoffset[k]));
+    }
+    const double q2 =
+        raw.quatern[0] * raw.quatern[0] + raw.quatern[1] * raw.quatern[1] + raw.quatern[2] * raw.quatern[2];
+    if (q2 > 1.001)
+      fail<InvalidInput>(path, "invalid qform: quatern_b^2 + quatern_c^2 + quatern_d^2 = " + num(q2) +
+                                   " exceeds 1 (not a unit quaternion)");
     a = to_eigen(nim.qto_xyz);
     out.affine_source = "qform";
   } else {
     for (int d = 0; d < 3; ++d) a(d, d) = raw.pixdim[d + 1];
     out.affine_source = "pixdim";
   }
+  check_affine(path, out.affine_source, a);
   try {
     out.grid = Grid({raw.dim[1], raw.dim[2], raw.dim[3]}, a);
   } catch (const InvalidInput& e) {
@@ -700,6 +834,9 @@ std::vector<unsigned char> header_bytes(const std::string& path, nifti_image& ni
     nifti_set_iname_offset(&nim, 2);
     nifti_2_header h2;
     if (nifti_convert_nim2n2hdr(&nim, &h2) != 0) fail<IoError>(path, "niftilib cannot make a header");
+    // Single-file magic "n+2": niftilib writes the pair magic "ni2" unless nifti_type is NIFTI2_1, and with
+    // that type nifti_set_iname_offset gives no single-file offset.
+    std::memcpy(h2.magic, "n+2\0\r\n\032\n", 8);
     out.assign(reinterpret_cast<const unsigned char*>(&h2), reinterpret_cast<const unsigned char*>(&h2 + 1));
   }
   if (nim.iname_offset < std::int64_t(out.size()) + 4 || nim.iname_offset % 8 != 0)
@@ -875,6 +1012,7 @@ ImageVolume read_image(const std::string& path, NiftiInfo* info) {
   double slope = 1.0, inter = 0.0;
   int datatype = 0;
   auto prepare = [&](const RawHeader& raw) {
+    require_memory(path, raw, int(sizeof(float)));
     slope = raw.scl_slope;
     inter = raw.scl_inter;
     if (!(std::isfinite(slope) && slope != 0.0)) {
@@ -903,6 +1041,7 @@ LabelVolume read_labels(const std::string& path, NiftiInfo* info) {
   BadVoxel bad;
   int datatype = 0;
   auto prepare = [&](const RawHeader& raw) {
+    require_memory(path, raw, int(sizeof(std::int32_t)));
     datatype = raw.datatype;
     resize_large(out.data, std::size_t(raw.nvox));
   };

@@ -371,6 +371,9 @@ TEST_CASE("nifti: a dimension over 32767 is written as NIfTI-2", "[io]") {
     REQUIRE(info.version == 2);
     REQUIRE(out.grid.index_to_world() == g.index_to_world());
     REQUIRE(out.data == in.data);
+    // The single-file magic "n+2" (regression: niftilib wrote the pair magic "ni2", issue 17).
+    const std::vector<char> b = read_gz(p);
+    CHECK(std::string(b.data() + 4, 4) == std::string("n+2\0", 4));
   }
 }
 
@@ -852,7 +855,8 @@ TEST_CASE("nifti: a singular sform is InvalidInput naming the file", "[io]") {
   h.sform_code = 1;  // srow left all zero
   const std::string p = h.write(d, "zero_sform.nii");
   REQUIRE_THROWS_AS(io::read_image(p), InvalidInput);
-  REQUIRE_THROWS_WITH(io::read_image(p), Contains(p + ": sform: grid"));
+  REQUIRE_THROWS_WITH(io::read_image(p),
+                      Contains(p + ": sform: voxel spacing along array axis 0 is 0 mm, below"));
 }
 
 TEST_CASE("nifti: complex and RGB datatypes are InvalidInput", "[io]") {
@@ -1133,4 +1137,121 @@ TEST_CASE("nifti: real volumes survive a write/read round trip", "[io][realdata]
   const LabelVolume back = io::read_labels(out);
   REQUIRE(back.data == lab.data);
   REQUIRE(back.grid.same_as(lab.grid, 1e-4));
+}
+
+// ================================================================================ hardening (issue 17)
+
+TEST_CASE("nifti: a NaN qoffset or quaternion is refused as an invalid qform (niftilib reads 0)",
+          "[io][nifti]") {
+  TempDir d("nifti_q");
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  HandNifti h = small_int16();
+  h.qform_code = 1;
+  h.quatern = {0, 0, 0};
+  h.qoffset = {-10, 20, nan};
+  const std::string p = h.write(d, "nan_qoffset.nii");
+  REQUIRE_THROWS_AS(io::read_image(p), InvalidInput);
+  REQUIRE_THROWS_WITH(io::read_image(p), Contains(p + ": invalid qform: qoffset_z = nan"));
+  h.qoffset = {-10, 20, 30};
+  h.quatern = {nan, 0, 0};
+  const std::string q = h.write(d, "nan_quatern.nii");
+  REQUIRE_THROWS_WITH(io::read_labels(q), Contains(q + ": invalid qform: quatern_b = nan"));
+  h.quatern = {2, 0, 0};
+  const std::string r = h.write(d, "big_quatern.nii");
+  REQUIRE_THROWS_WITH(io::read_image(r),
+                      Contains(r + ": invalid qform: quatern_b^2 + quatern_c^2 + quatern_d^2 = 4"));
+  // The same file with a valid sform: the sform is used and the qform is not looked at.
+  h.quatern = {nan, 0, 0};
+  h.sform_code = 1;
+  h.srow = {{{1, 0, 0, 5}, {0, 2, 0, 6}, {0, 0, 3, 7}}};
+  REQUIRE(io::read_image(h.write(d, "sform_wins.nii")).grid.to_world(1, 1, 1).isApprox(Vec3(6, 8, 10)));
+  // A valid qform still reads (niftilib's matrix), with the offsets where the header puts them.
+  HandNifti ok = small_int16();
+  ok.qform_code = 1;
+  ok.qoffset = {-10, 20, 30};
+  REQUIRE(io::read_image(ok.write(d, "qform.nii")).grid.to_world(0, 0, 0).isApprox(Vec3(-10, 20, 30)));
+  // A NaN in the sform used names the field.
+  HandNifti s = small_int16();
+  s.sform_code = 1;
+  s.srow = {{{1, 0, 0, 5}, {0, nan, 0, 6}, {0, 0, 3, 7}}};
+  const std::string sp = s.write(d, "nan_sform.nii");
+  REQUIRE_THROWS_WITH(io::read_image(sp), Contains(sp + ": invalid sform: srow_y[1] = nan"));
+}
+
+TEST_CASE("nifti: the pair magic ni1 in a single .nii file is refused with the reason", "[io][nifti]") {
+  TempDir d("nifti_ni1");
+  HandNifti h = small_int16();
+  h.magic = "ni1";
+  const std::string p = h.write(d, "pair_magic.nii");
+  REQUIRE_THROWS_AS(io::read_image(p), IoError);
+  REQUIRE_THROWS_WITH(io::read_image(p),
+                      Contains(p + ": the header's magic \"ni1\" says the voxels are in a separate .img"));
+  write_gz(d.str("pair_magic.nii.gz"), h.bytes());
+  REQUIRE_THROWS_WITH(io::read_labels(d.str("pair_magic.nii.gz")), Contains("separate .img file"));
+  HandNifti h2 = small_int16();
+  h2.version = 2;
+  h2.magic = std::string("ni2\0\r\n\032\n", 8);
+  REQUIRE_THROWS_WITH(io::read_image(h2.write(d, "pair2.nii")),
+                      Contains("\"ni2\" says the voxels are in a separate"));
+}
+
+TEST_CASE("nifti: a tiny spacing and a huge affine are named as such, not 'zero' or 'singular'",
+          "[io][nifti]") {
+  TempDir d("nifti_aff");
+  HandNifti h = small_int16();
+  h.sform_code = 1;
+  h.srow = {{{1e-10, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}}};
+  const std::string tiny = h.write(d, "tiny.nii");
+  REQUIRE_THROWS_WITH(
+      io::read_image(tiny),
+      Contains(tiny + ": sform: voxel spacing along array axis 0 is 1e-10 mm, below the 1e-6 mm"));
+  h.srow = {{{1e30, 0, 0, 0}, {0, 1e30, 0, 0}, {0, 0, 1e30, 0}}};
+  const std::string huge = h.write(d, "huge.nii");
+  REQUIRE_THROWS_WITH(
+      io::read_image(huge),
+      Contains(huge + ": sform: voxel spacing along array axis 0 is 1e+30 mm, above the 1e6 mm"));
+  h.srow = {{{1, 1, 0, 0}, {0, 1e-7, 0, 0}, {0, 0, 1, 0}}};  // axes 0 and 1 at 1e-7 rad
+  const std::string sing = h.write(d, "singular.nii");
+  REQUIRE_THROWS_WITH(io::read_image(sing),
+                      Contains(sing + ": sform: singular affine: its axes are (nearly) linearly dependent"));
+  h.srow = {{{1, 0, 0, 3e9}, {0, 1, 0, 0}, {0, 0, 1, 0}}};
+  const std::string far = h.write(d, "far.nii");
+  REQUIRE_THROWS_WITH(io::read_image(far), Contains(far + ": sform: the origin lies"));
+  // pixdim-only headers go through the same check.
+  HandNifti p = small_int16();
+  p.pixdim = {1, 1e-10, 1, 1, 1, 0, 0, 0};
+  const std::string pix = p.write(d, "tiny_pixdim.nii");
+  REQUIRE_THROWS_WITH(io::read_image(pix),
+                      Contains(pix + ": pixdim: voxel spacing along array axis 0 is 1e-10 mm"));
+}
+
+TEST_CASE("nifti: a volume beyond the memory budget is refused before anything is allocated", "[io][nifti]") {
+  TempDir d("nifti_mem");
+  // A 440 KB-class .nii.gz of zeros declaring 768³ uint8 voxels (1.8 GB as float32): the budget is lowered to
+  // 1000 MB through the documented variable, so the refusal does not depend on this machine's memory.
+  HandNifti h;
+  h.dim = {3, 768, 768, 768, 1, 1, 1, 1};
+  h.datatype = 2;  // DT_UINT8
+  h.bitpix = 8;
+  const std::vector<char> head = h.bytes();  // header + extender, no voxels
+  const std::string p = d.str("bomb.nii.gz");
+  {
+    gzFile f = gzopen(p.c_str(), "wb1");
+    REQUIRE(f != nullptr);
+    gzwrite(f, head.data(), unsigned(head.size()));
+    std::vector<char> zeros(std::size_t(1) << 22, 0);
+    for (std::int64_t left = 768LL * 768 * 768; left > 0; left -= std::int64_t(zeros.size()))
+      gzwrite(f, zeros.data(), unsigned(std::min<std::int64_t>(left, std::int64_t(zeros.size()))));
+    REQUIRE(gzclose(f) == Z_OK);
+  }
+  CHECK(fs::file_size(p) < 2000000);
+  ::setenv("OSTEOMAP_MAX_MEMORY_MB", "1000", 1);
+  REQUIRE_THROWS_AS(io::read_labels(p), InvalidInput);
+  REQUIRE_THROWS_WITH(io::read_image(p),
+                      Contains(p + ": the volume needs 1.69531 GiB in memory (768x768x768 voxels of 4 "
+                                   "bytes), more than the 0.976562 GiB available"));
+  // A small volume is read under the same budget.
+  HandNifti s = small_int16();
+  REQUIRE(io::read_image(s.write(d, "small.nii")).data.size() == 24);
+  ::unsetenv("OSTEOMAP_MAX_MEMORY_MB");
 }
