@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cctype>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <system_error>
@@ -17,7 +19,8 @@ namespace fs = std::filesystem;
 
 std::string lower_extension(const std::string& path) {
   std::string name = fs::path(path).filename().string();
-  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return char(std::tolower(c)); });
+  std::transform(name.begin(), name.end(), name.begin(),
+                 [](unsigned char c) { return char(std::tolower(c)); });
   for (const char* two : {".nii.gz", ".vtk.gz"}) {
     const std::string t(two);
     if (name.size() > t.size() && name.compare(name.size() - t.size(), t.size(), t) == 0) return t;
@@ -51,14 +54,31 @@ void AtomicPath::commit() {
   committed_ = true;
 }
 
+namespace {
+//! The system's reason for the last failure ("No space left on device"), or a fallback.
+std::string reason(int err) {
+  return err != 0 ? std::string(std::strerror(err)) : std::string("unknown error");
+}
+}  // namespace
+
 void write_file_atomically(const std::string& path, const std::function<void(std::ostream&)>& writer) {
   AtomicPath out(path);
   {
+    errno = 0;
     std::ofstream f(out.temp(), std::ios::binary | std::ios::trunc);
-    if (!f) throw IoError(path + ": cannot open for writing");
+    if (!f) {
+      const int err = errno;
+      const std::string dir = fs::path(path).parent_path().string();
+      throw IoError(path + ": cannot create a file in " + (dir.empty() ? std::string(".") : dir) + ": " +
+                    reason(err));
+    }
+    errno = 0;
     writer(f);
-    f.flush();
-    if (!f) throw IoError(path + ": write failed (disk full?)");
+    if (f) f.flush();
+    if (!f) throw IoError(path + ": write failed: " + reason(errno));
+    errno = 0;
+    f.close();
+    if (f.fail()) throw IoError(path + ": write failed when closing the file: " + reason(errno));
   }
   out.commit();
 }

@@ -12,11 +12,21 @@ namespace osteomap::io {
 std::string format_number(double v, int decimals) {
   if (std::isnan(v)) return "nan";
   if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
-  std::string s(buf);
-  if (s.find_first_not_of("-0.") == std::string::npos) s = decimals > 0 ? "0." + std::string(std::size_t(decimals), '0') : "0";
+  // Sized by snprintf itself: DBL_MAX at 3 decimals is 313 characters (a 64-byte buffer cut it).
+  const int n = std::snprintf(nullptr, 0, "%.*f", decimals, v);
+  std::string s(std::size_t(n > 0 ? n : 0), '\0');
+  std::snprintf(s.data(), s.size() + 1, "%.*f", decimals, v);
+  if (s.find_first_not_of("-0.") == std::string::npos)
+    s = decimals > 0 ? "0." + std::string(std::size_t(decimals), '0') : "0";
   return s;  // "-0.000" normalised to "0.000"
+}
+
+std::string format_short(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
 }
 
 CsvTable::CsvTable(std::vector<std::string> columns) : columns_(std::move(columns)) {}
@@ -32,9 +42,13 @@ CsvTable& CsvTable::add(const std::string& text) {
   return *this;
 }
 
-CsvTable& CsvTable::add(double value, int decimals) { return add(format_number(value, decimals)); }
+CsvTable& CsvTable::add(double value, int decimals) {
+  return add(format_number(value, decimals));
+}
 
-CsvTable& CsvTable::add(long long value) { return add(std::to_string(value)); }
+CsvTable& CsvTable::add(long long value) {
+  return add(std::to_string(value));
+}
 
 namespace {
 std::string quoted(const std::string& s) {

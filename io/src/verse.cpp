@@ -2,7 +2,9 @@
 
 #include <Eigen/SVD>
 #include <cctype>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <nlohmann/json.hpp>
@@ -129,16 +131,18 @@ std::array<char, 3> parse_axis_codes(const std::string& text) {
   return codes;
 }
 
-std::vector<VertebraCentroid> read_verse_centroids(const std::string& path, const Grid& grid,
-                                                   const std::string& assume_direction) {
+namespace {
+
+std::vector<VertebraCentroid> read_centroids(const std::string& path, const Grid& grid,
+                                             const std::string& assume_direction) {
   std::ifstream f(path, std::ios::binary);
-  if (!f) throw IoError(path + ": cannot open centroid file");
+  if (!f) throw IoError(path + ": cannot open centroid file: " + std::strerror(errno));
   const std::string text((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
   if (f.bad()) throw IoError(path + ": read failed");
   json doc;
   try {
     doc = json::parse(sanitize_python_json(text));
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range 406 for a number such as 1e400
     throw IoError(path + ": not a valid JSON file (" + e.what() + ")");
   }
   if (!doc.is_array())
@@ -209,6 +213,25 @@ std::vector<VertebraCentroid> read_verse_centroids(const std::string& path, cons
     out.push_back({label, voxel, grid.to_world(voxel)});
   }
   return out;
+}
+
+}  // namespace
+
+std::vector<VertebraCentroid> read_verse_centroids(const std::string& path, const Grid& grid,
+                                                   const std::string& assume_direction) {
+  // Every exception of nlohmann::json (type_error, out_of_range, ...) and of the standard library is
+  // translated here, naming the file: none escapes as an internal error.
+  try {
+    return read_centroids(path, grid, assume_direction);
+  } catch (const Error&) {
+    throw;
+  } catch (const json::exception& e) {
+    throw InvalidInput(path + ": malformed centroid file (" + e.what() + ")");
+  } catch (const std::bad_alloc&) {
+    throw IoError(path + ": out of memory reading the centroid file");
+  } catch (const std::exception& e) {
+    throw InvalidInput(path + ": malformed centroid file (" + e.what() + ")");
+  }
 }
 
 void write_verse_centroids(const std::string& path, const Grid& grid,

@@ -230,3 +230,35 @@ TEST_CASE("verse: the real VerSe sample (sub-verse004)", "[verse][real]") {
     CHECK(mask.at(n[0], n[1], n[2]) == c.label);
   }
 }
+
+TEST_CASE("verse: a JSON number beyond double (1e400) is an IoError naming the file, not an internal error",
+          "[verse][regression]") {
+  // Found by libFuzzer (issue 17): nlohmann throws out_of_range 406 for 1e400, which escaped as exit 1.
+  TempDir d("verse_big");
+  const Grid g = grid_from(Mat3::Identity());
+  for (const char* number : {"1e400", "-1e400", "1E+999"}) {
+    const std::string p = d.str("big.json");
+    write_text(p, std::string("[{\"direction\": [\"R\", \"A\", \"S\"]}, {\"label\": 20, \"X\": ") + number +
+                      ", \"Y\": 1, \"Z\": 2}]");
+    try {
+      io::read_verse_centroids(p, g);
+      FAIL("accepted " << number);
+    } catch (const IoError& e) {
+      CHECK_THAT(e.what(), Contains(p + ": not a valid JSON file") && Contains("number overflow"));
+    }
+  }
+  // Large but finite labels and coordinates are answered by our own checks.
+  const std::string p = d.str("finite.json");
+  write_text(p, "[{\"direction\": [\"R\", \"A\", \"S\"]}, {\"label\": 1e300, \"X\": 1, \"Y\": 1, \"Z\": 2}]");
+  REQUIRE_THROWS_WITH(io::read_verse_centroids(p, g), Contains("is not a positive integer"));
+  write_text(p,
+             "[{\"direction\": [\"R\", \"A\", \"S\"]}, {\"label\": 18446744073709551615, \"X\": 1, \"Y\": 1, "
+             "\"Z\": 2}]");
+  REQUIRE_THROWS_AS(io::read_verse_centroids(p, g), InvalidInput);
+  write_text(p,
+             "[{\"direction\": [\"R\", \"A\", \"S\"]}, {\"label\": 20, \"X\": -1.7976931348623157e308, "
+             "\"Y\": 1, \"Z\": 2}]");
+  const auto c = io::read_verse_centroids(p, g);  // finite: read (the spine checks the position)
+  REQUIRE(c.size() == 1);
+  CHECK(c[0].voxel[0] == -1.7976931348623157e308);
+}

@@ -28,7 +28,12 @@ class CsvTable {
   std::vector<std::vector<std::string>> rows_;
 };
 
-//! Fixed-point text of a double with `decimals` digits; "nan"/"inf"/"-inf" for non-finite values.
+//! Fixed-point text of a double with `decimals` digits; "nan"/"inf"/"-inf" for non-finite values. Never
+//! truncated (DBL_MAX gives its 309 integer digits).
 std::string format_number(double value, int decimals = 3);
+
+//! A number for a one-line message: 6 significant digits, exponent form when large or small ("1.79769e+308",
+//! "1e-10", "0.5", "-24"); "nan"/"inf"/"-inf" for non-finite values.
+std::string format_short(double value);
 
 }  // namespace osteomap::io
