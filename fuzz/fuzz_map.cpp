@@ -8,13 +8,11 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   namespace io = osteomap::io;
   using namespace osteomap;
-  static const std::string path = fuzz::temp_path("map", ".ply");
   static const ImageVolume image = [] {
     ImageVolume v(Grid::axis_aligned({8, 8, 8}, Vec3(1.0, 1.0, 1.5), Vec3(-3.5, -3.5, -5.25)));
     for (std::size_t i = 0; i < v.data.size(); ++i) v.data[i] = float(int(i * 37 % 101) - 50);
     return v;
   }();
-  fuzz::write_file(path, data, size);
   io::MeshReadOptions repair;
   repair.topology = io::MeshReadOptions::Topology::Repair;
   repair.inverted = io::MeshReadOptions::Inverted::Reorient;
@@ -22,10 +20,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   Mesh mesh;
   bool read = false;
   fuzz::expect_clean([&] {
-    io::read_mesh(path, mesh, repair, nullptr);
+    io::read_mesh_bytes(std::string(reinterpret_cast<const char*>(data), size), "fuzz.ply", mesh, repair,
+                        nullptr);
     read = true;
   });
-  std::remove(path.c_str());
   if (!read || mesh.number_of_faces() > 20000) return 0;  // keep an execution short
   for (const InsideMethod method : {InsideMethod::Auto, InsideMethod::Exact, InsideMethod::Winding}) {
     Mesh m = mesh;

@@ -62,11 +62,9 @@ Mesh ico(double r, const Vec3& c) {
   return m;
 }
 
-void mesh_seeds(const std::string& target, const Mesh& m, const std::string& ext) {
-  const std::string p = scratch("mesh" + ext);
-  io::write_mesh(p, m);
-  put(target, "ours" + ext, read_all(p));
-  fs::remove(p);
+void mesh_seeds(const std::string& target, const Mesh& m, const std::string& ext,
+                const std::string& name = "ours") {
+  put(target, name + ext, io::mesh_bytes(name + ext, m));
 }
 
 std::string gz(const std::string& raw) {
@@ -137,7 +135,7 @@ void mesh_format_seeds() {
   mesh_seeds("obj", m, ".obj");
   mesh_seeds("off", m, ".off");
   // A mesh that fills most of fuzz_map's 8×8×8 image.
-  mesh_seeds("map", ico(3.0, Vec3(0.2, 0.1, 0.0)), ".ply");
+  mesh_seeds("map", ico(3.0, Vec3(0.2, 0.1, 0.0)), ".ply", "inside_the_image");
 
   // PLY: ASCII with a quad and a pentagon, property types, a Slicer LPS tag; binary big-endian.
   put("ply", "ascii_polygons.ply",

@@ -1767,8 +1767,22 @@ RawMesh read_stl(const std::string& path, const std::string& data) {
                     std::to_string(84 + 50 * n) + " bytes, the file has " + std::to_string(data.size()));
   }
   RawMesh m;
-  if (!CGAL::IO::read_STL(path, m.points, m.polygons, CGAL::parameters::verbose(false)))
-    throw IoError(path + ": corrupt STL file");
+  // As CGAL::IO::read_STL(path, ...) does, on the bytes in memory: binary first, then ASCII.
+  bool ok = false;
+  {
+    std::istringstream is(data, std::ios::in | std::ios::binary);
+    CGAL::IO::set_mode(is, CGAL::IO::BINARY);
+    ok = CGAL::IO::read_STL(is, m.points, m.polygons, CGAL::parameters::verbose(false));
+  }
+  if (!ok) {
+    m.points.clear();
+    m.polygons.clear();
+    std::istringstream is(data);
+    CGAL::IO::set_mode(is, CGAL::IO::ASCII);
+    ok =
+        CGAL::IO::read_STL(is, m.points, m.polygons, CGAL::parameters::verbose(false).use_binary_mode(false));
+  }
+  if (!ok) throw IoError(path + ": corrupt STL file");
   if (ascii && m.polygons.empty() && data.find("facet") != std::string::npos)
     throw IoError(path + ": corrupt ASCII STL file");
   return m;
@@ -2120,7 +2134,15 @@ void read_mesh(const std::string& path, Mesh& mesh, const MeshReadOptions& optio
   const std::string ext = lower_extension(path);
   if (ext != ".ply" && ext != ".vtk" && ext != ".off" && ext != ".obj" && ext != ".stl")
     unknown_extension(path, ext, false);
-  const std::string data = load_file(path);
+  read_mesh_bytes(load_file(path), path, mesh, options, report);
+}
+
+void read_mesh_bytes(const std::string& data, const std::string& path, Mesh& mesh,
+                     const MeshReadOptions& options, MeshReadReport* report) {
+  const std::string ext = lower_extension(path);
+  if (ext != ".ply" && ext != ".vtk" && ext != ".off" && ext != ".obj" && ext != ".stl")
+    unknown_extension(path, ext, false);
+  if (trim(data).empty()) throw IoError(path + ": empty file");
   MeshReadReport rep;
   RawMesh m;
   if (ext == ".ply") {
@@ -2193,6 +2215,12 @@ MirrorCheck check_lps_mirror(const Mesh& mesh, const Grid& grid) {
 }
 
 void write_mesh(const std::string& path, const Mesh& mesh) {
+  const std::string bytes = mesh_bytes(path, mesh);
+  write_file_atomically(path,
+                        [&](std::ostream& os) { os.write(bytes.data(), std::streamsize(bytes.size())); });
+}
+
+std::string mesh_bytes(const std::string& path, const Mesh& mesh) {
   const std::string ext = lower_extension(path);
   std::string bytes;
   if (ext == ".ply")
@@ -2206,8 +2234,7 @@ void write_mesh(const std::string& path, const Mesh& mesh) {
                   ": writing .stl is not supported (it cannot hold vertex properties); use .ply or .vtk");
   else
     unknown_extension(path, ext, true);
-  write_file_atomically(path,
-                        [&](std::ostream& os) { os.write(bytes.data(), std::streamsize(bytes.size())); });
+  return bytes;
 }
 
 std::vector<std::string> exported_vertex_properties(const Mesh& mesh) {

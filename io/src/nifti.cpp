@@ -451,7 +451,12 @@ void stream_voxels(const std::string& path, const std::string& data_file, std::i
   if (!f)
     fail<IoError>(path, "cannot open the voxel data file " + data_file + ": " +
                             (errno ? std::strerror(errno) : "zlib failure"));
-  gzbuffer(f.get(), 1u << 20);
+  {  // 1 MiB buffers for big files; small files need no more than their size (a fuzzer reads thousands)
+    std::error_code size_ec;
+    const auto file_bytes = fs::file_size(data_file, size_ec);
+    const std::uintmax_t want = size_ec ? (std::uintmax_t(1) << 20) : file_bytes;
+    gzbuffer(f.get(), unsigned(std::clamp<std::uintmax_t>(want, 8192, std::uintmax_t(1) << 20)));
+  }
   // Reads up to `want` bytes into dst; returns how many arrived (short at the end of the file).
   // \throw IoError when zlib finds the compressed data corrupt (bad deflate data or CRC).
   auto read_into = [&](unsigned char* dst, std::int64_t want) {
@@ -466,9 +471,10 @@ void stream_voxels(const std::string& path, const std::string& data_file, std::i
     return got;
   };
 
-  std::vector<unsigned char> scratch(1 << 16);
+  std::vector<unsigned char> scratch(std::size_t(std::clamp<std::int64_t>(offset, 4096, 1 << 16)));
   for (std::int64_t skipped = 0; skipped < offset;) {
-    const std::int64_t n = read_into(scratch.data(), std::min<std::int64_t>(offset - skipped, 1 << 16));
+    const std::int64_t n =
+        read_into(scratch.data(), std::min<std::int64_t>(offset - skipped, std::int64_t(scratch.size())));
     if (n == 0) throw_truncated(path, data_file, expected, 0);
     skipped += n;
   }

@@ -6,6 +6,7 @@
 #include <CGAL/boost/graph/helpers.h>
 #include <CGAL/subdivision_method_3.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -15,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/algorithms/map_texture.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
@@ -167,6 +169,18 @@ TEST_CASE("mesh_io: a Slicer-style LPS file reads to the same RAS coordinates an
 
   Mesh ras;
   io::read_mesh(d.str("ras.ply"), ras);
+  // The values mapped from an image on the RAS mesh (euclidean, internal, external).
+  ImageVolume img(Grid::axis_aligned({30, 30, 30}, Vec3(1, 1, 1), Vec3(-12, -19, -10)));
+  for (std::size_t i = 0; i < img.data.size(); ++i) img.data[i] = float((i * 7919) % 1000);
+  auto mapped = [&](Mesh m) {
+    map_texture(m, img);
+    std::vector<float> v;
+    for (const char* p : {prop::hu_euclidean, prop::hu_internal, prop::hu_external})
+      for (const VertexIndex x : m.vertices()) v.push_back(m.property_map<VertexIndex, float>(p).first[x]);
+    return v;
+  };
+  const std::vector<float> ras_values = mapped(ras);
+  CHECK(std::count_if(ras_values.begin(), ras_values.end(), [](float x) { return std::isnan(x); }) == 0);
   for (const char* f : {"lps.ply", "lps.vtk", "lps.obj"}) {
     INFO(f);
     Mesh lps;
@@ -176,6 +190,7 @@ TEST_CASE("mesh_io: a Slicer-style LPS file reads to the same RAS coordinates an
     CHECK(rep.mirrored_from_lps);
     REQUIRE(lps.number_of_vertices() == ras.number_of_vertices());
     for (const VertexIndex v : ras.vertices()) CHECK(lps.point(v) == ras.point(v));  // negation is exact
+    CHECK(mapped(lps) == ras_values);
     // Mirroring x and y is a rotation (det +1): the faces keep pointing outward.
     CHECK(rep.signed_volume_mm3 > 0);
     if (std::string(f) == "lps.vtk") {

@@ -96,6 +96,11 @@ void read_mesh(const std::string& path, Mesh& mesh);
 //! be repaired: NaN coordinates, bad indices, no faces left).
 void read_mesh(const std::string& path, Mesh& mesh, const MeshReadOptions& options, MeshReadReport* report);
 
+//! read_mesh on a file's bytes already in memory; `path` (its extension chooses the format) names the file
+//! in messages. \throw as read_mesh.
+void read_mesh_bytes(const std::string& bytes, const std::string& path, Mesh& mesh,
+                     const MeshReadOptions& options = {}, MeshReadReport* report = nullptr);
+
 //! Whether a vertex property name ("v:x" or "x") is one osteomap writes or may write: label, component,
 //! region, map_status, geom_norm, tex_diff, normal_out, intensity_baseline, intensity_followup,
 //! followup_product, and every name starting with hu_, dist_, voxel_, followup_, match_ or tie_.
@@ -115,6 +120,10 @@ MirrorCheck check_lps_mirror(const Mesh& mesh, const Grid& grid);
 //! Writes a mesh atomically (temporary file, then rename), tagged SPACE=RAS.
 //! \throw IoError on failure (with the system's reason), and when two vertex properties share a name.
 void write_mesh(const std::string& path, const Mesh& mesh);
+
+//! The bytes write_mesh writes for a file named `path` (its extension chooses the format).
+//! \throw as write_mesh.
+std::string mesh_bytes(const std::string& path, const Mesh& mesh);
 
 //! Names (`v:...`) of the vertex properties write_mesh exports for this mesh, in the order it writes them.
 //! \throw IoError when two vertex properties share a name.
