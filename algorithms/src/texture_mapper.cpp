@@ -307,7 +307,11 @@ void TextureMapper::index_positions() {
   U_.resize(nv_);
   for_each_index(
       nv_, o_.parallel, [&](std::size_t v) { U_[v] = grid_.to_index(point(v)); }, 1024);
-  for (std::size_t v = 0; v < nv_; ++v) result_.vertices_outside_volume += !inside_volume(grid_, U_[v]);
+  for (std::size_t v = 0; v < nv_; ++v) {
+    if (!index_in_range(U_[v]))  // the world → index guard (core/volume.h): no cast of a double beyond int64
+      throw InvalidInput("mesh vertex " + std::to_string(v) + " lies beyond 2^40 voxels of the image's grid");
+    result_.vertices_outside_volume += !inside_volume(grid_, U_[v]);
+  }
 }
 
 // --- stages 2–7 -----------------------------------------------------------------------------------------
@@ -335,7 +339,7 @@ void TextureMapper::build_side_lookup() {
   Index3 lo{g.nx(), g.ny(), g.nz()}, hi{0, 0, 0};
   for (const auto& u : U_)
     for (int d = 0; d < 3; ++d) {
-      const auto c = std::int64_t(std::floor(u[d] + 0.5));
+      const auto c = floor_index(u[d] + 0.5);
       lo[std::size_t(d)] = std::min(lo[std::size_t(d)], c - 2);
       hi[std::size_t(d)] = std::max(hi[std::size_t(d)], c + 3);
     }
