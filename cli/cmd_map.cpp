@@ -89,6 +89,7 @@ void add_map_command(CLI::App& app) {
                                               : NormalProfileOptions::Reduce::Mean;
       job.progress = progress_printer();
       const io::MapJobResult r = io::run_map_job(job);
+      for (const auto& w : r.warnings) std::cerr << "osteomap: warning: " << w << "\n";
       const std::string csv = (fs::path(job.out_dir) / "texture.csv").string();
       std::cout << "mapped " << r.result.surfaces.size() << " surface(s); wrote " << csv << "\n";
       for (const auto& s : r.result.surfaces) {

@@ -1,6 +1,7 @@
 // The commands' jobs: files → checks → library → report.
 #include "osteomap/io/jobs.h"
 
+#include <cstdio>
 #include <filesystem>
 #include <map>
 
@@ -104,11 +105,27 @@ MapJobResult run_map_job(const MapJob& job) {
   if (!job.mesh_path.empty()) {
     MappedSurface m;
     m.mesh = std::make_shared<Mesh>();
-    read_mesh(job.mesh_path, *m.mesh);
+    MeshReadReport read_report;
+    read_mesh(job.mesh_path, *m.mesh, MeshReadOptions{}, &read_report);
+    if (read_report.space_tag == CoordinateSpace::Unknown) {
+      const MirrorCheck mc = check_lps_mirror(*m.mesh, image.grid);
+      if (mc.mirror_fits_better()) {
+        char b[256];
+        std::snprintf(b, sizeof b,
+                      "%s: no SPACE tag, %.0f %% of the vertices lie inside the image as RAS but %.0f %% with x "
+                      "and y negated: the file was probably written in LPS (3D Slicer's default); add a "
+                      "'SPACE=LPS' tag or convert it",
+                      job.mesh_path.c_str(), 100.0 * mc.inside_fraction, 100.0 * mc.mirrored_inside_fraction);
+        out.warnings.push_back(b);
+      }
+    }
     out.mesh_stem = fs::path(job.mesh_path).stem().string();
     say(job.progress, "mapping " + out.mesh_stem + " (" + std::to_string(m.mesh->number_of_vertices()) + " vertices)");
     try {
       m.texture = map_texture(*m.mesh, image, job.options.map);
+    } catch (const InvalidInput& e) {
+      if (out.warnings.empty()) e.reraise_within(job.mesh_path);
+      throw InvalidInput(e.message() + "; " + out.warnings.front(), job.mesh_path);  // the LPS hint
     } catch (const Error& e) {
       e.reraise_within(job.mesh_path);
     }
@@ -126,6 +143,7 @@ MapJobResult run_map_job(const MapJob& job) {
     out.result = map_label_surfaces(image, labels, o);
   }
   // All inputs were good and everything is computed: write.
+  ro.warnings = out.warnings;
   OutputFolder folder(job.out_dir, {job.image_path, job.labels_path, job.mesh_path});
   out.files = write_map_report(folder.path(), out.result, ro);
   folder.commit();

@@ -152,6 +152,7 @@ std::vector<std::string> write_map_report(const std::string& dir, const MapSurfa
   ojson summary = ojson::object();
   summary["units"] = "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
   summary["inputs"] = {{"image", options.inputs.image}, {"labels", options.inputs.labels}, {"mesh", options.inputs.mesh}};
+  summary["warnings"] = options.warnings;
   ojson criteria = ojson::array();
   for (MapCriterion c : mo.criteria) criteria.push_back(to_string(c));
   summary["options"] = {{"criteria", criteria},

@@ -428,3 +428,42 @@ TEST_CASE("cli map: --mesh D/bone.ply --out D is refused and writes nothing (reg
   CHECK_FALSE(fs::exists(meshes / "texture.csv"));
   CHECK(listing(meshes) == std::set<std::string>{"label_20.ply", "meshes.csv"});
 }
+
+TEST_CASE("cli map: an untagged mesh that fits the image only as LPS is flagged (issue 12)", "[cli][map]") {
+  // 3D Slicer writes LPS by default; a file without a SPACE tag is read as RAS. When the mesh then lies
+  // outside the image while its LPS mirror lies inside, the user is told (stderr and summary.json).
+  TempDir d("cli_map_lps_mirror");
+  const Inputs in = write_inputs(d);
+  const auto surfaces = extract_surfaces(io::read_labels(in.mask)).surfaces;
+  const Mesh& m = *surfaces.at(0).mesh;
+  std::ostringstream off;
+  off.precision(17);
+  off << "OFF\n" << m.number_of_vertices() << " " << m.number_of_faces() << " 0\n";
+  for (auto v : m.vertices()) {
+    const auto& p = m.point(v);
+    off << -p.x() << " " << -p.y() << " " << p.z() << "\n";  // LPS coordinates, no tag
+  }
+  for (auto f : m.faces()) {
+    off << "3";
+    for (auto v : m.vertices_around_face(m.halfedge(f))) off << " " << std::size_t(v);
+    off << "\n";
+  }
+  const std::string p = d.str("lps_bone.off");
+  write_text(p, off.str());
+  const fs::path out = d.path() / "out";
+  const Run r = run(d, "--quiet map --image " + q(in.image) + " --mesh " + q(p) + " --out " + q(out.string()));
+  INFO(r.out << r.err);
+  // Every vertex lies outside the image as RAS: refused, and the message says what would fit.
+  CHECK(r.rc == 2);
+  CHECK_THAT(r.err, Contains("every vertex lies outside the image") && Contains("probably written in LPS") &&
+                        Contains("SPACE=LPS") && Contains(p));
+  CHECK_FALSE(fs::exists(out));
+  // The RAS file of the same surface: no warning.
+  const std::string ras = d.str("ras_bone.ply");
+  io::write_mesh(ras, m);
+  const Run r2 = run(d, "--quiet map --image " + q(in.image) + " --mesh " + q(ras) +
+                            " --out " + q((d.path() / "out2").string()));
+  REQUIRE(r2.rc == 0);
+  CHECK(r2.err.find("LPS") == std::string::npos);
+  CHECK(nlohmann::json::parse(read_text(d.path() / "out2" / "summary.json"))["warnings"].empty());
+}

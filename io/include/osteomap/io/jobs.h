@@ -66,6 +66,9 @@ struct MapJobResult {
   MapSurfacesResult result;
   std::string mesh_stem;  //!< the --mesh file's stem ("" for surfaces from a mask)
   std::vector<std::string> files;
+  //! What the inputs made doubtful (also in summary.json): e.g. a mesh without a SPACE tag that lies mostly
+  //! outside the image while its LPS mirror lies inside it.
+  std::vector<std::string> warnings;
 };
 MapJobResult run_map_job(const MapJob& job);
 

@@ -50,6 +50,7 @@ struct MapReportOptions {
   std::string mesh_stem;
   MapReportInputs inputs;
   MapSurfacesOptions options;  //!< as run (for summary.json)
+  std::vector<std::string> warnings;  //!< summary.json "warnings" (e.g. an untagged mesh that fits as LPS)
 };
 
 //! DIR/<stem>.<ext> per bone (every per-vertex property of map_texture), DIR/texture.csv (one row per bone
