@@ -7,7 +7,7 @@
 #include <cmath>
 #include <vector>
 
-#include "internal/gaussian_smoothing.h"
+#include "internal/smoothed_crop.h"
 #include "internal/loops.h"
 #include "internal/robust_gauss_newton.h"
 #include "osteomap/core/errors.h"
@@ -38,54 +38,8 @@ void check_options(const IntensityRefinementOptions& o) {
     bad("follow-up scale must be finite and non-zero, offset finite");
 }
 
-//! A Gaussian-smoothed crop [lo, lo + n) of an image (voxels beyond the grid replicate its border).
-struct Crop {
-  Index3 lo{}, n{};
-  std::vector<float> v;
-  float at(std::int64_t i, std::int64_t j, std::int64_t k) const {
-    return v[std::size_t(i + n[0] * (j + n[1] * k))];
-  }
-};
-
-//! Smoothed values of `im` (σ per grid axis, voxels) on the index box [lo, hi), clamped to the grid. The
-//! box is first grown by the kernel radius so that its values equal those of smoothing the whole image.
-Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigma_vox, bool parallel) {
-  const Index3& dims = im.grid.dims();
-  std::int64_t rs[3];
-  for (int d = 0; d < 3; ++d) rs[d] = std::int64_t(internal::gaussian_kernel(sigma_vox[d]).size() / 2);
-  Crop out;
-  Index3 elo{}, en{};
-  for (int d = 0; d < 3; ++d) {
-    const std::int64_t r = rs[d];
-    lo[d] = std::clamp<std::int64_t>(lo[d], 0, dims[d] - 1);
-    hi[d] = std::clamp<std::int64_t>(hi[d], lo[d] + 1, dims[d]);
-    elo[d] = std::max<std::int64_t>(0, lo[d] - r);
-    en[d] = std::min<std::int64_t>(dims[d], hi[d] + r) - elo[d];
-    out.lo[d] = lo[d];
-    out.n[d] = hi[d] - lo[d];
-  }
-  std::vector<float> a(std::size_t(en[0] * en[1] * en[2]));
-  for_each_index(
-      std::size_t(en[1] * en[2]), parallel,
-      [&](std::size_t jk) {
-        const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
-        const float* src = &im.data[std::size_t(im.grid.linear_index(elo[0], elo[1] + j, elo[2] + k))];
-        float* dst = &a[std::size_t(en[0] * std::int64_t(jk))];
-        std::copy(src, src + en[0], dst);
-      },
-      512);
-  // Beyond the *grid* the border value is replicated, beyond the extended box (which only happens more than
-  // r voxels away from the requested box) as well, which the requested box never sees.
-  internal::gaussian_smooth(a, en, sigma_vox, internal::SmoothingBorder::Replicate,
-                            internal::SmoothingSum::Double, parallel);
-  out.v.resize(std::size_t(out.n[0] * out.n[1] * out.n[2]));
-  for (std::int64_t k = 0; k < out.n[2]; ++k)
-    for (std::int64_t j = 0; j < out.n[1]; ++j)
-      for (std::int64_t i = 0; i < out.n[0]; ++i)
-        out.v[std::size_t(i + out.n[0] * (j + out.n[1] * k))] = a[std::size_t(
-            (lo[0] - elo[0] + i) + en[0] * ((lo[1] - elo[1] + j) + en[1] * (lo[2] - elo[2] + k)))];
-  return out;
-}
+using internal::Crop;
+using internal::smoothed_crop;
 
 //! Keys cubic convolution weights (a = −½) of the four samples at offsets −1, 0, 1, 2 from floor(x), for
 //! fraction t ∈ [0, 1), and their derivatives with respect to x (the piecewise cubic expanded in t).

@@ -61,7 +61,7 @@ LabelVolume read_label_mask(const std::string& path) {
   return labels;
 }
 
-//! The labels of `wanted` (all when empty) that touch the border, with `prefix` before each contact.
+//! Every label that touches the border, each contact with `prefix` before it.
 void add_truncated(TruncatedLabels& out, const LabelVolume& labels, const std::string& prefix) {
   for (auto& [l, axes] : labels_at_border(labels))
     for (const auto& a : axes) out[l].push_back(prefix + a);

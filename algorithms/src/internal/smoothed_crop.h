@@ -1,16 +1,14 @@
 #pragma once
-// Gaussian-smoothed crops of an image and their trilinear sampler (texture_change.cpp): both images of a
-// follow-up are smoothed before they are compared, which suppresses noise and the interpolation error of
-// thick slices. The smoothing is register_intensity.cpp's crop smoothing at 63da027, copied so that this
-// branch leaves register_intensity.cpp alone; main has since made internal/gaussian_smoothing.h the one
-// implementation (replicated border, double sums): on merging, smoothed_crop's three axis passes become
-// gaussian_smooth(a, en, sigma_vox, SmoothingBorder::Replicate, SmoothingSum::Double, parallel).
+// Gaussian-smoothed crops of an image and their trilinear sampler: register_intensity.cpp smooths both exams'
+// crops before it compares them, texture_change.cpp too (noise and the interpolation error of thick slices).
+// The smoothing itself is internal/gaussian_smoothing.h's (replicated border, double sums).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
 #include <vector>
 
+#include "internal/gaussian_smoothing.h"
 #include "internal/loops.h"
 #include "osteomap/core/volume.h"
 
@@ -25,26 +23,12 @@ struct Crop {
   }
 };
 
-inline std::vector<double> gaussian(double sigma) {
-  if (!(sigma > 0)) return {1.0};
-  const int r = int(std::ceil(3.0 * sigma));
-  std::vector<double> w(std::size_t(2 * r + 1));
-  double sum = 0;
-  for (int t = -r; t <= r; ++t) sum += w[std::size_t(t + r)] = std::exp(-0.5 * t * t / (sigma * sigma));
-  for (double& x : w) x /= sum;
-  return w;
-}
-
 //! Smoothed values of `im` (σ per grid axis, voxels) on the index box [lo, hi), clamped to the grid. The
 //! box is first grown by the kernel radius so that its values equal those of smoothing the whole image.
 inline Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec3& sigma_vox, bool parallel) {
   const Index3& dims = im.grid.dims();
-  std::vector<double> ws[3];
   std::int64_t rs[3];
-  for (int d = 0; d < 3; ++d) {
-    ws[d] = gaussian(sigma_vox[d]);
-    rs[d] = std::int64_t(ws[d].size() / 2);
-  }
+  for (int d = 0; d < 3; ++d) rs[d] = std::int64_t(gaussian_kernel(sigma_vox[d]).size() / 2);
   Crop out;
   Index3 elo{}, en{};
   for (int d = 0; d < 3; ++d) {
@@ -56,8 +40,8 @@ inline Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec
     out.lo[d] = lo[d];
     out.n[d] = hi[d] - lo[d];
   }
-  std::vector<float> a(std::size_t(en[0] * en[1] * en[2])), b(a.size());
-  internal::for_each_index(
+  std::vector<float> a(std::size_t(en[0] * en[1] * en[2]));
+  for_each_index(
       std::size_t(en[1] * en[2]), parallel,
       [&](std::size_t jk) {
         const std::int64_t j = std::int64_t(jk) % en[1], k = std::int64_t(jk) / en[1];
@@ -66,37 +50,9 @@ inline Crop smoothed_crop(const ImageVolume& im, Index3 lo, Index3 hi, const Vec
         std::copy(src, src + en[0], dst);
       },
       512);
-  // One axis at a time; beyond the *grid* the border value is replicated, beyond the extended box (which
-  // only happens more than r voxels away from the requested box) as well, which the requested box never sees.
-  for (int axis = 0; axis < 3; ++axis) {
-    const std::int64_t r = rs[axis];
-    const std::vector<double>& w = ws[axis];
-    if (r == 0) continue;
-    const std::int64_t stride = axis == 0 ? 1 : axis == 1 ? en[0] : en[0] * en[1];
-    const std::int64_t len = en[axis];
-    const std::int64_t lines = en[0] * en[1] * en[2] / len;
-    internal::for_each_index(
-        std::size_t(lines), parallel,
-        [&](std::size_t line) {
-          std::int64_t base;
-          if (axis == 0)
-            base = std::int64_t(line) * en[0];
-          else if (axis == 1)
-            base = std::int64_t(line) % en[0] + (std::int64_t(line) / en[0]) * en[0] * en[1];
-          else
-            base = std::int64_t(line);
-          for (std::int64_t t = 0; t < len; ++t) {
-            double acc = 0;
-            for (std::int64_t u = -r; u <= r; ++u) {
-              const std::int64_t s = std::clamp<std::int64_t>(t + u, 0, len - 1);
-              acc += w[std::size_t(u + r)] * double(a[std::size_t(base + s * stride)]);
-            }
-            b[std::size_t(base + t * stride)] = float(acc);
-          }
-        },
-        512);
-    a.swap(b);
-  }
+  // Beyond the *grid* the border value is replicated, beyond the extended box (which only happens more than
+  // r voxels away from the requested box) as well, which the requested box never sees.
+  gaussian_smooth(a, en, sigma_vox, SmoothingBorder::Replicate, SmoothingSum::Double, parallel);
   out.v.resize(std::size_t(out.n[0] * out.n[1] * out.n[2]));
   for (std::int64_t k = 0; k < out.n[2]; ++k)
     for (std::int64_t j = 0; j < out.n[1]; ++j)

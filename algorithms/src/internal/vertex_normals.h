@@ -1,6 +1,6 @@
 #pragma once
-// Outward vertex normals of a mesh (CGAL: include from .cpp files only). map_texture.cpp has its own copy
-// (the same definition); it can move here.
+// Outward vertex normals of a mesh (CGAL: include from .cpp files only): the texture mapper's normal
+// criterion and the follow-up's texture change share this one definition.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
