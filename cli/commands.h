@@ -21,6 +21,7 @@ void add_map_command(CLI::App& app);
 void add_spine_command(CLI::App& app);
 void add_followup_command(CLI::App& app);
 void add_demo_command(CLI::App& app);
+void add_robustness_command(CLI::App& app);
 
 //! Thrown after a data-set command wrote its outputs but some cases failed (exit code 3).
 struct PartialFailure {};

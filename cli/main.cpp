@@ -48,6 +48,7 @@ int main(int argc, char** argv) {
   cli::add_phantom_command(app);
   cli::add_spine_command(app);
   cli::add_followup_command(app);
+  cli::add_robustness_command(app);
   cli::add_demo_command(app);
 
   try {

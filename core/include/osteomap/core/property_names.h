@@ -43,4 +43,7 @@ inline constexpr const char* tex_change_z = "v:tex_change_z";          //!< text
 inline constexpr const char* followup_evidence = "v:followup_evidence";  //!< evidence of loss, noise units
 inline constexpr const char* followup_site = "v:followup_site";        //!< erosion site id (int), 0 = none
 
+// --- robustness benchmark (robustness.h) ------------------------------------------------------------------
+inline constexpr const char* match_dist_mm = "v:match_dist_mm";  //!< noisy vertex → clean surface, mm
+inline constexpr const char* hu_delta_prefix = "v:hu_delta_";    //!< + criterion: noisy − clean grey level
 }  // namespace osteomap::prop

@@ -29,6 +29,10 @@ using Progress = std::function<void(const std::string&)>;
 //! (normalize_intensities). \throw IoError / InvalidInput naming the file; InvalidOption for another `how`.
 ImageVolume read_image_normalised(const std::string& path, const std::string& how);
 
+//! read_labels, then refuses a volume that is not a label mask (an image given as --labels: negative values,
+//! too many labels; require_label_map). \throw IoError / InvalidInput naming the file.
+LabelVolume read_label_mask(const std::string& path);
+
 // --- osteomap mesh ---------------------------------------------------------------------------------------
 
 struct MeshJob {
