@@ -221,12 +221,20 @@ Match match_to_clean(const Mesh& noisy, const Mesh& clean, const std::vector<Map
   }
   std::vector<std::vector<double>> comp_dist(static_cast<std::size_t>(nc));
   for (VertexIndex v : noisy.vertices()) comp_dist[std::size_t(comp[std::size_t(v)])].push_back(m.dist[std::size_t(v)]);
-  std::vector<int> comp_class(std::size_t(nc), kSurface);
+  // The largest component (by |enclosed volume|) is surface; another one is surface when it lies on the
+  // clean surface as closely as the largest does (median match distance within one voxel of the largest
+  // component's), else an island (positive volume) or a cavity (an inner shell).
+  std::vector<double> comp_median(std::size_t(nc), kNaN);
+  int largest = 0;
   for (int c = 0; c < nc; ++c) {
+    comp_median[std::size_t(c)] = internal::median(comp_dist[std::size_t(c)]);
+    if (std::abs(vol6[std::size_t(c)]) > std::abs(vol6[std::size_t(largest)])) largest = c;
     if (vol6[std::size_t(c)] < 0) ++m.cavities;
-    if (internal::median(comp_dist[std::size_t(c)]) > voxel_mm)
-      comp_class[std::size_t(c)] = vol6[std::size_t(c)] < 0 ? kCavity : kIsland;
   }
+  std::vector<int> comp_class(std::size_t(nc), kSurface);
+  for (int c = 0; c < nc; ++c)
+    if (c != largest && !(comp_median[std::size_t(c)] <= comp_median[std::size_t(largest)] + voxel_mm))
+      comp_class[std::size_t(c)] = vol6[std::size_t(c)] < 0 ? kCavity : kIsland;
   m.components = nc;
   m.cls.assign(n, kSurface);
   for (VertexIndex v : noisy.vertices()) m.cls[std::size_t(v)] = comp_class[std::size_t(comp[std::size_t(v)])];

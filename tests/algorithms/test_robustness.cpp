@@ -1,15 +1,14 @@
 // run_robustness against cases whose every figure is known (algorithms/robustness.h).
 //
-// Oracle. A digital ball B (voxels with |c − centre| ≤ R, 1 mm grid) in an image built in layers around it:
-// the surfaces osteomap extracts pass through the grid edges between a label voxel and a non-label voxel,
-// so for any vertex the nearest inside voxel is a label voxel 6-adjacent to the outside (the label's boundary
-// layer) and the nearest outside voxel is a non-label voxel 6-adjacent to the label (the outer ring): no voxel
-// farther in or out can be nearer (its L1 distance to the vertex's edge is ≥ 2). Giving each layer its own
-// grey level makes the internal and external values of every vertex, clean and noisy, exact:
-// - dilation by one 6-step: the noisy boundary layer is the clean outer ring, the noisy outer ring the ring
-//   beyond it;
-// - erosion by one 6-step: the noisy boundary layer is the clean layer under the boundary layer, the noisy
-//   outer ring is the clean boundary layer.
+// Oracle. A digital ball B (voxels with |c − centre| ≤ R, 1 mm grid) in an image built in layers of the
+// 26-neighbourhood (L∞) distance to it: −1 the voxels of B with a 26-neighbour outside it, −2 the layer
+// under those, +1 the voxels outside B with a 26-neighbour in it, +2 the ring beyond. Every vertex of an
+// extracted surface lies in a grid cube with corners on both sides (marching cubes), so its nearest inside
+// voxel is in layer −1 and its nearest outside voxel in layer +1 (a voxel two L∞ steps away from the other
+// side is farther than the cube's corners). Giving each layer its own grey level makes the internal and
+// external values of every vertex exact, clean and noisy:
+// - one 26-dilation: layer +1 becomes the noisy boundary layer and layer +2 the noisy outer ring;
+// - one 26-erosion: layer −2 becomes the noisy boundary layer and layer −1 the noisy outer ring.
 #include <catch2/catch.hpp>
 
 #include <cmath>
@@ -40,31 +39,22 @@ LabelVolume ball(int label = 1) {
   return m;
 }
 
-//! 6-steps from the set: 0 inside the set's interior … see layer(): −1 = boundary layer of the set (a set
-//! voxel with a 6-neighbour outside), −2 = the layer under it, +1 = the outer ring, +2 = the ring beyond.
+//! Layer of voxel (i, j, k) by L∞ distance to the other side (see the file comment), ±3 beyond ±2.
 int layer(const LabelVolume& m, int i, int j, int k) {
   auto in = [&](int a, int b, int c) {
     if (a < 0 || b < 0 || c < 0 || a >= kN || b >= kN || c >= kN) return false;
     return m.at(a, b, c) != 0;
   };
-  // 6-distance by brute force within 3 steps.
-  const int off[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
-  auto touches = [&](int a, int b, int c, bool want_in) {
-    for (auto& o : off)
-      if (in(a + o[0], b + o[1], c + o[2]) == want_in) return true;
-    return false;
-  };
   const bool inside = in(i, j, k);
-  if (inside) {
-    if (touches(i, j, k, false)) return -1;
-    for (auto& o : off)
-      if (in(i + o[0], j + o[1], k + o[2]) && touches(i + o[0], j + o[1], k + o[2], false)) return -2;
-    return -3;
-  }
-  if (touches(i, j, k, true)) return 1;
-  for (auto& o : off)
-    if (!in(i + o[0], j + o[1], k + o[2]) && touches(i + o[0], j + o[1], k + o[2], true)) return 2;
-  return 3;
+  for (int r = 1; r <= 2; ++r)
+    for (int c = -r; c <= r; ++c)
+      for (int b = -r; b <= r; ++b)
+        for (int a = -r; a <= r; ++a)
+          if (in(i + a, j + b, k + c) != inside) {
+            // nearest other-side voxel at L∞ distance r (the loop visits r = 1 first)
+            return inside ? -r : r;
+          }
+  return inside ? -3 : 3;
 }
 
 ImageVolume layered_image(const LabelVolume& m, const std::map<int, float>& hu) {
@@ -93,15 +83,15 @@ RobustnessOptions one_sweep(MaskNoiseModel m, std::vector<double> levels) {
 
 }  // namespace
 
-TEST_CASE("robustness: one 6-dilation makes internal read the outer ring and external the ring beyond",
+TEST_CASE("robustness: one 26-dilation makes internal read the outer ring and external the ring beyond",
           "[robustness]") {
   const LabelVolume mask = ball();
   const ImageVolume img = layered_image(mask, {{-3, 1000}, {-2, 1000}, {-1, 1000}, {1, 0}, {2, 300}, {3, 300}});
-  const RobustnessResult r = run_robustness(img, mask, one_sweep(MaskNoiseModel::Dilate6, {1.0}));
+  const RobustnessResult r = run_robustness(img, mask, one_sweep(MaskNoiseModel::Dilate26, {1.0}));
   const auto clean = rows_of(r, "clean", 0.0);
   CHECK(clean.at({1, "internal", "mean"}) == 1000.0);
   CHECK(clean.at({1, "external", "mean"}) == 0.0);
-  const auto d = rows_of(r, "dilate6", 1.0);
+  const auto d = rows_of(r, "dilate26", 1.0);
   CHECK(d.at({1, "internal", "bias_mean"}) == Approx(-1000.0).margin(1e-9));
   CHECK(d.at({1, "external", "bias_mean"}) == Approx(300.0).margin(1e-9));
   CHECK(d.at({1, "internal", "dhu_median"}) == Approx(1000.0).margin(1e-6));
@@ -120,7 +110,8 @@ TEST_CASE("robustness: one 6-dilation makes internal read the outer ring and ext
       }
   CHECK(d.at({1, "", "voxels"}) == double(clean_voxels + ring));
   CHECK(d.at({1, "", "dice"}) == Approx(2.0 * clean_voxels / double(2 * clean_voxels + ring)).epsilon(1e-12));
-  CHECK(d.at({1, "", "hausdorff_mm"}) == Approx(1.0).margin(1e-9));
+  CHECK(d.at({1, "", "hausdorff_mm"}) >= 1.0);
+  CHECK(d.at({1, "", "hausdorff_mm"}) <= std::sqrt(3.0) + 1e-9);
   // The surface moved outward by about one voxel.
   CHECK(d.at({1, "", "match_dist_median_mm"}) > 0.5);
   CHECK(d.at({1, "", "match_dist_median_mm"}) < 1.5);
@@ -135,15 +126,15 @@ TEST_CASE("robustness: one 6-dilation makes internal read the outer ring and ext
   for (VertexIndex v : m.vertices()) REQUIRE(delta.first[v] == Approx(-1000.0f).margin(1e-3));
 }
 
-TEST_CASE("robustness: one 6-erosion makes internal read the layer under the boundary, external the boundary",
+TEST_CASE("robustness: one 26-erosion makes internal read the layer under the boundary, external the boundary",
           "[robustness]") {
   const LabelVolume mask = ball();
   const ImageVolume img = layered_image(mask, {{-3, 1000}, {-2, 1000}, {-1, 700}, {1, 0}, {2, 0}, {3, 0}});
-  const RobustnessResult r = run_robustness(img, mask, one_sweep(MaskNoiseModel::Erode6, {1.0}));
+  const RobustnessResult r = run_robustness(img, mask, one_sweep(MaskNoiseModel::Erode26, {1.0}));
   const auto clean = rows_of(r, "clean", 0.0);
   CHECK(clean.at({1, "internal", "mean"}) == 700.0);
   CHECK(clean.at({1, "external", "mean"}) == 0.0);
-  const auto d = rows_of(r, "erode6", 1.0);
+  const auto d = rows_of(r, "erode26", 1.0);
   CHECK(d.at({1, "internal", "bias_mean"}) == Approx(300.0).margin(1e-9));
   CHECK(d.at({1, "external", "bias_mean"}) == Approx(700.0).margin(1e-9));
   CHECK(d.at({1, "external", "dhu_median"}) == Approx(700.0).margin(1e-6));

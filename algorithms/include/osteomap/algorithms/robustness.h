@@ -14,9 +14,10 @@
 //! same bone (CGAL AABB tree, exact closest point); `match_dist_mm` = |p − q|. The clean grey level at q is
 //! the barycentric interpolation of the clean vertex values of q's face (the nearest corner's value when a
 //! corner has none), and the clean region at q is the region of the face's nearest corner. A noisy vertex
-//! belongs to the *surface* when its connected component's median match distance is at most one voxel
-//! (cube root of the voxel volume); otherwise it belongs to an *island* (component of positive enclosed
-//! volume) or a *cavity* (negative: an inner shell). ΔHU = noisy − clean at the match.
+//! belongs to the *surface* when its connected component is the largest one (by |enclosed volume|) or lies
+//! on the clean surface as closely as that one does (median match distance within one voxel — the cube root
+//! of the voxel volume — of the largest component's); otherwise it belongs to an *island* (a component of
+//! positive enclosed volume) or a *cavity* (negative: an inner shell). ΔHU = noisy − clean at the match.
 //!
 //! Metrics (long format: one row per run, bone, criterion and metric; criterion "" when not per criterion):
 //! - mask: `dice`, `hausdorff_mm`, `mean_surface_distance_mm` (mask_agreement), `voxels`;
