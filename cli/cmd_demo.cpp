@@ -1,4 +1,6 @@
 // osteomap demo: generates the built-in spine phantom and runs every pipeline that exists on it.
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 
@@ -12,6 +14,7 @@
 #include "osteomap/core/property_names.h"
 #include "osteomap/io/jobs.h"
 #include "osteomap/io/phantom_io.h"
+#include "osteomap/io/robustness_job.h"
 #include "osteomap/io/tables.h"
 
 namespace osteomap::cli {
@@ -28,7 +31,8 @@ void add_demo_command(CLI::App& app) {
   cmd->footer(
       "The phantom is a CT-like lumbar spine L1-L5 (VerSe ids 20-24, 0.5x0.5x1 mm voxels) with an\n"
       "osteoporotic L4 and a wedge-fractured L2. Outputs: DIR/phantom (volumes, ground truth), DIR/meshes,\n"
-      "DIR/texture (texture maps), DIR/spine (functional regions, region grey levels, outliers, plots);\n"
+      "DIR/texture (texture maps), DIR/spine (functional regions, region grey levels, outliers, plots),\n"
+      "DIR/robustness (the mapping under mask noise: surface offsets of -0.5/+0.5 voxel, boundary flips);\n"
       "then the wrist phantom's baseline and follow-up exams: DIR/wrist_phantom, DIR/followup.\n"
       "Example:\n  osteomap demo --out demo_out\n");
   cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
@@ -131,6 +135,40 @@ void add_demo_command(CLI::App& app) {
                     sc.within[j].outlier ? ("yes: " + sc.within[j].reason).c_str() : "no");
       std::cout << line;
     }
+    // A small robustness benchmark on the phantom's mask (osteomap robustness).
+    progress("robustness: mapping on noisy masks (3 runs)");
+    io::RobustnessJob rj;
+    rj.image_path = job.image_path;
+    rj.labels_path = job.labels_path;
+    rj.dataset = "phantom";
+    rj.out_dir = (out / "robustness").string();
+    rj.formats = {};
+    rj.options.convention = LabelConvention::Verse;
+    rj.options.sweeps = {{MaskNoiseModel::SurfaceOffset, {-0.5, 0.5}}, {MaskNoiseModel::BoundaryFlips, {0.1}}};
+    rj.options.keep_meshes = KeepMeshes::None;
+    rj.progress = progress_printer();
+    const io::RobustnessJobResult rr = io::run_robustness_job(rj);
+    std::cout << "\nrobustness of the mapping to mask noise (osteomap robustness), medians over the vertebrae:\n"
+                 "  noise                  Dice    |dHU| p95 (HU)                 bias of the bone mean (HU)\n"
+                 "                                 euclidean internal external   euclidean internal external\n";
+    for (const auto& run : rr.result.runs) {
+      auto median_of = [&](const std::string& criterion, const std::string& metric) {
+        std::vector<double> v;
+        for (const auto& row : rr.result.rows)
+          if (row.model == run.model && row.level == run.level && row.criterion == criterion && row.metric == metric)
+            v.push_back(row.value);
+        if (v.empty()) return double(NAN);
+        std::sort(v.begin(), v.end());
+        return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+      };
+      char line[256];
+      std::snprintf(line, sizeof line, "  %-15s %5.2f %6.3f %9.0f %8.0f %8.0f   %9.0f %8.0f %8.0f\n", run.model.c_str(),
+                    run.level, median_of("", "dice"), median_of("euclidean", "dhu_p95"),
+                    median_of("internal", "dhu_p95"), median_of("external", "dhu_p95"),
+                    median_of("euclidean", "bias_mean"), median_of("internal", "bias_mean"),
+                    median_of("external", "bias_mean"));
+      std::cout << line;
+    }
     // Follow-up of the wrist phantom (osteomap phantom wrist + osteomap followup).
     progress("wrist phantom: baseline and follow-up exams");
     WristPhantomOptions wo;
@@ -161,7 +199,8 @@ void add_demo_command(CLI::App& app) {
     std::cout << "\noutputs:\n  " << pdir << "/  (CT, masks, ground truth)\n  " << job.out_dir
               << "/  (one .ply and .vtk per vertebra, meshes.csv)\n  " << tex.out_dir
               << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv, summary.json)\n  " << sj.out_dir
-              << "/  (vertebrae.csv, regions.csv, summary.json, meshes/ with v:region, plots/*.svg)\n  " << wdir
+              << "/  (vertebrae.csv, regions.csv, summary.json, meshes/ with v:region, plots/*.svg)\n  " << rj.out_dir
+              << "/  (robustness.csv, summary.csv, summary.json, plots/*.svg)\n  " << wdir
               << "/  (wrist baseline and follow-up exams, ground truth)\n  " << fj.out_dir
               << "/  (bones.csv, sites.csv, summary.json, meshes/ with the change maps)\n";
   });
