@@ -1,0 +1,103 @@
+// End-to-end tests of `osteomap robustness`: the 2 mm spine phantom written by `osteomap phantom spine`, one
+// noise model at two levels, the output folder's files and their agreement; bad input refused in one line.
+#include <algorithm>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "cli/cli_support.h"
+
+using namespace osteomap::test;
+using Catch::Matchers::Contains;
+namespace fs = std::filesystem;
+
+namespace {
+
+const fs::path& phantom_2mm() {
+  static TempDir d("cli_robustness_phantom");
+  static const fs::path out = d.path() / "phantom";
+  if (!fs::exists(out / "phantom_ct.nii.gz")) {
+    const Run r = run(d, "--quiet phantom spine --out " + q(out.string()) + " --spacing 2,2,2 --seed 3");
+    REQUIRE(r.rc == 0);
+  }
+  return out;
+}
+
+std::string case_args(const fs::path& ph) {
+  return "--image " + q((ph / "phantom_ct.nii.gz").string()) + " --labels " +
+         q((ph / "phantom_seg-vert_msk.nii.gz").string());
+}
+
+}  // namespace
+
+TEST_CASE("cli: osteomap robustness on the phantom writes the long table, its summary and the plots",
+          "[cli][robustness]") {
+  TempDir d("cli_robustness");
+  const fs::path ph = phantom_2mm();
+  const fs::path out = d.path() / "out";
+  const Run r = run(d, "--quiet robustness " + case_args(ph) +
+                           " --convention verse --only 20,21 --noise dilate6:0,1 --seeds 4 --out " + q(out.string()));
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.out, Contains("2 noisy runs"));
+  const auto files = listing(out);
+  for (const char* f : {"robustness.csv", "summary.csv", "summary.json", "meshes", "plots"}) CHECK(files.count(f));
+  const Csv t = read_csv(out / "robustness.csv");
+  CHECK(t.header == std::vector<std::string>{"dataset", "model", "level", "strength_vox", "strength_mm", "seed",
+                                             "inside", "label", "bone", "criterion", "metric", "value"});
+  // Level 0 is the clean mask: every threshold change is exactly zero; level 1 moves internal to soft tissue.
+  int zero_rows = 0;
+  double internal_bias_l1 = 0.0;
+  for (const auto& row : t.rows) {
+    CHECK(row.at("dataset") == "phantom_seg-vert_msk");
+    CHECK((row.at("bone") == "L1" || row.at("bone") == "L2"));
+    if (row.at("model") == "dilate6" && row.at("level") == "0.0000" && row.at("metric") == "t1_delta_mm") {
+      CHECK(row.at("value") == "0.000000");
+      ++zero_rows;
+    }
+    if (row.at("model") == "dilate6" && row.at("level") == "1.0000" && row.at("criterion") == "internal" &&
+        row.at("metric") == "bias_mean" && row.at("bone") == "L1")
+      internal_bias_l1 = std::stod(row.at("value"));
+  }
+  CHECK(zero_rows == 2);
+  CHECK(internal_bias_l1 < -100.0);
+  // summary.json holds the parameters, the seed and every run; summary.csv one row per level and criterion.
+  const auto s = nlohmann::json::parse(read_text(out / "summary.json"));
+  CHECK(s["options"]["seeds"] == nlohmann::json::array({4}));
+  CHECK(s["options"]["sweeps"][0]["model"] == "dilate6");
+  CHECK(s["runs"].size() == 2);
+  CHECK(s["spine"] == true);
+  const Csv sum = read_csv(out / "summary.csv");
+  CHECK(sum.rows.size() == 2 * 3);
+  // The strongest level's surfaces are kept with the per-vertex differences.
+  const auto meshes = listing(out / "meshes");
+  CHECK(meshes.count("clean_L1.ply"));
+  CHECK(meshes.count("dilate6_1.000_s4_exact_L1.ply"));
+  const auto props = ply_vertex_properties(out / "meshes" / "dilate6_1.000_s4_exact_L1.ply");
+  for (const char* p : {"hu_delta_internal", "match_dist_mm", "hu_internal"})
+    CHECK(std::find(props.begin(), props.end(), p) != props.end());
+  CHECK(listing(out / "plots").count("dilate6_dhu_p95.svg"));
+
+  // Same seed → same bytes, whatever the thread count.
+  const fs::path out1 = d.path() / "out1";
+  REQUIRE(run(d, "--quiet --threads 1 robustness " + case_args(ph) +
+                     " --convention verse --only 20,21 --noise dilate6:0,1 --seeds 4 --out " + q(out1.string()))
+              .rc == 0);
+  CHECK(read_text(out / "robustness.csv") == read_text(out1 / "robustness.csv"));
+}
+
+TEST_CASE("cli: osteomap robustness refuses bad input with one line and writes nothing", "[cli][robustness]") {
+  TempDir d("cli_robustness_bad");
+  const fs::path ph = phantom_2mm();
+  const fs::path out = d.path() / "out";
+  for (const std::string& args :
+       {case_args(ph) + " --noise bogus:1", case_args(ph) + " --noise boundary_flips:2",
+        case_args(ph) + " --noise dilate6:1.5", case_args(ph) + " --seeds -1",
+        case_args(ph) + " --criteria normal", "--image " + q((ph / "phantom_ct.nii.gz").string()),
+        "--labels " + q((ph / "phantom_ct.nii.gz").string()) + " --image " + q((ph / "phantom_ct.nii.gz").string()),
+        case_args(ph) + " --convention totalseg"}) {
+    INFO(args);
+    const Run r = run(d, "--quiet robustness " + args + " --out " + q(out.string()));
+    CHECK(r.rc == 2);
+    CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
+    CHECK_FALSE(fs::exists(out));
+  }
+}
