@@ -66,6 +66,8 @@ void run(const Args& a) {
       if (v.status == VertebraStatus::Truncated || v.status == VertebraStatus::Failed)
         std::cerr << "osteomap: " << c.subject << " " << v.name << ": " << describe_outcome(v.status, v.reason)
                   << "\n";
+      for (const auto& w : v.warnings)
+        std::cerr << "osteomap: warning: " << c.subject << " " << v.name << ": " << w << "\n";
     }
   }
   std::size_t vertebrae = 0, failed = 0;

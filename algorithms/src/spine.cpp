@@ -1,10 +1,13 @@
 // Single-exam spine characterisation: surfaces, body centroids, texture, functional regions, region statistics.
 #include "osteomap/algorithms/spine.h"
 
+#include "internal/loops.h"
+
 #include <algorithm>
 #include <cmath>
 #include <set>
 
+#include "internal/loops.h"
 #include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -52,6 +55,47 @@ std::array<RegionStats, 3> region_statistics(const Mesh& mesh, const std::vector
 
 namespace {
 
+//! The paper rule rerun with the bandwidth × (1 ± o.bandwidth_check): a T_k whose nearest falling-flank
+//! inflection in the rerun is not the rerun's k-th (the rule took another inflection) is flagged.
+void bandwidth_warnings(VertebraAnalysis& v, const SpineOptions& o) {
+  if (!(o.bandwidth_check > 0.0)) return;
+  const PaperThresholds& base = v.density.density;
+  const Mesh& mesh = *v.mesh;
+  const auto dmap = mesh.property_map<VertexIndex, float>(prop::dist_centroid_mm);
+  if (!dmap.second) return;
+  std::vector<double> dist, weight;
+  const std::vector<double> area = o.paper.weights == DensityWeights::Area ? vertex_areas(mesh) : std::vector<double>{};
+  for (VertexIndex x : mesh.vertices()) {
+    const Point3& p = mesh.point(x);
+    dist.push_back((Vec3(p.x(), p.y(), p.z()) - v.centroid_mm).norm());
+    weight.push_back(area.empty() ? 1.0 : area[std::size_t(x)]);
+  }
+  for (int k = 0; k < 3; ++k) {
+    const double t = base.t_mm[std::size_t(k)];
+    if (!std::isfinite(t)) continue;
+    for (double f : {1.0 - o.bandwidth_check, 1.0 + o.bandwidth_check}) {
+      PaperRuleOptions po = o.paper;
+      po.bandwidth_scale *= f;
+      const PaperThresholds r = paper_thresholds(dist, weight, po);
+      const auto& fi = r.falling_inflections_mm;
+      if (fi.empty()) continue;
+      std::size_t nearest = 0;
+      for (std::size_t i = 1; i < fi.size(); ++i)
+        if (std::abs(fi[i] - t) < std::abs(fi[nearest] - t)) nearest = i;
+      if (nearest == std::size_t(k)) continue;
+      const double moved = r.t_mm[std::size_t(k)];
+      char line[256];
+      std::snprintf(line, sizeof line,
+                    "T%d %.1f mm becomes %s with the bandwidth x%.2g (the rule takes another inflection): "
+                    "T%d is not reliable",
+                    k + 1, t, std::isfinite(moved) ? (internal::format_number(moved, "%.1f") + " mm").c_str() : "absent",
+                    f, k + 1);
+      v.warnings.push_back(line);
+      break;
+    }
+  }
+}
+
 //! Steps 4–8 of the file comment on one vertebra whose surface, centroid and texture are done.
 void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const LabelVolume& labels,
                          const SpineOptions& o) {
@@ -68,6 +112,7 @@ void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const La
     if (!v.has_regions) no_regions = std::string("canal method: ") + reason(v.canal.status);
   }
   if (v.has_regions) v.region_stats = region_statistics(mesh, o.map.criteria);
+  bandwidth_warnings(v, o);
   TrabecularOptions to = o.trabecular;
   to.regions = o.canal;
   v.trabecular = trabecular_density(image, labels, v.label, v.centroid_mm, to);
@@ -155,6 +200,18 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
       }
       const Index3 c = labels.grid.nearest_voxel(v.centroid_mm);
       v.centroid_in_label = labels.grid.contains(c[0], c[1], c[2]) && labels.at(c[0], c[1], c[2]) == s.label;
+      if (v.centroid_source == CentroidSource::File) {
+        // A given centroid is checked against the vertebra it is given for.
+        const BodyCentroidResult est = estimate_body_centroid(labels, s.label, options.centroid);
+        const double off = (v.centroid_mm - est.centroid_mm).norm();
+        if (!v.centroid_in_label)
+          v.warnings.push_back("the centroid given lies outside the vertebra's voxels");
+        if (off > est.max_distance_mm)
+          v.warnings.push_back("the centroid given lies " + internal::format_number(off, "%.1f") +
+                               " mm from the thickest part of the vertebra (its radius " +
+                               internal::format_number(est.max_distance_mm, "%.1f") +
+                               " mm): a centroid of another vertebra or convention?");
+      }
       v.texture = map_texture(*s.mesh, image, map_options);
       regions_and_density(v, image, labels, options);
     } catch (const Error& e) {

@@ -178,6 +178,12 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
       .add("vertices", [](const R& r) { return integer(r.v().surface.vertices); })
       .add("area_mm2", [](const R& r) { return real(r.v().surface.area_mm2, 2); })
       .add("truncated_at", [](const R& r) { return text(join_border_axes(r.v().border_axes)); })
+      .add("warnings",
+           [](const R& r) {
+             std::string joined;
+             for (const auto& w : r.v().warnings) joined += (joined.empty() ? "" : "; ") + w;
+             return text(joined);
+           })
       .add("region_method", [](const R& r) { return text(to_string(r.c->analysis.region_method)); })
       .add("regions_status",
            [](const R& r) {
@@ -354,6 +360,11 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
                              {"hu_floor", oo.hu_floor},       {"hu_floor_relative", oo.hu_floor_relative},
                              {"trabecular_floor_relative", oo.trabecular_floor_relative},
                              {"min_group", oo.min_group},     {"detrend_min", oo.detrend_min}};
+  // Every vertebra's warnings, one line each ("<subject> <vertebra>: …"), as printed on stderr.
+  summary["warnings"] = ojson::array();
+  for (std::size_t i = 0; i < res.cases.size(); ++i)
+    for (const auto& v : res.cases[i].analysis.vertebrae)
+      for (const auto& w : v.warnings) summary["warnings"].push_back(o.cases[i].subject + " " + v.name + ": " + w);
   summary["subjects"] = ojson::array();
   for (std::size_t i = 0; i < res.cases.size(); ++i) {
     const SpineCaseResult& c = res.cases[i];

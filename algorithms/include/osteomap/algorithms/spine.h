@@ -83,6 +83,9 @@ struct SpineOptions {
   bool stability = true;               //!< rerun the region method under small perturbations (8 runs)
   RegionStabilityOptions stability_options;  //!< its limits (its paper/canal options are replaced by ours)
   BodyCentroidOptions centroid;        //!< centroid estimate
+  //! T_k is flagged when the paper rule with the bandwidth × (1 ± this) takes T_k from another falling-flank
+  //! inflection (the one nearest to T_k is not its k-th); 0 = no check. Two more density evaluations.
+  double bandwidth_check = 0.1;
 };
 
 //! How a vertebra's analysis ended.
@@ -131,6 +134,12 @@ struct VertebraAnalysis {
   bool stability_checked = false;           //!< `stability` holds a result
   RegionStabilityResult stability;
   std::vector<std::string> border_axes;     //!< "i=0", "k=max", … where the label touches the border
+  //! What makes this vertebra's figures doubtful, one line each (stderr, vertebrae.csv `warnings`,
+  //! summary.json): a given centroid outside the vertebra's voxels or farther from the thickest part of the
+  //! vertebra than that part's radius (a centroid of another vertebra or convention); a threshold T_k that
+  //! the paper's rule takes from another inflection when the bandwidth changes by ±bandwidth_check (the
+  //! density's features are fine, the rule's choice is not: T_k unreliable).
+  std::vector<std::string> warnings;
 };
 
 struct SpineAnalysis {

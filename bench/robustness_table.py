@@ -1,0 +1,54 @@
+#!/usr/bin/env python3
+"""Markdown table of an `osteomap robustness` summary.csv (bench/README "Robustness benchmark").
+
+usage: bench/robustness_table.py DIR [DIR ...]   (each DIR an output folder of osteomap robustness)
+One row per dataset, model and level: Dice, |ΔHU| p95 and the signed bias of the bone mean per criterion,
+and on vertebrae median |ΔT1|, |ΔT2|, the number of slips, region agreement and the trabecular bias.
+"""
+import csv
+import json
+import sys
+
+
+def fmt(x, nd=0):
+    try:
+        v = float(x)
+    except ValueError:
+        return x
+    if v != v:
+        return "–"
+    return f"{v:.{nd}f}"
+
+
+def main(dirs):
+    print("| dataset | noise | level | Dice | \\|ΔHU\\| p95 E / I / X | bias E / I / X | \\|ΔT1\\| / \\|ΔT2\\| mm | slips | region agr. | trab. bias |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for d in dirs:
+        dataset = json.load(open(f"{d}/summary.json"))["dataset"]
+        rows = list(csv.DictReader(open(f"{d}/summary.csv")))
+        keys = []
+        by = {}
+        for r in rows:
+            k = (r["model"], r["level"], r["inside"])
+            if k not in by:
+                keys.append(k)
+                by[k] = {}
+            by[k][r["criterion"]] = r
+        for k in keys:
+            c = by[k]
+            e, i, x = (c.get(n) for n in ("euclidean", "internal", "external"))
+            any_row = e or i or x
+            spine = "abs_t1_delta_mm" in any_row
+            dhu = " / ".join(fmt(r["dhu_p95"]) if r else "–" for r in (e, i, x))
+            bias = " / ".join(fmt(r["bias_mean"]) if r else "–" for r in (e, i, x))
+            t = f"{fmt(any_row['abs_t1_delta_mm'], 1)} / {fmt(any_row['abs_t2_delta_mm'], 1)}" if spine else "–"
+            slips = fmt(any_row["slip_count"]) if spine else "–"
+            agr = fmt(any_row["region_agreement"], 3) if spine else "–"
+            trab = fmt(any_row["trabecular_bias"], 1) if spine else "–"
+            lost = float(any_row["lost_count"])
+            level = fmt(k[1], 2) + (f" ({int(lost)} lost)" if lost > 0 else "")
+            print(f"| {dataset} | {k[0]} | {level} | {fmt(any_row['dice'], 3)} | {dhu} | {bias} | {t} | {slips} | {agr} | {trab} |")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
