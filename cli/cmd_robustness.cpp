@@ -39,46 +39,60 @@ void add_robustness_command(CLI::App& app) {
     std::string phantom;
   };
   auto a = std::make_shared<Args>();
-  auto* cmd = app.add_subcommand("robustness", "Benchmark mapping on noisy masks: noise models x levels x seeds");
+  auto* cmd =
+      app.add_subcommand("robustness", "Benchmark mapping on noisy masks: noise models x levels x seeds");
   cmd->footer(
-      "Perturbs the mask by each noise model at each level and seed, reruns surfaces, texture and (vertebrae)\n"
+      "Perturbs the mask by each noise model at each level and seed, reruns surfaces, texture and "
+      "(vertebrae)\n"
       "the spine regions, and compares every run with the clean one bone by bone: mask Dice/Hausdorff,\n"
       "per-vertex |dHU| (vertices matched to the clean surface), signed bias of bone and region means, dT_k\n"
       "with inflection drift and slips, region agreement, centroid shift, status changes, bones lost.\n"
       "Noise models (level unit): boundary_flips (probability), surface_offset (voxels, signed),\n"
-      "dilate6/dilate26/erode6/erode26 (iterations), islands/cavities (count), smooth_displacement (voxels),\n"
+      "dilate6/dilate26/erode6/erode26 (iterations), islands/cavities (count), smooth_displacement "
+      "(voxels),\n"
       "contact_swaps (voxels), slice_dropout (probability per slice).\n"
       "Writes DIR/robustness.csv (long format), DIR/summary.csv, DIR/summary.json, DIR/meshes, DIR/plots.\n"
       "Examples:\n"
       "  osteomap robustness --phantom spine --out rob\n"
       "  osteomap robustness --image ct.nii.gz --labels seg.nii.gz --convention totalseg \\\n"
-      "                      --noise surface_offset:-1,-0.5,0.5,1 --noise boundary_flips --seeds 1,2 --out rob\n");
+      "                      --noise surface_offset:-1,-0.5,0.5,1 --noise boundary_flips --seeds 1,2 --out "
+      "rob\n");
   cmd->add_option("--image", a->job.image_path, "Image (NIfTI; CT in HU or MRI)")->check(CLI::ExistingFile);
-  cmd->add_option("--labels", a->job.labels_path, "The clean bone mask on the image's grid")->check(CLI::ExistingFile);
-  cmd->add_option("--phantom", a->phantom, "Use a built-in phantom instead: spine")->check(CLI::IsMember({"spine"}));
+  cmd->add_option("--labels", a->job.labels_path, "The clean bone mask on the image's grid")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--phantom", a->phantom, "Use a built-in phantom instead: spine")
+      ->check(CLI::IsMember({"spine"}));
   cmd->add_option("--phantom-seed", a->job.phantom_seed, "Seed of the phantom's image noise")->default_val(1);
-  cmd->add_option("--dataset", a->job.dataset, "Name of the case in the tables (default: the mask's file stem)");
+  cmd->add_option("--dataset", a->job.dataset,
+                  "Name of the case in the tables (default: the mask's file stem)");
   cmd->add_option("--noise", a->noise,
                   "MODEL[:L1,L2,...] (repeatable); default: every model at its default levels")
       ->take_all();
   cmd->add_option("--seeds", a->seeds, "Noise seeds (comma separated)")->default_val(a->seeds);
-  cmd->add_option("--criteria", a->criteria, "euclidean, internal, external (comma separated)")->default_val(a->criteria);
+  cmd->add_option("--criteria", a->criteria, "euclidean, internal, external (comma separated)")
+      ->default_val(a->criteria);
   cmd->add_option("--inside", a->inside, "Inside tests to compare: exact, winding, auto (comma separated)")
       ->default_val(a->inside);
   cmd->add_option("--convention", a->convention,
                   "Label names: auto (vertebrae by the spine conventions that fit), verse, totalseg, none")
       ->default_val(a->convention);
-  cmd->add_option("--only", a->job.options.labels, "Bones to compare (comma separated); default: all")->delimiter(',');
-  cmd->add_option("--keep-meshes", a->keep, "Noisy surfaces written: none, strongest (each model's largest level, "
-                                            "first seed), all")
+  cmd->add_option("--only", a->job.options.labels, "Bones to compare (comma separated); default: all")
+      ->delimiter(',');
+  cmd->add_option("--keep-meshes", a->keep,
+                  "Noisy surfaces written: none, strongest (each model's largest level, "
+                  "first seed), all")
       ->check(CLI::IsMember(enum_choices<KeepMeshes>()))
       ->default_val(a->keep);
-  cmd->add_option("--format", a->formats, "Mesh formats: ply, vtk, off, obj, or none")->default_val(a->formats);
-  cmd->add_flag("--no-plots", [a](std::int64_t) { a->job.plots = false; }, "No SVG plots");
-  cmd->add_option("--normalize", a->job.normalize, "Intensity normalisation to [0,1] (MRI): none, minmax, percentile")
+  cmd->add_option("--format", a->formats, "Mesh formats: ply, vtk, off, obj, or none")
+      ->default_val(a->formats);
+  cmd->add_flag(
+      "--no-plots", [a](std::int64_t) { a->job.plots = false; }, "No SVG plots");
+  cmd->add_option("--normalize", a->job.normalize,
+                  "Intensity normalisation to [0,1] (MRI): none, minmax, percentile")
       ->check(CLI::IsMember({"none", "minmax", "percentile"}))
       ->default_val(a->job.normalize);
-  cmd->add_option("--blob-radius", a->job.options.noise.blob_radius_vox, "Islands/cavities: ball radius, voxels")
+  cmd->add_option("--blob-radius", a->job.options.noise.blob_radius_vox,
+                  "Islands/cavities: ball radius, voxels")
       ->default_val(a->job.options.noise.blob_radius_vox)
       ->check(CLI::Range(0.5, 50.0));
   cmd->add_option("--wavelength", a->job.options.noise.wavelength_mm,
@@ -87,7 +101,10 @@ void add_robustness_command(CLI::App& app) {
       ->check(CLI::Range(1.0, 1e4));
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   cmd->callback([a] {
-    with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"noise", "--noise"}, {"phantom", "--phantom"},
+    with_flags({{"formats", "--format"},
+                {"criteria", "--criteria"},
+                {"noise", "--noise"},
+                {"phantom", "--phantom"},
                 {"image", "--image"}},
                [&] {
                  io::RobustnessJob job = a->job;
@@ -112,9 +129,11 @@ void add_robustness_command(CLI::App& app) {
                  }
                  o.criteria = parse_criteria(a->criteria);
                  o.inside_methods.clear();
-                 for (const auto& s : split_commas(a->inside)) o.inside_methods.push_back(parse_inside_method(s));
+                 for (const auto& s : split_commas(a->inside))
+                   o.inside_methods.push_back(parse_inside_method(s));
                  o.keep_meshes = parse_enum<KeepMeshes>(a->keep);
-                 job.formats = a->formats == "none" ? std::vector<std::string>{} : io::parse_mesh_formats(a->formats);
+                 job.formats =
+                     a->formats == "none" ? std::vector<std::string>{} : io::parse_mesh_formats(a->formats);
                  job.detect_convention = a->convention == "auto";
                  if (!job.detect_convention) o.convention = parse_label_convention(a->convention);
                  job.progress = progress_printer();
@@ -123,8 +142,10 @@ void add_robustness_command(CLI::App& app) {
                  std::size_t notes = 0;
                  for (const auto& run : r.result.runs) notes += run.notes.size();
                  std::cout << "robustness " << r.dataset << ": " << r.result.runs.size() << " noisy runs, "
-                           << r.result.rows.size() << " rows; wrote " << job.out_dir << "/robustness.csv, summary.csv"
-                           << (notes ? " (" + std::to_string(notes) + " run notes in summary.json)" : "") << "\n";
+                           << r.result.rows.size() << " rows; wrote " << job.out_dir
+                           << "/robustness.csv, summary.csv"
+                           << (notes ? " (" + std::to_string(notes) + " run notes in summary.json)" : "")
+                           << "\n";
                });
   });
 }

@@ -43,6 +43,7 @@ struct BoneOutcome {
   PaperThresholds density;
   std::array<RegionStats, 3> region_stats{};
   double trabecular_mean = kNaN;
+  std::vector<std::string> warnings;  //!< what the pipeline flagged on this bone
 };
 
 struct CaseOutcome {
@@ -56,7 +57,8 @@ CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, cons
   // Only the bones of the clean run that are still present are analysed (a lost bone is a metric).
   std::vector<int> present;
   {
-    std::vector<char> seen(labels.empty() ? 0 : std::size_t(*std::max_element(labels.begin(), labels.end())) + 1, 0);
+    std::vector<char> seen(
+        labels.empty() ? 0 : std::size_t(*std::max_element(labels.begin(), labels.end())) + 1, 0);
     for (std::int32_t v : mask.data)
       if (v > 0 && std::size_t(v) < seen.size()) seen[std::size_t(v)] = 1;
     for (int l : labels)
@@ -89,6 +91,7 @@ CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, cons
         b.density = v.density.density;
         b.region_stats = v.region_stats;
         b.trabecular_mean = v.trabecular.mean;
+        b.warnings = v.warnings;
         out.bones[b.label] = std::move(b);
       }
     } else {
@@ -116,7 +119,8 @@ CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, cons
   return out;
 }
 
-// --- matching a noisy surface to the clean one ---------------------------------------------------------------
+// --- matching a noisy surface to the clean one
+// ---------------------------------------------------------------
 
 using Primitive = CGAL::AABB_face_graph_triangle_primitive<Mesh>;
 using AabbTree = CGAL::AABB_tree<CGAL::AABB_traits<Kernel, Primitive>>;
@@ -220,7 +224,8 @@ Match match_to_clean(const Mesh& noisy, const Mesh& clean, const std::vector<Map
                                         tris.point[t[2]] - ref[c]);
   }
   std::vector<std::vector<double>> comp_dist(static_cast<std::size_t>(nc));
-  for (VertexIndex v : noisy.vertices()) comp_dist[std::size_t(comp[std::size_t(v)])].push_back(m.dist[std::size_t(v)]);
+  for (VertexIndex v : noisy.vertices())
+    comp_dist[std::size_t(comp[std::size_t(v)])].push_back(m.dist[std::size_t(v)]);
   // The largest component (by |enclosed volume|) is surface; another one is surface when it lies on the
   // clean surface as closely as the largest does (median match distance within one voxel of the largest
   // component's), else an island (positive volume) or a cavity (an inner shell).
@@ -237,11 +242,13 @@ Match match_to_clean(const Mesh& noisy, const Mesh& clean, const std::vector<Map
       comp_class[std::size_t(c)] = vol6[std::size_t(c)] < 0 ? kCavity : kIsland;
   m.components = nc;
   m.cls.assign(n, kSurface);
-  for (VertexIndex v : noisy.vertices()) m.cls[std::size_t(v)] = comp_class[std::size_t(comp[std::size_t(v)])];
+  for (VertexIndex v : noisy.vertices())
+    m.cls[std::size_t(v)] = comp_class[std::size_t(comp[std::size_t(v)])];
   return m;
 }
 
-// --- rows ----------------------------------------------------------------------------------------------------
+// --- rows
+// ----------------------------------------------------------------------------------------------------
 
 struct RunKey {
   std::string model;
@@ -287,6 +294,7 @@ void clean_rows(const CaseOutcome& clean, const RobustnessOptions& o, RowSink& s
     sink.add(label, "", "vertices", double(b.stats.vertices));
     sink.add(label, "", "components", double(b.stats.components));
     sink.add(label, "", "genus", double(b.stats.genus));
+    sink.add(label, "", "warnings", double(b.warnings.size()));
     for (std::size_t k = 0; k < o.criteria.size(); ++k)
       sink.add(label, to_string(o.criteria[k]), "mean", criterion_mean(b, k));
     if (b.vertebra) {
@@ -311,7 +319,8 @@ std::pair<double, int> nearest_inflection(const PaperThresholds& d, double x) {
   return {best, idx};
 }
 
-void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const RobustnessOptions& o, double voxel_mm, RowSink& sink, std::vector<std::string>& notes) {
+void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const RobustnessOptions& o, double voxel_mm,
+                  RowSink& sink, std::vector<std::string>& notes) {
   const int label = clean.label;
   Mesh& nm = *noisy.mesh;
   const Match m = match_to_clean(nm, *clean.mesh, o.criteria, voxel_mm, o.parallel);
@@ -320,6 +329,12 @@ void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const Robustness
   sink.add(label, "", "components", double(m.components));
   sink.add(label, "", "genus", double(noisy.stats.genus));
   sink.add(label, "", "cavities", double(m.cavities));
+  // Did the engine say something was wrong? (Warnings the clean run did not have.)
+  sink.add(label, "", "warnings", double(noisy.warnings.size()));
+  sink.add(label, "", "new_warnings",
+           double(std::count_if(noisy.warnings.begin(), noisy.warnings.end(), [&](const std::string& w) {
+             return std::find(clean.warnings.begin(), clean.warnings.end(), w) == clean.warnings.end();
+           })));
   std::int64_t islands = 0, cavity_vertices = 0;
   std::vector<double> surf_dist;
   std::vector<VertexIndex> verts(nm.vertices().begin(), nm.vertices().end());
@@ -342,7 +357,8 @@ void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const Robustness
   for (std::size_t k = 0; k < o.criteria.size(); ++k) {
     const std::string cname = to_string(o.criteria[k]);
     const std::vector<double> hu = vertex_values(nm, hu_property(o.criteria[k]));
-    auto delta = nm.add_property_map<VertexIndex, float>(std::string(prop::hu_delta_prefix) + cname, 0.0f).first;
+    auto delta =
+        nm.add_property_map<VertexIndex, float>(std::string(prop::hu_delta_prefix) + cname, 0.0f).first;
     std::array<std::vector<double>, 3> abs_by_class;
     std::int64_t missing = 0;
     for (VertexIndex v : verts) {
@@ -401,11 +417,14 @@ void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const Robustness
                     to_string(noisy.status));
 }
 
-double voxel_length(const Grid& g) { return std::cbrt(g.voxel_volume()); }
+double voxel_length(const Grid& g) {
+  return std::cbrt(g.voxel_volume());
+}
 
 //! The ranges mask_noise.h documents, checked for every level before any run starts.
 void check_level(MaskNoiseModel m, double level) {
-  const std::string what = std::string("noise '") + to_string(m) + "': level " + internal::format_number(level, "%g");
+  const std::string what =
+      std::string("noise '") + to_string(m) + "': level " + internal::format_number(level, "%g");
   if (!std::isfinite(level)) throw InvalidOption(what + " is not finite", "sweeps");
   switch (m) {
     case MaskNoiseModel::BoundaryFlips:
@@ -433,21 +452,30 @@ void check_level(MaskNoiseModel m, double level) {
 
 }  // namespace
 
-// --- sweeps ----------------------------------------------------------------------------------------------------
+// --- sweeps
+// ----------------------------------------------------------------------------------------------------
 
 std::vector<double> default_noise_levels(MaskNoiseModel model) {
   switch (model) {
-    case MaskNoiseModel::BoundaryFlips: return {0.05, 0.1, 0.2, 0.4};
-    case MaskNoiseModel::SurfaceOffset: return {-1.0, -0.75, -0.5, -0.25, 0.25, 0.5, 0.75, 1.0};
+    case MaskNoiseModel::BoundaryFlips:
+      return {0.05, 0.1, 0.2, 0.4};
+    case MaskNoiseModel::SurfaceOffset:
+      return {-1.0, -0.75, -0.5, -0.25, 0.25, 0.5, 0.75, 1.0};
     case MaskNoiseModel::Dilate6:
     case MaskNoiseModel::Dilate26:
     case MaskNoiseModel::Erode6:
-    case MaskNoiseModel::Erode26: return {1.0, 2.0};
-    case MaskNoiseModel::Islands: return {2.0, 8.0};
-    case MaskNoiseModel::Cavities: return {1.0, 4.0};
-    case MaskNoiseModel::SmoothDisplacement: return {0.5, 1.0, 2.0};
-    case MaskNoiseModel::ContactSwaps: return {1.0, 2.0};
-    case MaskNoiseModel::SliceDropout: return {0.05, 0.1};
+    case MaskNoiseModel::Erode26:
+      return {1.0, 2.0};
+    case MaskNoiseModel::Islands:
+      return {2.0, 8.0};
+    case MaskNoiseModel::Cavities:
+      return {1.0, 4.0};
+    case MaskNoiseModel::SmoothDisplacement:
+      return {0.5, 1.0, 2.0};
+    case MaskNoiseModel::ContactSwaps:
+      return {1.0, 2.0};
+    case MaskNoiseModel::SliceDropout:
+      return {0.05, 0.1};
   }
   return {};
 }
@@ -486,18 +514,22 @@ NoiseSweep parse_noise_sweep(const std::string& spec) {
   return s;
 }
 
-// --- the benchmark ---------------------------------------------------------------------------------------------
+// --- the benchmark
+// ---------------------------------------------------------------------------------------------
 
-RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& labels, const RobustnessOptions& o) {
+RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& labels,
+                                const RobustnessOptions& o) {
   if (!image.grid.same_as(labels.grid))
-    throw InvalidInput("the image and the mask are on different grids: " + image.grid.describe_difference(labels.grid));
+    throw InvalidInput("the image and the mask are on different grids: " +
+                       image.grid.describe_difference(labels.grid));
   if (o.sweeps.empty()) throw InvalidOption("no noise model given", "sweeps");
   if (o.seeds.empty()) throw InvalidOption("no seed given", "seeds");
   if (o.inside_methods.empty()) throw InvalidOption("no inside test given", "inside_methods");
   if (o.criteria.empty()) throw InvalidOption("no criterion given", "criteria");
   for (MapCriterion c : o.criteria)
     if (c == MapCriterion::Normal)
-      throw InvalidOption("the normal criterion is not benchmarked (its grey level is not a voxel's)", "criteria");
+      throw InvalidOption("the normal criterion is not benchmarked (its grey level is not a voxel's)",
+                          "criteria");
 
   std::vector<int> bones = o.labels.empty() ? labels_present(labels) : o.labels;
   {
@@ -506,12 +538,14 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
       if (!std::binary_search(present.begin(), present.end(), l))
         throw InvalidInput("label " + std::to_string(l) + " is not in the mask");
   }
-  const bool spine = o.convention != LabelConvention::None &&
-                     std::any_of(bones.begin(), bones.end(), [&](int l) { return is_vertebra(l, o.convention); });
+  const bool spine =
+      o.convention != LabelConvention::None &&
+      std::any_of(bones.begin(), bones.end(), [&](int l) { return is_vertebra(l, o.convention); });
   if (spine) {
     // The spine analysis ignores other labels: compare the vertebrae only.
-    bones.erase(std::remove_if(bones.begin(), bones.end(), [&](int l) { return !is_vertebra(l, o.convention); }),
-                bones.end());
+    bones.erase(
+        std::remove_if(bones.begin(), bones.end(), [&](int l) { return !is_vertebra(l, o.convention); }),
+        bones.end());
   }
 
   // Every run, in its order; levels validated before any work (a level 0 run is the clean mask).
@@ -524,7 +558,8 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
   };
   std::vector<Plan> plans;
   for (const NoiseSweep& s : o.sweeps) {
-    if (s.levels.empty()) throw InvalidOption(std::string("noise '") + to_string(s.model) + "': no level", "sweeps");
+    if (s.levels.empty())
+      throw InvalidOption(std::string("noise '") + to_string(s.model) + "': no level", "sweeps");
     double strongest = 0.0;
     for (double l : s.levels) {
       check_level(s.model, l);
@@ -534,8 +569,8 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
       for (std::size_t si = 0; si < o.seeds.size(); ++si)
         for (InsideMethod in : o.inside_methods) {
           const bool keep = o.keep_meshes == KeepMeshes::All ||
-                            (o.keep_meshes == KeepMeshes::Strongest && si == 0 && std::abs(level) == strongest &&
-                             in == o.inside_methods.front());
+                            (o.keep_meshes == KeepMeshes::Strongest && si == 0 &&
+                             std::abs(level) == strongest && in == o.inside_methods.front());
           plans.push_back({s.model, level, o.seeds[si], in, keep});
         }
   }
@@ -570,7 +605,8 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
     }
     for (int l : bones)
       if (!c0.bones.count(l))
-        result.warnings.push_back(label_stem(l, o.convention) + ": no surface from the clean mask (not compared)");
+        result.warnings.push_back(label_stem(l, o.convention) +
+                                  ": no surface from the clean mask (not compared)");
   }
 
   // Noisy runs, in parallel; each writes only its own slots.

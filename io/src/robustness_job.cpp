@@ -31,7 +31,8 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-const char* kColors[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"};
+const char* kColors[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd",
+                         "#ff7f0e", "#8c564b", "#e377c2", "#17becf"};
 
 struct LongRow {
   const std::string* dataset;
@@ -71,12 +72,20 @@ struct SummaryRow {
 };
 
 const std::vector<std::string>& summary_metrics(bool spine) {
-  static const std::vector<std::string> base{"dice", "hausdorff_mm", "dhu_median", "dhu_p95", "bias_mean",
-                                             "lost_count"};
-  static const std::vector<std::string> with_spine{"dice",           "hausdorff_mm",   "dhu_median",
-                                                   "dhu_p95",        "bias_mean",      "lost_count",
-                                                   "abs_t1_delta_mm", "abs_t2_delta_mm", "abs_t3_delta_mm",
-                                                   "slip_count",     "region_agreement", "trabecular_bias",
+  static const std::vector<std::string> base{"dice",    "hausdorff_mm", "dhu_median",
+                                             "dhu_p95", "bias_mean",    "lost_count"};
+  static const std::vector<std::string> with_spine{"dice",
+                                                   "hausdorff_mm",
+                                                   "dhu_median",
+                                                   "dhu_p95",
+                                                   "bias_mean",
+                                                   "lost_count",
+                                                   "abs_t1_delta_mm",
+                                                   "abs_t2_delta_mm",
+                                                   "abs_t3_delta_mm",
+                                                   "slip_count",
+                                                   "region_agreement",
+                                                   "trabecular_bias",
                                                    "status_changed_count"};
   return spine ? with_spine : base;
 }
@@ -103,12 +112,16 @@ std::vector<SummaryRow> summarise(const RobustnessResult& r, const std::vector<s
       touch(k, row.strength_mm);
       auto& m = samples[k];
       const std::string& name = row.metric;
-      if (name == "lost") m["lost_count"].push_back(row.value);
-      else if (name == "status_changed") m["status_changed_count"].push_back(row.value);
-      else if (name == "t1_slip" || name == "t2_slip" || name == "t3_slip") m["slip_count"].push_back(row.value);
+      if (name == "lost")
+        m["lost_count"].push_back(row.value);
+      else if (name == "status_changed")
+        m["status_changed_count"].push_back(row.value);
+      else if (name == "t1_slip" || name == "t2_slip" || name == "t3_slip")
+        m["slip_count"].push_back(row.value);
       else if (name == "t1_delta_mm" || name == "t2_delta_mm" || name == "t3_delta_mm")
         m["abs_" + name].push_back(std::abs(row.value));
-      else m[name].push_back(row.value);
+      else
+        m[name].push_back(row.value);
     }
   }
   std::vector<SummaryRow> out;
@@ -146,11 +159,14 @@ ReportTable<SummaryRow> summary_table(bool spine) {
   return t;
 }
 
-std::string level_text(double level) { return format_number(level, 3); }
+std::string level_text(double level) {
+  return format_number(level, 3);
+}
 
 std::string run_stem(const RobustnessRun& run) {
   if (run.model == "clean") return "clean";
-  return run.model + "_" + level_text(run.level) + "_s" + std::to_string(run.seed) + "_" + to_string(run.inside);
+  return run.model + "_" + level_text(run.level) + "_s" + std::to_string(run.seed) + "_" +
+         to_string(run.inside);
 }
 
 std::vector<std::string> write_plots(const std::string& dir, const RobustnessResult& r,
@@ -165,14 +181,16 @@ std::vector<std::string> write_plots(const std::string& dir, const RobustnessRes
     for (const char* metric : {"dhu_p95", "bias_mean"}) {
       SvgPlot p;
       const bool bias = std::string(metric) == "bias_mean";
-      p.title = model + (bias ? ": signed bias of the bone mean" : ": |ΔHU| p95 per vertex (surface vertices)");
+      p.title =
+          model + (bias ? ": signed bias of the bone mean" : ": |ΔHU| p95 per vertex (surface vertices)");
       p.x_label = "level (" + model + ")";
       p.y_label = bias ? "noisy − clean bone mean (median over bones)" : "|ΔHU| p95 (median over bones)";
       int ci = 0;
       for (MapCriterion c : o.criteria)
         for (InsideMethod in : o.inside_methods) {
           SvgSeries s;
-          s.name = std::string(to_string(c)) + (o.inside_methods.size() > 1 ? std::string(" / ") + to_string(in) : "");
+          s.name = std::string(to_string(c)) +
+                   (o.inside_methods.size() > 1 ? std::string(" / ") + to_string(in) : "");
           s.color = kColors[ci++ % 8];
           for (const auto& row : summary)
             if (row.model == model && row.criterion == to_string(c) && row.inside == to_string(in)) {
@@ -205,7 +223,8 @@ std::vector<std::string> write_plots(const std::string& dir, const RobustnessRes
         std::vector<double> v;
         for (const auto& b : run.bones) {
           if (!b.mesh) continue;
-          const auto pm = b.mesh->property_map<VertexIndex, float>(std::string(prop::hu_delta_prefix) + to_string(c));
+          const auto pm =
+              b.mesh->property_map<VertexIndex, float>(std::string(prop::hu_delta_prefix) + to_string(c));
           if (!pm.second) continue;
           for (VertexIndex vi : b.mesh->vertices())
             if (std::isfinite(pm.first[vi])) v.push_back(pm.first[vi]);
@@ -245,7 +264,8 @@ std::vector<std::string> write_plots(const std::string& dir, const RobustnessRes
         s.color = kColors[k];
         for (const RobustnessRow& row : r.rows)
           if (row.model == run.model && row.level == run.level && row.seed == run.seed &&
-              row.inside == to_string(run.inside) && row.metric == "t" + std::to_string(k + 1) + "_delta_mm") {
+              row.inside == to_string(run.inside) &&
+              row.metric == "t" + std::to_string(k + 1) + "_delta_mm") {
             s.x.push_back(row.label);
             s.y.push_back(row.value);
             s.labels.push_back(k == 0 ? row.bone : "");
@@ -304,8 +324,8 @@ std::vector<std::string> write_plots(const std::string& dir, const RobustnessRes
   return files;
 }
 
-std::vector<std::string> write_meshes(const std::string& dir, const RobustnessResult& r, const RobustnessOptions& o,
-                                      const std::vector<std::string>& formats) {
+std::vector<std::string> write_meshes(const std::string& dir, const RobustnessResult& r,
+                                      const RobustnessOptions& o, const std::vector<std::string>& formats) {
   std::vector<std::string> files;
   if (formats.empty()) return files;
   ensure_directory((fs::path(dir) / "meshes").string());
@@ -313,7 +333,8 @@ std::vector<std::string> write_meshes(const std::string& dir, const RobustnessRe
     for (const RobustnessBone& b : run.bones) {
       if (!b.mesh) continue;
       for (const std::string& ext : formats) {
-        const std::string file = "meshes/" + run_stem(run) + "_" + label_stem(b.label, o.convention) + "." + ext;
+        const std::string file =
+            "meshes/" + run_stem(run) + "_" + label_stem(b.label, o.convention) + "." + ext;
         write_mesh((fs::path(dir) / file).string(), *b.mesh);
         files.push_back(file);
       }
@@ -326,7 +347,8 @@ std::vector<std::string> write_meshes(const std::string& dir, const RobustnessRe
 
 ojson options_json(const RobustnessOptions& o) {
   ojson sweeps = ojson::array();
-  for (const NoiseSweep& s : o.sweeps) sweeps.push_back({{"model", to_string(s.model)}, {"levels", s.levels}});
+  for (const NoiseSweep& s : o.sweeps)
+    sweeps.push_back({{"model", to_string(s.model)}, {"levels", s.levels}});
   ojson criteria = ojson::array(), inside = ojson::array();
   for (MapCriterion c : o.criteria) criteria.push_back(to_string(c));
   for (InsideMethod m : o.inside_methods) inside.push_back(to_string(m));

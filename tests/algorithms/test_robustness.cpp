@@ -10,7 +10,6 @@
 // - one 26-dilation: layer +1 becomes the noisy boundary layer and layer +2 the noisy outer ring;
 // - one 26-erosion: layer −2 becomes the noisy boundary layer and layer −1 the noisy outer ring.
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <map>
 #include <string>
@@ -86,7 +85,8 @@ RobustnessOptions one_sweep(MaskNoiseModel m, std::vector<double> levels) {
 TEST_CASE("robustness: one 26-dilation makes internal read the outer ring and external the ring beyond",
           "[robustness]") {
   const LabelVolume mask = ball();
-  const ImageVolume img = layered_image(mask, {{-3, 1000}, {-2, 1000}, {-1, 1000}, {1, 0}, {2, 300}, {3, 300}});
+  const ImageVolume img =
+      layered_image(mask, {{-3, 1000}, {-2, 1000}, {-1, 1000}, {1, 0}, {2, 300}, {3, 300}});
   const RobustnessResult r = run_robustness(img, mask, one_sweep(MaskNoiseModel::Dilate26, {1.0}));
   const auto clean = rows_of(r, "clean", 0.0);
   CHECK(clean.at({1, "internal", "mean"}) == 1000.0);
@@ -126,8 +126,9 @@ TEST_CASE("robustness: one 26-dilation makes internal read the outer ring and ex
   for (VertexIndex v : m.vertices()) REQUIRE(delta.first[v] == Approx(-1000.0f).margin(1e-3));
 }
 
-TEST_CASE("robustness: one 26-erosion makes internal read the layer under the boundary, external the boundary",
-          "[robustness]") {
+TEST_CASE(
+    "robustness: one 26-erosion makes internal read the layer under the boundary, external the boundary",
+    "[robustness]") {
   const LabelVolume mask = ball();
   const ImageVolume img = layered_image(mask, {{-3, 1000}, {-2, 1000}, {-1, 700}, {1, 0}, {2, 0}, {3, 0}});
   const RobustnessResult r = run_robustness(img, mask, one_sweep(MaskNoiseModel::Erode26, {1.0}));
@@ -165,7 +166,8 @@ TEST_CASE("robustness: level 0 reproduces the clean run exactly, for any thread 
   for (std::size_t i = 0; i < a.rows.size(); ++i) {
     INFO(a.rows[i].metric << " " << a.rows[i].criterion);
     CHECK(a.rows[i].metric == b.rows[i].metric);
-    CHECK(((std::isnan(a.rows[i].value) && std::isnan(b.rows[i].value)) || a.rows[i].value == b.rows[i].value));
+    CHECK(
+        ((std::isnan(a.rows[i].value) && std::isnan(b.rows[i].value)) || a.rows[i].value == b.rows[i].value));
   }
 }
 

@@ -3,7 +3,6 @@
 // internal read soft tissue (its bone mean falls), a mask shrunk by half a voxel makes external read cortex
 // (its mean rises); level 0 reproduces the clean run exactly.
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <map>
 #include <string>

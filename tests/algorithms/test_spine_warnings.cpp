@@ -1,7 +1,6 @@
 // Warnings of analyse_spine (issue 15 part 3): a given centroid far from its vertebra, and thresholds T_k
 // that the paper's rule takes from another inflection when the bandwidth changes by ±10 %.
 #include <catch2/catch.hpp>
-
 #include <string>
 
 #include "osteomap/algorithms/phantom.h"
@@ -51,7 +50,8 @@ TEST_CASE("spine warnings: a centroid of another vertebra is flagged, the true o
   CHECK_FALSE(has_warning(b.vertebrae[0], "centroid"));
 }
 
-TEST_CASE("spine warnings: the check can be switched off and never fires on the phantom's T1, T2", "[spine]") {
+TEST_CASE("spine warnings: the check can be switched off and never fires on the phantom's T1, T2",
+          "[spine]") {
   const SpinePhantom& ph = phantom_2mm();
   SpineOptions o;
   o.stability = false;
@@ -67,16 +67,18 @@ TEST_CASE("spine warnings: the check can be switched off and never fires on the 
   for (const auto& v : b.vertebrae) CHECK_FALSE(has_warning(v, "bandwidth"));
 }
 
-TEST_CASE("spine warnings: the TotalSegmentator example's L4 T2/T3, which move under resampling, are flagged "
-          "(real data)",
-          "[spine][real]") {
+TEST_CASE(
+    "spine warnings: the TotalSegmentator example's L4 T2/T3, which move under resampling, are flagged "
+    "(real data)",
+    "[spine][real]") {
   const std::string ct = test::shared_file("totalsegmentator/example_ct.nii.gz");
   const std::string seg = test::shared_file("totalsegmentator/example_ct_vertebrae.nii.gz");
   if (ct.empty() || seg.empty()) return;
   SpineOptions o;
   o.convention = LabelConvention::TotalSeg;
   o.stability = false;
-  o.only = {28};  // L4: T2/T3 48.4/66.5 mm from this mask, 38.2/48.8 mm from it resampled to 1.5 mm (issue 10)
+  o.only = {
+      28};  // L4: T2/T3 48.4/66.5 mm from this mask, 38.2/48.8 mm from it resampled to 1.5 mm (issue 10)
   const SpineAnalysis a = analyse_spine(io::read_image(ct), io::read_labels(seg), o);
   REQUIRE(a.vertebrae.size() == 1);
   CHECK(has_warning(a.vertebrae[0], "T2 48.4 mm"));

@@ -34,15 +34,18 @@ TEST_CASE("cli: osteomap robustness on the phantom writes the long table, its su
   TempDir d("cli_robustness");
   const fs::path ph = phantom_2mm();
   const fs::path out = d.path() / "out";
-  const Run r = run(d, "--quiet robustness " + case_args(ph) +
-                           " --convention verse --only 20,21 --noise dilate6:0,1 --seeds 4 --out " + q(out.string()));
+  const Run r =
+      run(d, "--quiet robustness " + case_args(ph) +
+                 " --convention verse --only 20,21 --noise dilate6:0,1 --seeds 4 --out " + q(out.string()));
   REQUIRE(r.rc == 0);
   CHECK_THAT(r.out, Contains("2 noisy runs"));
   const auto files = listing(out);
-  for (const char* f : {"robustness.csv", "summary.csv", "summary.json", "meshes", "plots"}) CHECK(files.count(f));
+  for (const char* f : {"robustness.csv", "summary.csv", "summary.json", "meshes", "plots"})
+    CHECK(files.count(f));
   const Csv t = read_csv(out / "robustness.csv");
-  CHECK(t.header == std::vector<std::string>{"dataset", "model", "level", "strength_vox", "strength_mm", "seed",
-                                             "inside", "label", "bone", "criterion", "metric", "value"});
+  CHECK(t.header == std::vector<std::string>{"dataset", "model", "level", "strength_vox", "strength_mm",
+                                             "seed", "inside", "label", "bone", "criterion", "metric",
+                                             "value"});
   // Level 0 is the clean mask: every threshold change is exactly zero; level 1 moves internal to soft tissue.
   int zero_rows = 0;
   double internal_bias_l1 = 0.0;
@@ -79,12 +82,14 @@ TEST_CASE("cli: osteomap robustness on the phantom writes the long table, its su
   // Same seed → same bytes, whatever the thread count.
   const fs::path out1 = d.path() / "out1";
   REQUIRE(run(d, "--quiet --threads 1 robustness " + case_args(ph) +
-                     " --convention verse --only 20,21 --noise dilate6:0,1 --seeds 4 --out " + q(out1.string()))
+                     " --convention verse --only 20,21 --noise dilate6:0,1 --seeds 4 --out " +
+                     q(out1.string()))
               .rc == 0);
   CHECK(read_text(out / "robustness.csv") == read_text(out1 / "robustness.csv"));
 }
 
-TEST_CASE("cli: osteomap robustness refuses bad input with one line and writes nothing", "[cli][robustness]") {
+TEST_CASE("cli: osteomap robustness refuses bad input with one line and writes nothing",
+          "[cli][robustness]") {
   TempDir d("cli_robustness_bad");
   const fs::path ph = phantom_2mm();
   const fs::path out = d.path() / "out";
@@ -92,7 +97,8 @@ TEST_CASE("cli: osteomap robustness refuses bad input with one line and writes n
        {case_args(ph) + " --noise bogus:1", case_args(ph) + " --noise boundary_flips:2",
         case_args(ph) + " --noise dilate6:1.5", case_args(ph) + " --seeds -1",
         case_args(ph) + " --criteria normal", "--image " + q((ph / "phantom_ct.nii.gz").string()),
-        "--labels " + q((ph / "phantom_ct.nii.gz").string()) + " --image " + q((ph / "phantom_ct.nii.gz").string()),
+        "--labels " + q((ph / "phantom_ct.nii.gz").string()) + " --image " +
+            q((ph / "phantom_ct.nii.gz").string()),
         case_args(ph) + " --convention totalseg"}) {
     INFO(args);
     const Run r = run(d, "--quiet robustness " + args + " --out " + q(out.string()));

@@ -23,7 +23,9 @@
 //! - mask: `dice`, `hausdorff_mm`, `mean_surface_distance_mm` (mask_agreement), `voxels`;
 //! - surface: `vertices`, `components`, `genus`, `cavities` (inner shells), `island_vertices`,
 //!   `cavity_vertices`, `match_dist_median_mm`, `match_dist_p95_mm` (surface vertices), `lost` (1 when the
-//!   bone produced no surface from the noisy mask, 0 otherwise);
+//!   bone produced no surface from the noisy mask, 0 otherwise), `warnings` (what the pipeline flagged on
+//!   the bone, e.g. spine.h's threshold and centroid warnings) and `new_warnings` (those the clean run had
+//!   not): whether the engine said the input fooled it;
 //! - per criterion: `dhu_median`, `dhu_p95` (|ΔHU| over surface vertices), `dhu_median_island`,
 //!   `dhu_median_cavity` (when there are such vertices), `bias_mean` (signed: the noisy bone mean over all
 //!   its vertices − the clean bone mean, the error a user of the tables sees), `missing_fraction`;
@@ -41,8 +43,8 @@
 #include <string>
 #include <vector>
 
-#include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/algorithms/map_texture.h"
+#include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/algorithms/paper_regions.h"
 #include "osteomap/algorithms/spine.h"
 #include "osteomap/core/labels.h"
@@ -80,13 +82,14 @@ struct RobustnessOptions {
   //! Vertebrae under this convention → the spine analysis (T_k, regions, trabecular); else surfaces and
   //! texture only. None: never the spine analysis.
   LabelConvention convention = LabelConvention::None;
-  std::vector<int> labels;      //!< bones compared (empty = every label present in the clean mask)
-  SpineOptions spine;           //!< its convention, criteria, inside, labels are set from the above
+  std::vector<int> labels;  //!< bones compared (empty = every label present in the clean mask)
+  SpineOptions spine;       //!< its convention, criteria, inside, labels are set from the above
   ExtractSurfacesOptions extract;
-  MapTextureOptions map;        //!< its criteria and inside method are set from the above
-  MaskNoiseOptions noise;       //!< blob radius, wavelength … (model, level, seed, labels set per run)
-  KeepMeshes keep_meshes = KeepMeshes::Strongest;  //!< Strongest: the largest |level| of each model, first seed
-  bool keep_densities = true;   //!< spine: keep the density curves of the runs whose meshes are kept
+  MapTextureOptions map;   //!< its criteria and inside method are set from the above
+  MaskNoiseOptions noise;  //!< blob radius, wavelength … (model, level, seed, labels set per run)
+  KeepMeshes keep_meshes =
+      KeepMeshes::Strongest;   //!< Strongest: the largest |level| of each model, first seed
+  bool keep_densities = true;  //!< spine: keep the density curves of the runs whose meshes are kept
   bool parallel = true;
 };
 

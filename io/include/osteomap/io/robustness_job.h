@@ -29,8 +29,8 @@ struct RobustnessJob {
   std::string image_path, labels_path;  //!< the case (image and its clean mask) …
   bool phantom_spine = false;           //!< … or the built-in spine phantom (seed phantom_seed)
   std::uint64_t phantom_seed = 1;
-  std::string dataset;                  //!< name in the tables (default: the mask's file stem, or "phantom_spine")
-  std::string normalize = "none";       //!< none | minmax | percentile (MRI)
+  std::string dataset;             //!< name in the tables (default: the mask's file stem, or "phantom_spine")
+  std::string normalize = "none";  //!< none | minmax | percentile (MRI)
   //! Pick options.convention from the mask: the one spine convention whose labels fit it (the spine
   //! analysis then runs), none when no or several fit (a warning says so). The phantom is VerSe.
   bool detect_convention = false;
