@@ -198,6 +198,26 @@ TEST_CASE("mask noise: level 0 is the identity; the seed alone decides the bytes
   }
 }
 
+TEST_CASE("mask noise: oblique grids, parallel and serial give the same bytes") {
+  Mat4 a = Mat4::Identity();
+  a.topLeftCorner<3, 3>() = Eigen::AngleAxisd(0.4, Vec3(1, 2, 3).normalized()).toRotationMatrix() *
+                            Vec3(1.1, 0.8, 1.4).asDiagonal();
+  const Grid g({44, 30, 30}, a);
+  LabelVolume m(g, 0);
+  const LabelVolume ref = two_balls();
+  m.data = ref.data;  // the same voxels on a rotated anisotropic grid
+  for (MaskNoiseModel model : all_mask_noise_models()) {
+    INFO(to_string(model));
+    MaskNoiseOptions o = opts(model, working_level(model), 3);
+    const MaskNoiseResult p = perturb_mask(m, o);
+    o.parallel = false;
+    const MaskNoiseResult s = perturb_mask(m, o);
+    CHECK(p.voxels_changed > 0);
+    CHECK(p.mask.data == s.mask.data);
+    CHECK(p.notes == s.notes);
+  }
+}
+
 TEST_CASE("mask noise: strength in voxels and mm") {
   const LabelVolume m = two_balls(Vec3(0.5, 0.5, 2.0));  // voxel = 1 mm (cube root of 0.5 mm³)
   const double voxel = std::cbrt(0.5);
@@ -279,9 +299,16 @@ TEST_CASE("mask noise: dilation and erosion are exact morphology") {
 }
 
 TEST_CASE("mask noise: SurfaceOffset on a digital ball is an exact signed-distance threshold") {
-  for (const Vec3& spacing : {Vec3(1.0, 1.0, 1.0), Vec3(0.8, 0.8, 1.6)}) {
-    INFO("spacing " << spacing.transpose());
-    const Grid g = Grid::axis_aligned({34, 34, 20}, spacing);
+  Mat4 oblique = Mat4::Identity();  // 0.9 × 0.9 × 1.2 mm, rotated by 30° about z and 10° about x
+  oblique.topLeftCorner<3, 3>() =
+      (Eigen::AngleAxisd(M_PI / 6, Vec3::UnitZ()) * Eigen::AngleAxisd(M_PI / 18, Vec3::UnitX()))
+          .toRotationMatrix() *
+      Vec3(0.9, 0.9, 1.2).asDiagonal();
+  oblique.topRightCorner<3, 1>() = Vec3(-12.0, 4.0, 30.0);
+  for (const Grid& g : {Grid::axis_aligned({34, 34, 20}, Vec3(1.0, 1.0, 1.0)),
+                        Grid::axis_aligned({34, 34, 20}, Vec3(0.8, 0.8, 1.6)), Grid({34, 34, 20}, oblique)}) {
+    const Vec3 spacing = g.spacing();
+    INFO("spacing " << spacing.transpose() << ", linear part\n" << g.linear());
     const double voxel = std::cbrt(g.voxel_volume());
     const double r = 7.0 * voxel;
     LabelVolume m(g, 0);
@@ -547,6 +574,13 @@ TEST_CASE("mask noise: smooth displacement stays within A voxels of the surface;
         if (k + 1 < g.nz()) REQUIRE(std::abs(f.value(i, j, k + 1) - v) <= lip * sp[2] + 1e-12);
       }
   CHECK(mx == 1.0);
+  // raw() (one voxel) and the row evaluation behind the maximum give the same bits.
+  std::vector<std::complex<double>> row;
+  for (std::int64_t k = 0; k < g.nz(); k += 7)
+    for (std::int64_t j = 0; j < g.ny(); j += 5) {
+      f.row_factors(j, k, row);
+      for (std::int64_t i = 0; i < g.nx(); ++i) REQUIRE(f.raw_with(row, i) == f.raw(i, j, k));
+    }
   // The tables reproduce a cosine of wave vector k in world mm: raw(x + s) + raw(x − s) = 2 cos(k·s) raw(x)
   // for a one-mode field and any voxel step s.
   const internal::SmoothField one(g, 4, 99, 1, 15.0, false);

@@ -14,6 +14,7 @@
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <complex>
 #include <cstdint>
@@ -87,11 +88,16 @@ class SmoothField {
     }
     return s;
   }
-  //! raw at voxel (i, j, k).
+  //! raw at voxel (i, j, k): the operations of row_factors then raw_with, in the same order (so the same
+  //! bits), without a buffer.
   double raw(std::int64_t i, std::int64_t j, std::int64_t k) const {
-    std::vector<std::complex<double>> row;
-    row_factors(j, k, row);
-    return raw_with(row, i);
+    double s = 0.0;
+    for (std::size_t m = 0; m < modes_; ++m) {
+      const std::complex<double> r = c_[m] * table_[1][m][std::size_t(j)] * table_[2][m][std::size_t(k)];
+      const std::complex<double>& e = table_[0][m][std::size_t(i)];
+      s += r.real() * e.real() - r.imag() * e.imag();
+    }
+    return s;
   }
   //! g at voxel (i, j, k), in [−1, 1] (0 everywhere when the field vanishes on the grid).
   double value(std::int64_t i, std::int64_t j, std::int64_t k) const {
