@@ -1,17 +1,23 @@
 // Performance of perturb_mask (every model at one level) and mask_agreement, on a 256³ mask holding 10
 // labels (ellipsoids, 0.8 × 0.8 × 1 mm, stacked in pairs that touch) and on the spine phantom's mask
-// (0.5 × 0.5 × 1 mm, L1–L5 touching nothing). Counters: voxels changed, the mean Dice and the largest
-// Hausdorff distance (mm) of the perturbed labels against the clean mask.
+// (0.5 × 0.5 × 1 mm, L1–L5 touching nothing), and on two real masks of ../shared/data (or
+// $OSTEOMAP_SHARED_DATA; skipped when absent): TotalSegmentator's 3 mm vertebrae and VerSe sub-verse004.
+// Counters: voxels changed, the mean Dice and the largest Hausdorff distance (mm) of the perturbed labels
+// against the clean mask.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <random>
 
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/core/parallel.h"
+#include "osteomap/io/nifti.h"
 
 using namespace osteomap;
 
@@ -45,6 +51,26 @@ const LabelVolume& ten_labels_256() {
 const LabelVolume& phantom_mask() {
   static const LabelVolume v = make_spine_phantom().labels;
   return v;
+}
+
+//! A real mask of ../shared/data (empty when absent): 0 = TotalSegmentator 3 mm vertebrae, 1 = VerSe
+//! sub-verse004 (1 × 1 × 2 mm, PIR, oblique).
+const LabelVolume& real_mask(int which) {
+  static const std::array<LabelVolume, 2> v = [] {
+    std::string d;
+    if (const char* e = std::getenv("OSTEOMAP_SHARED_DATA")) d = e;
+    for (const char* c : {"../shared/data", "../../shared/data", "/work/shared/data"})
+      if (d.empty() && std::filesystem::is_directory(c)) d = c;
+    std::array<LabelVolume, 2> out;
+    const char* files[2] = {"/totalsegmentator/example_ct_vertebrae.nii.gz",
+                            "/verse/sub-verse004_seg-vert_msk.nii.gz"};
+    for (int i = 0; i < 2; ++i) try {
+        out[std::size_t(i)] = io::read_labels(d + files[i]);
+      } catch (const std::exception&) {
+      }
+    return out;
+  }();
+  return v[std::size_t(which)];
 }
 
 double level_of(MaskNoiseModel m) {
@@ -102,6 +128,15 @@ void BM_perturb_spine_phantom(benchmark::State& state) {
   run(state, phantom_mask());
 }
 
+void BM_perturb_real_totalseg_3mm(benchmark::State& state) {
+  if (real_mask(0).data.empty()) return state.SkipWithError("../shared/data absent");
+  run(state, real_mask(0));
+}
+void BM_perturb_real_verse004(benchmark::State& state) {
+  if (real_mask(1).data.empty()) return state.SkipWithError("../shared/data absent");
+  run(state, real_mask(1));
+}
+
 void BM_mask_agreement(benchmark::State& state) {
   const LabelVolume& mask = state.range(0) == 0 ? ten_labels_256() : phantom_mask();
   ThreadLimit limit(int(state.range(1)));
@@ -126,6 +161,16 @@ BENCHMARK(BM_perturb_256cube_10labels)
     ->UseRealTime()
     ->Iterations(2);
 BENCHMARK(BM_perturb_spine_phantom)
+    ->Apply(model_args)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
+BENCHMARK(BM_perturb_real_totalseg_3mm)
+    ->Apply(model_args)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
+BENCHMARK(BM_perturb_real_verse004)
     ->Apply(model_args)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()

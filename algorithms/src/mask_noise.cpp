@@ -94,6 +94,20 @@ Index3 reach(const Grid& g, double r_mm, std::int64_t extra) {
   return k;
 }
 
+//! The reach of a surface at distance ≤ r_mm from a voxel centre c, per axis: the surface lies in the cubes
+//! (of 8 voxel centres) that hold a voxel of the label and one of another value, so some corner x of such a
+//! cube has |c_a − x_a| ≤ r_mm · row_norm[a] + 1, an integer bound: floor(r_mm · row_norm[a]) + 1 (with a
+//! relative 1e-9 against the rounding of an exact integer product).
+Index3 surface_reach(const Grid& g, double r_mm) {
+  const Vec3 rn = index_row_norms(g);
+  Index3 k{};
+  for (int a = 0; a < 3; ++a) {
+    const double x = std::max(0.0, r_mm) * rn[a];
+    k[std::size_t(a)] = std::int64_t(std::floor(x * (1.0 + 1e-9) + 1e-9)) + 1;
+  }
+  return k;
+}
+
 //! The index box [lo, hi) of an inclusive box padded by `pad`, clamped to the grid.
 std::pair<Index3, Index3> padded_box(const Grid& g, const Box& b, const Index3& pad) {
   Index3 lo{}, hi{};
@@ -250,7 +264,7 @@ template <class Threshold>
 std::vector<DistanceChange> distance_threshold_label(const Context& c, int label, const Box& box, double r_mm,
                                                      const Threshold& threshold) {
   const Grid& g = c.in.grid;
-  const Index3 k_near = reach(g, r_mm, 1);
+  const Index3 k_near = surface_reach(g, r_mm);
   const auto [lo, hi] = padded_box(g, box, {k_near[0] + 2, k_near[1] + 2, k_near[2] + 2});
   const LabelVolume crop_mask = crop(c.in, lo, hi);
   ExtractSurfacesOptions eo;

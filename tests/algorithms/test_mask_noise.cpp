@@ -16,6 +16,8 @@
 #include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
+#include "osteomap/io/nifti.h"
+#include "support.h"
 
 using namespace osteomap;
 
@@ -719,4 +721,67 @@ TEST_CASE("mask noise: bad inputs are refused with the model and the level") {
   refused(o, "label 0");
   CHECK_THROWS_AS(perturb_mask(LabelVolume(m.grid, 0), opts(MaskNoiseModel::Dilate6, 1)), InvalidInput);
   CHECK_THROWS_AS(perturb_mask(LabelVolume(), opts(MaskNoiseModel::Dilate6, 1)), InvalidInput);
+}
+
+namespace {
+
+//! Invariants of every model on one real mask (listed labels; empty = all).
+void real_mask_invariants(const char* file, const std::vector<int>& listed) {
+  const std::string path = test::shared_file(file);
+  if (path.empty()) return;
+  INFO(file);
+  const LabelVolume m = io::read_labels(path);
+  const std::vector<int> labels = listed.empty() ? labels_present(m) : listed;
+  std::map<int, int> comps;
+  for (int l : labels) comps[l] = label_components(m, l);
+  for (MaskNoiseModel model : all_mask_noise_models()) {
+    INFO(to_string(model));
+    MaskNoiseOptions o = opts(model, working_level(model), 5);
+    o.labels = listed;
+    CHECK(perturb_mask(m, opts(model, 0.0)).mask.data == m.data);
+    const MaskNoiseResult r = perturb_mask(m, o);
+    o.parallel = false;
+    CHECK(perturb_mask(m, o).mask.data == r.mask.data);
+    CHECK(r.voxels_changed == count_diff(r.mask, m));
+    // Only listed labels and background change.
+    for (std::size_t v = 0; v < m.data.size(); ++v)
+      if (r.mask.data[v] != m.data[v]) {
+        const bool a = m.data[v] == 0 || std::count(labels.begin(), labels.end(), m.data[v]);
+        const bool b = r.mask.data[v] == 0 || std::count(labels.begin(), labels.end(), r.mask.data[v]);
+        REQUIRE((a && b));
+      }
+    if (model == MaskNoiseModel::Islands)
+      for (int l : labels) {
+        const bool full = std::none_of(r.notes.begin(), r.notes.end(), [&](const std::string& n) {
+          return n.rfind("label " + std::to_string(l) + ":", 0) == 0;
+        });
+        if (full) CHECK(label_components(r.mask, l) == comps[l] + 2);
+      }
+    if (model == MaskNoiseModel::Cavities) {
+      const int bg0 = components(
+          m, [](std::int32_t v) { return v == 0; }, true);
+      const int bg = components(
+          r.mask, [](std::int32_t v) { return v == 0; }, true);
+      // Every placed cavity is a new background component.
+      std::int64_t placed = 2 * std::int64_t(labels.size());
+      for (const std::string& n : r.notes) placed -= 2 - std::stoi(n.substr(n.find(": ") + 2));
+      CHECK(bg == bg0 + placed);
+    }
+    if (model == MaskNoiseModel::SurfaceOffset)
+      for (std::size_t v = 0; v < m.data.size(); ++v)
+        if (r.mask.data[v] != m.data[v]) REQUIRE(m.data[v] == 0);  // δ > 0 grows into background only
+  }
+}
+
+}  // namespace
+
+TEST_CASE("mask noise on real masks: TotalSegmentator 3 mm vertebrae (touching)", "[realdata][mask_noise]") {
+  real_mask_invariants("totalsegmentator/example_ct_vertebrae.nii.gz", {});
+}
+TEST_CASE("mask noise on real masks: DICOM grid 0.98 x 0.98 x 2 mm LAS, T12 and T11",
+          "[realdata][mask_noise]") {
+  real_mask_invariants("totalsegmentator/example_seg_dicom.nii.gz", {32, 33});
+}
+TEST_CASE("mask noise on real masks: VerSe 1 x 1 x 2 mm PIR oblique, float64", "[realdata][mask_noise]") {
+  real_mask_invariants("verse/sub-verse004_seg-vert_msk.nii.gz", {});
 }
