@@ -16,6 +16,8 @@
 #include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
+#include "osteomap/io/nifti.h"
+#include "support.h"
 
 using namespace osteomap;
 
@@ -198,6 +200,26 @@ TEST_CASE("mask noise: level 0 is the identity; the seed alone decides the bytes
   }
 }
 
+TEST_CASE("mask noise: oblique grids, parallel and serial give the same bytes") {
+  Mat4 a = Mat4::Identity();
+  a.topLeftCorner<3, 3>() = Eigen::AngleAxisd(0.4, Vec3(1, 2, 3).normalized()).toRotationMatrix() *
+                            Vec3(1.1, 0.8, 1.4).asDiagonal();
+  const Grid g({44, 30, 30}, a);
+  LabelVolume m(g, 0);
+  const LabelVolume ref = two_balls();
+  m.data = ref.data;  // the same voxels on a rotated anisotropic grid
+  for (MaskNoiseModel model : all_mask_noise_models()) {
+    INFO(to_string(model));
+    MaskNoiseOptions o = opts(model, working_level(model), 3);
+    const MaskNoiseResult p = perturb_mask(m, o);
+    o.parallel = false;
+    const MaskNoiseResult s = perturb_mask(m, o);
+    CHECK(p.voxels_changed > 0);
+    CHECK(p.mask.data == s.mask.data);
+    CHECK(p.notes == s.notes);
+  }
+}
+
 TEST_CASE("mask noise: strength in voxels and mm") {
   const LabelVolume m = two_balls(Vec3(0.5, 0.5, 2.0));  // voxel = 1 mm (cube root of 0.5 mm³)
   const double voxel = std::cbrt(0.5);
@@ -279,9 +301,16 @@ TEST_CASE("mask noise: dilation and erosion are exact morphology") {
 }
 
 TEST_CASE("mask noise: SurfaceOffset on a digital ball is an exact signed-distance threshold") {
-  for (const Vec3& spacing : {Vec3(1.0, 1.0, 1.0), Vec3(0.8, 0.8, 1.6)}) {
-    INFO("spacing " << spacing.transpose());
-    const Grid g = Grid::axis_aligned({34, 34, 20}, spacing);
+  Mat4 oblique = Mat4::Identity();  // 0.9 × 0.9 × 1.2 mm, rotated by 30° about z and 10° about x
+  oblique.topLeftCorner<3, 3>() =
+      (Eigen::AngleAxisd(M_PI / 6, Vec3::UnitZ()) * Eigen::AngleAxisd(M_PI / 18, Vec3::UnitX()))
+          .toRotationMatrix() *
+      Vec3(0.9, 0.9, 1.2).asDiagonal();
+  oblique.topRightCorner<3, 1>() = Vec3(-12.0, 4.0, 30.0);
+  for (const Grid& g : {Grid::axis_aligned({34, 34, 20}, Vec3(1.0, 1.0, 1.0)),
+                        Grid::axis_aligned({34, 34, 20}, Vec3(0.8, 0.8, 1.6)), Grid({34, 34, 20}, oblique)}) {
+    const Vec3 spacing = g.spacing();
+    INFO("spacing " << spacing.transpose() << ", linear part\n" << g.linear());
     const double voxel = std::cbrt(g.voxel_volume());
     const double r = 7.0 * voxel;
     LabelVolume m(g, 0);
@@ -547,6 +576,13 @@ TEST_CASE("mask noise: smooth displacement stays within A voxels of the surface;
         if (k + 1 < g.nz()) REQUIRE(std::abs(f.value(i, j, k + 1) - v) <= lip * sp[2] + 1e-12);
       }
   CHECK(mx == 1.0);
+  // raw() (one voxel) and the row evaluation behind the maximum give the same bits.
+  std::vector<std::complex<double>> row;
+  for (std::int64_t k = 0; k < g.nz(); k += 7)
+    for (std::int64_t j = 0; j < g.ny(); j += 5) {
+      f.row_factors(j, k, row);
+      for (std::int64_t i = 0; i < g.nx(); ++i) REQUIRE(f.raw_with(row, i) == f.raw(i, j, k));
+    }
   // The tables reproduce a cosine of wave vector k in world mm: raw(x + s) + raw(x − s) = 2 cos(k·s) raw(x)
   // for a one-mode field and any voxel step s.
   const internal::SmoothField one(g, 4, 99, 1, 15.0, false);
@@ -685,4 +721,67 @@ TEST_CASE("mask noise: bad inputs are refused with the model and the level") {
   refused(o, "label 0");
   CHECK_THROWS_AS(perturb_mask(LabelVolume(m.grid, 0), opts(MaskNoiseModel::Dilate6, 1)), InvalidInput);
   CHECK_THROWS_AS(perturb_mask(LabelVolume(), opts(MaskNoiseModel::Dilate6, 1)), InvalidInput);
+}
+
+namespace {
+
+//! Invariants of every model on one real mask (listed labels; empty = all).
+void real_mask_invariants(const char* file, const std::vector<int>& listed) {
+  const std::string path = test::shared_file(file);
+  if (path.empty()) return;
+  INFO(file);
+  const LabelVolume m = io::read_labels(path);
+  const std::vector<int> labels = listed.empty() ? labels_present(m) : listed;
+  std::map<int, int> comps;
+  for (int l : labels) comps[l] = label_components(m, l);
+  for (MaskNoiseModel model : all_mask_noise_models()) {
+    INFO(to_string(model));
+    MaskNoiseOptions o = opts(model, working_level(model), 5);
+    o.labels = listed;
+    CHECK(perturb_mask(m, opts(model, 0.0)).mask.data == m.data);
+    const MaskNoiseResult r = perturb_mask(m, o);
+    o.parallel = false;
+    CHECK(perturb_mask(m, o).mask.data == r.mask.data);
+    CHECK(r.voxels_changed == count_diff(r.mask, m));
+    // Only listed labels and background change.
+    for (std::size_t v = 0; v < m.data.size(); ++v)
+      if (r.mask.data[v] != m.data[v]) {
+        const bool a = m.data[v] == 0 || std::count(labels.begin(), labels.end(), m.data[v]);
+        const bool b = r.mask.data[v] == 0 || std::count(labels.begin(), labels.end(), r.mask.data[v]);
+        REQUIRE((a && b));
+      }
+    if (model == MaskNoiseModel::Islands)
+      for (int l : labels) {
+        const bool full = std::none_of(r.notes.begin(), r.notes.end(), [&](const std::string& n) {
+          return n.rfind("label " + std::to_string(l) + ":", 0) == 0;
+        });
+        if (full) CHECK(label_components(r.mask, l) == comps[l] + 2);
+      }
+    if (model == MaskNoiseModel::Cavities) {
+      const int bg0 = components(
+          m, [](std::int32_t v) { return v == 0; }, true);
+      const int bg = components(
+          r.mask, [](std::int32_t v) { return v == 0; }, true);
+      // Every placed cavity is a new background component.
+      std::int64_t placed = 2 * std::int64_t(labels.size());
+      for (const std::string& n : r.notes) placed -= 2 - std::stoi(n.substr(n.find(": ") + 2));
+      CHECK(bg == bg0 + placed);
+    }
+    if (model == MaskNoiseModel::SurfaceOffset)
+      for (std::size_t v = 0; v < m.data.size(); ++v)
+        if (r.mask.data[v] != m.data[v]) REQUIRE(m.data[v] == 0);  // δ > 0 grows into background only
+  }
+}
+
+}  // namespace
+
+TEST_CASE("mask noise on real masks: TotalSegmentator 3 mm vertebrae (touching)", "[realdata][mask_noise]") {
+  real_mask_invariants("totalsegmentator/example_ct_vertebrae.nii.gz", {});
+}
+TEST_CASE("mask noise on real masks: DICOM grid 0.98 x 0.98 x 2 mm LAS, T12 and T11",
+          "[realdata][mask_noise]") {
+  real_mask_invariants("totalsegmentator/example_seg_dicom.nii.gz", {32, 33});
+}
+TEST_CASE("mask noise on real masks: VerSe 1 x 1 x 2 mm PIR oblique, float64", "[realdata][mask_noise]") {
+  real_mask_invariants("verse/sub-verse004_seg-vert_msk.nii.gz", {});
 }
