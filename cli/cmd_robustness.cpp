@@ -104,6 +104,9 @@ void add_robustness_command(CLI::App& app) {
     with_flags({{"formats", "--format"},
                 {"criteria", "--criteria"},
                 {"noise", "--noise"},
+                {"level", "--noise"},
+                {"sweeps", "--noise"},
+                {"seeds", "--seeds"},
                 {"phantom", "--phantom"},
                 {"image", "--image"}},
                [&] {

@@ -421,33 +421,20 @@ double voxel_length(const Grid& g) {
   return std::cbrt(g.voxel_volume());
 }
 
-//! The ranges mask_noise.h documents, checked for every level before any run starts.
-void check_level(MaskNoiseModel m, double level) {
-  const std::string what =
-      std::string("noise '") + to_string(m) + "': level " + internal::format_number(level, "%g");
-  if (!std::isfinite(level)) throw InvalidOption(what + " is not finite", "sweeps");
-  switch (m) {
-    case MaskNoiseModel::BoundaryFlips:
-    case MaskNoiseModel::SliceDropout:
-      if (level < 0 || level > 1) throw InvalidOption(what + " is not a probability in [0, 1]", "sweeps");
-      return;
-    case MaskNoiseModel::SurfaceOffset:
-      if (std::abs(level) > 10) throw InvalidOption(what + " is beyond ±10 voxels", "sweeps");
-      return;
-    case MaskNoiseModel::SmoothDisplacement:
-    case MaskNoiseModel::ContactSwaps:
-      if (level < 0 || level > 10) throw InvalidOption(what + " is not in [0, 10] voxels", "sweeps");
-      return;
-    case MaskNoiseModel::Dilate6:
-    case MaskNoiseModel::Dilate26:
-    case MaskNoiseModel::Erode6:
-    case MaskNoiseModel::Erode26:
-    case MaskNoiseModel::Islands:
-    case MaskNoiseModel::Cavities:
-      if (level < 0 || level != std::floor(level) || level > 1000)
-        throw InvalidOption(what + " is not a whole number in [0, 1000]", "sweeps");
-      return;
-  }
+//! Every level checked before any run starts, by mask_noise.h itself: perturb_mask on a one-voxel mask
+//! validates the level and the options (and costs nothing).
+void check_level(const MaskNoiseOptions& noise, MaskNoiseModel m, double level) {
+  static const LabelVolume tiny = [] {
+    LabelVolume t(Grid::axis_aligned({3, 3, 3}, Vec3(1, 1, 1)), 0);
+    t.at(1, 1, 1) = 1;
+    return t;
+  }();
+  MaskNoiseOptions o = noise;
+  o.model = m;
+  o.level = level;
+  o.labels = {1};
+  o.parallel = false;
+  (void)perturb_mask(tiny, o);
 }
 
 }  // namespace
@@ -517,11 +504,7 @@ NoiseSweep parse_noise_sweep(const std::string& spec) {
 // --- the benchmark
 // ---------------------------------------------------------------------------------------------
 
-RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& labels,
-                                const RobustnessOptions& o) {
-  if (!image.grid.same_as(labels.grid))
-    throw InvalidInput("the image and the mask are on different grids: " +
-                       image.grid.describe_difference(labels.grid));
+void validate_robustness_options(const RobustnessOptions& o) {
   if (o.sweeps.empty()) throw InvalidOption("no noise model given", "sweeps");
   if (o.seeds.empty()) throw InvalidOption("no seed given", "seeds");
   if (o.inside_methods.empty()) throw InvalidOption("no inside test given", "inside_methods");
@@ -530,6 +513,19 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
     if (c == MapCriterion::Normal)
       throw InvalidOption("the normal criterion is not benchmarked (its grey level is not a voxel's)",
                           "criteria");
+  for (const NoiseSweep& s : o.sweeps) {
+    if (s.levels.empty())
+      throw InvalidOption(std::string("noise '") + to_string(s.model) + "': no level", "sweeps");
+    for (double l : s.levels) check_level(o.noise, s.model, l);
+  }
+}
+
+RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& labels,
+                                const RobustnessOptions& o) {
+  if (!image.grid.same_as(labels.grid))
+    throw InvalidInput("the image and the mask are on different grids: " +
+                       image.grid.describe_difference(labels.grid));
+  validate_robustness_options(o);
 
   std::vector<int> bones = o.labels.empty() ? labels_present(labels) : o.labels;
   {
@@ -558,13 +554,8 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
   };
   std::vector<Plan> plans;
   for (const NoiseSweep& s : o.sweeps) {
-    if (s.levels.empty())
-      throw InvalidOption(std::string("noise '") + to_string(s.model) + "': no level", "sweeps");
     double strongest = 0.0;
-    for (double l : s.levels) {
-      check_level(s.model, l);
-      strongest = std::max(strongest, std::abs(l));
-    }
+    for (double l : s.levels) strongest = std::max(strongest, std::abs(l));
     for (double level : s.levels)
       for (std::size_t si = 0; si < o.seeds.size(); ++si)
         for (InsideMethod in : o.inside_methods) {

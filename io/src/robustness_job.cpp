@@ -381,6 +381,7 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
   RobustnessOptions o = job.options;
   std::vector<std::string> inputs;
   std::string detect_warning;
+  validate_robustness_options(o);  // before reading or generating anything
   if (job.phantom_spine) {
     if (!job.image_path.empty() || !job.labels_path.empty())
       throw InvalidOption("give either the phantom or --image and --labels, not both", "phantom");

@@ -134,6 +134,10 @@ struct RobustnessResult {
   std::vector<std::string> warnings;  //!< e.g. a bone whose clean surface has several components
 };
 
+//! Checks the options alone (sweeps, levels against mask_noise.h's ranges, seeds, criteria): what
+//! run_robustness checks before any work. \throw InvalidOption (an InvalidInput) naming the option.
+void validate_robustness_options(const RobustnessOptions& options);
+
 //! Runs the benchmark (see the file comment).
 //! \param image   CT (HU) or MRI on the mask's grid
 //! \param labels  the clean bone mask
