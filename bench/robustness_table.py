@@ -2,7 +2,8 @@
 """Markdown table of an `osteomap robustness` summary.csv (bench/README "Robustness benchmark").
 
 usage: bench/robustness_table.py DIR [DIR ...]   (each DIR an output folder of osteomap robustness)
-One row per dataset, model and level: Dice, |ΔHU| p95 and the signed bias of the bone mean per criterion,
+One row per dataset, model and level: Dice, |ΔHU| p95 and the signed bias of the bone mean per criterion (every criterion of the runs;
+E / I / X = euclidean / internal / external, Id / Xd = internal_deep / external_deep),
 and on vertebrae median |ΔT1|, |ΔT2|, the number of slips, region agreement and the trabecular bias.
 """
 import csv
@@ -21,7 +22,14 @@ def fmt(x, nd=0):
 
 
 def main(dirs):
-    print("| dataset | noise | level | Dice | \\|ΔHU\\| p95 E / I / X | bias E / I / X | \\|ΔT1\\| / \\|ΔT2\\| mm | slips | region agr. | trab. bias |")
+    short = {"euclidean": "E", "internal": "I", "external": "X", "internal_deep": "Id", "external_deep": "Xd"}
+    order = []
+    for d in dirs:
+        for r in csv.DictReader(open(f"{d}/summary.csv")):
+            if r["criterion"] not in order:
+                order.append(r["criterion"])
+    names = " / ".join(short.get(c, c) for c in order)
+    print(f"| dataset | noise | level | Dice | \\|ΔHU\\| p95 {names} | bias {names} | \\|ΔT1\\| / \\|ΔT2\\| mm | slips | region agr. | trab. bias |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for d in dirs:
         dataset = json.load(open(f"{d}/summary.json"))["dataset"]
@@ -36,11 +44,11 @@ def main(dirs):
             by[k][r["criterion"]] = r
         for k in keys:
             c = by[k]
-            e, i, x = (c.get(n) for n in ("euclidean", "internal", "external"))
-            any_row = e or i or x
+            per = [c.get(n) for n in order]
+            any_row = next(r for r in per if r)
             spine = "abs_t1_delta_mm" in any_row
-            dhu = " / ".join(fmt(r["dhu_p95"]) if r else "–" for r in (e, i, x))
-            bias = " / ".join(fmt(r["bias_mean"]) if r else "–" for r in (e, i, x))
+            dhu = " / ".join(fmt(r["dhu_p95"]) if r else "–" for r in per)
+            bias = " / ".join(fmt(r["bias_mean"]) if r else "–" for r in per)
             t = f"{fmt(any_row['abs_t1_delta_mm'], 1)} / {fmt(any_row['abs_t2_delta_mm'], 1)}" if spine else "–"
             slips = fmt(any_row["slip_count"]) if spine else "–"
             agr = fmt(any_row["region_agreement"], 3) if spine else "–"
