@@ -66,8 +66,44 @@ void BM_map_auto_inside_256(benchmark::State& state) {
   }
 }
 
+// The robust criteria (issue 15): internal_deep and external_deep (δ = one voxel), their own search and an
+// AABB distance query per candidate tested.
+void BM_map_deep_criteria_256(benchmark::State& state) {
+  const Case& c = sphere_case();
+  ThreadLimit limit(int(state.range(0)));
+  MapTextureOptions o;
+  o.inside.method = InsideMethod::Exact;
+  o.criteria = {MapCriterion::InternalDeep, MapCriterion::ExternalDeep};
+  Mesh m = *c.mesh;
+  for (auto _ : state) {
+    auto r = map_texture(m, c.image, o);
+    benchmark::DoNotOptimize(r);
+  }
+}
+
+// Euclidean alone, ties broken toward the inside (needs the inside test).
+void BM_map_euclidean_ties_inside_256(benchmark::State& state) {
+  const Case& c = sphere_case();
+  ThreadLimit limit(int(state.range(0)));
+  MapTextureOptions o;
+  o.inside.method = InsideMethod::Exact;
+  o.criteria = {MapCriterion::Euclidean};
+  o.euclidean_ties = state.range(1) ? EuclideanTies::Inside : EuclideanTies::LowestIndex;
+  Mesh m = *c.mesh;
+  for (auto _ : state) {
+    auto r = map_texture(m, c.image, o);
+    benchmark::DoNotOptimize(r);
+  }
+}
+
 }  // namespace
 
+BENCHMARK(BM_map_deep_criteria_256)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_map_euclidean_ties_inside_256)
+    ->Args({2, 0})
+    ->Args({2, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK(BM_map_three_criteria_256_nocopy)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinWarmUpTime(0.3);
 BENCHMARK(BM_map_auto_inside_256)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -19,6 +19,7 @@ void add_map_command(CLI::App& app) {
     std::string formats = "ply,vtk";
     std::string criteria = "euclidean,internal,external";
     std::string inside = "auto";
+    std::string ties = "lowest_index";
     std::string reduce = "mean";
     std::vector<double> normal_depth{0.0, 2.0};
   };
@@ -27,7 +28,11 @@ void add_map_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("map", "Map image grey levels onto bone surfaces (world mm)");
   cmd->footer(
       "For every vertex: euclidean = nearest voxel, internal = nearest voxel inside the surface, external =\n"
-      "nearest voxel outside it, normal = trilinear samples along the outward normal. Writes DIR/<bone>.ply\n"
+      "nearest voxel outside it, normal = trilinear samples along the outward normal, internal_deep /\n"
+      "external_deep = nearest voxel at least --deep-offset inside / outside (robust to +-1 voxel mask\n"
+      "errors). With --inside winding or auto, a --mesh that is not an oriented 2-manifold is read as a\n"
+      "triangle soup, its orientation repaired; an inside-out mesh is turned outward (said on stderr and in\n"
+      "summary.json warnings). Writes DIR/<bone>.ply\n"
       "and .vtk with v:hu_<criterion>, v:dist_<criterion>_mm, v:voxel_<criterion>, v:map_status,\n"
       "DIR/texture.csv (per bone and criterion: valid/missing vertices, mean, median, std, p5, p95) and\n"
       "DIR/summary.json.\n"
@@ -45,8 +50,23 @@ void add_map_command(CLI::App& app) {
   cmd->add_option("--convention", a->convention, "Label names: verse, totalseg, wrist (the wrist phantom) or none")
       ->check(CLI::IsMember(enum_choices<LabelConvention>()))
       ->default_val(a->convention);
-  cmd->add_option("--criteria", a->criteria, "euclidean, internal, external, normal (comma separated)")
+  cmd->add_option("--criteria", a->criteria,
+                  "euclidean, internal, external, normal, internal_deep, external_deep (comma separated)")
       ->default_val(a->criteria);
+  cmd->add_option(
+         "--deep-offset", map.deep_offset_mm,
+         "internal_deep/external_deep: the voxel must lie this deep inside/outside, mm (0 = one voxel)")
+      ->default_val(map.deep_offset_mm)
+      ->check(CLI::Range(0.0, 1e3));
+  cmd->add_option(
+         "--euclidean-ties", a->ties,
+         "Euclidean ties (vertex midway between voxel centres): lowest_index, or inside (the voxel inside)")
+      ->check(CLI::IsMember({"lowest_index", "inside"}))
+      ->default_val(a->ties);
+  cmd->add_option("--tie-warning", map.tie_rate_warning,
+                  "Warn when the euclidean tie rate exceeds this fraction")
+      ->default_val(map.tie_rate_warning)
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--inside", a->inside, "Inside test: auto, exact (closed meshes) or winding")
       ->check(CLI::IsMember({"auto", "exact", "winding"}))
       ->default_val(a->inside);
@@ -79,6 +99,7 @@ void add_map_command(CLI::App& app) {
       MapTextureOptions& opt = job.options.map;
       opt.criteria = parse_criteria(a->criteria);
       opt.inside.method = parse_inside_method(a->inside);
+      opt.euclidean_ties = parse_euclidean_ties(a->ties);
       opt.normal.depth_min_mm = a->normal_depth.at(0);
       opt.normal.depth_max_mm = a->normal_depth.at(1);
       if (!(opt.normal.depth_min_mm <= opt.normal.depth_max_mm))

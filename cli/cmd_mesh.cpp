@@ -42,6 +42,7 @@ void add_mesh_command(CLI::App& app) {
                   << " mm3 (voxels " << io::format_number(s.stats.voxel_volume_mm3, 1) << "), genus " << s.stats.genus
                   << "\n";
       warn_truncated(r.truncated, j.report.convention);
+      for (const auto& w : r.warnings) std::cerr << "osteomap: warning: " << w << "\n";
     });
   });
 }

@@ -16,8 +16,12 @@ void add_extract_options(CLI::App& cmd, ExtractSurfacesOptions& extract) {
   cmd.add_option("--sigma", extract.smoothing_sigma_vox, "Gaussian pre-smoothing of the mask, sigma in voxels (0 = none)")
       ->default_val(extract.smoothing_sigma_vox)
       ->check(CLI::Range(0.0, 5.0));  // as extract_surfaces requires; else its message would blame the mask file
-  cmd.add_flag("--largest-component", extract.largest_component_only,
-               "Keep only the largest connected component of each label");
+  cmd.add_flag(
+      "--largest-component", extract.largest_component_only,
+      "Keep only the largest connected component of each label (islands and closed cavities dropped)");
+  cmd.add_flag(
+      "--fill-cavities", extract.fill_cavities,
+      "Drop the closed cavities (inner shells) of each label's surface, as if its holes were filled");
   cmd.add_option("--decimate", extract.decimate_ratio, "Keep this fraction of the edges (CGAL edge collapse)")
       ->check(CLI::Range(0.001, 1.0));
   cmd.add_option("--remesh", extract.remesh_edge_mm, "Isotropic remeshing to this target edge length, mm")

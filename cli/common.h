@@ -16,8 +16,8 @@ class App;
 
 namespace osteomap::cli {
 
-//! Options of extract_surfaces as CLI flags (--sigma, --largest-component, --decimate, --remesh,
-//! --no-volume-preservation).
+//! Options of extract_surfaces as CLI flags (--sigma, --largest-component, --fill-cavities, --decimate,
+//! --remesh, --no-volume-preservation).
 void add_extract_options(CLI::App& cmd, ExtractSurfacesOptions& extract);
 
 //! The progress printer of the command line (stderr, unless --quiet), for the library's jobs.

@@ -384,23 +384,28 @@ struct EdgeRelaxation {
   }
 };
 
-// Keeps the triangles of the component of largest enclosed volume; drops unused points.
-void keep_largest_component(Soup& s) {
-  internal::UnionFind uf(s.points.size());
-  for (const auto& t : s.triangles) {
-    uf.unite(t[0], t[1]);
-    uf.unite(t[0], t[2]);
+// The components of a soup (points joined by triangles) and their enclosed volumes (×6; a closed cavity,
+// an inner shell, has a negative one).
+struct SoupComponents {
+  internal::UnionFind uf;
+  std::map<std::size_t, double> vol6;  // root → 6 × signed volume
+  explicit SoupComponents(const Soup& s) : uf(s.points.size()) {
+    for (const auto& t : s.triangles) {
+      uf.unite(t[0], t[1]);
+      uf.unite(t[0], t[2]);
+    }
+    for (const auto& t : s.triangles)
+      vol6[uf.find(t[0])] += internal::signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
   }
-  std::map<std::size_t, double> vol;
-  for (const auto& t : s.triangles)
-    vol[uf.find(t[0])] += internal::signed_volume6(s.points[t[0]], s.points[t[1]], s.points[t[2]]);
-  if (vol.size() <= 1) return;
-  const auto best =
-      std::max_element(vol.begin(), vol.end(), [](auto& a, auto& b) { return a.second < b.second; })->first;
+};
+
+// Keeps the triangles of the components `keep` says yes to (by root); drops unused points.
+template <class Keep>
+void keep_components(Soup& s, SoupComponents& comp, Keep keep) {
   std::vector<std::int64_t> remap(s.points.size(), -1);
   Soup out;
   for (const auto& t : s.triangles) {
-    if (uf.find(t[0]) != best) continue;
+    if (!keep(comp.uf.find(t[0]))) continue;
     std::array<std::uint32_t, 3> nt;
     for (int c = 0; c < 3; ++c) {
       auto& r = remap[t[std::size_t(c)]];
@@ -543,10 +548,18 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
   }
   std::sort(wanted.begin(), wanted.end());
   wanted.erase(std::unique(wanted.begin(), wanted.end()), wanted.end());
-  for (int l : wanted)
-    if (!boxes.count(l)) throw InvalidInput("label " + std::to_string(l) + " is absent from the label map");
-
   ExtractSurfacesResult result;
+  for (int l : wanted)
+    if (!boxes.count(l)) {
+      if (!options.skip_absent_labels)
+        throw InvalidInput("label " + std::to_string(l) + " is absent from the label map");
+      result.warnings.push_back("label " + std::to_string(l) +
+                                " was requested but is absent from the label map: no surface");
+    }
+  wanted.erase(std::remove_if(wanted.begin(), wanted.end(), [&](int l) { return !boxes.count(l); }),
+               wanted.end());
+  if (wanted.empty()) throw InvalidInput("none of the requested labels is present in the label map");
+
   result.surfaces.resize(wanted.size());
   auto work = [&](std::size_t idx) {
     const int l = wanted[idx];
@@ -564,8 +577,42 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
       if (options.preserve_volume) relax.match_volume(voxel_volume);
       soup = relax.soup();
     }
-    if (options.largest_component_only) keep_largest_component(soup);
     LabelSurface& out = result.surfaces[idx];
+    {
+      SoupComponents comp(soup);
+      std::size_t best = 0, islands = 0, cavities = 0;
+      double best_vol = -1, cavity_vol = 0, island_vol = 0;
+      for (const auto& [root, v] : comp.vol6) {
+        if (v < 0) {
+          ++cavities;
+          cavity_vol -= v / 6;
+        } else {
+          ++islands;
+          island_vol += v / 6;
+        }
+        if (v > best_vol) {
+          best_vol = v;
+          best = root;
+        }
+      }
+      const std::string name = "label " + std::to_string(l) + ": ";
+      if (islands > 1 && !options.largest_component_only)
+        out.warnings.push_back(
+            name + std::to_string(islands) + " components (the largest " +
+            std::to_string(int(std::lround(best_vol / 6))) + " mm^3, the others " +
+            std::to_string(int(std::lround(island_vol - best_vol / 6))) +
+            " mm^3): islands enter the surface (largest_component_only keeps the largest)");
+      if (cavities > 0 && !options.largest_component_only && !options.fill_cavities)
+        out.warnings.push_back(name + std::to_string(cavities) + " closed cavities (inner shells, " +
+                               std::to_string(int(std::lround(cavity_vol))) +
+                               " mm^3): internal and external swap on them (fill_cavities drops them)");
+      if (options.largest_component_only && comp.vol6.size() > 1)
+        keep_components(soup, comp, [&](std::size_t root) { return root == best; });
+      else if (options.fill_cavities && cavities > 0)
+        keep_components(soup, comp, [&](std::size_t root) { return comp.vol6.at(root) >= 0; });
+      else
+        out.cavities = int(cavities);
+    }
     out.label = l;
     out.mesh = to_mesh(soup, l);
     postprocess(*out.mesh, options);

@@ -3,6 +3,7 @@
 #include <CGAL/AABB_face_graph_triangle_primitive.h>
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
+#include <CGAL/AABB_triangle_primitive.h>
 #include <CGAL/Polygon_mesh_processing/manifoldness.h>
 #include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Side_of_triangle_mesh.h>
@@ -706,6 +707,35 @@ double VoxelClassifier::signed_volume_mm3() const {
 }
 const std::string& VoxelClassifier::reason() const {
   return impl_->reason;
+}
+
+// -------------------------------------------------------------------------------------------------------------
+struct SurfaceDistance::Impl {
+  using Triangle = Kernel::Triangle_3;
+  using Primitive = CGAL::AABB_triangle_primitive<Kernel, std::vector<Triangle>::const_iterator>;
+  using Tree = CGAL::AABB_tree<CGAL::AABB_traits<Kernel, Primitive>>;
+  std::vector<Triangle> triangles;
+  Tree tree;
+};
+
+SurfaceDistance::SurfaceDistance(const Mesh& mesh) : impl_(std::make_unique<Impl>()) {
+  for (auto f : mesh.faces()) {
+    const HalfedgeIndex h0 = mesh.halfedge(f);
+    const P3 a = mesh.point(mesh.source(h0));
+    for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
+      impl_->triangles.emplace_back(a, mesh.point(mesh.target(h)), mesh.point(mesh.target(mesh.next(h))));
+  }
+  if (impl_->triangles.empty()) throw InvalidInput("surface distance: the mesh has no faces");
+  impl_->tree.insert(impl_->triangles.cbegin(), impl_->triangles.cend());
+  impl_->tree.build();
+  impl_->tree.accelerate_distance_queries();
+  (void)impl_->tree.squared_distance(impl_->triangles.front().vertex(0));  // builds the search tree now
+}
+
+SurfaceDistance::~SurfaceDistance() = default;
+
+double SurfaceDistance::operator()(const Vec3& p) const {
+  return std::sqrt(CGAL::to_double(impl_->tree.squared_distance(P3(p[0], p[1], p[2]))));
 }
 
 // -------------------------------------------------------------------------------------------------------------

@@ -20,12 +20,14 @@ MapSurfacesResult map_label_surfaces(const ImageVolume& image, const LabelVolume
   MapTextureOptions mo = options.map;
   mo.inside.check_self_intersections = false;  // closed and self-intersection-free by construction
   MapSurfacesResult out;
+  out.warnings = surfaces.warnings;
   for (LabelSurface& s : surfaces.surfaces) {
     MappedSurface m;
     m.label = s.label;
     m.mesh = s.mesh;
     m.iso_level = s.iso_level;
     m.stats = s.stats;
+    m.warnings = s.warnings;
     if (options.progress)
       options.progress("mapping " + label_stem(s.label, options.convention) + " (" + std::to_string(s.stats.vertices) +
                        " vertices)");

@@ -25,8 +25,29 @@ const char* to_string(MapCriterion c) {
       return "external";
     case MapCriterion::Normal:
       return "normal";
+    case MapCriterion::InternalDeep:
+      return "internal_deep";
+    case MapCriterion::ExternalDeep:
+      return "external_deep";
   }
   return "?";
+}
+
+const std::vector<MapCriterion>& all_criteria() {
+  static const std::vector<MapCriterion> all{MapCriterion::Euclidean,    MapCriterion::Internal,
+                                             MapCriterion::External,     MapCriterion::Normal,
+                                             MapCriterion::InternalDeep, MapCriterion::ExternalDeep};
+  return all;
+}
+
+const char* to_string(EuclideanTies t) {
+  return t == EuclideanTies::Inside ? "inside" : "lowest_index";
+}
+
+EuclideanTies parse_euclidean_ties(const std::string& s) {
+  if (s == "lowest_index") return EuclideanTies::LowestIndex;
+  if (s == "inside") return EuclideanTies::Inside;
+  throw InvalidInput("unknown euclidean tie rule '" + s + "' (expected lowest_index or inside)");
 }
 
 const char* hu_property(MapCriterion c) {
@@ -39,6 +60,10 @@ const char* hu_property(MapCriterion c) {
       return prop::hu_external;
     case MapCriterion::Normal:
       return prop::hu_normal;
+    case MapCriterion::InternalDeep:
+      return prop::hu_internal_deep;
+    case MapCriterion::ExternalDeep:
+      return prop::hu_external_deep;
   }
   return "";
 }
@@ -49,17 +74,12 @@ std::vector<MapCriterion> parse_criteria(const std::string& list) {
   while (start <= list.size()) {
     const auto end = std::min(list.find(',', start), list.size());
     const std::string w = list.substr(start, end - start);
-    if (w == "euclidean")
-      out.push_back(MapCriterion::Euclidean);
-    else if (w == "internal")
-      out.push_back(MapCriterion::Internal);
-    else if (w == "external")
-      out.push_back(MapCriterion::External);
-    else if (w == "normal")
-      out.push_back(MapCriterion::Normal);
-    else
+    const auto& all = all_criteria();
+    const auto it = std::find_if(all.begin(), all.end(), [&](MapCriterion c) { return w == to_string(c); });
+    if (it == all.end())
       throw InvalidInput("unknown mapping criterion '" + w +
-                         "' (expected euclidean, internal, external, normal)");
+                         "' (expected euclidean, internal, external, normal, internal_deep, external_deep)");
+    out.push_back(*it);
     if (std::find(out.begin(), out.end() - 1, out.back()) != out.end() - 1)
       throw InvalidInput("mapping criterion '" + w + "' is listed twice");
     start = end + 1;

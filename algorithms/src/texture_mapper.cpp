@@ -1,12 +1,14 @@
 // The texture mapper (internal/texture_mapper.h): one method per stage and per nearest-voxel search path.
 #include "internal/texture_mapper.h"
-#include "internal/vertex_normals.h"
 
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "internal/loops.h"
+#include "internal/vertex_normals.h"
+#include "osteomap/algorithms/mesh_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/property_names.h"
 
@@ -22,6 +24,16 @@ constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
 // rounding): a candidate farther than this from the best cannot tie with it.
 double tol(double m) {
   return m * (1.0 + 4e-10);
+}
+
+// Euclidean ties: nearest voxel centres whose distances agree within 1e-9 relative, i.e. squared distances
+// within (1 + 1e-9)² − 1 ≈ 2e-9 relative.
+constexpr double kTie2 = 2e-9;
+
+std::string percent(double x) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.1f %%", 100.0 * x);
+  return b;
 }
 
 // Trilinear interpolation at continuous index u; voxels beyond the border are clamped to it (u must lie
@@ -236,6 +248,15 @@ TextureMapper::TextureMapper(Mesh& mesh, const ImageVolume& image, const MapText
   r2max_ = o_.search_radius_mm * o_.search_radius_mm;
   want_euclidean_ = has(MapCriterion::Euclidean);
   search_euclidean_ = want_euclidean_ && !o_.trilinear_euclidean;  // trilinear: no nearest voxel to find
+  ties_inside_ = search_euclidean_ && o_.euclidean_ties == EuclideanTies::Inside;
+  if (has(MapCriterion::InternalDeep) || has(MapCriterion::ExternalDeep)) {
+    deep_ = o_.deep_offset_mm > 0 ? o_.deep_offset_mm : spacing_.maxCoeff();
+    if (!(deep_ < o_.search_radius_mm))
+      throw InvalidInput("the deep criteria's offset (" + std::to_string(deep_) +
+                         " mm) must be smaller than the search radius (" +
+                         std::to_string(o_.search_radius_mm) + " mm)");
+    result_.deep_offset_mm = deep_;
+  }
   result_.vertices = std::int64_t(nv_);
   result_.inside_method = InsideMethod::None;
   result_.inside_reason = "not needed (no internal or external criterion)";
@@ -266,6 +287,10 @@ void TextureMapper::check_inputs() const {
   if (o.criteria.empty()) throw InvalidInput("no mapping criterion requested");
   if (!(o.search_radius_mm > 0 && std::isfinite(o.search_radius_mm)))
     throw InvalidInput("search radius must be a positive number of mm");
+  if (!(o.deep_offset_mm >= 0 && std::isfinite(o.deep_offset_mm)))
+    throw InvalidInput("deep offset must be a non-negative number of mm (0: one voxel)");
+  if (!(o.tie_rate_warning >= 0 && o.tie_rate_warning <= 1))
+    throw InvalidInput("tie rate warning threshold must lie in [0, 1]");
   const auto& n = o.normal;
   if (!std::isfinite(n.depth_min_mm) || !std::isfinite(n.depth_max_mm) || !(n.step_mm > 0) ||
       n.depth_max_mm < n.depth_min_mm || (n.depth_max_mm - n.depth_min_mm) / n.step_mm > 10000)
@@ -299,6 +324,7 @@ MapTextureResult TextureMapper::run() {
       nv_, o_.parallel, [&](std::size_t v) { search_vertex(v); }, 256);
   gather();
   statistics();
+  warnings();
   write_normals();
   return std::move(result_);
 }
@@ -306,8 +332,10 @@ MapTextureResult TextureMapper::run() {
 // The inside classifier and, over the vertices' index box padded by two voxels (the search nearly always
 // ends within one voxel; farther queries are answered by the classifier directly), the side look-up.
 void TextureMapper::build_side_lookup() {
-  if (!has(MapCriterion::Internal) && !has(MapCriterion::External)) return;
+  const bool deep = has(MapCriterion::InternalDeep) || has(MapCriterion::ExternalDeep);
+  if (!has(MapCriterion::Internal) && !has(MapCriterion::External) && !deep && !ties_inside_) return;
   classifier_ = std::make_unique<VoxelClassifier>(mesh_, grid_, o_.inside);
+  if (deep) surface_distance_ = std::make_unique<SurfaceDistance>(mesh_);
   result_.inside_method = classifier_->method();
   result_.inside_reason = classifier_->reason();
   const Grid& g = grid_;
@@ -331,6 +359,8 @@ void TextureMapper::build_side_lookup() {
   const bool lookup = side_bits_ || side_cache_;
   want_inside_ = has(MapCriterion::Internal) && lookup;
   want_outside_ = has(MapCriterion::External) && lookup;
+  want_deep_in_ = has(MapCriterion::InternalDeep);
+  want_deep_out_ = has(MapCriterion::ExternalDeep);
 }
 
 Column& TextureMapper::column(MapCriterion c) {
@@ -341,6 +371,10 @@ Column& TextureMapper::column(MapCriterion c) {
       return col_internal_;
     case MapCriterion::External:
       return col_external_;
+    case MapCriterion::InternalDeep:
+      return col_internal_deep_;
+    case MapCriterion::ExternalDeep:
+      return col_external_deep_;
     case MapCriterion::Normal:
       break;
   }
@@ -351,8 +385,7 @@ Column& TextureMapper::column(MapCriterion c) {
 // order requested. The triples of criteria not requested, left by an earlier call, are removed (they would
 // disagree with the new status).
 void TextureMapper::add_columns() {
-  for (MapCriterion c :
-       {MapCriterion::Euclidean, MapCriterion::Internal, MapCriterion::External, MapCriterion::Normal}) {
+  for (MapCriterion c : all_criteria()) {
     if (has(c)) continue;
     remove_if_present<float>(mesh_, hu_property(c));
     remove_if_present<float>(mesh_, dist_name(c));
@@ -366,13 +399,16 @@ void TextureMapper::add_columns() {
     col.dist = &*mesh_.add_property_map<VertexIndex, float>(dist_name(c), kNaNf).first.begin();
     col.voxel = &*mesh_.add_property_map<VertexIndex, int>(voxel_name(c), -1).first.begin();
   }
+  if (search_euclidean_) tie_.assign(nv_, 0);
 }
 
 // Stage 4 for one vertex: the voxels found and their distances (the grey levels are read by gather), and the
 // normal profile.
 void TextureMapper::search_vertex(std::size_t v) {
   const Vec3& u = U_[v];
-  for (const Column* col : {&col_euclidean_, &col_internal_, &col_external_, &col_normal_}) col->clear(v);
+  for (const Column* col : {&col_euclidean_, &col_internal_, &col_external_, &col_normal_,
+                            &col_internal_deep_, &col_external_deep_})
+    col->clear(v);
   status_[v] = kMapOk;
   if (!inside_volume(grid_, u)) {
     status_[v] |= kMapOutsideVolume;
@@ -395,9 +431,15 @@ void TextureMapper::search_vertex(std::size_t v) {
       col_euclidean_.dist[v] = 0.f;
       col_euclidean_.voxel[v] = int(g.linear_index(s.c[0], s.c[1], s.c[2]));
     } else {
+      euclidean_tie(s);
+      tie_[v] = s.tie;
       store(col_euclidean_, s.any, kMapNoEuclidean, v);
     }
   }
+  if (col_internal_deep_.hu)
+    store(col_internal_deep_, search_deep(s, VoxelSide::Inside), kMapNoInternalDeep, v);
+  if (col_external_deep_.hu)
+    store(col_external_deep_, search_deep(s, VoxelSide::Outside), kMapNoExternalDeep, v);
   if (col_internal_.hu) store(col_internal_, s.inside, kMapNoInternal, v);  // requested: a column
   if (col_external_.hu) store(col_external_, s.outside, kMapNoExternal, v);
   if (col_normal_.hu) normal_profile(v);
@@ -613,6 +655,8 @@ void TextureMapper::gather() {
         if (e.voxel && e.voxel[v] >= 0) e.hu[v] = data[std::size_t(e.voxel[v])];
         if (i.voxel && i.voxel[v] >= 0) i.hu[v] = data[std::size_t(i.voxel[v])];
         if (x.voxel && x.voxel[v] >= 0) x.hu[v] = data[std::size_t(x.voxel[v])];
+        for (const Column* d : {&col_internal_deep_, &col_external_deep_})
+          if (d->voxel && d->voxel[v] >= 0) d->hu[v] = data[std::size_t(d->voxel[v])];
       },
       4096);
 }
@@ -629,6 +673,151 @@ void TextureMapper::statistics() {
         result_.stats[q].criterion = c;
       },
       1);
+  if (!tie_.empty()) {
+    std::int64_t valid = 0;
+    for (std::size_t v = 0; v < nv_; ++v) {
+      const bool found = col_euclidean_.voxel[v] >= 0;
+      valid += found;
+      result_.euclidean_ties += found && tie_[v];
+    }
+    result_.euclidean_tie_rate = valid > 0 ? double(result_.euclidean_ties) / double(valid) : kNaN;
+  }
+}
+
+// --- euclidean ties --------------------------------------------------------------------------------------
+
+// Whether the euclidean nearest of s is tied and, with the Inside rule, the tied voxel inside the surface.
+// Orthogonal grids: the nearest centre is c and a tie partner differs from it on axes where the vertex lies
+// midway, so the test is per axis (three comparisons: the default path stays as fast). Other grids: the
+// 5×5×5 cube around c is scanned for candidates within the tie tolerance of the nearest.
+void TextureMapper::euclidean_tie(VertexSearch& s) const {
+  if (s.any.lin < 0) return;
+  const Grid& g = grid_;
+  const double m = s.any.d2, lim = m * (1.0 + kTie2);
+  std::int64_t half = 2;
+  if (orthogonal_) {
+    for (int d = 0; d < 3 && !s.tie; ++d) {
+      const double e = std::abs(s.u[d] - double(s.c[std::size_t(d)]));
+      const std::int64_t partner = s.c[std::size_t(d)] + (s.u[d] > double(s.c[std::size_t(d)]) ? 1 : -1);
+      const double gap = spacing_[d] * spacing_[d] * (1.0 - 2.0 * e);  // partner's d2 − nearest's d2
+      s.tie = gap <= kTie2 * m && partner >= 0 && partner < g.dims()[std::size_t(d)];
+    }
+    if (!s.tie || !ties_inside_) return;
+    half = 1;
+  }
+  Best in;
+  bool tie = false;
+  for (std::int64_t k = std::max<std::int64_t>(0, s.c[2] - half); k <= std::min(g.nz() - 1, s.c[2] + half);
+       ++k)
+    for (std::int64_t j = std::max<std::int64_t>(0, s.c[1] - half); j <= std::min(g.ny() - 1, s.c[1] + half);
+         ++j)
+      for (std::int64_t i = std::max<std::int64_t>(0, s.c[0] - half);
+           i <= std::min(g.nx() - 1, s.c[0] + half); ++i) {
+        const double d2 =
+            (s.d0 + double(i - s.c[0]) * L0_ + double(j - s.c[1]) * L1_ + double(k - s.c[2]) * L2_)
+                .squaredNorm();
+        if (!(d2 <= lim)) continue;
+        const std::int64_t lin = g.linear_index(i, j, k);
+        tie = tie || lin != s.any.lin;
+        if (ties_inside_ && (in.lin < 0 || lin < in.lin) &&
+            (side_bits_ || side_cache_ ? side_at(i, j, k) : classifier_->side(i, j, k)) ==
+                VoxelSide::Inside) {
+          in.d2 = d2;
+          in.lin = lin;
+        }
+      }
+  if (!orthogonal_) s.tie = tie;
+  if (s.tie && in.lin >= 0) s.any = in;
+}
+
+// --- the deep criteria ----------------------------------------------------------------------------------
+
+// The nearest voxel centre of side `want` at least δ from the surface, within the search radius: shells of
+// half-width 0, 1, … around c (any grid); each shell's candidates join a queue ordered by distance, and the
+// queue is consumed nearest first as far as the shell's bound guarantees that no unseen voxel is nearer. A
+// candidate is tested (side, then the distance to the surface) only when it can still beat or tie the best,
+// so few AABB queries are made. Ties as Best::offer.
+Best TextureMapper::search_deep(const VertexSearch& s, VoxelSide want) const {
+  struct Cand {
+    double d2;
+    std::int64_t lin, i, j, k;
+    bool operator<(const Cand& o) const { return d2 > o.d2 || (d2 == o.d2 && lin > o.lin); }  // min-heap
+  };
+  thread_local std::vector<Cand> heap;
+  heap.clear();
+  const Grid& g = grid_;
+  const Index3& c = s.c;
+  auto qualifies = [&](const Cand& t) {
+    const VoxelSide sd =
+        side_bits_ || side_cache_ ? side_at(t.i, t.j, t.k) : classifier_->side(t.i, t.j, t.k);
+    return sd == want && (*surface_distance_)(g.to_world(t.i, t.j, t.k)) >= deep_;
+  };
+  Best best;
+  for (std::int64_t r = 0; r <= rmax_ + 1; ++r) {
+    double b2 = kInf;
+    if (r <= rmax_) {
+      for (std::int64_t k = std::max<std::int64_t>(0, c[2] - r); k <= std::min(g.nz() - 1, c[2] + r); ++k)
+        for (std::int64_t j = std::max<std::int64_t>(0, c[1] - r); j <= std::min(g.ny() - 1, c[1] + r); ++j) {
+          const Vec3 djk = s.d0 + double(k - c[2]) * L2_ + double(j - c[1]) * L1_;
+          const bool face = std::abs(k - c[2]) == r || std::abs(j - c[1]) == r;
+          const std::int64_t ia = std::max<std::int64_t>(0, c[0] - r), ib = std::min(g.nx() - 1, c[0] + r);
+          for (std::int64_t i = ia; i <= ib; ++i) {
+            if (!face && i != c[0] - r && i != c[0] + r) {
+              i = std::max(i, c[0] + r - 1);
+              continue;
+            }
+            const double d2 = (djk + double(i - c[0]) * L0_).squaredNorm();
+            if (d2 > r2max_) continue;
+            heap.push_back({d2, g.linear_index(i, j, k), i, j, k});
+            std::push_heap(heap.begin(), heap.end());
+          }
+        }
+      b2 = bound2(s, r);
+    }
+    while (!heap.empty()) {
+      const Cand t = heap.front();
+      if (best.lin >= 0 && t.d2 > tol(best.d2)) break;  // neither nearer nor tied
+      if (!(tol(t.d2) < b2)) break;                     // an unseen voxel could come first or tie
+      std::pop_heap(heap.begin(), heap.end());
+      heap.pop_back();
+      if (qualifies(t)) best.offer(t.d2, t.lin);
+    }
+    if (best.lin >= 0 && tol(best.d2) < b2 && (heap.empty() || heap.front().d2 > tol(best.d2))) return best;
+    if (b2 > r2max_ && heap.empty()) return best;  // every voxel within the radius seen and tested
+  }
+  return best;
+}
+
+// --- warnings -------------------------------------------------------------------------------------------
+
+// What makes this call's values doubtful: the mesh's orientation under the inside test, a criterion without
+// any value, a high euclidean tie rate.
+void TextureMapper::warnings() {
+  auto& w = result_.warnings;
+  if (classifier_) {
+    if (classifier_->inverted())
+      w.push_back("inverted mesh: its faces point inward (signed volume " +
+                  std::to_string(classifier_->signed_volume_mm3()) + " mm^3); " +
+                  (classifier_->method() == InsideMethod::Exact
+                       ? "the exact parity test does not depend on it"
+                       : "the winding numbers were negated") +
+                  "; reorient the mesh");
+    const ComponentOrientation co = component_orientation(mesh_);
+    if (co.signed_volume_mm3 > 0 && co.inward > 0)
+      w.push_back(std::to_string(co.inward) + " of " + std::to_string(co.components) +
+                  " components of the mesh point inward (" + std::to_string(co.inward_faces) + " faces, " +
+                  percent(double(co.inward_faces) / double(co.faces)) +
+                  "): closed cavities or inverted parts, where internal and external swap");
+  }
+  for (const auto& st : result_.stats)
+    if (st.valid == 0 && st.missing > 0)
+      w.push_back(std::string(to_string(st.criterion)) + ": no vertex has a value (" +
+                  std::to_string(st.missing) + " vertices)");
+  if (std::isfinite(result_.euclidean_tie_rate) && result_.euclidean_tie_rate > o_.tie_rate_warning)
+    w.push_back("euclidean tie rate " + percent(result_.euclidean_tie_rate) + " above " +
+                percent(o_.tie_rate_warning) +
+                ": vertices midway between voxel centres (raw marching cubes?) take the tie rule's voxel (" +
+                to_string(o_.euclidean_ties) + ")");
 }
 
 // Stage 7: v:normal_out, when the normal criterion computed the normals.

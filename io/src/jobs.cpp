@@ -82,8 +82,11 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
   }
   TruncatedLabels border;
   add_truncated(border, labels, "");
-  for (const auto& s : out.surfaces.surfaces)
+  out.warnings = out.surfaces.warnings;
+  for (const auto& s : out.surfaces.surfaces) {
     if (auto it = border.find(s.label); it != border.end()) out.truncated.insert(*it);
+    out.warnings.insert(out.warnings.end(), s.warnings.begin(), s.warnings.end());
+  }
   // Everything is computed: only now create the folder and write, each file atomically.
   OutputFolder folder(job.out_dir, {job.labels_path, job.image_path});
   MeshReportOptions ro = job.report;
@@ -105,8 +108,25 @@ MapJobResult run_map_job(const MapJob& job) {
   if (!job.mesh_path.empty()) {
     MappedSurface m;
     m.mesh = std::make_shared<Mesh>();
+    // The winding test (winding, auto) exists for meshes that are not closed oriented 2-manifolds: read them
+    // as triangle soups, orientation repaired. The exact test needs a closed 2-manifold: read strictly. In
+    // every mode an inside-out mesh is turned outward and said (the exact parity does not depend on it, the
+    // winding number does), and input columns named like osteomap results are renamed.
+    const bool soup = job.options.map.inside.method != InsideMethod::Exact;
+    MeshReadOptions read_options;
+    read_options.topology = soup ? MeshReadOptions::Topology::Repair : MeshReadOptions::Topology::Strict;
+    read_options.inverted = MeshReadOptions::Inverted::Reorient;
+    read_options.rename_reserved_properties = true;
     MeshReadReport read_report;
-    read_mesh(job.mesh_path, *m.mesh, MeshReadOptions{}, &read_report);
+    try {
+      read_mesh(job.mesh_path, *m.mesh, read_options, &read_report);
+    } catch (const InvalidInput& e) {
+      if (soup) throw;
+      throw InvalidInput(e.message() + " (--inside winding or auto reads such a mesh as a triangle soup)",
+                         e.input());
+    }
+    for (const auto& note : read_report.notes) out.warnings.push_back(job.mesh_path + ": " + note);
+    std::string lps_hint;
     if (read_report.space_tag == CoordinateSpace::Unknown) {
       const MirrorCheck mc = check_lps_mirror(*m.mesh, image.grid);
       if (mc.mirror_fits_better()) {
@@ -117,6 +137,7 @@ MapJobResult run_map_job(const MapJob& job) {
                       "'SPACE=LPS' tag or convert it",
                       job.mesh_path.c_str(), 100.0 * mc.inside_fraction, 100.0 * mc.mirrored_inside_fraction);
         out.warnings.push_back(b);
+        lps_hint = b;
       }
     }
     out.mesh_stem = fs::path(job.mesh_path).stem().string();
@@ -124,11 +145,12 @@ MapJobResult run_map_job(const MapJob& job) {
     try {
       m.texture = map_texture(*m.mesh, image, job.options.map);
     } catch (const InvalidInput& e) {
-      if (out.warnings.empty()) e.reraise_within(job.mesh_path);
-      throw InvalidInput(e.message() + "; " + out.warnings.front(), job.mesh_path);  // the LPS hint
+      if (lps_hint.empty()) e.reraise_within(job.mesh_path);
+      throw InvalidInput(e.message() + "; " + lps_hint, job.mesh_path);
     } catch (const Error& e) {
       e.reraise_within(job.mesh_path);
     }
+    for (const auto& w : m.texture.warnings) out.warnings.push_back(job.mesh_path + ": " + w);
     m.stats.vertices = std::int64_t(m.mesh->number_of_vertices());
     m.stats.faces = std::int64_t(m.mesh->number_of_faces());
     out.result.surfaces.push_back(std::move(m));
@@ -141,6 +163,12 @@ MapJobResult run_map_job(const MapJob& job) {
     o.progress = job.progress;
     say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
     out.result = map_label_surfaces(image, labels, o);
+    out.warnings = out.result.warnings;
+    for (const auto& s : out.result.surfaces) {
+      out.warnings.insert(out.warnings.end(), s.warnings.begin(), s.warnings.end());
+      for (const auto& w : s.texture.warnings)
+        out.warnings.push_back(label_stem(s.label, job.report.convention) + ": " + w);
+    }
   }
   // All inputs were good and everything is computed: write.
   ro.warnings = out.warnings;

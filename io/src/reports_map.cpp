@@ -45,7 +45,14 @@ struct SurfaceRow {
   int label;
   double iso_level;
   const SurfaceStats* stats;
+  const std::vector<std::string>* warnings;
 };
+
+std::string join_warnings(const std::vector<std::string>& w) {
+  std::string out;
+  for (const auto& x : w) out += (out.empty() ? "" : "; ") + x;
+  return out;
+}
 
 ReportTable<SurfaceRow> surface_table(const MeshReportOptions& o) {
   ReportTable<SurfaceRow> t;
@@ -72,10 +79,13 @@ ReportTable<SurfaceRow> surface_table(const MeshReportOptions& o) {
       .add("components", [](const SurfaceRow& r) { return integer(r.stats->components); })
       .add("genus", [](const SurfaceRow& r) { return integer(r.stats->genus); })
       .add("iso_level", [](const SurfaceRow& r) { return real(r.iso_level, 4); })
-      .add("truncated_at", [&o](const SurfaceRow& r) {
-        const auto it = o.truncated.find(r.label);
-        return text(it == o.truncated.end() ? "" : join_border_axes(it->second));
-      });
+      .add("truncated_at",
+           [&o](const SurfaceRow& r) {
+             const auto it = o.truncated.find(r.label);
+             return text(it == o.truncated.end() ? "" : join_border_axes(it->second));
+           })
+      .add("warnings",
+           [](const SurfaceRow& r) { return text(r.warnings ? join_warnings(*r.warnings) : ""); });
   return t;
 }
 
@@ -92,7 +102,9 @@ ReportTable<TextureRow> texture_table(LabelConvention conv) {
   t.add("bone", [](const TextureRow& r) { return text(r.stem); })
       .add("label", [](const TextureRow& r) { return integer(r.label); })
       .add("name",
-           [conv](const TextureRow& r) { return text(r.label ? label_name(r.label, conv).value_or("") : std::string()); })
+           [conv](const TextureRow& r) {
+             return text(r.label ? label_name(r.label, conv).value_or("") : std::string());
+           })
       .add("criterion", [](const TextureRow& r) { return text(to_string(r.stats->criterion)); })
       .add("vertices", [](const TextureRow& r) { return integer(r.result->vertices); })
       .add("valid", [](const TextureRow& r) { return integer(r.stats->valid); })
@@ -104,7 +116,9 @@ ReportTable<TextureRow> texture_table(LabelConvention conv) {
       .add("p95", [](const TextureRow& r) { return real(r.stats->p95, 2); })
       .add("outside_volume", [](const TextureRow& r) { return integer(r.result->vertices_outside_volume); })
       .add("inside_method", [](const TextureRow& r) { return text(to_string(r.result->inside_method)); })
-      .add("inside_reason", [](const TextureRow& r) { return text(r.result->inside_reason); });
+      .add("inside_reason", [](const TextureRow& r) { return text(r.result->inside_reason); })
+      .add("euclidean_tie_rate", [](const TextureRow& r) { return real(r.result->euclidean_tie_rate, 4); })
+      .add("warnings", [](const TextureRow& r) { return text(join_warnings(r.result->warnings)); });
   return t;
 }
 
@@ -118,7 +132,7 @@ std::vector<std::string> write_mesh_report(const std::string& dir, const std::ve
   for (const auto& s : surfaces) {
     for (auto& f : write_meshes(dir, label_stem(s.label, options.convention), *s.mesh, options.formats))
       files.push_back(f);
-    rows.push_back({s.label, s.iso_level, &s.stats});
+    rows.push_back({s.label, s.iso_level, &s.stats, &s.warnings});
   }
   surface_table(options).csv(rows).write((fs::path(dir) / "meshes.csv").string());
   files.push_back("meshes.csv");
@@ -137,7 +151,7 @@ std::vector<std::string> write_map_report(const std::string& dir, const MapSurfa
   std::vector<TextureRow> texture;
   for (const auto& s : result.surfaces) {
     for (auto& f : write_meshes(dir, stem_of(s), *s.mesh, options.mesh.formats)) files.push_back(f);
-    if (options.mesh_stem.empty()) surfaces.push_back({s.label, s.iso_level, &s.stats});
+    if (options.mesh_stem.empty()) surfaces.push_back({s.label, s.iso_level, &s.stats, &s.warnings});
     for (const auto& st : s.texture.stats) texture.push_back({stem_of(s), s.label, &s.texture, &st});
   }
   if (options.mesh_stem.empty()) {
@@ -159,6 +173,11 @@ std::vector<std::string> write_map_report(const std::string& dir, const MapSurfa
                         {"inside", to_string(mo.inside.method)},
                         {"search_radius_mm", mo.search_radius_mm},
                         {"trilinear_euclidean", mo.trilinear_euclidean},
+                        {"euclidean_ties", to_string(mo.euclidean_ties)},
+                        {"tie_rate_warning", mo.tie_rate_warning},
+                        {"deep_offset_mm", mo.deep_offset_mm},
+                        {"largest_component", options.options.extract.largest_component_only},
+                        {"fill_cavities", options.options.extract.fill_cavities},
                         {"normal_depth_mm", {mo.normal.depth_min_mm, mo.normal.depth_max_mm}},
                         {"normal_step_mm", mo.normal.step_mm},
                         {"normalize", options.inputs.normalize},

@@ -140,9 +140,23 @@ void expect_bad_input(const TempDir& d, const std::string& args, const std::vect
   }
 }
 
-const std::vector<std::string> kTextureColumns{
-    "bone",   "label", "name", "criterion", "vertices",       "valid",         "missing",      "mean",
-    "median", "std",   "p5",   "p95",       "outside_volume", "inside_method", "inside_reason"};
+const std::vector<std::string> kTextureColumns{"bone",
+                                               "label",
+                                               "name",
+                                               "criterion",
+                                               "vertices",
+                                               "valid",
+                                               "missing",
+                                               "mean",
+                                               "median",
+                                               "std",
+                                               "p5",
+                                               "p95",
+                                               "outside_volume",
+                                               "inside_method",
+                                               "inside_reason",
+                                               "euclidean_tie_rate",
+                                               "warnings"};
 
 }  // namespace
 

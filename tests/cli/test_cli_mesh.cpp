@@ -108,9 +108,10 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
 
   CHECK(ply_vertex_properties(out / "L1.ply").empty());  // geometry only (issue 11)
   const Csv csv = read_csv(out / "meshes.csv");
-  CHECK(csv.header == std::vector<std::string>{"label", "name", "file", "vertices", "faces", "area_mm2", "volume_mm3",
-                                               "voxel_volume_mm3", "volume_diff_pct", "voxels", "components", "genus",
-                                               "iso_level", "truncated_at"});
+  CHECK(csv.header == std::vector<std::string>{"label", "name", "file", "vertices", "faces", "area_mm2",
+                                               "volume_mm3", "voxel_volume_mm3", "volume_diff_pct", "voxels",
+                                               "components", "genus", "iso_level", "truncated_at",
+                                               "warnings"});
   REQUIRE(csv.rows.size() == 2);
   const std::map<int, std::string> names{{20, "L1"}, {22, "L3"}};
   int i = 0;

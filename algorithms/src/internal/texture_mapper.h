@@ -14,7 +14,10 @@
 //      winding cache), then shells of growing half-width until no farther voxel can be nearer or tied
 //      (search_shells, any grid) — and the normal profile;
 //   5. gather: the grey levels of the voxels found;
-//   6. statistics per criterion; 7. write_normals (v:normal_out, normal criterion).
+//   6. statistics per criterion, the euclidean tie rate and the warnings; 7. write_normals (v:normal_out,
+//      normal criterion).
+// The deep criteria (internal_deep, external_deep) have their own search (search_deep: shells of growing
+// half-width, candidates tested nearest first), so that the default criteria's fast paths are unchanged.
 #include <cstdint>
 #include <limits>
 #include <memory>
@@ -68,6 +71,7 @@ struct VertexSearch {
   Vec3 d0;  // L·(c − u): world offset of voxel c from the vertex
   Best any, inside, outside;
   bool done_any = true, done_inside = true, done_outside = true;
+  bool tie = false;  // the euclidean nearest is tied (within kTie relative, texture_mapper.cpp)
 };
 
 struct Cube;       // the 3×3×3 cube around c on an orthogonal grid (texture_mapper.cpp)
@@ -108,6 +112,10 @@ class TextureMapper {
   void store(const Column& col, const Best& b, int missing_bit, std::size_t v) const;
   void prepare_normal_profile();
   void normal_profile(std::size_t v);
+  // Euclidean ties and the deep criteria.
+  void euclidean_tie(VertexSearch& s) const;
+  Best search_deep(const VertexSearch& s, VoxelSide want) const;
+  void warnings();
   Column& column(MapCriterion c);
 
   Mesh& mesh_;
@@ -124,16 +132,20 @@ class TextureMapper {
   double r2max_ = 0;         // search radius², mm²
   // What is searched.
   bool want_euclidean_ = false, search_euclidean_ = false, want_inside_ = false, want_outside_ = false;
+  bool want_deep_in_ = false, want_deep_out_ = false, ties_inside_ = false;
+  double deep_ = 0;  // δ of the deep criteria, mm
   // Set-up.
   std::vector<Vec3> U_;  // continuous voxel index of every vertex
   std::unique_ptr<VoxelClassifier> classifier_;
   std::unique_ptr<SideCache> side_cache_;  // winding: computed on first use
   std::unique_ptr<SideBits> side_bits_;    // exact: the whole box, two bits per voxel
+  std::unique_ptr<SurfaceDistance> surface_distance_;  // deep criteria
+  std::vector<std::uint8_t> tie_;                      // per vertex: the euclidean nearest is tied
   std::vector<Vec3> normals_;              // outward unit vertex normals (normal criterion)
   std::vector<double> depths_;             // the normal profile's sample depths, mm
   // Outputs.
   int* status_ = nullptr;
-  Column col_euclidean_, col_internal_, col_external_, col_normal_;
+  Column col_euclidean_, col_internal_, col_external_, col_normal_, col_internal_deep_, col_external_deep_;
   MapTextureResult result_;
 };
 

@@ -19,6 +19,7 @@
 //! affine is a reflection (negative determinant).
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "osteomap/core/mesh_fwd.h"
@@ -35,7 +36,12 @@ struct ExtractSurfacesOptions {
                                        //!< volume equals the voxel volume (or comes nearest to it)
   int relax_iterations = 5;            //!< constrained smoothing passes: vertices slide along their grid
                                        //!< edges toward their neighbours' mean (0 = off)
-  bool largest_component_only = false; //!< keep only the component of largest enclosed volume
+  bool largest_component_only = false;  //!< keep only the component of largest enclosed volume (islands
+                                        //!< and closed cavities dropped)
+  bool fill_cavities = false;           //!< drop the closed cavities (inner shells: components of negative
+                                        //!< signed volume), as if the label's holes were filled
+  bool skip_absent_labels = false;      //!< a requested label absent from the map is skipped with a warning
+                                        //!< (ExtractSurfacesResult::warnings) instead of refused
   double decimate_ratio = 1.0;         //!< (0,1]: keep this fraction of edges by CGAL edge collapse (1 = off)
   double remesh_edge_mm = 0.0;         //!< > 0: CGAL isotropic remeshing to this target edge length (mm)
   bool parallel = true;                //!< labels in parallel (TBB); results identical either way
@@ -58,14 +64,21 @@ struct LabelSurface {
   std::shared_ptr<Mesh> mesh;  //!< world mm, outward faces
   double iso_level = 0.5;      //!< iso-level used (see ExtractSurfacesOptions::preserve_volume)
   SurfaceStats stats;
+  int cavities = 0;  //!< closed cavities (components of negative signed volume) in the surface
+  //! What noise may have put into the surface, one line each ("label 3: 4 components …"): more than one
+  //! component of positive volume (islands; largest_component_only keeps the largest), closed cavities
+  //! (fill_cavities drops them).
+  std::vector<std::string> warnings;
 };
 
 struct ExtractSurfacesResult {
   std::vector<LabelSurface> surfaces;  //!< in increasing label order
+  std::vector<std::string> warnings;   //!< requested labels skipped as absent (skip_absent_labels)
 };
 
 //! Extracts the surfaces of the requested labels.
-//! \throw InvalidInput when a requested label is absent from the map (naming it), or the map is empty.
+//! \throw InvalidInput when a requested label is absent from the map (naming it; unless
+//!        skip_absent_labels), or the map is empty.
 ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractSurfacesOptions& options = {});
 
 //! Every distinct non-zero label of the map, increasing.

@@ -94,6 +94,20 @@ class VoxelClassifier {
 //! face plus 10^6 — about four times what a marching-cubes mesh has, so that test stays near-linear.
 std::int64_t self_intersection_pair_budget(std::int64_t faces);
 
+//! Unsigned distance (mm) from world points to the faces of a mesh: a CGAL AABB tree over a copy of its
+//! triangles (the mesh may change or go afterwards), distance queries accelerated. Any mesh (open,
+//! non-manifold, either orientation); const queries are thread-safe.
+class SurfaceDistance {
+ public:
+  explicit SurfaceDistance(const Mesh& mesh);  //!< \throw InvalidInput on a mesh without faces
+  ~SurfaceDistance();
+  double operator()(const Vec3& p_mm) const;  //!< distance to the nearest point of any face, mm
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 //! CGAL::Side_of_triangle_mesh for arbitrary world points (mm) of a closed mesh.
 class PointSide {
  public:

@@ -33,11 +33,14 @@ struct MappedSurface {
   std::shared_ptr<Mesh> mesh;  //!< world mm, with the properties map_texture documents
   double iso_level = 0.5;
   SurfaceStats stats;
+  std::vector<std::string>
+      warnings;  //!< the surface's (LabelSurface::warnings); the texture's are in texture
   MapTextureResult texture;
 };
 
 struct MapSurfacesResult {
   std::vector<MappedSurface> surfaces;  //!< in increasing label order
+  std::vector<std::string> warnings;    //!< labels requested but absent (ExtractSurfacesResult::warnings)
 };
 
 //! Extracts the surfaces of `labels` and maps `image` onto each (see the file comment).

@@ -9,12 +9,25 @@
 //!   interpolation at p);
 //! - **internal**: the nearest voxel centre *inside* the surface;
 //! - **external**: the nearest voxel centre *outside* the surface;
+//! - **internal_deep** / **external_deep** (robust to boundary errors): the nearest voxel centre inside
+//!   (outside) the surface *and* at least δ = `deep_offset_mm` from it (unsigned distance to the nearest
+//!   face, CGAL AABB tree: SurfaceDistance, inside.h), by the same search as internal/external. Default δ:
+//!   one voxel (the largest spacing). Why: a mask whose boundary is off by up to one voxel (a 1-voxel
+//!   dilation or erosion, a ±1 voxel bias, random boundary flips) has its surface within one voxel of the
+//!   true one, so a voxel at least one voxel inside (outside) the mask's surface is inside (outside) the
+//!   true one; internal/external take the voxel right at the boundary, the one the error swaps. The price:
+//!   the value comes from about 1.5 voxels deeper, and thin parts (cortex thinner than 2 voxels) have no
+//!   voxel that deep within the radius (status bit, NaN);
 //! - **normal**: trilinear samples at p + t·n, n the outward unit vertex normal (area-weighted face
 //!   normals), t from depth_min_mm to depth_max_mm (t < 0 looks inward); their mean, max, or the value at
 //!   one depth.
 //! Inside/outside is decided by VoxelClassifier (inside.h): exact scanline parity on closed meshes,
 //! generalised winding number otherwise. Ties between equidistant voxels go to the lowest linear index,
-//! so the result is the same for any thread count. A vertex outside the image (beyond half a voxel of its
+//! so the result is the same for any thread count. Euclidean ties (a vertex midway between voxel centres,
+//! as every raw marching-cubes vertex is: the nearest centres equidistant within 1e-9 relative) are
+//! counted (MapTextureResult::euclidean_tie_rate) and, with `euclidean_ties = Inside`, broken toward a tied
+//! voxel inside the surface (then the lowest index among those), so that a tie never flips between inside
+//! and outside. A vertex outside the image (beyond half a voxel of its
 //! border), or with no suitable voxel within `search_radius_mm`, gets NaN and a status bit.
 //!
 //! Properties written on the mesh (names in property_names.h), and no others:
@@ -27,6 +40,7 @@
 //! criteria not requested now (left by an earlier call, they would disagree with the new `v:map_status`),
 //! which are removed. When map_texture throws, no property has been added, changed or removed.
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -36,8 +50,11 @@
 
 namespace osteomap {
 
-enum class MapCriterion { Euclidean, Internal, External, Normal };
-const char* to_string(MapCriterion c);  //!< "euclidean", "internal", "external", "normal"
+enum class MapCriterion { Euclidean, Internal, External, Normal, InternalDeep, ExternalDeep };
+//! "euclidean", "internal", "external", "normal", "internal_deep", "external_deep"
+const char* to_string(MapCriterion c);
+//! Every criterion, in the order of the enum (for option choices and tables).
+const std::vector<MapCriterion>& all_criteria();
 //! Parses a comma-separated list ("euclidean,internal"). \throw InvalidInput on an unknown or repeated name.
 std::vector<MapCriterion> parse_criteria(const std::string& list);
 //! Name of the grey-level property a criterion writes (`v:hu_<criterion>`, property_names.h).
@@ -46,12 +63,22 @@ const char* hu_property(MapCriterion c);
 //! Bits of `v:map_status`.
 enum MapStatus : int {
   kMapOk = 0,
-  kMapOutsideVolume = 1,   //!< the vertex lies outside the image
-  kMapNoEuclidean = 2,     //!< nothing found (euclidean)
-  kMapNoInternal = 4,      //!< no inside voxel within the search radius
-  kMapNoExternal = 8,      //!< no outside voxel within the search radius
-  kMapNormalOutside = 16,  //!< the whole normal profile lies outside the image
+  kMapOutsideVolume = 1,    //!< the vertex lies outside the image
+  kMapNoEuclidean = 2,      //!< nothing found (euclidean)
+  kMapNoInternal = 4,       //!< no inside voxel within the search radius
+  kMapNoExternal = 8,       //!< no outside voxel within the search radius
+  kMapNormalOutside = 16,   //!< the whole normal profile lies outside the image
+  kMapNoInternalDeep = 32,  //!< no inside voxel at least deep_offset_mm deep within the search radius
+  kMapNoExternalDeep = 64,  //!< no outside voxel at least deep_offset_mm out within the search radius
 };
+
+//! How a euclidean tie (nearest voxel centres equidistant within 1e-9 relative) is broken.
+enum class EuclideanTies {
+  LowestIndex,  //!< the lowest linear index (osteomap up to this version)
+  Inside        //!< a tied voxel inside the surface if there is one (the lowest such index), else as above
+};
+const char* to_string(EuclideanTies t);                    //!< "lowest_index", "inside"
+EuclideanTies parse_euclidean_ties(const std::string& s);  //!< \throw InvalidInput
 
 struct NormalProfileOptions {
   enum class Reduce { Mean, Max, At };
@@ -67,6 +94,10 @@ struct MapTextureOptions {
   double search_radius_mm = 5.0;     //!< the nearest inside/outside voxel is looked for within this distance
   bool trilinear_euclidean = false;  //!< euclidean = trilinear interpolation at the vertex
   NormalProfileOptions normal;       //!< the normal criterion
+  //! δ of internal_deep / external_deep, mm; 0 = one voxel (the largest spacing). Must be < search radius.
+  double deep_offset_mm = 0.0;
+  EuclideanTies euclidean_ties = EuclideanTies::LowestIndex;  //!< Inside needs the inside test
+  double tie_rate_warning = 0.2;     //!< a euclidean tie rate above this is a warning (see warnings)
   bool parallel = true;              //!< TBB; false: every step on the calling thread. Same bytes either way
 };
 
@@ -84,6 +115,15 @@ struct MapTextureResult {
   std::vector<CriterionStats> stats;                //!< one per requested criterion, in request order
   std::int64_t vertices = 0;
   std::int64_t vertices_outside_volume = 0;
+  //! Euclidean ties: vertices whose nearest voxel centres are equidistant (within 1e-9 relative), over the
+  //! vertices with a euclidean value; NaN when the euclidean criterion is not requested or trilinear.
+  std::int64_t euclidean_ties = 0;
+  double euclidean_tie_rate = std::numeric_limits<double>::quiet_NaN();
+  double deep_offset_mm = 0.0;  //!< δ used by the deep criteria (0 when none was requested)
+  //! What makes the values doubtful, one line each (for stderr and the reports): an inverted mesh (signed
+  //! volume < 0) or faces pointing against the others' outward orientation, under the inside test; a
+  //! criterion without any value; a euclidean tie rate above tie_rate_warning.
+  std::vector<std::string> warnings;
 };
 
 //! Maps the image onto the mesh's vertices, writing the properties listed above. A mesh with removed

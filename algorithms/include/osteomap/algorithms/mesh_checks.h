@@ -35,4 +35,20 @@ struct MeshCheckOptions {
 //! Runs every check. Never throws on a bad mesh: the report says what is wrong.
 MeshCheckReport check_mesh(const Mesh& mesh, const MeshCheckOptions& options = {});
 
+//! Orientation of each connected component (faces joined across edges) of a mesh: the signed volume of
+//! each closed component (Σ of the tetrahedra from the mesh's vertex centroid). On a mesh that is outward
+//! as a whole (total signed volume > 0), a closed component of negative volume is a closed cavity (an
+//! inner shell, as a hollow label gives) or a part whose faces were inverted: both make internal and
+//! external swap there.
+struct ComponentOrientation {
+  std::int64_t components = 0;      //!< connected components of faces
+  std::int64_t closed = 0;          //!< of which without border edges
+  std::int64_t inward = 0;          //!< closed components of negative signed volume
+  std::int64_t inward_faces = 0;    //!< their faces
+  std::int64_t faces = 0;           //!< faces of the mesh
+  double signed_volume_mm3 = 0.0;   //!< of the whole mesh (all faces)
+  double largest_volume_mm3 = 0.0;  //!< largest |signed volume| of a closed component
+};
+ComponentOrientation component_orientation(const Mesh& mesh);
+
 }  // namespace osteomap

@@ -17,12 +17,18 @@ inline constexpr const char* hu_euclidean = "v:hu_euclidean";        //!< grey l
 inline constexpr const char* hu_internal = "v:hu_internal";          //!< grey level, nearest inside voxel
 inline constexpr const char* hu_external = "v:hu_external";          //!< grey level, nearest outside voxel
 inline constexpr const char* hu_normal = "v:hu_normal";              //!< grey level along the outward normal
+inline constexpr const char* hu_internal_deep = "v:hu_internal_deep";    //!< nearest inside voxel ≥ δ deep
+inline constexpr const char* hu_external_deep = "v:hu_external_deep";    //!< nearest outside voxel ≥ δ out
 inline constexpr const char* dist_euclidean_mm = "v:dist_euclidean_mm";  //!< vertex→voxel centre, mm
 inline constexpr const char* dist_internal_mm = "v:dist_internal_mm";
 inline constexpr const char* dist_external_mm = "v:dist_external_mm";
+inline constexpr const char* dist_internal_deep_mm = "v:dist_internal_deep_mm";
+inline constexpr const char* dist_external_deep_mm = "v:dist_external_deep_mm";
 inline constexpr const char* voxel_euclidean = "v:voxel_euclidean";  //!< linear voxel index used (int)
 inline constexpr const char* voxel_internal = "v:voxel_internal";
 inline constexpr const char* voxel_external = "v:voxel_external";
+inline constexpr const char* voxel_internal_deep = "v:voxel_internal_deep";
+inline constexpr const char* voxel_external_deep = "v:voxel_external_deep";
 inline constexpr const char* map_status = "v:map_status";            //!< 0 ok, else a MapStatus bit set
 
 // --- spine, single exam ----------------------------------------------------------------------------------

@@ -47,6 +47,8 @@ struct MeshJobResult {
   ExtractSurfacesResult surfaces;
   std::vector<std::string> files;  //!< relative to out_dir
   TruncatedLabels truncated;       //!< the extracted labels that touch the border
+  //! Labels with islands or closed cavities, requested labels absent (also in meshes.csv "warnings").
+  std::vector<std::string> warnings;
 };
 MeshJobResult run_mesh_job(const MeshJob& job);
 
@@ -66,8 +68,11 @@ struct MapJobResult {
   MapSurfacesResult result;
   std::string mesh_stem;  //!< the --mesh file's stem ("" for surfaces from a mask)
   std::vector<std::string> files;
-  //! What the inputs made doubtful (also in summary.json): e.g. a mesh without a SPACE tag that lies mostly
-  //! outside the image while its LPS mirror lies inside it.
+  //! What the inputs made doubtful (also in summary.json): a mesh without a SPACE tag that lies mostly
+  //! outside the image while its LPS mirror lies inside it; what reading a --mesh repaired or reoriented
+  //! (MeshReadReport::notes); a label with islands or closed cavities, a requested label absent; the
+  //! texture's warnings (MapTextureResult::warnings: an inverted mesh, a criterion without values, a high
+  //! euclidean tie rate), each prefixed by its bone or file.
   std::vector<std::string> warnings;
 };
 MapJobResult run_map_job(const MapJob& job);
