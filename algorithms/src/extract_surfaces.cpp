@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <map>
 #include <numeric>
@@ -384,6 +385,13 @@ struct EdgeRelaxation {
   }
 };
 
+// A volume for a warning: one decimal ("0.5"), so that a one-voxel island is not "0".
+std::string mm3(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.1f", v);
+  return b;
+}
+
 // The components of a soup (points joined by triangles) and their enclosed volumes (×6; a closed cavity,
 // an inner shell, has a negative one).
 struct SoupComponents {
@@ -598,13 +606,12 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
       const std::string name = "label " + std::to_string(l) + ": ";
       if (islands > 1 && !options.largest_component_only)
         out.warnings.push_back(
-            name + std::to_string(islands) + " components (the largest " +
-            std::to_string(int(std::lround(best_vol / 6))) + " mm^3, the others " +
-            std::to_string(int(std::lround(island_vol - best_vol / 6))) +
+            name + std::to_string(islands) + " components (the largest " + mm3(best_vol / 6) +
+            " mm^3, the others " + mm3(island_vol - best_vol / 6) +
             " mm^3): islands enter the surface (largest_component_only keeps the largest)");
       if (cavities > 0 && !options.largest_component_only && !options.fill_cavities)
         out.warnings.push_back(name + std::to_string(cavities) + " closed cavities (inner shells, " +
-                               std::to_string(int(std::lround(cavity_vol))) +
+                               mm3(cavity_vol) +
                                " mm^3): internal and external swap on them (fill_cavities drops them)");
       if (options.largest_component_only && comp.vol6.size() > 1)
         keep_components(soup, comp, [&](std::size_t root) { return root == best; });

@@ -802,7 +802,11 @@ void TextureMapper::warnings() {
                        ? "the exact parity test does not depend on it"
                        : "the winding numbers were negated") +
                   "; reorient the mesh");
-    const ComponentOrientation co = component_orientation(mesh_);
+    // Components pointing inward fool only the winding number (w = −1 inside them); the exact parity test
+    // does not depend on the orientation, so the O(faces) check is made for the winding test alone.
+    const ComponentOrientation co = classifier_->method() == InsideMethod::Winding
+                                        ? component_orientation(mesh_)
+                                        : ComponentOrientation{};
     if (co.signed_volume_mm3 > 0 && co.inward > 0)
       w.push_back(std::to_string(co.inward) + " of " + std::to_string(co.components) +
                   " components of the mesh point inward (" + std::to_string(co.inward_faces) + " faces, " +

@@ -135,3 +135,54 @@ TEST_CASE("cli map --mesh: damaged and foreign meshes get the exact values, the 
     }
   }
 }
+
+TEST_CASE("cli mesh and map: islands and closed cavities are warned about; --fill-cavities drops them",
+          "[cli][map][mesh][issue15]") {
+  TempDir d("cli_noise_warnings");
+  std::vector<char> set = lego::ball();
+  for (int k = 0; k < lego::kN; ++k)
+    for (int j = 0; j < lego::kN; ++j)
+      for (int i = 0; i < lego::kN; ++i) {
+        const std::size_t t = std::size_t(i + lego::kN * (j + lego::kN * k));
+        const double x = i - 11, y = j - 11, z = k - 11;
+        if (x * x + y * y + z * z < 2.5 * 2.5) set[t] = 0;                            // a closed cavity
+        if (i >= 20 && i < 22 && j >= 20 && j < 22 && k >= 20 && k < 22) set[t] = 1;  // an island
+      }
+  LabelVolume labels(Grid::axis_aligned({lego::kN, lego::kN, lego::kN}, Vec3(1, 1, 1)));
+  for (std::size_t t = 0; t < set.size(); ++t) labels.data[t] = set[t];
+  const std::string mask = d.str("mask.nii.gz"), image = d.str("image.nii.gz");
+  io::write_labels(mask, labels);
+  io::write_image(image, lego::image_of(set));
+
+  const Run m = run(d, "--quiet mesh --labels " + q(mask) + " --out " + q(d.str("meshes")));
+  INFO(m.out << m.err);
+  REQUIRE(m.rc == 0);
+  CHECK_THAT(m.err,
+             Contains("warning: label 1: 2 components") && Contains("warning: label 1: 1 closed cavities"));
+  const auto csv = read_csv(d.path() / "meshes" / "meshes.csv");
+  REQUIRE(csv.rows.size() == 1);
+  CHECK_THAT(csv.rows[0].at("warnings"), Contains("2 components") && Contains("1 closed cavities"));
+
+  const Run f = run(d, "--quiet mesh --labels " + q(mask) + " --fill-cavities --out " + q(d.str("filled")));
+  REQUIRE(f.rc == 0);
+  CHECK(f.err.find("cavities") == std::string::npos);
+  CHECK_THAT(f.err, Contains("2 components"));
+  CHECK(read_csv(d.path() / "filled" / "meshes.csv").rows.at(0).at("components") == "2");
+
+  const Run l = run(d, "--quiet map --image " + q(image) + " --labels " + q(mask) +
+                           " --largest-component --out " + q(d.str("map_largest")));
+  REQUIRE(l.rc == 0);
+  CHECK(l.err.find("warning") == std::string::npos);
+  CHECK(summary_warnings(d, "map_largest").empty());
+
+  const Run r =
+      run(d, "--quiet map --image " + q(image) + " --labels " + q(mask) + " --out " + q(d.str("map")));
+  REQUIRE(r.rc == 0);
+  const auto w = summary_warnings(d, "map");
+  CHECK(any_contains(w, "label 1: 2 components"));
+  CHECK(any_contains(w, "label 1: 1 closed cavities"));
+  // The cavity's inner shell points inward: the texture says so too.
+  CHECK(any_contains(w, "components of the mesh point inward"));
+  const auto tex = read_csv(d.path() / "map" / "texture.csv");
+  CHECK_THAT(tex.rows.at(0).at("warnings"), Contains("point inward"));
+}
