@@ -808,10 +808,12 @@ void TextureMapper::warnings() {
                                         ? component_orientation(mesh_)
                                         : ComponentOrientation{};
     if (co.signed_volume_mm3 > 0 && co.inward > 0)
-      w.push_back(std::to_string(co.inward) + " of " + std::to_string(co.components) +
-                  " components of the mesh point inward (" + std::to_string(co.inward_faces) + " faces, " +
-                  percent(double(co.inward_faces) / double(co.faces)) +
-                  "): closed cavities or inverted parts, where internal and external swap");
+      w.push_back(
+          std::to_string(co.inward) + " of " + std::to_string(co.components) +
+          " components of the mesh point inward (" + std::to_string(co.inward_faces) + " faces, " +
+          percent(double(co.inward_faces) / double(co.faces)) +
+          "): closed cavities (right when nested in the bone) or inverted parts (where internal and external "
+          "swap)");
   }
   for (const auto& st : result_.stats)
     if (st.valid == 0 && st.missing > 0)

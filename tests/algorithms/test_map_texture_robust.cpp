@@ -286,7 +286,10 @@ TEST_CASE("texture warnings: inverted mesh, inward components, a criterion witho
           if (x * x + y * y + z * z < 2.5 * 2.5) hollow[std::size_t(i + kN * (j + kN * k))] = 0;
         }
     Mesh m = build(lego(hollow));
-    mo.inside.method = InsideMethod::Auto;
+    mo.inside.method = InsideMethod::Exact;  // the parity test does not depend on orientation: no check
+    Mesh e = m;
+    CHECK(map_texture(e, image_of(hollow), mo).warnings.empty());
+    mo.inside.method = InsideMethod::Winding;
     const MapTextureResult r = map_texture(m, image_of(hollow), mo);
     const ComponentOrientation co = component_orientation(m);
     CHECK(co.components == 2);

@@ -175,13 +175,13 @@ TEST_CASE("cli mesh and map: islands and closed cavities are warned about; --fil
   CHECK(l.err.find("warning") == std::string::npos);
   CHECK(summary_warnings(d, "map_largest").empty());
 
-  const Run r =
-      run(d, "--quiet map --image " + q(image) + " --labels " + q(mask) + " --out " + q(d.str("map")));
+  // Under the winding test (whose numbers an inverted part would fool) the inner shell is flagged too.
+  const Run r = run(d, "--quiet map --image " + q(image) + " --labels " + q(mask) +
+                           " --inside winding --out " + q(d.str("map")));
   REQUIRE(r.rc == 0);
   const auto w = summary_warnings(d, "map");
   CHECK(any_contains(w, "label 1: 2 components"));
   CHECK(any_contains(w, "label 1: 1 closed cavities"));
-  // The cavity's inner shell points inward: the texture says so too.
   CHECK(any_contains(w, "components of the mesh point inward"));
   const auto tex = read_csv(d.path() / "map" / "texture.csv");
   CHECK_THAT(tex.rows.at(0).at("warnings"), Contains("point inward"));
