@@ -27,12 +27,13 @@ void add_demo_command(CLI::App& app) {
     std::uint64_t seed = 1;
   };
   auto args = std::make_shared<DemoArgs>();
-  auto* cmd = app.add_subcommand("demo", "Generate the spine and wrist phantoms and run every pipeline on them");
+  auto* cmd =
+      app.add_subcommand("demo", "Generate the spine and wrist phantoms and run every pipeline on them");
   cmd->footer(
       "The phantom is a CT-like lumbar spine L1-L5 (VerSe ids 20-24, 0.5x0.5x1 mm voxels) with an\n"
       "osteoporotic L4 and a wedge-fractured L2. Outputs: DIR/phantom (volumes, ground truth), DIR/meshes,\n"
       "DIR/texture (texture maps), DIR/spine (functional regions, region grey levels, outliers, plots),\n"
-      "DIR/robustness (the mapping under mask noise: surface offsets of -0.5/+0.5 voxel, boundary flips);\n"
+      "DIR/robustness (L1, L2 under mask noise: surface offsets of -0.5/+0.5 voxel, boundary flips);\n"
       "then the wrist phantom's baseline and follow-up exams: DIR/wrist_phantom, DIR/followup.\n"
       "Example:\n  osteomap demo --out demo_out\n");
   cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
@@ -62,11 +63,13 @@ void add_demo_command(CLI::App& app) {
               << io::format_number(phantom.labels.grid.spacing()[1], 2) << "x"
               << io::format_number(phantom.labels.grid.spacing()[2], 2) << " mm, seed " << po.seed << "\n\n";
     std::cout << "surfaces (osteomap mesh):\n";
-    std::cout << "  vertebra  state         faces   area mm2   volume mm3   voxel mm3   diff %  genus  mesh check\n";
+    std::cout << "  vertebra  state         faces   area mm2   volume mm3   voxel mm3   diff %  genus  mesh "
+                 "check\n";
     for (const auto& s : meshes.surfaces) {
       std::string state = "healthy";
       for (const auto& v : phantom.vertebrae)
-        if (v.label == s.label) state = v.fractured ? "fractured" : v.osteoporotic ? "osteoporotic" : "healthy";
+        if (v.label == s.label)
+          state = v.fractured ? "fractured" : v.osteoporotic ? "osteoporotic" : "healthy";
       const auto& st = s.stats;
       char line[256];
       std::snprintf(line, sizeof line, "  %-8s  %-12s %7lld %10.1f %12.1f %11.1f %8.3f %6d  %s\n",
@@ -104,15 +107,19 @@ void add_demo_command(CLI::App& app) {
     sj.progress = progress_printer();
     const io::SpineJobResult sr = io::run_spine_job(sj);
     std::cout << "\nspine characterisation (osteomap spine), centroids estimated from the mask:\n"
-                 "  vertebra  state         centroid   T1 mm   T2 mm   T3 mm   internal mean HU       trabecular  region  outlier\n"
-                 "                          error mm                           body    arch    proc.  mean HU   agree %\n";
+                 "  vertebra  state         centroid   T1 mm   T2 mm   T3 mm   internal mean HU       "
+                 "trabecular  region  outlier\n"
+                 "                          error mm                           body    arch    proc.  mean "
+                 "HU   agree %\n";
     const auto& sc = sr.result.cases.at(0);
     for (std::size_t j = 0; j < sc.analysis.vertebrae.size(); ++j) {
       const auto& v = sc.analysis.vertebrae[j];
       const PhantomVertebra* truth = nullptr;
       for (const auto& pv : phantom.vertebrae)
         if (pv.label == v.label) truth = &pv;
-      const std::string state = truth->fractured ? "fractured" : truth->osteoporotic ? "osteoporotic" : "healthy";
+      const std::string state = truth->fractured      ? "fractured"
+                                : truth->osteoporotic ? "osteoporotic"
+                                                      : "healthy";
       // Agreement with the phantom's functional regions at each vertex's nearest inside voxel, by area.
       double agree = 0, total = 0;
       if (v.mesh && v.status == VertebraStatus::Ok) {
@@ -127,16 +134,20 @@ void add_demo_command(CLI::App& app) {
       }
       const auto& t = v.density.density.t_mm;
       const auto& rs = v.region_stats;
-      auto internal_mean = [](const RegionStats& r) { return r.criteria.size() > 1 ? r.criteria[1].mean : NAN; };
+      auto internal_mean = [](const RegionStats& r) {
+        return r.criteria.size() > 1 ? r.criteria[1].mean : NAN;
+      };
       char line[512];
-      std::snprintf(line, sizeof line, "  %-8s  %-12s %8.2f %7.2f %7.2f %7.2f %7.1f %7.1f %7.1f %8.1f %9.1f   %s\n",
-                    v.name.c_str(), state.c_str(), (v.centroid_mm - truth->body_centroid_mm).norm(), t[0], t[1], t[2],
-                    internal_mean(rs[0]), internal_mean(rs[1]), internal_mean(rs[2]), v.trabecular.mean, total > 0 ? 100.0 * agree / total : 0.0,
+      std::snprintf(line, sizeof line,
+                    "  %-8s  %-12s %8.2f %7.2f %7.2f %7.2f %7.1f %7.1f %7.1f %8.1f %9.1f   %s\n",
+                    v.name.c_str(), state.c_str(), (v.centroid_mm - truth->body_centroid_mm).norm(), t[0],
+                    t[1], t[2], internal_mean(rs[0]), internal_mean(rs[1]), internal_mean(rs[2]),
+                    v.trabecular.mean, total > 0 ? 100.0 * agree / total : 0.0,
                     sc.within[j].outlier ? ("yes: " + sc.within[j].reason).c_str() : "no");
       std::cout << line;
     }
     // A small robustness benchmark on the phantom's mask (osteomap robustness).
-    progress("robustness: mapping on noisy masks (3 runs)");
+    progress("robustness: mapping on noisy masks of L1 and L2 (3 runs)");
     io::RobustnessJob rj;
     rj.image_path = job.image_path;
     rj.labels_path = job.labels_path;
@@ -144,26 +155,30 @@ void add_demo_command(CLI::App& app) {
     rj.out_dir = (out / "robustness").string();
     rj.formats = {};
     rj.options.convention = LabelConvention::Verse;
-    rj.options.sweeps = {{MaskNoiseModel::SurfaceOffset, {-0.5, 0.5}}, {MaskNoiseModel::BoundaryFlips, {0.1}}};
+    rj.options.sweeps = {{MaskNoiseModel::SurfaceOffset, {-0.5, 0.5}},
+                         {MaskNoiseModel::BoundaryFlips, {0.1}}};
+    rj.options.labels = {20, 21};  // L1, L2: a few seconds (the whole benchmark: osteomap robustness)
     rj.options.keep_meshes = KeepMeshes::None;
     rj.progress = progress_printer();
     const io::RobustnessJobResult rr = io::run_robustness_job(rj);
-    std::cout << "\nrobustness of the mapping to mask noise (osteomap robustness), medians over the vertebrae:\n"
-                 "  noise                  Dice    |dHU| p95 (HU)                 bias of the bone mean (HU)\n"
-                 "                                 euclidean internal external   euclidean internal external\n";
+    std::cout
+        << "\nrobustness of the mapping to mask noise (osteomap robustness), medians over L1 and L2:\n"
+           "  noise                  Dice    |dHU| p95 (HU)                 bias of the bone mean (HU)\n"
+           "                                 euclidean internal external   euclidean internal external\n";
     for (const auto& run : rr.result.runs) {
       auto median_of = [&](const std::string& criterion, const std::string& metric) {
         std::vector<double> v;
         for (const auto& row : rr.result.rows)
-          if (row.model == run.model && row.level == run.level && row.criterion == criterion && row.metric == metric)
+          if (row.model == run.model && row.level == run.level && row.criterion == criterion &&
+              row.metric == metric)
             v.push_back(row.value);
         if (v.empty()) return double(NAN);
         std::sort(v.begin(), v.end());
         return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
       };
       char line[256];
-      std::snprintf(line, sizeof line, "  %-15s %5.2f %6.3f %9.0f %8.0f %8.0f   %9.0f %8.0f %8.0f\n", run.model.c_str(),
-                    run.level, median_of("", "dice"), median_of("euclidean", "dhu_p95"),
+      std::snprintf(line, sizeof line, "  %-15s %5.2f %6.3f %9.0f %8.0f %8.0f   %9.0f %8.0f %8.0f\n",
+                    run.model.c_str(), run.level, median_of("", "dice"), median_of("euclidean", "dhu_p95"),
                     median_of("internal", "dhu_p95"), median_of("external", "dhu_p95"),
                     median_of("euclidean", "bias_mean"), median_of("internal", "bias_mean"),
                     median_of("external", "bias_mean"));
@@ -186,23 +201,26 @@ void add_demo_command(CLI::App& app) {
     progress("follow-up: registration, bone change, erosion sites");
     fj.progress = progress_printer();
     const io::FollowupJobResult fr = io::run_followup_job(fj);
-    std::cout << "\nfollow-up of the wrist phantom (osteomap followup): " << wrist.baseline_labels.grid.dims_string()
-              << " voxels, " << wrist.sites.size() << " sites carved (" << wo.erosions << " erosions, "
+    std::cout << "\nfollow-up of the wrist phantom (osteomap followup): "
+              << wrist.baseline_labels.grid.dims_string() << " voxels, " << wrist.sites.size()
+              << " sites carved (" << wo.erosions << " erosions, "
               << (wo.healing ? "1 healing" : "no healing") << ")\n";
     print_followup_table(std::cout, fr.result, LabelConvention::Wrist);
     std::cout << "  carved sites (truth):";
     for (const auto& site : wrist.sites)
-      std::cout << "  " << label_stem(site.bone, LabelConvention::Wrist) << (site.healing ? " (healing)" : "") << " "
-                << io::format_number(site.depth_mm, 2) << " mm";
+      std::cout << "  " << label_stem(site.bone, LabelConvention::Wrist) << (site.healing ? " (healing)" : "")
+                << " " << io::format_number(site.depth_mm, 2) << " mm";
     std::cout << "\n";
 
-    std::cout << "\noutputs:\n  " << pdir << "/  (CT, masks, ground truth)\n  " << job.out_dir
-              << "/  (one .ply and .vtk per vertebra, meshes.csv)\n  " << tex.out_dir
-              << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv, summary.json)\n  " << sj.out_dir
-              << "/  (vertebrae.csv, regions.csv, summary.json, meshes/ with v:region, plots/*.svg)\n  " << rj.out_dir
-              << "/  (robustness.csv, summary.csv, summary.json, plots/*.svg)\n  " << wdir
-              << "/  (wrist baseline and follow-up exams, ground truth)\n  " << fj.out_dir
-              << "/  (bones.csv, sites.csv, summary.json, meshes/ with the change maps)\n";
+    std::cout
+        << "\noutputs:\n  " << pdir << "/  (CT, masks, ground truth)\n  " << job.out_dir
+        << "/  (one .ply and .vtk per vertebra, meshes.csv)\n  " << tex.out_dir
+        << "/  (meshes with v:hu_euclidean, v:hu_internal, v:hu_external, texture.csv, summary.json)\n  "
+        << sj.out_dir
+        << "/  (vertebrae.csv, regions.csv, summary.json, meshes/ with v:region, plots/*.svg)\n  "
+        << rj.out_dir << "/  (robustness.csv, summary.csv, summary.json, plots/*.svg)\n  " << wdir
+        << "/  (wrist baseline and follow-up exams, ground truth)\n  " << fj.out_dir
+        << "/  (bones.csv, sites.csv, summary.json, meshes/ with the change maps)\n";
   });
 }
 

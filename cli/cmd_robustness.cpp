@@ -69,7 +69,8 @@ void add_robustness_command(CLI::App& app) {
                   "MODEL[:L1,L2,...] (repeatable); default: every model at its default levels")
       ->take_all();
   cmd->add_option("--seeds", a->seeds, "Noise seeds (comma separated)")->default_val(a->seeds);
-  cmd->add_option("--criteria", a->criteria, "euclidean, internal, external (comma separated)")
+  cmd->add_option("--criteria", a->criteria,
+                  "euclidean, internal, external, internal_deep, external_deep (comma separated)")
       ->default_val(a->criteria);
   cmd->add_option("--inside", a->inside, "Inside tests to compare: exact, winding, auto (comma separated)")
       ->default_val(a->inside);

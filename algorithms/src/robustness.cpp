@@ -110,6 +110,8 @@ CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, cons
         b.mesh = s.mesh;
         b.stats = s.stats;
         b.texture = s.texture.stats;
+        b.warnings = s.warnings;
+        b.warnings.insert(b.warnings.end(), s.texture.warnings.begin(), s.texture.warnings.end());
         out.bones[b.label] = std::move(b);
       }
     }
@@ -511,7 +513,7 @@ void validate_robustness_options(const RobustnessOptions& o) {
   if (o.criteria.empty()) throw InvalidOption("no criterion given", "criteria");
   for (MapCriterion c : o.criteria)
     if (c == MapCriterion::Normal)
-      throw InvalidOption("the normal criterion is not benchmarked (its grey level is not a voxel's)",
+      throw InvalidOption("the normal criterion is not benchmarked (its grey level is not one voxel's)",
                           "criteria");
   for (const NoiseSweep& s : o.sweeps) {
     if (s.levels.empty())

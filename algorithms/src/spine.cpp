@@ -1,7 +1,6 @@
-// Single-exam spine characterisation: surfaces, body centroids, texture, functional regions, region statistics.
+// Single-exam spine characterisation: surfaces, body centroids, texture, functional regions, region
+// statistics.
 #include "osteomap/algorithms/spine.h"
-
-#include "internal/loops.h"
 
 #include <algorithm>
 #include <cmath>
@@ -64,7 +63,8 @@ void bandwidth_warnings(VertebraAnalysis& v, const SpineOptions& o) {
   const auto dmap = mesh.property_map<VertexIndex, float>(prop::dist_centroid_mm);
   if (!dmap.second) return;
   std::vector<double> dist, weight;
-  const std::vector<double> area = o.paper.weights == DensityWeights::Area ? vertex_areas(mesh) : std::vector<double>{};
+  const std::vector<double> area =
+      o.paper.weights == DensityWeights::Area ? vertex_areas(mesh) : std::vector<double>{};
   for (VertexIndex x : mesh.vertices()) {
     const Point3& p = mesh.point(x);
     dist.push_back((Vec3(p.x(), p.y(), p.z()) - v.centroid_mm).norm());
@@ -85,11 +85,13 @@ void bandwidth_warnings(VertebraAnalysis& v, const SpineOptions& o) {
       if (nearest == std::size_t(k)) continue;
       const double moved = r.t_mm[std::size_t(k)];
       char line[256];
-      std::snprintf(line, sizeof line,
-                    "T%d %.1f mm becomes %s with the bandwidth x%.2g (the rule takes another inflection): "
-                    "T%d is not reliable",
-                    k + 1, t, std::isfinite(moved) ? (internal::format_number(moved, "%.1f") + " mm").c_str() : "absent",
-                    f, k + 1);
+      std::snprintf(
+          line, sizeof line,
+          "T%d %.1f mm becomes %s with the bandwidth x%.2g (the rule takes another inflection): "
+          "T%d is not reliable",
+          k + 1, t,
+          std::isfinite(moved) ? (internal::format_number(moved, "%.1f") + " mm").c_str() : "absent", f,
+          k + 1);
       v.warnings.push_back(line);
       break;
     }
@@ -104,8 +106,7 @@ void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const La
   std::string no_regions;
   if (o.region_method == RegionMethod::Paper) {
     v.has_regions = has_regions(v.density.density.status);
-    if (!v.has_regions)
-      no_regions = std::string("paper rule: ") + reason(v.density.density.status);
+    if (!v.has_regions) no_regions = std::string("paper rule: ") + reason(v.density.density.status);
   } else {
     v.canal = vertebra_regions(mesh, labels, v.label, v.centroid_mm, o.canal);
     v.has_regions = v.canal.status == VertebraRegionsStatus::Ok;
@@ -137,7 +138,8 @@ void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const La
 
 }  // namespace
 
-SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels, const SpineOptions& options) {
+SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
+                            const SpineOptions& options) {
   if (!image.grid.same_as(labels.grid))
     throw InvalidInput("analyse_spine: the image and the mask are on different grids: " +
                        image.grid.describe_difference(labels.grid));
@@ -213,6 +215,10 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
                                " mm): a centroid of another vertebra or convention?");
       }
       v.texture = map_texture(*s.mesh, image, map_options);
+      // What the surface and the mapping flagged (islands, cavities, ties …) belongs to the vertebra's
+      // warnings.
+      v.warnings.insert(v.warnings.end(), s.warnings.begin(), s.warnings.end());
+      v.warnings.insert(v.warnings.end(), v.texture.warnings.begin(), v.texture.warnings.end());
       regions_and_density(v, image, labels, options);
     } catch (const Error& e) {
       v.status = VertebraStatus::Failed;

@@ -26,7 +26,7 @@
 //!   bone produced no surface from the noisy mask, 0 otherwise), `warnings` (what the pipeline flagged on
 //!   the bone, e.g. spine.h's threshold and centroid warnings) and `new_warnings` (those the clean run had
 //!   not): whether the engine said the input fooled it;
-//! - per criterion: `dhu_median`, `dhu_p95` (|ΔHU| over surface vertices), `dhu_median_island`,
+//! - per criterion (any but normal, e.g. the deep criteria of map_texture.h): `dhu_median`, `dhu_p95` (|ΔHU| over surface vertices), `dhu_median_island`,
 //!   `dhu_median_cavity` (when there are such vertices), `bias_mean` (signed: the noisy bone mean over all
 //!   its vertices − the clean bone mean, the error a user of the tables sees), `missing_fraction`;
 //! - spine (vertebrae under a convention): `t1_delta_mm`, `t2_delta_mm`, `t3_delta_mm` (noisy − clean T_k,

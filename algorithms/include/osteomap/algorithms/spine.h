@@ -135,7 +135,8 @@ struct VertebraAnalysis {
   RegionStabilityResult stability;
   std::vector<std::string> border_axes;     //!< "i=0", "k=max", … where the label touches the border
   //! What makes this vertebra's figures doubtful, one line each (stderr, vertebrae.csv `warnings`,
-  //! summary.json): a given centroid outside the vertebra's voxels or farther from the thickest part of the
+  //! summary.json): the surface's (islands, closed cavities: LabelSurface::warnings) and the mapping's
+  //! (MapTextureResult::warnings); a given centroid outside the vertebra's voxels or farther from the thickest part of the
   //! vertebra than that part's radius (a centroid of another vertebra or convention); a threshold T_k that
   //! the paper's rule takes from another inflection when the bandwidth changes by ±bandwidth_check (the
   //! density's features are fine, the rule's choice is not: T_k unreliable).
