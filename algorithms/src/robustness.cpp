@@ -55,15 +55,10 @@ CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, cons
                          InsideMethod inside, bool spine, const std::vector<int>& labels) {
   CaseOutcome out;
   // Only the bones of the clean run that are still present are analysed (a lost bone is a metric).
+  const std::vector<int> in_mask = labels_present(mask);
   std::vector<int> present;
-  {
-    std::vector<char> seen(
-        labels.empty() ? 0 : std::size_t(*std::max_element(labels.begin(), labels.end())) + 1, 0);
-    for (std::int32_t v : mask.data)
-      if (v > 0 && std::size_t(v) < seen.size()) seen[std::size_t(v)] = 1;
-    for (int l : labels)
-      if (seen[std::size_t(l)]) present.push_back(l);
-  }
+  for (int l : labels)
+    if (std::binary_search(in_mask.begin(), in_mask.end(), l)) present.push_back(l);
   if (present.empty()) return out;
   try {
     if (spine) {
@@ -252,25 +247,13 @@ Match match_to_clean(const Mesh& noisy, const Mesh& clean, const std::vector<Map
 // --- rows
 // ----------------------------------------------------------------------------------------------------
 
-struct RunKey {
-  std::string model;
-  double level = 0.0, strength_vox = 0.0, strength_mm = 0.0;
-  std::uint64_t seed = 0;
-  std::string inside;
-};
-
+//! Appends the rows of one run: `key` holds the run's columns (model, level, strengths, seed, inside).
 class RowSink {
  public:
-  RowSink(const RunKey& key, LabelConvention convention, std::vector<RobustnessRow>& rows)
-      : key_(key), convention_(convention), rows_(rows) {}
+  RowSink(RobustnessRow key, LabelConvention convention, std::vector<RobustnessRow>& rows)
+      : key_(std::move(key)), convention_(convention), rows_(rows) {}
   void add(int label, const std::string& criterion, const std::string& metric, double value) {
-    RobustnessRow r;
-    r.model = key_.model;
-    r.level = key_.level;
-    r.strength_vox = key_.strength_vox;
-    r.strength_mm = key_.strength_mm;
-    r.seed = key_.seed;
-    r.inside = key_.inside;
+    RobustnessRow r = key_;
     r.label = label;
     r.bone = label_stem(label, convention_);
     r.criterion = criterion;
@@ -280,10 +263,22 @@ class RowSink {
   }
 
  private:
-  RunKey key_;
+  RobustnessRow key_;
   LabelConvention convention_;
   std::vector<RobustnessRow>& rows_;
 };
+
+RobustnessRow run_key(std::string model, double level, double strength_vox, double strength_mm,
+                      std::uint64_t seed, InsideMethod inside) {
+  RobustnessRow r;
+  r.model = std::move(model);
+  r.level = level;
+  r.strength_vox = strength_vox;
+  r.strength_mm = strength_mm;
+  r.seed = seed;
+  r.inside = to_string(inside);
+  return r;
+}
 
 const char* kRegionNames[3] = {"body", "arch", "processes"};
 
@@ -578,7 +573,7 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
     if (clean.count(in)) continue;
     clean[in] = run_pipeline(image, labels, o, in, spine, bones);
     if (!clean[in].failure.empty()) throw InvalidInput("the clean mask: " + clean[in].failure);
-    RowSink sink({"clean", 0.0, 0.0, 0.0, 0, to_string(in)}, o.convention, result.rows);
+    RowSink sink(run_key("clean", 0.0, 0.0, 0.0, 0, in), o.convention, result.rows);
     clean_rows(clean[in], o, sink);
   }
   {
@@ -625,7 +620,7 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
         run.strength_mm = noisy.strength_mm;
         run.voxels_changed = noisy.voxels_changed;
         run.notes = noisy.notes;
-        RowSink sink({run.model, p.level, noisy.strength_vox, noisy.strength_mm, p.seed, to_string(p.inside)},
+        RowSink sink(run_key(run.model, p.level, noisy.strength_vox, noisy.strength_mm, p.seed, p.inside),
                      o.convention, rows[i]);
         const CaseOutcome& c = clean.at(p.inside);
         CaseOutcome n = run_pipeline(image, noisy.mask, o, p.inside, spine, bones);

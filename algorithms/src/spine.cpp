@@ -60,8 +60,6 @@ void bandwidth_warnings(VertebraAnalysis& v, const SpineOptions& o) {
   if (!(o.bandwidth_check > 0.0)) return;
   const PaperThresholds& base = v.density.density;
   const Mesh& mesh = *v.mesh;
-  const auto dmap = mesh.property_map<VertexIndex, float>(prop::dist_centroid_mm);
-  if (!dmap.second) return;
   std::vector<double> dist, weight;
   const std::vector<double> area =
       o.paper.weights == DensityWeights::Area ? vertex_areas(mesh) : std::vector<double>{};
