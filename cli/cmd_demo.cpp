@@ -33,7 +33,8 @@ void add_demo_command(CLI::App& app) {
       "The phantom is a CT-like lumbar spine L1-L5 (VerSe ids 20-24, 0.5x0.5x1 mm voxels) with an\n"
       "osteoporotic L4 and a wedge-fractured L2. Outputs: DIR/phantom (volumes, ground truth), DIR/meshes,\n"
       "DIR/texture (texture maps), DIR/spine (functional regions, region grey levels, outliers, plots),\n"
-      "DIR/robustness (L1, L2 under mask noise: surface offsets of -0.5/+0.5 voxel, boundary flips);\n"
+      "DIR/robustness (L1, L2 under mask noise: surface offsets of -0.5/+0.5 voxel, boundary flips;\n"
+      "foreign meshes: raw marching cubes, 1 % flipped faces);\n"
       "then the wrist phantom's baseline and follow-up exams: DIR/wrist_phantom, DIR/followup.\n"
       "Example:\n  osteomap demo --out demo_out\n");
   cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
@@ -147,7 +148,7 @@ void add_demo_command(CLI::App& app) {
       std::cout << line;
     }
     // A small robustness benchmark on the phantom's mask (osteomap robustness).
-    progress("robustness: mapping on noisy masks of L1 and L2 (3 runs)");
+    progress("robustness: mapping on noisy masks and foreign meshes of L1 and L2 (5 runs)");
     io::RobustnessJob rj;
     rj.image_path = job.image_path;
     rj.labels_path = job.labels_path;
@@ -157,14 +158,18 @@ void add_demo_command(CLI::App& app) {
     rj.options.convention = LabelConvention::Verse;
     rj.options.sweeps = {{MaskNoiseModel::SurfaceOffset, {-0.5, 0.5}},
                          {MaskNoiseModel::BoundaryFlips, {0.1}}};
+    // Foreign meshes through map --mesh's reading: raw marching cubes (euclidean ties), 1 % flipped faces
+    // (refused by the exact inside test's strict reading).
+    rj.options.mesh_defects = {{MeshDefect::RawMarchingCubes, {1.0}}, {MeshDefect::FlippedFaces, {0.01}}};
     rj.options.labels = {20, 21};  // L1, L2: a few seconds (the whole benchmark: osteomap robustness)
     rj.options.keep_meshes = KeepMeshes::None;
     rj.progress = progress_printer();
     const io::RobustnessJobResult rr = io::run_robustness_job(rj);
     std::cout
-        << "\nrobustness of the mapping to mask noise (osteomap robustness), medians over L1 and L2:\n"
-           "  noise                  Dice    |dHU| p95 (HU)                 bias of the bone mean (HU)\n"
-           "                                 euclidean internal external   euclidean internal external\n";
+        << "\nrobustness of the mapping to mask noise and foreign meshes (osteomap robustness), medians over "
+           "L1 and L2:\n"
+           "  noise / mesh defect        Dice    |dHU| p95 (HU)                 bias of the bone mean (HU)\n"
+           "                                     euclidean internal external   euclidean internal external\n";
     for (const auto& run : rr.result.runs) {
       auto median_of = [&](const std::string& criterion, const std::string& metric) {
         std::vector<double> v;
@@ -177,11 +182,22 @@ void add_demo_command(CLI::App& app) {
         return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
       };
       char line[256];
-      std::snprintf(line, sizeof line, "  %-15s %5.2f %6.3f %9.0f %8.0f %8.0f   %9.0f %8.0f %8.0f\n",
-                    run.model.c_str(), run.level, median_of("", "dice"), median_of("euclidean", "dhu_p95"),
-                    median_of("internal", "dhu_p95"), median_of("external", "dhu_p95"),
-                    median_of("euclidean", "bias_mean"), median_of("internal", "bias_mean"),
-                    median_of("external", "bias_mean"));
+      const double refused = median_of("", "refused");
+      if (refused > 0) {
+        std::snprintf(line, sizeof line,
+                      "  %-19s %5.2f  refused by the exact inside test's strict reading (notes in "
+                      "robustness/summary.json)\n",
+                      run.model.c_str(), run.level);
+        std::cout << line;
+        continue;
+      }
+      const double dice = median_of("", "dice");
+      std::snprintf(line, sizeof line, "  %-19s %5.2f %6s %9.0f %8.0f %8.0f   %9.0f %8.0f %8.0f\n",
+                    run.model.c_str(), run.level,
+                    std::isfinite(dice) ? io::format_number(dice, 3).c_str() : "-",
+                    median_of("euclidean", "dhu_p95"), median_of("internal", "dhu_p95"),
+                    median_of("external", "dhu_p95"), median_of("euclidean", "bias_mean"),
+                    median_of("internal", "bias_mean"), median_of("external", "bias_mean"));
       std::cout << line;
     }
     // Follow-up of the wrist phantom (osteomap phantom wrist + osteomap followup).

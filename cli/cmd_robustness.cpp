@@ -1,4 +1,5 @@
 // osteomap robustness: the benchmark of mapping on noisy segmentations (noise models × levels × seeds).
+#include <array>
 #include <iostream>
 #include <map>
 #include <set>
@@ -24,12 +25,45 @@ std::vector<std::string> split_commas(const std::string& list) {
   return out;
 }
 
+//! "49,50;41;42-48" → the values of body, arch, processes.
+std::array<std::vector<int>, 3> parse_reference_values(const std::string& spec) {
+  std::array<std::vector<int>, 3> out;
+  std::size_t k = 0, start = 0;
+  auto bad = [&](const std::string& why) {
+    throw InvalidOption("--reference-values '" + spec + "': " + why, "reference_values");
+  };
+  while (start <= spec.size()) {
+    const auto end = std::min(spec.find(';', start), spec.size());
+    if (k == 3) bad("more than three classes (body;arch;processes)");
+    for (const std::string& item : split_commas(spec.substr(start, end - start))) {
+      const auto dash = item.find('-', 1);
+      try {
+        std::size_t u1 = 0, u2 = 0;
+        const int lo = std::stoi(item.substr(0, dash), &u1);
+        const int hi = dash == std::string::npos ? lo : std::stoi(item.substr(dash + 1), &u2);
+        if (u1 != item.substr(0, dash).size() ||
+            (dash != std::string::npos && u2 != item.size() - dash - 1) || hi < lo || hi - lo > 10000)
+          throw std::invalid_argument(item);
+        for (int v = lo; v <= hi; ++v) out[k].push_back(v);
+      } catch (const std::exception&) {
+        bad("'" + item + "' is not a value or a range a-b");
+      }
+    }
+    ++k;
+    start = end + 1;
+  }
+  if (k != 3) bad("needs three classes separated by ';' (body;arch;processes)");
+  return out;
+}
+
 }  // namespace
 
 void add_robustness_command(CLI::App& app) {
   struct Args {
     io::RobustnessJob job;
     std::vector<std::string> noise;
+    std::vector<std::string> defects{"all"};
+    std::string reference_values = "49,50;41;42-48";
     std::string seeds = "1";
     std::string criteria = "euclidean,internal,external";
     std::string inside = "exact";
@@ -51,6 +85,11 @@ void add_robustness_command(CLI::App& app) {
       "dilate6/dilate26/erode6/erode26 (iterations), islands/cavities (count), smooth_displacement "
       "(voxels),\n"
       "contact_swaps (voxels), slice_dropout (probability per slice).\n"
+      "Foreign meshes (--mesh-defect, through map --mesh's reading): mesh_raw_mc (unsmoothed marching "
+      "cubes),\n"
+      "mesh_cut_open (fraction of the longest extent cut away), mesh_flipped_faces (fraction of faces),\n"
+      "mesh_inverted, mesh_stl (binary STL soup); a refusal is recorded as refused = 1.\n"
+      "--reference: a subregion mask (e.g. TPTBox seg-subreg) for reference_agreement of the regions.\n"
       "Writes DIR/robustness.csv (long format), DIR/summary.csv, DIR/summary.json, DIR/meshes, DIR/plots.\n"
       "Examples:\n"
       "  osteomap robustness --phantom spine --out rob\n"
@@ -66,8 +105,18 @@ void add_robustness_command(CLI::App& app) {
   cmd->add_option("--dataset", a->job.dataset,
                   "Name of the case in the tables (default: the mask's file stem)");
   cmd->add_option("--noise", a->noise,
-                  "MODEL[:L1,L2,...] (repeatable); default: every model at its default levels")
+                  "MODEL[:L1,L2,...] (repeatable); default: every model at its default levels; 'none'")
       ->take_all();
+  cmd->add_option("--mesh-defect", a->defects,
+                  "DEFECT[:L1,L2,...] (repeatable), 'all' (default: every defect at its default levels) or "
+                  "'none'")
+      ->take_all();
+  cmd->add_option("--reference", a->job.reference_path,
+                  "Reference subregion mask on the mask's grid (vertebrae): reference_agreement rows")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--reference-values", a->reference_values,
+                  "Reference values of body;arch;processes (default: TPTBox/VerSe subregions)")
+      ->default_val(a->reference_values);
   cmd->add_option("--seeds", a->seeds, "Noise seeds (comma separated)")->default_val(a->seeds);
   cmd->add_option("--criteria", a->criteria,
                   "euclidean, internal, external, internal_deep, external_deep (comma separated)")
@@ -107,6 +156,10 @@ void add_robustness_command(CLI::App& app) {
                 {"noise", "--noise"},
                 {"level", "--noise"},
                 {"sweeps", "--noise"},
+                {"mesh_defects", "--mesh-defect"},
+                {"mesh_defect", "--mesh-defect"},
+                {"reference", "--reference"},
+                {"reference_values", "--reference-values"},
                 {"seeds", "--seeds"},
                 {"phantom", "--phantom"},
                 {"image", "--image"}},
@@ -116,8 +169,15 @@ void add_robustness_command(CLI::App& app) {
                  RobustnessOptions& o = job.options;
                  if (!a->noise.empty()) {
                    o.sweeps.clear();
-                   for (const auto& n : a->noise) o.sweeps.push_back(parse_noise_sweep(n));
+                   if (!(a->noise.size() == 1 && a->noise[0] == "none"))
+                     for (const auto& n : a->noise) o.sweeps.push_back(parse_noise_sweep(n));
                  }
+                 o.mesh_defects.clear();
+                 if (a->defects.size() == 1 && a->defects[0] == "all")
+                   o.mesh_defects = default_defect_sweeps();
+                 else if (!(a->defects.size() == 1 && a->defects[0] == "none"))
+                   for (const auto& d : a->defects) o.mesh_defects.push_back(parse_defect_sweep(d));
+                 o.reference_values = parse_reference_values(a->reference_values);
                  o.seeds.clear();
                  for (const auto& s : split_commas(a->seeds)) {
                    std::size_t used = 0;

@@ -12,12 +12,14 @@
 #include <optional>
 #include <set>
 
+#include "internal/counter_random.h"
 #include "internal/loops.h"
 #include "internal/mesh_measures.h"
 #include "internal/statistics.h"
 #include "internal/union_find.h"
 #include "osteomap/algorithms/functional_regions.h"
 #include "osteomap/algorithms/map_surfaces.h"
+#include "osteomap/algorithms/vertebra_regions.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
@@ -43,6 +45,7 @@ struct BoneOutcome {
   PaperThresholds density;
   std::array<RegionStats, 3> region_stats{};
   double trabecular_mean = kNaN;
+  double reference_agreement = kNaN;  //!< regions against the reference subregions (when given)
   std::vector<std::string> warnings;  //!< what the pipeline flagged on this bone
 };
 
@@ -51,8 +54,24 @@ struct CaseOutcome {
   std::string failure;  //!< the pipeline threw on this mask (e.g. every vertebra erased)
 };
 
-CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, const RobustnessOptions& o,
-                         InsideMethod inside, bool spine, const std::vector<int>& labels) {
+//! Area-weighted agreement of a vertebra's regions with the reference subregions around its voxels in the
+//! clean mask (NaN without regions or reference voxels).
+double reference_agreement(const Mesh& mesh, const LabelVolume& clean_mask, int label,
+                           const RobustnessOptions& o) {
+  const auto region = mesh.property_map<VertexIndex, int>(prop::region);
+  if (!region.second) return kNaN;
+  std::vector<int> regions(mesh.num_vertices(), -1);
+  for (VertexIndex v : mesh.vertices()) regions[std::size_t(v)] = region.first[v];
+  try {
+    return region_agreement(mesh, regions, clean_mask, label, *o.reference, o.reference_values).agreement;
+  } catch (const InvalidInput&) {
+    return kNaN;  // the vertebra has no reference voxel
+  }
+}
+
+CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, const LabelVolume& clean_mask,
+                         const RobustnessOptions& o, InsideMethod inside, bool spine,
+                         const std::vector<int>& labels) {
   CaseOutcome out;
   // Only the bones of the clean run that are still present are analysed (a lost bone is a metric).
   const std::vector<int> in_mask = labels_present(mask);
@@ -86,6 +105,8 @@ CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, cons
         b.density = v.density.density;
         b.region_stats = v.region_stats;
         b.trabecular_mean = v.trabecular.mean;
+        if (o.reference && v.has_regions)
+          b.reference_agreement = reference_agreement(*v.mesh, clean_mask, v.label, o);
         b.warnings = v.warnings;
         out.bones[b.label] = std::move(b);
       }
@@ -298,6 +319,7 @@ void clean_rows(const CaseOutcome& clean, const RobustnessOptions& o, RowSink& s
       for (int t = 0; t < 3; ++t)
         sink.add(label, "", "t" + std::to_string(t + 1) + "_mm", b.density.t_mm[std::size_t(t)]);
       sink.add(label, "", "trabecular_mean", b.trabecular_mean);
+      if (o.reference) sink.add(label, "", "reference_agreement", b.reference_agreement);
     }
   }
 }
@@ -398,6 +420,10 @@ void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const Robustness
       if (region[s] == m.clean_region[s]) agree_area += area[s];
     }
     sink.add(label, "", "region_agreement", total > 0 ? agree_area / total : kNaN);
+    if (o.reference) {
+      sink.add(label, "", "reference_agreement", noisy.reference_agreement);
+      sink.add(label, "", "reference_agreement_delta", noisy.reference_agreement - clean.reference_agreement);
+    }
     for (std::size_t k = 0; k < o.criteria.size(); ++k)
       for (int r = 0; r < 3; ++r) {
         const auto& cs = clean.region_stats[std::size_t(r)].criteria;
@@ -432,6 +458,103 @@ void check_level(const MaskNoiseOptions& noise, MaskNoiseModel m, double level) 
   o.labels = {1};
   o.parallel = false;
   (void)perturb_mask(tiny, o);
+}
+
+//! The foreign-mesh runs (robustness.h): appended to `rows` and `runs`, in defect/level/seed/inside order.
+void run_foreign_meshes(const ImageVolume& image, const LabelVolume& labels, const std::vector<int>& bones,
+                        const std::map<InsideMethod, CaseOutcome>& clean, const RobustnessOptions& o,
+                        double voxel_mm, std::vector<std::vector<RobustnessRow>>& rows,
+                        std::vector<RobustnessRun>& runs) {
+  if (o.mesh_defects.empty()) return;
+  // The raw marching-cubes surfaces of the clean mask, once.
+  std::map<int, std::shared_ptr<Mesh>> raw;
+  if (std::any_of(o.mesh_defects.begin(), o.mesh_defects.end(),
+                  [](const MeshDefectSweep& s) { return s.defect == MeshDefect::RawMarchingCubes; })) {
+    ExtractSurfacesOptions eo = o.extract;
+    eo.smoothing_sigma_vox = 0.0;
+    eo.relax_iterations = 0;
+    eo.preserve_volume = false;
+    eo.decimate_ratio = 1.0;
+    eo.remesh_edge_mm = 0.0;
+    eo.labels = bones;
+    eo.skip_absent_labels = true;
+    eo.parallel = o.parallel;
+    for (LabelSurface& s : extract_surfaces(labels, eo).surfaces) raw[s.label] = s.mesh;
+  }
+  struct Plan {
+    MeshDefect defect;
+    double level;
+    std::uint64_t seed;
+    InsideMethod inside;
+    bool keep;
+  };
+  std::vector<Plan> plans;
+  for (const MeshDefectSweep& s : o.mesh_defects) {
+    double strongest = 0.0;
+    for (double l : s.levels) strongest = std::max(strongest, std::abs(l));
+    // Only the flipped faces are drawn at random: the other defects run once, with the first seed.
+    const std::size_t nseeds = s.defect == MeshDefect::FlippedFaces ? o.seeds.size() : 1;
+    for (double level : s.levels)
+      for (std::size_t si = 0; si < nseeds; ++si)
+        for (InsideMethod in : o.inside_methods) {
+          const bool keep = o.keep_meshes == KeepMeshes::All ||
+                            (o.keep_meshes == KeepMeshes::Strongest && si == 0 &&
+                             std::abs(level) == strongest && in == o.inside_methods.front());
+          plans.push_back({s.defect, level, o.seeds[si], in, keep});
+        }
+  }
+  const std::size_t first = runs.size();
+  runs.resize(first + plans.size());
+  rows.resize(first + plans.size());
+  internal::for_each_index(
+      plans.size(), o.parallel,
+      [&](std::size_t i) {
+        const Plan& p = plans[i];
+        RobustnessRun& run = runs[first + i];
+        run.model = to_string(p.defect);
+        run.level = p.level;
+        run.seed = p.seed;
+        run.inside = p.inside;
+        RowSink sink(run_key(run.model, p.level, 0.0, 0.0, p.seed, p.inside), o.convention, rows[first + i]);
+        MapTextureOptions mo = o.map;
+        mo.criteria = o.criteria;
+        mo.inside.method = p.inside;
+        mo.parallel = o.parallel;
+        for (const auto& [label, cb] : clean.at(p.inside).bones) {
+          const std::string bone = label_stem(label, o.convention);
+          std::shared_ptr<Mesh> source = cb.mesh;
+          if (p.defect == MeshDefect::RawMarchingCubes) {
+            const auto it = raw.find(label);
+            if (it == raw.end()) continue;  // cannot happen: the clean mask has the label
+            source = it->second;
+          }
+          const TriangleSoup soup = make_defective_soup(*source, p.defect, p.level, p.seed);
+          ForeignMapping fm;
+          try {
+            fm = o.mesh_transport(soup, p.defect, image, mo);
+          } catch (const Error& e) {
+            sink.add(label, "", "refused", 1.0);
+            run.notes.push_back(bone + ": refused: " + e.what());
+            continue;
+          }
+          sink.add(label, "", "refused", 0.0);
+          BoneOutcome nb;
+          nb.label = label;
+          nb.mesh = fm.mesh;
+          // Genus from χ as for a closed surface: on an open one it counts the holes too (2g + b).
+          nb.stats = surface_stats(*fm.mesh);
+          nb.texture = fm.texture.stats;
+          nb.warnings = fm.warnings;
+          compare_bone(cb, nb, o, voxel_mm, sink, run.notes);
+          if (p.keep) {
+            RobustnessBone rb;
+            rb.label = label;
+            rb.mesh = fm.mesh;
+            run.bones.push_back(std::move(rb));
+          }
+        }
+      },
+      1);
 }
 
 }  // namespace
@@ -470,15 +593,11 @@ std::vector<NoiseSweep> default_noise_sweeps() {
   return out;
 }
 
-NoiseSweep parse_noise_sweep(const std::string& spec) {
-  const auto colon = spec.find(':');
-  NoiseSweep s;
-  s.model = parse_mask_noise_model(spec.substr(0, colon));
-  if (colon == std::string::npos) {
-    s.levels = default_noise_levels(s.model);
-    return s;
-  }
-  const std::string list = spec.substr(colon + 1);
+namespace {
+
+//! "a,b,c" after the colon of `spec` → levels. \throw InvalidOption naming `option`.
+std::vector<double> parse_levels(const std::string& spec, const std::string& list, const char* option) {
+  std::vector<double> levels;
   std::size_t start = 0;
   while (start <= list.size()) {
     const auto end = std::min(list.find(',', start), list.size());
@@ -491,18 +610,125 @@ NoiseSweep parse_noise_sweep(const std::string& spec) {
       used = 0;
     }
     if (item.empty() || used != item.size() || !std::isfinite(v))
-      throw InvalidOption("noise '" + spec + "': level '" + item + "' is not a finite number", "noise");
-    s.levels.push_back(v);
+      throw InvalidOption(
+          std::string(option) + " '" + spec + "': level '" + item + "' is not a finite number", option);
+    levels.push_back(v);
     start = end + 1;
   }
+  return levels;
+}
+
+}  // namespace
+
+NoiseSweep parse_noise_sweep(const std::string& spec) {
+  const auto colon = spec.find(':');
+  NoiseSweep s;
+  s.model = parse_mask_noise_model(spec.substr(0, colon));
+  s.levels = colon == std::string::npos ? default_noise_levels(s.model)
+                                        : parse_levels(spec, spec.substr(colon + 1), "noise");
   return s;
+}
+
+std::vector<double> default_defect_levels(MeshDefect defect) {
+  switch (defect) {
+    case MeshDefect::CutOpen:
+      return {0.05, 0.2};
+    case MeshDefect::FlippedFaces:
+      return {0.001, 0.01, 0.1};
+    case MeshDefect::RawMarchingCubes:
+    case MeshDefect::Inverted:
+    case MeshDefect::Stl:
+      break;
+  }
+  return {1.0};
+}
+
+std::vector<MeshDefectSweep> default_defect_sweeps() {
+  std::vector<MeshDefectSweep> out;
+  for (const auto& n : EnumNames<MeshDefect>::names) out.push_back({n.value, default_defect_levels(n.value)});
+  return out;
+}
+
+MeshDefectSweep parse_defect_sweep(const std::string& spec) {
+  const auto colon = spec.find(':');
+  MeshDefectSweep s;
+  s.defect = parse_enum<MeshDefect>(spec.substr(0, colon));
+  s.levels = colon == std::string::npos ? default_defect_levels(s.defect)
+                                        : parse_levels(spec, spec.substr(colon + 1), "mesh_defect");
+  return s;
+}
+
+namespace {
+
+void check_defect_level(MeshDefect d, double level) {
+  const bool ok = d == MeshDefect::CutOpen        ? level > 0.0 && level < 1.0
+                  : d == MeshDefect::FlippedFaces ? level > 0.0 && level <= 1.0
+                                                  : std::isfinite(level);
+  if (!ok)
+    throw InvalidOption(std::string("mesh defect '") + to_string(d) + "': level " + std::to_string(level) +
+                            (d == MeshDefect::CutOpen ? " is not in (0, 1)" : " is not in (0, 1]"),
+                        "mesh_defects");
+}
+
+constexpr std::uint64_t kFlipStream = 0x666c6970;  // "flip"
+
+}  // namespace
+
+TriangleSoup make_defective_soup(const Mesh& surface, MeshDefect defect, double level, std::uint64_t seed) {
+  check_defect_level(defect, level);
+  const auto t = internal::mesh_triangles(surface, internal::FirstCorner::Source, "make_defective_soup");
+  std::vector<char> keep(t.tri.size(), 1), flip(t.tri.size(), 0);
+  if (defect == MeshDefect::CutOpen) {
+    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+    for (const auto& tri : t.tri)
+      for (std::uint32_t i : tri) {
+        lo = lo.cwiseMin(t.point[i]);
+        hi = hi.cwiseMax(t.point[i]);
+      }
+    int axis = 0;
+    for (int d = 1; d < 3; ++d)
+      if (hi[d] - lo[d] > hi[axis] - lo[axis]) axis = d;
+    const double cut = hi[axis] - level * (hi[axis] - lo[axis]);
+    for (std::size_t f = 0; f < t.tri.size(); ++f) {
+      const auto& tri = t.tri[f];
+      const double c = (t.point[tri[0]][axis] + t.point[tri[1]][axis] + t.point[tri[2]][axis]) / 3.0;
+      keep[f] = !(c > cut);
+    }
+  } else if (defect == MeshDefect::FlippedFaces) {
+    for (std::size_t f = 0; f < t.tri.size(); ++f)
+      flip[f] = internal::counter_uniform(seed, kFlipStream, 0, std::int64_t(f)) < level;
+  } else if (defect == MeshDefect::Inverted) {
+    std::fill(flip.begin(), flip.end(), 1);
+  }
+  // Points in vertex order, the unreferenced ones dropped.
+  std::vector<std::int64_t> index(t.point.size(), -1);
+  for (std::size_t f = 0; f < t.tri.size(); ++f)
+    if (keep[f])
+      for (std::uint32_t i : t.tri[f]) index[i] = 0;
+  TriangleSoup soup;
+  for (std::size_t i = 0; i < index.size(); ++i)
+    if (index[i] == 0) {
+      index[i] = std::int64_t(soup.points.size());
+      soup.points.push_back(t.point[i]);
+    }
+  for (std::size_t f = 0; f < t.tri.size(); ++f) {
+    if (!keep[f]) continue;
+    const auto& tri = t.tri[f];
+    if (flip[f])
+      soup.triangles.push_back({index[tri[0]], index[tri[2]], index[tri[1]]});
+    else
+      soup.triangles.push_back({index[tri[0]], index[tri[1]], index[tri[2]]});
+  }
+  if (soup.triangles.empty()) throw InvalidInput("make_defective_soup: no face left");
+  return soup;
 }
 
 // --- the benchmark
 // ---------------------------------------------------------------------------------------------
 
 void validate_robustness_options(const RobustnessOptions& o) {
-  if (o.sweeps.empty()) throw InvalidOption("no noise model given", "sweeps");
+  if (o.sweeps.empty() && o.mesh_defects.empty())
+    throw InvalidOption("no noise model or mesh defect given", "sweeps");
   if (o.seeds.empty()) throw InvalidOption("no seed given", "seeds");
   if (o.inside_methods.empty()) throw InvalidOption("no inside test given", "inside_methods");
   if (o.criteria.empty()) throw InvalidOption("no criterion given", "criteria");
@@ -515,6 +741,16 @@ void validate_robustness_options(const RobustnessOptions& o) {
       throw InvalidOption(std::string("noise '") + to_string(s.model) + "': no level", "sweeps");
     for (double l : s.levels) check_level(o.noise, s.model, l);
   }
+  for (const MeshDefectSweep& s : o.mesh_defects) {
+    if (s.levels.empty())
+      throw InvalidOption(std::string("mesh defect '") + to_string(s.defect) + "': no level", "mesh_defects");
+    for (double l : s.levels) check_defect_level(s.defect, l);
+  }
+  if (!o.mesh_defects.empty() && !o.mesh_transport)
+    throw InvalidOption("foreign meshes need a mesh transport (io::map_mesh_transport())", "mesh_transport");
+  if (o.reference && o.reference_values[0].empty() && o.reference_values[1].empty() &&
+      o.reference_values[2].empty())
+    throw InvalidOption("a reference subregion mask without reference values", "reference_values");
 }
 
 RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& labels,
@@ -523,6 +759,9 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
     throw InvalidInput("the image and the mask are on different grids: " +
                        image.grid.describe_difference(labels.grid));
   validate_robustness_options(o);
+  if (o.reference && !o.reference->grid.same_as(labels.grid))
+    throw InvalidInput("the reference subregion mask is not on the mask's grid: " +
+                       o.reference->grid.describe_difference(labels.grid));
 
   std::vector<int> bones = o.labels.empty() ? labels_present(labels) : o.labels;
   {
@@ -571,7 +810,7 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
   std::map<InsideMethod, CaseOutcome> clean;
   for (InsideMethod in : o.inside_methods) {
     if (clean.count(in)) continue;
-    clean[in] = run_pipeline(image, labels, o, in, spine, bones);
+    clean[in] = run_pipeline(image, labels, labels, o, in, spine, bones);
     if (!clean[in].failure.empty()) throw InvalidInput("the clean mask: " + clean[in].failure);
     RowSink sink(run_key("clean", 0.0, 0.0, 0.0, 0, in), o.convention, result.rows);
     clean_rows(clean[in], o, sink);
@@ -623,7 +862,7 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
         RowSink sink(run_key(run.model, p.level, noisy.strength_vox, noisy.strength_mm, p.seed, p.inside),
                      o.convention, rows[i]);
         const CaseOutcome& c = clean.at(p.inside);
-        CaseOutcome n = run_pipeline(image, noisy.mask, o, p.inside, spine, bones);
+        CaseOutcome n = run_pipeline(image, noisy.mask, labels, o, p.inside, spine, bones);
         if (!n.failure.empty()) run.notes.push_back("the pipeline failed on this mask: " + n.failure);
         for (const auto& [label, cb] : c.bones) {
           const MaskAgreement a = mask_agreement(labels, noisy.mask, label);
@@ -649,6 +888,7 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
         }
       },
       1);
+  run_foreign_meshes(image, labels, bones, clean, o, voxel_mm, rows, result.runs);
   for (auto& r : rows)
     for (auto& row : r) result.rows.push_back(std::move(row));
   return result;

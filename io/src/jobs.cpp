@@ -38,7 +38,8 @@ void say(const Progress& p, const std::string& line) {
 
 ImageVolume read_image_normalised(const std::string& path, const std::string& how) {
   if (how != "none" && how != "minmax" && how != "percentile")
-    throw InvalidOption("unknown normalisation '" + how + "' (one of none, minmax or percentile)", "normalize");
+    throw InvalidOption("unknown normalisation '" + how + "' (one of none, minmax or percentile)",
+                        "normalize");
   ImageVolume img = read_image(path);
   if (how == "none") return img;
   NormalizeOptions no;
@@ -74,7 +75,8 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
     require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
   }
   MeshJobResult out;
-  say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
+  say(job.progress,
+      "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
   try {
     out.surfaces = extract_surfaces(labels, job.extract);
   } catch (const InvalidInput& e) {
@@ -96,6 +98,70 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
   return out;
 }
 
+MeshFileMapping map_mesh_file(const std::string& path, const ImageVolume& image, const MapTextureOptions& map,
+                              const std::string* bytes, const Progress& progress) {
+  MeshFileMapping out;
+  MappedSurface& m = out.surface;
+  m.mesh = std::make_shared<Mesh>();
+  // The winding test (winding, auto) exists for meshes that are not closed oriented 2-manifolds: read them
+  // as triangle soups, orientation repaired. The exact test needs a closed 2-manifold: read strictly. In
+  // every mode an inside-out mesh is turned outward and said (the exact parity does not depend on it, the
+  // winding number does), and input columns named like osteomap results are renamed.
+  const bool soup = map.inside.method != InsideMethod::Exact;
+  MeshReadOptions read_options;
+  read_options.topology = soup ? MeshReadOptions::Topology::Repair : MeshReadOptions::Topology::Strict;
+  read_options.inverted = MeshReadOptions::Inverted::Reorient;
+  read_options.rename_reserved_properties = true;
+  MeshReadReport read_report;
+  try {
+    if (bytes)
+      read_mesh_bytes(*bytes, path, *m.mesh, read_options, &read_report);
+    else
+      read_mesh(path, *m.mesh, read_options, &read_report);
+  } catch (const InvalidInput& e) {
+    if (soup) throw;
+    throw InvalidInput(e.message() + " (--inside winding or auto reads such a mesh as a triangle soup)",
+                       e.input());
+  }
+  for (const auto& note : read_report.notes) out.warnings.push_back(path + ": " + note);
+  std::int64_t border = 0;
+  for (HalfedgeIndex h : m.mesh->halfedges()) border += m.mesh->is_border(h);
+  if (border > 0 && soup)
+    out.warnings.push_back(
+        path + ": an open surface (" + std::to_string(border) +
+        " border edges): the bone may be cut, e.g. by the field of view; inside is decided "
+        "by the winding number and the bone's means cover the part present only");
+  std::string lps_hint;
+  if (read_report.space_tag == CoordinateSpace::Unknown) {
+    const MirrorCheck mc = check_lps_mirror(*m.mesh, image.grid);
+    if (mc.mirror_fits_better()) {
+      char b[256];
+      std::snprintf(
+          b, sizeof b,
+          "%s: no SPACE tag, %.0f %% of the vertices lie inside the image as RAS but %.0f %% with x "
+          "and y negated: the file was probably written in LPS (3D Slicer's default); add a "
+          "'SPACE=LPS' tag or convert it",
+          path.c_str(), 100.0 * mc.inside_fraction, 100.0 * mc.mirrored_inside_fraction);
+      out.warnings.push_back(b);
+      lps_hint = b;
+    }
+  }
+  say(progress, "mapping " + fs::path(path).stem().string() + " (" +
+                    std::to_string(m.mesh->number_of_vertices()) + " vertices)");
+  try {
+    m.texture = map_texture(*m.mesh, image, map);
+  } catch (const InvalidInput& e) {
+    if (lps_hint.empty()) e.reraise_within(path);
+    throw InvalidInput(e.message() + "; " + lps_hint, path);
+  } catch (const Error& e) {
+    e.reraise_within(path);
+  }
+  for (const auto& w : m.texture.warnings) out.warnings.push_back(path + ": " + w);
+  m.stats.vertices = std::int64_t(m.mesh->number_of_vertices());
+  m.stats.faces = std::int64_t(m.mesh->number_of_faces());
+  return out;
+}
+
 MapJobResult run_map_job(const MapJob& job) {
   if (job.labels_path.empty() == job.mesh_path.empty())
     throw InvalidOption("map needs either a label mask or a mesh (not both)", "labels");
@@ -106,54 +172,10 @@ MapJobResult run_map_job(const MapJob& job) {
   ro.inputs = {job.image_path, job.labels_path, job.mesh_path, job.normalize};
   ro.options = job.options;
   if (!job.mesh_path.empty()) {
-    MappedSurface m;
-    m.mesh = std::make_shared<Mesh>();
-    // The winding test (winding, auto) exists for meshes that are not closed oriented 2-manifolds: read them
-    // as triangle soups, orientation repaired. The exact test needs a closed 2-manifold: read strictly. In
-    // every mode an inside-out mesh is turned outward and said (the exact parity does not depend on it, the
-    // winding number does), and input columns named like osteomap results are renamed.
-    const bool soup = job.options.map.inside.method != InsideMethod::Exact;
-    MeshReadOptions read_options;
-    read_options.topology = soup ? MeshReadOptions::Topology::Repair : MeshReadOptions::Topology::Strict;
-    read_options.inverted = MeshReadOptions::Inverted::Reorient;
-    read_options.rename_reserved_properties = true;
-    MeshReadReport read_report;
-    try {
-      read_mesh(job.mesh_path, *m.mesh, read_options, &read_report);
-    } catch (const InvalidInput& e) {
-      if (soup) throw;
-      throw InvalidInput(e.message() + " (--inside winding or auto reads such a mesh as a triangle soup)",
-                         e.input());
-    }
-    for (const auto& note : read_report.notes) out.warnings.push_back(job.mesh_path + ": " + note);
-    std::string lps_hint;
-    if (read_report.space_tag == CoordinateSpace::Unknown) {
-      const MirrorCheck mc = check_lps_mirror(*m.mesh, image.grid);
-      if (mc.mirror_fits_better()) {
-        char b[256];
-        std::snprintf(b, sizeof b,
-                      "%s: no SPACE tag, %.0f %% of the vertices lie inside the image as RAS but %.0f %% with x "
-                      "and y negated: the file was probably written in LPS (3D Slicer's default); add a "
-                      "'SPACE=LPS' tag or convert it",
-                      job.mesh_path.c_str(), 100.0 * mc.inside_fraction, 100.0 * mc.mirrored_inside_fraction);
-        out.warnings.push_back(b);
-        lps_hint = b;
-      }
-    }
+    MeshFileMapping m = map_mesh_file(job.mesh_path, image, job.options.map, nullptr, job.progress);
     out.mesh_stem = fs::path(job.mesh_path).stem().string();
-    say(job.progress, "mapping " + out.mesh_stem + " (" + std::to_string(m.mesh->number_of_vertices()) + " vertices)");
-    try {
-      m.texture = map_texture(*m.mesh, image, job.options.map);
-    } catch (const InvalidInput& e) {
-      if (lps_hint.empty()) e.reraise_within(job.mesh_path);
-      throw InvalidInput(e.message() + "; " + lps_hint, job.mesh_path);
-    } catch (const Error& e) {
-      e.reraise_within(job.mesh_path);
-    }
-    for (const auto& w : m.texture.warnings) out.warnings.push_back(job.mesh_path + ": " + w);
-    m.stats.vertices = std::int64_t(m.mesh->number_of_vertices());
-    m.stats.faces = std::int64_t(m.mesh->number_of_faces());
-    out.result.surfaces.push_back(std::move(m));
+    out.warnings = std::move(m.warnings);
+    out.result.surfaces.push_back(std::move(m.surface));
     ro.mesh_stem = out.mesh_stem;
   } else {
     const LabelVolume labels = read_label_mask(job.labels_path);
@@ -161,7 +183,8 @@ MapJobResult run_map_job(const MapJob& job) {
     MapSurfacesOptions o = job.options;
     o.labels_input = job.labels_path;
     o.progress = job.progress;
-    say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
+    say(job.progress,
+        "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
     out.result = map_label_surfaces(image, labels, o);
     out.warnings = out.result.warnings;
     for (const auto& s : out.result.surfaces) {
@@ -209,7 +232,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
   const ImageVolume fi = read_image_normalised(job.followup_image, job.normalize);
   const LabelVolume fl = read_label_mask(job.followup_labels);
   require_same_grid(fi.grid, job.followup_image, fl.grid, job.followup_labels);
-  say(job.progress, "follow-up: " + bl.grid.dims_string() + " baseline and " + fl.grid.dims_string() + " follow-up voxels");
+  say(job.progress,
+      "follow-up: " + bl.grid.dims_string() + " baseline and " + fl.grid.dims_string() + " follow-up voxels");
   FollowupJobResult out;
   try {
     out.result = analyse_followup(bi, bl, fi, fl, job.options);
@@ -236,7 +260,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
       if (auto it = border.find(b.label); it != border.end()) out.truncated.insert(*it);
     ro.truncated = out.truncated;
   }
-  OutputFolder folder(job.out_dir, {job.baseline_image, job.baseline_labels, job.followup_image, job.followup_labels});
+  OutputFolder folder(job.out_dir,
+                      {job.baseline_image, job.baseline_labels, job.followup_image, job.followup_labels});
   out.files = write_followup_report(folder.path(), out.result, ro);
   folder.commit();
   return out;

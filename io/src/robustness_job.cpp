@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <limits>
 #include <map>
@@ -56,6 +57,60 @@ ReportTable<LongRow> long_table() {
   return t;
 }
 
+// --- foreign meshes: a soup as the file a user would bring
+// --------------------------------------------------
+
+void put_bytes(std::string& out, const void* p, std::size_t n) {
+  out.append(static_cast<const char*>(p), n);
+}
+
+//! Binary little-endian PLY: double coordinates, int32 corner indices, tagged SPACE=RAS.
+std::string soup_ply_bytes(const TriangleSoup& soup) {
+  std::string out =
+      "ply\nformat binary_little_endian 1.0\ncomment osteomap robustness foreign mesh SPACE=RAS\n";
+  out += "element vertex " + std::to_string(soup.points.size()) +
+         "\nproperty double x\nproperty double y\nproperty double z\n";
+  out += "element face " + std::to_string(soup.triangles.size()) +
+         "\nproperty list uchar int vertex_indices\nend_header\n";
+  for (const Vec3& p : soup.points)
+    for (int d = 0; d < 3; ++d) {
+      const double x = p[d];
+      put_bytes(out, &x, 8);
+    }
+  for (const auto& t : soup.triangles) {
+    const unsigned char n = 3;
+    put_bytes(out, &n, 1);
+    for (std::int64_t i : t) {
+      const std::int32_t k = std::int32_t(i);
+      put_bytes(out, &k, 4);
+    }
+  }
+  return out;
+}
+
+//! Binary STL: float32 corners and facet normals, no connectivity, SPACE=RAS in the 80-byte header.
+std::string soup_stl_bytes(const TriangleSoup& soup) {
+  std::string out(80, ' ');
+  const char* header = "osteomap robustness foreign mesh SPACE=RAS";
+  std::memcpy(&out[0], header, std::strlen(header));
+  const std::uint32_t n = std::uint32_t(soup.triangles.size());
+  put_bytes(out, &n, 4);
+  for (const auto& t : soup.triangles) {
+    const Vec3 &a = soup.points[std::size_t(t[0])], &b = soup.points[std::size_t(t[1])],
+               &c = soup.points[std::size_t(t[2])];
+    Vec3 nrm = (b - a).cross(c - a);
+    if (nrm.norm() > 0) nrm.normalize();
+    for (const Vec3* v : std::array<const Vec3*, 4>{&nrm, &a, &b, &c})
+      for (int d = 0; d < 3; ++d) {
+        const float x = float((*v)[d]);
+        put_bytes(out, &x, 4);
+      }
+    const std::uint16_t attr = 0;
+    put_bytes(out, &attr, 2);
+  }
+  return out;
+}
+
 double median_of(std::vector<double> v) {
   v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
   if (v.empty()) return kNaN;
@@ -72,14 +127,19 @@ struct SummaryRow {
 };
 
 const std::vector<std::string>& summary_metrics(bool spine) {
-  static const std::vector<std::string> base{"dice",    "hausdorff_mm", "dhu_median",
-                                             "dhu_p95", "bias_mean",    "lost_count"};
+  static const std::vector<std::string> base{"dice",       "hausdorff_mm",  "dhu_median",
+                                             "dhu_p95",    "bias_mean",     "missing_fraction",
+                                             "lost_count", "refused_count", "flagged_count"};
   static const std::vector<std::string> with_spine{"dice",
                                                    "hausdorff_mm",
                                                    "dhu_median",
                                                    "dhu_p95",
                                                    "bias_mean",
+                                                   "missing_fraction",
                                                    "lost_count",
+                                                   "refused_count",
+                                                   "flagged_count",
+                                                   "reference_agreement",
                                                    "abs_t1_delta_mm",
                                                    "abs_t2_delta_mm",
                                                    "abs_t3_delta_mm",
@@ -114,6 +174,10 @@ std::vector<SummaryRow> summarise(const RobustnessResult& r, const std::vector<s
       const std::string& name = row.metric;
       if (name == "lost")
         m["lost_count"].push_back(row.value);
+      else if (name == "refused")
+        m["refused_count"].push_back(row.value);
+      else if (name == "new_warnings")
+        m["flagged_count"].push_back(row.value > 0 ? 1.0 : 0.0);
       else if (name == "status_changed")
         m["status_changed_count"].push_back(row.value);
       else if (name == "t1_slip" || name == "t2_slip" || name == "t3_slip")
@@ -352,7 +416,17 @@ ojson options_json(const RobustnessOptions& o) {
   ojson criteria = ojson::array(), inside = ojson::array();
   for (MapCriterion c : o.criteria) criteria.push_back(to_string(c));
   for (InsideMethod m : o.inside_methods) inside.push_back(to_string(m));
+  ojson defects = ojson::array();
+  for (const MeshDefectSweep& s : o.mesh_defects)
+    defects.push_back({{"defect", to_string(s.defect)}, {"levels", s.levels}});
+  ojson reference = nullptr;
+  if (o.reference)
+    reference = {{"body", o.reference_values[0]},
+                 {"arch", o.reference_values[1]},
+                 {"processes", o.reference_values[2]}};
   return {{"sweeps", sweeps},
+          {"mesh_defects", defects},
+          {"reference_values", reference},
           {"seeds", o.seeds},
           {"criteria", criteria},
           {"inside", inside},
@@ -374,6 +448,21 @@ ojson options_json(const RobustnessOptions& o) {
 
 }  // namespace
 
+MeshTransport map_mesh_transport() {
+  return [](const TriangleSoup& soup, MeshDefect defect, const ImageVolume& image,
+            const MapTextureOptions& map) {
+    const bool stl = defect == MeshDefect::Stl;
+    const std::string name = std::string(to_string(defect)) + (stl ? ".stl" : ".ply");
+    const std::string bytes = stl ? soup_stl_bytes(soup) : soup_ply_bytes(soup);
+    MeshFileMapping m = map_mesh_file(name, image, map, &bytes);
+    ForeignMapping out;
+    out.mesh = m.surface.mesh;
+    out.texture = std::move(m.surface.texture);
+    out.warnings = std::move(m.warnings);
+    return out;
+  };
+}
+
 RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
   RobustnessJobResult out;
   ImageVolume image;
@@ -381,7 +470,10 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
   RobustnessOptions o = job.options;
   std::vector<std::string> inputs;
   std::string detect_warning;
+  if (!o.mesh_defects.empty() && !o.mesh_transport) o.mesh_transport = map_mesh_transport();
   validate_robustness_options(o);  // before reading or generating anything
+  if (job.phantom_spine && !job.reference_path.empty())
+    throw InvalidOption("the phantom has no reference subregion mask", "reference");
   if (job.phantom_spine) {
     if (!job.image_path.empty() || !job.labels_path.empty())
       throw InvalidOption("give either the phantom or --image and --labels, not both", "phantom");
@@ -424,6 +516,14 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
       }
     }
     inputs = {job.image_path, job.labels_path};
+    if (!job.reference_path.empty()) {
+      auto reference = std::make_shared<LabelVolume>(read_label_mask(job.reference_path));
+      if (!reference->grid.same_as(labels.grid))
+        throw InvalidInput(job.reference_path + ": not on the mask's grid (" + job.labels_path +
+                           "): " + labels.grid.describe_difference(reference->grid));
+      o.reference = std::move(reference);
+      inputs.push_back(job.reference_path);
+    }
     out.dataset = job.dataset.empty() ? fs::path(job.labels_path).filename().string() : job.dataset;
     for (const char* ext : {".nii.gz", ".nii"}) {
       const std::string e = ext;
@@ -461,11 +561,9 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
   ojson s = ojson::object();
   s["units"] = "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
   s["dataset"] = out.dataset;
-  s["inputs"] = {{"image", job.image_path},
-                 {"labels", job.labels_path},
-                 {"phantom", job.phantom_spine ? "spine" : ""},
-                 {"phantom_seed", job.phantom_seed},
-                 {"normalize", job.normalize}};
+  s["inputs"] = {{"image", job.image_path},          {"labels", job.labels_path},
+                 {"reference", job.reference_path},  {"phantom", job.phantom_spine ? "spine" : ""},
+                 {"phantom_seed", job.phantom_seed}, {"normalize", job.normalize}};
   s["options"] = options_json(o);
   s["spine"] = out.result.spine;
   s["warnings"] = out.result.warnings;

@@ -15,6 +15,7 @@
 #include <string>
 #include <tuple>
 
+#include "algorithms/layered_ball.h"
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/algorithms/robustness.h"
 #include "osteomap/core/errors.h"
@@ -22,47 +23,9 @@
 #include "osteomap/core/property_names.h"
 
 using namespace osteomap;
+using namespace osteomap::test;
 
 namespace {
-
-constexpr int kN = 26;
-constexpr double kR = 7.0;
-
-LabelVolume ball(int label = 1) {
-  LabelVolume m(Grid::axis_aligned({kN, kN, kN}, Vec3(1, 1, 1)), 0);
-  const double c = (kN - 1) / 2.0;
-  for (int k = 0; k < kN; ++k)
-    for (int j = 0; j < kN; ++j)
-      for (int i = 0; i < kN; ++i)
-        if ((Vec3(i, j, k) - Vec3(c, c, c)).norm() <= kR) m.at(i, j, k) = label;
-  return m;
-}
-
-//! Layer of voxel (i, j, k) by L∞ distance to the other side (see the file comment), ±3 beyond ±2.
-int layer(const LabelVolume& m, int i, int j, int k) {
-  auto in = [&](int a, int b, int c) {
-    if (a < 0 || b < 0 || c < 0 || a >= kN || b >= kN || c >= kN) return false;
-    return m.at(a, b, c) != 0;
-  };
-  const bool inside = in(i, j, k);
-  for (int r = 1; r <= 2; ++r)
-    for (int c = -r; c <= r; ++c)
-      for (int b = -r; b <= r; ++b)
-        for (int a = -r; a <= r; ++a)
-          if (in(i + a, j + b, k + c) != inside) {
-            // nearest other-side voxel at L∞ distance r (the loop visits r = 1 first)
-            return inside ? -r : r;
-          }
-  return inside ? -3 : 3;
-}
-
-ImageVolume layered_image(const LabelVolume& m, const std::map<int, float>& hu) {
-  ImageVolume img(m.grid, 0.0f);
-  for (int k = 0; k < kN; ++k)
-    for (int j = 0; j < kN; ++j)
-      for (int i = 0; i < kN; ++i) img.at(i, j, k) = hu.at(layer(m, i, j, k));
-  return img;
-}
 
 //! (bone, criterion, metric) → value of one run.
 using Key = std::tuple<int, std::string, std::string>;

@@ -36,9 +36,11 @@ TEST_CASE("cli: osteomap robustness on the phantom writes the long table, its su
   const fs::path out = d.path() / "out";
   const Run r =
       run(d, "--quiet robustness " + case_args(ph) +
-                 " --convention verse --only 20,21 --noise dilate6:0,1 --seeds 4 --out " + q(out.string()));
+                 " --convention verse --only 20,21 --noise dilate6:0,1 --mesh-defect mesh_flipped_faces:0.01 "
+                 "--seeds 4 --out " +
+                 q(out.string()));
   REQUIRE(r.rc == 0);
-  CHECK_THAT(r.out, Contains("2 noisy runs"));
+  CHECK_THAT(r.out, Contains("3 noisy runs"));
   const auto files = listing(out);
   for (const char* f : {"robustness.csv", "summary.csv", "summary.json", "meshes", "plots"})
     CHECK(files.count(f));
@@ -66,10 +68,20 @@ TEST_CASE("cli: osteomap robustness on the phantom writes the long table, its su
   const auto s = nlohmann::json::parse(read_text(out / "summary.json"));
   CHECK(s["options"]["seeds"] == nlohmann::json::array({4}));
   CHECK(s["options"]["sweeps"][0]["model"] == "dilate6");
-  CHECK(s["runs"].size() == 2);
+  CHECK(s["runs"].size() == 3);
+  CHECK(s["options"]["mesh_defects"][0]["defect"] == "mesh_flipped_faces");
   CHECK(s["spine"] == true);
   const Csv sum = read_csv(out / "summary.csv");
-  CHECK(sum.rows.size() == 2 * 3);
+  CHECK(sum.rows.size() == 3 * 3);
+  // The exact inside test reads a mesh with flipped faces strictly: both bones refused, and said so.
+  int refused_rows = 0;
+  for (const auto& row : sum.rows)
+    if (row.at("model") == "mesh_flipped_faces") {
+      CHECK(row.at("refused_count") == "2.0000");
+      ++refused_rows;
+    }
+  CHECK(refused_rows == 3);
+  CHECK(s["runs"][2]["notes"][0].get<std::string>().find("inconsistent orientation") != std::string::npos);
   // The strongest level's surfaces are kept with the per-vertex differences.
   const auto meshes = listing(out / "meshes");
   CHECK(meshes.count("clean_L1.ply"));
@@ -82,7 +94,8 @@ TEST_CASE("cli: osteomap robustness on the phantom writes the long table, its su
   // Same seed → same bytes, whatever the thread count.
   const fs::path out1 = d.path() / "out1";
   REQUIRE(run(d, "--quiet --threads 1 robustness " + case_args(ph) +
-                     " --convention verse --only 20,21 --noise dilate6:0,1 --seeds 4 --out " +
+                     " --convention verse --only 20,21 --noise dilate6:0,1 --mesh-defect "
+                     "mesh_flipped_faces:0.01 --seeds 4 --out " +
                      q(out1.string()))
               .rc == 0);
   CHECK(read_text(out / "robustness.csv") == read_text(out1 / "robustness.csv"));
@@ -99,7 +112,9 @@ TEST_CASE("cli: osteomap robustness refuses bad input with one line and writes n
         case_args(ph) + " --criteria normal", "--image " + q((ph / "phantom_ct.nii.gz").string()),
         "--labels " + q((ph / "phantom_ct.nii.gz").string()) + " --image " +
             q((ph / "phantom_ct.nii.gz").string()),
-        case_args(ph) + " --convention totalseg"}) {
+        case_args(ph) + " --convention totalseg", case_args(ph) + " --mesh-defect mesh_cut_open:1",
+        case_args(ph) + " --mesh-defect mesh_torn", case_args(ph) + " --reference-values '49;41'",
+        case_args(ph) + " --reference " + q((ph / "phantom_ct.nii.gz").string())}) {
     INFO(args);
     const Run r = run(d, "--quiet robustness " + args + " --out " + q(out.string()));
     CHECK(r.rc == 2);

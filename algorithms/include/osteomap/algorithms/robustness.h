@@ -26,7 +26,8 @@
 //!   bone produced no surface from the noisy mask, 0 otherwise), `warnings` (what the pipeline flagged on
 //!   the bone, e.g. spine.h's threshold and centroid warnings) and `new_warnings` (those the clean run had
 //!   not): whether the engine said the input fooled it;
-//! - per criterion (any but normal, e.g. the deep criteria of map_texture.h): `dhu_median`, `dhu_p95` (|ΔHU| over surface vertices), `dhu_median_island`,
+//! - per criterion (any but normal, e.g. the deep criteria of map_texture.h): `dhu_median`, `dhu_p95` (|ΔHU|
+//! over surface vertices), `dhu_median_island`,
 //!   `dhu_median_cavity` (when there are such vertices), `bias_mean` (signed: the noisy bone mean over all
 //!   its vertices − the clean bone mean, the error a user of the tables sees), `missing_fraction`;
 //! - spine (vertebrae under a convention): `t1_delta_mm`, `t2_delta_mm`, `t3_delta_mm` (noisy − clean T_k,
@@ -37,8 +38,25 @@
 //!   per criterion `bias_mean_body`, `bias_mean_arch`, `bias_mean_processes`, `trabecular_bias` (noisy −
 //!   clean trabecular mean), `centroid_shift_mm`, `status_changed`.
 //! The clean run's own figures are rows of model "clean" (metrics `mean` per criterion, `t1_mm`… ,
-//! `trabecular_mean`, `vertices`, `components`).
+//! `trabecular_mean`, `vertices`, `components`, and `reference_agreement` when a reference is given).
+//!
+//! Reference regions. With a reference subregion mask (RobustnessOptions::reference, e.g. the expert
+//! subregions of TPTBox/VerSe: body 49 ∪ 50, arch 41, processes 42–48), every run of a vertebra also gets
+//! `reference_agreement`: the area-weighted agreement of its regions with the reference
+//! (vertebra_regions.h region_agreement, the reference voxels of the vertebra in the *clean* mask).
+//!
+//! Foreign meshes. What users bring to `osteomap map --mesh` instead of osteomap's surfaces: each defect
+//! (MeshDefect) turns a bone's clean surface into a triangle soup, which reaches the mapping through
+//! RobustnessOptions::mesh_transport — io::map_mesh_transport() writes it as a file (PLY; binary STL for
+//! `mesh_stl`) and reads and maps it exactly as `map --mesh` does (strict reading under the exact inside
+//! test, soup repair under winding/auto, an inside-out mesh reoriented). A run that the reading or the
+//! mapping refuses gets `refused` 1 (and its message in the run's notes) — refusing is a right answer;
+//! otherwise `refused` 0 and the surface and per-criterion rows above, against the clean run of the same
+//! inside test (no mask rows: the mask is the clean one). `new_warnings` says whether the engine flagged
+//! what the file did to it.
+#include <array>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -65,6 +83,60 @@ std::vector<NoiseSweep> default_noise_sweeps();
 //! "surface_offset:-1,-0.5,0.5,1" or "dilate6" (default levels). \throw InvalidInput on a bad model/level.
 NoiseSweep parse_noise_sweep(const std::string& spec);
 
+//! The foreign-mesh defects (see the file comment). Levels:
+enum class MeshDefect {
+  RawMarchingCubes,  //!< the clean mask's unsmoothed marching-cubes surface (every vertex halfway between
+                     //!< two voxel centres: the euclidean criterion decided by its tie rule); level unused
+  CutOpen,           //!< faces whose centroid lies in the top `level` fraction (0, 1) of the bone's extent
+                     //!< along its longest box axis removed: an open surface, as a bone cut by the field
+                     //!< of view and exported as it is
+  FlippedFaces,      //!< a seeded `level` fraction (0, 1] of the faces reversed (inconsistent orientation)
+  Inverted,          //!< every face reversed (an inside-out mesh); level unused
+  Stl                //!< the clean surface as binary STL: float32 corners without connectivity; level unused
+};
+template <>
+struct EnumNames<MeshDefect> {
+  static constexpr const char* what = "mesh defect";
+  static constexpr std::array<EnumName<MeshDefect>, 5> names{
+      {{MeshDefect::RawMarchingCubes, "mesh_raw_mc"},
+       {MeshDefect::CutOpen, "mesh_cut_open"},
+       {MeshDefect::FlippedFaces, "mesh_flipped_faces"},
+       {MeshDefect::Inverted, "mesh_inverted"},
+       {MeshDefect::Stl, "mesh_stl"}}};
+};
+//! One defect at several levels.
+struct MeshDefectSweep {
+  MeshDefect defect = MeshDefect::Inverted;
+  std::vector<double> levels;
+};
+std::vector<double> default_defect_levels(MeshDefect defect);
+//! Every defect at its default levels.
+std::vector<MeshDefectSweep> default_defect_sweeps();
+//! "mesh_flipped_faces:0.01,0.1" or "mesh_inverted" (default levels). \throw InvalidInput on a bad
+//! name/level.
+MeshDefectSweep parse_defect_sweep(const std::string& spec);
+
+//! Triangles by corner indices; world mm. Orientation is per triangle (a soup need not be consistent).
+struct TriangleSoup {
+  std::vector<Vec3> points;
+  std::vector<std::array<std::int64_t, 3>> triangles;
+};
+//! The soup of a surface with a defect applied (RawMarchingCubes and Stl: the surface as it is; the caller
+//! passes the raw surface for the first). Deterministic in `seed`. Unreferenced points are dropped.
+//! \throw InvalidInput for a level out of the defect's range or a face that is not a triangle.
+TriangleSoup make_defective_soup(const Mesh& surface, MeshDefect defect, double level, std::uint64_t seed);
+
+//! A foreign mesh as the mapping received it.
+struct ForeignMapping {
+  std::shared_ptr<Mesh> mesh;  //!< the mesh as read (v:hu_<c> set by the mapping)
+  MapTextureResult texture;
+  std::vector<std::string> warnings;  //!< what reading and mapping flagged (repairs, reorientation, …)
+};
+//! Brings a defective soup to the mapping (file round trip, reading, map_texture with `map`).
+//! \throw osteomap::Error when the reading or the mapping refuses it (recorded as `refused`).
+using MeshTransport = std::function<ForeignMapping(const TriangleSoup& soup, MeshDefect defect,
+                                                   const ImageVolume& image, const MapTextureOptions& map)>;
+
 //! Which noisy runs keep their surfaces (with `v:hu_delta_<c>`, `v:match_dist_mm`) in the result.
 enum class KeepMeshes { None, Strongest, All };
 template <>
@@ -90,6 +162,13 @@ struct RobustnessOptions {
   KeepMeshes keep_meshes =
       KeepMeshes::Strongest;   //!< Strongest: the largest |level| of each model, first seed
   bool keep_densities = true;  //!< spine: keep the density curves of the runs whose meshes are kept
+  //! Foreign meshes (empty: none). Each (defect, level, seed, inside) is a run of model to_string(defect).
+  std::vector<MeshDefectSweep> mesh_defects;
+  MeshTransport mesh_transport;  //!< required when mesh_defects is not empty (io::map_mesh_transport())
+  //! Reference subregion mask on the mask's grid (spine only), and its values per class (body, arch,
+  //! processes): `reference_agreement` rows. Null: none.
+  std::shared_ptr<const LabelVolume> reference;
+  std::array<std::vector<int>, 3> reference_values{{{49, 50}, {41}, {42, 43, 44, 45, 46, 47, 48}}};
   bool parallel = true;
 };
 

@@ -174,14 +174,14 @@ std::vector<int> reference_regions_at_vertices(const Mesh& mesh, const LabelVolu
 //! mask: each vertex takes the class of the nearest voxel centre of `label` in `vertebrae` whose value in
 //! `reference` is one of reference_values[k] (class k); agreement is weighted by the vertex areas.
 //! Example, the TPTBox/SPINEPS subregions: {{49, 50}, {41}, {42, 43, 44, 45, 46, 47, 48}}.
-//! 	hrow InvalidInput when the sizes or the grids differ, or the label has no reference voxel.
+//! \throw InvalidInput when the sizes or the grids differ, or the label has no reference voxel.
 RegionAgreement region_agreement(const Mesh& mesh, const std::vector<int>& vertex_regions,
                                  const LabelVolume& vertebrae, int label, const LabelVolume& reference,
                                  const std::array<std::vector<int>, 3>& reference_values);
 
 //! Area-weighted agreement of two per-vertex region assignments of the same mesh (#V each); a vertex with
 //! −1 in either agrees only with −1.
-//! 	hrow InvalidInput on a size mismatch.
+//! \throw InvalidInput on a size mismatch.
 double region_agreement(const Mesh& mesh, const std::vector<int>& a, const std::vector<int>& b);
 
 //! The `v:region` map of a mesh as a vector indexed by vertex index. 	hrow InvalidInput when it is absent.

@@ -37,7 +37,7 @@ LabelVolume read_label_mask(const std::string& path);
 
 struct MeshJob {
   std::string labels_path;
-  std::string image_path;          //!< optional: checked to share the mask's grid
+  std::string image_path;  //!< optional: checked to share the mask's grid
   std::string out_dir;
   MeshReportOptions report;        //!< convention, formats
   ExtractSurfacesOptions extract;  //!< its `labels`: which labels (empty = all)
@@ -81,6 +81,18 @@ struct MapJobResult {
 };
 MapJobResult run_map_job(const MapJob& job);
 
+//! What `osteomap map --mesh` does with one mesh file: read it as the inside test needs (strictly under the
+//! exact test; under winding/auto as a triangle soup, orientation repaired), an inside-out mesh reoriented,
+//! reserved input columns renamed, the LPS hint when an untagged mesh fits the image only mirrored; then
+//! map_texture. `bytes`, when given, are the file's content (`path` names it and its extension the format).
+struct MeshFileMapping {
+  MappedSurface surface;              //!< label 0; mesh, texture, stats (vertices, faces)
+  std::vector<std::string> warnings;  //!< reading notes and texture warnings, each prefixed by the path
+};
+//! \throw IoError / InvalidInput naming the file (what the reader or the mapping refuses).
+MeshFileMapping map_mesh_file(const std::string& path, const ImageVolume& image, const MapTextureOptions& map,
+                              const std::string* bytes = nullptr, const Progress& progress = {});
+
 // --- osteomap spine --------------------------------------------------------------------------------------
 
 struct SpineJob {
@@ -89,7 +101,7 @@ struct SpineJob {
   std::string out_dir;
   std::vector<std::string> formats{"ply", "vtk"};
   bool plots = true;
-  SpineDatasetOptions options;        //!< with a single case, fail_fast is set: a bad input throws
+  SpineDatasetOptions options;  //!< with a single case, fail_fast is set: a bad input throws
   Progress progress;
 };
 struct SpineJobResult {

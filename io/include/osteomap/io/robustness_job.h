@@ -25,12 +25,20 @@
 
 namespace osteomap::io {
 
+//! The foreign meshes' way to the mapping (RobustnessOptions::mesh_transport): the soup written as the file a
+//! user would bring (binary PLY tagged SPACE=RAS; binary STL for mesh_stl) and read and mapped by
+//! map_mesh_file, exactly as `osteomap map --mesh` does.
+MeshTransport map_mesh_transport();
+
 struct RobustnessJob {
   std::string image_path, labels_path;  //!< the case (image and its clean mask) …
   bool phantom_spine = false;           //!< … or the built-in spine phantom (seed phantom_seed)
   std::uint64_t phantom_seed = 1;
   std::string dataset;             //!< name in the tables (default: the mask's file stem, or "phantom_spine")
   std::string normalize = "none";  //!< none | minmax | percentile (MRI)
+  //! Reference subregion mask on the mask's grid (e.g. TPTBox `seg-subreg`): reference_agreement rows;
+  //! its values per class are options.reference_values. Empty: none.
+  std::string reference_path;
   //! Pick options.convention from the mask: the one spine convention whose labels fit it (the spine
   //! analysis then runs), none when no or several fit (a warning says so). The phantom is VerSe.
   bool detect_convention = false;
