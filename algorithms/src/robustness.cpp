@@ -46,6 +46,7 @@ struct BoneOutcome {
   std::array<RegionStats, 3> region_stats{};
   double trabecular_mean = kNaN;
   double reference_agreement = kNaN;  //!< regions against the reference subregions (when given)
+  double boundary_offset_vox = kNaN;  //!< the image's edge against the surface (boundary_offset.h)
   std::vector<std::string> warnings;  //!< what the pipeline flagged on this bone
 };
 
@@ -100,6 +101,7 @@ CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, cons
         b.mesh = v.mesh;
         b.stats = v.surface;
         b.texture = v.texture.stats;
+        b.boundary_offset_vox = v.texture.boundary_offset_vox;
         b.centroid = v.centroid_mm;
         b.has_regions = v.has_regions;
         b.density = v.density.density;
@@ -126,6 +128,7 @@ CaseOutcome run_pipeline(const ImageVolume& image, const LabelVolume& mask, cons
         b.mesh = s.mesh;
         b.stats = s.stats;
         b.texture = s.texture.stats;
+        b.boundary_offset_vox = s.texture.boundary_offset_vox;
         b.warnings = s.warnings;
         b.warnings.insert(b.warnings.end(), s.texture.warnings.begin(), s.texture.warnings.end());
         out.bones[b.label] = std::move(b);
@@ -313,6 +316,7 @@ void clean_rows(const CaseOutcome& clean, const RobustnessOptions& o, RowSink& s
     sink.add(label, "", "components", double(b.stats.components));
     sink.add(label, "", "genus", double(b.stats.genus));
     sink.add(label, "", "warnings", double(b.warnings.size()));
+    sink.add(label, "", "boundary_offset_vox", b.boundary_offset_vox);
     for (std::size_t k = 0; k < o.criteria.size(); ++k)
       sink.add(label, to_string(o.criteria[k]), "mean", criterion_mean(b, k));
     if (b.vertebra) {
@@ -348,6 +352,7 @@ void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const Robustness
   sink.add(label, "", "components", double(m.components));
   sink.add(label, "", "genus", double(noisy.stats.genus));
   sink.add(label, "", "cavities", double(m.cavities));
+  sink.add(label, "", "boundary_offset_vox", noisy.boundary_offset_vox);
   // Did the engine say something was wrong? (Warnings the clean run did not have.)
   sink.add(label, "", "warnings", double(noisy.warnings.size()));
   sink.add(label, "", "new_warnings",
@@ -544,6 +549,7 @@ void run_foreign_meshes(const ImageVolume& image, const LabelVolume& labels, con
           // Genus from χ as for a closed surface: on an open one it counts the holes too (2g + b).
           nb.stats = surface_stats(*fm.mesh);
           nb.texture = fm.texture.stats;
+          nb.boundary_offset_vox = fm.texture.boundary_offset_vox;
           nb.warnings = fm.warnings;
           compare_bone(cb, nb, o, voxel_mm, sink, run.notes);
           if (p.keep) {

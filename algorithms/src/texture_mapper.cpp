@@ -8,6 +8,7 @@
 
 #include "internal/loops.h"
 #include "internal/vertex_normals.h"
+#include "osteomap/algorithms/boundary_offset.h"
 #include "osteomap/algorithms/mesh_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/property_names.h"
@@ -824,6 +825,13 @@ void TextureMapper::warnings() {
                 percent(o_.tie_rate_warning) +
                 ": vertices midway between voxel centres (raw marching cubes?) take the tie rule's voxel (" +
                 to_string(o_.euclidean_ties) + ")");
+  if (o_.boundary_check) {
+    BoundaryOffsetOptions bo = o_.boundary;
+    bo.parallel = o_.parallel;
+    const BoundaryOffsetResult b = boundary_offset(mesh_, image_, bo);
+    result_.boundary_offset_vox = b.median_vox;
+    if (!b.warning.empty()) w.push_back(b.warning);
+  }
 }
 
 // Stage 7: v:normal_out, when the normal criterion computed the normals.

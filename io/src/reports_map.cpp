@@ -20,7 +20,8 @@ std::vector<std::string> parse_mesh_formats(const std::string& list) {
     const auto end = std::min(list.find(',', start), list.size());
     const std::string f = list.substr(start, end - start);
     if (f != "ply" && f != "vtk" && f != "off" && f != "obj")
-      throw InvalidOption("'" + list + "': unknown mesh format '" + f + "' (expected ply, vtk, off or obj)", "formats");
+      throw InvalidOption("'" + list + "': unknown mesh format '" + f + "' (expected ply, vtk, off or obj)",
+                          "formats");
     out.push_back(f);
     start = end + 1;
   }
@@ -118,6 +119,7 @@ ReportTable<TextureRow> texture_table(LabelConvention conv) {
       .add("inside_method", [](const TextureRow& r) { return text(to_string(r.result->inside_method)); })
       .add("inside_reason", [](const TextureRow& r) { return text(r.result->inside_reason); })
       .add("euclidean_tie_rate", [](const TextureRow& r) { return real(r.result->euclidean_tie_rate, 4); })
+      .add("boundary_offset_vox", [](const TextureRow& r) { return real(r.result->boundary_offset_vox, 3); })
       .add("warnings", [](const TextureRow& r) { return text(join_warnings(r.result->warnings)); });
   return t;
 }
@@ -164,8 +166,10 @@ std::vector<std::string> write_map_report(const std::string& dir, const MapSurfa
 
   const MapTextureOptions& mo = options.options.map;
   ojson summary = ojson::object();
-  summary["units"] = "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
-  summary["inputs"] = {{"image", options.inputs.image}, {"labels", options.inputs.labels}, {"mesh", options.inputs.mesh}};
+  summary["units"] =
+      "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
+  summary["inputs"] = {
+      {"image", options.inputs.image}, {"labels", options.inputs.labels}, {"mesh", options.inputs.mesh}};
   summary["warnings"] = options.warnings;
   ojson criteria = ojson::array();
   for (MapCriterion c : mo.criteria) criteria.push_back(to_string(c));
@@ -175,6 +179,8 @@ std::vector<std::string> write_map_report(const std::string& dir, const MapSurfa
                         {"trilinear_euclidean", mo.trilinear_euclidean},
                         {"euclidean_ties", to_string(mo.euclidean_ties)},
                         {"tie_rate_warning", mo.tie_rate_warning},
+                        {"boundary_check", mo.boundary_check},
+                        {"boundary_warn_vox", mo.boundary.warn_vox},
                         {"deep_offset_mm", mo.deep_offset_mm},
                         {"largest_component", options.options.extract.largest_component_only},
                         {"fill_cavities", options.options.extract.fill_cavities},

@@ -127,15 +127,17 @@ struct SummaryRow {
 };
 
 const std::vector<std::string>& summary_metrics(bool spine) {
-  static const std::vector<std::string> base{"dice",       "hausdorff_mm",  "dhu_median",
-                                             "dhu_p95",    "bias_mean",     "missing_fraction",
-                                             "lost_count", "refused_count", "flagged_count"};
+  static const std::vector<std::string> base{
+      "dice",          "hausdorff_mm",     "dhu_median",          "dhu_p95",
+      "bias_mean",     "missing_fraction", "boundary_offset_vox", "lost_count",
+      "refused_count", "flagged_count"};
   static const std::vector<std::string> with_spine{"dice",
                                                    "hausdorff_mm",
                                                    "dhu_median",
                                                    "dhu_p95",
                                                    "bias_mean",
                                                    "missing_fraction",
+                                                   "boundary_offset_vox",
                                                    "lost_count",
                                                    "refused_count",
                                                    "flagged_count",

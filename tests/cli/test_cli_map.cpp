@@ -1,24 +1,23 @@
 // End-to-end tests of `osteomap map`: grey levels of an image written here mapped onto the surfaces of a mask
 // (--labels) or onto a mesh file (--mesh), the files it writes, the criteria and inside tests, bad input, and
 // thread independence.
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "cli_support.h"
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/nifti.h"
-#include "cli_support.h"
 
 using namespace osteomap;
 using Catch::Matchers::Contains;
@@ -156,6 +155,7 @@ const std::vector<std::string> kTextureColumns{"bone",
                                                "inside_method",
                                                "inside_reason",
                                                "euclidean_tie_rate",
+                                               "boundary_offset_vox",
                                                "warnings"};
 
 }  // namespace
@@ -170,18 +170,18 @@ TEST_CASE("cli map: --image --labels writes meshes with the texture and texture.
   REQUIRE(r.rc == 0);
   CHECK(r.err.empty());  // --quiet
   CHECK_THAT(r.out, Contains("mapped 2 surface(s)"));
-  CHECK(listing(out) ==
-        std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv", "summary.json", "texture.csv"});
+  CHECK(listing(out) == std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv",
+                                              "summary.json", "texture.csv"});
 
   // Exactly the documented per-vertex results of the requested criteria (issue 11).
   CHECK(ply_vertex_properties(out / "L1.ply") ==
         std::vector<std::string>{"dist_euclidean_mm", "dist_external_mm", "dist_internal_mm", "hu_euclidean",
-                                 "hu_external", "hu_internal", "map_status", "voxel_euclidean", "voxel_external",
-                                 "voxel_internal"});
+                                 "hu_external", "hu_internal", "map_status", "voxel_euclidean",
+                                 "voxel_external", "voxel_internal"});
   const Csv csv = read_csv(out / "texture.csv");
   CHECK(csv.header == kTextureColumns);
   REQUIRE(csv.rows.size() == 6);  // 2 bones × 3 default criteria, in request order
-  {  // summary.json holds the same rows, from the same column list (issue 11)
+  {                               // summary.json holds the same rows, from the same column list (issue 11)
     const auto js = nlohmann::json::parse(read_text(out / "summary.json"));
     REQUIRE(js["texture"].size() == 6);
     for (std::size_t i = 0; i < 6; ++i) {
@@ -263,7 +263,8 @@ TEST_CASE("cli map: --image --labels writes meshes with the texture and texture.
         d, "--quiet map --image " + q(in.image) + " --mesh " + q(mesh_path) + " --out " + q(out2.string()));
     INFO(r2.out << r2.err);
     REQUIRE(r2.rc == 0);
-    CHECK(listing(out2) == std::set<std::string>{"in_bone.ply", "in_bone.vtk", "summary.json", "texture.csv"});
+    CHECK(listing(out2) ==
+          std::set<std::string>{"in_bone.ply", "in_bone.vtk", "summary.json", "texture.csv"});
     const Csv c2 = read_csv(out2 / "texture.csv");
     REQUIRE(c2.rows.size() == 3);
     CHECK(c2.rows[0].at("bone") == "in_bone");
@@ -427,11 +428,14 @@ TEST_CASE("cli map: bad input exits 2, names the culprit and writes nothing", "[
   }
 }
 
-TEST_CASE("cli map: --mesh D/bone.ply --out D is refused and writes nothing (regression, issue 17)", "[cli][map]") {
+TEST_CASE("cli map: --mesh D/bone.ply --out D is refused and writes nothing (regression, issue 17)",
+          "[cli][map]") {
   TempDir d("cli_map_over_input");
   const Inputs in = write_inputs(d);
   const fs::path meshes = d.path() / "m";
-  REQUIRE(run(d, "--quiet mesh --labels " + q(in.mask) + " --only 20 --format ply --out " + q(meshes.string())).rc == 0);
+  REQUIRE(
+      run(d, "--quiet mesh --labels " + q(in.mask) + " --only 20 --format ply --out " + q(meshes.string()))
+          .rc == 0);
   const fs::path bone = meshes / "label_20.ply";
   const std::string before = read_text(bone);
   const Run r = run(d, "--quiet map --image " + q(in.image) + " --mesh " + q(bone.string()) + " --out " +
@@ -465,7 +469,8 @@ TEST_CASE("cli map: an untagged mesh that fits the image only as LPS is flagged 
   const std::string p = d.str("lps_bone.off");
   write_text(p, off.str());
   const fs::path out = d.path() / "out";
-  const Run r = run(d, "--quiet map --image " + q(in.image) + " --mesh " + q(p) + " --out " + q(out.string()));
+  const Run r =
+      run(d, "--quiet map --image " + q(in.image) + " --mesh " + q(p) + " --out " + q(out.string()));
   INFO(r.out << r.err);
   // Every vertex lies outside the image as RAS: refused, and the message says what would fit.
   CHECK(r.rc == 2);
@@ -475,8 +480,8 @@ TEST_CASE("cli map: an untagged mesh that fits the image only as LPS is flagged 
   // The RAS file of the same surface: no warning.
   const std::string ras = d.str("ras_bone.ply");
   io::write_mesh(ras, m);
-  const Run r2 = run(d, "--quiet map --image " + q(in.image) + " --mesh " + q(ras) +
-                            " --out " + q((d.path() / "out2").string()));
+  const Run r2 = run(d, "--quiet map --image " + q(in.image) + " --mesh " + q(ras) + " --out " +
+                            q((d.path() / "out2").string()));
   REQUIRE(r2.rc == 0);
   CHECK(r2.err.find("LPS") == std::string::npos);
   CHECK(nlohmann::json::parse(read_text(d.path() / "out2" / "summary.json"))["warnings"].empty());

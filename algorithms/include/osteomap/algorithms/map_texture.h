@@ -44,6 +44,7 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/algorithms/boundary_offset.h"
 #include "osteomap/algorithms/inside.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
@@ -97,8 +98,12 @@ struct MapTextureOptions {
   //! δ of internal_deep / external_deep, mm; 0 = one voxel (the largest spacing). Must be < search radius.
   double deep_offset_mm = 0.0;
   EuclideanTies euclidean_ties = EuclideanTies::LowestIndex;  //!< Inside needs the inside test
-  double tie_rate_warning = 0.2;     //!< a euclidean tie rate above this is a warning (see warnings)
-  bool parallel = true;              //!< TBB; false: every step on the calling thread. Same bytes either way
+  double tie_rate_warning = 0.2;  //!< a euclidean tie rate above this is a warning (see warnings)
+  //! Check that the surface lies on the image's edge (boundary_offset.h): a mask grown or shrunk by about
+  //! a voxel, which swaps what internal and external read, is a warning.
+  bool boundary_check = true;
+  BoundaryOffsetOptions boundary;  //!< its `parallel` is this struct's
+  bool parallel = true;            //!< TBB; false: every step on the calling thread. Same bytes either way
 };
 
 //! Statistics of one criterion over the vertices with a value.
@@ -120,9 +125,13 @@ struct MapTextureResult {
   std::int64_t euclidean_ties = 0;
   double euclidean_tie_rate = std::numeric_limits<double>::quiet_NaN();
   double deep_offset_mm = 0.0;  //!< δ used by the deep criteria (0 when none was requested)
+  //! Median offset of the image's edge from the surface, voxels (boundary_offset.h; + outside, − inside);
+  //! NaN without boundary_check.
+  double boundary_offset_vox = std::numeric_limits<double>::quiet_NaN();
   //! What makes the values doubtful, one line each (for stderr and the reports): an inverted mesh (signed
   //! volume < 0) or faces pointing against the others' outward orientation, under the inside test; a
-  //! criterion without any value; a euclidean tie rate above tie_rate_warning.
+  //! criterion without any value; a euclidean tie rate above tie_rate_warning; the image's edge a voxel or
+  //! more off the surface (boundary_check).
   std::vector<std::string> warnings;
 };
 
