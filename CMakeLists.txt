@@ -19,6 +19,8 @@ include(CGAL_TBB_support)
 include(cmake/osteomapNifti.cmake)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
+# libcrypto (Debian libssl-dev) for the sha256 of the inputs in every summary.json (io/provenance.h).
+find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 
 # Warnings for our own targets only (no global flags).
 function(osteomap_warnings target)
@@ -50,8 +52,23 @@ osteomap_module(core PUBLIC_DEPS Eigen3::Eigen PRIVATE_DEPS TBB::tbb)
 osteomap_module(algorithms PUBLIC_DEPS osteomap::core
   PRIVATE_DEPS CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json)
 osteomap_module(io PUBLIC_DEPS osteomap::algorithms osteomap::core
-  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json TBB::tbb)
+  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json TBB::tbb OpenSSL::Crypto)
 target_compile_definitions(osteomap_core PUBLIC OSTEOMAP_VERSION="${PROJECT_VERSION}")
+# The build's version record for summary.json (io/provenance.h): `git describe --always --dirty` of the
+# source folder, PROJECT_VERSION outside a git checkout. One generated source of osteomap_io, re-made at every
+# build by a script that rewrites it only when its text changes: a new commit recompiles that one file, not
+# every user of a -D.
+set(OSTEOMAP_VERSION_CPP ${CMAKE_CURRENT_BINARY_DIR}/generated/osteomap_version.cpp)
+set(_osteomap_version_args -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR} -DOUTPUT=${OSTEOMAP_VERSION_CPP}
+  -DPROJECT_VERSION=${PROJECT_VERSION} "-DCOMPILER=${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION}")
+execute_process(COMMAND ${CMAKE_COMMAND} ${_osteomap_version_args} -DBUILD_TYPE=${CMAKE_BUILD_TYPE}
+  -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/osteomapVersion.cmake)
+add_custom_target(osteomap_version
+  COMMAND ${CMAKE_COMMAND} ${_osteomap_version_args} -DBUILD_TYPE=$<CONFIG>
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/osteomapVersion.cmake
+  BYPRODUCTS ${OSTEOMAP_VERSION_CPP} VERBATIM)
+target_sources(osteomap_io PRIVATE ${OSTEOMAP_VERSION_CPP})
+add_dependencies(osteomap_io osteomap_version)
 
 # Command-line program.
 file(GLOB cli_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)

@@ -38,7 +38,7 @@ void add_demo_command(CLI::App& app) {
       "Example:\n  osteomap demo --out demo_out\n");
   cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
   cmd->add_option("--seed", args->seed, "Phantom noise seed")->default_val(args->seed);
-  cmd->callback([args] {
+  cmd->callback([args, cmd] {
     const fs::path out(args->out);
     SpinePhantomOptions po;
     po.seed = args->seed;
@@ -56,6 +56,7 @@ void add_demo_command(CLI::App& app) {
     job.report.convention = LabelConvention::Verse;
     job.out_dir = (out / "meshes").string();
     job.progress = progress_printer();
+    job.invocation = invocation(*cmd);
     const auto meshes = io::run_mesh_job(job).surfaces;
 
     std::cout << "osteomap demo: spine phantom " << phantom.labels.grid.dims_string() << " voxels of "
@@ -88,6 +89,7 @@ void add_demo_command(CLI::App& app) {
     tex.options.convention = LabelConvention::Verse;
     tex.out_dir = (out / "texture").string();
     tex.progress = progress_printer();
+    tex.invocation = job.invocation;
     const io::MapJobResult mapped = io::run_map_job(tex);
     std::cout << "\ntexture mapping (osteomap map), mean HU over the vertices:\n";
     std::cout << "  vertebra   euclidean   internal   external   inside test\n";
@@ -105,6 +107,7 @@ void add_demo_command(CLI::App& app) {
     sj.cases = {{"phantom", job.image_path, job.labels_path, "", ""}};
     sj.out_dir = (out / "spine").string();
     sj.progress = progress_printer();
+    sj.invocation = job.invocation;
     const io::SpineJobResult sr = io::run_spine_job(sj);
     std::cout << "\nspine characterisation (osteomap spine), centroids estimated from the mask:\n"
                  "  vertebra  state         centroid   T1 mm   T2 mm   T3 mm   internal mean HU       "
@@ -160,6 +163,7 @@ void add_demo_command(CLI::App& app) {
     rj.options.labels = {20, 21};  // L1, L2: a few seconds (the whole benchmark: osteomap robustness)
     rj.options.keep_meshes = KeepMeshes::None;
     rj.progress = progress_printer();
+    rj.invocation = job.invocation;
     const io::RobustnessJobResult rr = io::run_robustness_job(rj);
     std::cout
         << "\nrobustness of the mapping to mask noise (osteomap robustness), medians over L1 and L2:\n"
@@ -200,6 +204,7 @@ void add_demo_command(CLI::App& app) {
     fj.convention = LabelConvention::Wrist;
     progress("follow-up: registration, bone change, erosion sites");
     fj.progress = progress_printer();
+    fj.invocation = job.invocation;
     const io::FollowupJobResult fr = io::run_followup_job(fj);
     std::cout << "\nfollow-up of the wrist phantom (osteomap followup): "
               << wrist.baseline_labels.grid.dims_string() << " voxels, " << wrist.sites.size()

@@ -112,7 +112,7 @@ void add_followup_command(CLI::App& app) {
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
   cmd->callback([job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration, tex_change,
-                 site_score] {
+                 site_score, cmd] {
     const std::map<std::string, std::string> flags{{"formats", "--format"},          {"epsilons", "--epsilon"},
                                                    {"site_peak_factor", "--site-peak-factor"},
                                                    {"site_noise_quantile", "--site-noise-quantile"},
@@ -148,6 +148,7 @@ void add_followup_command(CLI::App& app) {
       j.options.texture_change = parse_enum<TextureChange>(*tex_change, "--texture-change");
       j.options.site_score = parse_enum<SiteScore>(*site_score, "--site-score");
       j.progress = progress_printer();
+      j.invocation = invocation(*cmd);
       const io::FollowupJobResult r = io::run_followup_job(j);
       print_followup_table(std::cout, r.result, j.convention);
       warn_truncated(r.truncated, j.convention);

@@ -89,7 +89,7 @@ void add_map_command(CLI::App& app) {
   cmd->add_option("--format", a->formats, "Mesh formats to write: ply, vtk, off, obj")->default_val(a->formats);
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   add_extract_options(*cmd, a->job.options.extract);
-  cmd->callback([a] {
+  cmd->callback([a, cmd] {
     with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"labels", "--labels"}}, [&] {
       if (a->job.labels_path.empty() && a->job.mesh_path.empty()) throw InvalidInput("map needs --labels or --mesh");
       io::MapJob job = a->job;
@@ -109,6 +109,7 @@ void add_map_command(CLI::App& app) {
                           : a->reduce == "at" ? NormalProfileOptions::Reduce::At
                                               : NormalProfileOptions::Reduce::Mean;
       job.progress = progress_printer();
+      job.invocation = invocation(*cmd);
       const io::MapJobResult r = io::run_map_job(job);
       for (const auto& w : r.warnings) std::cerr << "osteomap: warning: " << w << "\n";
       const std::string csv = (fs::path(job.out_dir) / "texture.csv").string();

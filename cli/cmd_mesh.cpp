@@ -28,12 +28,13 @@ void add_mesh_command(CLI::App& app) {
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj (comma separated)")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
   add_extract_options(*cmd, job->extract);
-  cmd->callback([job, conv, fmt] {
+  cmd->callback([job, conv, fmt, cmd] {
     with_flags({{"formats", "--format"}}, [&] {
       io::MeshJob j = *job;
       j.report.convention = parse_label_convention(*conv);
       j.report.formats = io::parse_mesh_formats(*fmt);
       j.progress = progress_printer();
+      j.invocation = invocation(*cmd);
       const auto r = io::run_mesh_job(j);
       std::cout << "wrote " << r.surfaces.surfaces.size() << " surfaces and " << j.out_dir << "/meshes.csv\n";
       for (const auto& s : r.surfaces.surfaces)

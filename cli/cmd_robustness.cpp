@@ -101,7 +101,7 @@ void add_robustness_command(CLI::App& app) {
       ->default_val(a->job.options.noise.wavelength_mm)
       ->check(CLI::Range(1.0, 1e4));
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
-  cmd->callback([a] {
+  cmd->callback([a, cmd] {
     with_flags({{"formats", "--format"},
                 {"criteria", "--criteria"},
                 {"noise", "--noise"},
@@ -141,6 +141,7 @@ void add_robustness_command(CLI::App& app) {
                  job.detect_convention = a->convention == "auto";
                  if (!job.detect_convention) o.convention = parse_label_convention(a->convention);
                  job.progress = progress_printer();
+                 job.invocation = invocation(*cmd);
                  const io::RobustnessJobResult r = io::run_robustness_job(job);
                  for (const auto& w : r.result.warnings) std::cerr << "osteomap: warning: " << w << "\n";
                  std::size_t notes = 0;

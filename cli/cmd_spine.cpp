@@ -17,7 +17,7 @@ namespace fs = std::filesystem;
 namespace {
 
 template <class Args>
-void run(const Args& a) {
+void run(const Args& a, const CLI::App& cmd) {
   io::SpineJob job = a.job;
   if (!a.verse_root.empty() || !a.manifest.empty()) {
     if (!a.one.centroids.empty()) throw InvalidInput("--centroids cannot be used with --verse or --manifest");
@@ -42,6 +42,7 @@ void run(const Args& a) {
   job.formats = a.formats == "none" ? std::vector<std::string>{} : io::parse_mesh_formats(a.formats);
   job.plots = !a.no_plots;
   job.progress = progress_printer();
+  job.invocation = invocation(cmd);
   const io::SpineJobResult r = io::run_spine_job(job);
   const auto& res = r.result;
   std::cout << "spine: " << res.cases.size() << " case(s), " << res.failed_cases << " failed; wrote "
@@ -167,8 +168,8 @@ void add_spine_command(CLI::App& app) {
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   add_extract_options(*cmd, a->extract);
-  cmd->callback([a] {
-    with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"bandwidth", "--bandwidth"}}, [&] { run(*a); });
+  cmd->callback([a, cmd] {
+    with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"bandwidth", "--bandwidth"}}, [&] { run(*a, *cmd); });
   });
 }
 

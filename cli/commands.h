@@ -2,6 +2,9 @@
 // Subcommands of the osteomap program. Each add_*_command registers its CLI11 subcommand and its callback.
 #include <CLI/CLI.hpp>
 #include <string>
+#include <vector>
+
+#include "osteomap/io/provenance.h"
 
 namespace osteomap::cli {
 
@@ -9,11 +12,17 @@ namespace osteomap::cli {
 struct Global {
   int threads = 0;     //!< 0 = all hardware threads
   bool quiet = false;  //!< no progress on stderr
+  std::vector<std::string> argv;  //!< the command line as given (for summary.json's provenance)
 };
 Global& global();
 
-//! Progress line on stderr (unless --quiet).
+//! Progress line on stderr (unless --quiet): one whole line per call, calls from several threads never
+//! interleave.
 void progress(const std::string& line);
+
+//! The command line of a run of `cmd` for summary.json's provenance: argv as given and every option of `cmd`
+//! and of its parent commands (--threads, --quiet) as resolved, defaults included (io::Invocation).
+io::Invocation invocation(const CLI::App& cmd);
 
 void add_mesh_command(CLI::App& app);
 void add_phantom_command(CLI::App& app);

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <iostream>
 #include <memory>
+#include <mutex>
 
 #include "commands.h"
 #include "osteomap/core/errors.h"
@@ -18,13 +19,45 @@ Global& global() {
 }
 
 void progress(const std::string& line) {
-  if (!global().quiet) std::cerr << "osteomap: " << line << std::endl;
+  if (global().quiet) return;
+  static std::mutex m;
+  const std::string text = "osteomap: " + line + "\n";
+  std::lock_guard<std::mutex> lock(m);
+  std::cerr << text << std::flush;
+}
+
+io::Invocation invocation(const CLI::App& cmd) {
+  io::Invocation inv;
+  inv.argv = global().argv;
+  std::vector<const CLI::App*> chain;
+  for (const CLI::App* a = &cmd; a; a = a->get_parent()) chain.insert(chain.begin(), a);
+  for (const CLI::App* a : chain)
+    for (const CLI::Option* opt : a->get_options()) {
+      if (opt == a->get_help_ptr() || opt == a->get_help_all_ptr() || opt == a->get_version_ptr()) continue;
+      const std::string name = opt->get_name();
+      if (name.empty()) continue;
+      std::string value;
+      if (opt->get_expected_max() == 0) {  // a flag: given or not
+        value = opt->count() ? "true" : "false";
+      } else if (opt->count()) {
+        for (const auto& r : opt->results()) value += (value.empty() ? "" : ",") + r;
+      } else {
+        // Not given: the bound variable's value, i.e. the default (CLI11's default-string capture).
+        CLI::Option* o = const_cast<CLI::Option*>(opt);
+        o->capture_default_str();
+        value = o->get_default_str();
+      }
+      if (name == "--threads" && opt->count()) inv.threads_option = global().threads;
+      inv.options.emplace_back(name, value);
+    }
+  return inv;
 }
 
 }  // namespace osteomap::cli
 
 int main(int argc, char** argv) {
   using namespace osteomap;
+  cli::global().argv.assign(argv, argv + argc);
   CLI::App app{"osteomap " OSTEOMAP_VERSION
                ": closed bone surfaces and grey-level texture maps from CT/MRI volumes and label masks.\n"
                "All coordinates are world (scanner) millimetres from the NIfTI affine (RAS+).\n\n"
@@ -34,7 +67,10 @@ int main(int argc, char** argv) {
                "  osteomap mesh --labels mask.nii.gz --only 20,21 --out meshes\n"
                "  osteomap spine --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out spine\n",
                "osteomap"};
-  app.set_version_flag("--version", std::string("osteomap ") + OSTEOMAP_VERSION);
+  app.set_version_flag("--version", std::string("osteomap ") + OSTEOMAP_VERSION + " (" +
+                                        (io::build_info().git_describe.empty() ? std::string("not a git build")
+                                                                               : io::build_info().git_describe) +
+                                        ", " + io::build_info().compiler + ", " + io::build_info().build_type + ")");
   app.add_option("--threads", cli::global().threads, "Worker threads (0 = all cores); results do not depend on it")
       ->check(CLI::Range(0, 1 << 20));  // not NonNegativeNumber, whose message prints DBL_MAX in full
   app.add_flag("--quiet", cli::global().quiet, "No progress messages on stderr");

@@ -23,6 +23,25 @@ void say(const Progress& p, const std::string& line) {
   if (p) p(line);
 }
 
+std::string join(const std::vector<std::string>& v) {
+  std::string s;
+  for (const auto& x : v) s += (s.empty() ? "" : ",") + x;
+  return s;
+}
+std::string join(const std::vector<int>& v) {
+  std::string s;
+  for (int x : v) s += (s.empty() ? "" : ",") + std::to_string(x);
+  return s;
+}
+
+//! The report's provenance source: the record as it stands when summary.json is written, kept in `out`.
+ProvenanceSource provenance_into(const RunRecorder& rec, Provenance& out) {
+  return [&rec, &out] {
+    out = rec.snapshot();
+    return out;
+  };
+}
+
 //! Re-raises an error whose input is one of a function's documented roles (or starts with "<role>: ") with
 //! the role replaced by the file behind it; other errors propagate unchanged.
 [[noreturn]] void reraise_with_files(const Error& e, const std::map<std::string, std::string>& role_to_path) {
@@ -68,13 +87,23 @@ void add_truncated(TruncatedLabels& out, const LabelVolume& labels, const std::s
 }
 
 MeshJobResult run_mesh_job(const MeshJob& job) {
+  RunRecorder rec("mesh", job.invocation);
+  rec.job_field("labels_path", job.labels_path);
+  rec.job_field("image_path", job.image_path);
+  rec.job_field("out_dir", job.out_dir);
+  rec.job_field("labels", join(job.extract.labels));
+  rec.job_field("convention", to_string(job.report.convention));
+  rec.job_field("formats", join(job.report.formats));
+  rec.stage("read");
   const LabelVolume labels = read_label_mask(job.labels_path);
   if (!job.image_path.empty()) {
     const ImageVolume image = read_image(job.image_path);
     require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
   }
+  rec.hash_inputs({{"labels", job.labels_path}, {"image", job.image_path}});
   MeshJobResult out;
   say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
+  rec.stage("surfaces");
   try {
     out.surfaces = extract_surfaces(labels, job.extract);
   } catch (const InvalidInput& e) {
@@ -88,9 +117,15 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
     out.warnings.insert(out.warnings.end(), s.warnings.begin(), s.warnings.end());
   }
   // Everything is computed: only now create the folder and write, each file atomically.
+  rec.stage("write");
   OutputFolder folder(job.out_dir, {job.labels_path, job.image_path});
   MeshReportOptions ro = job.report;
   ro.truncated = out.truncated;
+  ro.labels_path = job.labels_path;
+  ro.image_path = job.image_path;
+  ro.extract = job.extract;
+  ro.warnings = out.warnings;
+  ro.provenance = provenance_into(rec, out.provenance);
   out.files = write_mesh_report(folder.path(), out.surfaces.surfaces, ro);
   folder.commit();
   return out;
@@ -99,6 +134,16 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
 MapJobResult run_map_job(const MapJob& job) {
   if (job.labels_path.empty() == job.mesh_path.empty())
     throw InvalidOption("map needs either a label mask or a mesh (not both)", "labels");
+  RunRecorder rec("map", job.invocation);
+  rec.job_field("image_path", job.image_path);
+  rec.job_field("labels_path", job.labels_path);
+  rec.job_field("mesh_path", job.mesh_path);
+  rec.job_field("normalize", job.normalize);
+  rec.job_field("out_dir", job.out_dir);
+  rec.job_field("labels", join(job.options.extract.labels));
+  rec.job_field("convention", to_string(job.report.convention));
+  rec.job_field("formats", join(job.report.formats));
+  rec.stage("read");
   const ImageVolume image = read_image_normalised(job.image_path, job.normalize);
   MapJobResult out;
   MapReportOptions ro;
@@ -125,6 +170,8 @@ MapJobResult run_map_job(const MapJob& job) {
       throw InvalidInput(e.message() + " (--inside winding or auto reads such a mesh as a triangle soup)",
                          e.input());
     }
+    rec.hash_inputs({{"image", job.image_path}, {"mesh", job.mesh_path}});
+    rec.stage("texture");
     for (const auto& note : read_report.notes) out.warnings.push_back(job.mesh_path + ": " + note);
     std::string lps_hint;
     if (read_report.space_tag == CoordinateSpace::Unknown) {
@@ -158,10 +205,19 @@ MapJobResult run_map_job(const MapJob& job) {
   } else {
     const LabelVolume labels = read_label_mask(job.labels_path);
     require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
+    rec.hash_inputs({{"image", job.image_path}, {"labels", job.labels_path}});
     MapSurfacesOptions o = job.options;
     o.labels_input = job.labels_path;
-    o.progress = job.progress;
+    // map_label_surfaces extracts every surface, then maps the bones one by one, each announced through
+    // `progress`: the first announcement ends the "surfaces" stage.
+    bool mapping = false;
+    o.progress = [&](const std::string& line) {
+      if (!mapping) rec.stage("texture");
+      mapping = true;
+      say(job.progress, line);
+    };
     say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
+    rec.stage("surfaces");
     out.result = map_label_surfaces(image, labels, o);
     out.warnings = out.result.warnings;
     for (const auto& s : out.result.surfaces) {
@@ -171,7 +227,9 @@ MapJobResult run_map_job(const MapJob& job) {
     }
   }
   // All inputs were good and everything is computed: write.
+  rec.stage("write");
   ro.warnings = out.warnings;
+  ro.provenance = provenance_into(rec, out.provenance);
   OutputFolder folder(job.out_dir, {job.image_path, job.labels_path, job.mesh_path});
   out.files = write_map_report(folder.path(), out.result, ro);
   folder.commit();
@@ -179,9 +237,20 @@ MapJobResult run_map_job(const MapJob& job) {
 }
 
 SpineJobResult run_spine_job(const SpineJob& job) {
+  RunRecorder rec("spine", job.invocation);
+  rec.job_field("cases", std::to_string(job.cases.size()));
+  rec.job_field("assume_direction", job.assume_direction);
+  rec.job_field("out_dir", job.out_dir);
+  rec.job_field("formats", join(job.formats));
+  rec.job_field("plots", job.plots ? "true" : "false");
   SpineDatasetOptions o = job.options;
   o.fail_fast = job.cases.size() == 1;
-  o.on_case_loaded = [&job](const SpineCase& c, const SpineCaseData& d) {
+  // One case: its loading is the "read" stage, then its analysis. Several cases run in parallel (each read,
+  // then analysed), so their stages overlap and are timed as one.
+  const bool one_case = job.cases.size() == 1;
+  rec.stage(one_case ? "read" : "read_surfaces_texture_regions");
+  o.on_case_loaded = [&job, &rec, one_case](const SpineCase& c, const SpineCaseData& d) {
+    if (one_case) rec.stage("surfaces_texture_regions");
     say(job.progress, "spine " + c.subject + ": " + d.labels.grid.dims_string() + " voxels, " +
                           std::to_string(d.centroids_mm.size()) + " centroids from file");
   };
@@ -195,7 +264,15 @@ SpineJobResult run_spine_job(const SpineJob& job) {
   ro.plots = job.plots;
   ro.options = job.options;
   std::vector<std::string> inputs;
-  for (const auto& c : job.cases) inputs.insert(inputs.end(), {c.image, c.labels, c.centroids});
+  std::vector<std::pair<std::string, std::string>> roles;
+  for (const auto& c : job.cases) {
+    inputs.insert(inputs.end(), {c.image, c.labels, c.centroids});
+    const std::string who = job.cases.size() == 1 ? "" : c.subject + " ";
+    roles.insert(roles.end(), {{who + "image", c.image}, {who + "labels", c.labels}, {who + "centroids", c.centroids}});
+  }
+  rec.hash_inputs(roles);
+  rec.stage("write");
+  ro.provenance = provenance_into(rec, out.provenance);
   OutputFolder folder(job.out_dir, inputs);
   out.files = write_spine_report(folder.path(), out.result, ro);
   folder.commit();
@@ -203,14 +280,30 @@ SpineJobResult run_spine_job(const SpineJob& job) {
 }
 
 FollowupJobResult run_followup_job(const FollowupJob& job) {
+  RunRecorder rec("followup", job.invocation);
+  rec.job_field("baseline_image", job.baseline_image);
+  rec.job_field("baseline_labels", job.baseline_labels);
+  rec.job_field("followup_image", job.followup_image);
+  rec.job_field("followup_labels", job.followup_labels);
+  rec.job_field("normalize", job.normalize);
+  rec.job_field("out_dir", job.out_dir);
+  rec.job_field("labels", join(job.options.only));
+  rec.job_field("convention", to_string(job.convention));
+  rec.job_field("formats", join(job.formats));
+  rec.stage("read");
   const ImageVolume bi = read_image_normalised(job.baseline_image, job.normalize);
   const LabelVolume bl = read_label_mask(job.baseline_labels);
   require_same_grid(bi.grid, job.baseline_image, bl.grid, job.baseline_labels);
   const ImageVolume fi = read_image_normalised(job.followup_image, job.normalize);
   const LabelVolume fl = read_label_mask(job.followup_labels);
   require_same_grid(fi.grid, job.followup_image, fl.grid, job.followup_labels);
+  rec.hash_inputs({{"baseline_image", job.baseline_image},
+                   {"baseline_labels", job.baseline_labels},
+                   {"followup_image", job.followup_image},
+                   {"followup_labels", job.followup_labels}});
   say(job.progress, "follow-up: " + bl.grid.dims_string() + " baseline and " + fl.grid.dims_string() + " follow-up voxels");
   FollowupJobResult out;
+  rec.stage("surfaces_registration_texture");
   try {
     out.result = analyse_followup(bi, bl, fi, fl, job.options);
   } catch (const Error& e) {
@@ -236,6 +329,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
       if (auto it = border.find(b.label); it != border.end()) out.truncated.insert(*it);
     ro.truncated = out.truncated;
   }
+  rec.stage("write");
+  ro.provenance = provenance_into(rec, out.provenance);
   OutputFolder folder(job.out_dir, {job.baseline_image, job.baseline_labels, job.followup_image, job.followup_labels});
   out.files = write_followup_report(folder.path(), out.result, ro);
   folder.commit();

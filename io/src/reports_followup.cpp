@@ -1,6 +1,7 @@
 // Report of `osteomap followup`: bones.csv, sites.csv, summary.json, the follow-up meshes.
 #include <filesystem>
 
+#include "internal/provenance_json.h"
 #include "internal/report_table.h"
 #include "osteomap/algorithms/label_checks.h"
 #include "osteomap/io/atomic_file.h"
@@ -203,6 +204,7 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
   st.csv(srows).write((out / "sites.csv").string());
   for (const char* f : {"bones.csv", "sites.csv", "summary.json"}) files.push_back(f);
   summary["files"] = files;
+  if (o.provenance) summary["provenance"] = provenance_json(o.provenance());
   write_json((out / "summary.json").string(), summary);
   return files;
 }

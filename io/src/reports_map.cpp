@@ -1,6 +1,7 @@
 // Reports of `osteomap mesh` and `osteomap map`: meshes, meshes.csv, texture.csv, summary.json.
 #include <filesystem>
 
+#include "internal/provenance_json.h"
 #include "internal/report_table.h"
 #include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
@@ -134,8 +135,29 @@ std::vector<std::string> write_mesh_report(const std::string& dir, const std::ve
       files.push_back(f);
     rows.push_back({s.label, s.iso_level, &s.stats, &s.warnings});
   }
-  surface_table(options).csv(rows).write((fs::path(dir) / "meshes.csv").string());
+  const auto table = surface_table(options);
+  table.csv(rows).write((fs::path(dir) / "meshes.csv").string());
   files.push_back("meshes.csv");
+
+  const ExtractSurfacesOptions& e = options.extract;
+  ojson summary = ojson::object();
+  summary["units"] = "world millimetres (NIfTI scanner frame)";
+  summary["inputs"] = {{"labels", options.labels_path}, {"image", options.image_path}};
+  summary["options"] = {{"labels", e.labels},
+                        {"sigma_vox", e.smoothing_sigma_vox},
+                        {"preserve_volume", e.preserve_volume},
+                        {"largest_component", e.largest_component_only},
+                        {"fill_cavities", e.fill_cavities},
+                        {"decimate_ratio", e.decimate_ratio},
+                        {"remesh_edge_mm", e.remesh_edge_mm},
+                        {"convention", to_string(options.convention)},
+                        {"formats", options.formats}};
+  summary["warnings"] = options.warnings;
+  summary["surfaces"] = table.json(rows);
+  files.push_back("summary.json");
+  summary["files"] = files;
+  if (options.provenance) summary["provenance"] = provenance_json(options.provenance());
+  write_json((fs::path(dir) / "summary.json").string(), summary);
   return files;
 }
 
@@ -186,6 +208,7 @@ std::vector<std::string> write_map_report(const std::string& dir, const MapSurfa
   summary["texture"] = tt.json(texture);
   files.push_back("summary.json");
   summary["files"] = files;
+  if (options.provenance) summary["provenance"] = provenance_json(options.provenance());
   write_json((fs::path(dir) / "summary.json").string(), summary);
   return files;
 }

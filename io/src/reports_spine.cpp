@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 
+#include "internal/provenance_json.h"
 #include "internal/report_table.h"
 #include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/labels.h"
@@ -450,6 +451,7 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
   st.csv(srows).write((out / "subjects.csv").string());
   for (const char* f : {"vertebrae.csv", "regions.csv", "subjects.csv", "summary.json"}) files.push_back(f);
   summary["files"] = files;
+  if (o.provenance) summary["provenance"] = provenance_json(o.provenance());
   write_json((out / "summary.json").string(), summary);
   return files;
 }

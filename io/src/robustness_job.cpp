@@ -9,6 +9,7 @@
 #include <set>
 #include <tuple>
 
+#include "internal/provenance_json.h"
 #include "internal/report_table.h"
 #include "osteomap/algorithms/label_checks.h"
 #include "osteomap/algorithms/phantom.h"
@@ -375,6 +376,12 @@ ojson options_json(const RobustnessOptions& o) {
 }  // namespace
 
 RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
+  RunRecorder rec("robustness", job.invocation);  // summary.json's provenance (jobs.h)
+  for (const auto& [k, v] : std::vector<std::pair<std::string, std::string>>{
+           {"image_path", job.image_path}, {"labels_path", job.labels_path}, {"dataset", job.dataset},
+           {"phantom_spine", job.phantom_spine ? "true" : "false"}, {"out_dir", job.out_dir}})
+    rec.job_field(k, v);
+  rec.stage(job.phantom_spine ? "phantom" : "read");
   RobustnessJobResult out;
   ImageVolume image;
   LabelVolume labels;
@@ -437,7 +444,10 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
   if (job.progress)
     job.progress("robustness " + out.dataset + ": " + labels.grid.dims_string() + " voxels, " +
                  std::to_string(o.sweeps.size()) + " noise models");
+  rec.hash_inputs({{"image", job.image_path}, {"labels", job.labels_path}});
+  rec.stage("benchmark");
   out.result = run_robustness(image, labels, o);
+  rec.stage("write");
   if (!detect_warning.empty()) out.result.warnings.insert(out.result.warnings.begin(), detect_warning);
 
   OutputFolder folder(job.out_dir, inputs);
@@ -484,6 +494,7 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
   for (const SummaryRow& r : summary) s["summary"].push_back(st.json(r));
   files.push_back("summary.json");
   s["files"] = files;
+  s["provenance"] = provenance_json(out.provenance = rec.snapshot());
   write_json((fs::path(dir) / "summary.json").string(), s);
   folder.commit();
   return out;

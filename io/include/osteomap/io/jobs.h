@@ -9,6 +9,17 @@
 //! folder and moved into the output folder only when complete (output_folder.h), so a failure while writing
 //! (a full disk, a signal) leaves no partial set of outputs, and no output ever replaces an input. Errors
 //! about an option name the option field (InvalidOption::input()).
+//!
+//! Provenance. Every job's summary.json ends with a "provenance" block (provenance.h): the osteomap build, the
+//! host, the UTC start time, `invocation` (the command line and every option's value; the command line fills
+//! it, a library caller may leave it empty), the job's own fields (paths, output folder, formats, …: for a
+//! library caller, what it asked for), each input's path, size and SHA-256, the worker threads, and the wall
+//! time per stage in ms: "read", "hash_inputs", then the job's own ("surfaces", "texture" for mesh and map;
+//! "surfaces_texture_regions" for spine, "read_surfaces_texture_regions" when a data set's cases run in
+//! parallel; "surfaces_registration_texture" for followup; "benchmark" for robustness), "write" (every file
+//! before summary.json). The same record is returned in the job's result (`provenance`). It is the one part
+//! of the outputs that differs between two runs on the same inputs; everything else is byte-identical for
+//! any thread count.
 #include <functional>
 #include <map>
 #include <string>
@@ -18,6 +29,7 @@
 #include "osteomap/algorithms/followup.h"
 #include "osteomap/algorithms/map_surfaces.h"
 #include "osteomap/algorithms/spine_dataset.h"
+#include "osteomap/io/provenance.h"
 #include "osteomap/io/reports.h"
 
 namespace osteomap::io {
@@ -42,6 +54,7 @@ struct MeshJob {
   MeshReportOptions report;        //!< convention, formats
   ExtractSurfacesOptions extract;  //!< its `labels`: which labels (empty = all)
   Progress progress;
+  Invocation invocation;  //!< the command line, for summary.json's provenance (empty for a library call)
 };
 //! Label → where it touches the volume's border ("i=0", "k=max", …; followup: "baseline k=max"): a bone cut
 //! by the field of view. Its figures are written, flagged in the tables' `truncated_at` column.
@@ -53,6 +66,7 @@ struct MeshJobResult {
   TruncatedLabels truncated;       //!< the extracted labels that touch the border
   //! Labels with islands or closed cavities, requested labels absent (also in meshes.csv "warnings").
   std::vector<std::string> warnings;
+  Provenance provenance;  //!< as written in summary.json
 };
 MeshJobResult run_mesh_job(const MeshJob& job);
 
@@ -67,6 +81,7 @@ struct MapJob {
   MeshReportOptions report;
   MapSurfacesOptions options;
   Progress progress;
+  Invocation invocation;  //!< the command line, for summary.json's provenance (empty for a library call)
 };
 struct MapJobResult {
   MapSurfacesResult result;
@@ -78,6 +93,7 @@ struct MapJobResult {
   //! texture's warnings (MapTextureResult::warnings: an inverted mesh, a criterion without values, a high
   //! euclidean tie rate), each prefixed by its bone or file.
   std::vector<std::string> warnings;
+  Provenance provenance;  //!< as written in summary.json
 };
 MapJobResult run_map_job(const MapJob& job);
 
@@ -91,10 +107,12 @@ struct SpineJob {
   bool plots = true;
   SpineDatasetOptions options;        //!< with a single case, fail_fast is set: a bad input throws
   Progress progress;
+  Invocation invocation;  //!< the command line, for summary.json's provenance (empty for a library call)
 };
 struct SpineJobResult {
   SpineDatasetResult result;
   std::vector<std::string> files;
+  Provenance provenance;  //!< as written in summary.json
 };
 SpineJobResult run_spine_job(const SpineJob& job);
 
@@ -108,11 +126,13 @@ struct FollowupJob {
   std::vector<std::string> formats{"ply", "vtk"};
   FollowupOptions options;
   Progress progress;
+  Invocation invocation;  //!< the command line, for summary.json's provenance (empty for a library call)
 };
 struct FollowupJobResult {
   FollowupResult result;
   std::vector<std::string> files;
   TruncatedLabels truncated;  //!< bones that touch the border of either exam
+  Provenance provenance;      //!< as written in summary.json
 };
 FollowupJobResult run_followup_job(const FollowupJob& job);
 

@@ -7,6 +7,7 @@
 //! Units everywhere: world millimetres in the NIfTI RAS+ scanner frame, mm² and mm³, grey levels as stored in
 //! the image (HU for CT). Every file is written atomically (temporary file, then rename), so a file is
 //! either complete or absent. Paths returned are relative to the report folder.
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -16,8 +17,13 @@
 #include "osteomap/algorithms/map_surfaces.h"
 #include "osteomap/algorithms/spine_dataset.h"
 #include "osteomap/core/labels.h"
+#include "osteomap/io/provenance.h"
 
 namespace osteomap::io {
+
+//! The "provenance" block of a summary.json (provenance.h): called once, just before summary.json is written,
+//! so that the stage times include the writing of every other file. Empty: no provenance block.
+using ProvenanceSource = std::function<Provenance()>;
 
 //! Mesh file formats the writers know (by extension).
 //! \throw InvalidOption on another name ("--format '<list>': unknown mesh format 'x'").
@@ -29,10 +35,16 @@ struct MeshReportOptions {
   LabelConvention convention = LabelConvention::None;  //!< file stems and names (label_stem)
   std::vector<std::string> formats{"ply", "vtk"};      //!< mesh files per surface
   std::map<int, std::vector<std::string>> truncated;    //!< label → border contacts (column truncated_at)
+  // What write_mesh_report's summary.json says about the run (run_mesh_job sets them; map ignores them):
+  std::string labels_path, image_path;  //!< the inputs ("" when not used)
+  ExtractSurfacesOptions extract;       //!< as run
+  std::vector<std::string> warnings;    //!< islands, cavities, requested labels absent
+  ProvenanceSource provenance;
 };
 
-//! DIR/<stem>.<ext> per surface and DIR/meshes.csv (label, name, file, vertices, faces, area_mm2,
-//! volume_mm3, voxel_volume_mm3, volume_diff_pct, voxels, components, genus, iso_level).
+//! DIR/<stem>.<ext> per surface, DIR/meshes.csv (label, name, file, vertices, faces, area_mm2,
+//! volume_mm3, voxel_volume_mm3, volume_diff_pct, voxels, components, genus, iso_level) and DIR/summary.json
+//! (inputs, options, the meshes.csv rows, warnings, files, provenance).
 std::vector<std::string> write_mesh_report(const std::string& dir, const std::vector<LabelSurface>& surfaces,
                                            const MeshReportOptions& options = {});
 
@@ -51,6 +63,7 @@ struct MapReportOptions {
   MapReportInputs inputs;
   MapSurfacesOptions options;  //!< as run (for summary.json)
   std::vector<std::string> warnings;  //!< summary.json "warnings" (e.g. an untagged mesh that fits as LPS)
+  ProvenanceSource provenance;
 };
 
 //! DIR/<stem>.<ext> per bone (every per-vertex property of map_texture), DIR/texture.csv (one row per bone
@@ -73,6 +86,7 @@ struct SpineReportOptions {
   std::vector<std::string> formats{"ply", "vtk"};
   bool plots = true;                           //!< SVG density and (T, HU) plots
   SpineDatasetOptions options;                 //!< as run
+  ProvenanceSource provenance;
 };
 
 //! DIR/vertebrae.csv, regions.csv, subjects.csv, summary.json, <subdir>/meshes/<name>.<ext>,
@@ -89,6 +103,7 @@ struct FollowupReportOptions {
   std::vector<std::string> formats{"ply", "vtk"};
   FollowupOptions options;  //!< as run
   std::map<int, std::vector<std::string>> truncated;  //!< label → border contacts (column truncated_at)
+  ProvenanceSource provenance;
 };
 
 //! DIR/bones.csv, DIR/sites.csv, DIR/summary.json, DIR/meshes/<bone>.<ext> (the follow-up surfaces with every

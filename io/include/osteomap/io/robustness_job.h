@@ -10,7 +10,7 @@
 //!   metrics (dice, hausdorff_mm, dhu_median, dhu_p95, bias_mean, and on the spine |ΔT_k|, slips,
 //!   region_agreement), bones lost — the table of bench/README;
 //! - `summary.json`: every parameter and seed, the inputs, every run with its notes, the warnings, the
-//!   summary rows, the files;
+//!   summary rows, the files, the provenance (jobs.h);
 //! - `meshes/<run>_<bone>.<ext>`: the clean surfaces and the kept noisy ones (v:hu_<c>, v:hu_delta_<c>,
 //!   v:match_dist_mm, and the spine's v:region, v:dist_centroid_mm);
 //! - `plots/`: per model, |ΔHU| p95 and signed bias against the level (one line per criterion), the ΔHU
@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "osteomap/algorithms/robustness.h"
+#include "osteomap/io/provenance.h"
 
 namespace osteomap::io {
 
@@ -39,12 +40,14 @@ struct RobustnessJob {
   bool plots = true;
   RobustnessOptions options;
   std::function<void(const std::string&)> progress;
+  Invocation invocation;  //!< the command line, for summary.json's provenance (jobs.h; empty for a library call)
 };
 
 struct RobustnessJobResult {
   RobustnessResult result;
   std::string dataset;
   std::vector<std::string> files;  //!< relative to out_dir
+  Provenance provenance;           //!< summary.json's "provenance" block (jobs.h)
 };
 
 //! Reads and checks the inputs (the mask a label map; a spine convention that fits; the image on its grid),
