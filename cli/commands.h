@@ -10,8 +10,8 @@ namespace osteomap::cli {
 
 //! Options shared by every subcommand.
 struct Global {
-  int threads = 0;     //!< 0 = all hardware threads
-  bool quiet = false;  //!< no progress on stderr
+  int threads = 0;                //!< 0 = all hardware threads
+  bool quiet = false;             //!< no progress on stderr
   std::vector<std::string> argv;  //!< the command line as given (for summary.json's provenance)
 };
 Global& global();

@@ -67,11 +67,13 @@ int main(int argc, char** argv) {
                "  osteomap mesh --labels mask.nii.gz --only 20,21 --out meshes\n"
                "  osteomap spine --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out spine\n",
                "osteomap"};
-  app.set_version_flag("--version", std::string("osteomap ") + OSTEOMAP_VERSION + " (" +
-                                        (io::build_info().git_describe.empty() ? std::string("not a git build")
-                                                                               : io::build_info().git_describe) +
-                                        ", " + io::build_info().compiler + ", " + io::build_info().build_type + ")");
-  app.add_option("--threads", cli::global().threads, "Worker threads (0 = all cores); results do not depend on it")
+  app.set_version_flag("--version",
+                       std::string("osteomap ") + OSTEOMAP_VERSION + " (" +
+                           (io::build_info().git_describe.empty() ? std::string("not a git build")
+                                                                  : io::build_info().git_describe) +
+                           ", " + io::build_info().compiler + ", " + io::build_info().build_type + ")");
+  app.add_option("--threads", cli::global().threads,
+                 "Worker threads (0 = all cores); results do not depend on it")
       ->check(CLI::Range(0, 1 << 20));  // not NonNegativeNumber, whose message prints DBL_MAX in full
   app.add_flag("--quiet", cli::global().quiet, "No progress messages on stderr");
   app.require_subcommand(1);

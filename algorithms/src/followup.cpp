@@ -551,6 +551,7 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     b.followup = sf_.surfaces[i].mesh;
     b.baseline_surface = sb_.surfaces[i].stats;
     b.followup_surface = sf_.surfaces[i].stats;
+    if (o.on_bone) o.on_bone(b.label, i + 1, common.size());
     try {
       analyse_bone(b, baseline_image, baseline_labels, followup_image, followup_labels, o, reg, scale, offset);
     } catch (const Error& e) {

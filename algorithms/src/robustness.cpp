@@ -6,6 +6,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -600,6 +601,7 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
   // Noisy runs, in parallel; each writes only its own slots.
   std::vector<std::vector<RobustnessRow>> rows(plans.size());
   result.runs.resize(plans.size());
+  std::atomic<std::size_t> runs_done{0};
   internal::for_each_index(
       plans.size(), o.parallel,
       [&](std::size_t i) {
@@ -647,6 +649,10 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
             run.bones.push_back(std::move(rb));
           }
         }
+        if (o.progress)
+          o.progress("run " + std::to_string(++runs_done) + "/" + std::to_string(plans.size()) + " done: " +
+                     run.model + " " + internal::format_number(run.level, "%g") + " seed " +
+                     std::to_string(run.seed) + " " + to_string(run.inside));
       },
       1);
   for (auto& r : rows)

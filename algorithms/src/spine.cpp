@@ -183,7 +183,12 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
   // auto inside test need not look for self-intersections.
   MapTextureOptions map_options = options.map;
   map_options.inside.check_self_intersections = false;
+  std::size_t index = 0;
   for (LabelSurface& s : surfaces.surfaces) {
+    if (options.progress)
+      options.progress(label_stem(s.label, options.convention) + " (" + std::to_string(++index) + "/" +
+                       std::to_string(surfaces.surfaces.size()) + ", " + std::to_string(s.stats.vertices) +
+                       " vertices)");
     VertebraAnalysis v;
     v.label = s.label;
     v.name = label_stem(s.label, options.convention);

@@ -19,6 +19,8 @@ void analyse_case(const SpineCase& c, const SpineDatasetOptions& o, SpineCaseRes
   if (o.on_case_loaded) o.on_case_loaded(c, data);
   SpineOptions opt = o.spine;
   opt.centroids_mm = data.centroids_mm;
+  if (o.spine.progress)  // each line names its subject
+    opt.progress = [&c, &o](const std::string& line) { o.spine.progress(c.subject + " " + line); };
   try {
     r.analysis = analyse_spine(data.image, data.labels, opt);
   } catch (const InvalidInput& e) {

@@ -1,9 +1,11 @@
 // The commands' jobs: files → checks → library → report.
 #include "osteomap/io/jobs.h"
 
+#include <atomic>
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <memory>
 
 #include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
@@ -57,7 +59,8 @@ ProvenanceSource provenance_into(const RunRecorder& rec, Provenance& out) {
 
 ImageVolume read_image_normalised(const std::string& path, const std::string& how) {
   if (how != "none" && how != "minmax" && how != "percentile")
-    throw InvalidOption("unknown normalisation '" + how + "' (one of none, minmax or percentile)", "normalize");
+    throw InvalidOption("unknown normalisation '" + how + "' (one of none, minmax or percentile)",
+                        "normalize");
   ImageVolume img = read_image(path);
   if (how == "none") return img;
   NormalizeOptions no;
@@ -102,7 +105,8 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
   }
   rec.hash_inputs({{"labels", job.labels_path}, {"image", job.image_path}});
   MeshJobResult out;
-  say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
+  say(job.progress,
+      "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
   rec.stage("surfaces");
   try {
     out.surfaces = extract_surfaces(labels, job.extract);
@@ -178,17 +182,19 @@ MapJobResult run_map_job(const MapJob& job) {
       const MirrorCheck mc = check_lps_mirror(*m.mesh, image.grid);
       if (mc.mirror_fits_better()) {
         char b[256];
-        std::snprintf(b, sizeof b,
-                      "%s: no SPACE tag, %.0f %% of the vertices lie inside the image as RAS but %.0f %% with x "
-                      "and y negated: the file was probably written in LPS (3D Slicer's default); add a "
-                      "'SPACE=LPS' tag or convert it",
-                      job.mesh_path.c_str(), 100.0 * mc.inside_fraction, 100.0 * mc.mirrored_inside_fraction);
+        std::snprintf(
+            b, sizeof b,
+            "%s: no SPACE tag, %.0f %% of the vertices lie inside the image as RAS but %.0f %% with x "
+            "and y negated: the file was probably written in LPS (3D Slicer's default); add a "
+            "'SPACE=LPS' tag or convert it",
+            job.mesh_path.c_str(), 100.0 * mc.inside_fraction, 100.0 * mc.mirrored_inside_fraction);
         out.warnings.push_back(b);
         lps_hint = b;
       }
     }
     out.mesh_stem = fs::path(job.mesh_path).stem().string();
-    say(job.progress, "mapping " + out.mesh_stem + " (" + std::to_string(m.mesh->number_of_vertices()) + " vertices)");
+    say(job.progress,
+        "mapping " + out.mesh_stem + " (" + std::to_string(m.mesh->number_of_vertices()) + " vertices)");
     try {
       m.texture = map_texture(*m.mesh, image, job.options.map);
     } catch (const InvalidInput& e) {
@@ -216,7 +222,8 @@ MapJobResult run_map_job(const MapJob& job) {
       mapping = true;
       say(job.progress, line);
     };
-    say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
+    say(job.progress,
+        "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
     rec.stage("surfaces");
     out.result = map_label_surfaces(image, labels, o);
     out.warnings = out.result.warnings;
@@ -250,9 +257,16 @@ SpineJobResult run_spine_job(const SpineJob& job) {
   const bool one_case = job.cases.size() == 1;
   rec.stage(one_case ? "read" : "read_surfaces_texture_regions");
   o.on_case_loaded = [&job, &rec, one_case](const SpineCase& c, const SpineCaseData& d) {
-    if (one_case) rec.stage("surfaces_texture_regions");
+    if (one_case) rec.stage("surfaces");
     say(job.progress, "spine " + c.subject + ": " + d.labels.grid.dims_string() + " voxels, " +
                           std::to_string(d.centroids_mm.size()) + " centroids from file");
+  };
+  // One line per vertebra (from the worker thread of its case); with one case, the first one ends the
+  // "surfaces" stage (analyse_spine announces each vertebra once every surface is extracted).
+  auto vertebrae_begun = std::make_shared<std::atomic<bool>>(false);
+  o.spine.progress = [&job, &rec, one_case, vertebrae_begun](const std::string& line) {
+    if (one_case && !vertebrae_begun->exchange(true)) rec.stage("texture_regions");
+    say(job.progress, "spine " + line);
   };
   std::vector<SpineCase> cases;
   for (const auto& f : job.cases) cases.push_back(spine_case(f, o.spine.convention, job.assume_direction));
@@ -268,7 +282,8 @@ SpineJobResult run_spine_job(const SpineJob& job) {
   for (const auto& c : job.cases) {
     inputs.insert(inputs.end(), {c.image, c.labels, c.centroids});
     const std::string who = job.cases.size() == 1 ? "" : c.subject + " ";
-    roles.insert(roles.end(), {{who + "image", c.image}, {who + "labels", c.labels}, {who + "centroids", c.centroids}});
+    roles.insert(roles.end(),
+                 {{who + "image", c.image}, {who + "labels", c.labels}, {who + "centroids", c.centroids}});
   }
   rec.hash_inputs(roles);
   rec.stage("write");
@@ -301,11 +316,20 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
                    {"baseline_labels", job.baseline_labels},
                    {"followup_image", job.followup_image},
                    {"followup_labels", job.followup_labels}});
-  say(job.progress, "follow-up: " + bl.grid.dims_string() + " baseline and " + fl.grid.dims_string() + " follow-up voxels");
+  say(job.progress,
+      "follow-up: " + bl.grid.dims_string() + " baseline and " + fl.grid.dims_string() + " follow-up voxels");
   FollowupJobResult out;
-  rec.stage("surfaces_registration_texture");
+  rec.stage("surfaces");
+  FollowupOptions fo = job.options;
+  // One line per bone; the first one ends the "surfaces" stage (analyse_followup announces each bone once
+  // every surface of both exams is extracted).
+  fo.on_bone = [&](int label, std::size_t i, std::size_t n) {
+    if (i == 1) rec.stage("registration_texture");
+    say(job.progress, "follow-up " + label_stem(label, job.convention) + " (" + std::to_string(i) + "/" +
+                          std::to_string(n) + ")");
+  };
   try {
-    out.result = analyse_followup(bi, bl, fi, fl, job.options);
+    out.result = analyse_followup(bi, bl, fi, fl, fo);
   } catch (const Error& e) {
     reraise_with_files(e, {{"baseline_image", job.baseline_image},
                            {"baseline_labels", job.baseline_labels},
@@ -331,7 +355,8 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
   }
   rec.stage("write");
   ro.provenance = provenance_into(rec, out.provenance);
-  OutputFolder folder(job.out_dir, {job.baseline_image, job.baseline_labels, job.followup_image, job.followup_labels});
+  OutputFolder folder(job.out_dir,
+                      {job.baseline_image, job.baseline_labels, job.followup_image, job.followup_labels});
   out.files = write_followup_report(folder.path(), out.result, ro);
   folder.commit();
   return out;

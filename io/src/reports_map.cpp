@@ -21,7 +21,8 @@ std::vector<std::string> parse_mesh_formats(const std::string& list) {
     const auto end = std::min(list.find(',', start), list.size());
     const std::string f = list.substr(start, end - start);
     if (f != "ply" && f != "vtk" && f != "off" && f != "obj")
-      throw InvalidOption("'" + list + "': unknown mesh format '" + f + "' (expected ply, vtk, off or obj)", "formats");
+      throw InvalidOption("'" + list + "': unknown mesh format '" + f + "' (expected ply, vtk, off or obj)",
+                          "formats");
     out.push_back(f);
     start = end + 1;
   }
@@ -186,8 +187,10 @@ std::vector<std::string> write_map_report(const std::string& dir, const MapSurfa
 
   const MapTextureOptions& mo = options.options.map;
   ojson summary = ojson::object();
-  summary["units"] = "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
-  summary["inputs"] = {{"image", options.inputs.image}, {"labels", options.inputs.labels}, {"mesh", options.inputs.mesh}};
+  summary["units"] =
+      "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
+  summary["inputs"] = {
+      {"image", options.inputs.image}, {"labels", options.inputs.labels}, {"mesh", options.inputs.mesh}};
   summary["warnings"] = options.warnings;
   ojson criteria = ojson::array();
   for (MapCriterion c : mo.criteria) criteria.push_back(to_string(c));

@@ -378,8 +378,11 @@ ojson options_json(const RobustnessOptions& o) {
 RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
   RunRecorder rec("robustness", job.invocation);  // summary.json's provenance (jobs.h)
   for (const auto& [k, v] : std::vector<std::pair<std::string, std::string>>{
-           {"image_path", job.image_path}, {"labels_path", job.labels_path}, {"dataset", job.dataset},
-           {"phantom_spine", job.phantom_spine ? "true" : "false"}, {"out_dir", job.out_dir}})
+           {"image_path", job.image_path},
+           {"labels_path", job.labels_path},
+           {"dataset", job.dataset},
+           {"phantom_spine", job.phantom_spine ? "true" : "false"},
+           {"out_dir", job.out_dir}})
     rec.job_field(k, v);
   rec.stage(job.phantom_spine ? "phantom" : "read");
   RobustnessJobResult out;
@@ -446,6 +449,7 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
                  std::to_string(o.sweeps.size()) + " noise models");
   rec.hash_inputs({{"image", job.image_path}, {"labels", job.labels_path}});
   rec.stage("benchmark");
+  if (job.progress) o.progress = [&job](const std::string& line) { job.progress("robustness " + line); };
   out.result = run_robustness(image, labels, o);
   rec.stage("write");
   if (!detect_warning.empty()) out.result.warnings.insert(out.result.warnings.begin(), detect_warning);

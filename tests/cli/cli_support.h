@@ -30,7 +30,9 @@ inline void write_text(const std::filesystem::path& p, const std::string& bytes)
 }
 
 //! A path in double quotes, for a shell command line.
-inline std::string q(const std::string& path) { return "\"" + path + "\""; }
+inline std::string q(const std::string& path) {
+  return "\"" + path + "\"";
+}
 
 struct Run {
   int rc = -1;
@@ -40,7 +42,8 @@ struct Run {
 //! Runs osteomap with the given arguments; stdout and stderr captured separately.
 inline Run run(const TempDir& d, const std::string& args) {
   static int n = 0;
-  const std::string o = d.str("run" + std::to_string(n) + ".out"), e = d.str("run" + std::to_string(n) + ".err");
+  const std::string o = d.str("run" + std::to_string(n) + ".out"),
+                    e = d.str("run" + std::to_string(n) + ".err");
   ++n;
   const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" " + args + " >" + q(o) + " 2>" + q(e);
   const int status = std::system(cmd.c_str());
@@ -51,6 +54,22 @@ inline Run run(const TempDir& d, const std::string& args) {
   std::filesystem::remove(o);
   std::filesystem::remove(e);
   return r;
+}
+
+//! A summary.json's bytes up to its "provenance" block, the last key (provenance.h): the one part that
+//! differs between two runs (times, threads, the command line). Everything before it must be byte-identical
+//! for any thread count; a file without the block fails the test.
+inline std::string summary_without_provenance(const std::filesystem::path& p) {
+  const std::string text = read_text(p);
+  const std::size_t at = text.rfind(",\n  \"provenance\": {");
+  REQUIRE(at != std::string::npos);
+  REQUIRE(text.find("\n  \"", at + 4) == std::string::npos);  // nothing after it at the top level
+  return text.substr(0, at);
+}
+
+//! A file's bytes, summary.json without its provenance block (summary_without_provenance).
+inline std::string comparable_bytes(const std::filesystem::path& p) {
+  return p.filename() == "summary.json" ? summary_without_provenance(p) : read_text(p);
 }
 
 //! Names of the entries of a folder.
@@ -107,8 +126,8 @@ inline Csv read_csv(const std::filesystem::path& p) {
   return csv;
 }
 
-//! The vertex property names of a PLY file (its header's `property` lines of the vertex element, without x, y,
-//! z), in file order: what a user's tool sees on our meshes.
+//! The vertex property names of a PLY file (its header's `property` lines of the vertex element, without x,
+//! y, z), in file order: what a user's tool sees on our meshes.
 inline std::vector<std::string> ply_vertex_properties(const std::filesystem::path& p) {
   std::ifstream f(p, std::ios::binary);
   std::vector<std::string> out;

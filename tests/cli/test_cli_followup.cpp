@@ -143,7 +143,7 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
               .rc == 0);
   for (const char* f : {"bones.csv", "sites.csv", "summary.json", "meshes/capitate.ply"}) {
     INFO(f);
-    CHECK(read_text(out1 / f) == read_text(out / f));
+    CHECK(comparable_bytes(out1 / f) == comparable_bytes(out / f));  // summary.json: but its provenance
   }
 }
 

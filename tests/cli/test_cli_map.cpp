@@ -346,9 +346,9 @@ TEST_CASE("cli map: --image --labels writes meshes with the texture and texture.
     REQUIRE(files.size() == 7);
     for (const auto& f : files) {
       INFO(f);
-      const std::string b1 = read_text(o1 / f);
+      const std::string b1 = comparable_bytes(o1 / f);  // summary.json: all but the provenance block
       CHECK(!b1.empty());
-      CHECK(b1 == read_text(o2 / f));
+      CHECK(b1 == comparable_bytes(o2 / f));
     }
   }
 }
@@ -440,7 +440,7 @@ TEST_CASE("cli map: --mesh D/bone.ply --out D is refused and writes nothing (reg
   CHECK_THAT(r.err, Contains("would replace the input"));
   CHECK(read_text(bone) == before);
   CHECK_FALSE(fs::exists(meshes / "texture.csv"));
-  CHECK(listing(meshes) == std::set<std::string>{"label_20.ply", "meshes.csv"});
+  CHECK(listing(meshes) == std::set<std::string>{"label_20.ply", "meshes.csv", "summary.json"});
 }
 
 TEST_CASE("cli map: an untagged mesh that fits the image only as LPS is flagged (issue 12)", "[cli][map]") {

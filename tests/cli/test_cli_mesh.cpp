@@ -15,6 +15,8 @@
 #include "osteomap/core/mesh.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/nifti.h"
+#include <nlohmann/json.hpp>
+
 #include "cli_support.h"
 
 using namespace osteomap;
@@ -104,7 +106,7 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
   CHECK_THAT(r.out, Contains("L1:"));
   CHECK_THAT(r.out, Contains("L3:"));
   // Exactly these files: no temporary file is left behind.
-  CHECK(listing(out) == std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv"});
+  CHECK(listing(out) == std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv", "summary.json"});
 
   CHECK(ply_vertex_properties(out / "L1.ply").empty());  // geometry only (issue 11)
   const Csv csv = read_csv(out / "meshes.csv");
@@ -154,7 +156,8 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
     const Run r2 = run(d, "--quiet mesh --labels " + q(mask) + " --out " + q(out2.string()));
     REQUIRE(r2.rc == 0);
     CHECK(listing(out2) ==
-          std::set<std::string>{"label_20.ply", "label_20.vtk", "label_22.ply", "label_22.vtk", "meshes.csv"});
+          std::set<std::string>{"label_20.ply", "label_20.vtk", "label_22.ply", "label_22.vtk", "meshes.csv",
+                                "summary.json"});
     const Csv c2 = read_csv(out2 / "meshes.csv");
     REQUIRE(c2.rows.size() == 2);
     CHECK(c2.rows[0].at("name").empty());
@@ -167,7 +170,7 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
     const fs::path out2 = d.path() / "only";
     const Run r2 = run(d, "--quiet mesh --labels " + q(mask) + " --only 22 --convention verse --out " + q(out2.string()));
     REQUIRE(r2.rc == 0);
-    CHECK(listing(out2) == std::set<std::string>{"L3.ply", "L3.vtk", "meshes.csv"});
+    CHECK(listing(out2) == std::set<std::string>{"L3.ply", "L3.vtk", "meshes.csv", "summary.json"});
     const Csv c2 = read_csv(out2 / "meshes.csv");
     REQUIRE(c2.rows.size() == 1);
     CHECK(c2.rows[0].at("label") == "22");
@@ -178,12 +181,12 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
     const fs::path out2 = d.path() / "ply";
     REQUIRE(run(d, "--quiet mesh --labels " + q(mask) + " --format ply --convention verse --out " + q(out2.string()))
                 .rc == 0);
-    CHECK(listing(out2) == std::set<std::string>{"L1.ply", "L3.ply", "meshes.csv"});
+    CHECK(listing(out2) == std::set<std::string>{"L1.ply", "L3.ply", "meshes.csv", "summary.json"});
     CHECK(read_csv(out2 / "meshes.csv").rows.at(0).at("file") == "L1.ply");
     const fs::path out3 = d.path() / "vtk";
     REQUIRE(run(d, "--quiet mesh --labels " + q(mask) + " --format vtk --convention verse --out " + q(out3.string()))
                 .rc == 0);
-    CHECK(listing(out3) == std::set<std::string>{"L1.vtk", "L3.vtk", "meshes.csv"});
+    CHECK(listing(out3) == std::set<std::string>{"L1.vtk", "L3.vtk", "meshes.csv", "summary.json"});
   }
   SECTION("--threads 1 and --threads 2 give byte-identical files") {
     const fs::path o1 = d.path() / "t1", o2 = d.path() / "t2";
@@ -193,12 +196,12 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
             0);
     const auto files = listing(o1);
     REQUIRE(files == listing(o2));
-    REQUIRE(files.size() == 5);
+    REQUIRE(files.size() == 6);
     for (const auto& f : files) {
       INFO(f);
-      const std::string b1 = read_text(o1 / f);
+      const std::string b1 = comparable_bytes(o1 / f);  // summary.json: all but the provenance block
       CHECK(!b1.empty());
-      CHECK(b1 == read_text(o2 / f));
+      CHECK(b1 == comparable_bytes(o2 / f));
     }
     CHECK(read_text(o1 / "L1.ply") == read_text(out / "L1.ply"));  // and the default thread count too
   }
@@ -212,7 +215,7 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
     REQUIRE(r2.rc == 0);
     CHECK_THAT(r2.err, Contains("osteomap: extracting surfaces from " + mask));
     CHECK_THAT(r2.out, Contains("label_20:"));
-    CHECK(listing(out2).size() == 5);
+    CHECK(listing(out2).size() == 6);
   }
 }
 
@@ -309,6 +312,15 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
   }
   CHECK(fs::is_regular_file(out / "spine" / "vertebrae.csv"));
   CHECK(fs::is_regular_file(out / "spine" / "summary.json"));
+  // Every sub-run's summary.json names the demo's command line and its own inputs (provenance.h).
+  for (const char* sub : {"meshes", "texture", "spine", "robustness", "followup"}) {
+    INFO(sub);
+    const auto p = nlohmann::json::parse(read_text(out / sub / "summary.json"))["provenance"];
+    CHECK(p["argv"] == std::vector<std::string>{OSTEOMAP_EXE, "--quiet", "demo", "--out", out.string()});
+    CHECK(p["options"]["--seed"] == "1");
+    CHECK_FALSE(p["inputs"].empty());
+    for (const auto& in : p["inputs"]) CHECK(in["sha256"].get<std::string>().size() == 64);
+  }
   CHECK(fs::is_regular_file(out / "spine" / "plots" / "th_internal.svg"));
   for (const auto& [name, row] : rows) {
     INFO(row);

@@ -103,7 +103,7 @@ TEST_CASE("cli: osteomap spine on the phantom with its centroid file", "[cli][sp
   REQUIRE(r1.rc == 0);
   for (const char* f : {"vertebrae.csv", "regions.csv", "summary.json", "meshes/L3.ply", "plots/density_L3.svg"}) {
     INFO(f);
-    CHECK(read_text(out1 / f) == read_text(out / f));
+    CHECK(comparable_bytes(out1 / f) == comparable_bytes(out / f));  // summary.json: but its provenance
   }
 }
 

@@ -56,6 +56,7 @@
 //!    baseline bone volume, in RAMRIS erosion steps of 10 % (0: none; 1: up to 10 %; … 10: over 90 %).
 //! Results do not depend on the number of threads.
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -161,6 +162,9 @@ struct FollowupOptions {
   double site_epsilon = 1.0;             //!< the ε whose score finds sites when site_score == Epsilon
   double site_threshold = 0.1;           //!< Product, Epsilon: a site vertex's score
   double min_site_area_mm2 = 1.0;
+  //! Called before each bone is analysed, once every surface of both exams is extracted: its label, its
+  //! 1-based index and the number of bones; may be empty. Called from the calling thread.
+  std::function<void(int label, std::size_t index, std::size_t count)> on_bone;
 };
 
 struct ErosionSite {

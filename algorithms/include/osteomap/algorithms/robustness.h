@@ -39,6 +39,7 @@
 //! The clean run's own figures are rows of model "clean" (metrics `mean` per criterion, `t1_mm`… ,
 //! `trabecular_mean`, `vertices`, `components`).
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -91,6 +92,9 @@ struct RobustnessOptions {
       KeepMeshes::Strongest;   //!< Strongest: the largest |level| of each model, first seed
   bool keep_densities = true;  //!< spine: keep the density curves of the runs whose meshes are kept
   bool parallel = true;
+  //! Called with one line as each noisy run ends ("run 3/12 done: dilate6 1 seed 2 exact"); may be empty.
+  //! Called from worker threads, in no fixed order: must be thread-safe.
+  std::function<void(const std::string&)> progress;
 };
 
 //! One value of the long-format table.

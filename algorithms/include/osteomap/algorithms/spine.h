@@ -38,6 +38,9 @@
 #include <string>
 #include <vector>
 
+#include <functional>
+#include <string>
+
 #include "osteomap/algorithms/body_centroid.h"
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/algorithms/map_texture.h"
@@ -86,6 +89,9 @@ struct SpineOptions {
   //! T_k is flagged when the paper rule with the bandwidth × (1 ± this) takes T_k from another falling-flank
   //! inflection (the one nearest to T_k is not its k-th); 0 = no check. Two more density evaluations.
   double bandwidth_check = 0.1;
+  //! Called with one line before each vertebra is analysed, once every surface is extracted
+  //! ("L3 (2/5, 12034 vertices)"); may be empty. Called from the thread that runs the analysis.
+  std::function<void(const std::string&)> progress;
 };
 
 //! How a vertebra's analysis ended.

@@ -10,16 +10,20 @@
 //! (a full disk, a signal) leaves no partial set of outputs, and no output ever replaces an input. Errors
 //! about an option name the option field (InvalidOption::input()).
 //!
-//! Provenance. Every job's summary.json ends with a "provenance" block (provenance.h): the osteomap build, the
-//! host, the UTC start time, `invocation` (the command line and every option's value; the command line fills
-//! it, a library caller may leave it empty), the job's own fields (paths, output folder, formats, …: for a
-//! library caller, what it asked for), each input's path, size and SHA-256, the worker threads, and the wall
-//! time per stage in ms: "read", "hash_inputs", then the job's own ("surfaces", "texture" for mesh and map;
-//! "surfaces_texture_regions" for spine, "read_surfaces_texture_regions" when a data set's cases run in
-//! parallel; "surfaces_registration_texture" for followup; "benchmark" for robustness), "write" (every file
-//! before summary.json). The same record is returned in the job's result (`provenance`). It is the one part
-//! of the outputs that differs between two runs on the same inputs; everything else is byte-identical for
-//! any thread count.
+//! Provenance. Every job's summary.json ends with a "provenance" block (provenance.h): the osteomap build,
+//! the host, the UTC start time, `invocation` (the command line and every option's value; the command line
+//! fills it, a library caller may leave it empty), the job's own fields (paths, output folder, formats, …:
+//! for a library caller, what it asked for), each input's path, size and SHA-256, the worker threads, and the
+//! wall time per stage in ms: "read", "hash_inputs", then the job's own ("surfaces", "texture" for mesh and
+//! map; "surfaces", "texture_regions" for spine, "read_surfaces_texture_regions" when a data set's cases run
+//! in parallel; "surfaces", "registration_texture" for followup; "benchmark" for robustness), "write" (every
+//! file before summary.json).
+//!
+//! Progress. `progress` receives one line per step and per bone: per bone mapped (map), per vertebra of each
+//! subject (spine, from the worker thread of its case), per bone (followup), per noisy run ended
+//! (robustness, from worker threads). A printer must therefore be thread-safe. The same record is returned in
+//! the job's result (`provenance`). It is the one part of the outputs that differs between two runs on the
+//! same inputs; everything else is byte-identical for any thread count.
 #include <functional>
 #include <map>
 #include <string>
@@ -49,7 +53,7 @@ LabelVolume read_label_mask(const std::string& path);
 
 struct MeshJob {
   std::string labels_path;
-  std::string image_path;          //!< optional: checked to share the mask's grid
+  std::string image_path;  //!< optional: checked to share the mask's grid
   std::string out_dir;
   MeshReportOptions report;        //!< convention, formats
   ExtractSurfacesOptions extract;  //!< its `labels`: which labels (empty = all)
@@ -105,7 +109,7 @@ struct SpineJob {
   std::string out_dir;
   std::vector<std::string> formats{"ply", "vtk"};
   bool plots = true;
-  SpineDatasetOptions options;        //!< with a single case, fail_fast is set: a bad input throws
+  SpineDatasetOptions options;  //!< with a single case, fail_fast is set: a bad input throws
   Progress progress;
   Invocation invocation;  //!< the command line, for summary.json's provenance (empty for a library call)
 };

@@ -34,7 +34,7 @@ std::vector<std::string> parse_mesh_formats(const std::string& comma_list);
 struct MeshReportOptions {
   LabelConvention convention = LabelConvention::None;  //!< file stems and names (label_stem)
   std::vector<std::string> formats{"ply", "vtk"};      //!< mesh files per surface
-  std::map<int, std::vector<std::string>> truncated;    //!< label → border contacts (column truncated_at)
+  std::map<int, std::vector<std::string>> truncated;   //!< label → border contacts (column truncated_at)
   // What write_mesh_report's summary.json says about the run (run_mesh_job sets them; map ignores them):
   std::string labels_path, image_path;  //!< the inputs ("" when not used)
   ExtractSurfacesOptions extract;       //!< as run
@@ -61,7 +61,7 @@ struct MapReportOptions {
   //! The stem of the one mesh of `map --mesh` (its surfaces then have label 0 and no meshes.csv row).
   std::string mesh_stem;
   MapReportInputs inputs;
-  MapSurfacesOptions options;  //!< as run (for summary.json)
+  MapSurfacesOptions options;         //!< as run (for summary.json)
   std::vector<std::string> warnings;  //!< summary.json "warnings" (e.g. an untagged mesh that fits as LPS)
   ProvenanceSource provenance;
 };
@@ -82,10 +82,10 @@ struct SpineCaseFiles {
 };
 
 struct SpineReportOptions {
-  std::vector<SpineCaseFiles> cases;          //!< one per case, in the result's order
+  std::vector<SpineCaseFiles> cases;  //!< one per case, in the result's order
   std::vector<std::string> formats{"ply", "vtk"};
-  bool plots = true;                           //!< SVG density and (T, HU) plots
-  SpineDatasetOptions options;                 //!< as run
+  bool plots = true;            //!< SVG density and (T, HU) plots
+  SpineDatasetOptions options;  //!< as run
   ProvenanceSource provenance;
 };
 
@@ -101,7 +101,7 @@ struct FollowupReportOptions {
   std::string normalize = "none";
   LabelConvention convention = LabelConvention::None;
   std::vector<std::string> formats{"ply", "vtk"};
-  FollowupOptions options;  //!< as run
+  FollowupOptions options;                            //!< as run
   std::map<int, std::vector<std::string>> truncated;  //!< label → border contacts (column truncated_at)
   ProvenanceSource provenance;
 };

@@ -40,7 +40,8 @@ struct RobustnessJob {
   bool plots = true;
   RobustnessOptions options;
   std::function<void(const std::string&)> progress;
-  Invocation invocation;  //!< the command line, for summary.json's provenance (jobs.h; empty for a library call)
+  Invocation
+      invocation;  //!< the command line, for summary.json's provenance (jobs.h; empty for a library call)
 };
 
 struct RobustnessJobResult {

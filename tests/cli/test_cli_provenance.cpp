@@ -1,0 +1,205 @@
+// The provenance block of every command's summary.json (io/provenance.h, issue 12 part 5, issue 16 part 1):
+// the version, the command line exactly as run, every option's resolved value (defaults included), each
+// input's size and SHA-256 against sha256sum's, the thread count, stage times within the wall time; --quiet
+// prints nothing on stderr.
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "cli/cli_support.h"
+
+using namespace osteomap::test;
+using Catch::Matchers::Contains;
+namespace fs = std::filesystem;
+
+namespace {
+
+//! The spine phantom at 2 mm (small and quick), shared by the cases below.
+const fs::path& phantom() {
+  static TempDir d("cli_provenance_phantom");
+  static const fs::path p = [] {
+    const fs::path out = d.path() / "spine";
+    REQUIRE(run(d, "--quiet phantom spine --out " + q(out.string()) + " --spacing 2,2,2 --seed 3").rc == 0);
+    return out;
+  }();
+  return p;
+}
+
+std::string sha256sum_of(const fs::path& p) {
+  const fs::path out = p.string() + ".sum";
+  REQUIRE(std::system(("sha256sum " + q(p.string()) + " > " + q(out.string())).c_str()) == 0);
+  std::ifstream f(out);
+  std::string digest;
+  f >> digest;
+  fs::remove(out);
+  return digest;
+}
+
+//! Runs osteomap with `args` (each one argument, quoted for the shell) and checks the provenance block of
+//! DIR/summary.json against what was run; returns the block.
+nlohmann::json run_and_check(const TempDir& d, const std::vector<std::string>& args, const fs::path& out_dir,
+                             const std::vector<std::string>& expected_stages) {
+  std::string line;
+  for (const auto& a : args) line += (line.empty() ? "" : " ") + q(a);
+  const Run r = run(d, line);
+  INFO(line << "\n" << r.err);
+  REQUIRE(r.rc == 0);
+  CHECK(r.err.empty());  // every run here is --quiet: nothing on stderr on success
+  const auto js = nlohmann::json::parse(read_text(out_dir / "summary.json"));
+  REQUIRE(js.contains("provenance"));
+  const auto& p = js["provenance"];
+  CHECK_FALSE(p["osteomap"]["version"].get<std::string>().empty());
+  CHECK(p["osteomap"]["project_version"] == OSTEOMAP_VERSION);
+  CHECK(p["osteomap"]["build_type"] == "Release");
+  // argv as given: the program, then exactly the arguments run.
+  const auto argv = p["argv"].get<std::vector<std::string>>();
+  REQUIRE(argv.size() == args.size() + 1);
+  CHECK(argv[0] == OSTEOMAP_EXE);
+  CHECK(std::vector<std::string>(argv.begin() + 1, argv.end()) == args);
+  // Every input hashed: its size and sha256 as the file system and sha256sum say.
+  CHECK_FALSE(p["inputs"].empty());
+  for (const auto& in : p["inputs"]) {
+    const fs::path f = in["path"].get<std::string>();
+    INFO(f);
+    CHECK(in["sha256"] == sha256sum_of(f));
+    CHECK(in["size_bytes"].get<std::uintmax_t>() == fs::file_size(f));
+  }
+  // --threads 1 was given: the run used one thread.
+  CHECK(p["threads"] == 1);
+  CHECK(p["threads_option"] == 1);
+  CHECK(p["options"]["--threads"] == "1");
+  CHECK(p["options"]["--quiet"] == "true");
+  // Stage times: the expected stages, each ≥ 0, their sum within the wall time.
+  double sum = 0;
+  std::vector<std::string> stages;
+  for (const auto& [name, ms] : p["stages_ms"].items()) {
+    stages.push_back(name);
+    CHECK(ms.get<double>() >= 0.0);
+    sum += ms.get<double>();
+  }
+  CHECK(stages == expected_stages);
+  CHECK(sum <= p["wall_ms"].get<double>());
+  CHECK(p["wall_ms"].get<double>() > 0.0);
+  CHECK_THAT(p["start_utc"].get<std::string>(), Contains("T"));
+  CHECK_FALSE(p["host_os"].get<std::string>().empty());
+  return p;
+}
+
+}  // namespace
+
+TEST_CASE("cli provenance: mesh and map record the command line, options, inputs and stages",
+          "[cli][provenance]") {
+  TempDir d("cli_provenance_map");
+  const fs::path ph = phantom();
+  const std::string ct = (ph / "phantom_ct.nii.gz").string(),
+                    mask = (ph / "phantom_seg-vert_msk.nii.gz").string();
+  {
+    const fs::path out = d.path() / "mesh";
+    const auto p =
+        run_and_check(d,
+                      {"--threads", "1", "--quiet", "mesh", "--labels", mask, "--image", ct, "--only",
+                       "20,21", "--convention", "verse", "--format", "ply", "--out", out.string()},
+                      out, {"read", "hash_inputs", "surfaces", "write"});
+    const auto& o = p["options"];
+    CHECK(o["--labels"] == mask);
+    CHECK(o["--only"] == "20,21");
+    CHECK(o["--convention"] == "verse");
+    CHECK(o["--sigma"] == "0.7");                // not given: its default
+    CHECK(o["--largest-component"] == "false");  // a flag not given
+    CHECK(o["--no-volume-preservation"] == "false");
+    CHECK(p["inputs"].size() == 2);
+    CHECK(p["inputs"][0]["role"] == "labels");
+    CHECK(p["job"]["out_dir"] == out.string());
+    CHECK(p["command"] == "mesh");
+    // The rest of mesh's summary.json: the meshes.csv rows and the options as run.
+    const auto js = nlohmann::json::parse(read_text(out / "summary.json"));
+    CHECK(js["surfaces"].size() == 2);
+    CHECK(js["options"]["sigma_vox"] == 0.7);
+  }
+  {
+    const fs::path out = d.path() / "map";
+    const auto p =
+        run_and_check(d,
+                      {"--threads", "1", "--quiet", "map", "--image", ct, "--labels", mask, "--only", "20",
+                       "--convention", "verse", "--radius", "4", "--trilinear", "--out", out.string()},
+                      out, {"read", "hash_inputs", "surfaces", "texture", "write"});
+    const auto& o = p["options"];
+    CHECK(o["--radius"] == "4");
+    CHECK(o["--trilinear"] == "true");
+    CHECK(o["--criteria"] == "euclidean,internal,external");  // default
+    CHECK(o["--inside"] == "auto");
+    CHECK(p["inputs"].size() == 2);
+  }
+  {  // --mesh: the mesh file is an input too
+    const fs::path out = d.path() / "map_mesh";
+    const std::string mesh = (d.path() / "mesh" / "L1.ply").string();
+    const auto p = run_and_check(
+        d, {"--threads", "1", "--quiet", "map", "--image", ct, "--mesh", mesh, "--out", out.string()}, out,
+        {"read", "hash_inputs", "texture", "write"});
+    CHECK(p["inputs"][1]["role"] == "mesh");
+  }
+}
+
+TEST_CASE("cli provenance: spine, followup and robustness", "[cli][provenance]") {
+  TempDir d("cli_provenance_more");
+  const fs::path ph = phantom();
+  const std::string ct = (ph / "phantom_ct.nii.gz").string(),
+                    mask = (ph / "phantom_seg-vert_msk.nii.gz").string();
+  {
+    const fs::path out = d.path() / "spine";
+    const auto p =
+        run_and_check(d,
+                      {"--threads", "1", "--quiet", "spine", "--image", ct, "--labels", mask, "--centroids",
+                       (ph / "phantom_seg-subreg_ctd.json").string(), "--only", "22", "--no-stability",
+                       "--format", "none", "--no-plots", "--out", out.string()},
+                      out, {"read", "surfaces", "texture_regions", "hash_inputs", "write"});
+    CHECK(p["options"]["--no-stability"] == "true");
+    CHECK(p["options"]["--regions"] == "canal");
+    CHECK(p["inputs"].size() == 3);
+  }
+  {
+    const fs::path out = d.path() / "robustness";
+    const auto p = run_and_check(
+        d, {"--threads",    "1",     "--quiet", "robustness", "--image", ct,          "--labels", mask,
+            "--convention", "verse", "--only",  "21",         "--noise", "dilate6:1", "--seeds",  "2",
+            "--format",     "none",  "--out",   out.string()},
+        out, {"read", "hash_inputs", "benchmark", "write"});
+    CHECK(p["options"]["--seeds"] == "2");
+    CHECK(p["options"]["--inside"] == "exact");
+  }
+  {
+    const fs::path w = d.path() / "wrist";
+    REQUIRE(run(d, "--quiet phantom wrist --out " + q(w.string()) + " --spacing 0.8,0.8,1.2 --seed 3").rc ==
+            0);
+    const fs::path out = d.path() / "followup";
+    const auto p = run_and_check(d,
+                                 {"--threads",
+                                  "1",
+                                  "--quiet",
+                                  "followup",
+                                  "--baseline-image",
+                                  (w / "baseline_image.nii.gz").string(),
+                                  "--baseline-labels",
+                                  (w / "baseline_labels.nii.gz").string(),
+                                  "--followup-image",
+                                  (w / "followup_image.nii.gz").string(),
+                                  "--followup-labels",
+                                  (w / "followup_labels.nii.gz").string(),
+                                  "--convention",
+                                  "wrist",
+                                  "--only",
+                                  "2",
+                                  "--registration",
+                                  "surface",
+                                  "--format",
+                                  "ply",
+                                  "--out",
+                                  out.string()},
+                                 out, {"read", "hash_inputs", "surfaces", "registration_texture", "write"});
+    CHECK(p["inputs"].size() == 4);
+    CHECK(p["options"]["--registration"] == "surface");
+    CHECK(p["options"]["--epsilon"] == "1,0.5,0.2");
+  }
+}
