@@ -39,7 +39,7 @@ std::string sha256sum_of(const fs::path& p) {
 
 //! Runs osteomap with `args` (each one argument, quoted for the shell) and checks the provenance block of
 //! DIR/summary.json against what was run; returns the block.
-nlohmann::json run_and_check(const TempDir& d, const std::vector<std::string>& args, const fs::path& out_dir,
+nlohmann::ordered_json run_and_check(const TempDir& d, const std::vector<std::string>& args, const fs::path& out_dir,
                              const std::vector<std::string>& expected_stages) {
   std::string line;
   for (const auto& a : args) line += (line.empty() ? "" : " ") + q(a);
@@ -47,7 +47,7 @@ nlohmann::json run_and_check(const TempDir& d, const std::vector<std::string>& a
   INFO(line << "\n" << r.err);
   REQUIRE(r.rc == 0);
   CHECK(r.err.empty());  // every run here is --quiet: nothing on stderr on success
-  const auto js = nlohmann::json::parse(read_text(out_dir / "summary.json"));
+  const auto js = nlohmann::ordered_json::parse(read_text(out_dir / "summary.json"));
   REQUIRE(js.contains("provenance"));
   const auto& p = js["provenance"];
   CHECK_FALSE(p["osteomap"]["version"].get<std::string>().empty());

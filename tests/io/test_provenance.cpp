@@ -9,6 +9,7 @@
 #include <string>
 #include <thread>
 
+#include "osteomap/core/errors.h"
 #include "osteomap/core/parallel.h"
 #include "osteomap/io/provenance.h"
 #include "support.h"
