@@ -14,6 +14,9 @@ foreach(name bench_spine bench_followup bench_map_verse_sized)
     add_dependencies(${name} osteomap)
   endif()
 endforeach()
+if(TARGET bench_provenance)
+  target_compile_definitions(bench_provenance PRIVATE OSTEOMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
 # Evaluation driver of the independent follow-up simulator (bench/followup_sim/README.md).
 add_executable(followup_sim_driver ${CMAKE_CURRENT_SOURCE_DIR}/followup_sim/followup_sim_driver.cpp)
 target_link_libraries(followup_sim_driver PRIVATE osteomap::algorithms osteomap::io osteomap::core

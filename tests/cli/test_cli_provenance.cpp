@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -39,8 +40,9 @@ std::string sha256sum_of(const fs::path& p) {
 
 //! Runs osteomap with `args` (each one argument, quoted for the shell) and checks the provenance block of
 //! DIR/summary.json against what was run; returns the block.
-nlohmann::ordered_json run_and_check(const TempDir& d, const std::vector<std::string>& args, const fs::path& out_dir,
-                             const std::vector<std::string>& expected_stages) {
+nlohmann::ordered_json run_and_check(const TempDir& d, const std::vector<std::string>& args,
+                                     const fs::path& out_dir,
+                                     const std::vector<std::string>& expected_stages) {
   std::string line;
   for (const auto& a : args) line += (line.empty() ? "" : " ") + q(a);
   const Run r = run(d, line);
@@ -201,5 +203,63 @@ TEST_CASE("cli provenance: spine, followup and robustness", "[cli][provenance]")
     CHECK(p["inputs"].size() == 4);
     CHECK(p["options"]["--registration"] == "surface");
     CHECK(p["options"]["--epsilon"] == "1,0.5,0.2");
+    // Without --quiet: one progress line per bone.
+    const Run r =
+        run(d, "--threads 1 followup --baseline-image " + q((w / "baseline_image.nii.gz").string()) +
+                   " --baseline-labels " + q((w / "baseline_labels.nii.gz").string()) + " --followup-image " +
+                   q((w / "followup_image.nii.gz").string()) + " --followup-labels " +
+                   q((w / "followup_labels.nii.gz").string()) +
+                   " --convention wrist --only 2,7 --registration surface --format ply --out " +
+                   q(d.str("followup_loud")));
+    REQUIRE(r.rc == 0);
+    CHECK_THAT(r.err, Contains("osteomap: follow-up lunate (1/2)\nosteomap: follow-up capitate (2/2)\n"));
   }
+}
+
+TEST_CASE("cli progress: one whole line per vertebra, bone and noisy run on stderr; --quiet silences it",
+          "[cli][provenance]") {
+  TempDir d("cli_progress");
+  const fs::path ph = phantom();
+  const std::string ct = q((ph / "phantom_ct.nii.gz").string()),
+                    mask = q((ph / "phantom_seg-vert_msk.nii.gz").string());
+  auto every_line_whole = [](const std::string& err) {
+    std::istringstream s(err);
+    std::string line;
+    int n = 0;
+    while (std::getline(s, line)) {
+      INFO(line);
+      CHECK(line.rfind("osteomap: ", 0) == 0);  // never two lines run together
+      ++n;
+    }
+    return n;
+  };
+  const std::string spine = "spine --image " + ct + " --labels " + mask +
+                            " --only 21,22 --no-stability --format none --no-plots --out ";
+  const Run s = run(d, "--threads 2 " + spine + q(d.str("spine")));
+  REQUIRE(s.rc == 0);
+  CHECK_THAT(s.err, Contains("osteomap: spine phantom L2 (1/2, "));
+  CHECK_THAT(s.err, Contains("osteomap: spine phantom L3 (2/2, "));
+  CHECK(every_line_whole(s.err) >= 3);
+
+  // Noisy runs end on worker threads, in any order: each one line, none interleaved.
+  const std::string rob =
+      "robustness --image " + ct + " --labels " + mask +
+      " --convention verse --only 21 --noise dilate6:1,2 --seeds 1,2 --format none --out ";
+  const Run r = run(d, "--threads 2 " + rob + q(d.str("rob")));
+  REQUIRE(r.rc == 0);
+  for (int k = 1; k <= 4; ++k)
+    CHECK_THAT(r.err, Contains("osteomap: robustness run " + std::to_string(k) + "/4 done: dilate6 "));
+  CHECK(every_line_whole(r.err) >= 5);
+
+  // --quiet: nothing at all on stderr, the same outputs.
+  const Run sq = run(d, "--quiet --threads 2 " + spine + q(d.str("spine_quiet")));
+  REQUIRE(sq.rc == 0);
+  CHECK(sq.err.empty());
+  CHECK(summary_without_provenance(d.path() / "spine" / "summary.json") ==
+        summary_without_provenance(d.path() / "spine_quiet" / "summary.json"));
+  CHECK(read_text(d.path() / "spine" / "vertebrae.csv") ==
+        read_text(d.path() / "spine_quiet" / "vertebrae.csv"));
+  const Run rq = run(d, "--quiet --threads 2 " + rob + q(d.str("rob_quiet")));
+  REQUIRE(rq.rc == 0);
+  CHECK(rq.err.empty());
 }
