@@ -46,6 +46,9 @@ io::Invocation invocation(const CLI::App& cmd) {
         CLI::Option* o = const_cast<CLI::Option*>(opt);
         o->capture_default_str();
         value = o->get_default_str();
+        // A list's default prints as "[0,2]": written as the list would be given ("0,2").
+        if (value.size() >= 2 && value.front() == '[' && value.back() == ']')
+          value = value.substr(1, value.size() - 2);
       }
       if (name == "--threads" && opt->count()) inv.threads_option = global().threads;
       inv.options.emplace_back(name, value);

@@ -132,6 +132,8 @@ TEST_CASE("cli provenance: mesh and map record the command line, options, inputs
     CHECK(o["--trilinear"] == "true");
     CHECK(o["--criteria"] == "euclidean,internal,external");  // default
     CHECK(o["--inside"] == "auto");
+    CHECK(o["--normal-depth"] == "0,2");  // a list's default as the list would be given
+    CHECK(o["--mesh"] == "");             // an option without a value
     CHECK(p["inputs"].size() == 2);
   }
   {  // --mesh: the mesh file is an input too
