@@ -16,7 +16,7 @@ void add_mesh_command(CLI::App& app) {
   cmd->footer(
       "Writes DIR/<name>.ply and DIR/<name>.vtk per label (L3.ply with a known convention, else label_22.ply)\n"
       "and DIR/meshes.csv (vertices, faces, area mm2, enclosed and voxel volume mm3, components, genus);\n"
-      "DIR/summary.json holds the same rows, the options as run and the provenance (inputs' sha256, …).\n"
+      "DIR/summary.json holds the same rows, the options as run and the provenance (inputs' sha256, ...).\n"
       "Examples:\n"
       "  osteomap mesh --labels seg.nii.gz --convention totalseg --out meshes\n"
       "  osteomap mesh --labels mask.nii.gz --only 20,21 --format ply --out meshes\n");
