@@ -15,7 +15,8 @@ void add_mesh_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("mesh", "Label mask -> one closed, manifold, outward surface per label (world mm)");
   cmd->footer(
       "Writes DIR/<name>.ply and DIR/<name>.vtk per label (L3.ply with a known convention, else label_22.ply)\n"
-      "and DIR/meshes.csv (vertices, faces, area mm2, enclosed and voxel volume mm3, components, genus).\n"
+      "and DIR/meshes.csv (vertices, faces, area mm2, enclosed and voxel volume mm3, components, genus);\n"
+      "DIR/summary.json holds the same rows, the options as run and the provenance (inputs' sha256, ...).\n"
       "Examples:\n"
       "  osteomap mesh --labels seg.nii.gz --convention totalseg --out meshes\n"
       "  osteomap mesh --labels mask.nii.gz --only 20,21 --format ply --out meshes\n");
@@ -28,12 +29,13 @@ void add_mesh_command(CLI::App& app) {
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj (comma separated)")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
   add_extract_options(*cmd, job->extract);
-  cmd->callback([job, conv, fmt] {
+  cmd->callback([job, conv, fmt, cmd] {
     with_flags({{"formats", "--format"}}, [&] {
       io::MeshJob j = *job;
       j.report.convention = parse_label_convention(*conv);
       j.report.formats = io::parse_mesh_formats(*fmt);
       j.progress = progress_printer();
+      j.invocation = invocation(*cmd);
       const auto r = io::run_mesh_job(j);
       std::cout << "wrote " << r.surfaces.surfaces.size() << " surfaces and " << j.out_dir << "/meshes.csv\n";
       for (const auto& s : r.surfaces.surfaces)

@@ -170,6 +170,9 @@ struct RobustnessOptions {
   std::shared_ptr<const LabelVolume> reference;
   std::array<std::vector<int>, 3> reference_values{{{49, 50}, {41}, {42, 43, 44, 45, 46, 47, 48}}};
   bool parallel = true;
+  //! Called with one line as each noisy run ends ("run 3/12 done: dilate6 1 seed 2 exact"); may be empty.
+  //! Called from worker threads, in no fixed order: must be thread-safe.
+  std::function<void(const std::string&)> progress;
 };
 
 //! One value of the long-format table.
