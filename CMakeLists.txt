@@ -17,6 +17,7 @@ find_package(TBB REQUIRED)
 find_package(CGAL REQUIRED)
 include(CGAL_TBB_support)
 include(cmake/osteomapNifti.cmake)
+include(cmake/osteomapGdcm.cmake)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
 
@@ -50,7 +51,7 @@ osteomap_module(core PUBLIC_DEPS Eigen3::Eigen PRIVATE_DEPS TBB::tbb)
 osteomap_module(algorithms PUBLIC_DEPS osteomap::core
   PRIVATE_DEPS CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json)
 osteomap_module(io PUBLIC_DEPS osteomap::algorithms osteomap::core
-  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json TBB::tbb)
+  PRIVATE_DEPS CGAL::CGAL osteomap_niftilib osteomap_gdcm nlohmann_json::nlohmann_json TBB::tbb)
 target_compile_definitions(osteomap_core PUBLIC OSTEOMAP_VERSION="${PROJECT_VERSION}")
 
 # Command-line program.
@@ -69,7 +70,7 @@ configure_package_config_file(cmake/osteomapConfig.cmake.in ${CMAKE_CURRENT_BINA
   INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/osteomap)
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/osteomapConfigVersion.cmake
   COMPATIBILITY SameMinorVersion)
-install(FILES cmake/osteomapNifti.cmake ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfigVersion.cmake
+install(FILES cmake/osteomapNifti.cmake cmake/osteomapGdcm.cmake ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfigVersion.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/osteomap)
 
 if(OSTEOMAP_BUILD_TESTS)

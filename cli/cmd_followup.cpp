@@ -47,12 +47,12 @@ void add_followup_command(CLI::App& app) {
       "Example:\n"
       "  osteomap followup --baseline-image t1.nii.gz --baseline-labels t1_mask.nii.gz \\\n"
       "                    --followup-image t2.nii.gz --followup-labels t2_mask.nii.gz --out change\n");
-  cmd->add_option("--baseline-image", job->baseline_image, "Baseline image (NIfTI, intensities in [0,1])")
+  cmd->add_option("--baseline-image", job->baseline_image, "Baseline image (NIfTI or DICOM folder, intensities in [0,1])")
       ->required()
-      ->check(CLI::ExistingFile);
-  cmd->add_option("--baseline-labels", job->baseline_labels, "Baseline bone mask")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--followup-image", job->followup_image, "Follow-up image")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--followup-labels", job->followup_labels, "Follow-up bone mask")->required()->check(CLI::ExistingFile);
+      ->check(CLI::ExistingPath);
+  cmd->add_option("--baseline-labels", job->baseline_labels, "Baseline bone mask (NIfTI or TotalSegmentator folder)")->required()->check(CLI::ExistingPath);
+  cmd->add_option("--followup-image", job->followup_image, "Follow-up image (NIfTI or DICOM folder)")->required()->check(CLI::ExistingPath);
+  cmd->add_option("--followup-labels", job->followup_labels, "Follow-up bone mask (NIfTI or TotalSegmentator folder)")->required()->check(CLI::ExistingPath);
   cmd->add_option("--only", job->options.only, "Labels to analyse (comma separated); default: all in both")->delimiter(',');
   cmd->add_option("--convention", *conv, "Label names: wrist (the phantom's), verse, totalseg or none")
       ->check(CLI::IsMember(enum_choices<LabelConvention>()))

@@ -41,8 +41,8 @@ void add_map_command(CLI::App& app) {
       "  osteomap map --image ct.nii.gz --mesh bone.ply --criteria internal,external --out texture\n"
       "  osteomap map --image t1.nii.gz --labels wrist.nii.gz --normalize percentile --criteria normal \\\n"
       "               --normal-depth 0,2 --out texture\n");
-  cmd->add_option("--image", a->job.image_path, "Image (NIfTI; CT in HU or MRI)")->required()->check(CLI::ExistingFile);
-  auto* labels = cmd->add_option("--labels", a->job.labels_path, "Label mask on the image's grid")->check(CLI::ExistingFile);
+  cmd->add_option("--image", a->job.image_path, "Image: NIfTI, or a DICOM series folder (CT in HU or MRI)")->required()->check(CLI::ExistingPath);
+  auto* labels = cmd->add_option("--labels", a->job.labels_path, "Label mask on the image's grid (NIfTI, or a TotalSegmentator folder)")->check(CLI::ExistingPath);
   auto* mesh = cmd->add_option("--mesh", a->job.mesh_path, "A mesh in world mm (ply, vtk, off, obj, stl) instead of --labels")
                    ->check(CLI::ExistingFile);
   labels->excludes(mesh);

@@ -19,8 +19,8 @@ void add_mesh_command(CLI::App& app) {
       "Examples:\n"
       "  osteomap mesh --labels seg.nii.gz --convention totalseg --out meshes\n"
       "  osteomap mesh --labels mask.nii.gz --only 20,21 --format ply --out meshes\n");
-  cmd->add_option("--labels", job->labels_path, "Label mask (NIfTI .nii/.nii.gz)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--image", job->image_path, "Image on the same grid (checked, optional)")->check(CLI::ExistingFile);
+  cmd->add_option("--labels", job->labels_path, "Label mask (NIfTI .nii/.nii.gz, or a TotalSegmentator folder of <class>.nii.gz)")->required()->check(CLI::ExistingPath);
+  cmd->add_option("--image", job->image_path, "Image on the same grid (NIfTI or DICOM folder; checked, optional)")->check(CLI::ExistingPath);
   cmd->add_option("--only", job->extract.labels, "Labels to extract (comma separated); default: all")->delimiter(',');
   cmd->add_option("--convention", *conv, "Label names: verse, totalseg, total_mr, wrist (the wrist phantom) or none")
       ->check(CLI::IsMember(enum_choices<LabelConvention>()))

@@ -128,8 +128,8 @@ void add_spine_command(CLI::App& app) {
       "  osteomap spine --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out spine\n"
       "  osteomap spine --verse /data/verse --out spine_all\n"
       "  osteomap spine --manifest cases.csv --out spine_all\n");
-  auto* image = cmd->add_option("--image", a->one.image, "CT (NIfTI, HU)")->check(CLI::ExistingFile);
-  auto* labels = cmd->add_option("--labels", a->one.labels, "Vertebra mask on the CT's grid")->check(CLI::ExistingFile);
+  auto* image = cmd->add_option("--image", a->one.image, "CT (NIfTI or a DICOM series folder, HU)")->check(CLI::ExistingPath);
+  auto* labels = cmd->add_option("--labels", a->one.labels, "Vertebra mask on the CT's grid (NIfTI or TotalSegmentator folder)")->check(CLI::ExistingPath);
   cmd->add_option("--centroids", a->one.centroids, "VerSe centroid file (*_ctd.json, voxel indices)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--direction", a->job.assume_direction,

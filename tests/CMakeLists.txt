@@ -8,7 +8,7 @@ if(OSTEOMAP_TEST_FILTER)
 endif()
 add_executable(osteomap_tests ${test_srcs})
 target_link_libraries(osteomap_tests PRIVATE Catch2::Catch2 osteomap::algorithms osteomap::io osteomap::core
-  CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json)
+  CGAL::CGAL CGAL::TBB_support TBB::tbb nlohmann_json::nlohmann_json osteomap_gdcm)
 # Tests of internal helpers include them as "internal/<name>.h".
 target_include_directories(osteomap_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/algorithms/src)
 target_compile_definitions(osteomap_tests PRIVATE

@@ -20,6 +20,9 @@ std::optional<std::string> verse_name(int l) {
   return std::nullopt;
 }
 
+// The class lists of TotalSegmentator v2 are its `class_map["total"]` and `class_map["total_mr"]` in
+// totalsegmentator/map_to_binary.py (github.com/wasserth/TotalSegmentator); the tables below follow them id for
+// id, with the vertebrae named by level ("L1" for its class "vertebrae_L1").
 // TotalSegmentator v2 `total` task (117 classes): 1–24 abdominal and thoracic organs, 25 sacrum, 26 S1,
 // 27 L5 … 31 L1, 32 T12 … 43 T1, 44 C7 … 50 C1, 51–68 heart and vessels, 69/70 humerus, 71/72 scapula,
 // 73/74 clavicle, 75/76 femur, 77/78 hip, 79 spinal cord, 80–89 muscles, 90 brain, 91 skull,
@@ -132,6 +135,27 @@ double spine_level(int label, LabelConvention conv) {
   if (auto n = label_name(label, conv))
     if (auto it = by_name.find(*n); it != by_name.end()) return it->second;
   return double(label);
+}
+
+std::optional<std::string> totalseg_class_name(int label, LabelConvention task) {
+  if (task == LabelConvention::TotalSeg && label >= 26 && label <= 50) return "vertebrae_" + *totalseg_name(label);
+  if (task == LabelConvention::TotalSeg || task == LabelConvention::TotalMr) return label_name(label, task);
+  return std::nullopt;
+}
+
+std::optional<int> totalseg_class_id(const std::string& class_name, LabelConvention task) {
+  static const auto tables = [] {
+    std::map<LabelConvention, std::map<std::string, int>> t;
+    for (LabelConvention c : {LabelConvention::TotalSeg, LabelConvention::TotalMr})
+      for (int l = 1; l <= 117; ++l)
+        if (auto n = totalseg_class_name(l, c)) t[c][*n] = l;
+    return t;
+  }();
+  const auto t = tables.find(task);
+  if (t == tables.end()) return std::nullopt;
+  const auto it = t->second.find(class_name);
+  if (it == t->second.end()) return std::nullopt;
+  return it->second;
 }
 
 std::string label_stem(int label, LabelConvention c) {

@@ -9,6 +9,7 @@
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/io/cases.h"
+#include "osteomap/io/label_folder.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/nifti.h"
 #include "osteomap/io/output_folder.h"
@@ -51,8 +52,15 @@ ImageVolume read_image_normalised(const std::string& path, const std::string& ho
 }
 
 //! read_labels, then refuses a volume that is not a label mask (an image given as --labels).
-LabelVolume read_label_mask(const std::string& path) {
-  LabelVolume labels = read_labels(path);
+LabelVolume read_label_mask(const std::string& path, std::vector<std::string>* warnings) {
+  LabelVolume labels;
+  if (fs::is_directory(path)) {
+    LabelFolderInfo fi;
+    labels = read_label_folder(path, &fi);
+    if (warnings) warnings->insert(warnings->end(), fi.warnings.begin(), fi.warnings.end());
+  } else {
+    labels = read_labels(path);
+  }
   try {
     require_label_map(labels);
   } catch (const InvalidInput& e) {
@@ -68,7 +76,8 @@ void add_truncated(TruncatedLabels& out, const LabelVolume& labels, const std::s
 }
 
 MeshJobResult run_mesh_job(const MeshJob& job) {
-  const LabelVolume labels = read_label_mask(job.labels_path);
+  std::vector<std::string> read_warnings;
+  const LabelVolume labels = read_label_mask(job.labels_path, &read_warnings);
   if (!job.image_path.empty()) {
     const ImageVolume image = read_image(job.image_path);
     require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
@@ -82,7 +91,8 @@ MeshJobResult run_mesh_job(const MeshJob& job) {
   }
   TruncatedLabels border;
   add_truncated(border, labels, "");
-  out.warnings = out.surfaces.warnings;
+  out.warnings = read_warnings;
+  out.warnings.insert(out.warnings.end(), out.surfaces.warnings.begin(), out.surfaces.warnings.end());
   for (const auto& s : out.surfaces.surfaces) {
     if (auto it = border.find(s.label); it != border.end()) out.truncated.insert(*it);
     out.warnings.insert(out.warnings.end(), s.warnings.begin(), s.warnings.end());
@@ -156,14 +166,16 @@ MapJobResult run_map_job(const MapJob& job) {
     out.result.surfaces.push_back(std::move(m));
     ro.mesh_stem = out.mesh_stem;
   } else {
-    const LabelVolume labels = read_label_mask(job.labels_path);
+    std::vector<std::string> read_warnings;
+    const LabelVolume labels = read_label_mask(job.labels_path, &read_warnings);
     require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
     MapSurfacesOptions o = job.options;
     o.labels_input = job.labels_path;
     o.progress = job.progress;
     say(job.progress, "extracting surfaces from " + job.labels_path + " (" + labels.grid.dims_string() + " voxels)");
     out.result = map_label_surfaces(image, labels, o);
-    out.warnings = out.result.warnings;
+    out.warnings = read_warnings;
+    out.warnings.insert(out.warnings.end(), out.result.warnings.begin(), out.result.warnings.end());
     for (const auto& s : out.result.surfaces) {
       out.warnings.insert(out.warnings.end(), s.warnings.begin(), s.warnings.end());
       for (const auto& w : s.texture.warnings)

@@ -29,7 +29,10 @@
 #include <vector>
 
 #include "osteomap/core/errors.h"
+#include "internal/memory_budget.h"
 #include "osteomap/io/atomic_file.h"
+#include "osteomap/io/dicom.h"
+#include "osteomap/io/label_folder.h"
 
 namespace osteomap::io {
 
@@ -368,9 +371,9 @@ void resize_large(std::vector<T>& v, std::size_t n) {
 // ------------------------------------------------------------------------------------------------ memory
 // budget
 
-//! What a volume may take in memory: MemAvailable of /proc/meminfo (Linux), else the physical memory;
-//! lowered to $OSTEOMAP_MAX_MEMORY_MB when that is set to a positive number.
-std::uint64_t memory_budget_bytes() {
+}  // namespace
+
+std::uint64_t internal::memory_budget_bytes() {
   std::uint64_t budget = 0;
   if (std::FILE* f = std::fopen("/proc/meminfo", "r")) {
     char line[256];
@@ -397,6 +400,10 @@ std::uint64_t memory_budget_bytes() {
   }
   return budget;
 }
+
+namespace {
+
+using internal::memory_budget_bytes;
 
 //! Refuses, before anything is allocated, a volume whose values (bytes_per_value each, plus the read
 //! buffers) would not fit the memory budget: a 440 KB .nii.gz of zeros can declare 768³ voxels (1.8 GB as
@@ -1013,6 +1020,15 @@ void write_volume(const std::string& path, const Volume<V>& vol, NiftiDatatype t
 }  // namespace
 
 ImageVolume read_image(const std::string& path, NiftiInfo* info) {
+  if (is_dicom_input(path)) {
+    ImageVolume v = read_dicom_series(path);
+    if (info) {
+      *info = NiftiInfo{};
+      info->datatype_name = "DICOM";
+      info->affine_source = "dicom";
+    }
+    return v;
+  }
   ImageVolume out;
   BadVoxel bad;
   double slope = 1.0, inter = 0.0;
@@ -1043,6 +1059,15 @@ ImageVolume read_image(const std::string& path, NiftiInfo* info) {
 }
 
 LabelVolume read_labels(const std::string& path, NiftiInfo* info) {
+  if (fs::is_directory(path)) {
+    LabelVolume v = read_label_folder(path);
+    if (info) {
+      *info = NiftiInfo{};
+      info->datatype_name = "FOLDER";
+      info->affine_source = "masks";
+    }
+    return v;
+  }
   LabelVolume out;
   BadVoxel bad;
   int datatype = 0;

@@ -44,6 +44,14 @@ bool is_merged_vertebrae(int label, LabelConvention convention);
 //! vertebra. Used to order vertebrae cranio-caudally and to detrend along the spine.
 double spine_level(int label, LabelConvention convention);
 
+//! TotalSegmentator's own class name of a label under TotalSeg (`total`) or TotalMr (`total_mr`): the name of
+//! its mask file in TotalSegmentator's output folder (`vertebrae_L1`, `vertebrae_S1`, `liver`, `aorta`), which
+//! differs from label_name for the vertebrae only ("L1", "S1"). nullopt for other conventions or ids.
+std::optional<std::string> totalseg_class_name(int label, LabelConvention task);
+
+//! The label of a TotalSegmentator class name under TotalSeg or TotalMr, or nullopt.
+std::optional<int> totalseg_class_id(const std::string& class_name, LabelConvention task);
+
 //! File stem for a label: its name when known, else "label_<N>".
 std::string label_stem(int label, LabelConvention convention);
 

@@ -30,8 +30,10 @@ using Progress = std::function<void(const std::string&)>;
 ImageVolume read_image_normalised(const std::string& path, const std::string& how);
 
 //! read_labels, then refuses a volume that is not a label mask (an image given as --labels: negative values,
-//! too many labels; require_label_map). \throw IoError / InvalidInput naming the file.
-LabelVolume read_label_mask(const std::string& path);
+//! too many labels; require_label_map). A folder is read by read_label_folder (TotalSegmentator's per-class
+//! masks); what it reports (overlapping masks) is appended to `warnings` when given.
+//! \throw IoError / InvalidInput naming the file.
+LabelVolume read_label_mask(const std::string& path, std::vector<std::string>* warnings = nullptr);
 
 // --- osteomap mesh ---------------------------------------------------------------------------------------
 
