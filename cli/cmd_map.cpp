@@ -6,6 +6,7 @@
 #include "common.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/io/jobs.h"
+#include "osteomap/io/label_folder.h"
 #include "osteomap/io/tables.h"
 
 namespace osteomap::cli {
@@ -38,6 +39,7 @@ void add_map_command(CLI::App& app) {
       "DIR/summary.json.\n"
       "Examples:\n"
       "  osteomap map --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out texture\n"
+      "  osteomap map --image dicom_series/ --labels segmentations/ --out texture   # DICOM + TotalSegmentator\n"
       "  osteomap map --image ct.nii.gz --mesh bone.ply --criteria internal,external --out texture\n"
       "  osteomap map --image t1.nii.gz --labels wrist.nii.gz --normalize percentile --criteria normal \\\n"
       "               --normal-depth 0,2 --out texture\n");
@@ -47,7 +49,9 @@ void add_map_command(CLI::App& app) {
                    ->check(CLI::ExistingFile);
   labels->excludes(mesh);
   cmd->add_option("--only", a->job.options.extract.labels, "Labels to map (comma separated); default: all")->delimiter(',');
-  cmd->add_option("--convention", a->convention, "Label names: verse, totalseg, wrist (the wrist phantom) or none")
+  auto* conv = cmd->add_option("--convention", a->convention,
+                               "Label names: verse, totalseg, total_mr, wrist (the wrist phantom) or none "
+                               "(a TotalSegmentator folder as --labels: its task by default)")
       ->check(CLI::IsMember(enum_choices<LabelConvention>()))
       ->default_val(a->convention);
   cmd->add_option("--criteria", a->criteria,
@@ -89,11 +93,13 @@ void add_map_command(CLI::App& app) {
   cmd->add_option("--format", a->formats, "Mesh formats to write: ply, vtk, off, obj")->default_val(a->formats);
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   add_extract_options(*cmd, a->job.options.extract);
-  cmd->callback([a] {
+  cmd->callback([a, conv] {
     with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"labels", "--labels"}}, [&] {
       if (a->job.labels_path.empty() && a->job.mesh_path.empty()) throw InvalidInput("map needs --labels or --mesh");
       io::MapJob job = a->job;
       job.report.convention = parse_label_convention(a->convention);
+      if (conv->count() == 0 && fs::is_directory(job.labels_path))
+        job.report.convention = io::label_folder_task(job.labels_path);
       job.report.formats = io::parse_mesh_formats(a->formats);
       job.options.convention = job.report.convention;
       MapTextureOptions& opt = job.options.map;

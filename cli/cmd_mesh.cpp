@@ -1,9 +1,11 @@
 // osteomap mesh: label mask → one closed surface per label (world mm) + meshes.csv.
+#include <filesystem>
 #include <iostream>
 
 #include "commands.h"
 #include "common.h"
 #include "osteomap/io/jobs.h"
+#include "osteomap/io/label_folder.h"
 #include "osteomap/io/tables.h"
 
 namespace osteomap::cli {
@@ -18,20 +20,25 @@ void add_mesh_command(CLI::App& app) {
       "and DIR/meshes.csv (vertices, faces, area mm2, enclosed and voxel volume mm3, components, genus).\n"
       "Examples:\n"
       "  osteomap mesh --labels seg.nii.gz --convention totalseg --out meshes\n"
-      "  osteomap mesh --labels mask.nii.gz --only 20,21 --format ply --out meshes\n");
+      "  osteomap mesh --labels mask.nii.gz --only 20,21 --format ply --out meshes\n"
+      "  osteomap mesh --labels totalseg_out/ --out meshes   # TotalSegmentator's segmentations/<class>.nii.gz\n");
   cmd->add_option("--labels", job->labels_path, "Label mask (NIfTI .nii/.nii.gz, or a TotalSegmentator folder of <class>.nii.gz)")->required()->check(CLI::ExistingPath);
   cmd->add_option("--image", job->image_path, "Image on the same grid (NIfTI or DICOM folder; checked, optional)")->check(CLI::ExistingPath);
   cmd->add_option("--only", job->extract.labels, "Labels to extract (comma separated); default: all")->delimiter(',');
-  cmd->add_option("--convention", *conv, "Label names: verse, totalseg, total_mr, wrist (the wrist phantom) or none")
+  auto* conv_opt = cmd->add_option("--convention", *conv,
+                                   "Label names: verse, totalseg, total_mr, wrist (the wrist phantom) or none "
+                                   "(a TotalSegmentator folder as --labels: its task by default)")
       ->check(CLI::IsMember(enum_choices<LabelConvention>()))
       ->default_val(*conv);
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj (comma separated)")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
   add_extract_options(*cmd, job->extract);
-  cmd->callback([job, conv, fmt] {
+  cmd->callback([job, conv, fmt, conv_opt] {
     with_flags({{"formats", "--format"}}, [&] {
       io::MeshJob j = *job;
       j.report.convention = parse_label_convention(*conv);
+      if (conv_opt->count() == 0 && std::filesystem::is_directory(j.labels_path))
+        j.report.convention = io::label_folder_task(j.labels_path);
       j.report.formats = io::parse_mesh_formats(*fmt);
       j.progress = progress_printer();
       const auto r = io::run_mesh_job(j);

@@ -59,7 +59,9 @@ constexpr double kCosineUnitTol = 1e-3;   // |row| = |col| = 1, row · col = 0
 [[noreturn]] void fail_input(const std::string& where, const std::string& what) {
   throw InvalidInput(where + ": " + what);
 }
-[[noreturn]] void fail_io(const std::string& where, const std::string& what) { throw IoError(where + ": " + what); }
+[[noreturn]] void fail_io(const std::string& where, const std::string& what) {
+  throw IoError(where + ": " + what);
+}
 
 std::string num(double v, int digits = 6) {
   std::ostringstream s;
@@ -211,15 +213,18 @@ std::vector<DicomSeriesSummary> summarise(const std::vector<Slice>& slices, cons
 
 using V3 = Eigen::Vector3d;
 
-V3 v3(const std::vector<double>& v, std::size_t first) { return V3(v[first], v[first + 1], v[first + 2]); }
+V3 v3(const std::vector<double>& v, std::size_t first) {
+  return V3(v[first], v[first + 1], v[first + 2]);
+}
 
 //! Checks one slice on its own and against the first one.
 void check_slice(const Slice& s, const Slice& first, const fs::path& folder) {
   const std::string where = folder.string() + ": " + rel(s.file, folder);
   if (s.frames != 1)
-    fail_input(where, std::to_string(s.frames) +
-                          " frames in one file (enhanced multi-frame DICOM is not read: convert the series with "
-                          "dcm2niix and give the NIfTI)");
+    fail_input(where,
+               std::to_string(s.frames) +
+                   " frames in one file (enhanced multi-frame DICOM is not read: convert the series with "
+                   "dcm2niix and give the NIfTI)");
   if (s.samples != 1)
     fail_input(where, std::to_string(s.samples) + " samples per pixel (colour): a CT/MR series has one");
   if (s.rows <= 0 || s.columns <= 0) fail_input(where, "no Rows/Columns");
@@ -234,13 +239,14 @@ void check_slice(const Slice& s, const Slice& first, const fs::path& folder) {
   if (&s == &first) return;
   const std::string other = rel(first.file, folder);
   if (s.rows != first.rows || s.columns != first.columns)
-    fail_input(where, std::to_string(s.rows) + " rows x " + std::to_string(s.columns) + " columns, but " + other +
-                          " has " + std::to_string(first.rows) + " x " + std::to_string(first.columns) +
-                          ": slices of different sizes are not one volume");
+    fail_input(where, std::to_string(s.rows) + " rows x " + std::to_string(s.columns) + " columns, but " +
+                          other + " has " + std::to_string(first.rows) + " x " +
+                          std::to_string(first.columns) + ": slices of different sizes are not one volume");
   if (std::abs(s.pixel_spacing[0] - first.pixel_spacing[0]) > 1e-6 * first.pixel_spacing[0] ||
       std::abs(s.pixel_spacing[1] - first.pixel_spacing[1]) > 1e-6 * first.pixel_spacing[1])
-    fail_input(where, "pixel spacing " + num(s.pixel_spacing[0]) + "\\" + num(s.pixel_spacing[1]) + " mm, but " +
-                          other + " has " + num(first.pixel_spacing[0]) + "\\" + num(first.pixel_spacing[1]) +
+    fail_input(where, "pixel spacing " + num(s.pixel_spacing[0]) + "\\" + num(s.pixel_spacing[1]) +
+                          " mm, but " + other + " has " + num(first.pixel_spacing[0]) + "\\" +
+                          num(first.pixel_spacing[1]) +
                           ": slices of different pixel sizes are not one volume");
   if (s.bits_allocated != first.bits_allocated || s.pixel_representation != first.pixel_representation)
     fail_input(where, "pixel format differs from " + other);
@@ -287,12 +293,14 @@ void decode_slice(const Slice& s, float* dst, const fs::path& folder) {
   const std::string where = folder.string() + ": " + rel(s.file, folder);
   gdcm::ImageReader reader;
   reader.SetFileName(s.file.c_str());
-  if (!reader.Read()) fail_io(where, "GDCM cannot read the image (transfer syntax " + s.transfer_syntax + ")");
+  if (!reader.Read())
+    fail_io(where, "GDCM cannot read the image (transfer syntax " + s.transfer_syntax + ")");
   const gdcm::Image& img = reader.GetImage();
   if (img.GetDimension(0) != unsigned(s.columns) || img.GetDimension(1) != unsigned(s.rows))
     fail_io(where, "the pixel data's size differs from Rows/Columns");
   const gdcm::PixelFormat& pf = img.GetPixelFormat();
-  if (pf.GetSamplesPerPixel() != 1) fail_input(where, "colour pixels: a CT/MR series has one sample per pixel");
+  if (pf.GetSamplesPerPixel() != 1)
+    fail_input(where, "colour pixels: a CT/MR series has one sample per pixel");
   std::vector<char> buf(img.GetBufferLength());
   if (!img.GetBuffer(buf.data()))
     fail_io(where, "GDCM cannot decode the pixel data (transfer syntax " + s.transfer_syntax + ")");
@@ -301,13 +309,32 @@ void decode_slice(const Slice& s, float* dst, const fs::path& folder) {
     if (buf.size() < n * bytes) fail_io(where, "pixel data shorter than Rows x Columns");
   };
   switch (pf.GetScalarType()) {
-    case gdcm::PixelFormat::UINT8: need(1); convert_slice<std::uint8_t>(buf.data(), n, dst, s.rows, s.columns, s); break;
-    case gdcm::PixelFormat::INT8: need(1); convert_slice<std::int8_t>(buf.data(), n, dst, s.rows, s.columns, s); break;
-    case gdcm::PixelFormat::UINT16: need(2); convert_slice<std::uint16_t>(buf.data(), n, dst, s.rows, s.columns, s); break;
-    case gdcm::PixelFormat::INT16: need(2); convert_slice<std::int16_t>(buf.data(), n, dst, s.rows, s.columns, s); break;
-    case gdcm::PixelFormat::UINT32: need(4); convert_slice<std::uint32_t>(buf.data(), n, dst, s.rows, s.columns, s); break;
-    case gdcm::PixelFormat::INT32: need(4); convert_slice<std::int32_t>(buf.data(), n, dst, s.rows, s.columns, s); break;
-    default: fail_input(where, std::string("pixel format ") + pf.GetScalarTypeAsString() + " is not read");
+    case gdcm::PixelFormat::UINT8:
+      need(1);
+      convert_slice<std::uint8_t>(buf.data(), n, dst, s.rows, s.columns, s);
+      break;
+    case gdcm::PixelFormat::INT8:
+      need(1);
+      convert_slice<std::int8_t>(buf.data(), n, dst, s.rows, s.columns, s);
+      break;
+    case gdcm::PixelFormat::UINT16:
+      need(2);
+      convert_slice<std::uint16_t>(buf.data(), n, dst, s.rows, s.columns, s);
+      break;
+    case gdcm::PixelFormat::INT16:
+      need(2);
+      convert_slice<std::int16_t>(buf.data(), n, dst, s.rows, s.columns, s);
+      break;
+    case gdcm::PixelFormat::UINT32:
+      need(4);
+      convert_slice<std::uint32_t>(buf.data(), n, dst, s.rows, s.columns, s);
+      break;
+    case gdcm::PixelFormat::INT32:
+      need(4);
+      convert_slice<std::int32_t>(buf.data(), n, dst, s.rows, s.columns, s);
+      break;
+    default:
+      fail_input(where, std::string("pixel format ") + pf.GetScalarTypeAsString() + " is not read");
   }
 }
 
@@ -329,7 +356,8 @@ std::vector<DicomSeriesSummary> list_dicom_series(const std::string& folder) {
   return summarise(slices, folder);
 }
 
-ImageVolume read_dicom_series(const std::string& path, const DicomReadOptions& options, DicomSeriesInfo* info) {
+ImageVolume read_dicom_series(const std::string& path, const DicomReadOptions& options,
+                              DicomSeriesInfo* info) {
   if (!(options.spacing_tolerance >= 0 && options.spacing_tolerance < 0.5))
     throw InvalidOption("spacing tolerance must be in [0, 0.5)", "spacing_tolerance");
   std::error_code ec;
@@ -358,7 +386,8 @@ ImageVolume read_dicom_series(const std::string& path, const DicomReadOptions& o
     std::string list;
     for (const auto& s : series)
       list += (list.empty() ? "" : "; ") + (s.uid.empty() ? std::string("(no UID)") : s.uid) + " \"" +
-              s.description + "\" " + s.modality + ", " + std::to_string(s.files) + " files, e.g. " + s.first_file;
+              s.description + "\" " + s.modality + ", " + std::to_string(s.files) + " files, e.g. " +
+              s.first_file;
     fail_input(where, "holds " + std::to_string(series.size()) + " series (" + list +
                           "): give one file of the series to read instead of the folder");
   }
@@ -413,9 +442,11 @@ ImageVolume read_dicom_series(const std::string& path, const DicomReadOptions& o
       const V3 off = d - d.dot(normal) * normal;
       if (off.norm() > kTiltTolMm) {
         const double deg = std::atan2(off.norm(), std::abs(d.dot(normal))) * 180.0 / M_PI;
-        fail_input(where, rel(slices[k].file, folder) + " lies " + num(off.norm(), 4) + " mm off the normal through " +
-                              rel(slices.front().file, folder) + ": gantry tilt of " + num(deg, 3) +
-                              " degrees (or sheared slices), not read; resample the series (dcm2niix corrects a tilt)");
+        fail_input(
+            where,
+            rel(slices[k].file, folder) + " lies " + num(off.norm(), 4) + " mm off the normal through " +
+                rel(slices.front().file, folder) + ": gantry tilt of " + num(deg, 3) +
+                " degrees (or sheared slices), not read; resample the series (dcm2niix corrects a tilt)");
       }
     }
     step = (v3(slices.back().position, 0) - p0s) / double(n - 1);
@@ -479,7 +510,8 @@ ImageVolume read_dicom_series(const std::string& path, const DicomReadOptions& o
     info->rescale_slope = slices.front().slope;
     info->rescale_intercept = slices.front().intercept;
     for (const auto& s : slices)
-      if (s.slope != slices.front().slope || s.intercept != slices.front().intercept) info->rescale_varies = true;
+      if (s.slope != slices.front().slope || s.intercept != slices.front().intercept)
+        info->rescale_varies = true;
   }
   return out;
 }

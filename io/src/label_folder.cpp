@@ -54,6 +54,30 @@ std::vector<MaskFile> mask_files(const fs::path& folder, std::size_t& ignored) {
   return out;
 }
 
+//! The task of a folder's class names: `total` unless a class exists only in `total_mr`.
+LabelConvention folder_task(const std::vector<MaskFile>& files, const std::string& where) {
+  std::vector<std::string> unknown, only_total, only_mr;
+  for (const auto& f : files) {
+    const bool t = totalseg_class_id(f.name, LabelConvention::TotalSeg).has_value();
+    const bool m = totalseg_class_id(f.name, LabelConvention::TotalMr).has_value();
+    if (!t && !m) unknown.push_back(f.path.filename().string());
+    if (t && !m) only_total.push_back(f.name);
+    if (m && !t) only_mr.push_back(f.name);
+  }
+  if (!unknown.empty()) {
+    std::string list;
+    for (std::size_t i = 0; i < unknown.size() && i < 5; ++i) list += (i ? ", " : "") + unknown[i];
+    if (unknown.size() > 5) list += ", … (" + std::to_string(unknown.size()) + " files)";
+    throw InvalidInput(where + ": " + list +
+                       ": not named after a class of TotalSegmentator's total or total_mr "
+                       "task (<class>.nii.gz, e.g. liver.nii.gz, vertebrae_L1.nii.gz)");
+  }
+  if (!only_total.empty() && !only_mr.empty())
+    throw InvalidInput(where + ": mixes classes of the total task (" + only_total.front() +
+                       ") and of total_mr (" + only_mr.front() + "): one folder holds the masks of one task");
+  return only_mr.empty() ? LabelConvention::TotalSeg : LabelConvention::TotalMr;
+}
+
 }  // namespace
 
 bool is_label_folder(const std::string& path) {
@@ -61,6 +85,16 @@ bool is_label_folder(const std::string& path) {
   if (!fs::is_directory(path, ec)) return false;
   std::size_t ignored = 0;
   return !mask_files(mask_folder(path), ignored).empty();
+}
+
+LabelConvention label_folder_task(const std::string& path) {
+  std::error_code ec;
+  if (!fs::is_directory(path, ec)) throw IoError(path + ": no such folder");
+  const fs::path folder = mask_folder(path);
+  std::size_t ignored = 0;
+  const std::vector<MaskFile> files = mask_files(folder, ignored);
+  if (files.empty()) throw IoError(folder.string() + ": no .nii/.nii.gz mask in the folder");
+  return folder_task(files, folder.string());
 }
 
 LabelVolume read_label_folder(const std::string& path, LabelFolderInfo* info) {
@@ -75,32 +109,15 @@ LabelVolume read_label_folder(const std::string& path, LabelFolderInfo* info) {
     for (fs::directory_iterator it(folder, ec), end; !ec && it != end && !dicom; it.increment(ec))
       dicom = it->is_regular_file(ec) && is_dicom_input(it->path().string());
     if (dicom)
-      throw InvalidInput(where + ": DICOM files given as a label mask: DICOM-SEG is not read; convert the "
-                                 "segmentation to NIfTI (one multilabel file, or one mask per class)");
-    throw IoError(where + ": no .nii/.nii.gz mask in the folder (a TotalSegmentator output folder holds "
-                          "<class>.nii.gz files)");
+      throw InvalidInput(where +
+                         ": DICOM files given as a label mask: DICOM-SEG is not read; convert the "
+                         "segmentation to NIfTI (one multilabel file, or one mask per class)");
+    throw IoError(where +
+                  ": no .nii/.nii.gz mask in the folder (a TotalSegmentator output folder holds "
+                  "<class>.nii.gz files)");
   }
 
-  // The task: `total` unless a class exists only in `total_mr`.
-  std::vector<std::string> unknown, only_total, only_mr;
-  for (const auto& f : files) {
-    const bool t = totalseg_class_id(f.name, LabelConvention::TotalSeg).has_value();
-    const bool m = totalseg_class_id(f.name, LabelConvention::TotalMr).has_value();
-    if (!t && !m) unknown.push_back(f.path.filename().string());
-    if (t && !m) only_total.push_back(f.name);
-    if (m && !t) only_mr.push_back(f.name);
-  }
-  if (!unknown.empty()) {
-    std::string list;
-    for (std::size_t i = 0; i < unknown.size() && i < 5; ++i) list += (i ? ", " : "") + unknown[i];
-    if (unknown.size() > 5) list += ", … (" + std::to_string(unknown.size()) + " files)";
-    throw InvalidInput(where + ": " + list + ": not named after a class of TotalSegmentator's total or total_mr "
-                                            "task (<class>.nii.gz, e.g. liver.nii.gz, vertebrae_L1.nii.gz)");
-  }
-  if (!only_total.empty() && !only_mr.empty())
-    throw InvalidInput(where + ": mixes classes of the total task (" + only_total.front() + ") and of total_mr (" +
-                       only_mr.front() + "): one folder holds the masks of one task");
-  const LabelConvention task = only_mr.empty() ? LabelConvention::TotalSeg : LabelConvention::TotalMr;
+  const LabelConvention task = folder_task(files, where);
 
   std::vector<std::pair<int, const MaskFile*>> by_id;
   for (const auto& f : files) by_id.emplace_back(*totalseg_class_id(f.name, task), &f);
@@ -117,7 +134,8 @@ LabelVolume read_label_folder(const std::string& path, LabelFolderInfo* info) {
       first_file = file;
     } else if (!mask.grid.same_as(out.grid)) {
       throw InvalidInput(file + ": not on the grid of " + first_file + ": " +
-                         mask.grid.describe_difference(out.grid) + " (the masks of one folder share one grid)");
+                         mask.grid.describe_difference(out.grid) +
+                         " (the masks of one folder share one grid)");
     }
     for (std::size_t v = 0; v < mask.data.size(); ++v) {
       const std::int32_t m = mask.data[v];
@@ -125,8 +143,8 @@ LabelVolume read_label_folder(const std::string& path, LabelFolderInfo* info) {
       if (m != 1) {
         const Index3 ijk = mask.grid.index3(std::int64_t(v));
         throw InvalidInput(file + ": not a binary mask: value " + std::to_string(m) + " at voxel (" +
-                           std::to_string(ijk[0]) + ", " + std::to_string(ijk[1]) + ", " + std::to_string(ijk[2]) +
-                           ") (a TotalSegmentator class mask holds 0 and 1)");
+                           std::to_string(ijk[0]) + ", " + std::to_string(ijk[1]) + ", " +
+                           std::to_string(ijk[2]) + ") (a TotalSegmentator class mask holds 0 and 1)");
       }
       std::int32_t& o = out.data[v];
       if (o == 0)
@@ -146,8 +164,8 @@ LabelVolume read_label_folder(const std::string& path, LabelFolderInfo* info) {
       info->warnings.push_back(where + ": " + std::to_string(count) + " voxels are in both " +
                                *totalseg_class_name(pair.first, task) + " and " +
                                *totalseg_class_name(pair.second, task) + ": given to " +
-                               *totalseg_class_name(pair.first, task) + " (label " + std::to_string(pair.first) +
-                               ", the lower id)");
+                               *totalseg_class_name(pair.first, task) + " (label " +
+                               std::to_string(pair.first) + ", the lower id)");
     }
   }
   return out;

@@ -8,8 +8,8 @@
 //! - voxel (i, j, k) is column i of row (Rows − 1 − j) of slice k: dcm2niix stores the rows bottom-up, so the
 //!   row axis is flipped;
 //! - the affine is the DICOM one (LPS, mm) with the first two world axes negated (RAS+, as volume.h states):
-//!   axis i = PixelSpacing[1] × row direction, axis j = −PixelSpacing[0] × column direction, axis k = the mean
-//!   step between the first and last slice positions, origin = the position of voxel (0, 0, 0);
+//!   axis i = PixelSpacing[1] × row direction, axis j = −PixelSpacing[0] × column direction, axis k = the
+//!   mean step between the first and last slice positions, origin = the position of voxel (0, 0, 0);
 //! - values are the stored pixel values (BitsStored, PixelRepresentation honoured) × RescaleSlope +
 //!   RescaleIntercept of each slice (CT: HU), as float32.
 //!
@@ -18,8 +18,8 @@
 //! fault): an empty folder or one without DICOM images (IoError); several series (InvalidInput listing each
 //! SeriesInstanceUID with its description and file count: pass one file of the series instead of the folder,
 //! or DicomReadOptions::series_uid); slices with differing Rows/Columns/PixelSpacing/BitsAllocated, several
-//! frames per file, colour pixels; slices that are not parallel (orientation differing by more than 1e-4) or a
-//! gantry tilt (slice positions off the normal by more than 0.01 mm); two slices at one position; missing
+//! frames per file, colour pixels; slices that are not parallel (orientation differing by more than 1e-4) or
+//! a gantry tilt (slice positions off the normal by more than 0.01 mm); two slices at one position; missing
 //! slices (a gap above 1.5 × the median spacing); uneven spacing (a step off the median by more than
 //! DicomReadOptions::spacing_tolerance of it); pixel data GDCM cannot decode (IoError naming the transfer
 //! syntax). The memory the volume needs (4 bytes a voxel) is checked against the budget of nifti.h before it
@@ -52,7 +52,7 @@ struct DicomSeriesSummary {
 struct DicomSeriesInfo {
   std::string folder;
   DicomSeriesSummary series;
-  std::string transfer_syntax;     //!< UID and name of the first slice's transfer syntax
+  std::string transfer_syntax;  //!< UID and name of the first slice's transfer syntax
   std::size_t slices = 0;
   std::size_t skipped_files = 0;   //!< files that are not DICOM images (or of other series)
   double slice_spacing_mm = 0;     //!< mean step along the normal
