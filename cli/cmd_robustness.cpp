@@ -57,8 +57,10 @@ void add_robustness_command(CLI::App& app) {
       "  osteomap robustness --image ct.nii.gz --labels seg.nii.gz --convention totalseg \\\n"
       "                      --noise surface_offset:-1,-0.5,0.5,1 --noise boundary_flips --seeds 1,2 --out "
       "rob\n");
-  cmd->add_option("--image", a->job.image_path, "Image: NIfTI, or a DICOM series folder (CT in HU or MRI)")->check(CLI::ExistingPath);
-  cmd->add_option("--labels", a->job.labels_path, "The clean bone mask on the image's grid (NIfTI or TotalSegmentator folder)")
+  cmd->add_option("--image", a->job.image_path, "Image: NIfTI, or a DICOM series folder (CT in HU or MRI)")
+      ->check(CLI::ExistingPath);
+  cmd->add_option("--labels", a->job.labels_path,
+                  "The clean bone mask on the image's grid (NIfTI or TotalSegmentator folder)")
       ->check(CLI::ExistingPath);
   cmd->add_option("--phantom", a->phantom, "Use a built-in phantom instead: spine")
       ->check(CLI::IsMember({"spine"}));

@@ -28,8 +28,8 @@
 #include <type_traits>
 #include <vector>
 
-#include "osteomap/core/errors.h"
 #include "internal/memory_budget.h"
+#include "osteomap/core/errors.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/dicom.h"
 #include "osteomap/io/label_folder.h"
