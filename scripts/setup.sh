@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 job=${1:-demo}
 packages=(cmake g++ make pkg-config libcgal-dev libeigen3-dev libboost-dev libgmp-dev libmpfr-dev libtbb-dev
-  libnifti2-dev zlib1g-dev libcli11-dev nlohmann-json3-dev catch2 libbenchmark-dev)
+  libnifti2-dev zlib1g-dev libgdcm-dev libcli11-dev nlohmann-json3-dev catch2 libbenchmark-dev)
 missing=()
 for p in "${packages[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
