@@ -8,6 +8,7 @@
 #include "osteomap/core/errors.h"
 #include "osteomap/io/cases.h"
 #include "osteomap/io/jobs.h"
+#include "osteomap/io/label_folder.h"
 #include "osteomap/io/tables.h"
 
 namespace osteomap::cli {
@@ -31,6 +32,9 @@ void run(const Args& a) {
   }
   SpineOptions& so = job.options.spine;
   so.convention = parse_label_convention(a.convention);
+  // A TotalSegmentator folder as --labels: its task's ids, unless --convention says otherwise.
+  if (!a.convention_given && job.cases.size() == 1 && fs::is_directory(job.cases.front().labels))
+    so.convention = io::label_folder_task(job.cases.front().labels);
   so.only = a.only;
   so.extract = a.extract;
   so.map.criteria = parse_criteria(a.criteria);
@@ -91,6 +95,7 @@ void add_spine_command(CLI::App& app) {
     std::string verse_root;
     std::string manifest;
     std::string convention = "verse";
+    bool convention_given = false;
     std::string criteria = "euclidean,internal,external";
     std::string weights = "area";
     std::string regions = "canal";
@@ -140,7 +145,9 @@ void add_spine_command(CLI::App& app) {
   auto* manifest = cmd->add_option("--manifest", a->manifest, "A CSV manifest: subject,image,labels[,centroids]")
                        ->check(CLI::ExistingFile);
   manifest->excludes(image)->excludes(labels)->excludes(verse);
-  cmd->add_option("--convention", a->convention, "Label ids: verse, totalseg or total_mr (refused: one label for all vertebrae)")
+  auto* conv = cmd->add_option("--convention", a->convention,
+                               "Label ids: verse, totalseg or total_mr (refused: one label for all vertebrae); a "
+                               "TotalSegmentator folder as --labels: its task by default")
       ->check(CLI::IsMember({"verse", "totalseg", "total_mr"}))
       ->default_val(a->convention);
   cmd->add_option("--only", a->only, "Vertebra labels to analyse (comma separated); default: all")->delimiter(',');
@@ -167,7 +174,8 @@ void add_spine_command(CLI::App& app) {
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   add_extract_options(*cmd, a->extract);
-  cmd->callback([a] {
+  cmd->callback([a, conv] {
+    a->convention_given = conv->count() > 0;
     with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"bandwidth", "--bandwidth"}}, [&] { run(*a); });
   });
 }
