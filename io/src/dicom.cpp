@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -50,6 +51,7 @@ const gdcm::Tag kSamplesPerPixel(0x0028, 0x0002);
 const gdcm::Tag kNumberOfFrames(0x0028, 0x0008);
 const gdcm::Tag kRescaleSlope(0x0028, 0x1053);
 const gdcm::Tag kRescaleIntercept(0x0028, 0x1052);
+const gdcm::Tag kSliceThickness(0x0018, 0x0050);
 
 // Tolerances of the geometry checks (mm, or direction-cosine units).
 constexpr double kOrientationTol = 1e-4;  // |Δ direction cosine| between slices
@@ -111,7 +113,8 @@ struct Slice {
   long samples = 1, frames = 1;
   std::vector<double> pixel_spacing, position, orientation;
   double slope = 1.0, intercept = 0.0;
-  double s = 0;  // position along the normal
+  double thickness = 0;  // SliceThickness, 0 when absent
+  double s = 0;          // position along the normal
 };
 
 std::string rel(const fs::path& file, const fs::path& folder) {
@@ -157,6 +160,8 @@ bool read_header(const fs::path& file, Slice& out) {
   const auto slope = numbers(str(kRescaleSlope)), intercept = numbers(str(kRescaleIntercept));
   out.slope = slope.size() == 1 && slope[0] != 0.0 ? slope[0] : 1.0;
   out.intercept = intercept.size() == 1 ? intercept[0] : 0.0;
+  const auto thickness = numbers(str(kSliceThickness));
+  out.thickness = thickness.size() == 1 && thickness[0] > 0 ? thickness[0] : 0.0;
   return true;
 }
 
@@ -344,6 +349,13 @@ bool is_dicom_input(const std::string& path) {
   std::error_code ec;
   if (fs::is_directory(path, ec)) return true;
   if (!fs::is_regular_file(path, ec)) return false;
+  std::string lower = fs::path(path).filename().string();
+  std::transform(lower.begin(), lower.end(), lower.begin(),
+                 [](unsigned char c) { return char(std::tolower(c)); });
+  for (const char* ext : {".nii", ".nii.gz", ".hdr", ".hdr.gz", ".img", ".img.gz"}) {
+    const std::string e = ext;
+    if (lower.size() >= e.size() && lower.compare(lower.size() - e.size(), e.size(), e) == 0) return false;
+  }
   std::ifstream f(path, std::ios::binary);
   char buf[132] = {};
   if (!f.read(buf, sizeof buf)) return false;
@@ -406,7 +418,8 @@ ImageVolume read_dicom_series(const std::string& path, const DicomReadOptions& o
   for (auto& s : slices) s.s = v3(s.position, 0).dot(normal);
   std::stable_sort(slices.begin(), slices.end(), [](const Slice& a, const Slice& b) { return a.s < b.s; });
   const std::size_t n = slices.size();
-  V3 step = normal;  // a single slice: one unit along the normal (its thickness is not a spacing)
+  // A single slice: its SliceThickness along the normal (as dcm2niix), 1 mm when absent.
+  V3 step = (f0.thickness > 0 ? f0.thickness : 1.0) * normal;
   if (n > 1) {
     std::vector<double> gaps(n - 1);
     for (std::size_t k = 0; k + 1 < n; ++k) gaps[k] = slices[k + 1].s - slices[k].s;

@@ -1068,6 +1068,9 @@ LabelVolume read_labels(const std::string& path, NiftiInfo* info) {
     }
     return v;
   }
+  if (is_dicom_input(path))
+    fail<InvalidInput>(path, "a DICOM file given as a label mask: DICOM-SEG is not read; convert the segmentation to "
+                             "NIfTI");
   LabelVolume out;
   BadVoxel bad;
   int datatype = 0;

@@ -402,3 +402,19 @@ TEST_CASE("dicom: undecodable pixel data is an IoError naming the file and the t
     CHECK_THAT(e.what(), Contains("transfer syntax 1.2.840.10008.1.2.4.90"));
   }
 }
+
+TEST_CASE("dicom: one slice is a volume one SliceThickness deep; NIfTI names are never taken for DICOM",
+          "[dicom]") {
+  quiet();
+  TempDir t("dicom_one");
+  const auto s = series(1, {1, 2, 3}, {0, 0, 0});
+  write_series(t.path() / "one", s);
+  const ImageVolume v = io::read_dicom_series(t.str("one"));
+  check_exact(v, s);
+  CHECK(v.grid.spacing()[2] == 1.0);  // no SliceThickness written
+  // A file with the DICOM preamble named .nii is read as NIfTI (and refused as such), not as DICOM.
+  fs::copy_file(t.path() / "one" / "im0", t.path() / "fake.nii");
+  CHECK(io::is_dicom_input((t.path() / "one" / "im0").string()));
+  CHECK_FALSE(io::is_dicom_input(t.str("fake.nii")));
+  CHECK_THROWS_AS(io::read_image(t.str("fake.nii")), IoError);
+}

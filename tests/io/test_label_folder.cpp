@@ -195,3 +195,23 @@ TEST_CASE("label folder: overlaps go to the lower id and are reported; bad folde
     CHECK_THROWS_AS(io::read_label_folder(t.str("none")), IoError);
   }
 }
+
+TEST_CASE("label folder: a DICOM file or folder as labels is refused (DICOM-SEG is not read)",
+          "[label_folder]") {
+  const std::string dir = osteomap::test::shared_file("totalsegmentator/example_ct_dicom");
+  if (dir.empty()) return;
+  try {
+    io::read_labels(dir);
+    FAIL("read a DICOM folder as labels");
+  } catch (const InvalidInput& e) {
+    CHECK_THAT(e.what(), Contains("DICOM-SEG is not read"));
+  }
+  std::string file;
+  for (const auto& e : fs::directory_iterator(dir)) file = e.path().string();
+  try {
+    io::read_labels(file);
+    FAIL("read a DICOM file as labels");
+  } catch (const InvalidInput& e) {
+    CHECK_THAT(e.what(), Contains(file + ": a DICOM file given as a label mask: DICOM-SEG is not read"));
+  }
+}

@@ -9,9 +9,13 @@
 //!   row axis is flipped;
 //! - the affine is the DICOM one (LPS, mm) with the first two world axes negated (RAS+, as volume.h states):
 //!   axis i = PixelSpacing[1] × row direction, axis j = −PixelSpacing[0] × column direction, axis k = the
-//!   mean step between the first and last slice positions, origin = the position of voxel (0, 0, 0);
+//!   mean step between the first and last slice positions (a single slice: SliceThickness, else 1 mm, along
+//!   the normal), origin = the position of voxel (0, 0, 0);
 //! - values are the stored pixel values (BitsStored, PixelRepresentation honoured) × RescaleSlope +
 //!   RescaleIntercept of each slice (CT: HU), as float32.
+//!
+//! read_image (nifti.h) hands a folder, or a DICOM file (is_dicom_input), to read_dicom_series, so every
+//! command that reads an image takes a series; read_labels refuses a DICOM file (DICOM-SEG is not read).
 //!
 //! The folder is searched recursively; files that are not DICOM, and DICOM files without image pixels
 //! (DICOMDIR, reports), are skipped. What is refused, each with one line naming the folder (and the file at
@@ -61,8 +65,8 @@ struct DicomSeriesInfo {
   bool rescale_varies = false;     //!< slope or intercept differ between slices (each slice's are applied)
 };
 
-//! True when `path` is a folder, or a file with the DICOM preamble ("DICM" at byte 128): what read_image
-//! hands to read_dicom_series.
+//! True when `path` is a folder, or a file not named like NIfTI (.nii, .nii.gz, .hdr, .img) with the DICOM
+//! preamble ("DICM" at byte 128): what read_image hands to read_dicom_series.
 bool is_dicom_input(const std::string& path);
 
 //! The image series of a folder (grouped by SeriesInstanceUID), sorted by UID. \throw IoError for a missing

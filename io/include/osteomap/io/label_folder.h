@@ -10,6 +10,8 @@
 //! or in `total_mr` (TotalMr) when a class name exists only there (`vertebrae`, `lung_left`, …), so the names
 //! and the convention checks work as on the multilabel file.
 //!
+//! read_labels (nifti.h) hands a folder to read_label_folder, so every command that reads a mask takes one.
+//!
 //! Rules: every .nii/.nii.gz file of the folder must be named after a class of that one task and hold a
 //! binary mask (values 0 and 1); other files (statistics.json, preview.png) are ignored. All masks must share
 //! one grid (dimensions, and affines within 0.001 mm at every corner voxel). A voxel set in several masks
