@@ -8,6 +8,7 @@
 #include "osteomap/core/errors.h"
 #include "osteomap/io/cases.h"
 #include "osteomap/io/jobs.h"
+#include "osteomap/io/label_folder.h"
 #include "osteomap/io/tables.h"
 
 namespace osteomap::cli {
@@ -31,6 +32,9 @@ void run(const Args& a, const CLI::App& cmd) {
   }
   SpineOptions& so = job.options.spine;
   so.convention = parse_label_convention(a.convention);
+  // A TotalSegmentator folder as --labels: its task's ids, unless --convention says otherwise.
+  if (!a.convention_given && job.cases.size() == 1 && fs::is_directory(job.cases.front().labels))
+    so.convention = io::label_folder_task(job.cases.front().labels);
   so.only = a.only;
   so.extract = a.extract;
   so.map.criteria = parse_criteria(a.criteria);
@@ -92,6 +96,7 @@ void add_spine_command(CLI::App& app) {
     std::string verse_root;
     std::string manifest;
     std::string convention = "verse";
+    bool convention_given = false;
     std::string criteria = "euclidean,internal,external";
     std::string weights = "area";
     std::string regions = "canal";
@@ -129,8 +134,8 @@ void add_spine_command(CLI::App& app) {
       "  osteomap spine --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out spine\n"
       "  osteomap spine --verse /data/verse --out spine_all\n"
       "  osteomap spine --manifest cases.csv --out spine_all\n");
-  auto* image = cmd->add_option("--image", a->one.image, "CT (NIfTI, HU)")->check(CLI::ExistingFile);
-  auto* labels = cmd->add_option("--labels", a->one.labels, "Vertebra mask on the CT's grid")->check(CLI::ExistingFile);
+  auto* image = cmd->add_option("--image", a->one.image, "CT (NIfTI or a DICOM series folder, HU)")->check(CLI::ExistingPath);
+  auto* labels = cmd->add_option("--labels", a->one.labels, "Vertebra mask on the CT's grid (NIfTI or TotalSegmentator folder)")->check(CLI::ExistingPath);
   cmd->add_option("--centroids", a->one.centroids, "VerSe centroid file (*_ctd.json, voxel indices)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--direction", a->job.assume_direction,
@@ -141,7 +146,9 @@ void add_spine_command(CLI::App& app) {
   auto* manifest = cmd->add_option("--manifest", a->manifest, "A CSV manifest: subject,image,labels[,centroids]")
                        ->check(CLI::ExistingFile);
   manifest->excludes(image)->excludes(labels)->excludes(verse);
-  cmd->add_option("--convention", a->convention, "Label ids: verse, totalseg or total_mr (refused: one label for all vertebrae)")
+  auto* conv = cmd->add_option("--convention", a->convention,
+                               "Label ids: verse, totalseg or total_mr (refused: one label for all vertebrae); a "
+                               "TotalSegmentator folder as --labels: its task by default")
       ->check(CLI::IsMember({"verse", "totalseg", "total_mr"}))
       ->default_val(a->convention);
   cmd->add_option("--only", a->only, "Vertebra labels to analyse (comma separated); default: all")->delimiter(',');
@@ -168,7 +175,8 @@ void add_spine_command(CLI::App& app) {
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   add_extract_options(*cmd, a->extract);
-  cmd->callback([a, cmd] {
+  cmd->callback([a, cmd, conv] {
+    a->convention_given = conv->count() > 0;
     with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"bandwidth", "--bandwidth"}}, [&] { run(*a, *cmd); });
   });
 }
