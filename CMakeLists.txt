@@ -53,6 +53,31 @@ osteomap_module(io PUBLIC_DEPS osteomap::algorithms osteomap::core
   PRIVATE_DEPS CGAL::CGAL osteomap_niftilib nlohmann_json::nlohmann_json TBB::tbb)
 target_compile_definitions(osteomap_core PUBLIC OSTEOMAP_VERSION="${PROJECT_VERSION}")
 
+# The interactive report (io/report_html.h): the page's HTML/CSS/JS from io/src/report_assets/ embedded at
+# build time, and three.js, inlined into each report at write time, found here (Debian libjs-three or npm's
+# three); OSTEOMAP_THREE_JS in the environment overrides it at run time.
+set(_report_assets ${CMAKE_CURRENT_SOURCE_DIR}/io/src/report_assets)
+set(_report_assets_cpp ${CMAKE_CURRENT_BINARY_DIR}/generated/report_assets.cpp)
+add_custom_command(OUTPUT ${_report_assets_cpp}
+  COMMAND ${CMAKE_COMMAND} -DASSETS=${_report_assets} -DOUT=${_report_assets_cpp}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_report_assets.cmake
+  DEPENDS ${_report_assets}/report.html ${_report_assets}/report.css ${_report_assets}/report.js
+          ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_report_assets.cmake
+  COMMENT "Embedding the report's HTML, CSS and JS")
+target_sources(osteomap_io PRIVATE ${_report_assets_cpp})
+find_file(OSTEOMAP_THREE_JS three.min.js
+  PATHS /usr/share/javascript/three /usr/lib/node_modules/three/build /usr/local/lib/node_modules/three/build
+  DOC "three.js (three.min.js) inlined into osteomap's HTML reports" NO_DEFAULT_PATH)
+if(NOT OSTEOMAP_THREE_JS)
+  message(WARNING "three.min.js not found (apt-get install libjs-three): osteomap report will need OSTEOMAP_THREE_JS")
+  set(_three_default /usr/share/javascript/three/three.min.js)
+else()
+  set(_three_default ${OSTEOMAP_THREE_JS})
+endif()
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/io/src/report_html.cpp PROPERTIES
+  COMPILE_DEFINITIONS "OSTEOMAP_THREE_JS_DEFAULT=\"${_three_default}\"")
+target_link_libraries(osteomap_io PRIVATE ZLIB::ZLIB)
+
 # Command-line program.
 file(GLOB cli_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(osteomap ${cli_srcs})

@@ -22,6 +22,10 @@ void add_spine_command(CLI::App& app);
 void add_followup_command(CLI::App& app);
 void add_demo_command(CLI::App& app);
 void add_robustness_command(CLI::App& app);
+void add_report_command(CLI::App& app);
+
+//! Writes DIR/report.html (osteomap report DIR; the --report flag of map, spine, followup, demo).
+void write_report_for(const std::string& dir);
 
 //! Thrown after a data-set command wrote its outputs but some cases failed (exit code 3).
 struct PartialFailure {};

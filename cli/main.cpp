@@ -50,6 +50,7 @@ int main(int argc, char** argv) {
   cli::add_followup_command(app);
   cli::add_robustness_command(app);
   cli::add_demo_command(app);
+  cli::add_report_command(app);
 
   try {
     app.parse(argc, argv);
