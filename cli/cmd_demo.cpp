@@ -25,6 +25,7 @@ void add_demo_command(CLI::App& app) {
   struct DemoArgs {
     std::string out = "osteomap_demo";
     std::uint64_t seed = 1;
+    bool report = false;
   };
   auto args = std::make_shared<DemoArgs>();
   auto* cmd =
@@ -39,6 +40,7 @@ void add_demo_command(CLI::App& app) {
       "Example:\n  osteomap demo --out demo_out\n");
   cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
   cmd->add_option("--seed", args->seed, "Phantom noise seed")->default_val(args->seed);
+  cmd->add_flag("--report", args->report, "Also write DIR/report.html, the interactive report of every sub-run");
   cmd->callback([args] {
     const fs::path out(args->out);
     SpinePhantomOptions po;
@@ -237,6 +239,7 @@ void add_demo_command(CLI::App& app) {
         << rj.out_dir << "/  (robustness.csv, summary.csv, summary.json, plots/*.svg)\n  " << wdir
         << "/  (wrist baseline and follow-up exams, ground truth)\n  " << fj.out_dir
         << "/  (bones.csv, sites.csv, summary.json, meshes/ with the change maps)\n";
+    if (args->report) write_report_for(args->out);
   });
 }
 

@@ -111,7 +111,9 @@ void add_followup_command(CLI::App& app) {
       ->default_val(job->options.min_site_area_mm2);
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
-  cmd->callback([job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration, tex_change,
+  auto report = std::make_shared<bool>(false);
+  cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");
+  cmd->callback([report, job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration, tex_change,
                  site_score] {
     const std::map<std::string, std::string> flags{{"formats", "--format"},          {"epsilons", "--epsilon"},
                                                    {"site_peak_factor", "--site-peak-factor"},
@@ -152,6 +154,7 @@ void add_followup_command(CLI::App& app) {
       print_followup_table(std::cout, r.result, j.convention);
       warn_truncated(r.truncated, j.convention);
       std::cout << "wrote " << (fs::path(j.out_dir) / "bones.csv").string() << ", sites.csv, summary.json, meshes/\n";
+      if (*report) write_report_for(j.out_dir);
     });
   });
 }

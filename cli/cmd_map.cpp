@@ -89,7 +89,9 @@ void add_map_command(CLI::App& app) {
   cmd->add_option("--format", a->formats, "Mesh formats to write: ply, vtk, off, obj")->default_val(a->formats);
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   add_extract_options(*cmd, a->job.options.extract);
-  cmd->callback([a] {
+  auto report = std::make_shared<bool>(false);
+  cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");
+  cmd->callback([a, report] {
     with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"labels", "--labels"}}, [&] {
       if (a->job.labels_path.empty() && a->job.mesh_path.empty()) throw InvalidInput("map needs --labels or --mesh");
       io::MapJob job = a->job;
@@ -121,6 +123,7 @@ void add_map_command(CLI::App& app) {
           std::cout << "  " << to_string(st.criterion) << " " << io::format_number(st.mean, 1);
         std::cout << "\n";
       }
+      if (*report) write_report_for(job.out_dir);
     });
   });
 }

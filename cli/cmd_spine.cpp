@@ -167,8 +167,18 @@ void add_spine_command(CLI::App& app) {
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   add_extract_options(*cmd, a->extract);
-  cmd->callback([a] {
-    with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"bandwidth", "--bandwidth"}}, [&] { run(*a); });
+  auto report = std::make_shared<bool>(false);
+  cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");
+  cmd->callback([a, report] {
+    with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"bandwidth", "--bandwidth"}}, [&] {
+      try {
+        run(*a);
+      } catch (const PartialFailure&) {  // what could be done is written: report it too
+        if (*report) write_report_for(a->job.out_dir);
+        throw;
+      }
+      if (*report) write_report_for(a->job.out_dir);
+    });
   });
 }
 

@@ -11,6 +11,13 @@
     box.textContent = errors.join('\n');
   }
   window.addEventListener('error', function (e) { showError('error: ' + e.message); });
+  ['error', 'warn'].forEach(function (level) {  // the self-test reports console errors and warnings too
+    var original = console[level];
+    console[level] = function () {
+      showError('console.' + level + ': ' + Array.prototype.join.call(arguments, ' '));
+      return original.apply(console, arguments);
+    };
+  });
   window.addEventListener('unhandledrejection', function (e) { showError('error: ' + (e.reason && e.reason.message || e.reason)); });
 
   var data = JSON.parse(document.getElementById('osteomap-data').textContent);
