@@ -38,9 +38,10 @@ if(OSTEOMAP_TEST_PCH)
     endif()
   endforeach()
 endif()
-# Real-data tests print "skipped: real data … not found" (support.h) when ../shared/data is absent: ctest
+# Real-data tests print "skipped: real data … not found" (support.h) when ../shared/data is absent, the
+# browser test "skipped: chromium not found" without chromium: ctest
 # reports them as skipped, not passed.
-catch_discover_tests(osteomap_tests PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: real data")
+catch_discover_tests(osteomap_tests PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: real data|skipped: chromium")
 
 # The installed package works for a user's project: cmake --install into a scratch prefix, then configure,
 # build and run tests/install/ against it (find_package(osteomap)). Slow (a CGAL translation unit): `ctest -LE slow`

@@ -383,7 +383,7 @@
     var panels = document.getElementById('panels');
     panels.innerHTML = '';
     var h = document.createElement('h2');
-    h.textContent = run.kind + ' · ' + run.folder + ' · ' + run.meshes.length + ' mesh(es)';
+    h.textContent = run.kind + ' · ' + run.name + ' · ' + run.meshes.length + ' mesh(es)';
     panels.appendChild(h);
     if (run.kind === 'spine') {
       var s = spineSummary(run);
@@ -492,6 +492,10 @@
     state.meshes.forEach(function (m) { out.push(Float32Array.from(m.geometry.attributes.color.array)); });
     return out;
   }
+  function rectOf(el) {  // CSS pixels in the page (the screenshot's pixels at device pixel ratio 1)
+    var r = el.getBoundingClientRect();
+    return [Math.round(r.left + window.scrollX), Math.round(r.top + window.scrollY), Math.round(r.width), Math.round(r.height)];
+  }
   function selftest() {
     var first = Math.max(0, data.runs.findIndex(function (r) { return r.meshes.length > 0; }));
     return showRun(first).then(function () {
@@ -502,7 +506,8 @@
       var result = { run: state.run.folder, kind: state.run.kind, meshes: state.meshes.length,
         vertices: state.meshes.reduce(function (s, m) { return s + m.userData.info.vertices; }, 0),
         canvas: [before.w, before.h], nonbackground_pixels: nonBackground, property_before: propBefore,
-        property_after: other ? other.name : null, properties: state.props.map(function (p) { return p.name; }) };
+        property_after: other ? other.name : null, properties: state.props.map(function (p) { return p.name; }),
+        canvas_rect: rectOf(canvas), legend_rect: rectOf(document.getElementById('legend')) };
       if (other) {
         setProperty(other.name);
         var after = readPixels(), cAfter = coloursOf(), changedPx = 0, changedV = 0, total = 0;
