@@ -40,7 +40,8 @@ void add_demo_command(CLI::App& app) {
       "Example:\n  osteomap demo --out demo_out\n");
   cmd->add_option("--out", args->out, "Output folder")->default_val(args->out);
   cmd->add_option("--seed", args->seed, "Phantom noise seed")->default_val(args->seed);
-  cmd->add_flag("--report", args->report, "Also write DIR/report.html, the interactive report of every sub-run");
+  cmd->add_flag("--report", args->report,
+                "Also write DIR/report.html, the interactive report of every sub-run");
   cmd->callback([args] {
     const fs::path out(args->out);
     SpinePhantomOptions po;

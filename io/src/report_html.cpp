@@ -67,7 +67,9 @@ std::vector<fs::path> sorted_entries(const fs::path& dir) {
   return out;
 }
 
-bool hidden(const fs::path& p) { return !p.filename().empty() && p.filename().string()[0] == '.'; }
+bool hidden(const fs::path& p) {
+  return !p.filename().empty() && p.filename().string()[0] == '.';
+}
 
 //! Files under `dir` with one of `exts` (lower case), recursively, except inside hidden folders and folders
 //! that are runs of their own; relative paths, sorted.
@@ -126,7 +128,8 @@ struct ArrayStore {
       std::vector<std::uint32_t> x(n);
       for (std::size_t i = 0; i < n; ++i) {
         std::uint32_t v = 0;
-        for (int k = 0; k < elem; ++k) v |= std::uint32_t(static_cast<unsigned char>(bytes[i * elem + k])) << (8 * k);
+        for (int k = 0; k < elem; ++k)
+          v |= std::uint32_t(static_cast<unsigned char>(bytes[i * elem + k])) << (8 * k);
         x[i] = v;
       }
       const std::uint32_t mask = elem == 4 ? 0xffffffffu : (1u << (8 * elem)) - 1u;
@@ -176,8 +179,8 @@ bool categorical_name(const std::string& n) {
 
 std::string map_status_name(int v) {
   if (v == 0) return "ok";
-  static const char* bits[] = {"outside volume", "no euclidean", "no internal", "no external",
-                               "normal outside",  "no internal deep", "no external deep"};
+  static const char* bits[] = {"outside volume", "no euclidean",     "no internal",     "no external",
+                               "normal outside", "no internal deep", "no external deep"};
   std::string s;
   for (int b = 0; b < 7; ++b)
     if (v & (1 << b)) s += (s.empty() ? "" : ", ") + std::string(bits[b]);
@@ -229,8 +232,7 @@ ordered_json encode_mesh(const fs::path& file, const std::string& name, ArraySto
   idx.reserve(3 * mesh.number_of_faces());
   for (FaceIndex f : mesh.faces())
     for (VertexIndex v : mesh.vertices_around_face(mesh.halfedge(f))) idx.push_back(std::uint32_t(v));
-  if (idx.size() != 3 * mesh.number_of_faces())
-    throw InvalidInput(file.string() + ": not a triangle mesh");
+  if (idx.size() != 3 * mesh.number_of_faces()) throw InvalidInput(file.string() + ": not a triangle mesh");
   ordered_json m;
   m["name"] = name;
   m["file"] = file.filename().string();
@@ -302,8 +304,8 @@ ordered_json encode_mesh(const fs::path& file, const std::string& name, ArraySto
   return m;
 }
 
-ordered_json collect_run(const fs::path& root, const fs::path& dir, const std::string& kind, ArrayStore& store,
-                         Collected& c, std::vector<std::string>& notes) {
+ordered_json collect_run(const fs::path& root, const fs::path& dir, const std::string& kind,
+                         ArrayStore& store, Collected& c, std::vector<std::string>& notes) {
   ordered_json run;
   const std::string rel = dir == root ? std::string(".") : fs::relative(dir, root).string();
   run["name"] = dir == root ? root.filename().string() : rel;
@@ -417,7 +419,8 @@ std::string base64_encode(const std::string& bytes) {
 }
 
 std::string base64_decode(const std::string& text) {
-  if (text.size() % 4) throw InvalidInput("base64: length " + std::to_string(text.size()) + " is not a multiple of 4");
+  if (text.size() % 4)
+    throw InvalidInput("base64: length " + std::to_string(text.size()) + " is not a multiple of 4");
   auto val = [](char c) -> int {
     if (c >= 'A' && c <= 'Z') return c - 'A';
     if (c >= 'a' && c <= 'z') return c - 'a' + 26;
@@ -499,9 +502,10 @@ ReportResult write_report(const std::string& dir_arg, const ReportOptions& optio
         if (const std::string k = run_kind(p); !k.empty()) runs.push_back({p, k});
   }
   if (runs.empty())
-    throw InvalidInput(dir_arg +
-                       ": not an osteomap output folder (no vertebrae.csv, bones.csv, texture.csv, meshes.csv or "
-                       "robustness.csv in it or in its sub-folders)");
+    throw InvalidInput(
+        dir_arg +
+        ": not an osteomap output folder (no vertebrae.csv, bones.csv, texture.csv, meshes.csv or "
+        "robustness.csv in it or in its sub-folders)");
   const std::string three_path = resolve_three_js(options);
   if (!fs::is_regular_file(three_path))
     throw IoError(three_path + ": three.js not found (install libjs-three, or set OSTEOMAP_THREE_JS)");
@@ -521,7 +525,8 @@ ReportResult write_report(const std::string& dir_arg, const ReportOptions& optio
     result.runs.push_back(kind + " " + jruns.back()["folder"].get<std::string>());
   }
   if (c.meshes == 0)
-    throw InvalidInput(dir_arg + ": no mesh in this osteomap output (written with --format none?): nothing to show");
+    throw InvalidInput(dir_arg +
+                       ": no mesh in this osteomap output (written with --format none?): nothing to show");
   data["runs"] = jruns;
   data["arrays"] = store.encoded;
   data["position_error_mm"] = c.max_err;
@@ -542,7 +547,8 @@ ReportResult write_report(const std::string& dir_arg, const ReportOptions& optio
                     page.substr(k2 + 17, k3 - k2 - 17) + app + page.substr(k3 + 16);
 
   result.path = (root / "report.html").string();
-  write_file_atomically(result.path, [&](std::ostream& os) { os.write(out.data(), std::streamsize(out.size())); });
+  write_file_atomically(result.path,
+                        [&](std::ostream& os) { os.write(out.data(), std::streamsize(out.size())); });
   result.bytes = out.size();
   result.meshes = c.meshes;
   result.arrays = int(store.encoded.size());

@@ -1,8 +1,8 @@
 // End-to-end tests of `osteomap report` and `map --report`, the report tested in a real browser: headless
-// Chromium loads the page of a small `osteomap map` run with the page's self-test (#test), which renders, reads
-// back the WebGL pixels, switches the colouring property and writes what it saw into <pre id="selftest">;
-// the screenshot of the same load is decoded here (PNG via zlib) and the bone's pixels counted in the
-// canvas. Skipped (ctest: skipped) when chromium is not installed.
+// Chromium loads the page of a small `osteomap map` run with the page's self-test (#test), which renders,
+// reads back the WebGL pixels, switches the colouring property and writes what it saw into <pre
+// id="selftest">; the screenshot of the same load is decoded here (PNG via zlib) and the bone's pixels
+// counted in the canvas. Skipped (ctest: skipped) when chromium is not installed.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -34,7 +34,8 @@ void write_ball(const fs::path& dir) {
   for (std::int64_t k = 0; k < 40; ++k)
     for (std::int64_t j = 0; j < 40; ++j)
       for (std::int64_t i = 0; i < 40; ++i) {
-        const double r = std::sqrt((i - 19.5) * (i - 19.5) + (j - 19.5) * (j - 19.5) + (k - 19.5) * (k - 19.5));
+        const double r =
+            std::sqrt((i - 19.5) * (i - 19.5) + (j - 19.5) * (j - 19.5) + (k - 19.5) * (k - 19.5));
         if (r < 12.0) {
           lab.at(i, j, k) = 1;
           img.at(i, j, k) = float(400.0 + 40.0 * (i - 19.5));
@@ -46,7 +47,9 @@ void write_ball(const fs::path& dir) {
   io::write_labels((dir / "seg.nii.gz").string(), lab);
 }
 
-bool have_chromium() { return std::system("command -v chromium >/dev/null 2>&1") == 0; }
+bool have_chromium() {
+  return std::system("command -v chromium >/dev/null 2>&1") == 0;
+}
 
 struct Png {
   std::uint32_t width = 0, height = 0;
@@ -96,16 +99,25 @@ Png decode_png(const std::string& file) {
                 ul = x >= std::size_t(channels) ? prev[x - channels] : 0;
       int pred = 0;
       switch (filter) {
-        case 0: pred = 0; break;
-        case 1: pred = left; break;
-        case 2: pred = up; break;
-        case 3: pred = (left + up) / 2; break;
+        case 0:
+          pred = 0;
+          break;
+        case 1:
+          pred = left;
+          break;
+        case 2:
+          pred = up;
+          break;
+        case 3:
+          pred = (left + up) / 2;
+          break;
         case 4: {
           const int p = left + up - ul, pa = std::abs(p - left), pb = std::abs(p - up), pc = std::abs(p - ul);
           pred = pa <= pb && pa <= pc ? left : pb <= pc ? up : ul;
           break;
         }
-        default: FAIL("PNG filter " << filter);
+        default:
+          FAIL("PNG filter " << filter);
       }
       cur[x] = std::uint8_t((v + pred) & 255);
     }
@@ -118,12 +130,13 @@ Png decode_png(const std::string& file) {
 
 }  // namespace
 
-TEST_CASE("cli report: map --report writes a report; report DIR rewrites it; bad folders exit 2", "[cli][report]") {
+TEST_CASE("cli report: map --report writes a report; report DIR rewrites it; bad folders exit 2",
+          "[cli][report]") {
   TempDir d("cli_report");
   write_ball(d.path());
   const std::string out = d.str("texture");
-  const Run r = run(d, "--quiet map --image " + q(d.str("ct.nii.gz")) + " --labels " + q(d.str("seg.nii.gz")) +
-                           " --out " + q(out) + " --report");
+  const Run r = run(d, "--quiet map --image " + q(d.str("ct.nii.gz")) + " --labels " +
+                           q(d.str("seg.nii.gz")) + " --out " + q(out) + " --report");
   INFO(r.err);
   REQUIRE(r.rc == 0);
   CHECK_THAT(r.out, Contains("report.html"));
@@ -147,14 +160,16 @@ TEST_CASE("cli report: map --report writes a report; report DIR rewrites it; bad
   // three.js missing: exit 2, names the variable, nothing written.
   fs::remove(fs::path(out) / "report.html");
   const std::string env = "OSTEOMAP_THREE_JS=" + q(d.str("none.js")) + " ";
-  const std::string cmd = env + "\"" + OSTEOMAP_EXE + "\" --quiet report " + q(out) + " 2>" + q(d.str("e.txt"));
+  const std::string cmd =
+      env + "\"" + OSTEOMAP_EXE + "\" --quiet report " + q(out) + " 2>" + q(d.str("e.txt"));
   const int status = std::system(cmd.c_str());
   CHECK(WEXITSTATUS(status) == 2);
   CHECK_THAT(read_text(d.path() / "e.txt"), Contains("OSTEOMAP_THREE_JS"));
   CHECK_FALSE(fs::exists(fs::path(out) / "report.html"));
 }
 
-TEST_CASE("cli report: headless Chromium renders the bone and switches its colours", "[cli][report][browser]") {
+TEST_CASE("cli report: headless Chromium renders the bone and switches its colours",
+          "[cli][report][browser]") {
   if (!have_chromium()) {
     WARN("skipped: chromium not found (apt-get install chromium): the report was not tested in a browser");
     return;
@@ -162,18 +177,19 @@ TEST_CASE("cli report: headless Chromium renders the bone and switches its colou
   TempDir d("cli_report_browser");
   write_ball(d.path());
   const std::string out = d.str("texture");
-  const Run r = run(d, "--quiet map --image " + q(d.str("ct.nii.gz")) + " --labels " + q(d.str("seg.nii.gz")) +
-                           " --out " + q(out) + " --report");
+  const Run r = run(d, "--quiet map --image " + q(d.str("ct.nii.gz")) + " --labels " +
+                           q(d.str("seg.nii.gz")) + " --out " + q(out) + " --report");
   INFO(r.err);
   REQUIRE(r.rc == 0);
-  // One load: the self-test's DOM and a screenshot of the page after it (window 1280x900, device pixel ratio 1).
+  // One load: the self-test's DOM and a screenshot of the page after it (window 1280x900, device pixel ratio
+  // 1).
   const std::string png = d.str("shot.png"), dom = d.str("dom.html"), log = d.str("chromium.log");
   const std::string cmd =
       "timeout 60 chromium --headless=new --no-sandbox --disable-gpu --use-angle=swiftshader "
       "--enable-unsafe-swiftshader --enable-logging=stderr --no-first-run --user-data-dir=" +
       q(d.str("profile")) + " --virtual-time-budget=5000 --window-size=1280,900 --screenshot=" + q(png) +
-      " --dump-dom " + q("file://" + (fs::path(out) / "report.html").string() + "#test") + " >" + q(dom) + " 2>" +
-      q(log);
+      " --dump-dom " + q("file://" + (fs::path(out) / "report.html").string() + "#test") + " >" + q(dom) +
+      " 2>" + q(log);
   const int status = std::system(cmd.c_str());
   INFO(read_text(log));
   REQUIRE(WIFEXITED(status));

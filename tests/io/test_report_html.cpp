@@ -1,6 +1,6 @@
 // The interactive report's file (io/report_html.h): its encoding helpers against known vectors, the meshes
-// decoded back out of the HTML (by a decoder written here from the format's description, not the page's) within
-// the quantisation bounds, nothing loaded from the network, determinism, and bad folders refused.
+// decoded back out of the HTML (by a decoder written here from the format's description, not the page's)
+// within the quantisation bounds, nothing loaded from the network, determinism, and bad folders refused.
 #include <CGAL/boost/graph/generators.h>
 #include <CGAL/subdivision_method_3.h>
 
@@ -88,7 +88,8 @@ std::vector<std::uint32_t> decode(const nlohmann::json& data, int id) {
   if (!data.at("compressed").get<bool>()) {
     out.resize(bytes.size() / std::size_t(elem));
     for (std::size_t i = 0; i < out.size(); ++i)
-      for (int k = 0; k < elem; ++k) out[i] |= std::uint32_t(static_cast<unsigned char>(bytes[i * elem + k])) << 8 * k;
+      for (int k = 0; k < elem; ++k)
+        out[i] |= std::uint32_t(static_cast<unsigned char>(bytes[i * elem + k])) << 8 * k;
     return out;
   }
   bytes = io::inflate_bytes(bytes);
@@ -102,7 +103,8 @@ std::vector<std::uint32_t> decode(const nlohmann::json& data, int id) {
     for (std::size_t i = std::size_t(stride); i < count; ++i) {
       const std::int64_t z = out[i];
       const std::int64_t d = z % 2 ? -(z + 1) / 2 : z / 2;
-      out[i] = std::uint32_t((std::int64_t(out[i - stride]) + d + std::int64_t(modulus)) % std::int64_t(modulus));
+      out[i] =
+          std::uint32_t((std::int64_t(out[i - stride]) + d + std::int64_t(modulus)) % std::int64_t(modulus));
     }
   return out;
 }
@@ -128,7 +130,8 @@ void check_round_trip(const nlohmann::json& data, const nlohmann::json& m, const
   for (int a = 0; a < 3; ++a) bound = std::max(bound, 0.5 * m.at("pos").at("step")[a].get<double>());
   for (VertexIndex v : ref.vertices())
     for (int a = 0; a < 3; ++a) {
-      const double x = m.at("pos").at("min")[a].get<double>() + m.at("pos").at("step")[a].get<double>() * q[3 * v.idx() + a];
+      const double x = m.at("pos").at("min")[a].get<double>() +
+                       m.at("pos").at("step")[a].get<double>() * q[3 * v.idx() + a];
       worst = std::max(worst, std::abs(x - ref.point(v)[a]));
     }
   CHECK(worst <= bound * (1 + 1e-9));
@@ -185,7 +188,8 @@ TEST_CASE("report: base64 and zlib helpers against known vectors", "[io][report]
   CHECK(io::base64_encode("foo") == "Zm9v");
   CHECK(io::base64_encode("foobar") == "Zm9vYmFy");
   CHECK(io::base64_encode(std::string("\xff\xfe\x00", 3)) == "//4A");
-  for (const std::string s : {"", "f", "fo", "foo", "foob", "fooba", "foobar"}) CHECK(io::base64_decode(io::base64_encode(s)) == s);
+  for (const std::string s : {"", "f", "fo", "foo", "foob", "fooba", "foobar"})
+    CHECK(io::base64_decode(io::base64_encode(s)) == s);
   CHECK_THROWS_AS(io::base64_decode("Zm9"), InvalidInput);
   CHECK_THROWS_AS(io::base64_decode("Zm9*"), InvalidInput);
   CHECK_THROWS_AS(io::base64_decode("Zg==Zg=="), InvalidInput);
@@ -213,7 +217,8 @@ TEST_CASE("report: quantised values stay within half a step; integers exact; NaN
   CHECK(iq.value(2) == 64997);
 }
 
-TEST_CASE("report: the page's meshes decode back to the files within the quantisation bound", "[io][report]") {
+TEST_CASE("report: the page's meshes decode back to the files within the quantisation bound",
+          "[io][report]") {
   TempDir d("report");
   const fs::path dir = d.path() / "texture";
   write_map_folder(dir);
@@ -268,13 +273,16 @@ TEST_CASE("report: nothing in the page loads from the network", "[io][report]") 
     at += 9;
   }
   CHECK(scripts == 3);  // three.js, the data, the page's code
-  const std::regex element_with_source(R"(<(script|link|img|iframe|object|embed|source|audio|video)\b[^>]*\b(src|href|data)\s*=)",
-                                       std::regex::icase);
+  const std::regex element_with_source(
+      R"(<(script|link|img|iframe|object|embed|source|audio|video)\b[^>]*\b(src|href|data)\s*=)",
+      std::regex::icase);
   CHECK_FALSE(std::regex_search(markup, element_with_source));
   CHECK(markup.find("<link") == std::string::npos);
-  for (const char* s : {"src=\"http", "src='http", "href=\"http", "href='http", "url(http", "@import", "src=\"//"})
+  for (const char* s :
+       {"src=\"http", "src='http", "href=\"http", "href='http", "url(http", "@import", "src=\"//"})
     CHECK(html.find(s) == std::string::npos);
-  // And the page forbids itself any fetch: the Content-Security-Policy allows only inline code and data: URLs.
+  // And the page forbids itself any fetch: the Content-Security-Policy allows only inline code and data:
+  // URLs.
   CHECK(html.find("default-src 'none'") != std::string::npos);
 }
 
@@ -323,5 +331,6 @@ TEST_CASE("report: a folder that is not an osteomap output, or has no mesh, is r
   CHECK_THROWS_AS(io::write_report(d.str(), o), IoError);
   CHECK_FALSE(fs::exists(d.path() / "report.html"));
   // leftovers of the atomic write: none
-  for (const auto& e : fs::directory_iterator(d.path())) CHECK(e.path().filename().string().find(".tmp") == std::string::npos);
+  for (const auto& e : fs::directory_iterator(d.path()))
+    CHECK(e.path().filename().string().find(".tmp") == std::string::npos);
 }

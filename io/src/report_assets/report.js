@@ -536,7 +536,10 @@
   }
   if (testMode) selftest().then(finish, function (e) { showError(e && e.message || e); finish({}); });
   else if (data.runs.length) {
-    var start = Math.max(0, data.runs.findIndex(function (r) { return r.meshes.length > 0; }));
+    // "#run=<sub-folder>" opens that section (e.g. report.html#run=spine), else the first with meshes.
+    var wanted = /^#run=(.+)$/.exec(location.hash), start = -1;
+    if (wanted) start = data.runs.findIndex(function (r) { return r.folder === decodeURIComponent(wanted[1]); });
+    if (start < 0) start = Math.max(0, data.runs.findIndex(function (r) { return r.meshes.length > 0; }));
     showRun(start).catch(showError);
   }
 })();

@@ -39,14 +39,14 @@ struct ReportOptions {
 };
 
 struct ReportResult {
-  std::string path;                 //!< the report written (DIR/report.html)
-  std::uintmax_t bytes = 0;         //!< its size
-  std::vector<std::string> runs;    //!< "<kind> <sub-folder>" per section, e.g. "spine spine"
-  int meshes = 0;                   //!< meshes shown (over every section)
-  int arrays = 0;                   //!< distinct encoded arrays stored (after de-duplication)
+  std::string path;                    //!< the report written (DIR/report.html)
+  std::uintmax_t bytes = 0;            //!< its size
+  std::vector<std::string> runs;       //!< "<kind> <sub-folder>" per section, e.g. "spine spine"
+  int meshes = 0;                      //!< meshes shown (over every section)
+  int arrays = 0;                      //!< distinct encoded arrays stored (after de-duplication)
   std::uintmax_t raw_array_bytes = 0;  //!< their bytes before delta coding, deflate and base64
-  double max_position_error_mm = 0; //!< the largest quantisation bound (step / 2) over the meshes' axes
-  std::vector<std::string> notes;   //!< files left out and why
+  double max_position_error_mm = 0;    //!< the largest quantisation bound (step / 2) over the meshes' axes
+  std::vector<std::string> notes;      //!< files left out and why
 };
 
 //! Writes DIR/report.html atomically (nothing is written on error).
