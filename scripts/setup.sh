@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian 12 machine (as root), builds osteomap in Release, then runs one job:
-#   scripts/setup.sh demo   → osteomap demo on the built-in phantom (outputs in ./demo_out)
+#   scripts/setup.sh demo   → osteomap demo on the built-in phantom (outputs and report.html in ./demo_out)
 #   scripts/setup.sh test   → the whole test suite (ctest)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 job=${1:-demo}
 packages=(cmake g++ make pkg-config libcgal-dev libeigen3-dev libboost-dev libgmp-dev libmpfr-dev libtbb-dev
   libnifti2-dev zlib1g-dev libcli11-dev nlohmann-json3-dev catch2 libbenchmark-dev)
+# The HTML report: three.js is inlined into each report.html; chromium runs the report's browser test.
+packages+=(libjs-three chromium)
 missing=()
 for p in "${packages[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
@@ -18,7 +20,7 @@ jobs=$(nproc)
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j "$jobs"
 case "$job" in
-  demo) ./build/osteomap demo --out demo_out ;;
+  demo) ./build/osteomap demo --out demo_out --report ;;
   test) ctest --test-dir build -j "$jobs" --output-on-failure ;;
   *) echo "usage: scripts/setup.sh demo|test" >&2; exit 2 ;;
 esac
