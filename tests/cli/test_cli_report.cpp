@@ -213,6 +213,10 @@ TEST_CASE("cli report: headless Chromium renders the bone and switches its colou
   CHECK(chromium_log.find("Uncaught") == std::string::npos);
   CHECK(chromium_log.find(":ERROR:CONSOLE") == std::string::npos);
   CHECK(t.at("meshes") == 1);
+  // Hover: the ray through the canvas centre hits the ball; the page names the mesh, a vertex and its value.
+  const std::string hover = t.at("hover_centre");
+  CHECK_THAT(hover, Contains("label_1 · vertex "));
+  CHECK_THAT(hover, Contains(t.at("property_before").get<std::string>() + " = "));
   const int w = t.at("canvas")[0], h = t.at("canvas")[1];
   REQUIRE(w * h > 0);
   // The ball fills about a third of the view's height: well over 2 % of the canvas is drawn.

@@ -299,29 +299,33 @@
 
   // ---- hover: raycast -> nearest vertex of the hit triangle -> value --------------------------------------
   var raycaster = new THREE.Raycaster(), hoverPending = null;
+  //! The text for the point (x, y) of the canvas, CSS pixels: mesh, nearest vertex of the hit triangle, value.
+  function pick(x, y) {
+    var rect = canvas.getBoundingClientRect();
+    raycaster.setFromCamera(new THREE.Vector2((x / rect.width) * 2 - 1, -(y / rect.height) * 2 + 1), camera);
+    var hit = raycaster.intersectObjects(group.children, false)[0];
+    if (!hit || !hit.face) return '';
+    var pos = hit.object.geometry.attributes.position, best = -1, bestD = Infinity;
+    [hit.face.a, hit.face.b, hit.face.c].forEach(function (i) {
+      var d = new THREE.Vector3().fromBufferAttribute(pos, i).distanceToSquared(hit.point);
+      if (d < bestD) { bestD = d; best = i; }
+    });
+    var prop = currentProp(), v = prop ? valuesOf(hit.object, prop) : null;
+    var text = hit.object.userData.info.name + ' · vertex ' + best;
+    if (v) {
+      var value = v[best];
+      text += ' · ' + (prop.epsilon ? 'tex_diff + ε·geom_norm' : prop.name) + ' = ' +
+        (prop.categories && isFinite(value) ? Math.round(value) + ' (' + prop.categories[Math.round(value)] + ')' : fmt(value));
+    }
+    return text;
+  }
   function hoverAt(e) {
     hoverPending = e;
     requestAnimationFrame(function () {
       if (!hoverPending) return;
-      var ev = hoverPending; hoverPending = null;
-      var rect = canvas.getBoundingClientRect();
-      var p = new THREE.Vector2(((ev.clientX - rect.left) / rect.width) * 2 - 1, -((ev.clientY - rect.top) / rect.height) * 2 + 1);
-      raycaster.setFromCamera(p, camera);
-      var hit = raycaster.intersectObjects(group.children, false)[0];
-      var out = document.getElementById('hover');
-      if (!hit || !hit.face) { out.textContent = ''; return; }
-      var pos = hit.object.geometry.attributes.position, best = -1, bestD = Infinity;
-      [hit.face.a, hit.face.b, hit.face.c].forEach(function (i) {
-        var d = new THREE.Vector3().fromBufferAttribute(pos, i).distanceToSquared(hit.point);
-        if (d < bestD) { bestD = d; best = i; }
-      });
-      var prop = currentProp(), v = prop ? valuesOf(hit.object, prop) : null, text = hit.object.userData.info.name + ' · vertex ' + best;
-      if (v) {
-        var x = v[best];
-        text += ' · ' + (prop.epsilon ? 'tex_diff + ε·geom_norm' : prop.name) + ' = ' +
-          (prop.categories && isFinite(x) ? Math.round(x) + ' (' + prop.categories[Math.round(x)] + ')' : fmt(x));
-      }
-      out.textContent = text;
+      var ev = hoverPending, rect = canvas.getBoundingClientRect();
+      hoverPending = null;
+      document.getElementById('hover').textContent = pick(ev.clientX - rect.left, ev.clientY - rect.top);
     });
   }
 
@@ -507,7 +511,8 @@
         vertices: state.meshes.reduce(function (s, m) { return s + m.userData.info.vertices; }, 0),
         canvas: [before.w, before.h], nonbackground_pixels: nonBackground, property_before: propBefore,
         property_after: other ? other.name : null, properties: state.props.map(function (p) { return p.name; }),
-        canvas_rect: rectOf(canvas), legend_rect: rectOf(document.getElementById('legend')) };
+        canvas_rect: rectOf(canvas), legend_rect: rectOf(document.getElementById('legend')),
+        hover_centre: pick(canvas.clientWidth / 2, canvas.clientHeight / 2) };
       if (other) {
         setProperty(other.name);
         var after = readPixels(), cAfter = coloursOf(), changedPx = 0, changedV = 0, total = 0;

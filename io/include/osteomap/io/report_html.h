@@ -15,13 +15,15 @@
 //! Encoding of the meshes: data.arrays[i] = {elem, stride, data}, data the base64 of the array's
 //! little-endian bytes; when ReportOptions::compress, of its zlib stream after delta coding when stride > 0
 //! (d = x[i] − x[i − stride] as a signed elem-byte integer, stored zigzag: 2d for d ≥ 0, −2d − 1 else;
-//! the first `stride` values kept) and a split into byte planes (every value's byte 0, then every byte 1,
+//! the first `stride` values kept; a property is stored with stride 0, no delta, when that deflates smaller)
+//! and a split into byte planes (every value's byte 0, then every byte 1,
 //! …); the page inflates them with the browser's DecompressionStream:
 //! - positions: uint16 per axis over the mesh's bounding box, x = min + q·step with step = extent / 65535;
 //!   the error is at most step / 2 per axis (ReportResult::max_position_error_mm);
 //! - faces: Uint32Array of vertex indices, 3 per triangle, exact;
 //! - properties: uint16 over the property's range, value = min + q·step, step = range / 65534, q = 65535 for
-//!   a non-finite value; integer properties whose range is under 65535 are exact (step 1). The error is at
+//!   a non-finite value; integer properties whose range is under 65535 are exact (step 1), and so are float
+//!   ones whose values are all integers (grey levels of an integer CT in HU). The error is at
 //!   most step / 2. Linear voxel indices (v:voxel_*) and v:normal_out are left out (not viewable values),
 //!   and v:followup_eps_<ε> when v:tex_diff and v:geom_norm are present (the ε slider recomputes them).
 #include <cstdint>
