@@ -130,7 +130,7 @@ Png decode_png(const std::string& file) {
 
 }  // namespace
 
-TEST_CASE("cli report: map --report writes a report; report DIR rewrites it; bad folders exit 2",
+TEST_CASE("cli report: map --report writes a report, report DIR rewrites it, bad folders exit 2",
           "[cli][report]") {
   TempDir d("cli_report");
   write_ball(d.path());

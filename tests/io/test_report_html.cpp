@@ -201,7 +201,7 @@ TEST_CASE("report: base64 and zlib helpers against known vectors", "[io][report]
   CHECK_THROWS_AS(io::inflate_bytes(z.substr(0, z.size() / 2)), InvalidInput);
 }
 
-TEST_CASE("report: quantised values stay within half a step; integers exact; NaN kept", "[io][report]") {
+TEST_CASE("report: quantised values stay within half a step, integers exact, NaN kept", "[io][report]") {
   std::vector<double> v;
   for (int i = 0; i < 1000; ++i) v.push_back(-1000.0 + 3.14159 * i * i / 100.0);
   v.push_back(std::numeric_limits<double>::quiet_NaN());
@@ -286,7 +286,7 @@ TEST_CASE("report: nothing in the page loads from the network", "[io][report]") 
   CHECK(html.find("default-src 'none'") != std::string::npos);
 }
 
-TEST_CASE("report: same folder, same bytes; the arrays of repeated meshes are stored once", "[io][report]") {
+TEST_CASE("report: same folder, same bytes, the arrays of repeated meshes are stored once", "[io][report]") {
   TempDir d("report_det");
   write_map_folder(d.path() / "texture");
   // A second sub-run with the same L1 geometry: a demo-like folder with two sections.
@@ -310,7 +310,7 @@ TEST_CASE("report: same folder, same bytes; the arrays of repeated meshes are st
   CHECK(a.arrays == 8);
 }
 
-TEST_CASE("report: a folder that is not an osteomap output, or has no mesh, is refused; nothing written",
+TEST_CASE("report: a folder that is not an osteomap output, or has no mesh, is refused, nothing written",
           "[io][report]") {
   TempDir d("report_bad");
   put(d.path() / "notes.csv", "a,b\n1,2\n");
