@@ -127,7 +127,16 @@ TEST_CASE("deep criteria keep the shell value under a +-1 voxel mask offset wher
     if (o <= 0.0) CHECK(internal_soft == 0);
     if (o <= -1.0) CHECK(external_bone > n / 2);  // a 1-voxel erosion: external reads bone
     if (o >= 0.0) CHECK(external_bone == 0);
-    CHECK(r.warnings.empty());
+    // The only warning is the mask boundary check's (boundary_offset.h): none on the true surface, and the
+    // offset said with its direction at a whole voxel.
+    std::size_t edge = 0;
+    for (const auto& w : r.warnings) edge += w.find("image's edge") != std::string::npos;
+    CHECK(edge == r.warnings.size());
+    if (o == 0.0) CHECK(r.warnings.empty());
+    if (std::abs(o) >= 1.0) {
+      REQUIRE(edge == 1);
+      CHECK(r.warnings[0].find(o > 0 ? "too large" : "too small") != std::string::npos);
+    }
   }
 }
 
