@@ -17,7 +17,11 @@ if [ ${#missing[@]} -gt 0 ]; then
   apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 jobs=$(nproc)
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
+# The test job leaves the Google Benchmark programs out (bench/ is built by the demo job and by a plain
+# build): they are not tests, and compiling them took ~2 of the CI's 20 minutes.
+bench=ON
+[ "$job" = test ] && bench=OFF
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DOSTEOMAP_BUILD_BENCH="$bench"
 cmake --build build -j "$jobs"
 case "$job" in
   demo) ./build/osteomap demo --out demo_out --report ;;
