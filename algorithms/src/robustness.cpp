@@ -466,6 +466,23 @@ void check_level(const MaskNoiseOptions& noise, MaskNoiseModel m, double level) 
   (void)perturb_mask(tiny, o);
 }
 
+//! The runs of one sweep, in level / seed / inside order: add(level, seed, inside, keep), where keep says
+//! whether its meshes are kept (KeepMeshes). Only the first `nseeds` seeds are used.
+template <class Add>
+void for_each_run(const std::vector<double>& levels, std::size_t nseeds, const RobustnessOptions& o,
+                  Add&& add) {
+  double strongest = 0.0;
+  for (double l : levels) strongest = std::max(strongest, std::abs(l));
+  for (double level : levels)
+    for (std::size_t si = 0; si < nseeds; ++si)
+      for (InsideMethod in : o.inside_methods) {
+        const bool keep = o.keep_meshes == KeepMeshes::All ||
+                          (o.keep_meshes == KeepMeshes::Strongest && si == 0 &&
+                           std::abs(level) == strongest && in == o.inside_methods.front());
+        add(level, o.seeds[si], in, keep);
+      }
+}
+
 //! The foreign-mesh runs (robustness.h): appended to `rows` and `runs`, in defect/level/seed/inside order.
 void run_foreign_meshes(const ImageVolume& image, const LabelVolume& labels, const std::vector<int>& bones,
                         const std::map<InsideMethod, CaseOutcome>& clean, const RobustnessOptions& o,
@@ -496,18 +513,11 @@ void run_foreign_meshes(const ImageVolume& image, const LabelVolume& labels, con
   };
   std::vector<Plan> plans;
   for (const MeshDefectSweep& s : o.mesh_defects) {
-    double strongest = 0.0;
-    for (double l : s.levels) strongest = std::max(strongest, std::abs(l));
     // Only the flipped faces are drawn at random: the other defects run once, with the first seed.
     const std::size_t nseeds = s.defect == MeshDefect::FlippedFaces ? o.seeds.size() : 1;
-    for (double level : s.levels)
-      for (std::size_t si = 0; si < nseeds; ++si)
-        for (InsideMethod in : o.inside_methods) {
-          const bool keep = o.keep_meshes == KeepMeshes::All ||
-                            (o.keep_meshes == KeepMeshes::Strongest && si == 0 &&
-                             std::abs(level) == strongest && in == o.inside_methods.front());
-          plans.push_back({s.defect, level, o.seeds[si], in, keep});
-        }
+    for_each_run(s.levels, nseeds, o, [&](double level, std::uint64_t seed, InsideMethod in, bool keep) {
+      plans.push_back({s.defect, level, seed, in, keep});
+    });
   }
   const std::size_t first = runs.size();
   runs.resize(first + plans.size());
@@ -796,18 +806,11 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
     bool keep;
   };
   std::vector<Plan> plans;
-  for (const NoiseSweep& s : o.sweeps) {
-    double strongest = 0.0;
-    for (double l : s.levels) strongest = std::max(strongest, std::abs(l));
-    for (double level : s.levels)
-      for (std::size_t si = 0; si < o.seeds.size(); ++si)
-        for (InsideMethod in : o.inside_methods) {
-          const bool keep = o.keep_meshes == KeepMeshes::All ||
-                            (o.keep_meshes == KeepMeshes::Strongest && si == 0 &&
-                             std::abs(level) == strongest && in == o.inside_methods.front());
-          plans.push_back({s.model, level, o.seeds[si], in, keep});
-        }
-  }
+  for (const NoiseSweep& s : o.sweeps)
+    for_each_run(s.levels, o.seeds.size(), o,
+                 [&](double level, std::uint64_t seed, InsideMethod in, bool keep) {
+                   plans.push_back({s.model, level, seed, in, keep});
+                 });
 
   RobustnessResult result;
   result.spine = spine;
@@ -895,8 +898,8 @@ RobustnessResult run_robustness(const ImageVolume& image, const LabelVolume& lab
           }
         }
         if (o.progress)
-          o.progress("run " + std::to_string(++runs_done) + "/" + std::to_string(plans.size()) + " done: " +
-                     run.model + " " + internal::format_number(run.level, "%g") + " seed " +
+          o.progress("run " + std::to_string(++runs_done) + "/" + std::to_string(plans.size()) +
+                     " done: " + run.model + " " + internal::format_number(run.level, "%g") + " seed " +
                      std::to_string(run.seed) + " " + to_string(run.inside));
       },
       1);
