@@ -16,6 +16,7 @@
 #include "osteomap/algorithms/wrist_phantom.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/io/phantom_io.h"
+#include "osteomap/io/provenance.h"
 
 namespace osteomap::cli {
 
@@ -71,7 +72,10 @@ std::string fmt(double x, int decimals = 1) {
   return buf;
 }
 
-void run_spine(const SpineArgs& a) {
+void run_spine(const SpineArgs& a, const io::Invocation& inv) {
+  io::RunRecorder rec("phantom spine", inv);
+  rec.job_field("out_dir", a.out);
+  rec.stage("sample");
   SpinePhantomOptions o;
   o.seed = parse_seed(a.seed);
   o.spacing_mm = parse_spacing(a.spacing);
@@ -87,7 +91,7 @@ void run_spine(const SpineArgs& a) {
   const auto t1 = std::chrono::steady_clock::now();
   progress("phantom spine: sampled in " + fmt(std::chrono::duration<double>(t1 - t0).count(), 2) +
            " s; writing " + a.out);
-  io::write_spine_phantom(ph, a.out);
+  io::write_spine_phantom(ph, a.out, &rec);
   progress("phantom spine: written in " +
            fmt(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2) + " s");
 
@@ -107,6 +111,7 @@ void run_spine(const SpineArgs& a) {
   }
   for (const std::string& f : spine_phantom_files())
     std::cout << "wrote " << (std::filesystem::path(a.out) / f).string() << "\n";
+  std::cout << "wrote " << (std::filesystem::path(a.out) / "summary.json").string() << "\n";
 }
 
 struct WristArgs {
@@ -119,7 +124,10 @@ struct WristArgs {
   bool healing = true;
 };
 
-void run_wrist(const WristArgs& a) {
+void run_wrist(const WristArgs& a, const io::Invocation& inv) {
+  io::RunRecorder rec("phantom wrist", inv);
+  rec.job_field("out_dir", a.out);
+  rec.stage("sample");
   WristPhantomOptions o;
   o.seed = parse_seed(a.seed);
   o.spacing_mm = parse_spacing(a.spacing);
@@ -141,7 +149,7 @@ void run_wrist(const WristArgs& a) {
   const auto t1 = std::chrono::steady_clock::now();
   progress("phantom wrist: sampled in " + fmt(std::chrono::duration<double>(t1 - t0).count(), 2) + " s; writing " +
            a.out);
-  io::write_wrist_phantom(ph, a.out);
+  io::write_wrist_phantom(ph, a.out, &rec);
   progress("phantom wrist: written in " +
            fmt(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2) + " s");
 
@@ -163,6 +171,7 @@ void run_wrist(const WristArgs& a) {
   }
   for (const std::string& f : wrist_phantom_files())
     std::cout << "wrote " << (std::filesystem::path(a.out) / f).string() << "\n";
+  std::cout << "wrote " << (std::filesystem::path(a.out) / "summary.json").string() << "\n";
 }
 
 }  // namespace
@@ -191,7 +200,7 @@ void add_phantom_command(CLI::App& app) {
       ->delimiter(',');
   spine->add_option("--fracture", args->fracture, "Vertebrae with a wedge compression fracture, e.g. L2")
       ->delimiter(',');
-  spine->callback([args] { run_spine(*args); });
+  spine->callback([args, spine] { run_spine(*args, invocation(*spine)); });
 
   auto wargs = std::make_shared<WristArgs>();
   auto* wrist = phantom->add_subcommand(
@@ -211,8 +220,9 @@ void add_phantom_command(CLI::App& app) {
       ->capture_default_str();
   wrist->add_option("--noise-model", wargs->noise_model, "rician or gaussian")->capture_default_str();
   wrist->add_flag("--healing,!--no-healing", wargs->healing,
-                  "One extra site present in the baseline that shrinks in the follow-up (default on)");
-  wrist->callback([wargs] { run_wrist(*wargs); });
+                  "One extra site present in the baseline that shrinks in the follow-up (default on)")
+      ->default_str("true");  // the value summary.json records when neither flag is given
+  wrist->callback([wargs, wrist] { run_wrist(*wargs, invocation(*wrist)); });
 }
 
 }  // namespace osteomap::cli

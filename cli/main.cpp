@@ -37,8 +37,15 @@ io::Invocation invocation(const CLI::App& cmd) {
       const std::string name = opt->get_name();
       if (name.empty()) continue;
       std::string value;
-      if (opt->get_expected_max() == 0) {  // a flag: given or not
-        value = opt->count() ? "true" : "false";
+      if (opt->get_expected_max() == 0) {  // a flag: its value as given (--no-x gives false), else its default
+        if (opt->count()) {  // "--no-x" named alone: given = true; "--x,!--no-x": the value set
+          value = name.rfind("--no-", 0) == 0 || opt->as<bool>() ? "true" : "false";
+        } else {
+          CLI::Option* o = const_cast<CLI::Option*>(opt);
+          o->capture_default_str();
+          const std::string dflt = o->get_default_str();
+          value = dflt == "true" || dflt == "1" ? "true" : "false";
+        }
       } else if (opt->count()) {
         for (const auto& r : opt->results()) value += (value.empty() ? "" : ",") + r;
       } else {

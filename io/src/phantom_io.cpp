@@ -6,6 +6,8 @@
 #include "osteomap/io/nifti.h"
 #include "osteomap/io/output_folder.h"
 #include "osteomap/io/verse.h"
+#include "internal/provenance_json.h"
+#include "internal/report_table.h"
 
 namespace osteomap::io {
 
@@ -15,10 +17,23 @@ namespace {
 void write_text(const std::string& path, const std::string& text) {
   write_file_atomically(path, [&](std::ostream& os) { os << text; });
 }
+
+//! summary.json of a phantom command: the files written and the run's provenance (its record closed now).
+void write_summary(const std::string& dir, const std::string& command, std::vector<std::string> files,
+                   RunRecorder& record) {
+  record.end_stage();
+  files.push_back("summary.json");
+  nlohmann::ordered_json s;
+  s["command"] = command;
+  s["files"] = files;
+  s["provenance"] = internal::provenance_json(record.snapshot());
+  internal::write_json((fs::path(dir) / "summary.json").string(), s);
+}
 }  // namespace
 
-void write_spine_phantom(const SpinePhantom& ph, const std::string& out_dir) {
+void write_spine_phantom(const SpinePhantom& ph, const std::string& out_dir, RunRecorder* record) {
   const std::vector<std::string> names = spine_phantom_files();
+  if (record) record->stage("write");
   OutputFolder folder(out_dir);
   const std::string& dir = folder.path();
   auto path = [&](std::size_t i) { return (fs::path(dir) / names.at(i)).string(); };
@@ -31,11 +46,13 @@ void write_spine_phantom(const SpinePhantom& ph, const std::string& out_dir) {
   for (const PhantomVertebra& v : ph.vertebrae) centroids.push_back({v.label, v.body_centroid_voxel, v.body_centroid_mm});
   write_verse_centroids(path(3), ph.ct.grid, centroids);
   write_text(path(4), spine_phantom_truth_json(ph));
+  if (record) write_summary(dir, "phantom spine", names, *record);
   folder.commit();
 }
 
-void write_wrist_phantom(const WristPhantom& ph, const std::string& out_dir) {
+void write_wrist_phantom(const WristPhantom& ph, const std::string& out_dir, RunRecorder* record) {
   const std::vector<std::string> names = wrist_phantom_files();
+  if (record) record->stage("write");
   OutputFolder folder(out_dir);
   const std::string& dir = folder.path();
   auto path = [&](std::size_t i) { return (fs::path(dir) / names.at(i)).string(); };
@@ -50,6 +67,7 @@ void write_wrist_phantom(const WristPhantom& ph, const std::string& out_dir) {
     write_labels(path(std::size_t(4 + t)), truth, NiftiDatatype::UInt8);
   }
   write_text(path(6), wrist_phantom_truth_json(ph));
+  if (record) write_summary(dir, "phantom wrist", names, *record);
   folder.commit();
 }
 

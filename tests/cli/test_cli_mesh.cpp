@@ -353,6 +353,7 @@ TEST_CASE("cli: osteomap phantom spine with 1 mm voxels writes the phantom files
   std::set<std::string> want;
   for (const std::string& f : spine_phantom_files()) want.insert(f);
   REQUIRE(want.size() == 5);
+  want.insert("summary.json");  // the provenance of the run
   CHECK(listing(out) == want);
   const LabelVolume labels = io::read_labels((out / "phantom_seg-vert_msk.nii.gz").string());
   CHECK(labels.grid.spacing().isApprox(Vec3(1, 1, 1), 1e-6));

@@ -21,7 +21,8 @@ TEST_CASE("cli: osteomap phantom wrist writes both exams and the ground truth", 
     CHECK_THAT(r.out, Contains(s));
   const std::set<std::string> files = listing(a);
   for (const std::string& f : osteomap::wrist_phantom_files()) CHECK(files.count(f) == 1);
-  CHECK(files.size() == osteomap::wrist_phantom_files().size());
+  CHECK(files.count("summary.json") == 1);  // the provenance of the run
+  CHECK(files.size() == osteomap::wrist_phantom_files().size() + 1);
   const nlohmann::json j = nlohmann::json::parse(read_text(std::filesystem::path(a) / "wrist_phantom.json"));
   CHECK(j["seed"] == 3);
   CHECK(j["options"]["erosions"] == 4);

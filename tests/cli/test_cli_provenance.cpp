@@ -265,3 +265,47 @@ TEST_CASE("cli progress: one whole line per vertebra, bone and noisy run on stde
   REQUIRE(rq.rc == 0);
   CHECK(rq.err.empty());
 }
+
+TEST_CASE("cli provenance: the phantom commands write summary.json with their options and every file",
+          "[cli][provenance]") {
+  TempDir d("cli_provenance_phantoms");
+  struct Case {
+    std::string command, args;
+    std::vector<std::pair<std::string, std::string>> options;  // given and defaults, as resolved
+  };
+  const std::vector<Case> cases = {
+      {"phantom spine", "--spacing 2,2,2 --seed 3 --osteoporotic L3",
+       {{"--seed", "3"}, {"--spacing", "2,2,2"}, {"--noise", "20"}, {"--osteoporotic", "L3"}}},
+      {"phantom wrist", "--spacing 1,1,1 --seed 2 --erosions 2",
+       {{"--seed", "2"}, {"--spacing", "1,1,1"}, {"--erosions", "2"}, {"--noise-model", "rician"},
+        {"--healing", "true"}}},
+  };
+  for (const Case& c : cases) {
+    INFO(c.command);
+    const fs::path out = d.path() / c.command.substr(8);
+    const Run r = run(d, "--quiet --threads 1 " + c.command + " --out " + q(out.string()) + " " + c.args);
+    INFO(r.err);
+    REQUIRE(r.rc == 0);
+    CHECK(r.err.empty());
+    const auto js = nlohmann::ordered_json::parse(read_text(out / "summary.json"));
+    CHECK(js["command"] == c.command);
+    // "files" names exactly what the folder holds.
+    std::vector<std::string> listed = js["files"].get<std::vector<std::string>>(), present;
+    for (const auto& e : fs::directory_iterator(out)) present.push_back(e.path().filename().string());
+    std::sort(listed.begin(), listed.end());
+    std::sort(present.begin(), present.end());
+    CHECK(listed == present);
+    const auto& p = js["provenance"];
+    CHECK(p["command"] == c.command);
+    CHECK(p["threads"] == 1);
+    CHECK(p["inputs"].empty());  // a phantom reads nothing
+    for (const auto& [name, value] : c.options) {
+      INFO(name);
+      REQUIRE(p["options"].contains(name));
+      CHECK(p["options"][name] == value);
+    }
+    std::vector<std::string> stages;
+    for (const auto& [name, ms] : p["stages_ms"].items()) stages.push_back(name);
+    CHECK(stages == std::vector<std::string>{"sample", "write"});
+  }
+}

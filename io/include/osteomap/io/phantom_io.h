@@ -6,6 +6,7 @@
 
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/algorithms/wrist_phantom.h"
+#include "osteomap/io/provenance.h"
 
 namespace osteomap::io {
 
@@ -16,8 +17,10 @@ namespace osteomap::io {
 //! - `phantom_seg-subreg_ctd.json`: body centroids in the VerSe centroid format (0-based voxel indices);
 //! - `phantom.json`: every parameter, the seed, the grid, and per vertebra its label, name, state, body
 //!   centroid (mm and voxel), T1/T2 thresholds (mm), band agreement and part dimensions.
+//! - with a `record` (the command line's run): `summary.json` = {"command", "files", "provenance"}, the
+//!   provenance block of every command (provenance.h), its snapshot taken when the other files are written.
 //! \throw IoError when a file cannot be written.
-void write_spine_phantom(const SpinePhantom& phantom, const std::string& dir);
+void write_spine_phantom(const SpinePhantom& phantom, const std::string& dir, RunRecorder* record = nullptr);
 
 //! Writes into dir (created if needed) as a whole (output_folder.h: all files or none):
 //! - `baseline_image.nii.gz`, `followup_image.nii.gz`: intensities, FLOAT32;
@@ -26,7 +29,8 @@ void write_spine_phantom(const SpinePhantom& phantom, const std::string& dir);
 //! - `followup_healed_truth.nii.gz`: 1 = regrown voxel (the healing site), UINT8, follow-up grid;
 //! - `wrist_phantom.json`: options, seed, grid, intensities, per bone its label, name, centroids, shape,
 //!   volumes and transform (4×4 row-major, baseline world mm → follow-up world mm), the sites, a units note.
+//! - with a `record`: `summary.json` as for write_spine_phantom.
 //! \throw IoError when a file cannot be written.
-void write_wrist_phantom(const WristPhantom& phantom, const std::string& dir);
+void write_wrist_phantom(const WristPhantom& phantom, const std::string& dir, RunRecorder* record = nullptr);
 
 }  // namespace osteomap::io
