@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 
 #include "commands.h"
 #include "common.h"
@@ -14,6 +15,7 @@
 #include "osteomap/core/property_names.h"
 #include "osteomap/io/jobs.h"
 #include "osteomap/io/phantom_io.h"
+#include "osteomap/io/provenance.h"
 #include "osteomap/io/robustness_job.h"
 #include "osteomap/io/tables.h"
 
@@ -49,9 +51,11 @@ void add_demo_command(CLI::App& app) {
     po.osteoporotic = {"L4"};
     po.fractured = {"L2"};
     progress("generating the spine phantom (seed " + std::to_string(po.seed) + ")");
+    std::optional<io::RunRecorder> phantom_rec(std::in_place, "phantom spine", invocation(*cmd));
+    phantom_rec->stage("sample");
     const SpinePhantom phantom = make_spine_phantom(po);
     const std::string pdir = (out / "phantom").string();
-    io::write_spine_phantom(phantom, pdir);
+    io::write_spine_phantom(phantom, pdir, &*phantom_rec);
 
     // The same jobs as `osteomap mesh`, `osteomap map`, `osteomap spine` and `osteomap followup`.
     io::MeshJob job;
@@ -211,9 +215,11 @@ void add_demo_command(CLI::App& app) {
     progress("wrist phantom: baseline and follow-up exams");
     WristPhantomOptions wo;
     wo.seed = args->seed;
+    phantom_rec.emplace("phantom wrist", invocation(*cmd));
+    phantom_rec->stage("sample");
     const WristPhantom wrist = make_wrist_phantom(wo);
     const std::string wdir = (out / "wrist_phantom").string();
-    io::write_wrist_phantom(wrist, wdir);
+    io::write_wrist_phantom(wrist, wdir, &*phantom_rec);
     io::FollowupJob fj;
     fj.baseline_image = (out / "wrist_phantom" / "baseline_image.nii.gz").string();
     fj.baseline_labels = (out / "wrist_phantom" / "baseline_labels.nii.gz").string();

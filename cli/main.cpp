@@ -37,7 +37,8 @@ io::Invocation invocation(const CLI::App& cmd) {
       const std::string name = opt->get_name();
       if (name.empty()) continue;
       std::string value;
-      if (opt->get_expected_max() == 0) {  // a flag: its value as given (--no-x gives false), else its default
+      if (opt->get_expected_max() ==
+          0) {               // a flag: its value as given (--no-x gives false), else its default
         if (opt->count()) {  // "--no-x" named alone: given = true; "--x,!--no-x": the value set
           value = name.rfind("--no-", 0) == 0 || opt->as<bool>() ? "true" : "false";
         } else {

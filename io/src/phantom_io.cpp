@@ -2,12 +2,12 @@
 
 #include <filesystem>
 
+#include "internal/provenance_json.h"
+#include "internal/report_table.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/nifti.h"
 #include "osteomap/io/output_folder.h"
 #include "osteomap/io/verse.h"
-#include "internal/provenance_json.h"
-#include "internal/report_table.h"
 
 namespace osteomap::io {
 
@@ -43,7 +43,8 @@ void write_spine_phantom(const SpinePhantom& ph, const std::string& out_dir, Run
   std::copy(ph.regions.data.begin(), ph.regions.data.end(), regions.data.begin());
   write_labels(path(2), regions, NiftiDatatype::UInt8);
   std::vector<VertebraCentroid> centroids;
-  for (const PhantomVertebra& v : ph.vertebrae) centroids.push_back({v.label, v.body_centroid_voxel, v.body_centroid_mm});
+  for (const PhantomVertebra& v : ph.vertebrae)
+    centroids.push_back({v.label, v.body_centroid_voxel, v.body_centroid_mm});
   write_verse_centroids(path(3), ph.ct.grid, centroids);
   write_text(path(4), spine_phantom_truth_json(ph));
   if (record) write_summary(dir, "phantom spine", names, *record);

@@ -4,20 +4,19 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "cli_support.h"
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/algorithms/mesh_checks.h"
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/nifti.h"
-#include <nlohmann/json.hpp>
-
-#include "cli_support.h"
 
 using namespace osteomap;
 using osteomap::test::TempDir;
@@ -44,7 +43,8 @@ TwoEllipsoids two_ellipsoids() {
     int label;
     Vec3 centre_idx, semi_mm;
   };
-  const E es[] = {{20, Vec3(13, 18, 12.5), Vec3(7.5, 9.0, 12.0)}, {22, Vec3(34, 17, 12.0), Vec3(8.0, 6.5, 10.0)}};
+  const E es[] = {{20, Vec3(13, 18, 12.5), Vec3(7.5, 9.0, 12.0)},
+                  {22, Vec3(34, 17, 12.0), Vec3(8.0, 6.5, 10.0)}};
   bool overlap = false;
   for (const E& e : es) {
     const Vec3 c = g.to_world(e.centre_idx);
@@ -72,10 +72,12 @@ TEST_CASE("cli: osteomap --version --help and subcommand --help exit 0 with usag
   CHECK_THAT(v.out, Contains(std::string("osteomap ") + OSTEOMAP_VERSION));
   const Run h = run(d, "--help");
   CHECK(h.rc == 0);
-  for (const char* s : {"mesh", "phantom", "demo", "--threads", "--quiet", "--version"}) CHECK_THAT(h.out, Contains(s));
+  for (const char* s : {"mesh", "phantom", "demo", "--threads", "--quiet", "--version"})
+    CHECK_THAT(h.out, Contains(s));
   const Run m = run(d, "mesh --help");
   CHECK(m.rc == 0);
-  for (const char* s : {"--labels", "--image", "--only", "--convention", "--format", "--out", "--sigma", "meshes.csv"})
+  for (const char* s :
+       {"--labels", "--image", "--only", "--convention", "--format", "--out", "--sigma", "meshes.csv"})
     CHECK_THAT(m.out, Contains(s));
   const Run p = run(d, "phantom spine --help");
   CHECK(p.rc == 0);
@@ -106,7 +108,8 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
   CHECK_THAT(r.out, Contains("L1:"));
   CHECK_THAT(r.out, Contains("L3:"));
   // Exactly these files: no temporary file is left behind.
-  CHECK(listing(out) == std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv", "summary.json"});
+  CHECK(listing(out) ==
+        std::set<std::string>{"L1.ply", "L1.vtk", "L3.ply", "L3.vtk", "meshes.csv", "summary.json"});
 
   CHECK(ply_vertex_properties(out / "L1.ply").empty());  // geometry only (issue 11)
   const Csv csv = read_csv(out / "meshes.csv");
@@ -128,7 +131,8 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
     const double volume = std::stod(row.at("volume_mm3"));
     CHECK(voxel_volume == Approx(double(t.voxels.at(label)) * voxel_mm3).margin(0.006));
     CHECK(std::abs(volume - voxel_volume) <= 0.02 * voxel_volume);
-    CHECK(std::stod(row.at("volume_diff_pct")) == Approx(100.0 * (volume - voxel_volume) / voxel_volume).margin(2e-3));
+    CHECK(std::stod(row.at("volume_diff_pct")) ==
+          Approx(100.0 * (volume - voxel_volume) / voxel_volume).margin(2e-3));
     CHECK(row.at("components") == "1");
     CHECK(row.at("genus") == "0");
     CHECK(std::stod(row.at("area_mm2")) > 0);
@@ -155,9 +159,8 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
     const fs::path out2 = d.path() / "plain";
     const Run r2 = run(d, "--quiet mesh --labels " + q(mask) + " --out " + q(out2.string()));
     REQUIRE(r2.rc == 0);
-    CHECK(listing(out2) ==
-          std::set<std::string>{"label_20.ply", "label_20.vtk", "label_22.ply", "label_22.vtk", "meshes.csv",
-                                "summary.json"});
+    CHECK(listing(out2) == std::set<std::string>{"label_20.ply", "label_20.vtk", "label_22.ply",
+                                                 "label_22.vtk", "meshes.csv", "summary.json"});
     const Csv c2 = read_csv(out2 / "meshes.csv");
     REQUIRE(c2.rows.size() == 2);
     CHECK(c2.rows[0].at("name").empty());
@@ -168,7 +171,8 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
   }
   SECTION("--only 22 extracts only L3") {
     const fs::path out2 = d.path() / "only";
-    const Run r2 = run(d, "--quiet mesh --labels " + q(mask) + " --only 22 --convention verse --out " + q(out2.string()));
+    const Run r2 = run(
+        d, "--quiet mesh --labels " + q(mask) + " --only 22 --convention verse --out " + q(out2.string()));
     REQUIRE(r2.rc == 0);
     CHECK(listing(out2) == std::set<std::string>{"L3.ply", "L3.vtk", "meshes.csv", "summary.json"});
     const Csv c2 = read_csv(out2 / "meshes.csv");
@@ -179,21 +183,25 @@ TEST_CASE("cli: osteomap mesh writes one PLY and VTK per label and meshes.csv", 
   }
   SECTION("--format ply writes only PLY, --format vtk only VTK") {
     const fs::path out2 = d.path() / "ply";
-    REQUIRE(run(d, "--quiet mesh --labels " + q(mask) + " --format ply --convention verse --out " + q(out2.string()))
+    REQUIRE(run(d, "--quiet mesh --labels " + q(mask) + " --format ply --convention verse --out " +
+                       q(out2.string()))
                 .rc == 0);
     CHECK(listing(out2) == std::set<std::string>{"L1.ply", "L3.ply", "meshes.csv", "summary.json"});
     CHECK(read_csv(out2 / "meshes.csv").rows.at(0).at("file") == "L1.ply");
     const fs::path out3 = d.path() / "vtk";
-    REQUIRE(run(d, "--quiet mesh --labels " + q(mask) + " --format vtk --convention verse --out " + q(out3.string()))
+    REQUIRE(run(d, "--quiet mesh --labels " + q(mask) + " --format vtk --convention verse --out " +
+                       q(out3.string()))
                 .rc == 0);
     CHECK(listing(out3) == std::set<std::string>{"L1.vtk", "L3.vtk", "meshes.csv", "summary.json"});
   }
   SECTION("--threads 1 and --threads 2 give byte-identical files") {
     const fs::path o1 = d.path() / "t1", o2 = d.path() / "t2";
-    REQUIRE(run(d, "--threads 1 --quiet mesh --labels " + q(mask) + " --convention verse --out " + q(o1.string())).rc ==
-            0);
-    REQUIRE(run(d, "--threads 2 --quiet mesh --labels " + q(mask) + " --convention verse --out " + q(o2.string())).rc ==
-            0);
+    REQUIRE(
+        run(d, "--threads 1 --quiet mesh --labels " + q(mask) + " --convention verse --out " + q(o1.string()))
+            .rc == 0);
+    REQUIRE(
+        run(d, "--threads 2 --quiet mesh --labels " + q(mask) + " --convention verse --out " + q(o2.string()))
+            .rc == 0);
     const auto files = listing(o1);
     REQUIRE(files == listing(o2));
     REQUIRE(files.size() == 6);
@@ -261,7 +269,7 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
   std::string line;
   std::map<std::string, std::string> rows;
   std::map<std::string, std::array<double, 3>> texture;  // euclidean, internal, external means
-  std::map<std::string, std::string> spine;  // the spine table's rows
+  std::map<std::string, std::string> spine;              // the spine table's rows
   bool in_texture_table = false, in_spine_table = false;
   while (std::getline(lines, line)) {
     if (line.find("texture mapping") != std::string::npos) in_texture_table = true;
@@ -332,7 +340,8 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
     CHECK(fs::is_regular_file(out / "phantom" / f));
   }
   bool any_nifti = false;
-  for (const auto& f : listing(out / "phantom")) any_nifti |= f.size() > 7 && f.substr(f.size() - 7) == ".nii.gz";
+  for (const auto& f : listing(out / "phantom"))
+    any_nifti |= f.size() > 7 && f.substr(f.size() - 7) == ".nii.gz";
   CHECK(any_nifti);
   const Csv csv = read_csv(out / "meshes" / "meshes.csv");
   REQUIRE(csv.rows.size() == 5);
@@ -360,13 +369,22 @@ TEST_CASE("cli: osteomap phantom spine with 1 mm voxels writes the phantom files
   CHECK(labels_present(labels) == std::vector<int>{20, 21, 22, 23, 24});
   const ImageVolume ct = io::read_image((out / "phantom_ct.nii.gz").string());
   CHECK(ct.grid.same_as(labels.grid));
-  for (int l = 1; l <= 5; ++l) CHECK_THAT(r.out, Contains("L" + std::to_string(l) + " (label " + std::to_string(19 + l)));
+  for (int l = 1; l <= 5; ++l)
+    CHECK_THAT(r.out, Contains("L" + std::to_string(l) + " (label " + std::to_string(19 + l)));
 
   // The same seed gives the same bytes, for any thread count.
   const fs::path again = d.path() / "again";
-  REQUIRE(run(d, "--threads 1 --quiet phantom spine --out " + q(again.string()) + " --spacing 1,1,1 --seed 3").rc == 0);
+  REQUIRE(run(d, "--threads 1 --quiet phantom spine --out " + q(again.string()) + " --spacing 1,1,1 --seed 3")
+              .rc == 0);
   for (const auto& f : want) {
     INFO(f);
+    if (f == "summary.json") {  // the provenance block differs (times, threads, argv); the rest is identical
+      auto a = nlohmann::ordered_json::parse(read_text(out / f)),
+           b = nlohmann::ordered_json::parse(read_text(again / f));
+      a.erase("provenance"), b.erase("provenance");
+      CHECK(a == b);
+      continue;
+    }
     CHECK(read_text(out / f) == read_text(again / f));
   }
 }

@@ -274,10 +274,15 @@ TEST_CASE("cli provenance: the phantom commands write summary.json with their op
     std::vector<std::pair<std::string, std::string>> options;  // given and defaults, as resolved
   };
   const std::vector<Case> cases = {
-      {"phantom spine", "--spacing 2,2,2 --seed 3 --osteoporotic L3",
+      {"phantom spine",
+       "--spacing 2,2,2 --seed 3 --osteoporotic L3",
        {{"--seed", "3"}, {"--spacing", "2,2,2"}, {"--noise", "20"}, {"--osteoporotic", "L3"}}},
-      {"phantom wrist", "--spacing 1,1,1 --seed 2 --erosions 2",
-       {{"--seed", "2"}, {"--spacing", "1,1,1"}, {"--erosions", "2"}, {"--noise-model", "rician"},
+      {"phantom wrist",
+       "--spacing 1,1,1 --seed 2 --erosions 2",
+       {{"--seed", "2"},
+        {"--spacing", "1,1,1"},
+        {"--erosions", "2"},
+        {"--noise-model", "rician"},
         {"--healing", "true"}}},
   };
   for (const Case& c : cases) {
