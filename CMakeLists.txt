@@ -31,6 +31,40 @@ function(osteomap_warnings target)
   endif()
 endfunction()
 
+# A precompiled header of CGAL's kernel and Surface_mesh for the sources that parse them (those that include
+# CGAL, core/mesh.h or an internal header built on it: 22 of the 58 library and program sources, and the
+# CGAL-heavy tests): each then loads the parsed headers instead of parsing them again (~5 s of CPU per source
+# here). The light sources skip it (loading costs more than they parse). Off by default under a compiler
+# launcher such as ccache, which does not cache PCH builds without extra configuration.
+if(CMAKE_CXX_COMPILER_LAUNCHER)
+  set(_osteomap_pch_default OFF)
+else()
+  set(_osteomap_pch_default ON)
+endif()
+option(OSTEOMAP_PCH "Precompiled CGAL headers for the CGAL-heavy sources" ${_osteomap_pch_default})
+set(OSTEOMAP_MESH_SOURCE_REGEX
+  "CGAL/|osteomap/core/mesh\\.h|internal/(mesh_measures|surface_arrays|texture_mapper|vertex_normals)\\.h")
+function(osteomap_mesh_pch target)
+  if(NOT OSTEOMAP_PCH)
+    return()
+  endif()
+  target_precompile_headers(${target} PRIVATE ${ARGN}
+    <CGAL/Exact_predicates_inexact_constructions_kernel.h> <CGAL/Surface_mesh.h>)
+  get_target_property(srcs ${target} SOURCES)
+  foreach(src IN LISTS srcs)
+    if(NOT src MATCHES "\\.cpp$")
+      continue()
+    endif()
+    set(text "")
+    if(NOT src MATCHES "/generated/")
+      file(READ ${src} text)
+    endif()
+    if(src MATCHES "main\\.cpp$" OR NOT text MATCHES "${OSTEOMAP_MESH_SOURCE_REGEX}")
+      set_source_files_properties(${src} TARGET_DIRECTORY ${target} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+    endif()
+  endforeach()
+endfunction()
+
 # One library per module; sources are every .cpp of the module's src/ folder.
 function(osteomap_module name)
   cmake_parse_arguments(M "" "" "PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
@@ -55,6 +89,8 @@ osteomap_module(algorithms PUBLIC_DEPS osteomap::core
 osteomap_module(io PUBLIC_DEPS osteomap::algorithms osteomap::core
   PRIVATE_DEPS CGAL::CGAL osteomap_niftilib osteomap_gdcm nlohmann_json::nlohmann_json TBB::tbb OpenSSL::Crypto)
 target_compile_definitions(osteomap_core PUBLIC OSTEOMAP_VERSION="${PROJECT_VERSION}")
+osteomap_mesh_pch(osteomap_algorithms)
+osteomap_mesh_pch(osteomap_io)
 # The build's version record for summary.json (io/provenance.h): `git describe --always --dirty` of the
 # source folder, PROJECT_VERSION outside a git checkout. One generated source of osteomap_io, re-made at every
 # build by a script that rewrites it only when its text changes: a new commit recompiles that one file, not
@@ -102,6 +138,7 @@ add_executable(osteomap ${cli_srcs})
 target_link_libraries(osteomap PRIVATE osteomap::io osteomap::algorithms osteomap::core CLI11::CLI11
   CGAL::CGAL TBB::tbb)
 osteomap_warnings(osteomap)
+osteomap_mesh_pch(osteomap)
 
 # Installable package: find_package(osteomap) gives osteomap::core, osteomap::io, osteomap::algorithms.
 install(TARGETS osteomap_core osteomap_io osteomap_algorithms EXPORT osteomapTargets

@@ -17,27 +17,9 @@ target_compile_definitions(osteomap_tests PRIVATE
 add_dependencies(osteomap_tests osteomap)
 osteomap_warnings(osteomap_tests)
 
-# A precompiled header of Catch and CGAL's Surface_mesh for the test sources that include CGAL (31 of 56):
-# they then parse those headers once instead of once each, which takes about a minute and a half off the
-# 2-core CI build (bench/README "CI timing"). The light sources skip it (loading the header costs more than
-# they parse). Off by default under a compiler launcher such as ccache, which does not cache PCH builds
-# without extra configuration.
-if(CMAKE_CXX_COMPILER_LAUNCHER)
-  set(_osteomap_pch_default OFF)
-else()
-  set(_osteomap_pch_default ON)
-endif()
-option(OSTEOMAP_TEST_PCH "Precompiled header for the CGAL-heavy test sources" ${_osteomap_pch_default})
-if(OSTEOMAP_TEST_PCH)
-  target_precompile_headers(osteomap_tests PRIVATE <catch2/catch.hpp>
-    <CGAL/Exact_predicates_inexact_constructions_kernel.h> <CGAL/Surface_mesh.h>)
-  foreach(src IN LISTS test_srcs)
-    file(READ ${src} text)
-    if(src MATCHES "main\\.cpp$" OR NOT text MATCHES "CGAL/|osteomap/core/mesh\\.h")
-      set_source_files_properties(${src} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
-    endif()
-  endforeach()
-endif()
+# The CGAL-heavy test sources (31 of 56) share a precompiled header of Catch and CGAL's Surface_mesh
+# (OSTEOMAP_PCH, ../CMakeLists.txt): about a minute and a half off the 2-core CI build (bench/README "CI timing").
+osteomap_mesh_pch(osteomap_tests <catch2/catch.hpp>)
 # Real-data tests print "skipped: real data … not found" (support.h) when ../shared/data is absent, the
 # browser test "skipped: chromium not found" without chromium: ctest
 # reports them as skipped, not passed.
