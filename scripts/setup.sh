@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian 12 machine (as root), builds osteomap in Release, then runs one job:
 #   scripts/setup.sh demo   → osteomap demo on the built-in phantom (outputs and report.html in ./demo_out)
-#   scripts/setup.sh test   → the whole test suite (ctest)
+#   scripts/setup.sh test   → the whole test suite (ctest), then the readers' sanitizer run (scripts/sanitize.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 job=${1:-demo}
@@ -9,6 +9,9 @@ packages=(cmake g++ make pkg-config libcgal-dev libeigen3-dev libboost-dev libgm
   libnifti2-dev zlib1g-dev libgdcm-dev libcli11-dev nlohmann-json3-dev catch2 libbenchmark-dev libssl-dev git)
 # The HTML report: three.js is inlined into each report.html; chromium runs the report's browser test.
 packages+=(libjs-three chromium)
+# The test job's sanitizer run of the readers (scripts/sanitize.sh --readers): clang with libFuzzer and the
+# ASan/UBSan runtimes.
+packages+=(clang libclang-rt-14-dev)
 missing=()
 for p in "${packages[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
@@ -25,6 +28,10 @@ cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DOSTEOMAP_BUILD_BENCH="$bench"
 cmake --build build -j "$jobs"
 case "$job" in
   demo) ./build/osteomap demo --out demo_out --report ;;
-  test) ctest --test-dir build -j "$jobs" --output-on-failure ;;
+  test)
+    ctest --test-dir build -j "$jobs" --output-on-failure
+    # Then the readers under AddressSanitizer + UndefinedBehaviorSanitizer: their tests and 10 s of libFuzzer
+    # per reader on its seed corpus (fuzz/README.md; the whole library: scripts/sanitize.sh without --readers).
+    SANITIZE_FUZZ_SECONDS=${SANITIZE_FUZZ_SECONDS:-10} SANITIZE_JOBS="$jobs" bash scripts/sanitize.sh --readers ;;
   *) echo "usage: scripts/setup.sh demo|test" >&2; exit 2 ;;
 esac
