@@ -6,6 +6,7 @@
 #include "commands.h"
 #include "common.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/io/case_outputs.h"
 #include "osteomap/io/cases.h"
 #include "osteomap/io/jobs.h"
 #include "osteomap/io/label_folder.h"
@@ -17,19 +18,41 @@ namespace fs = std::filesystem;
 
 namespace {
 
+//! The cases of --verse / --manifest as a manifest on stdout (subject,image,labels,centroids: the paths as
+//! the data-set run reads them), for a workflow that runs one process per subject.
+void list_cases(const std::vector<io::SpineCaseFiles>& cases) {
+  io::CsvTable t({"subject", "image", "labels", "centroids"});
+  for (const auto& c : cases) t.row().add(c.subject).add(c.image).add(c.labels).add(c.centroids);
+  std::cout << t.str();
+}
+
+//! --record-failure: a failed case leaves DIR/failed.json (and no stale result files); a successful one no
+//! stale failed.json.
+void clear_stale(const std::string& dir, const std::vector<std::string>& names) {
+  for (const auto& n : names) {
+    std::error_code ec;
+    fs::remove(fs::path(dir) / n, ec);
+  }
+}
+
 template <class Args>
 void run(const Args& a, const CLI::App& cmd) {
   io::SpineJob job = a.job;
   if (!a.verse_root.empty() || !a.manifest.empty()) {
     if (!a.one.centroids.empty()) throw InvalidInput("--centroids cannot be used with --verse or --manifest");
+    if (!a.subject.empty()) throw InvalidInput("--subject cannot be used with --verse or --manifest");
+    if (a.record_failure) throw InvalidInput("--record-failure is for one case (--image, --labels)");
     job.cases = a.verse_root.empty() ? io::read_spine_manifest(a.manifest) : io::find_verse_cases(a.verse_root);
+    if (a.list_cases) return list_cases(job.cases);
   } else {
+    if (a.list_cases) throw InvalidInput("--list-cases needs --verse or --manifest");
     if (a.one.image.empty() || a.one.labels.empty())
       throw InvalidInput("spine needs --image and --labels (or --verse ROOT, or --manifest CSV)");
     io::SpineCaseFiles c = a.one;
-    c.subject = io::subject_from_image_path(c.image);
+    c.subject = a.subject.empty() ? io::subject_from_image_path(c.image) : a.subject;
     job.cases = {c};
   }
+  if (job.out_dir.empty()) throw CLI::RequiredError("--out");
   SpineOptions& so = job.options.spine;
   so.convention = parse_label_convention(a.convention);
   // A TotalSegmentator folder as --labels: its task's ids, unless --convention says otherwise.
@@ -47,7 +70,23 @@ void run(const Args& a, const CLI::App& cmd) {
   job.plots = !a.no_plots;
   job.progress = progress_printer();
   job.invocation = invocation(cmd);
-  const io::SpineJobResult r = io::run_spine_job(job);
+  io::SpineJobResult r;
+  if (a.record_failure) {
+    try {
+      r = io::run_spine_job(job);
+    } catch (const InvalidOption&) {  // a bad option is the command's fault, not the case's
+      throw;
+    } catch (const Error& e) {  // the case's input: recorded for the data-set step, then the usual exit code
+      clear_stale(job.out_dir, {"summary.json", "vertebrae.csv", "regions.csv", "subjects.csv"});
+      io::write_spine_failure(job.out_dir, job.cases.front(), e, dynamic_cast<const NotConverged*>(&e) ? 4 : 2);
+      std::cerr << "osteomap: " << job.cases.front().subject << ": recorded in "
+                << (fs::path(job.out_dir) / "failed.json").string() << "\n";
+      throw;
+    }
+    clear_stale(job.out_dir, {"failed.json"});
+  } else {
+    r = io::run_spine_job(job);
+  }
   const auto& res = r.result;
   std::cout << "spine: " << res.cases.size() << " case(s), " << res.failed_cases << " failed; wrote "
             << (fs::path(job.out_dir) / "vertebrae.csv").string() << "\n";
@@ -93,6 +132,9 @@ void run(const Args& a, const CLI::App& cmd) {
 void add_spine_command(CLI::App& app) {
   struct SpineArgs {
     io::SpineCaseFiles one;
+    std::string subject;
+    bool record_failure = false;
+    bool list_cases = false;
     std::string verse_root;
     std::string manifest;
     std::string convention = "verse";
@@ -125,7 +167,9 @@ void add_spine_command(CLI::App& app) {
       "that looks like an image, are refused. Writes DIR/vertebrae.csv, regions.csv, subjects.csv,\n"
       "summary.json, meshes/<name>.ply|vtk (v:region, v:dist_centroid_mm, v:hu_*), plots/density_<name>.svg,\n"
       "plots/th_<criterion>.svg, plots/trabecular.svg. With --verse or --manifest, each subject's meshes and\n"
-      "density plots go to DIR/<subject>/.\n"
+      "density plots go to DIR/<subject>/. For one process per subject (a cluster, workflow/Snakefile):\n"
+      "--list-cases prints the data set's cases, --subject and --record-failure run one of them, and\n"
+      "osteomap spine-dataset makes the data-set files from their folders.\n"
       "Exit codes: 0 done, 2 bad input, 3 some subjects of a data set failed or every vertebra failed (what\n"
       "could be done is written).\n"
       "Examples:\n"
@@ -173,7 +217,12 @@ void add_spine_command(CLI::App& app) {
       ->check(CLI::Range(0.1, 100.0));
   cmd->add_option("--format", a->formats, "Mesh formats: ply, vtk, off, obj (none: no meshes)")->default_val(a->formats);
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
-  cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
+  cmd->add_option("--out", a->job.out_dir, "Output folder (required unless --list-cases)");
+  cmd->add_option("--subject", a->subject, "Subject id of one case (default: the CT's file name without _ct)");
+  cmd->add_flag("--record-failure", a->record_failure,
+                "One case: when its input is refused, write DIR/failed.json with the error (for spine-dataset)");
+  cmd->add_flag("--list-cases", a->list_cases,
+                "With --verse or --manifest: print the cases as CSV (subject,image,labels,centroids) and exit");
   add_extract_options(*cmd, a->extract);
   auto report = std::make_shared<bool>(false);
   cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");
@@ -186,7 +235,7 @@ void add_spine_command(CLI::App& app) {
         if (*report) write_report_for(a->job.out_dir);
         throw;
       }
-      if (*report) write_report_for(a->job.out_dir);
+      if (*report && !a->list_cases) write_report_for(a->job.out_dir);
     });
   });
 }

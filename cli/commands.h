@@ -28,6 +28,7 @@ void add_mesh_command(CLI::App& app);
 void add_phantom_command(CLI::App& app);
 void add_map_command(CLI::App& app);
 void add_spine_command(CLI::App& app);
+void add_spine_dataset_command(CLI::App& app);
 void add_followup_command(CLI::App& app);
 void add_demo_command(CLI::App& app);
 void add_robustness_command(CLI::App& app);

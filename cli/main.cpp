@@ -88,6 +88,7 @@ int main(int argc, char** argv) {
   cli::add_map_command(app);
   cli::add_phantom_command(app);
   cli::add_spine_command(app);
+  cli::add_spine_dataset_command(app);
   cli::add_followup_command(app);
   cli::add_robustness_command(app);
   cli::add_demo_command(app);

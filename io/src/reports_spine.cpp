@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <map>
 
 #include "internal/provenance_json.h"
 #include "internal/report_table.h"
@@ -157,6 +158,163 @@ SvgPlot th_plot(const SpineDatasetResult& r, std::size_t q, const std::string& c
   return p;
 }
 
+//! Linear-interpolation quantile (Hyndman–Fan type 7) of sorted values; NaN when empty.
+double quantile(const std::vector<double>& sorted, double p) {
+  if (sorted.empty()) return NAN;
+  const double h = p * double(sorted.size() - 1);
+  const std::size_t lo = std::size_t(std::floor(h));
+  const std::size_t hi = std::min(lo + 1, sorted.size() - 1);
+  return sorted[lo] + (h - double(lo)) * (sorted[hi] - sorted[lo]);
+}
+
+//! Per vertebral level (spine_level), the values of the cohort and the named points flagged across subjects.
+struct LevelValues {
+  std::string name;
+  std::vector<double> x, y;  //!< one per vertebra of this level (x unused for 1-D figures)
+};
+
+//! Appends a vertical (or horizontal) segment to a Line series; a NaN point breaks the line between segments.
+void add_segment(SvgSeries& s, double x0, double y0, double x1, double y1) {
+  if (!std::isfinite(x0) || !std::isfinite(y0) || !std::isfinite(x1) || !std::isfinite(y1)) return;
+  s.x.insert(s.x.end(), {x0, x1, NAN});
+  s.y.insert(s.y.end(), {y0, y1, NAN});
+}
+
+//! The trabecular means of a cohort per level: median (line and markers), interquartile range (thick bar),
+//! 5th–95th percentile (thin bar), the vertebrae flagged against the same level of the other subjects named.
+SvgPlot cohort_trabecular_plot(const SpineDatasetResult& r, LabelConvention convention, double threshold) {
+  std::map<double, LevelValues> levels;
+  SvgSeries flagged;
+  flagged.name = "outlier across subjects (robust score > " + format_number(threshold, 1) + ")";
+  flagged.style = SvgSeries::Style::Markers;
+  flagged.color = "#d62728";
+  flagged.width = 4;
+  int subjects = 0;
+  for (const auto& c : r.cases) {
+    subjects += c.status == CaseStatus::Ok;
+    for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
+      const auto& v = c.analysis.vertebrae[j];
+      if (!std::isfinite(v.trabecular.mean) || v.status == VertebraStatus::Failed) continue;
+      const double x = spine_level(v.label, convention);
+      if (v.status != VertebraStatus::Truncated) {
+        auto& l = levels[x];
+        l.name = v.name;
+        l.y.push_back(v.trabecular.mean);
+      }
+      if (j < c.dataset.size() && c.dataset[j].outlier) {
+        flagged.x.push_back(x);
+        flagged.y.push_back(v.trabecular.mean);
+        flagged.labels.push_back(c.subject + " " + v.name);
+        flagged.highlight.push_back(true);
+      }
+    }
+  }
+  SvgPlot p;
+  p.title = "Trabecular density per level, " + std::to_string(subjects) + " subjects (cancellous core)";
+  p.x_label = "level along the spine (VerSe ids: T12 = 19, L1 = 20, ..., L5 = 24)";
+  p.y_label = "mean grey level of the core (HU for CT)";
+  SvgSeries median, iqr, p90;
+  median.name = "median of the subjects";
+  median.color = "#000000";
+  median.width = 1.5;
+  SvgSeries median_pts;
+  median_pts.style = SvgSeries::Style::Markers;
+  median_pts.color = "#000000";
+  median_pts.width = 3;
+  iqr.name = "25th-75th percentile";
+  iqr.color = "#1f77b4";
+  iqr.width = 6;
+  p90.name = "5th-95th percentile";
+  p90.color = "#7fb2d9";
+  p90.width = 1.5;
+  for (auto& [x, l] : levels) {
+    std::sort(l.y.begin(), l.y.end());
+    median.x.push_back(x);
+    median.y.push_back(quantile(l.y, 0.5));
+    median_pts.x.push_back(x);
+    median_pts.y.push_back(quantile(l.y, 0.5));
+    median_pts.labels.push_back(l.name + " (n=" + std::to_string(l.y.size()) + ")");
+    add_segment(iqr, x, quantile(l.y, 0.25), x, quantile(l.y, 0.75));
+    add_segment(p90, x, quantile(l.y, 0.05), x, quantile(l.y, 0.95));
+  }
+  p.series = {p90, iqr, median, median_pts, flagged};
+  p.note = "truncated vertebrae are left out of the statistics; ringed and named: vertebrae flagged against the same "
+           "level of the other subjects";
+  return p;
+}
+
+//! The (T_k, mean grey level of region k) pairs of a cohort per level and region: the median pair (named by
+//! its level), the interquartile ranges of T_k and of the mean as a cross, the vertebrae flagged against the
+//! same level of the other subjects named.
+SvgPlot cohort_th_plot(const SpineDatasetResult& r, std::size_t q, const std::string& criterion, double threshold) {
+  SvgPlot p;
+  p.title = "(T_k, mean grey level of region k) per level, " + criterion + " criterion";
+  p.x_label = "threshold T_k (mm from the body centroid)";
+  p.y_label = "mean grey level of the region (HU for CT)";
+  SvgSeries flagged;
+  flagged.name = "outlier across subjects (robust score > " + format_number(threshold, 1) + ")";
+  flagged.style = SvgSeries::Style::Markers;
+  flagged.color = "#000000";
+  flagged.width = 3;
+  for (int k = 0; k < 3; ++k) {
+    std::map<double, LevelValues> levels;
+    for (const auto& c : r.cases)
+      for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
+        const auto& v = c.analysis.vertebrae[j];
+        if (v.status != VertebraStatus::Ok) continue;
+        const double t = v.density.density.t_mm[std::size_t(k)];
+        const double m = v.region_stats[std::size_t(k)].criteria[q].mean;
+        auto& l = levels[double(v.label)];
+        l.name = v.name;
+        l.x.push_back(t);
+        l.y.push_back(m);
+        if (j < c.dataset.size() && c.dataset[j].outlier && std::isfinite(t) && std::isfinite(m)) {
+          flagged.x.push_back(t);
+          flagged.y.push_back(m);
+          flagged.labels.push_back(c.subject + " " + v.name);
+          flagged.highlight.push_back(true);
+        }
+      }
+    SvgSeries pts, cross;
+    pts.name = std::string(kRegionName[k]) + " (T" + std::to_string(k + 1) + "): median per level";
+    pts.style = SvgSeries::Style::Markers;
+    pts.color = kRegionColor[k];
+    pts.width = 4;
+    cross.color = kRegionColor[k];
+    cross.width = 1.5;
+    for (auto& [lab, l] : levels) {
+      std::vector<double> xs, ys;
+      for (double x : l.x)
+        if (std::isfinite(x)) xs.push_back(x);
+      for (double y : l.y)
+        if (std::isfinite(y)) ys.push_back(y);
+      std::sort(xs.begin(), xs.end());
+      std::sort(ys.begin(), ys.end());
+      const double mx = quantile(xs, 0.5), my = quantile(ys, 0.5);
+      if (!std::isfinite(mx) || !std::isfinite(my)) continue;
+      pts.x.push_back(mx);
+      pts.y.push_back(my);
+      pts.labels.push_back(l.name);
+      add_segment(cross, quantile(xs, 0.25), my, quantile(xs, 0.75), my);
+      add_segment(cross, mx, quantile(ys, 0.25), mx, quantile(ys, 0.75));
+    }
+    p.series.push_back(pts);
+    if (!cross.x.empty()) p.series.push_back(cross);
+  }
+  p.series.push_back(flagged);
+  p.note = "crosses: 25th-75th percentile of T_k and of the mean over the subjects; ringed and named: vertebrae "
+           "flagged against the same level of the other subjects";
+  return p;
+}
+
+//! Whether a plot has a finite point to draw (render_svg refuses one without).
+bool has_points(const SvgPlot& p) {
+  for (const auto& s : p.series)
+    for (std::size_t i = 0; i < s.x.size() && i < s.y.size(); ++i)
+      if (std::isfinite(s.x[i]) && std::isfinite(s.y[i])) return true;
+  return false;
+}
+
 struct VertebraRow {
   const SpineCaseResult* c;
   std::size_t j;
@@ -189,7 +347,7 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
       .add("regions_status",
            [](const R& r) {
              const auto& v = r.v();
-             if (!v.mesh || v.status == VertebraStatus::Failed) return text("");
+             if (v.status == VertebraStatus::Failed) return text("");  // (a vertebra not failed has a mesh)
              return text(r.c->analysis.region_method == RegionMethod::Paper ? to_string(v.density.density.status)
                                                                             : to_string(v.canal.status));
            })
@@ -345,6 +503,7 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
   summary["units"] = "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
   summary["criteria"] = ojson::array();
   for (MapCriterion m : criteria) summary["criteria"].push_back(to_string(m));
+  summary["convention"] = to_string(so.convention);
   summary["region_method"] = to_string(so.region_method);
   summary["density_weights"] = to_string(so.paper.weights);
   summary["bandwidth"] = to_string(so.paper.kde.bandwidth);
@@ -400,7 +559,12 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
       jv["outlier_within_subject"] = outlier_json(c.within[j]);
       jv["outlier_across_subjects"] = outlier_json(c.dataset[j]);
       jv["files"] = ojson::array();
-      if (v.mesh) {
+      if (!o.case_files.empty()) {  // the data-set step: the case's own run wrote them
+        for (const auto& f : o.case_files.at(i).at(j)) {
+          jv["files"].push_back(f);
+          files.push_back(f);
+        }
+      } else if (v.mesh) {
         const fs::path mdir = sdir / "meshes";
         ensure_directory(mdir.string());
         for (const auto& ext : o.formats) {
@@ -410,7 +574,7 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
           files.push_back(rel(p));
         }
       }
-      if (o.plots && !d.curve.d_mm.empty()) {
+      if (o.case_files.empty() && o.plots && !d.curve.d_mm.empty()) {
         const fs::path pdir = sdir / "plots";
         ensure_directory(pdir.string());
         const fs::path p = pdir / ("density_" + v.name + ".svg");
@@ -444,6 +608,23 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
       const fs::path p = out / "plots" / "trabecular.svg";
       write_svg(p.string(), trabecular_plot(res, so.convention));
       files.push_back(rel(p));
+    }
+    // A data set: the cohort's figures per level (readable for many subjects).
+    if (res.cases.size() > 1) {
+      if (any)
+        for (std::size_t q = 0; q < criteria.size(); ++q) {
+          const SvgPlot plot = cohort_th_plot(res, q, to_string(criteria[q]), oo.threshold);
+          if (!has_points(plot)) continue;
+          const fs::path p = out / "plots" / (std::string("cohort_th_") + to_string(criteria[q]) + ".svg");
+          write_svg(p.string(), plot);
+          files.push_back(rel(p));
+        }
+      const SvgPlot plot = cohort_trabecular_plot(res, so.convention, oo.threshold);
+      if (any_trab && has_points(plot)) {
+        const fs::path p = out / "plots" / "cohort_trabecular.svg";
+        write_svg(p.string(), plot);
+        files.push_back(rel(p));
+      }
     }
   }
   vt.csv(vrows).write((out / "vertebrae.csv").string());

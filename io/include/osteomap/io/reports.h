@@ -87,6 +87,10 @@ struct SpineReportOptions {
   bool plots = true;            //!< SVG density and (T, HU) plots
   SpineDatasetOptions options;  //!< as run
   ProvenanceSource provenance;
+  //! The data-set step (spine_dataset.h in io, `osteomap spine-dataset`): per case and vertebra, the files
+  //! its own run already wrote (meshes, density plot; paths relative to the report folder). When given, they
+  //! are listed and nothing per case is written; empty: each case's meshes and density plots are written.
+  std::vector<std::vector<std::vector<std::string>>> case_files;
 };
 
 //! DIR/vertebrae.csv, regions.csv, subjects.csv, summary.json, <subdir>/meshes/<name>.<ext>,
