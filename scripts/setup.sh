@@ -9,6 +9,8 @@ packages=(cmake g++ make pkg-config libcgal-dev libeigen3-dev libboost-dev libgm
   libnifti2-dev zlib1g-dev libgdcm-dev libcli11-dev nlohmann-json3-dev catch2 libbenchmark-dev libssl-dev git)
 # The HTML report: three.js is inlined into each report.html; chromium runs the report's browser test.
 packages+=(libjs-three chromium)
+# Cohorts: workflow/Snakefile (Snakemake 7) and its tests.
+packages+=(snakemake)
 missing=()
 for p in "${packages[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

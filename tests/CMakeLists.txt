@@ -54,3 +54,23 @@ add_test(NAME install_consumer COMMAND ${CMAKE_COMMAND}
 set_tests_properties(install_consumer PROPERTIES LABELS "slow;install" TIMEOUT 900)
 # tests/install/ is a separate project: keep its main.cpp (picked up by the glob above) out of osteomap_tests.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/install/main.cpp PROPERTIES HEADER_FILE_ONLY TRUE)
+
+# The cohort workflow (workflow/Snakefile, its Slurm profile): tests/workflow/test_workflow.py on small phantoms,
+# ~30-60 s on 2 cores. Label `workflow` (`ctest -LE workflow` leaves them out); skipped (exit 77) without
+# snakemake. `setup` makes the cohort, `local_run` runs the workflow that `failed` and `rerun` look at.
+find_program(OSTEOMAP_PYTHON3 python3)
+if(OSTEOMAP_PYTHON3)
+  set(_wf ${OSTEOMAP_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/workflow/test_workflow.py --osteomap $<TARGET_FILE:osteomap>
+      --snakefile ${PROJECT_SOURCE_DIR}/workflow/Snakefile --work ${CMAKE_CURRENT_BINARY_DIR}/workflow_test)
+  foreach(t setup slurm local_run failed rerun)
+    add_test(NAME workflow_${t} COMMAND ${_wf} ${t})
+    set_tests_properties(workflow_${t} PROPERTIES LABELS workflow SKIP_RETURN_CODE 77 TIMEOUT 300)
+  endforeach()
+  set_tests_properties(workflow_setup PROPERTIES FIXTURES_SETUP workflow_cohort)
+  set_tests_properties(workflow_slurm workflow_local_run PROPERTIES FIXTURES_REQUIRED workflow_cohort)
+  set_tests_properties(workflow_local_run PROPERTIES FIXTURES_SETUP workflow_run)
+  set_tests_properties(workflow_failed workflow_rerun PROPERTIES FIXTURES_REQUIRED "workflow_cohort;workflow_run")
+  # rerun rewrites the run's outputs: after the tests that read them.
+  set_tests_properties(workflow_rerun PROPERTIES DEPENDS "workflow_failed;workflow_slurm")
+  # slurm and local_run both call osteomap at parse time on the same cohort but in their own folders.
+endif()
