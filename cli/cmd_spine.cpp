@@ -42,7 +42,8 @@ void run(const Args& a, const CLI::App& cmd) {
     if (!a.one.centroids.empty()) throw InvalidInput("--centroids cannot be used with --verse or --manifest");
     if (!a.subject.empty()) throw InvalidInput("--subject cannot be used with --verse or --manifest");
     if (a.record_failure) throw InvalidInput("--record-failure is for one case (--image, --labels)");
-    job.cases = a.verse_root.empty() ? io::read_spine_manifest(a.manifest) : io::find_verse_cases(a.verse_root);
+    job.cases =
+        a.verse_root.empty() ? io::read_spine_manifest(a.manifest) : io::find_verse_cases(a.verse_root);
     if (a.list_cases) return list_cases(job.cases);
   } else {
     if (a.list_cases) throw InvalidInput("--list-cases needs --verse or --manifest");
@@ -78,7 +79,8 @@ void run(const Args& a, const CLI::App& cmd) {
       throw;
     } catch (const Error& e) {  // the case's input: recorded for the data-set step, then the usual exit code
       clear_stale(job.out_dir, {"summary.json", "vertebrae.csv", "regions.csv", "subjects.csv"});
-      io::write_spine_failure(job.out_dir, job.cases.front(), e, dynamic_cast<const NotConverged*>(&e) ? 4 : 2);
+      io::write_spine_failure(job.out_dir, job.cases.front(), e,
+                              dynamic_cast<const NotConverged*>(&e) ? 4 : 2);
       std::cerr << "osteomap: " << job.cases.front().subject << ": recorded in "
                 << (fs::path(job.out_dir) / "failed.json").string() << "\n";
       throw;
@@ -218,11 +220,14 @@ void add_spine_command(CLI::App& app) {
   cmd->add_option("--format", a->formats, "Mesh formats: ply, vtk, off, obj (none: no meshes)")->default_val(a->formats);
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
   cmd->add_option("--out", a->job.out_dir, "Output folder (required unless --list-cases)");
-  cmd->add_option("--subject", a->subject, "Subject id of one case (default: the CT's file name without _ct)");
-  cmd->add_flag("--record-failure", a->record_failure,
-                "One case: when its input is refused, write DIR/failed.json with the error (for spine-dataset)");
-  cmd->add_flag("--list-cases", a->list_cases,
-                "With --verse or --manifest: print the cases as CSV (subject,image,labels,centroids) and exit");
+  cmd->add_option("--subject", a->subject,
+                  "Subject id of one case (default: the CT's file name without _ct)");
+  cmd->add_flag(
+      "--record-failure", a->record_failure,
+      "One case: when its input is refused, write DIR/failed.json with the error (for spine-dataset)");
+  cmd->add_flag(
+      "--list-cases", a->list_cases,
+      "With --verse or --manifest: print the cases as CSV (subject,image,labels,centroids) and exit");
   add_extract_options(*cmd, a->extract);
   auto report = std::make_shared<bool>(false);
   cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");

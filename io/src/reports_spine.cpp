@@ -238,15 +238,18 @@ SvgPlot cohort_trabecular_plot(const SpineDatasetResult& r, LabelConvention conv
     add_segment(p90, x, quantile(l.y, 0.05), x, quantile(l.y, 0.95));
   }
   p.series = {p90, iqr, median, median_pts, flagged};
-  p.note = "truncated vertebrae are left out of the statistics; ringed and named: vertebrae flagged against the same "
-           "level of the other subjects";
+  p.note =
+      "truncated vertebrae are left out of the statistics; ringed and named: vertebrae flagged against the "
+      "same "
+      "level of the other subjects";
   return p;
 }
 
 //! The (T_k, mean grey level of region k) pairs of a cohort per level and region: the median pair (named by
 //! its level), the interquartile ranges of T_k and of the mean as a cross, the vertebrae flagged against the
 //! same level of the other subjects named.
-SvgPlot cohort_th_plot(const SpineDatasetResult& r, std::size_t q, const std::string& criterion, double threshold) {
+SvgPlot cohort_th_plot(const SpineDatasetResult& r, std::size_t q, const std::string& criterion,
+                       double threshold) {
   SvgPlot p;
   p.title = "(T_k, mean grey level of region k) per level, " + criterion + " criterion";
   p.x_label = "threshold T_k (mm from the body centroid)";
@@ -302,8 +305,9 @@ SvgPlot cohort_th_plot(const SpineDatasetResult& r, std::size_t q, const std::st
     if (!cross.x.empty()) p.series.push_back(cross);
   }
   p.series.push_back(flagged);
-  p.note = "crosses: 25th-75th percentile of T_k and of the mean over the subjects; ringed and named: vertebrae "
-           "flagged against the same level of the other subjects";
+  p.note =
+      "crosses: 25th-75th percentile of T_k and of the mean over the subjects; ringed and named: vertebrae "
+      "flagged against the same level of the other subjects";
   return p;
 }
 
