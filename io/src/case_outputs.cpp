@@ -139,7 +139,9 @@ VertebraAnalysis read_vertebra(const ojson& jv, const SpineAnalysis& a,
   const std::string prefix = subject + " " + v.name + ": ";
   for (const auto& w : warnings)
     if (w.rfind(prefix, 0) == 0) v.warnings.push_back(w.substr(prefix.size()));
-  v.texture.inside_method = parse_inside_method(fv.str("inside_test"));
+  const std::string inside =
+      fv.str("inside_test");  // "none": no texture (failed), or no criterion needed one
+  v.texture.inside_method = inside == "none" ? InsideMethod::None : parse_inside_method(inside);
   const bool failed = v.status == VertebraStatus::Failed;
   auto& d = v.density.density;
   if (!failed) d.status = parse_paper_rule_status(fv.str("density_status"));

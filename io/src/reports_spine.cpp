@@ -99,7 +99,8 @@ SvgPlot trabecular_plot(const SpineDatasetResult& r, LabelConvention convention)
   for (const auto& c : r.cases)
     for (std::size_t j = 0; j < c.analysis.vertebrae.size(); ++j) {
       const auto& v = c.analysis.vertebrae[j];
-      if (!std::isfinite(v.trabecular.mean)) continue;
+      // A failed vertebra has no trabecular figure (its default 0 is not a measurement).
+      if (!std::isfinite(v.trabecular.mean) || v.status == VertebraStatus::Failed) continue;
       const double x = spine_level(v.label, convention);
       s.x.push_back(x);
       s.y.push_back(v.trabecular.mean);
@@ -606,7 +607,8 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
     }
     bool any_trab = false;
     for (const auto& c : res.cases)
-      for (const auto& v : c.analysis.vertebrae) any_trab = any_trab || std::isfinite(v.trabecular.mean);
+      for (const auto& v : c.analysis.vertebrae)
+        any_trab = any_trab || (std::isfinite(v.trabecular.mean) && v.status != VertebraStatus::Failed);
     if (any_trab) {
       ensure_directory((out / "plots").string());
       const fs::path p = out / "plots" / "trabecular.svg";
