@@ -34,7 +34,8 @@ void add_spine_dataset_command(CLI::App& app) {
       "(per level: median, spread, outliers named). With each case in OUT/<subject>, these files are the\n"
       "bytes `osteomap spine --manifest` writes for the same subjects (summary.json up to its provenance).\n"
       "A folder with failed.json (the case's error) or without summary.json is listed as a failed subject.\n"
-      "The cases must have run with the same options (refused otherwise).\n"
+      "The cases must have run with the same options (refused otherwise). The interactive report is per\n"
+      "subject: osteomap report OUT/<subject>.\n"
       "Exit codes: 0 done, 2 bad input, 3 some subjects failed (the others are written).\n"
       "Examples:\n"
       "  osteomap spine-dataset out/sub-01 out/sub-02 out/sub-03 --out out\n"
@@ -48,9 +49,7 @@ void add_spine_dataset_command(CLI::App& app) {
       ->check(CLI::Range(0.1, 100.0));
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
-  auto report = std::make_shared<bool>(false);
-  cmd->add_flag("--report", *report, "Also write OUT/report.html, the interactive report (osteomap report)");
-  cmd->callback([a, cmd, report] {
+  cmd->callback([a, cmd] {
     io::SpineDatasetJob job = a->job;
     job.case_dirs = a->dirs;
     if (!a->list.empty()) {
@@ -80,7 +79,6 @@ void add_spine_dataset_command(CLI::App& app) {
                     << ": outlier across subjects (score " << c.dataset[j].score << ", "
                     << c.dataset[j].reason << ")\n";
     }
-    if (*report) write_report_for(job.out_dir);
     if (res.failed_cases > 0) {
       std::cerr << "osteomap: " << res.failed_cases << " of " << res.cases.size()
                 << " subjects failed (see subjects.csv)\n";
