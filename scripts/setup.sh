@@ -12,6 +12,8 @@ packages+=(libjs-three chromium)
 # The test job's sanitizer run of the readers (scripts/sanitize.sh --readers): clang with libFuzzer and the
 # ASan/UBSan runtimes.
 packages+=(clang libclang-rt-14-dev)
+# Cohorts: workflow/Snakefile (Snakemake 7) and its tests.
+packages+=(snakemake)
 missing=()
 for p in "${packages[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
