@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Sanitizer runs (clang, -fsanitize=address,undefined -fno-sanitize-recover=all, -O1 with line tables, own
+# Sanitizer runs (clang, -fsanitize=address,undefined -fno-sanitize-recover=all, -O1 (readers alone: -O0) with line tables, own
 # build folder, no benchmarks). Any sanitizer report, escaped exception, crash or failed test fails the script.
 #   scripts/sanitize.sh --readers  # what CI runs (scripts/setup.sh test): the readers alone (core/ and the
 #                                  # io/ readers: NIfTI, DICOM, label folders, meshes, VerSe), their Catch2
@@ -27,8 +27,12 @@ start=$(date +%s)
 t() { echo "[sanitize $(( $(date +%s) - start )) s] $*"; }
 
 t "configure ($build)"
+# -O1 for the whole library (its tests run CGAL-heavy methods); -O0 for the readers alone, which halves
+# their compile time (CGAL's mesh types in mesh_io.cpp: 58 → 26 s of CPU) at little cost in run time.
+opt=-O1
+[ $scope = readers ] && opt=-O0
 CC=clang CXX=clang++ cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -gline-tables-only -DNDEBUG" \
+  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=$opt -gline-tables-only -DNDEBUG" \
   -DOSTEOMAP_BUILD_TESTS=ON -DOSTEOMAP_BUILD_BENCH=OFF -DOSTEOMAP_BUILD_FUZZ=ON \
   "-DCMAKE_CXX_FLAGS=$flags -fsanitize=fuzzer-no-link" "-DCMAKE_EXE_LINKER_FLAGS=$flags" \
   ${SANITIZE_LAUNCHER:+-DCMAKE_CXX_COMPILER_LAUNCHER=$SANITIZE_LAUNCHER} >/dev/null

@@ -16,6 +16,11 @@ target_compile_definitions(osteomap_tests PRIVATE
   OSTEOMAP_EXE="$<TARGET_FILE:osteomap>")
 add_dependencies(osteomap_tests osteomap)
 osteomap_warnings(osteomap_tests)
+# The test sources themselves at -O1 in Release: the library and the program they test keep -O3; what the
+# test sources instantiate (oracles, brute force, mesh set-up) needs little optimisation, and -O1 compiles
+# them ~25 % faster (more with the precompiled header), which is what keeps CI's build + tests + sanitizer run
+# under 20 minutes on 2 cores.
+target_compile_options(osteomap_tests PRIVATE $<$<CONFIG:Release>:-O1>)
 
 # The CGAL-heavy test sources (31 of 56) share a precompiled header of Catch and CGAL's Surface_mesh
 # (OSTEOMAP_PCH, ../CMakeLists.txt): about a minute and a half off the 2-core CI build (bench/README "CI timing").
