@@ -117,6 +117,7 @@ struct WristArgs {
   double noise = 0.02;
   std::string noise_model = "rician";
   bool healing = true;
+  int oedema = 0;
 };
 
 void run_wrist(const WristArgs& a) {
@@ -126,6 +127,7 @@ void run_wrist(const WristArgs& a) {
   o.erosions = a.erosions;
   o.noise_sigma = a.noise;
   o.healing = a.healing;
+  o.oedema = a.oedema;
   if (a.noise_model == "rician")
     o.noise_model = WristNoiseModel::Rician;
   else if (a.noise_model == "gaussian")
@@ -135,12 +137,12 @@ void run_wrist(const WristArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   const WristPhantomModel model(o);  // validates the options
   const Grid& g = model.grid();
-  progress("phantom wrist: sampling two exams of " + g.dims_string() + " voxels (seed " + std::to_string(o.seed) +
-           ", " + a.noise_model + " noise " + fmt(o.noise_sigma, 3) + ")");
+  progress("phantom wrist: sampling two exams of " + g.dims_string() + " voxels (seed " +
+           std::to_string(o.seed) + ", " + a.noise_model + " noise " + fmt(o.noise_sigma, 3) + ")");
   const WristPhantom ph = model.sample();
   const auto t1 = std::chrono::steady_clock::now();
-  progress("phantom wrist: sampled in " + fmt(std::chrono::duration<double>(t1 - t0).count(), 2) + " s; writing " +
-           a.out);
+  progress("phantom wrist: sampled in " + fmt(std::chrono::duration<double>(t1 - t0).count(), 2) +
+           " s; writing " + a.out);
   io::write_wrist_phantom(ph, a.out);
   progress("phantom wrist: written in " +
            fmt(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2) + " s");
@@ -152,14 +154,23 @@ void run_wrist(const WristArgs& a) {
   for (const WristPhantomBone& b : ph.bones)
     std::cout << "  " << b.name << " (label " << b.label << "): " << fmt(b.volume_mm3, 0) << " mm3, moved "
               << fmt(b.rotation_deg, 2) << " deg / " << fmt(b.translation_mm, 2) << " mm, "
-              << (b.sites.empty() ? std::string("no site") : std::to_string(b.sites.size()) + " site(s)") << "\n";
+              << (b.sites.empty() ? std::string("no site") : std::to_string(b.sites.size()) + " site(s)")
+              << "\n";
   for (std::size_t k = 0; k < ph.sites.size(); ++k) {
     const WristErosionSite& s = ph.sites[k];
-    std::cout << "  site " << k << (s.healing ? " (healing)" : "") << ": " << ph.bones[std::size_t(s.bone - 1)].name
-              << ", centre (" << fmt(s.centre_mm[0]) << ", " << fmt(s.centre_mm[1]) << ", " << fmt(s.centre_mm[2])
-              << ") mm, radius " << fmt(s.radius_mm, 2) << " mm, depth " << fmt(s.depth_mm, 2) << " mm";
+    std::cout << "  site " << k << (s.healing ? " (healing)" : "") << ": "
+              << ph.bones[std::size_t(s.bone - 1)].name << ", centre (" << fmt(s.centre_mm[0]) << ", "
+              << fmt(s.centre_mm[1]) << ", " << fmt(s.centre_mm[2]) << ") mm, radius " << fmt(s.radius_mm, 2)
+              << " mm, depth " << fmt(s.depth_mm, 2) << " mm";
     if (s.healing) std::cout << " (baseline " << fmt(s.baseline_depth_mm, 2) << " mm)";
     std::cout << ", cavity " << fmt(s.cavity_volume_mm3) << " mm3\n";
+  }
+  for (std::size_t k = 0; k < ph.oedema_sites.size(); ++k) {
+    const WristOedemaSite& s = ph.oedema_sites[k];
+    std::cout << "  oedema " << k << ": " << ph.bones[std::size_t(s.bone - 1)].name << ", centre ("
+              << fmt(s.centre_mm[0]) << ", " << fmt(s.centre_mm[1]) << ", " << fmt(s.centre_mm[2])
+              << ") mm, radius " << fmt(s.radius_mm, 2) << " mm, " << fmt(s.depth_mm, 2) << " mm deep, "
+              << fmt(s.volume_mm3) << " mm3\n";
   }
   for (const std::string& f : wrist_phantom_files())
     std::cout << "wrote " << (std::filesystem::path(a.out) / f).string() << "\n";
@@ -168,7 +179,8 @@ void run_wrist(const WristArgs& a) {
 }  // namespace
 
 void add_phantom_command(CLI::App& app) {
-  auto* phantom = app.add_subcommand("phantom", "Generate synthetic data with exact ground truth (spine, wrist)");
+  auto* phantom =
+      app.add_subcommand("phantom", "Generate synthetic data with exact ground truth (spine, wrist)");
   phantom->require_subcommand(1);
 
   auto args = std::make_shared<SpineArgs>();
@@ -197,21 +209,32 @@ void add_phantom_command(CLI::App& app) {
   auto* wrist = phantom->add_subcommand(
       "wrist",
       "Wrist (15 bones: 1-8 carpals, 9 radius, 10 ulna, 11-15 metacarpal bases): a baseline and a follow-up "
-      "T1-like MRI in [0, 1] with label masks, per-bone rigid motions, erosions at known sites, the eroded- and healed-voxel "
+      "T1-like MRI in [0, 1] with label masks, per-bone rigid motions, erosions at known sites, the eroded- "
+      "and healed-voxel "
       "truth and wrist_phantom.json with every parameter and the ground truth (world mm)");
   wrist->add_option("--out", wargs->out, "Output folder (created if needed)")->required();
   wrist
-      ->add_option("--seed", wargs->seed,
-                   "Seed of motions, sites and noise (integer >= 0); the same seed gives byte-identical files")
+      ->add_option(
+          "--seed", wargs->seed,
+          "Seed of motions, sites and noise (integer >= 0); the same seed gives byte-identical files")
       ->capture_default_str();
-  wrist->add_option("--spacing", wargs->spacing, "Voxel size x,y,z in mm, each in (0, 2] (one value = isotropic)")
+  wrist
+      ->add_option("--spacing", wargs->spacing,
+                   "Voxel size x,y,z in mm, each in (0, 2] (one value = isotropic)")
       ->capture_default_str();
-  wrist->add_option("--erosions", wargs->erosions, "Erosion sites in the follow-up (0-12)")->capture_default_str();
+  wrist->add_option("--erosions", wargs->erosions, "Erosion sites in the follow-up (0-12)")
+      ->capture_default_str();
   wrist->add_option("--noise", wargs->noise, "Standard deviation of the noise, intensity units in [0, 0.25]")
       ->capture_default_str();
   wrist->add_option("--noise-model", wargs->noise_model, "rician or gaussian")->capture_default_str();
   wrist->add_flag("--healing,!--no-healing", wargs->healing,
                   "One extra site present in the baseline that shrinks in the follow-up (default on)");
+  wrist
+      ->add_option(
+          "--oedema", wargs->oedema,
+          "Bone-marrow oedema sites in the follow-up (0-6): marrow balls on bones without erosion whose "
+          "grey level darkens, no shape change (truth in wrist_phantom.json)")
+      ->capture_default_str();
   wrist->callback([wargs] { run_wrist(*wargs); });
 }
 

@@ -43,6 +43,8 @@ constexpr double kHealingRadius[2] = {2.5, 3.5};
 constexpr double kHealingBaselineDepth[2] = {2.2, 3.0};
 constexpr double kHealingShrink = 0.4;  // follow-up depth / baseline depth of the healing site
 constexpr int kSiteAttempts = 4000;
+constexpr double kOedemaRadius[2] = {1.5, 2.5};
+constexpr double kOedemaDepthBeyondRadius[2] = {1.0, 2.5};  // centre depth D − r: the ball clears the cortex
 
 const char* const kFiles[] = {
     "baseline_image.nii.gz",  "baseline_labels.nii.gz",       "followup_image.nii.gz",
@@ -217,6 +219,7 @@ using Rng = internal::PhantomRng;
 // Stream tags (splitmix64 of the seed is xor-ed with them).
 constexpr std::uint64_t kMotionStream = 0x6D6F74696F6E2121ull;  // "motion!!"
 constexpr std::uint64_t kSiteStream = 0x7369746573212121ull;    // "sites!!!"
+constexpr std::uint64_t kOedemaStream = 0x6F6564656D612121ull;  // "oedema!!"
 
 std::string num(double v) {
   return internal::format_number(v, "%.6g");
@@ -241,6 +244,9 @@ void check_options(const WristPhantomOptions& o) {
       o.max_translation_mm > kMaxTranslationMm)
     throw InvalidInput("wrist phantom: max translation must be in [0, 3] mm, not " +
                        num(o.max_translation_mm));
+  if (o.oedema < 0 || o.oedema > kWristMaxOedema)
+    throw InvalidInput("wrist phantom: oedema sites must be 0-" + std::to_string(kWristMaxOedema) + ", not " +
+                       std::to_string(o.oedema));
   if (o.supersampling < 1 || o.supersampling > 5)
     throw InvalidInput("wrist phantom: supersampling must be 1-5, not " + std::to_string(o.supersampling));
   if (o.noise_model != WristNoiseModel::Rician && o.noise_model != WristNoiseModel::Gaussian)
@@ -311,15 +317,18 @@ struct WristPhantomModel::Impl {
   std::array<std::vector<Shape>, 2> shapes;             // [exam][bone index], exam 0 baseline, 1 follow-up
   std::array<std::vector<std::vector<Ball>>, 2> balls;  // [exam][bone index]: its cavities in that exam
   std::vector<std::vector<Ball>> moved_baseline_balls;  // [bone index]: baseline cavities moved by T
-  double margin = 0;                                    // partial-volume decision distance, mm
-  double cap = 0;                                       // SDF values above this are not needed exactly
-  std::vector<Vec3> sub_offsets;                        // world offsets of the sub-samples
+  std::vector<WristOedemaSite> oedema_sites;
+  std::vector<std::vector<Ball>> oedema_balls;  // [bone index]: its follow-up oedema balls
+  double margin = 0;                            // partial-volume decision distance, mm
+  double cap = 0;                               // SDF values above this are not needed exactly
+  std::vector<Vec3> sub_offsets;                // world offsets of the sub-samples
 
   struct Probe {
     int b1 = -1;            // nearest bone
     double d1 = 0, d2 = 0;  // the two smallest intact-bone SDFs (exact below cap, else ≥ cap)
-    double ball = std::numeric_limits<double>::infinity();  // smallest SDF of b1's cavity balls
-    int ball_index = -1;                                    // into balls[exam][b1]
+    double ball = std::numeric_limits<double>::infinity();    // smallest SDF of b1's cavity balls
+    int ball_index = -1;                                      // into balls[exam][b1]
+    double oedema = std::numeric_limits<double>::infinity();  // smallest SDF of b1's oedema balls (follow-up)
     double outline = 0;
   };
 
@@ -353,6 +362,9 @@ struct WristPhantomModel::Impl {
           r.ball_index = int(k);
         }
       }
+      if (exam == 1 && !oedema_balls.empty())
+        for (const Ball& o : oedema_balls[std::size_t(r.b1)])
+          r.oedema = std::min(r.oedema, (p - o.m).norm() - o.r);
     }
     r.outline = outline ? *outline : outline_sdf(layout, p.x(), p.y());
     return r;
@@ -361,7 +373,8 @@ struct WristPhantomModel::Impl {
   WristTissue tissue(const Probe& r, int exam) const {
     if (r.d1 < 0) {
       if (r.ball < 0) return balls[std::size_t(exam)][std::size_t(r.b1)][std::size_t(r.ball_index)].fill;
-      return r.d1 > -kWristCorticalMm ? WristTissue::Cortex : WristTissue::Marrow;
+      if (r.d1 > -kWristCorticalMm) return WristTissue::Cortex;
+      return r.oedema < 0 ? WristTissue::Oedema : WristTissue::Marrow;
     }
     if (r.d1 + r.d2 < kWristJointWidthMm) return WristTissue::Joint;
     if (r.outline >= 0) return WristTissue::Air;
@@ -383,6 +396,8 @@ struct WristPhantomModel::Impl {
         return WristIntensity::fat;
       case WristTissue::Pannus:
         return WristIntensity::pannus;
+      case WristTissue::Oedema:
+        return WristIntensity::oedema;
       case WristTissue::Air:
         break;
     }
@@ -397,7 +412,8 @@ struct WristPhantomModel::Impl {
   bool near_boundary(const Probe& r) const {
     const double m = margin;
     if (std::abs(r.d1) < m) return true;
-    if (r.d1 < 0) return std::abs(r.d1 + kWristCorticalMm) < m || std::abs(r.ball) < m;
+    if (r.d1 < 0)
+      return std::abs(r.d1 + kWristCorticalMm) < m || std::abs(r.ball) < m || std::abs(r.oedema) < m;
     const double j = r.d1 + r.d2 - kWristJointWidthMm;
     if (std::abs(j) < 2 * m) return true;
     if (j < 0) return false;
@@ -459,6 +475,7 @@ struct WristPhantomModel::Impl {
   std::vector<SiteFace> site_faces(int b, double r_min, double depth) const;
   WristErosionSite place_site(int b, bool healing, Rng& rng) const;
   void place_sites();            // sites
+  void place_oedema();           // oedema_sites, oedema_balls, the bones' oedema lists
   void carve_sites();            // balls, the bones' site lists and volumes
   void set_up_partial_volume();  // sub_offsets, margin, cap
 
@@ -483,6 +500,7 @@ WristPhantomModel::WristPhantomModel(const WristPhantomOptions& options) {
   impl->describe_bones(impl->draw_motions());
   impl->place_sites();
   impl->carve_sites();
+  impl->place_oedema();
   impl->set_up_partial_volume();
   impl_ = std::move(impl);
 }
@@ -695,6 +713,62 @@ void WristPhantomModel::Impl::carve_sites() {
   }
 }
 
+//! Oedema sites on bones without any erosion or healing site, one per bone (shuffled from their own stream):
+//! r, then points drawn uniformly in the bone's bounding box until one lies at depth D ∈ r + [1, 2.5] mm.
+void WristPhantomModel::Impl::place_oedema() {
+  oedema_balls.assign(shapes[1].size(), {});
+  if (options.oedema == 0) return;
+  Rng rng(splitmix64(splitmix64(options.seed) ^ kOedemaStream));
+  std::vector<int> free_bones;
+  for (std::size_t b = 0; b < bones.size(); ++b) {
+    const Shape& s = shapes[1][b];
+    const double deepest = s.e.minCoeff() + s.rho;  // the inner box's centre is this deep
+    if (bones[b].sites.empty() && deepest >= kOedemaRadius[0] + kOedemaDepthBeyondRadius[0] + 0.5)
+      free_bones.push_back(int(b));
+  }
+  for (int i = int(free_bones.size()) - 1; i > 0; --i)
+    std::swap(free_bones[std::size_t(i)], free_bones[std::size_t(rng.index(i + 1))]);
+  if (options.oedema > int(free_bones.size()))
+    throw InvalidInput("wrist phantom: " + std::to_string(options.oedema) +
+                       " oedema sites need as many bones "
+                       "without erosion, the layout has " +
+                       std::to_string(free_bones.size()) + " (seed " + std::to_string(options.seed) + ")");
+  for (int k = 0; k < options.oedema; ++k) {
+    const int b = free_bones[std::size_t(k)];
+    const Shape& s = shapes[1][std::size_t(b)];
+    const double deepest = s.e.minCoeff() + s.rho;
+    const double r = rng.uniform(kOedemaRadius[0],
+                                 std::min(kOedemaRadius[1], deepest - kOedemaDepthBeyondRadius[0] - 0.5));
+    const double d_lo = r + kOedemaDepthBeyondRadius[0], d_hi = r + kOedemaDepthBeyondRadius[1];
+    const Vec3 half = s.e + Vec3::Constant(s.rho);
+    bool placed = false;
+    for (int attempt = 0; attempt < kSiteAttempts && !placed; ++attempt) {
+      const Vec3 u(rng.uniform(-half[0], half[0]), rng.uniform(-half[1], half[1]),
+                   rng.uniform(-half[2], half[2]));
+      const Vec3 p = s.c + s.R * u;
+      const double depth = -s.sdf(p);
+      if (depth < d_lo || depth > d_hi) continue;
+      const WristPhantomBone& bone = bones[std::size_t(b)];
+      const Mat3 R = bone.transform.topLeftCorner<3, 3>();
+      const Vec3 t = bone.transform.topRightCorner<3, 1>();
+      WristOedemaSite site;
+      site.bone = b + 1;
+      site.centre_mm = p;
+      site.baseline_centre_mm = R.transpose() * (p - t);
+      site.radius_mm = r;
+      site.depth_mm = depth;
+      site.volume_mm3 = 4.0 / 3.0 * kPi * r * r * r;
+      bones[std::size_t(b)].oedema_sites.push_back(int(oedema_sites.size()));
+      oedema_balls[std::size_t(b)].push_back({p, r, int(oedema_sites.size()), WristTissue::Oedema});
+      oedema_sites.push_back(site);
+      placed = true;
+    }
+    if (!placed)
+      throw InvalidInput("wrist phantom: could not place an oedema site in the " +
+                         bones[std::size_t(b)].name + " (seed " + std::to_string(options.seed) + ")");
+  }
+}
+
 //! Partial volume: a voxel is sub-sampled when a boundary may pass within `margin` of its centre (the
 //! distance of its farthest sub-sample, plus a little).
 void WristPhantomModel::Impl::set_up_partial_volume() {
@@ -726,6 +800,9 @@ const std::vector<WristPhantomBone>& WristPhantomModel::bones() const {
 }
 const std::vector<WristErosionSite>& WristPhantomModel::sites() const {
   return impl_->sites;
+}
+const std::vector<WristOedemaSite>& WristPhantomModel::oedema_sites() const {
+  return impl_->oedema_sites;
 }
 const WristPhantomLayout& WristPhantomModel::layout() const {
   return impl_->layout;
@@ -870,6 +947,7 @@ WristPhantom WristPhantomModel::sample() const {
   out.healed_truth = Volume<std::uint8_t>(g);
   out.bones = m.bones;
   out.sites = m.sites;
+  out.oedema_sites = m.oedema_sites;
   out.options = m.options;
   out.layout = m.layout;
   const std::int64_t nx = g.nx(), ny = g.ny();
@@ -939,6 +1017,8 @@ ojson phantom_json(const WristPhantom& ph) {
   opt["spacing_mm"] = vec(g.spacing());
   opt["erosions"] = o.erosions;
   opt["healing"] = o.healing;
+  if (o.oedema > 0)
+    opt["oedema"] = o.oedema;  // (absent when 0: the files of a phantom without oedema are unchanged)
   opt["noise_sigma"] = o.noise_sigma;
   opt["noise_model"] = o.noise_model == WristNoiseModel::Rician ? "rician" : "gaussian";
   opt["max_rotation_deg"] = o.max_rotation_deg;
@@ -958,6 +1038,7 @@ ojson phantom_json(const WristPhantom& ph) {
   in["fat"] = WristIntensity::fat;
   in["air"] = WristIntensity::air;
   in["pannus"] = WristIntensity::pannus;
+  if (o.oedema > 0) in["oedema"] = WristIntensity::oedema;
   j["intensities"] = in;
   ojson geo = ojson::object();
   geo["cortical_mm"] = kWristCorticalMm;
@@ -1000,6 +1081,7 @@ ojson phantom_json(const WristPhantom& ph) {
     e["rotation_deg"] = b.rotation_deg;
     e["translation_mm"] = b.translation_mm;
     e["sites"] = b.sites;
+    if (o.oedema > 0) e["oedema_sites"] = b.oedema_sites;
     bones.push_back(e);
   }
   j["bones"] = bones;
@@ -1024,11 +1106,36 @@ ojson phantom_json(const WristPhantom& ph) {
     sites.push_back(e);
   }
   j["sites"] = sites;
+  if (o.oedema > 0) {
+    ojson oed = ojson::array();
+    for (std::size_t k = 0; k < ph.oedema_sites.size(); ++k) {
+      const WristOedemaSite& s = ph.oedema_sites[k];
+      ojson e = ojson::object();
+      e["index"] = k;
+      e["kind"] = "oedema";
+      e["bone"] = s.bone;
+      e["bone_name"] = ph.bones[std::size_t(s.bone - 1)].name;
+      e["centre_mm"] = vec(s.centre_mm);
+      e["baseline_centre_mm"] = vec(s.baseline_centre_mm);
+      e["radius_mm"] = s.radius_mm;
+      e["depth_mm"] = s.depth_mm;
+      e["volume_mm3"] = s.volume_mm3;
+      e["baseline_intensity"] = s.baseline_intensity;
+      e["followup_intensity"] = s.followup_intensity;
+      oed.push_back(e);
+    }
+    j["oedema_sites"] = oed;
+    j["oedema"] =
+        "ball of the follow-up marrow (wholly inside it) whose grey level changes from marrow to oedema; no "
+        "change of shape or labels";
+  }
   return j;
 }
 
 }  // namespace
 
-std::string wrist_phantom_truth_json(const WristPhantom& ph) { return phantom_json(ph).dump(2) + "\n"; }
+std::string wrist_phantom_truth_json(const WristPhantom& ph) {
+  return phantom_json(ph).dump(2) + "\n";
+}
 
 }  // namespace osteomap

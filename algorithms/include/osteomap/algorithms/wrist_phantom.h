@@ -57,6 +57,20 @@
 //! negative (pannus 0.15 → soft tissue 0.40), the bone between the two caps is bone again (healed_truth) and
 //! nothing there counts as eroded.
 //!
+//! Oedema sites (options.oedema, default 0 = none; a documented count, off by default so that the phantom's
+//! bytes and every erosion figure stay what they were). Bone-marrow oedema, the early sign in rheumatoid
+//! arthritis, changes the marrow's grey level without any change of shape or labels. Site k is a ball of
+//! radius r ∈ [1.5, 2.5] mm in the marrow of a bone with no erosion or healing site (one bone per oedema
+//! site, drawn from its own seeded stream, so the motions and erosion sites are the same with or without
+//! oedema), centred at a depth D ∈ [r + 1, r + 2.5] mm below the intact follow-up surface (2.5–5 mm): the
+//! ball lies wholly in the marrow (≥ 0.2 mm inside the 0.8 mm cortex), so its volume is 4/3·π·r³. Only the
+//! follow-up has it; the marrow there takes WristIntensity::oedema (T1: water-rich marrow is darker than
+//! fatty marrow, towards the soft-tissue level). The analogues on other contrasts, not modelled here: on
+//! fat-suppressed T2/STIR oedema is bright against dark (suppressed) marrow; on CT it is nearly invisible
+//! (a few HU; dual-energy CT's virtual non-calcium images show it). Truth: WristPhantom::oedema_sites (centre
+//! in both frames, radius, depth, volume), and wrist_phantom.json's "oedema_sites" (written when
+//! options.oedema > 0). The masks and the eroded/healed truths do not change.
+//!
 //! Ground truth. eroded_truth (follow-up grid) is 1 at voxel centres inside the baseline bone moved by T_b
 //! (baseline cavities removed) and outside the follow-up bone: exactly the follow-up erosion cavities.
 //! healed_truth is 1 inside the follow-up bone and outside the moved baseline bone (the healing site's
@@ -83,8 +97,21 @@ namespace osteomap {
 
 //! Labels of the wrist phantom's bones (1–15).
 enum class WristBone : int {
-  Scaphoid = 1, Lunate, Triquetrum, Pisiform, Trapezium, Trapezoid, Capitate, Hamate, Radius, Ulna,
-  Mc1, Mc2, Mc3, Mc4, Mc5
+  Scaphoid = 1,
+  Lunate,
+  Triquetrum,
+  Pisiform,
+  Trapezium,
+  Trapezoid,
+  Capitate,
+  Hamate,
+  Radius,
+  Ulna,
+  Mc1,
+  Mc2,
+  Mc3,
+  Mc4,
+  Mc5
 };
 constexpr int kWristBoneCount = 15;
 //! Minimal distance between the surfaces of any two bones, in both exams, mm.
@@ -97,9 +124,11 @@ constexpr double kWristCorticalMm = 0.8;
 constexpr double kWristFatMm = 3.0;
 //! Most erosion sites (options.erosions) the phantom accepts.
 constexpr int kWristMaxErosions = 12;
+//! Most oedema sites (options.oedema) the phantom accepts.
+constexpr int kWristMaxOedema = 6;
 
 //! Tissue classes of the wrist phantom.
-enum class WristTissue : std::uint8_t { Air, Fat, SoftTissue, Joint, Cortex, Marrow, Pannus };
+enum class WristTissue : std::uint8_t { Air, Fat, SoftTissue, Joint, Cortex, Marrow, Pannus, Oedema };
 
 //! Noise-free T1-weighted intensities of the tissues, in [0, 1].
 struct WristIntensity {
@@ -110,32 +139,34 @@ struct WristIntensity {
   static constexpr double fat = 0.90;
   static constexpr double air = 0.0;
   static constexpr double pannus = 0.15;  //!< erosion cavities (and the healing site's baseline cavity)
+  static constexpr double oedema = 0.50;  //!< oedematous marrow (follow-up only): fatty marrow turned watery
 };
 
 enum class WristNoiseModel { Rician, Gaussian };
 
 struct WristPhantomOptions {
-  std::uint64_t seed = 1;            //!< seed of motions, sites and noise; same seed → byte-identical output
-  Vec3 spacing_mm{0.4, 0.4, 0.8};    //!< voxel size of the axis-aligned RAS grid, each in (0, 2] mm
-  int erosions = 4;                  //!< erosion sites in the follow-up, 0–kWristMaxErosions
-  bool healing = true;               //!< one extra site present in the baseline that shrinks in the follow-up
-  double noise_sigma = 0.02;         //!< σ of the noise, intensity units, in [0, 0.25]
+  std::uint64_t seed = 1;          //!< seed of motions, sites and noise; same seed → byte-identical output
+  Vec3 spacing_mm{0.4, 0.4, 0.8};  //!< voxel size of the axis-aligned RAS grid, each in (0, 2] mm
+  int erosions = 4;                //!< erosion sites in the follow-up, 0–kWristMaxErosions
+  bool healing = true;             //!< one extra site present in the baseline that shrinks in the follow-up
+  int oedema = 0;             //!< oedema sites in the follow-up's marrow, 0–kWristMaxOedema (file comment)
+  double noise_sigma = 0.02;  //!< σ of the noise, intensity units, in [0, 0.25]
   WristNoiseModel noise_model = WristNoiseModel::Rician;
-  double max_rotation_deg = 3.0;     //!< largest per-bone rotation of the follow-up, degrees, in [0, 10]
-  double max_translation_mm = 1.5;   //!< largest per-bone translation of the follow-up, mm, in [0, 3]
-  int supersampling = 3;             //!< n: n×n×n partial-volume sub-samples near boundaries (1–5)
+  double max_rotation_deg = 3.0;    //!< largest per-bone rotation of the follow-up, degrees, in [0, 10]
+  double max_translation_mm = 1.5;  //!< largest per-bone translation of the follow-up, mm, in [0, 3]
+  int supersampling = 3;            //!< n: n×n×n partial-volume sub-samples near boundaries (1–5)
 };
 
 //! One bone of the phantom and its ground truth (world mm).
 struct WristPhantomBone {
   int label = 0;
-  std::string name;               //!< "scaphoid", …, "mc5"
-  Vec3 centroid_mm;               //!< baseline centroid of the intact bone (the box centre)
-  Vec3 followup_centroid_mm;      //!< T(centroid_mm)
-  Mat3 axes;                      //!< baseline orientation: columns = the box's local x, y, z in world
-  Vec3 half_extents_mm;           //!< e, the inner box's half extents (local axes)
-  double rounding_mm = 0.0;       //!< ρ, the dilation radius
-  double volume_mm3 = 0.0;        //!< intact bone (Steiner's formula), the same in both exams
+  std::string name;                  //!< "scaphoid", …, "mc5"
+  Vec3 centroid_mm;                  //!< baseline centroid of the intact bone (the box centre)
+  Vec3 followup_centroid_mm;         //!< T(centroid_mm)
+  Mat3 axes;                         //!< baseline orientation: columns = the box's local x, y, z in world
+  Vec3 half_extents_mm;              //!< e, the inner box's half extents (local axes)
+  double rounding_mm = 0.0;          //!< ρ, the dilation radius
+  double volume_mm3 = 0.0;           //!< intact bone (Steiner's formula), the same in both exams
   double baseline_volume_mm3 = 0.0;  //!< minus the baseline cavity (healing site)
   double followup_volume_mm3 = 0.0;  //!< minus the follow-up cavities
   //! Baseline world → follow-up world, mm: (x_f, 1)ᵀ = transform · (x_b, 1)ᵀ (rotation about centroid_mm).
@@ -143,6 +174,7 @@ struct WristPhantomBone {
   double rotation_deg = 0.0;      //!< angle of the rotation
   double translation_mm = 0.0;    //!< |t|, the centroid's displacement
   std::vector<int> sites;         //!< indices into the phantom's sites on this bone
+  std::vector<int> oedema_sites;  //!< indices into the phantom's oedema sites on this bone
 };
 
 //! An erosion (or healing) site; see the file comment for the construction.
@@ -156,7 +188,7 @@ struct WristErosionSite {
   double baseline_depth_mm = 0.0;  //!< 0 for an erosion (no baseline cavity); d₀ > d for the healing site
   Vec3 baseline_centre_mm;         //!< T⁻¹(centre_mm), on the baseline bone's surface
   Vec3 baseline_normal;            //!< R⁻¹·normal
-  double cavity_volume_mm3 = 0.0;           //!< follow-up cavity, π d² (3r − d) / 3
+  double cavity_volume_mm3 = 0.0;  //!< follow-up cavity, π d² (3r − d) / 3
   double baseline_cavity_volume_mm3 = 0.0;  //!< baseline cavity (0 unless healing)
   //! Centre of the follow-up ball, c + (r − d)·n.
   Vec3 ball_centre_mm() const { return centre_mm + (radius_mm - depth_mm) * normal; }
@@ -166,10 +198,22 @@ struct WristErosionSite {
   }
 };
 
+//! An oedema site: a ball of the follow-up marrow whose grey level changes (file comment).
+struct WristOedemaSite {
+  int bone = 0;             //!< label
+  Vec3 centre_mm;           //!< ball centre, follow-up world
+  Vec3 baseline_centre_mm;  //!< T⁻¹(centre_mm), baseline world
+  double radius_mm = 0.0;   //!< r
+  double depth_mm = 0.0;    //!< D, the centre's depth below the intact bone's surface (−SDF)
+  double volume_mm3 = 0.0;  //!< 4/3 π r³ (the ball lies wholly in the marrow)
+  double baseline_intensity = WristIntensity::marrow;  //!< noise-free grey level there, baseline
+  double followup_intensity = WristIntensity::oedema;  //!< and follow-up
+};
+
 //! The analytic phantom at one world point of one exam, without noise or partial volume.
 struct WristPoint {
-  int label = 0;    //!< bone label (cavities excluded), 0 outside every bone
-  int site = -1;    //!< index of the site whose cavity holds the point in this exam, else −1
+  int label = 0;  //!< bone label (cavities excluded), 0 outside every bone
+  int site = -1;  //!< index of the site whose cavity holds the point in this exam, else −1
   WristTissue tissue = WristTissue::Air;
   double intensity = WristIntensity::air;
   double sdf_mm = 0.0;  //!< SDF of the nearest bone, cavities included (< 0 inside; large values capped)
@@ -177,11 +221,11 @@ struct WristPoint {
 
 //! Where things are, world mm.
 struct WristPhantomLayout {
-  Vec3 outline_centre_mm;               //!< axis of the wrist outline (parallel to z)
+  Vec3 outline_centre_mm;                   //!< axis of the wrist outline (parallel to z)
   std::array<double, 2> outline_half_mm{};  //!< half width (x) and half depth (y) of the outline
-  double outline_corner_mm = 0.0;       //!< corner radius of the rounded-rectangle outline
+  double outline_corner_mm = 0.0;           //!< corner radius of the rounded-rectangle outline
   double fat_mm = kWristFatMm;
-  std::array<Vec3, 2> fov_mm;           //!< world box {min, max} covered by the grid's voxel centres
+  std::array<Vec3, 2> fov_mm;  //!< world box {min, max} covered by the grid's voxel centres
 };
 
 class WristPhantomModel;
@@ -200,9 +244,10 @@ class WristPhantomModel {
   WristPhantomModel& operator=(const WristPhantomModel&);
 
   const WristPhantomOptions& options() const;
-  const Grid& grid() const;  //!< the sampling grid of both exams
+  const Grid& grid() const;                            //!< the sampling grid of both exams
   const std::vector<WristPhantomBone>& bones() const;  //!< labels 1–15, in label order
   const std::vector<WristErosionSite>& sites() const;  //!< erosions first, the healing site (if any) last
+  const std::vector<WristOedemaSite>& oedema_sites() const;  //!< options.oedema of them
   const WristPhantomLayout& layout() const;
   //! \throw InvalidInput for a label outside 1–15.
   const WristPhantomBone& bone(int label) const;
@@ -233,24 +278,27 @@ class WristPhantomModel {
 
 //! The sampled phantom: both exams, their masks and the ground truth.
 struct WristPhantom {
-  ImageVolume baseline_image;            //!< intensities in [0, 1] (noise included)
-  LabelVolume baseline_labels;           //!< bone labels 1–15 at voxel centres, 0 elsewhere
-  ImageVolume followup_image;            //!< same grid
+  ImageVolume baseline_image;   //!< intensities in [0, 1] (noise included)
+  LabelVolume baseline_labels;  //!< bone labels 1–15 at voxel centres, 0 elsewhere
+  ImageVolume followup_image;   //!< same grid
   LabelVolume followup_labels;
-  Volume<std::uint8_t> eroded_truth;     //!< follow-up grid: 1 = eroded (moved baseline bone ∖ follow-up bone)
-  Volume<std::uint8_t> healed_truth;     //!< follow-up grid: 1 = regrown (follow-up bone ∖ moved baseline bone)
-  std::vector<WristPhantomBone> bones;   //!< labels 1–15 in order
-  std::vector<WristErosionSite> sites;   //!< erosions first, the healing site (if any) last
+  Volume<std::uint8_t> eroded_truth;  //!< follow-up grid: 1 = eroded (moved baseline bone ∖ follow-up bone)
+  Volume<std::uint8_t> healed_truth;  //!< follow-up grid: 1 = regrown (follow-up bone ∖ moved baseline bone)
+  std::vector<WristPhantomBone> bones;        //!< labels 1–15 in order
+  std::vector<WristErosionSite> sites;        //!< erosions first, the healing site (if any) last
+  std::vector<WristOedemaSite> oedema_sites;  //!< texture-only sites (options.oedema)
   WristPhantomOptions options;
   WristPhantomLayout layout;
-  WristPhantomModel model;               //!< the analytic model it was sampled from
+  WristPhantomModel model;  //!< the analytic model it was sampled from
 
   //! See WristPhantomModel::site_at.
   int site_at(int label, const Vec3& p_followup_mm, double tolerance_mm, bool include_healing = false) const {
     return model.site_at(label, p_followup_mm, tolerance_mm, include_healing);
   }
   //! See WristPhantomModel::bone_sdf.
-  double bone_sdf(int label, bool followup, const Vec3& p_mm) const { return model.bone_sdf(label, followup, p_mm); }
+  double bone_sdf(int label, bool followup, const Vec3& p_mm) const {
+    return model.bone_sdf(label, followup, p_mm);
+  }
   //! \throw InvalidInput for a label outside 1–15.
   const WristPhantomBone& bone(int label) const { return model.bone(label); }
 };
@@ -263,6 +311,5 @@ std::vector<std::string> wrist_phantom_files();
 
 //! The phantom's truth as JSON text (what wrist_phantom.json holds: transforms, sites, volumes).
 std::string wrist_phantom_truth_json(const WristPhantom& phantom);
-
 
 }  // namespace osteomap
