@@ -28,37 +28,56 @@ void add_followup_command(CLI::App& app) {
   auto registration = std::make_shared<std::string>("intensity");
   auto tex_change = std::make_shared<std::string>(to_string(TextureChange::Profile));
   auto site_score = std::make_shared<std::string>(to_string(SiteScore::Evidence));
-  auto* cmd = app.add_subcommand("followup", "Baseline vs follow-up exam: registration, bone change, erosion sites");
+  auto* cmd =
+      app.add_subcommand("followup", "Baseline vs follow-up exam: registration, bone change, erosion sites");
   cmd->footer(
-      "Per bone (same label in both masks): rigid registration of the baseline surface onto the follow-up one\n"
-      "(district alignment, then robust point-to-plane ICP), refined from the two images' grey levels on the\n"
-      "bone's voxels (sub-voxel; --registration surface skips it), symmetric Hausdorff distance, signed distance of each\n"
+      "Per bone (same label in both masks): rigid registration of the baseline surface onto the follow-up "
+      "one\n"
+      "(district alignment, then robust point-to-plane ICP), refined from the two images' grey levels on "
+      "the\n"
+      "bone's voxels (sub-voxel; --registration surface skips it), symmetric Hausdorff distance, signed "
+      "distance of each\n"
       "follow-up vertex to the registered baseline (negative = bone lost), normalised to [0,1]; both images\n"
-      "mapped onto the follow-up surface with the external criterion and their difference baseline - follow-up\n"
+      "mapped onto the follow-up surface with the external criterion and their difference baseline - "
+      "follow-up\n"
       "in [-1,1]; product and texture + eps*geometry per vertex (the paper's scores); the change of the\n"
       "baseline bone's own grey levels along each normal (--texture-change profile, whatever the contrast);\n"
-      "the evidence = loss z + gated texture z in noise units of the bone; erosion sites (--site-score evidence:\n"
+      "the evidence = loss z + gated texture z in noise units of the bone; erosion sites (--site-score "
+      "evidence:\n"
       "patches whose peak evidence passes --site-peak-factor x the bone's noise quantile; product|epsilon:\n"
       "patches whose score passes --site-threshold). Images must hold intensities in [0,1] (--normalize\n"
       "percentile for raw MRI). Writes DIR/bones.csv, DIR/sites.csv, DIR/summary.json,\n"
-      "DIR/meshes/<bone>.ply|vtk (follow-up surface with v:dist_followup_mm, v:geom_norm, v:intensity_baseline,\n"
+      "DIR/meshes/<bone>.ply|vtk (follow-up surface with v:dist_followup_mm, v:geom_norm, "
+      "v:intensity_baseline,\n"
       "v:intensity_followup, v:tex_diff, v:tex_change, v:geom_z, v:tex_change_z, v:followup_evidence,\n"
       "v:followup_site, v:followup_product, v:followup_eps_<eps>). World mm throughout.\n"
       "Example:\n"
       "  osteomap followup --baseline-image t1.nii.gz --baseline-labels t1_mask.nii.gz \\\n"
       "                    --followup-image t2.nii.gz --followup-labels t2_mask.nii.gz --out change\n");
-  cmd->add_option("--baseline-image", job->baseline_image, "Baseline image (NIfTI or DICOM folder, intensities in [0,1])")
+  cmd->add_option("--baseline-image", job->baseline_image,
+                  "Baseline image (NIfTI or DICOM folder, intensities in [0,1])")
       ->required()
       ->check(CLI::ExistingPath);
-  cmd->add_option("--baseline-labels", job->baseline_labels, "Baseline bone mask (NIfTI or TotalSegmentator folder)")->required()->check(CLI::ExistingPath);
-  cmd->add_option("--followup-image", job->followup_image, "Follow-up image (NIfTI or DICOM folder)")->required()->check(CLI::ExistingPath);
-  cmd->add_option("--followup-labels", job->followup_labels, "Follow-up bone mask (NIfTI or TotalSegmentator folder)")->required()->check(CLI::ExistingPath);
-  cmd->add_option("--only", job->options.only, "Labels to analyse (comma separated); default: all in both")->delimiter(',');
+  cmd->add_option("--baseline-labels", job->baseline_labels,
+                  "Baseline bone mask (NIfTI or TotalSegmentator folder)")
+      ->required()
+      ->check(CLI::ExistingPath);
+  cmd->add_option("--followup-image", job->followup_image, "Follow-up image (NIfTI or DICOM folder)")
+      ->required()
+      ->check(CLI::ExistingPath);
+  cmd->add_option("--followup-labels", job->followup_labels,
+                  "Follow-up bone mask (NIfTI or TotalSegmentator folder)")
+      ->required()
+      ->check(CLI::ExistingPath);
+  cmd->add_option("--only", job->options.only, "Labels to analyse (comma separated); default: all in both")
+      ->delimiter(',');
   cmd->add_option("--convention", *conv, "Label names: wrist (the phantom's), verse, totalseg or none")
       ->check(CLI::IsMember(enum_choices<LabelConvention>()))
       ->default_val(*conv);
-  cmd->add_option("--epsilon", *eps, "The eps of texture + eps*geometry (comma separated)")->default_val(*eps);
-  cmd->add_option("--geometry", *geom, "Normalisation of the distances: cap (fixed mm) or minmax (per bone, the paper)")
+  cmd->add_option("--epsilon", *eps, "The eps of texture + eps*geometry (comma separated)")
+      ->default_val(*eps);
+  cmd->add_option("--geometry", *geom,
+                  "Normalisation of the distances: cap (fixed mm) or minmax (per bone, the paper)")
       ->check(CLI::IsMember(enum_choices<NormaliseMethod>()))
       ->default_val(*geom);
   cmd->add_option("--geometry-quantity", *quantity, "What scores: loss (bone lost), absolute, gain or signed")
@@ -74,24 +93,30 @@ void add_followup_command(CLI::App& app) {
                   "Hausdorff distance: vertex_to_surface, vertex_to_vertex (the paper) or bounded_error")
       ->check(CLI::IsMember(enum_choices<HausdorffMethod>()))
       ->default_val(*hausdorff);
-  cmd->add_option("--texture", *texture, "Texture sampling: external (nearest outside voxel) or normal (profile)")
+  cmd->add_option("--texture", *texture,
+                  "Texture sampling: external (nearest outside voxel) or normal (profile)")
       ->check(CLI::IsMember(enum_choices<FollowupTexture>()))
       ->default_val(*texture);
-  cmd->add_option("--registration", *registration,
-                  "Per-bone registration: intensity (surface ICP refined from the images) or surface (ICP only)")
+  cmd->add_option(
+         "--registration", *registration,
+         "Per-bone registration: intensity (surface ICP refined from the images) or surface (ICP only)")
       ->default_val(*registration)
       ->check(CLI::IsMember({"intensity", "surface"}));
   cmd->add_flag("--fit-intensity", job->options.intensity.fit_intensity_map,
                 "With --registration intensity: fit each bone's follow-up gain and offset with its motion");
-  cmd->add_flag("--harmonise", job->options.harmonise, "Match the follow-up intensities to the baseline's (p5/p95)");
-  cmd->add_option("--normalize", job->normalize, "Intensity normalisation of both images first: none, minmax, percentile")
+  cmd->add_flag("--harmonise", job->options.harmonise,
+                "Match the follow-up intensities to the baseline's (p5/p95)");
+  cmd->add_option("--normalize", job->normalize,
+                  "Intensity normalisation of both images first: none, minmax, percentile")
       ->check(CLI::IsMember({"none", "minmax", "percentile"}))
       ->default_val(job->normalize);
-  cmd->add_option("--texture-change", *tex_change,
-                  "What v:tex_change holds: profile (baseline bone's voxels along the normal), absolute or signed")
+  cmd->add_option(
+         "--texture-change", *tex_change,
+         "What v:tex_change holds: profile (baseline bone's voxels along the normal), absolute or signed")
       ->check(CLI::IsMember(enum_choices<TextureChange>()))
       ->default_val(*tex_change);
-  cmd->add_option("--site-score", *site_score, "Score that finds sites: evidence (default), product or epsilon (the paper)")
+  cmd->add_option("--site-score", *site_score,
+                  "Score that finds sites: evidence (default), product or epsilon (the paper)")
       ->check(CLI::IsMember(enum_choices<SiteScore>()))
       ->default_val(*site_score);
   cmd->add_option("--site-peak-factor", job->options.site_peak_factor,
@@ -100,7 +125,8 @@ void add_followup_command(CLI::App& app) {
   cmd->add_option("--site-noise-quantile", job->options.site_noise_quantile,
                   "Evidence: the quantile of the evidence over the bone's background")
       ->default_val(job->options.site_noise_quantile);
-  cmd->add_option("--site-evidence", job->options.site_evidence, "Evidence: a site vertex's evidence, noise units")
+  cmd->add_option("--site-evidence", job->options.site_evidence,
+                  "Evidence: a site vertex's evidence, noise units")
       ->default_val(job->options.site_evidence);
   cmd->add_option("--site-epsilon", job->options.site_epsilon, "Epsilon: the eps whose score finds sites")
       ->default_val(job->options.site_epsilon);
@@ -109,19 +135,34 @@ void add_followup_command(CLI::App& app) {
       ->default_val(job->options.site_threshold);
   cmd->add_option("--min-site-area", job->options.min_site_area_mm2, "Smallest site area, mm2")
       ->default_val(job->options.min_site_area_mm2);
+  cmd->add_flag("--marrow,!--no-marrow", job->options.marrow_change,
+                "Marrow change and oedema (texture-only) sites, oedema_sites.csv (default on)");
+  cmd->add_option("--marrow-depth", job->options.marrow.depth_mm,
+                  "Marrow: baseline voxels at least this far below the bone's surface are compared, mm")
+      ->default_val(job->options.marrow.depth_mm);
+  cmd->add_option("--marrow-peak-factor", job->options.marrow.peak_factor,
+                  "Marrow: a region's peak reaches this times the 99th percentile of the bone's |z|")
+      ->default_val(job->options.marrow.peak_factor);
+  cmd->add_option("--marrow-min-volume", job->options.marrow.min_volume_mm3, "Marrow: smallest region, mm3")
+      ->default_val(job->options.marrow.min_volume_mm3);
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj")->default_val(*fmt);
   cmd->add_option("--out", job->out_dir, "Output folder")->required();
   auto report = std::make_shared<bool>(false);
   cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");
-  cmd->callback([report, job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration, tex_change,
-                 site_score, cmd] {
-    const std::map<std::string, std::string> flags{{"formats", "--format"},          {"epsilons", "--epsilon"},
+  cmd->callback([report, job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration,
+                 tex_change, site_score, cmd] {
+    const std::map<std::string, std::string> flags{{"formats", "--format"},
+                                                   {"epsilons", "--epsilon"},
                                                    {"site_peak_factor", "--site-peak-factor"},
                                                    {"site_noise_quantile", "--site-noise-quantile"},
                                                    {"site_evidence", "--site-evidence"},
                                                    {"site_threshold", "--site-threshold"},
                                                    {"min_site_area_mm2", "--min-site-area"},
-                                                   {"geometry.cap_mm", "--cap"},      {"search_radius_mm", "--radius"}};
+                                                   {"geometry.cap_mm", "--cap"},
+                                                   {"marrow.depth_mm", "--marrow-depth"},
+                                                   {"marrow.peak_factor", "--marrow-peak-factor"},
+                                                   {"marrow.min_volume_mm3", "--marrow-min-volume"},
+                                                   {"search_radius_mm", "--radius"}};
     with_flags(flags, [&] {
       io::FollowupJob j = *job;
       j.convention = parse_label_convention(*conv);
@@ -154,7 +195,8 @@ void add_followup_command(CLI::App& app) {
       const io::FollowupJobResult r = io::run_followup_job(j);
       print_followup_table(std::cout, r.result, j.convention);
       warn_truncated(r.truncated, j.convention);
-      std::cout << "wrote " << (fs::path(j.out_dir) / "bones.csv").string() << ", sites.csv, summary.json, meshes/\n";
+      std::cout << "wrote " << (fs::path(j.out_dir) / "bones.csv").string()
+                << ", sites.csv, oedema_sites.csv, summary.json, meshes/\n";
       if (*report) write_report_for(j.out_dir);
     });
   });

@@ -29,7 +29,8 @@ void require_unit_range(const ImageVolume& img, const char* role) {
   }
   if (lo < -1e-6f || hi > 1.0f + 1e-6f) {
     char b[160];
-    std::snprintf(b, sizeof b, "intensities span [%g, %g], not [0, 1]: normalise it first", double(lo), double(hi));
+    std::snprintf(b, sizeof b, "intensities span [%g, %g], not [0, 1]: normalise it first", double(lo),
+                  double(hi));
     throw InvalidInput(b, role);
   }
 }
@@ -90,9 +91,12 @@ std::vector<float> external_intensity(Mesh& mesh, const ImageVolume& img, const 
   // Scratch: the follow-up meshes carry only the documented properties (v:intensity_* hold these values).
   for (const std::string& name : mesh.properties<VertexIndex>())
     if (std::find(before.begin(), before.end(), name) == before.end()) {
-      if (auto f = mesh.property_map<VertexIndex, float>(name); f.second) mesh.remove_property_map(f.first);
-      else if (auto i = mesh.property_map<VertexIndex, int>(name); i.second) mesh.remove_property_map(i.first);
-      else if (auto n = mesh.property_map<VertexIndex, Vector3>(name); n.second) mesh.remove_property_map(n.first);
+      if (auto f = mesh.property_map<VertexIndex, float>(name); f.second)
+        mesh.remove_property_map(f.first);
+      else if (auto i = mesh.property_map<VertexIndex, int>(name); i.second)
+        mesh.remove_property_map(i.first);
+      else if (auto n = mesh.property_map<VertexIndex, Vector3>(name); n.second)
+        mesh.remove_property_map(n.first);
     }
   return out;
 }
@@ -295,9 +299,47 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
   }
 }
 
-void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels, const ImageVolume& fu_img,
-                  const LabelVolume& fu_labels,
-                  const FollowupOptions& o,
+//! Step 6: the marrow regions, and the oedema sites among them (those whose patch shows no geometric change).
+void oedema_sites(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels,
+                  const ImageVolume& fu_img, const FollowupOptions& o) {
+  Mesh& fu = *b.followup;
+  MarrowChangeOptions mo = o.marrow;
+  const bool fitted = b.intensity_refined && o.intensity.fit_intensity_map;
+  mo.followup_scale = fitted ? b.intensity.gain : b.harmonise_scale;
+  mo.followup_offset = fitted ? b.intensity.offset : b.harmonise_offset;
+  MarrowChangeResult mc =
+      marrow_change(*b.baseline, &fu, b.label, b.transform, base_img, base_labels, fu_img, mo);
+  b.marrow_regions = std::int64_t(mc.regions.size());
+  b.marrow_voxels = mc.interior_voxels;
+  b.marrow_sigma = mc.sigma;
+  b.marrow_peak_threshold_z = mc.peak_threshold_z;
+  const auto gz = fu.property_map<VertexIndex, float>(prop::geom_z).first;
+  const auto site = fu.property_map<VertexIndex, int>(prop::followup_site).first;
+  for (VertexIndex v : fu.vertices()) {
+    const int r = mc.vertex_region.empty() ? 0 : mc.vertex_region[std::size_t(v)];
+    if (r == 0) continue;
+    MarrowRegion& reg = mc.regions[std::size_t(r - 1)];
+    if (std::isfinite(gz[v])) reg.max_geom_z = std::max(reg.max_geom_z, std::abs(double(gz[v])));
+    if (site[v] > 0) reg.near_erosion = true;
+  }
+  std::vector<int> new_id(mc.regions.size() + 1, 0);
+  for (const MarrowRegion& reg : mc.regions) {
+    if (reg.near_erosion || !(reg.max_geom_z < b.site_peak_threshold)) continue;
+    b.oedema_sites.push_back(reg);
+    b.oedema_sites.back().id = int(b.oedema_sites.size());
+    new_id[std::size_t(reg.id)] = b.oedema_sites.back().id;
+  }
+  auto pm = fu.add_property_map<VertexIndex, float>(prop::marrow_change, kNaNf).first;
+  auto po = fu.add_property_map<VertexIndex, int>(prop::oedema_site, 0).first;
+  for (VertexIndex v : fu.vertices()) {
+    const std::size_t i = std::size_t(v);
+    pm[v] = float(mc.vertex_change[i]);
+    po[v] = new_id[std::size_t(mc.vertex_region[i])];
+  }
+}
+
+void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels,
+                  const ImageVolume& fu_img, const LabelVolume& fu_labels, const FollowupOptions& o,
                   const RigidRegistrationOptions& reg, double h_scale, double h_offset) {
   b.registration = register_rigid(*b.baseline, *b.followup, reg);
   b.transform = b.registration.transform;
@@ -310,7 +352,8 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
     IntensityRefinementOptions io = o.intensity;
     io.followup_scale = h_scale;
     io.followup_offset = h_offset;
-    b.intensity = refine_rigid_intensity(base_img, base_labels, fu_img, fu_labels, b.label, b.registration.transform, io);
+    b.intensity = refine_rigid_intensity(base_img, base_labels, fu_img, fu_labels, b.label,
+                                         b.registration.transform, io);
     if (b.intensity.ok) {
       b.transform = b.intensity.transform;
       b.intensity_refined = true;
@@ -338,7 +381,8 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
   auto pr = fu.add_property_map<VertexIndex, float>(prop::followup_product, kNaNf).first;
   const auto gn = fu.property_map<VertexIndex, float>(prop::geom_norm).first;
   std::vector<Mesh::Property_map<VertexIndex, float>> eps;
-  for (double e : o.epsilons) eps.push_back(fu.add_property_map<VertexIndex, float>(eps_name(e), kNaNf).first);
+  for (double e : o.epsilons)
+    eps.push_back(fu.add_property_map<VertexIndex, float>(eps_name(e), kNaNf).first);
   std::vector<float> score(fu.number_of_vertices(), kNaNf);
   double sum = 0;
   std::int64_t valid = 0;
@@ -387,8 +431,10 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
     b.tex_change_missing += std::isfinite(tex[i]) ? 0 : 1;
   }
   evidence_and_sites(b, fu, loss, tex, score, o);
+  if (o.marrow_change) oedema_sites(b, base_img, base_labels, fu_img, o);
   for (const auto& s : b.sites) b.eroded_volume_mm3 += s.volume_mm3;
-  b.eroded_percent = b.baseline_surface.volume_mm3 > 0 ? 100.0 * b.eroded_volume_mm3 / b.baseline_surface.volume_mm3 : 0;
+  b.eroded_percent =
+      b.baseline_surface.volume_mm3 > 0 ? 100.0 * b.eroded_volume_mm3 / b.baseline_surface.volume_mm3 : 0;
   b.ramris_estimate = ramris_step(b.eroded_percent);
   b.status = BoneStatus::Ok;
 }
@@ -461,28 +507,38 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
   if (!(o.site_threshold > -2 && o.site_threshold < 3))
     throw InvalidOption("must lie in (-2, 3), got " + format_option(o.site_threshold), "site_threshold");
   if (!(o.min_site_area_mm2 >= 0) || !std::isfinite(o.min_site_area_mm2))
-    throw InvalidOption("must be finite and >= 0 mm2, got " + format_option(o.min_site_area_mm2), "min_site_area_mm2");
+    throw InvalidOption("must be finite and >= 0 mm2, got " + format_option(o.min_site_area_mm2),
+                        "min_site_area_mm2");
   if (!(o.search_radius_mm > 0) || !std::isfinite(o.search_radius_mm))
-    throw InvalidOption("must be finite and > 0 mm, got " + format_option(o.search_radius_mm), "search_radius_mm");
+    throw InvalidOption("must be finite and > 0 mm, got " + format_option(o.search_radius_mm),
+                        "search_radius_mm");
   if (!(o.geometry.cap_mm > 0) || !std::isfinite(o.geometry.cap_mm))
-    throw InvalidOption("must be finite and > 0 mm, got " + format_option(o.geometry.cap_mm), "geometry.cap_mm");
+    throw InvalidOption("must be finite and > 0 mm, got " + format_option(o.geometry.cap_mm),
+                        "geometry.cap_mm");
   for (double e : o.epsilons)
     if (!std::isfinite(e) || e < 0)
       throw InvalidOption("every epsilon must be finite and >= 0, got " + format_option(e), "epsilons");
   if (!(o.site_noise_quantile >= 0 && o.site_noise_quantile <= 1))
-    throw InvalidOption("must lie in [0, 1], got " + format_option(o.site_noise_quantile), "site_noise_quantile");
+    throw InvalidOption("must lie in [0, 1], got " + format_option(o.site_noise_quantile),
+                        "site_noise_quantile");
   if (!(o.site_peak_factor >= 0) || !std::isfinite(o.site_peak_factor))
-    throw InvalidOption("must be finite and >= 0, got " + format_option(o.site_peak_factor), "site_peak_factor");
+    throw InvalidOption("must be finite and >= 0, got " + format_option(o.site_peak_factor),
+                        "site_peak_factor");
   if (!(o.site_extent_fraction >= 0 && o.site_extent_fraction < 1))
-    throw InvalidOption("must lie in [0, 1), got " + format_option(o.site_extent_fraction), "site_extent_fraction");
+    throw InvalidOption("must lie in [0, 1), got " + format_option(o.site_extent_fraction),
+                        "site_extent_fraction");
   if (!(o.min_loss_sigma_mm > 0) || !std::isfinite(o.min_loss_sigma_mm))
-    throw InvalidOption("must be finite and > 0 mm, got " + format_option(o.min_loss_sigma_mm), "min_loss_sigma_mm");
+    throw InvalidOption("must be finite and > 0 mm, got " + format_option(o.min_loss_sigma_mm),
+                        "min_loss_sigma_mm");
   if (!(o.min_texture_sigma > 0) || !std::isfinite(o.min_texture_sigma))
-    throw InvalidOption("must be finite and > 0, got " + format_option(o.min_texture_sigma), "min_texture_sigma");
+    throw InvalidOption("must be finite and > 0, got " + format_option(o.min_texture_sigma),
+                        "min_texture_sigma");
   if (!std::isfinite(o.site_evidence)) throw InvalidOption("must be finite", "site_evidence");
   if (!std::isfinite(o.site_min_loss_z)) throw InvalidOption("must be finite", "site_min_loss_z");
   if (!std::isfinite(o.evidence_gate_z)) throw InvalidOption("must be finite", "evidence_gate_z");
-  if (!(o.noise_exclusion_mm >= 0)) throw InvalidOption("must be >= 0 mm, got " + format_option(o.noise_exclusion_mm), "noise_exclusion_mm");
+  if (!(o.noise_exclusion_mm >= 0))
+    throw InvalidOption("must be >= 0 mm, got " + format_option(o.noise_exclusion_mm), "noise_exclusion_mm");
+  if (o.marrow_change) check_marrow_change_options(o.marrow);
   require_unit_range(baseline_image, "baseline_image");
   require_unit_range(followup_image, "followup_image");
 
@@ -540,7 +596,8 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     d.max_rmse_mm = std::numeric_limits<double>::infinity();  // a start only: the bones move apart
     d.min_inlier_fraction = 0.0;
     r.district = register_rigid(ub, uf, d);
-    if (!r.district.ok) throw NotConverged("the district-level alignment of the two exams failed: " + r.district.status);
+    if (!r.district.ok)
+      throw NotConverged("the district-level alignment of the two exams failed: " + r.district.status);
     reg.initial_alignment = InitialAlignment::Given;
     reg.initial = r.district.transform;
   }
@@ -553,7 +610,8 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     b.followup_surface = sf_.surfaces[i].stats;
     if (o.on_bone) o.on_bone(b.label, i + 1, common.size());
     try {
-      analyse_bone(b, baseline_image, baseline_labels, followup_image, followup_labels, o, reg, scale, offset);
+      analyse_bone(b, baseline_image, baseline_labels, followup_image, followup_labels, o, reg, scale,
+                   offset);
     } catch (const Error& e) {
       b.status = BoneStatus::Failed;
       b.reason = e.what();

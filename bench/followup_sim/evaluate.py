@@ -17,6 +17,13 @@ Truth per follow-up vertex p of an eroded bone (world mm): eroded when |p − m|
 the eroded bones' vertices pooled per case; per bone in the CSV. A reported site matches a carved site of the
 same bone when its centroid is within r + match_mm of m; unmatched reported sites are false sites; a clean bone
 with any reported site is a false bone.
+
+Oedema (texture-only) sites, when the case has them (simulate.py --oedema-sites K; the phantom with
+--phantom-oedema K): a true oedema ball (centre m, radius r) is found when oedema_sites.csv has a site on its
+bone whose centre lies within r + match_mm of m; unmatched reported oedema sites are false oedema sites; a bone
+without a true oedema ball that has one is a false oedema bone (an eroded bone so flagged: an erosion read as
+oedema). On the simulator's CT contrast oedema has the marrow's grey level (invisible by construction), so
+found = 0 is the expected result there and any reported one is false.
 """
 import argparse
 import csv
@@ -71,19 +78,21 @@ def simulate_case(work, subject, seed, spacing, sim_args):
     return d, tag, truth, images, labels
 
 
-def phantom_case(work, osteomap, seed):
+def phantom_case(work, osteomap, seed, oedema=0):
     """osteomap's own wrist phantom (T1-like, 0.4 × 0.4 × 0.8 mm), its truth in the simulator's form: erosion
     sites (not the healing one) with their ball centres and radii; bones without an erosion are clean."""
-    d = os.path.join(work, f"phantom_s{seed}")
+    d = os.path.join(work, f"phantom_s{seed}" + (f"_oedema{oedema}" if oedema else ""))
     if not os.path.exists(os.path.join(d, "wrist_phantom.json")):
-        subprocess.run([osteomap, "--quiet", "phantom", "wrist", "--seed", str(seed), "--out", d], check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run([osteomap, "--quiet", "phantom", "wrist", "--seed", str(seed), "--out", d] +
+                       (["--oedema", str(oedema)] if oedema else []), check=True, stdout=subprocess.DEVNULL)
     w = json.load(open(os.path.join(d, "wrist_phantom.json")))
     sites = [dict(bone=s["bone"], ball_centre_mm=s["ball_centre_mm"], radius_mm=s["radius_mm"],
                   depth_mm=s["depth_mm"], kind="erosion") for s in w["sites"] if not s["healing"]]
     eroded = sorted({s["bone"] for s in sites})
     truth = dict(bones=[dict(label=b["label"], name=b["name"], eroded=b["label"] in eroded) for b in w["bones"]],
-                 sites=sites, eroded_bones=eroded, clean_bones=[b["label"] for b in w["bones"] if b["label"] not in eroded])
+                 sites=sites, eroded_bones=eroded, clean_bones=[b["label"] for b in w["bones"] if b["label"] not in eroded],
+                 oedema_sites=[dict(bone=s["bone"], ball_centre_mm=s["centre_mm"], radius_mm=s["radius_mm"], kind="oedema")
+                               for s in w.get("oedema_sites", [])])
     images = {"t1": (os.path.join(d, "baseline_image.nii.gz"), os.path.join(d, "followup_image.nii.gz"))}
     labels = (os.path.join(d, "baseline_labels.nii.gz"), os.path.join(d, "followup_labels.nii.gz"))
     return d, "0.4x0.4x0.8", truth, images, labels
@@ -115,6 +124,37 @@ def read_sites(out):
                               centroid=np.array([float(row[f"centroid_{a}_mm"]) for a in "xyz"]),
                               max_depth=float(row["max_depth_mm"]), mean_score=float(row["mean_score"])))
     return sites
+
+
+def read_oedema_sites(out):
+    p = os.path.join(out, "oedema_sites.csv")
+    if not os.path.exists(p):
+        return None
+    with open(p) as f:
+        return [dict(label=int(row["label"]), volume=float(row["volume_mm3"]), area=float(row["area_mm2"]),
+                     mean_change=float(row["mean_change"]), mean_z=float(row["mean_change_z"]),
+                     centre=np.array([float(row[f"centre_{a}_mm"]) for a in "xyz"])) for row in csv.DictReader(f)]
+
+
+def score_oedema(args, truth, out):
+    """Oedema sites found / missed / false (module docstring); None when the run wrote no oedema_sites.csv."""
+    reported = read_oedema_sites(out)
+    if reported is None:
+        return None
+    true_sites = truth.get("oedema_sites", [])
+
+    def match(r, s):
+        return r["label"] == s["bone"] and np.linalg.norm(r["centre"] - np.array(s["ball_centre_mm"])) <= \
+            s["radius_mm"] + args.match_mm
+    found = sum(any(match(r, s) for r in reported) for s in true_sites)
+    false_sites = sum(not any(match(r, s) for s in true_sites) for r in reported)
+    oedema_bones = {s["bone"] for s in true_sites}
+    false_bones = sorted({r["label"] for r in reported if r["label"] not in oedema_bones})
+    eroded_flagged = sorted({r["label"] for r in reported if r["label"] in truth.get("eroded_bones", [])})
+    return dict(found=found, missed=len(true_sites) - found, false_sites=false_sites, false_bones=false_bones,
+                eroded_bones_flagged=eroded_flagged, reported=len(reported),
+                sites=[dict(label=r["label"], volume_mm3=r["volume"], area_mm2=r["area"], mean_change=r["mean_change"],
+                            mean_z=r["mean_z"], centre_mm=r["centre"].tolist()) for r in reported])
 
 
 def mesh_path(out, label, name=""):
@@ -174,7 +214,7 @@ def evaluate_case(args, truth, out, score_names):
         false_sites += not ok
     false_bones = sorted({r["label"] for r in reported if r["label"] in truth["clean_bones"]})
     return dict(auc=aucs, per_bone=per_bone, found=found, missed=missed, false_sites=false_sites,
-                false_bones=false_bones, reported=len(reported))
+                false_bones=false_bones, reported=len(reported), oedema=score_oedema(args, truth, out))
 
 
 def main(argv=None):
@@ -199,6 +239,7 @@ def main(argv=None):
     p.add_argument("--tol-out", type=float, default=0.0, help="unchanged: farther than r + this, mm")
     p.add_argument("--match-mm", type=float, default=1.0)
     p.add_argument("--phantom-seeds", default="", help="also osteomap's wrist phantom at these seeds (T1 only)")
+    p.add_argument("--phantom-oedema", type=int, default=0, help="oedema sites in the phantom cases (--oedema)")
     p.add_argument("--sim-args", default="", help="more arguments for simulate.py")
     p.add_argument("--rerun", action="store_true", help="run osteomap again even when its outputs exist")
     p.add_argument("--json", help="write every figure here")
@@ -215,7 +256,7 @@ def main(argv=None):
             for seed in [int(x) for x in args.seeds.split(",") if x]:
                 cases.append((subject, seed) + simulate_case(args.work, subject, seed, spacing, args.sim_args.split()))
     for seed in [int(x) for x in args.phantom_seeds.split(",") if x]:
-        cases.append(("phantom", seed) + phantom_case(args.work, args.osteomap, seed))
+        cases.append(("phantom", seed) + phantom_case(args.work, args.osteomap, seed, args.phantom_oedema))
     for subject, seed, case_dir, stag, truth, images, labels in cases:
         for c in contrasts:
             if c not in images:
@@ -234,7 +275,10 @@ def main(argv=None):
             print(f"{subject:8s} s{seed:<2d} {stag:11s} {c:5s} " +
                   " ".join(f"{k.replace('v:', '')}={a[k]:.4f}" for k in (score_names or sorted(a)) if k in a) +
                   f"  sites {r['found']}/{r['found'] + r['missed']} false {r['false_sites']}"
-                  f" false_bones {r['false_bones']} best_single {best:.4f} bar {'met' if r['bar'] else 'NOT met'}",
+                  f" false_bones {r['false_bones']} best_single {best:.4f} bar {'met' if r['bar'] else 'NOT met'}" +
+                  (f"  oedema {r['oedema']['found']}/{r['oedema']['found'] + r['oedema']['missed']}"
+                   f" false {r['oedema']['false_sites']} false_bones {r['oedema']['false_bones']}"
+                   f" eroded_flagged {r['oedema']['eroded_bones_flagged']}" if r.get("oedema") else ""),
                   flush=True)
     if args.json:
         with open(args.json, "w") as f:

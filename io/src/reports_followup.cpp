@@ -1,4 +1,5 @@
-// Report of `osteomap followup`: bones.csv, sites.csv, summary.json, the follow-up meshes.
+// Report of `osteomap followup`: bones.csv, sites.csv (erosions), oedema_sites.csv (texture-only sites),
+// summary.json, the follow-up meshes.
 #include <filesystem>
 
 #include "internal/provenance_json.h"
@@ -35,10 +36,11 @@ ReportTable<const FollowupBone*> bone_table(LabelConvention conv,
   t.add("label", [](R b) { return integer(b->label); })
       .add("name", [conv](R b) { return text(label_name(b->label, conv).value_or("")); })
       .add("status", [](R b) { return text(describe_outcome(b->status, b->reason)); })
-      .add("truncated_at", [&truncated](R b) {
-        const auto it = truncated.find(b->label);
-        return text(it == truncated.end() ? "" : join_border_axes(it->second));
-      })
+      .add("truncated_at",
+           [&truncated](R b) {
+             const auto it = truncated.find(b->label);
+             return text(it == truncated.end() ? "" : join_border_axes(it->second));
+           })
       .add("registration", [](R b) { return text(b->registration.status); })
       .add("rmse_mm", [](R b) { return real(b->registration.rmse_mm, 4); })
       .add("inlier_fraction", [](R b) { return real(b->registration.inlier_fraction, 4); })
@@ -76,7 +78,12 @@ ReportTable<const FollowupBone*> bone_table(LabelConvention conv,
       .add("ramris_estimate", [](R b) { return integer(b->ramris_estimate); })
       .add("baseline_volume_mm3", [](R b) { return real(b->baseline_surface.volume_mm3, 2); })
       .add("followup_volume_mm3", [](R b) { return real(b->followup_surface.volume_mm3, 2); })
-      .add("vertices", [](R b) { return integer(b->followup_surface.vertices); });
+      .add("vertices", [](R b) { return integer(b->followup_surface.vertices); })
+      .add("oedema_sites", [](R b) { return integer((long long)b->oedema_sites.size()); })
+      .add("marrow_regions", [](R b) { return integer(b->marrow_regions); })
+      .add("marrow_voxels", [](R b) { return integer(b->marrow_voxels); })
+      .add("marrow_noise", [](R b) { return real(b->marrow_sigma, 5); })
+      .add("marrow_peak_threshold_z", [](R b) { return real(b->marrow_peak_threshold_z, 3); });
   return t;
 }
 
@@ -95,10 +102,38 @@ ReportTable<SiteRow> site_table(LabelConvention conv) {
       .add("max_depth_mm", [](const R& r) { return real(r.s->max_depth_mm, 3); })
       .add("volume_mm3", [](const R& r) { return real(r.s->volume_mm3, 3); });
   for (int a = 0; a < 3; ++a)
-    t.add(std::string("centroid_") + "xyz"[a] + "_mm", [a](const R& r) { return real(r.s->centroid_mm[a], 3); });
+    t.add(std::string("centroid_") + "xyz"[a] + "_mm",
+          [a](const R& r) { return real(r.s->centroid_mm[a], 3); });
   t.add("mean_score", [](const R& r) { return real(r.s->mean_score, 4); })
       .add("max_score", [](const R& r) { return real(r.s->max_score, 4); })
       .add("vertices", [](const R& r) { return integer(r.s->vertices); });
+  return t;
+}
+
+struct OedemaRow {
+  const FollowupBone* b;
+  const MarrowRegion* s;
+};
+
+ReportTable<OedemaRow> oedema_table(LabelConvention conv) {
+  using R = OedemaRow;
+  ReportTable<R> t;
+  t.add("label", [](const R& r) { return integer(r.b->label); })
+      .add("name", [conv](const R& r) { return text(label_name(r.b->label, conv).value_or("")); })
+      .add("site", [](const R& r) { return integer(r.s->id); })
+      .add("kind", [](const R&) { return text("oedema"); })
+      .add("volume_mm3", [](const R& r) { return real(r.s->volume_mm3, 3); })
+      .add("area_mm2", [](const R& r) { return real(r.s->area_mm2, 3); })
+      .add("mean_change", [](const R& r) { return real(r.s->mean_change, 5); })
+      .add("median_change", [](const R& r) { return real(r.s->median_change, 5); })
+      .add("mean_change_z", [](const R& r) { return real(r.s->mean_z, 3); })
+      .add("peak_z", [](const R& r) { return real(r.s->peak_z, 3); })
+      .add("depth_mm", [](const R& r) { return real(r.s->min_depth_mm, 3); });
+  for (int a = 0; a < 3; ++a)
+    t.add(std::string("centre_") + "xyz"[a] + "_mm", [a](const R& r) { return real(r.s->centre_mm[a], 3); });
+  t.add("max_geom_z", [](const R& r) { return real(r.s->max_geom_z, 3); })
+      .add("voxels", [](const R& r) { return integer(r.s->voxels); })
+      .add("patch_vertices", [](const R& r) { return integer(r.s->patch_vertices); });
   return t;
 }
 
@@ -112,6 +147,8 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
   const FollowupOptions& fo = o.options;
   const auto bt = bone_table(o.convention, o.truncated);
   const auto st = site_table(o.convention);
+  const auto ot = oedema_table(o.convention);
+  std::vector<OedemaRow> orows;
   std::vector<const FollowupBone*> brows;
   std::vector<SiteRow> srows;
   std::vector<std::string> files;
@@ -143,7 +180,15 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
                         {"site_epsilon", fo.site_epsilon},
                         {"evidence_gate_z", fo.evidence_gate_z},
                         {"site_threshold", fo.site_threshold},
-                        {"min_site_area_mm2", fo.min_site_area_mm2}};
+                        {"min_site_area_mm2", fo.min_site_area_mm2},
+                        {"marrow_change", fo.marrow_change},
+                        {"marrow_depth_mm", fo.marrow.depth_mm},
+                        {"marrow_smoothing_mm", fo.marrow.smoothing_mm},
+                        {"marrow_threshold_z", fo.marrow.threshold_z},
+                        {"marrow_noise_quantile", fo.marrow.noise_quantile},
+                        {"marrow_peak_factor", fo.marrow.peak_factor},
+                        {"marrow_extent_fraction", fo.marrow.extent_fraction},
+                        {"marrow_min_volume_mm3", fo.marrow.min_volume_mm3}};
   summary["baseline_only_labels"] = r.baseline_only;
   summary["followup_only_labels"] = r.followup_only;
   summary["bones"] = ojson::array();
@@ -189,7 +234,13 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
       srows.push_back({&b, &s});
       jb["sites"].push_back(st.json(srows.back()));
     }
-    jb["ramris_note"] = "estimate: eroded share of the baseline bone volume in 10 % steps, not a RAMRIS reading";
+    jb["oedema_sites"] = ojson::array();
+    for (const auto& s : b.oedema_sites) {
+      orows.push_back({&b, &s});
+      jb["oedema_sites"].push_back(ot.json(orows.back()));
+    }
+    jb["ramris_note"] =
+        "estimate: eroded share of the baseline bone volume in 10 % steps, not a RAMRIS reading";
     jb["files"] = ojson::array();
     if (b.followup)
       for (const auto& ext : o.formats) {
@@ -202,7 +253,8 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
   }
   bt.csv(brows).write((out / "bones.csv").string());
   st.csv(srows).write((out / "sites.csv").string());
-  for (const char* f : {"bones.csv", "sites.csv", "summary.json"}) files.push_back(f);
+  ot.csv(orows).write((out / "oedema_sites.csv").string());
+  for (const char* f : {"bones.csv", "sites.csv", "oedema_sites.csv", "summary.json"}) files.push_back(f);
   summary["files"] = files;
   if (o.provenance) summary["provenance"] = provenance_json(o.provenance());
   write_json((out / "summary.json").string(), summary);

@@ -13,9 +13,10 @@
 //!    levels say where in it. The refined transform is used when it passes its checks, else the surface
 //!    one (FollowupBone::transform says which; FollowupBone::intensity why);
 //! 2. **geometry**: the symmetric Hausdorff distance (surface_distance.h); the signed distance of every
-//!    follow-up vertex to the registered baseline surface `v:dist_followup_mm` (negative = inside the baseline
-//!    bone: bone lost), normalised to `v:geom_norm` ∈ [0, 1] (default: bone loss max(0, −d) over a fixed cap
-//!    of 2 mm, so that a bone without change stays near 0; the paper's per-bone min–max of |d| as an option);
+//!    follow-up vertex to the registered baseline surface `v:dist_followup_mm` (negative = inside the
+//!    baseline bone: bone lost), normalised to `v:geom_norm` ∈ [0, 1] (default: bone loss max(0, −d) over a
+//!    fixed cap of 2 mm, so that a bone without change stays near 0; the paper's per-bone min–max of |d| as
+//!    an option);
 //! 3. **texture**: both images mapped onto the follow-up surface with the external criterion (the nearest
 //!    voxel centre outside the surface; or the mean of the external normal profile): the follow-up image
 //!    directly, the baseline image at T⁻¹(p) (the follow-up surface moved into the baseline frame, its
@@ -52,7 +53,20 @@
 //!    scores): score ≥ site_threshold (0.1: e.g. 0.5 mm of loss with an intensity drop of 0.4). Per site:
 //!    area mm², maximum depth mm (max −d), area-weighted centroid, mean and maximum score, and the volume
 //!    between the surfaces over the patch, ∫ max(0, −d) dA; `v:followup_site` = its id (0 = none);
-//! 6. **RAMRIS-style estimate (an estimate, not a reading)**: the eroded volume Σ site volumes relative to the
+//! 6. **marrow change and oedema sites** (marrow_change, default on): the baseline bone's interior voxels
+//!    (≥ marrow.depth_mm = 1.5 mm below its surface: past the cortex) compared with the follow-up at their
+//!    registered places, smoothed at 1 mm within the interior and normalised by the bone's own noise
+//!    (marrow_change.h); connected regions whose peak reaches the noise-calibrated threshold (peak_factor ×
+//!    the 99th percentile of |z| outside the candidates) and min_volume_mm3. A region whose surface patch
+//!    shows no geometric change — no vertex of an erosion site and max |v:geom_z| below the bone's
+//!    site_peak_threshold — is an **oedema site** (texture only: FollowupBone::oedema_sites, with volume,
+//!    patch area, mean change in image and noise units, centre); the others are the marrow side of an
+//!    erosion (or of a bone change) and are counted in marrow_regions only. `v:marrow_change` = the signed
+//!    normalised change of largest size within marrow.vertex_reach_mm (3 mm) below each vertex (NaN where no
+//!    interior voxel is that close), `v:oedema_site` = the oedema site whose patch holds the vertex (0 =
+//!    none). The follow-up intensities are mapped as for the texture change (the fitted gain and offset);
+//! 7. **RAMRIS-style estimate (an estimate, not a reading)**: the eroded volume Σ site volumes relative to
+//! the
 //!    baseline bone volume, in RAMRIS erosion steps of 10 % (0: none; 1: up to 10 %; … 10: over 90 %).
 //! Results do not depend on the number of threads.
 #include <cstdint>
@@ -63,6 +77,7 @@
 
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/algorithms/map_texture.h"
+#include "osteomap/algorithms/marrow_change.h"
 #include "osteomap/algorithms/register_intensity.h"
 #include "osteomap/algorithms/register_rigid.h"
 #include "osteomap/algorithms/surface_distance.h"
@@ -87,8 +102,9 @@ enum class TextureChange { Profile, Absolute, Signed };
 template <>
 struct EnumNames<TextureChange> {
   static constexpr const char* what = "texture change";
-  static constexpr std::array<EnumName<TextureChange>, 3> names{
-      {{TextureChange::Profile, "profile"}, {TextureChange::Absolute, "absolute"}, {TextureChange::Signed, "signed"}}};
+  static constexpr std::array<EnumName<TextureChange>, 3> names{{{TextureChange::Profile, "profile"},
+                                                                 {TextureChange::Absolute, "absolute"},
+                                                                 {TextureChange::Signed, "signed"}}};
 };
 
 //! Which score finds erosion sites (file comment, step 5).
@@ -108,7 +124,8 @@ enum class BoneStatus {
 template <>
 struct EnumNames<BoneStatus> {
   static constexpr const char* what = "bone status";
-  static constexpr std::array<EnumName<BoneStatus>, 2> names{{{BoneStatus::Ok, "ok"}, {BoneStatus::Failed, "failed"}}};
+  static constexpr std::array<EnumName<BoneStatus>, 2> names{
+      {{BoneStatus::Ok, "ok"}, {BoneStatus::Failed, "failed"}}};
 };
 
 struct FollowupOptions {
@@ -120,8 +137,8 @@ struct FollowupOptions {
     r.trim_fraction = 1.0;  // the Tukey kernel gives the erosions (residuals ≫ its scale) weight 0
     return r;
   }
-  std::vector<int> only;                 //!< labels; empty = every label present in both masks
-  ExtractSurfacesOptions extract;        //!< surfaces of both exams
+  std::vector<int> only;           //!< labels; empty = every label present in both masks
+  ExtractSurfacesOptions extract;  //!< surfaces of both exams
   //! Registration. Defaults differ from register_rigid's: surfaces extracted from two noisy exams never
   //! match exactly, so trimmed ICP ends in a small limit cycle (steps of 1e-5–1e-4 rad as the trimmed set
   //! changes): converged at steps ≤ 2e-4 rad (0.01°) and ≤ 2e-3 mm, within 200 iterations; no trimming,
@@ -144,24 +161,26 @@ struct FollowupOptions {
   NormaliseOptions geometry{NormaliseMethod::FixedCap, NormaliseQuantity::Loss, 2.0};
   FollowupTexture texture = FollowupTexture::External;
   NormalProfileOptions normal{0.0, 1.5, 0.25, NormalProfileOptions::Reduce::Mean};  //!< for NormalProfile
-  double search_radius_mm = 5.0;         //!< nearest outside voxel within this distance
-  bool harmonise = false;                //!< linear p5/p95 match of the follow-up to the baseline
+  double search_radius_mm = 5.0;  //!< nearest outside voxel within this distance
+  bool harmonise = false;         //!< linear p5/p95 match of the follow-up to the baseline
   std::vector<double> epsilons{1.0, 0.5, 0.2};
   TextureChange texture_change = TextureChange::Profile;  //!< what `v:tex_change` holds
-  TextureChangeOptions profile;          //!< for Profile; its follow-up map is set per bone (file comment)
-  double noise_exclusion_mm = 3.0;       //!< the background: vertices farther than this from candidate patches
-  double min_loss_sigma_mm = 0.02;       //!< floor of σ_ℓ, mm (> 0)
-  double min_texture_sigma = 0.005;      //!< floor of σ_c, intensity units (> 0)
-  double evidence_gate_z = 1.0;          //!< the texture counts with weight Φ(z_g − this)
+  TextureChangeOptions profile;      //!< for Profile; its follow-up map is set per bone (file comment)
+  double noise_exclusion_mm = 3.0;   //!< the background: vertices farther than this from candidate patches
+  double min_loss_sigma_mm = 0.02;   //!< floor of σ_ℓ, mm (> 0)
+  double min_texture_sigma = 0.005;  //!< floor of σ_c, intensity units (> 0)
+  double evidence_gate_z = 1.0;      //!< the texture counts with weight Φ(z_g − this)
   SiteScore site_score = SiteScore::Evidence;
-  double site_evidence = 6.0;            //!< Evidence: a site vertex's evidence, noise units
-  double site_min_loss_z = 2.0;          //!< Evidence: and its loss z_g (bone was lost beyond the noise)
-  double site_noise_quantile = 0.99;     //!< Evidence: quantile of the evidence over the background …
-  double site_peak_factor = 6.0;         //!< … times this: the peak evidence a site reaches
-  double site_extent_fraction = 0.1;     //!< Evidence: a site's vertices reach this share of its peak
-  double site_epsilon = 1.0;             //!< the ε whose score finds sites when site_score == Epsilon
-  double site_threshold = 0.1;           //!< Product, Epsilon: a site vertex's score
+  double site_evidence = 6.0;         //!< Evidence: a site vertex's evidence, noise units
+  double site_min_loss_z = 2.0;       //!< Evidence: and its loss z_g (bone was lost beyond the noise)
+  double site_noise_quantile = 0.99;  //!< Evidence: quantile of the evidence over the background …
+  double site_peak_factor = 6.0;      //!< … times this: the peak evidence a site reaches
+  double site_extent_fraction = 0.1;  //!< Evidence: a site's vertices reach this share of its peak
+  double site_epsilon = 1.0;          //!< the ε whose score finds sites when site_score == Epsilon
+  double site_threshold = 0.1;        //!< Product, Epsilon: a site vertex's score
   double min_site_area_mm2 = 1.0;
+  bool marrow_change = true;   //!< step 6: marrow change and oedema sites
+  MarrowChangeOptions marrow;  //!< for step 6; its follow-up map is set per bone
   //! Called before each bone is analysed, once every surface of both exams is extracted: its label, its
   //! 1-based index and the number of bones; may be empty. Called from the calling thread.
   std::function<void(int label, std::size_t index, std::size_t count)> on_bone;
@@ -169,10 +188,10 @@ struct FollowupOptions {
 
 struct ErosionSite {
   int bone = 0;
-  int id = 0;                  //!< 1, 2, … per bone, by decreasing area
+  int id = 0;  //!< 1, 2, … per bone, by decreasing area
   double area_mm2 = 0.0;
-  double max_depth_mm = 0.0;   //!< max over the patch of −v:dist_followup_mm (≥ 0 when bone was lost)
-  double volume_mm3 = 0.0;     //!< ∫ max(0, −d) dA over the patch
+  double max_depth_mm = 0.0;  //!< max over the patch of −v:dist_followup_mm (≥ 0 when bone was lost)
+  double volume_mm3 = 0.0;    //!< ∫ max(0, −d) dA over the patch
   Vec3 centroid_mm = Vec3::Zero();  //!< area-weighted, follow-up world
   double mean_score = 0.0, max_score = 0.0;
   std::int64_t vertices = 0;
@@ -191,36 +210,42 @@ struct FollowupBone {
   std::string reason;  //!< why, when Failed (describe_outcome(status, reason) is the text reports print)
   std::shared_ptr<Mesh> baseline, followup;  //!< followup carries every per-vertex property
   SurfaceStats baseline_surface, followup_surface;
-  RigidRegistrationResult registration;   //!< surface ICP (register_rigid.h)
-  IntensityRefinementResult intensity;    //!< its refinement from the images (when enabled)
-  bool intensity_refined = false;         //!< `transform` is the intensity-refined one
-  RigidTransform transform;               //!< baseline world → follow-up world used for everything below
-  double centroid_shift_mm = 0.0;  //!< |T(c) − c|, c the baseline surface's area centroid
+  RigidRegistrationResult registration;  //!< surface ICP (register_rigid.h)
+  IntensityRefinementResult intensity;   //!< its refinement from the images (when enabled)
+  bool intensity_refined = false;        //!< `transform` is the intensity-refined one
+  RigidTransform transform;              //!< baseline world → follow-up world used for everything below
+  double centroid_shift_mm = 0.0;        //!< |T(c) − c|, c the baseline surface's area centroid
   HausdorffResult hausdorff;
   SurfaceDistanceResult distance;
   NormaliseResult geometry;
   double harmonise_scale = 1.0, harmonise_offset = 0.0;  //!< follow-up intensity ↦ scale·x + offset
-  double mean_tex_diff = 0.0, max_tex_diff = 0.0;  //!< over vertices with a value
-  std::int64_t texture_missing = 0;                //!< vertices without an outside voxel in either exam
-  std::int64_t tex_change_missing = 0;             //!< vertices without a `v:tex_change`
-  CueNoise loss_noise;                             //!< of the loss −v:dist_followup_mm, mm
-  CueNoise texture_noise;                          //!< of v:tex_change
-  double max_evidence = 0.0;                       //!< max of v:followup_evidence, noise units
+  double mean_tex_diff = 0.0, max_tex_diff = 0.0;        //!< over vertices with a value
+  std::int64_t texture_missing = 0;                      //!< vertices without an outside voxel in either exam
+  std::int64_t tex_change_missing = 0;                   //!< vertices without a `v:tex_change`
+  CueNoise loss_noise;                                   //!< of the loss −v:dist_followup_mm, mm
+  CueNoise texture_noise;                                //!< of v:tex_change
+  double max_evidence = 0.0;                             //!< max of v:followup_evidence, noise units
   double evidence_noise_quantile = 0.0;  //!< site_noise_quantile of the evidence over the background
   double site_peak_threshold = 0.0;      //!< the peak evidence a site had to reach on this bone
   std::vector<ErosionSite> sites;
+  //! Step 6 (when marrow_change): the texture-only sites (kind "oedema"), by decreasing volume, ids 1, 2, …
+  std::vector<MarrowRegion> oedema_sites;
+  std::int64_t marrow_regions = 0;       //!< every marrow region found (oedema sites and the others)
+  std::int64_t marrow_voxels = 0;        //!< interior voxels compared
+  double marrow_sigma = 0.0;             //!< noise of the smoothed marrow change, image units
+  double marrow_peak_threshold_z = 0.0;  //!< the peak |z| a marrow region had to reach
   double eroded_volume_mm3 = 0.0;
   double eroded_percent = 0.0;  //!< of the baseline bone volume
   int ramris_estimate = 0;      //!< 0–10
 };
 
 struct FollowupResult {
-  std::vector<FollowupBone> bones;             //!< in label order
+  std::vector<FollowupBone> bones;  //!< in label order
   //! The district-level alignment (when enabled). Only a start for the bones: its RMSE and inlier checks
   //! are off (bones move by their own motions, so the district never fits as one body).
   RigidRegistrationResult district;
   std::vector<int> baseline_only, followup_only;  //!< labels present in one exam only (not analysed)
-  std::vector<std::string> epsilon_properties;   //!< "v:followup_eps_1", …
+  std::vector<std::string> epsilon_properties;    //!< "v:followup_eps_1", …
 };
 
 //! Analyses every bone present in both exams (see the file comment).
