@@ -98,12 +98,13 @@ TEST_CASE("marrow_change: a darkened marrow ball is one region with its centre, 
               .margin(0.6));
     CHECK(s.area_mm2 > 20.0);
     CHECK(s.area_mm2 < 400.0);
-    // v:marrow_change's values: the region's peak reaches the nearest vertices (within 3 mm of its voxels).
+    // v:marrow_change's values: the change reaches the surface above the lesion (the candidates' |z| ≥ 4 lie
+    // within 3 mm of the nearest vertices), with the lesion's sign; elsewhere it is noise.
     double best = 0;
     for (double v : r.vertex_change)
       if (std::isfinite(v) && std::abs(v) > std::abs(best)) best = v;
     CHECK((best > 0) == (delta > 0));
-    CHECK(std::abs(best) > r.peak_threshold_z);
+    CHECK(std::abs(best) >= MarrowChangeOptions{}.threshold_z);
   }
 }
 
