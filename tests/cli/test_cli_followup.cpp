@@ -1,16 +1,15 @@
-// End-to-end tests of `osteomap followup` on the wrist phantom written by `osteomap phantom wrist`: the tables,
-// the meshes' properties, thread independence and bad input.
-#include <nlohmann/json.hpp>
-
+// End-to-end tests of `osteomap followup` on the wrist phantom written by `osteomap phantom wrist`: the
+// tables, the meshes' properties, thread independence and bad input.
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "cli_support.h"
 #include "osteomap/core/mesh.h"
-#include "osteomap/core/volume.h"
 #include "osteomap/core/property_names.h"
+#include "osteomap/core/volume.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/nifti.h"
 
@@ -34,7 +33,8 @@ const fs::path& wrist_dir() {
 std::string inputs(const fs::path& w) {
   return "--baseline-image " + q((w / "baseline_image.nii.gz").string()) + " --baseline-labels " +
          q((w / "baseline_labels.nii.gz").string()) + " --followup-image " +
-         q((w / "followup_image.nii.gz").string()) + " --followup-labels " + q((w / "followup_labels.nii.gz").string());
+         q((w / "followup_image.nii.gz").string()) + " --followup-labels " +
+         q((w / "followup_labels.nii.gz").string());
 }
 
 }  // namespace
@@ -42,7 +42,8 @@ std::string inputs(const fs::path& w) {
 TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
   TempDir d("cli_followup");
   const fs::path w = wrist_dir(), out = d.path() / "out";
-  const Run r = run(d, "--quiet followup " + inputs(w) + " --convention wrist --only 2,7,9 --out " + q(out.string()));
+  const Run r =
+      run(d, "--quiet followup " + inputs(w) + " --convention wrist --only 2,7,9 --out " + q(out.string()));
   INFO(r.out << r.err);
   REQUIRE(r.rc == 0);
   CHECK(r.err.empty());
@@ -71,15 +72,15 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
   // external triple and v:map_status used to leak onto these meshes).
   CHECK(ply_vertex_properties(out / "meshes" / "capitate.ply") ==
         std::vector<std::string>{"dist_followup_mm", "followup_eps_0.2", "followup_eps_0.5", "followup_eps_1",
-                                 "followup_evidence", "followup_product", "followup_site", "geom_norm", "geom_z",
-                                 "intensity_baseline", "intensity_followup", "tex_change", "tex_change_z",
-                                 "tex_diff"});
+                                 "followup_evidence", "followup_product", "followup_site", "geom_norm",
+                                 "geom_z", "intensity_baseline", "intensity_followup", "marrow_change",
+                                 "oedema_site", "tex_change", "tex_change_z", "tex_diff"});
   osteomap::Mesh m;
   osteomap::io::read_mesh((out / "meshes" / "capitate.ply").string(), m);
-  for (const char* p : {osteomap::prop::dist_followup_mm, osteomap::prop::geom_norm, osteomap::prop::tex_diff,
-                        osteomap::prop::intensity_baseline, osteomap::prop::intensity_followup,
-                        osteomap::prop::followup_product, "v:followup_eps_1", "v:followup_eps_0.5",
-                        "v:followup_eps_0.2"}) {
+  for (const char* p :
+       {osteomap::prop::dist_followup_mm, osteomap::prop::geom_norm, osteomap::prop::tex_diff,
+        osteomap::prop::intensity_baseline, osteomap::prop::intensity_followup,
+        osteomap::prop::followup_product, "v:followup_eps_1", "v:followup_eps_0.5", "v:followup_eps_0.2"}) {
     INFO(p);
     CHECK(m.property_map<osteomap::VertexIndex, float>(p).second);
   }
@@ -112,7 +113,8 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
     for (const auto& tb : truth["bones"])
       if (tb["label"].get<int>() == label) {
         for (int a = 0; a < 4; ++a)
-          for (int c = 0; c < 4; ++c) tru(a, c) = tb["transform"][std::size_t(a)][std::size_t(c)].get<double>();
+          for (int c = 0; c < 4; ++c)
+            tru(a, c) = tb["transform"][std::size_t(a)][std::size_t(c)].get<double>();
         for (int a = 0; a < 3; ++a) centroid[a] = tb["centroid_mm"][std::size_t(a)].get<double>();
       }
     const osteomap::Mat3 dr = est.topLeftCorner<3, 3>() * tru.topLeftCorner<3, 3>().transpose();
@@ -124,13 +126,17 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
   }
   // --registration surface: the surface ICP alone (no refinement).
   const fs::path outs = d.path() / "outs";
-  REQUIRE(run(d, "--quiet followup " + inputs(w) + " --only 2 --registration surface --out " + q(outs.string())).rc == 0);
+  REQUIRE(
+      run(d, "--quiet followup " + inputs(w) + " --only 2 --registration surface --out " + q(outs.string()))
+          .rc == 0);
   const Csv sb = read_csv(outs / "bones.csv");
   REQUIRE(sb.rows.size() == 1);
   CHECK(sb.rows[0].at("intensity_refined") == "0");
   // --fit-intensity: the fitted follow-up gain is reported (same contrast here: about 1).
   const fs::path outf = d.path() / "outf";
-  REQUIRE(run(d, "--quiet followup " + inputs(w) + " --only 2 --fit-intensity --out " + q(outf.string())).rc == 0);
+  REQUIRE(
+      run(d, "--quiet followup " + inputs(w) + " --only 2 --fit-intensity --out " + q(outf.string())).rc ==
+      0);
   const Csv fb = read_csv(outf / "bones.csv");
   REQUIRE(fb.rows.size() == 1);
   CHECK(fb.rows[0].at("intensity_refined") == "1");
@@ -162,10 +168,10 @@ TEST_CASE("cli: osteomap followup rejects bad input with one line and writes not
   CHECK_THAT(g.err, Contains("phantom_seg-vert_msk.nii.gz"));
   CHECK(std::count(g.err.begin(), g.err.end(), '\n') == 1);
   // CT in HU is not an intensity in [0, 1] unless normalised.
-  const std::string hu = "--baseline-image " + q((spine / "phantom_ct.nii.gz").string()) + " --baseline-labels " +
-                         q((spine / "phantom_seg-vert_msk.nii.gz").string()) + " --followup-image " +
-                         q((spine / "phantom_ct.nii.gz").string()) + " --followup-labels " +
-                         q((spine / "phantom_seg-vert_msk.nii.gz").string());
+  const std::string hu = "--baseline-image " + q((spine / "phantom_ct.nii.gz").string()) +
+                         " --baseline-labels " + q((spine / "phantom_seg-vert_msk.nii.gz").string()) +
+                         " --followup-image " + q((spine / "phantom_ct.nii.gz").string()) +
+                         " --followup-labels " + q((spine / "phantom_seg-vert_msk.nii.gz").string());
   const Run h = run(d, "--quiet followup " + hu + " --out " + q(out.string()));
   CHECK(h.rc == 2);
   CHECK_THAT(h.err, Contains("phantom_ct.nii.gz") && Contains("[0, 1]"));
@@ -179,7 +185,8 @@ TEST_CASE("cli: osteomap followup rejects bad input with one line and writes not
 TEST_CASE("cli: followup errors name the right file and the flag (regression, issue 11)", "[cli][followup]") {
   TempDir d("cli_followup_names");
   const fs::path w = wrist_dir(), out = d.path() / "out";
-  // A label missing from the baseline mask is blamed on the baseline mask (it used to blame the follow-up one).
+  // A label missing from the baseline mask is blamed on the baseline mask (it used to blame the follow-up
+  // one).
   fs::path shrunk = d.path() / "baseline_without_2.nii.gz";
   {
     osteomap::LabelVolume b = osteomap::io::read_labels((w / "baseline_labels.nii.gz").string());
@@ -187,9 +194,10 @@ TEST_CASE("cli: followup errors name the right file and the flag (regression, is
       if (v == 2) v = 0;
     osteomap::io::write_labels(shrunk.string(), b, osteomap::io::NiftiDatatype::UInt8);
   }
-  const std::string in = "--baseline-image " + q((w / "baseline_image.nii.gz").string()) + " --baseline-labels " +
-                         q(shrunk.string()) + " --followup-image " + q((w / "followup_image.nii.gz").string()) +
-                         " --followup-labels " + q((w / "followup_labels.nii.gz").string());
+  const std::string in = "--baseline-image " + q((w / "baseline_image.nii.gz").string()) +
+                         " --baseline-labels " + q(shrunk.string()) + " --followup-image " +
+                         q((w / "followup_image.nii.gz").string()) + " --followup-labels " +
+                         q((w / "followup_labels.nii.gz").string());
   const Run r = run(d, "--quiet followup " + in + " --only 2 --out " + q(out.string()));
   CHECK(r.rc == 2);
   CHECK_THAT(r.err, Contains("baseline_without_2.nii.gz: label 2: not present in the mask"));
