@@ -122,6 +122,7 @@ struct WristArgs {
   double noise = 0.02;
   std::string noise_model = "rician";
   bool healing = true;
+  int oedema = 0;
 };
 
 void run_wrist(const WristArgs& a, const io::Invocation& inv) {
@@ -134,6 +135,7 @@ void run_wrist(const WristArgs& a, const io::Invocation& inv) {
   o.erosions = a.erosions;
   o.noise_sigma = a.noise;
   o.healing = a.healing;
+  o.oedema = a.oedema;
   if (a.noise_model == "rician")
     o.noise_model = WristNoiseModel::Rician;
   else if (a.noise_model == "gaussian")
@@ -170,6 +172,13 @@ void run_wrist(const WristArgs& a, const io::Invocation& inv) {
               << " mm, depth " << fmt(s.depth_mm, 2) << " mm";
     if (s.healing) std::cout << " (baseline " << fmt(s.baseline_depth_mm, 2) << " mm)";
     std::cout << ", cavity " << fmt(s.cavity_volume_mm3) << " mm3\n";
+  }
+  for (std::size_t k = 0; k < ph.oedema_sites.size(); ++k) {
+    const WristOedemaSite& s = ph.oedema_sites[k];
+    std::cout << "  oedema " << k << ": " << ph.bones[std::size_t(s.bone - 1)].name << ", centre ("
+              << fmt(s.centre_mm[0]) << ", " << fmt(s.centre_mm[1]) << ", " << fmt(s.centre_mm[2])
+              << ") mm, radius " << fmt(s.radius_mm, 2) << " mm, " << fmt(s.depth_mm, 2) << " mm deep, "
+              << fmt(s.volume_mm3) << " mm3\n";
   }
   for (const std::string& f : wrist_phantom_files())
     std::cout << "wrote " << (std::filesystem::path(a.out) / f).string() << "\n";
@@ -231,6 +240,12 @@ void add_phantom_command(CLI::App& app) {
       ->add_flag("--healing,!--no-healing", wargs->healing,
                  "One extra site present in the baseline that shrinks in the follow-up (default on)")
       ->default_str("true");  // the value summary.json records when neither flag is given
+  wrist
+      ->add_option(
+          "--oedema", wargs->oedema,
+          "Bone-marrow oedema sites in the follow-up (0-6): marrow balls on bones without erosion whose "
+          "grey level darkens, no shape change (truth in wrist_phantom.json)")
+      ->capture_default_str();
   wrist->callback([wargs, wrist] { run_wrist(*wargs, invocation(*wrist)); });
 }
 
