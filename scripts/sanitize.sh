@@ -49,9 +49,11 @@ cmake --build "$build" -j "$jobs" --target $targets >"$build/build.log" 2>&1 || 
 t "built"
 
 if [ "${SANITIZE_SKIP_TESTS:-0}" != 1 ]; then
+  [ $scope = readers ] && tests_filter="~[slow]~[realdata] (the readers' tests)"
   t "fast tests: $tests_filter"
   if [ $scope = readers ]; then
-    "$build/fuzz/osteomap_reader_tests" "~[slow]" --order lex
+    # Not the real-data tests here (ManskeLab meshes: 50 s at -O0 under ASan); the Release suite runs them.
+    "$build/fuzz/osteomap_reader_tests" "~[slow]~[realdata]" --order lex
   else
     "$build/tests/osteomap_tests" "$tests_filter" --order lex
   fi
