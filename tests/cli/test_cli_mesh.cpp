@@ -378,13 +378,6 @@ TEST_CASE("cli: osteomap phantom spine with 1 mm voxels writes the phantom files
               .rc == 0);
   for (const auto& f : want) {
     INFO(f);
-    if (f == "summary.json") {  // the provenance block differs (times, threads, argv); the rest is identical
-      auto a = nlohmann::ordered_json::parse(read_text(out / f)),
-           b = nlohmann::ordered_json::parse(read_text(again / f));
-      a.erase("provenance"), b.erase("provenance");
-      CHECK(a == b);
-      continue;
-    }
-    CHECK(read_text(out / f) == read_text(again / f));
+    CHECK(comparable_bytes(out / f) == comparable_bytes(again / f));  // summary.json: but its provenance
   }
 }
