@@ -19,6 +19,9 @@ fuzz_seconds=${SANITIZE_FUZZ_SECONDS:-30}
 build=${SANITIZE_BUILD_DIR:-build-sanitize}
 tests_filter=${SANITIZE_TESTS:-"~[slow]~[realdata]~[real]~[cli]"}
 [ "${SANITIZE_ALL_TESTS:-0}" = 1 ] && tests_filter="~[slow]"
+# The readers' tests without the real-data ones (ManskeLab meshes: 50 s at -O0 under ASan); the Release
+# suite runs them.
+[ $scope = readers ] && tests_filter=${SANITIZE_TESTS:-"~[slow]~[realdata]"}
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:strict_string_checks=1}
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/fuzz/lsan.supp:print_suppressions=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
@@ -49,14 +52,10 @@ cmake --build "$build" -j "$jobs" --target $targets >"$build/build.log" 2>&1 || 
 t "built"
 
 if [ "${SANITIZE_SKIP_TESTS:-0}" != 1 ]; then
-  [ $scope = readers ] && tests_filter="~[slow]~[realdata] (the readers' tests)"
   t "fast tests: $tests_filter"
-  if [ $scope = readers ]; then
-    # Not the real-data tests here (ManskeLab meshes: 50 s at -O0 under ASan); the Release suite runs them.
-    "$build/fuzz/osteomap_reader_tests" "~[slow]~[realdata]" --order lex
-  else
-    "$build/tests/osteomap_tests" "$tests_filter" --order lex
-  fi
+  tests_exe="$build/tests/osteomap_tests"
+  [ $scope = readers ] && tests_exe="$build/fuzz/osteomap_reader_tests"
+  "$tests_exe" "$tests_filter" --order lex
   t "tests passed"
 fi
 
