@@ -6,10 +6,12 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <utility>
 
 #include "internal/gaussian_smoothing.h"
 #include "internal/loops.h"
 #include "internal/point_kdtree.h"
+#include "internal/statistics.h"
 #include "osteomap/algorithms/followup.h"            // robust_noise
 #include "osteomap/algorithms/functional_regions.h"  // vertex_areas
 #include "osteomap/core/errors.h"
@@ -71,13 +73,9 @@ double trilinear(const ImageVolume& im, const Vec3& u) {
   return s;
 }
 
-//! Quantile q ∈ [0, 1] of the values, linear between order statistics (0 when empty).
+//! Quantile q ∈ [0, 1] of the values: statistics.h's type-7 quantile, 0 when empty.
 double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const double pos = q * double(v.size() - 1);
-  const std::size_t lo = std::size_t(std::floor(pos)), hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
+  return v.empty() ? 0.0 : internal::quantile(std::move(v), q);
 }
 
 }  // namespace
