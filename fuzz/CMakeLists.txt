@@ -71,7 +71,7 @@ osteomap_warnings(osteomap_fuzz_corpus)
 # fast tests.
 set(_reader_tests core/test_labels.cpp core/test_volume.cpp io/test_nifti.cpp io/test_dicom.cpp
   io/test_label_folder.cpp io/test_verse.cpp io/test_mesh_io.cpp io/test_output_folder.cpp
-  regression/test_issue17_polygons.cpp)
+  regression/test_issue17_polygons.cpp regression/test_issue17_fuzz_findings.cpp)
 list(TRANSFORM _reader_tests PREPEND ${PROJECT_SOURCE_DIR}/tests/)
 add_executable(osteomap_reader_tests EXCLUDE_FROM_ALL ${PROJECT_SOURCE_DIR}/tests/main.cpp ${_reader_tests})
 find_package(Catch2 2 REQUIRED)

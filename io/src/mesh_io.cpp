@@ -1071,7 +1071,8 @@ RawMesh read_off(const std::string& path, const std::string& data) {
     if (!next_tokens(r, t)) r.fail("truncated: unexpected end of file");
     std::uint64_t k;
     if (!parse_count(t[0], k)) r.fail("corrupt: " + quote(t[0]) + " is not a vertex count");
-    if (k + 1 > t.size()) r.fail("corrupt: the face lists fewer than " + std::to_string(k) + " vertices");
+    // k ≥ size, not k + 1 > size: a count of 2^64 − 1 wraps k + 1 to 0 (fuzz_off finding, issue 17).
+    if (k >= t.size()) r.fail("corrupt: the face lists fewer than " + std::to_string(k) + " vertices");
     Polygon poly(k);
     for (std::uint64_t j = 0; j < k; ++j) {
       const double x = number(r, t[1 + j]);
