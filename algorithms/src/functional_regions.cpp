@@ -2,9 +2,6 @@
 // centroid. The rule for T1–T3 is documented in functional_regions.h.
 #include "osteomap/algorithms/functional_regions.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -13,6 +10,7 @@
 #include <string>
 #include <utility>
 
+#include "internal/loops.h"
 #include "internal/mesh_measures.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -50,23 +48,7 @@ CurveGrid curve_grid(const KernelDensity& kde, double step_mm) {
 }
 
 DensityCurve sample_curve(const KernelDensity& kde, const CurveGrid& g) {
-  DensityCurve c;
-  c.d_mm.resize(std::size_t(g.n));
-  c.f.resize(std::size_t(g.n));
-  c.df.resize(std::size_t(g.n));
-  c.d2f.resize(std::size_t(g.n));
-  tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, g.n, 64),
-                    [&](const tbb::blocked_range<std::int64_t>& r) {
-                      for (std::int64_t i = r.begin(); i < r.end(); ++i) {
-                        const double x = g.x(i);
-                        const auto e = kde.eval(x);
-                        c.d_mm[std::size_t(i)] = x;
-                        c.f[std::size_t(i)] = e[0];
-                        c.df[std::size_t(i)] = e[1];
-                        c.d2f[std::size_t(i)] = e[2];
-                      }
-                    });
-  return c;
+  return kde.sample(g.lo, g.step, g.n);
 }
 
 //! Root of the analytic function fn in [a, b], given fn(a) and fn(b) of different signs (bisection).
@@ -121,10 +103,13 @@ BandwidthRule parse_bandwidth(const std::string& s, double* fixed_mm) {
     if (fixed_mm) *fixed_mm = v;
     return BandwidthRule::Fixed;
   }
-  throw InvalidOption("bandwidth '" + s + "': expected silverman, scott or a positive number of mm", "bandwidth");
+  throw InvalidOption("bandwidth '" + s + "': expected silverman, scott or a positive number of mm",
+                      "bandwidth");
 }
 
-DensityWeights parse_density_weights(const std::string& s) { return parse_enum<DensityWeights>(s); }
+DensityWeights parse_density_weights(const std::string& s) {
+  return parse_enum<DensityWeights>(s);
+}
 
 // --- KernelDensity ---------------------------------------------------------------------------------------
 
@@ -201,6 +186,71 @@ std::array<double, 3> KernelDensity::eval(double x) const {
   }
   const double c = kInvSqrt2Pi / h;
   return {c * s0, c * s1 / h, c * s2 / (h * h)};
+}
+
+DensityCurve KernelDensity::sample(double lo, double step, std::int64_t n, bool parallel) const {
+  if (n < 1 || !(step > 0.0) || !std::isfinite(step) || !std::isfinite(lo))
+    throw InvalidInput("density: sampling grid of " + std::to_string(n) + " samples, step " +
+                       std::to_string(step) + " mm is not a grid");
+  DensityCurve c;
+  c.d_mm.resize(std::size_t(n));
+  c.f.resize(std::size_t(n));
+  c.df.resize(std::size_t(n));
+  c.d2f.resize(std::size_t(n));
+  const double h = h_, inv_h = 1.0 / h, delta = step * inv_h, norm = kInvSqrt2Pi / h;
+  constexpr std::int64_t kBlock = 64;
+  // δ ≤ 0.25 keeps |u| ≤ 9 + 64δ = 25 over a block: exp(−u²/2) ≥ 1e-136, no underflow, and the ~2·64
+  // roundings of the recurrence stay near 1e-14 relative.
+  const bool step_kernel = delta <= 0.25;
+  const double q = std::exp(-delta * delta);
+  const std::int64_t blocks = (n + kBlock - 1) / kBlock;
+  internal::for_each_index(std::size_t(blocks), parallel, [&](std::size_t b) {
+    const std::int64_t j0 = std::int64_t(b) * kBlock, j1 = std::min(n, j0 + kBlock);
+    if (!step_kernel) {
+      for (std::int64_t j = j0; j < j1; ++j) {
+        const double x = lo + step * double(j);
+        const auto e = eval(x);
+        c.d_mm[std::size_t(j)] = x, c.f[std::size_t(j)] = e[0], c.df[std::size_t(j)] = e[1];
+        c.d2f[std::size_t(j)] = e[2];
+      }
+      return;
+    }
+    const double x0 = lo + step * double(j0), x1 = lo + step * double(j1 - 1);
+    const auto first = std::lower_bound(values_.begin(), values_.end(), x0 - kWindow * h);
+    const auto last = std::upper_bound(first, values_.end(), x1 + kWindow * h);
+    const std::size_t ia = std::size_t(first - values_.begin()), m = std::size_t(last - first);
+    // e[i] = w·exp(−u²/2) and r[i] = exp(−uδ − δ²/2) at the current sample, for the values of the block.
+    std::vector<double> e(m), r(m);
+    for (std::size_t i = 0; i < m; ++i) {
+      const double u = (x0 - values_[ia + i]) * inv_h;
+      e[i] = weights_[ia + i] * std::exp(-0.5 * u * u);
+      r[i] = std::exp(-u * delta - 0.5 * delta * delta);
+    }
+    for (std::int64_t j = j0; j < j1; ++j) {
+      const double x = lo + step * double(j);
+      // The window of eval(x), as an index range into the block's values.
+      const std::size_t a = std::size_t(std::lower_bound(first, last, x - kWindow * h) - first);
+      const std::size_t z =
+          std::size_t(std::upper_bound(first + std::ptrdiff_t(a), last, x + kWindow * h) - first);
+      double s0 = 0.0, s1 = 0.0, s2 = 0.0;
+      for (std::size_t i = a; i < z; ++i) {
+        const double u = (x - values_[ia + i]) * inv_h;
+        s0 += e[i];
+        s1 -= u * e[i];
+        s2 += (u * u - 1.0) * e[i];
+      }
+      c.d_mm[std::size_t(j)] = x;
+      c.f[std::size_t(j)] = norm * s0;
+      c.df[std::size_t(j)] = norm * s1 / h;
+      c.d2f[std::size_t(j)] = norm * s2 / (h * h);
+      if (j + 1 < j1)
+        for (std::size_t i = 0; i < m; ++i) {
+          e[i] *= r[i];
+          r[i] *= q;
+        }
+    }
+  });
+  return c;
 }
 
 double KernelDensity::f(double x) const {
@@ -296,7 +346,8 @@ DensityThresholds density_thresholds(const std::vector<double>& values, const st
 // --- mesh ------------------------------------------------------------------------------------------------
 
 std::vector<double> vertex_areas(const Mesh& mesh) {
-  const internal::MeshTriangles mt = internal::mesh_triangles(mesh, internal::FirstCorner::Target, "functional regions");
+  const internal::MeshTriangles mt =
+      internal::mesh_triangles(mesh, internal::FirstCorner::Target, "functional regions");
   std::vector<double> area(mt.point.size(), 0.0);
   internal::add_vertex_areas(mt.point, mt.tri, area);
   return area;

@@ -83,19 +83,8 @@ PaperThresholds paper_thresholds(const std::vector<double>& values, const std::v
   const std::int64_t n = std::clamp<std::int64_t>(
       want > double(kMaxSamples) ? kMaxSamples : std::int64_t(want), kMinSamples, kMaxSamples);
   const double step = (hi - lo) / double(n - 1);
-  DensityCurve& c = r.curve;
-  c.d_mm.resize(std::size_t(n));
-  c.f.resize(std::size_t(n));
-  c.df.resize(std::size_t(n));
-  c.d2f.resize(std::size_t(n));
-  internal::for_each_index(std::size_t(n), true, [&](std::size_t i) {
-    const double x = lo + step * double(i);
-    const auto e = kde.eval(x);
-    c.d_mm[i] = x;
-    c.f[i] = e[0];
-    c.df[i] = e[1];
-    c.d2f[i] = e[2];
-  });
+  r.curve = kde.sample(lo, step, n);
+  const DensityCurve& c = r.curve;
 
   // 1. The body's mode: the first local maximum of f on the grid, refined to the zero of f'.
   std::size_t mode = std::size_t(n);

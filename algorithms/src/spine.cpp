@@ -2,6 +2,8 @@
 // statistics.
 #include "osteomap/algorithms/spine.h"
 
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <set>
@@ -183,13 +185,16 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
   // auto inside test need not look for self-intersections.
   MapTextureOptions map_options = options.map;
   map_options.inside.check_self_intersections = false;
-  std::size_t index = 0;
-  for (LabelSurface& s : surfaces.surfaces) {
+  // The vertebrae are independent (own mesh, read-only volumes): analysed in parallel, each into its slot,
+  // so the result does not depend on the thread count or the order in which they finish.
+  result.vertebrae.resize(surfaces.surfaces.size());
+  auto analyse_one = [&](std::size_t index) {
+    LabelSurface& s = surfaces.surfaces[index];
     if (options.progress)
-      options.progress(label_stem(s.label, options.convention) + " (" + std::to_string(++index) + "/" +
+      options.progress(label_stem(s.label, options.convention) + " (" + std::to_string(index + 1) + "/" +
                        std::to_string(surfaces.surfaces.size()) + ", " + std::to_string(s.stats.vertices) +
                        " vertices)");
-    VertebraAnalysis v;
+    VertebraAnalysis& v = result.vertebrae[index];
     v.label = s.label;
     v.name = label_stem(s.label, options.convention);
     v.mesh = s.mesh;
@@ -227,8 +232,11 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
       v.status = VertebraStatus::Failed;
       v.reason = e.what();
     }
-    result.vertebrae.push_back(std::move(v));
-  }
+  };
+  if (options.parallel && surfaces.surfaces.size() > 1)
+    tbb::parallel_for(std::size_t(0), surfaces.surfaces.size(), analyse_one, tbb::simple_partitioner());
+  else
+    for (std::size_t i = 0; i < surfaces.surfaces.size(); ++i) analyse_one(i);
   return result;
 }
 

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 #include <memory>
+#include <random>
 #include <vector>
 
 #include "osteomap/algorithms/body_centroid.h"
@@ -19,6 +20,7 @@
 #include "support.h"
 
 using osteomap::BandwidthRule;
+using osteomap::DensityCurve;
 using osteomap::DensityThresholdOptions;
 using osteomap::DensityThresholds;
 using osteomap::DensityWeights;
@@ -491,4 +493,58 @@ TEST_CASE("functional regions: input checks and the fewer-than-three status on a
       std::sqrt(
           CGAL::cross_product(tri.point(b) - tri.point(a), tri.point(c) - tri.point(a)).squared_length());
   CHECK(areas[0] + areas[1] + areas[2] == Approx(total));
+}
+
+TEST_CASE("functional regions: the stepped-kernel curve equals eval at every sample", "[spine]") {
+  // Oracle: KernelDensity::eval at each sample, one exp per value. The curve steps the Gaussian along
+  // blocks of 64 samples (recurrence) where step/h <= 0.25 and calls eval elsewhere; both must agree within
+  // 1e-12 of the largest |value| of each curve (the summation of 3000 terms alone rounds at ~1e-13), on a
+  // bimodal weighted sample, for several h/step ratios (either side of 0.25), grids shorter than, equal to
+  // and longer than one block, and 1 or many threads.
+  std::mt19937 rng(7);
+  std::normal_distribution<double> a(20.0, 3.0), b(45.0, 6.0);
+  std::uniform_real_distribution<double> w(0.2, 2.0);
+  std::vector<double> values, weights;
+  for (int i = 0; i < 3000; ++i) {
+    values.push_back(i % 3 ? a(rng) : b(rng));
+    weights.push_back(w(rng));
+  }
+  for (const double h : {0.05, 0.2, 1.0, 2.5}) {
+    KernelDensityOptions o;
+    o.bandwidth = BandwidthRule::Fixed;
+    o.fixed_bandwidth_mm = h;
+    const KernelDensity kde(values, weights, o);
+    for (const double step : {0.01, 0.05, 0.3}) {
+      for (const std::int64_t n : {std::int64_t(1), std::int64_t(64), std::int64_t(3000)}) {
+        const double lo = kde.min_value() - 3.0 * h;
+        for (const bool parallel : {false, true}) {
+          const DensityCurve c = kde.sample(lo, step, n, parallel);
+          REQUIRE(c.f.size() == std::size_t(n));
+          std::array<double, 3> scale{0, 0, 0}, err{0, 0, 0};
+          for (std::int64_t j = 0; j < n; ++j) {
+            const double x = lo + step * double(j);
+            CHECK(c.d_mm[std::size_t(j)] == x);
+            const auto e = kde.eval(x);
+            const std::array<double, 3> got{c.f[std::size_t(j)], c.df[std::size_t(j)], c.d2f[std::size_t(j)]};
+            for (int k = 0; k < 3; ++k) {
+              scale[k] = std::max(scale[k], std::abs(e[k]));
+              err[k] = std::max(err[k], std::abs(got[k] - e[k]));
+            }
+          }
+          INFO("h " << h << " step " << step << " n " << n);
+          for (int k = 0; k < 3; ++k) {
+            INFO("derivative " << k << ": error / scale " << err[k] / scale[k]);
+            CHECK(err[k] <= 1e-12 * scale[k]);
+          }
+        }
+      }
+    }
+  }
+  const KernelDensity kde(values, weights);
+  CHECK_THROWS_AS(kde.sample(0.0, 0.0, 10), InvalidInput);
+  CHECK_THROWS_AS(kde.sample(0.0, 0.1, 0), InvalidInput);
+  // The same bytes for any thread count.
+  const DensityCurve one = kde.sample(0.0, 0.02, 5000, false), many = kde.sample(0.0, 0.02, 5000, true);
+  CHECK(one.f == many.f);
+  CHECK(one.d2f == many.d2f);
 }

@@ -70,6 +70,11 @@ struct KernelDensityOptions {
   double fixed_bandwidth_mm = 1.0;                     //!< h (mm) when bandwidth == Fixed, > 0
 };
 
+//! Density samples for plots: d (mm), f, f', f''.
+struct DensityCurve {
+  std::vector<double> d_mm, f, df, d2f;
+};
+
 //! Weighted 1-D Gaussian kernel density estimate with analytic derivatives (see the file comment).
 class KernelDensity {
  public:
@@ -93,6 +98,12 @@ class KernelDensity {
   double d2f(double x) const;  //!< f'' (1/mm³)
   //! f, f', f'' at once.
   std::array<double, 3> eval(double x) const;
+  //! f, f', f'' at x_i = lo + step·i, i < n (n ≥ 1, step > 0): eval(x_i) within a relative 1e-12 of the
+  //! largest |value| (tested), with the same kernel window, about ten times faster on fine grids: the
+  //! Gaussian is stepped along blocks of 64 samples by two multiplications (exp(−(u+δ)²/2) =
+  //! exp(−u²/2)·exp(−uδ − δ²/2), δ = step/h) instead of one exp per sample and value; direct eval where
+  //! δ > 0.25. Deterministic for any thread count (blocks are independent).
+  DensityCurve sample(double lo, double step, std::int64_t n, bool parallel = true) const;
 
   //! Every zero crossing of f'' on a grid of step ≤ step_mm (2049 to 262145 samples) over
   //! [min − 3h, max + 3h], refined by bisection; increasing.
@@ -102,11 +113,6 @@ class KernelDensity {
   std::vector<double> values_;   // sorted
   std::vector<double> weights_;  // normalised to sum 1, in the order of values_
   double h_ = 0.0, n_eff_ = 0.0, mean_ = 0.0, std_ = 0.0;
-};
-
-//! Density samples for plots: d (mm), f, f', f''.
-struct DensityCurve {
-  std::vector<double> d_mm, f, df, d2f;
 };
 
 struct InflectionPoint {

@@ -89,8 +89,11 @@ struct SpineOptions {
   //! T_k is flagged when the paper rule with the bandwidth × (1 ± this) takes T_k from another falling-flank
   //! inflection (the one nearest to T_k is not its k-th); 0 = no check. Two more density evaluations.
   double bandwidth_check = 0.1;
+  //! Vertebrae analysed in parallel (TBB; the result is the same for any thread count).
+  bool parallel = true;
   //! Called with one line before each vertebra is analysed, once every surface is extracted
-  //! ("L3 (2/5, 12034 vertices)"); may be empty. Called from the thread that runs the analysis.
+  //! ("L3 (2/5, 12034 vertices)"); may be empty. Called from the threads that analyse the vertebrae, so it
+  //! must be thread-safe, and the lines may come in any order.
   std::function<void(const std::string&)> progress;
 };
 
