@@ -102,25 +102,29 @@ void bandwidth_warnings(VertebraAnalysis& v, const SpineOptions& o) {
 void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const LabelVolume& labels,
                          const SpineOptions& o) {
   Mesh& mesh = *v.mesh;
+  // The canal method's runs on this vertebra (its regions, the trabecular ROI, the stability reruns) share
+  // the label's crop, distance map and openings.
+  VertebraRegionsOptions canal = o.canal;
+  canal.prepared = prepare_vertebra(labels, v.label, canal.parallel);
   v.density = paper_regions(mesh, v.centroid_mm, o.paper);  // v:dist_centroid_mm, T1–T3 (and v:region)
   std::string no_regions;
   if (o.region_method == RegionMethod::Paper) {
     v.has_regions = has_regions(v.density.density.status);
     if (!v.has_regions) no_regions = std::string("paper rule: ") + reason(v.density.density.status);
   } else {
-    v.canal = vertebra_regions(mesh, labels, v.label, v.centroid_mm, o.canal);
+    v.canal = vertebra_regions(mesh, labels, v.label, v.centroid_mm, canal);
     v.has_regions = v.canal.status == VertebraRegionsStatus::Ok;
     if (!v.has_regions) no_regions = std::string("canal method: ") + reason(v.canal.status);
   }
   if (v.has_regions) v.region_stats = region_statistics(mesh, o.map.criteria);
   bandwidth_warnings(v, o);
   TrabecularOptions to = o.trabecular;
-  to.regions = o.canal;
+  to.regions = canal;
   v.trabecular = trabecular_density(image, labels, v.label, v.centroid_mm, to);
   if (o.stability && v.has_regions) {
     RegionStabilityOptions so = o.stability_options;
     so.paper = o.paper;
-    so.canal = o.canal;
+    so.canal = canal;
     v.stability = region_stability(mesh, labels, v.label, v.centroid_mm, o.region_method, so);
     v.stability_checked = true;
   }

@@ -5,6 +5,9 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -150,7 +153,67 @@ std::vector<std::uint8_t> close_cross(const std::vector<std::uint8_t>& m, const 
   return out;
 }
 
+//! The opening of the filled label by a ball of radius r and its components (26-connected).
+struct Opening {
+  std::vector<std::uint8_t> opened;
+  std::vector<int> comp;
+};
+
 }  // namespace
+
+struct PreparedVertebra {
+  const LabelVolume* labels = nullptr;
+  int label = 0;
+  LabelCrop crop;
+  // Thickness is measured on the label closed by one voxel: an inscribed ball shrinks at every one-voxel dent
+  // of the boundary (and grows at no bump), so boundary noise would bias every thickness down.
+  std::vector<std::uint8_t> thick_src;
+  std::vector<double> edt2;  // squared distance of each voxel of thick_src to its background, mm²
+  double body_radius_mm = 0.0;
+  bool parallel = true;
+
+  //! The opening by a ball of radius r, made once per r.
+  std::shared_ptr<const Opening> opening(double r) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto& slot = openings_[r];
+    if (!slot) {
+      const Index3 cd = crop.grid.dims();
+      const Vec3 spacing = crop.grid.spacing();
+      const std::size_t nvox = crop.label.size();
+      std::vector<std::uint8_t> not_eroded(nvox);
+      for (std::size_t p = 0; p < nvox; ++p) not_eroded[p] = !(thick_src[p] && edt2[p] >= r * r);
+      const std::vector<double> to_eroded = squared_distance_transform(not_eroded, cd, spacing, parallel);
+      auto o = std::make_shared<Opening>();
+      o->opened.resize(nvox);
+      for (std::size_t p = 0; p < nvox; ++p)
+        o->opened[p] = crop.filled[p] && to_eroded[p] <= r * r * (1.0 + 1e-12);
+      internal::connected_components(o->opened, cd, true, o->comp);
+      slot = std::move(o);
+    }
+    return slot;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  mutable std::map<double, std::shared_ptr<const Opening>> openings_;
+};
+
+std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label,
+                                                         bool parallel) {
+  auto p = std::make_shared<PreparedVertebra>();
+  p->labels = &labels;
+  p->label = label;
+  p->parallel = parallel;
+  p->crop = crop_label(labels, label);
+  const Index3 cd = p->crop.grid.dims();
+  p->thick_src = close_cross(p->crop.filled, cd);
+  p->edt2 = squared_distance_transform(p->thick_src, cd, p->crop.grid.spacing(), parallel);
+  double max_d2 = 0.0;
+  for (std::size_t q = 0; q < p->thick_src.size(); ++q)
+    if (p->thick_src[q]) max_d2 = std::max(max_d2, p->edt2[q]);
+  p->body_radius_mm = std::sqrt(max_d2);
+  return p;
+}
 
 const char* to_string(VertebraRegionsStatus s) {
   for (const auto& n : kVertebraRegionsStatusNames)
@@ -187,7 +250,14 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
   if (!(o.body_height_percentile >= 0.0 && o.body_height_percentile < 50.0))
     throw InvalidInput(who + "body_height_percentile must be in [0, 50)");
 
-  const LabelCrop crop = crop_label(labels, label);
+  std::shared_ptr<const PreparedVertebra> prep = o.prepared;
+  if (!prep) {
+    prep = prepare_vertebra(labels, label, o.parallel);
+  } else if (prep->labels != &labels || prep->label != label) {
+    throw InvalidInput(who + "the prepared vertebra is of label " + std::to_string(prep->label) +
+                       (prep->labels != &labels ? " of another mask" : ""));
+  }
+  const LabelCrop& crop = prep->crop;
   const Grid& cg = crop.grid;
   const Index3 cd = cg.dims();
   const std::size_t nvox = std::size_t(cg.size());
@@ -205,24 +275,14 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
   L.canal_area_mm2 = L.canal_volume_mm3 = kNaN;
   L.canal_centre_mm = Vec3::Constant(kNaN);
 
-  // --- thickness: R_b, the opening, the thick body --------------------------------------------------------
-  // Thickness is measured on the label closed by one voxel: an inscribed ball shrinks at every one-voxel dent
-  // of the boundary (and grows at no bump), so boundary noise would bias every thickness down.
-  const std::vector<std::uint8_t> thick_src = close_cross(crop.filled, cd);
-  const std::vector<double> edt2 = squared_distance_transform(thick_src, cd, spacing, o.parallel);
-  double max_d2 = 0.0;
-  for (std::size_t p = 0; p < nvox; ++p)
-    if (thick_src[p]) max_d2 = std::max(max_d2, edt2[p]);
-  L.body_radius_mm = std::sqrt(max_d2);
+  // --- thickness: R_b, the opening, the thick body (prepare_vertebra) -------------------------------------
+  const std::vector<double>& edt2 = prep->edt2;
+  L.body_radius_mm = prep->body_radius_mm;
   const double r = o.body_ball_fraction * L.body_radius_mm;
   L.ball_radius_mm = r;
-  std::vector<std::uint8_t> not_eroded(nvox);
-  for (std::size_t p = 0; p < nvox; ++p) not_eroded[p] = !(thick_src[p] && edt2[p] >= r * r);
-  const std::vector<double> to_eroded = squared_distance_transform(not_eroded, cd, spacing, o.parallel);
-  std::vector<std::uint8_t> opened(nvox);
-  for (std::size_t p = 0; p < nvox; ++p) opened[p] = crop.filled[p] && to_eroded[p] <= r * r * (1.0 + 1e-12);
-  std::vector<int> comp;
-  internal::connected_components(opened, cd, true, comp);
+  const std::shared_ptr<const Opening> opening = prep->opening(r);
+  const std::vector<std::uint8_t>& opened = opening->opened;
+  std::vector<int> comp = opening->comp;
   // The component at the centroid, or the opened voxel nearest to it.
   int body_comp = 0;
   {

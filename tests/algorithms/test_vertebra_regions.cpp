@@ -141,6 +141,37 @@ TEST_CASE("canal regions: the same regions for any thread count", "[spine][canal
   CHECK(a.landmarks.canal_front_mm == b.landmarks.canal_front_mm);
 }
 
+TEST_CASE("canal regions: a prepared vertebra gives the regions of the unprepared runs", "[spine][canal]") {
+  // Oracle: vertebra_region_voxels without a prepared vertebra (everything recomputed). The spine's runs on
+  // one vertebra (moved centroids, other ball radii, the trabecular ROI) share one prepare_vertebra.
+  const Phantom1mm& p = phantom(true);
+  const auto& vt = p.ph.vertebrae[1];
+  VertebraRegionsOptions shared;
+  shared.prepared = prepare_vertebra(p.ph.labels, vt.label);
+  for (const double fraction : {0.5, 0.45, 0.55, 0.5}) {  // 0.5 twice: the second from the cache
+    for (const Vec3& move : {Vec3(0, 0, 0), Vec3(1.5, 0, 0), Vec3(0, -1.5, 0), Vec3(0, 0, 1.5)}) {
+      VertebraRegionsOptions fresh;
+      fresh.body_ball_fraction = shared.body_ball_fraction = fraction;
+      const Vec3 c = vt.body_centroid_mm + move;
+      const VertebraRegionVoxels a = vertebra_region_voxels(p.ph.labels, vt.label, c, fresh);
+      const VertebraRegionVoxels b = vertebra_region_voxels(p.ph.labels, vt.label, c, shared);
+      INFO("ball fraction " << fraction << ", centroid moved " << move.transpose());
+      CHECK(a.status == b.status);
+      CHECK(a.region == b.region);
+      CHECK(a.thick_body == b.thick_body);
+      CHECK(a.landmarks.ball_radius_mm == b.landmarks.ball_radius_mm);
+      CHECK(a.landmarks.ring_thickness_mm == b.landmarks.ring_thickness_mm);
+      CHECK(a.landmarks.canal_front_mm == b.landmarks.canal_front_mm);
+    }
+  }
+  // A prepared vertebra of another label or mask is refused, not used.
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, p.ph.vertebrae[2].label, vt.body_centroid_mm, shared),
+                  InvalidInput);
+  const LabelVolume copy = p.ph.labels;
+  CHECK_THROWS_AS(vertebra_region_voxels(copy, vt.label, vt.body_centroid_mm, shared), InvalidInput);
+  CHECK_THROWS_AS(prepare_vertebra(p.ph.labels, 99), InvalidInput);
+}
+
 TEST_CASE("canal regions: each vertex takes the region of the nearest voxel of the label", "[spine][canal]") {
   const Phantom1mm& p = phantom(true);  // oblique, anisotropic: the index box must be the world ball's
   const auto& vt = p.ph.vertebrae[0];

@@ -45,6 +45,7 @@
 //! The result does not depend on the number of threads.
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -75,6 +76,8 @@ const char* reason(VertebraRegionsStatus s);     //!< the one-line reason of the
 //! \throw InvalidInput on a name that is not in the table.
 VertebraRegionsStatus parse_vertebra_regions_status(const std::string& name);
 
+struct PreparedVertebra;  // defined in vertebra_anatomy.cpp: see prepare_vertebra
+
 struct VertebraRegionsOptions {
   double body_ball_fraction = 0.5;  //!< r / R_b in (0, 1): ball of the opening that keeps the body
   double rim_fraction = 0.5;        //!< in [0, 2]: the opened body is grown back by this × r
@@ -83,6 +86,9 @@ struct VertebraRegionsOptions {
   double canal_front_percentile = 5.0;  //!< in [0, 50]: percentile of v over the canal's cells = its front
   double body_height_percentile = 2.0;  //!< in [0, 50): arch height = this … 100 − this percentile of w
   bool parallel = true;                 //!< distance transforms in parallel (TBB); same result either way
+  //! prepare_vertebra of this mask and label, or empty: runs on one vertebra (region_stability's eight, the
+  //! trabecular ROI) share its crop and distance maps instead of recomputing them; same result either way.
+  std::shared_ptr<const PreparedVertebra> prepared;
 };
 
 //! The landmarks and thresholds the canal method used (world mm; frame coordinates relative to the centroid).
@@ -130,6 +136,13 @@ struct VertebraRegionVoxels {
 //!        finite, or an option is out of range. An anatomy the method cannot read is a status, not a throw.
 VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label, const Vec3& centroid_mm,
                                             const VertebraRegionsOptions& options = {});
+
+//! What vertebra_region_voxels computes from the label alone (the label's crop with its cavities filled, the
+//! squared distance map of the label closed by one voxel, R_b) and, as they are asked for, the openings by
+//! each ball radius: for VertebraRegionsOptions::prepared. Keeps a pointer to `labels`, which must outlive
+//! it; thread-safe. \throw InvalidInput when the label is absent.
+std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label,
+                                                         bool parallel = true);
 
 struct VertebraRegionsResult {
   VertebraRegionsStatus status = VertebraRegionsStatus::Ok;
