@@ -5,7 +5,9 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <optional>
 #include <set>
 
 #include "internal/loops.h"
@@ -70,13 +72,20 @@ void bandwidth_warnings(VertebraAnalysis& v, const SpineOptions& o) {
     dist.push_back((Vec3(p.x(), p.y(), p.z()) - v.centroid_mm).norm());
     weight.push_back(area.empty() ? 1.0 : area[std::size_t(x)]);
   }
+  // The rule at the two bandwidths, each computed once, when some T_k needs it.
+  const std::array<double, 2> factors{1.0 - o.bandwidth_check, 1.0 + o.bandwidth_check};
+  std::array<std::optional<PaperThresholds>, 2> at;
   for (int k = 0; k < 3; ++k) {
     const double t = base.t_mm[std::size_t(k)];
     if (!std::isfinite(t)) continue;
-    for (double f : {1.0 - o.bandwidth_check, 1.0 + o.bandwidth_check}) {
-      PaperRuleOptions po = o.paper;
-      po.bandwidth_scale *= f;
-      const PaperThresholds r = paper_thresholds(dist, weight, po);
+    for (std::size_t q = 0; q < 2; ++q) {
+      const double f = factors[q];
+      if (!at[q]) {
+        PaperRuleOptions po = o.paper;
+        po.bandwidth_scale *= f;
+        at[q] = paper_thresholds(dist, weight, po);
+      }
+      const PaperThresholds& r = *at[q];
       const auto& fi = r.falling_inflections_mm;
       if (fi.empty()) continue;
       std::size_t nearest = 0;
