@@ -28,7 +28,27 @@ osteomap_mesh_pch(osteomap_tests <catch2/catch.hpp>)
 # Real-data tests print "skipped: real data … not found" (support.h) when ../shared/data is absent, the
 # browser test "skipped: chromium not found" without chromium: ctest
 # reports them as skipped, not passed.
-catch_discover_tests(osteomap_tests PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: real data|skipped: chromium")
+#
+# Test cases that share a fixture built once per process (the wrist phantom, its follow-up, the spine phantom's
+# analysis: `static` in their file) carry a tag naming it and run as one ctest entry per tag, in one process,
+# instead of one process per case that each rebuilt the fixture (~35 s of CPU in CI). Each entry: tag, file.
+set(_shared_fixtures
+  wrist_followup_shared algorithms/test_followup.cpp
+  wrist_phantom_shared algorithms/test_wrist_phantom.cpp
+  spine_analysis_shared algorithms/test_spine.cpp)
+set(_discover_spec "")
+while(_shared_fixtures)
+  list(POP_FRONT _shared_fixtures _tag _file)
+  string(APPEND _discover_spec "~[${_tag}]")
+  if(NOT "${CMAKE_CURRENT_SOURCE_DIR}/${_file}" IN_LIST test_srcs)
+    continue()  # OSTEOMAP_TEST_FILTER left the file out
+  endif()
+  add_test(NAME ${_tag} COMMAND osteomap_tests "[${_tag}]")  # ctest name = the tag
+  set_tests_properties(${_tag} PROPERTIES LABELS shared_fixture
+    SKIP_REGULAR_EXPRESSION "skipped: real data|skipped: chromium")
+endwhile()
+catch_discover_tests(osteomap_tests TEST_SPEC "${_discover_spec}"
+  PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: real data|skipped: chromium")
 
 # The installed package works for a user's project: cmake --install into a scratch prefix, then configure,
 # build and run tests/install/ against it (find_package(osteomap)). Slow (a CGAL translation unit): `ctest -LE slow`

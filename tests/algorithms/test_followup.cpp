@@ -87,7 +87,7 @@ TEST_CASE("follow-up: ROC AUC equals the pairwise count, RAMRIS steps", "[follow
   CHECK(osteomap::ramris_step(400.0) == 10);
 }
 
-TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosions present", "[followup]") {
+TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosions present", "[followup][wrist_followup_shared]") {
   const auto& r = result();
   REQUIRE(r.bones.size() == 15);
   double surface_sum = 0, refined_sum = 0;
@@ -142,7 +142,7 @@ TEST_CASE("follow-up: registration on other seeds (seed 3: the district alignmen
   }
 }
 
-TEST_CASE("follow-up: erosion detection against the phantom's sites", "[followup]") {
+TEST_CASE("follow-up: erosion detection against the phantom's sites", "[followup][wrist_followup_shared]") {
   const auto& r = result();
   const auto& ph = phantom();
   std::vector<double> product, eps1;
@@ -201,7 +201,7 @@ TEST_CASE("follow-up: erosion detection against the phantom's sites", "[followup
   CHECK(auc_product >= 0.75);
 }
 
-TEST_CASE("follow-up: the healing site gives a negative texture change", "[followup]") {
+TEST_CASE("follow-up: the healing site gives a negative texture change", "[followup][wrist_followup_shared]") {
   const auto& ph = phantom();
   const auto healing = std::find_if(ph.sites.begin(), ph.sites.end(), [](const auto& s) { return s.healing; });
   REQUIRE(healing != ph.sites.end());
@@ -221,7 +221,7 @@ TEST_CASE("follow-up: the healing site gives a negative texture change", "[follo
   }
 }
 
-TEST_CASE("follow-up: one thread gives the same numbers, bad input", "[followup]") {
+TEST_CASE("follow-up: one thread gives the same numbers, bad input", "[followup][wrist_followup_shared]") {
   const auto& ph = phantom();
   FollowupOptions o;
   o.only = {2, 7};  // lunate (healing) and capitate (two erosions)

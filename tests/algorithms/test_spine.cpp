@@ -98,7 +98,7 @@ TEST_CASE("spine: region statistics equal a brute-force computation", "[spine]")
   CHECK_THROWS_AS(osteomap::region_statistics(m, {MapCriterion::Euclidean}), osteomap::InvalidInput);
 }
 
-TEST_CASE("spine: the phantom's centroids, regions, trabecular density, its fractured and osteoporotic vertebrae as the outliers", "[spine]") {
+TEST_CASE("spine: the phantom's centroids, regions, trabecular density, its fractured and osteoporotic vertebrae as the outliers", "[spine][spine_analysis_shared]") {
   const SpinePhantom& ph = phantom_1mm();
   const SpineAnalysis& a = analysis_1mm();
   REQUIRE(a.vertebrae.size() == 5);
@@ -139,7 +139,7 @@ TEST_CASE("spine: the phantom's centroids, regions, trabecular density, its frac
   }
 }
 
-TEST_CASE("spine: given centroids are used, other labels are ignored, bad input", "[spine]") {
+TEST_CASE("spine: given centroids are used, other labels are ignored, bad input", "[spine][spine_analysis_shared]") {
   const SpinePhantom& ph = phantom_1mm();
   LabelVolume labels = ph.labels;
   // A "sacrum" (VerSe label 26: named by the convention, not a vertebra) beside the spine.

@@ -287,7 +287,7 @@ TEST_CASE("wrist phantom: the same seed gives identical bytes for any thread cou
     CHECK(fine.sites()[i].centre_mm == coarse_model.sites()[i].centre_mm);
 }
 
-TEST_CASE("wrist phantom: intensities in [0, 1], tissue means and noise models", "[wrist]") {
+TEST_CASE("wrist phantom: intensities in [0, 1], tissue means and noise models", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const double sigma = ph.options.noise_sigma;
   REQUIRE(sigma == 0.02);
@@ -353,7 +353,7 @@ TEST_CASE("wrist phantom: intensities in [0, 1], tissue means and noise models",
   CHECK(exact > std::int64_t(clean.followup_image.data.size() * 8 / 10));  // partial volume on the rest
 }
 
-TEST_CASE("wrist phantom: bone voxel volumes match the analytic volumes", "[wrist]") {
+TEST_CASE("wrist phantom: bone voxel volumes match the analytic volumes", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const Grid& g = ph.baseline_labels.grid;
   const double vv = g.voxel_volume();
@@ -390,7 +390,7 @@ TEST_CASE("wrist phantom: bone voxel volumes match the analytic volumes", "[wris
   }
 }
 
-TEST_CASE("wrist phantom: the follow-up mask is the baseline bone moved by its transform", "[wrist]") {
+TEST_CASE("wrist phantom: the follow-up mask is the baseline bone moved by its transform", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const Grid& g = ph.followup_labels.grid;
   double mean_translation = 0;
@@ -446,7 +446,7 @@ TEST_CASE("wrist phantom: the follow-up mask is the baseline bone moved by its t
   CHECK(mean_translation > 0.5);
 }
 
-TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-cap volume", "[wrist]") {
+TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-cap volume", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const Grid& g = ph.eroded_truth.grid;
   const double vv = g.voxel_volume();
@@ -528,7 +528,7 @@ TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-
   }
 }
 
-TEST_CASE("wrist phantom: bones without a site are untouched", "[wrist]") {
+TEST_CASE("wrist phantom: bones without a site are untouched", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const double vv = ph.baseline_labels.grid.voxel_volume();
   std::set<int> with_site;
@@ -562,7 +562,7 @@ TEST_CASE("wrist phantom: bones without a site are untouched", "[wrist]") {
   CHECK(clean == 11);
 }
 
-TEST_CASE("wrist phantom: the healing site shrinks and loses its pannus", "[wrist]") {
+TEST_CASE("wrist phantom: the healing site shrinks and loses its pannus", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   REQUIRE(!ph.sites.empty());
   const WristErosionSite& h = ph.sites.back();
@@ -641,7 +641,7 @@ TEST_CASE("wrist phantom: the healing site shrinks and loses its pannus", "[wris
   CHECK(ph.site_at(h.bone, floor, 0.05, true) == hk);
 }
 
-TEST_CASE("wrist phantom: site_at finds the cavity surface of a vertex", "[wrist]") {
+TEST_CASE("wrist phantom: site_at finds the cavity surface of a vertex", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   std::mt19937_64 rng(17);
   std::normal_distribution<double> nd;
@@ -674,7 +674,7 @@ TEST_CASE("wrist phantom: site_at finds the cavity surface of a vertex", "[wrist
   }
 }
 
-TEST_CASE("wrist phantom: joint spaces of at least 1.5 mm in both exams", "[wrist]") {
+TEST_CASE("wrist phantom: joint spaces of at least 1.5 mm in both exams", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   int tight = 0;
   double smallest[2] = {1e9, 1e9};
@@ -735,7 +735,7 @@ TEST_CASE("wrist phantom: joint spaces of at least 1.5 mm in both exams", "[wris
   }
 }
 
-TEST_CASE("wrist phantom: evaluate agrees with the sampled masks", "[wrist]") {
+TEST_CASE("wrist phantom: evaluate agrees with the sampled masks", "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const Grid& g = ph.baseline_labels.grid;
   std::mt19937_64 rng(3);
