@@ -55,7 +55,19 @@ if [ "${SANITIZE_SKIP_TESTS:-0}" != 1 ]; then
   t "fast tests: $tests_filter"
   tests_exe="$build/tests/osteomap_tests"
   [ $scope = readers ] && tests_exe="$build/fuzz/osteomap_reader_tests"
-  "$tests_exe" "$tests_filter" --order lex
+  if [ $scope = readers ] && [ "$jobs" -ge 2 ]; then
+    # Two processes, about 20 s each at -O0 (one took 44 s): the NIfTI chunk round trip and the mesh tests,
+    # then the rest. -# gives every case its file's tag, [#test_mesh_io].
+    big="nifti: volumes of several read and write chunks*"
+    "$tests_exe" -# "$big,[#test_mesh_io]$tests_filter" --order lex >"$build/tests_1.log" 2>&1 &
+    pid=$!
+    "$tests_exe" -# "$tests_filter~[#test_mesh_io]~$big" --order lex >"$build/tests_2.log" 2>&1 || {
+      cat "$build/tests_2.log"; exit 1; }
+    wait $pid || { cat "$build/tests_1.log"; exit 1; }
+    tail -n 2 "$build/tests_1.log" "$build/tests_2.log"
+  else
+    "$tests_exe" "$tests_filter" --order lex
+  fi
   t "tests passed"
 fi
 
