@@ -26,7 +26,11 @@ jobs=$(nproc)
 # build): they are not tests, and compiling them took ~2 of the CI's 20 minutes.
 bench=ON
 [ "$job" = test ] && bench=OFF
-cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DOSTEOMAP_BUILD_BENCH="$bench"
+# The test job (CI) treats compiler warnings as errors; the demo job does not, so that a newer compiler's new
+# warning cannot stop a user's first build.
+werror=OFF
+[ "$job" = test ] && werror=ON
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DOSTEOMAP_BUILD_BENCH="$bench" -DOSTEOMAP_WERROR="$werror"
 cmake --build build -j "$jobs"
 case "$job" in
   demo) ./build/osteomap demo --out demo_out --report ;;
