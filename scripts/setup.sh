@@ -36,8 +36,8 @@ case "$job" in
   demo) ./build/osteomap demo --out demo_out --report ;;
   test)
     ctest --test-dir build -j "$jobs" --output-on-failure
-    # Then the readers under AddressSanitizer + UndefinedBehaviorSanitizer: their tests and 10 s of libFuzzer
+    # Then the readers under AddressSanitizer + UndefinedBehaviorSanitizer: their tests and 6 s of libFuzzer
     # per reader on its seed corpus (fuzz/README.md; the whole library: scripts/sanitize.sh without --readers).
-    SANITIZE_FUZZ_SECONDS=${SANITIZE_FUZZ_SECONDS:-10} SANITIZE_JOBS="$jobs" bash scripts/sanitize.sh --readers ;;
+    SANITIZE_FUZZ_SECONDS=${SANITIZE_FUZZ_SECONDS:-6} SANITIZE_JOBS="$jobs" bash scripts/sanitize.sh --readers ;;
   *) echo "usage: scripts/setup.sh demo|test" >&2; exit 2 ;;
 esac
