@@ -13,6 +13,7 @@
 #include "osteomap/core/labels.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
+#include "osteomap/core/statistics.h"
 #include "osteomap/io/jobs.h"
 #include "osteomap/io/phantom_io.h"
 #include "osteomap/io/provenance.h"
@@ -188,9 +189,8 @@ void add_demo_command(CLI::App& app) {
           if (row.model == run.model && row.level == run.level && row.criterion == criterion &&
               row.metric == metric)
             v.push_back(row.value);
-        if (v.empty()) return double(NAN);
-        std::sort(v.begin(), v.end());
-        return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+        v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return std::isnan(x); }), v.end());
+        return osteomap::median(std::move(v));  // of the values present; NaN when none
       };
       char line[256];
       const double refused = median_of("", "refused");

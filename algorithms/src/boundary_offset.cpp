@@ -6,7 +6,7 @@
 
 #include "internal/loops.h"
 #include "internal/smoothed_crop.h"
-#include "internal/statistics.h"
+#include "osteomap/core/statistics.h"
 #include "internal/vertex_normals.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -102,7 +102,7 @@ BoundaryOffsetResult boundary_offset(const Mesh& mesh, const ImageVolume& image,
     if (std::isfinite(x)) used.push_back(x);
   r.vertices_profiled = std::int64_t(used.size());
   if (used.empty()) return r;
-  r.median_vox = internal::median(used);
+  r.median_vox = median(used);
   r.median_mm = r.median_vox * h;
   const double side = r.median_vox >= 0 ? 1.0 : -1.0;
   std::int64_t same = 0;

@@ -8,7 +8,7 @@
 #include <cmath>
 #include <limits>
 
-#include "internal/statistics.h"
+#include "osteomap/core/statistics.h"
 #include "internal/texture_mapper.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/property_names.h"
@@ -111,7 +111,7 @@ CriterionStats describe_values(std::vector<double> values) {
   double ss = 0;
   for (double x : values) ss += (x - s.mean) * (x - s.mean);
   s.std = values.size() > 1 ? std::sqrt(ss / double(values.size() - 1)) : 0.0;
-  const auto q = internal::quantiles_in_place(values, {0.05, 0.5, 0.95});
+  const auto q = quantiles_in_place(values, {0.05, 0.5, 0.95});
   s.p5 = q[0];
   s.median = q[1];
   s.p95 = q[2];
@@ -132,7 +132,7 @@ ImageVolume normalize_intensities(const ImageVolume& image, const NormalizeOptio
   } else {
     if (!(o.low_percentile >= 0 && o.high_percentile <= 100 && o.low_percentile < o.high_percentile))
       throw InvalidInput("percentile window must satisfy 0 ≤ low < high ≤ 100");
-    const auto q = internal::quantiles_in_place(v, {o.low_percentile / 100.0, o.high_percentile / 100.0});
+    const auto q = quantiles_in_place(v, {o.low_percentile / 100.0, o.high_percentile / 100.0});
     lo = q[0];
     hi = q[1];
   }

@@ -11,11 +11,11 @@
 #include "internal/gaussian_smoothing.h"
 #include "internal/loops.h"
 #include "internal/point_kdtree.h"
-#include "internal/statistics.h"
 #include "osteomap/algorithms/followup.h"            // robust_noise
 #include "osteomap/algorithms/functional_regions.h"  // vertex_areas
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 
@@ -74,8 +74,8 @@ double trilinear(const ImageVolume& im, const Vec3& u) {
 }
 
 //! Quantile q ∈ [0, 1] of the values: statistics.h's type-7 quantile, 0 when empty.
-double quantile(std::vector<double> v, double q) {
-  return v.empty() ? 0.0 : internal::quantile(std::move(v), q);
+double quantile_or_zero(std::vector<double> v, double q) {
+  return v.empty() ? 0.0 : quantile(std::move(v), q);
 }
 
 }  // namespace
@@ -232,7 +232,7 @@ MarrowChangeResult marrow_change(const Mesh& baseline_surface, const Mesh* follo
   bg.reserve(interior.size());
   for (std::size_t q : interior)
     if (comp[q] == 0) bg.push_back(std::abs(z[q]));
-  res.noise_quantile_z = quantile(bg, o.noise_quantile);
+  res.noise_quantile_z = quantile_or_zero(bg, o.noise_quantile);
   res.peak_threshold_z = std::max(o.threshold_z, o.peak_factor * res.noise_quantile_z);
 
   const double vv = g.voxel_volume();
@@ -267,7 +267,7 @@ MarrowChangeResult marrow_change(const Mesh& baseline_surface, const Mesh* follo
     r.baseline_centre_mm = sum / double(r.voxels);
     r.centre_mm = T.apply(r.baseline_centre_mm);
     r.mean_change = sum_c / double(r.voxels);
-    r.median_change = quantile(region_raw, 0.5);
+    r.median_change = quantile_or_zero(region_raw, 0.5);
     r.mean_z = sum_z / double(r.voxels);
     res.regions.push_back(r);
     members.push_back(std::move(core));

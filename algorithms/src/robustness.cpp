@@ -16,7 +16,7 @@
 #include "internal/counter_random.h"
 #include "internal/loops.h"
 #include "internal/mesh_measures.h"
-#include "internal/statistics.h"
+#include "osteomap/core/statistics.h"
 #include "internal/union_find.h"
 #include "osteomap/algorithms/functional_regions.h"
 #include "osteomap/algorithms/map_surfaces.h"
@@ -254,7 +254,7 @@ Match match_to_clean(const Mesh& noisy, const Mesh& clean, const std::vector<Map
   std::vector<double> comp_median(std::size_t(nc), kNaN);
   int largest = 0;
   for (int c = 0; c < nc; ++c) {
-    comp_median[std::size_t(c)] = internal::median(comp_dist[std::size_t(c)]);
+    comp_median[std::size_t(c)] = median(comp_dist[std::size_t(c)]);
     if (std::abs(vol6[std::size_t(c)]) > std::abs(vol6[std::size_t(largest)])) largest = c;
     if (vol6[std::size_t(c)] < 0) ++m.cavities;
   }
@@ -372,7 +372,7 @@ void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const Robustness
   sink.add(label, "", "island_vertices", double(islands));
   sink.add(label, "", "cavity_vertices", double(cavity_vertices));
   {
-    const auto q = internal::quantiles_in_place(surf_dist, {0.5, 0.95});
+    const auto q = quantiles_in_place(surf_dist, {0.5, 0.95});
     sink.add(label, "", "match_dist_median_mm", q[0]);
     sink.add(label, "", "match_dist_p95_mm", q[1]);
   }
@@ -393,13 +393,13 @@ void compare_bone(const BoneOutcome& clean, BoneOutcome& noisy, const Robustness
       if (!std::isfinite(hu[s])) ++missing;
       if (std::isfinite(dhu)) abs_by_class[std::size_t(m.cls[s])].push_back(std::abs(dhu));
     }
-    const auto q = internal::quantiles_in_place(abs_by_class[kSurface], {0.5, 0.95});
+    const auto q = quantiles_in_place(abs_by_class[kSurface], {0.5, 0.95});
     sink.add(label, cname, "dhu_median", q[0]);
     sink.add(label, cname, "dhu_p95", q[1]);
     if (!abs_by_class[kIsland].empty())
-      sink.add(label, cname, "dhu_median_island", internal::median(abs_by_class[kIsland]));
+      sink.add(label, cname, "dhu_median_island", median(abs_by_class[kIsland]));
     if (!abs_by_class[kCavity].empty())
-      sink.add(label, cname, "dhu_median_cavity", internal::median(abs_by_class[kCavity]));
+      sink.add(label, cname, "dhu_median_cavity", median(abs_by_class[kCavity]));
     sink.add(label, cname, "bias_mean", criterion_mean(noisy, k) - criterion_mean(clean, k));
     sink.add(label, cname, "missing_fraction", verts.empty() ? kNaN : double(missing) / double(verts.size()));
   }

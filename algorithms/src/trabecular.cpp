@@ -11,6 +11,7 @@
 #include "internal/vertebra_frame.h"
 #include "osteomap/algorithms/body_centroid.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 
@@ -129,9 +130,10 @@ TrabecularResult trabecular_density(const ImageVolume& image, const LabelVolume&
   double ss = 0.0;
   for (double v : values) ss += (v - r.mean) * (v - r.mean);
   r.std = values.size() > 1 ? std::sqrt(ss / double(values.size() - 1)) : 0.0;
-  r.median = internal::percentile(values, 50.0);
-  r.p5 = internal::percentile(values, 5.0);
-  r.p95 = internal::percentile(values, 95.0);
+  const std::vector<double> q = quantiles_in_place(values, {0.5, 0.05, 0.95});  // reorders values
+  r.median = q[0];
+  r.p5 = q[1];
+  r.p95 = q[2];
   return r;
 }
 

@@ -7,8 +7,9 @@
 #include "internal/provenance_json.h"
 #include "internal/report_table.h"
 #include "osteomap/algorithms/label_checks.h"
-#include "osteomap/core/labels.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/core/labels.h"
+#include "osteomap/core/statistics.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/mesh_io.h"
 #include "osteomap/io/reports.h"
@@ -44,11 +45,13 @@ SvgPlot density_plot(const std::string& subject, const VertebraAnalysis& v, Dens
                      RegionMethod method) {
   const auto& d = v.density.density;
   SvgPlot p;
-  p.title = (subject.empty() ? "" : subject + " ") + v.name + ": density of vertex distances from the body centroid";
+  p.title = (subject.empty() ? "" : subject + " ") + v.name +
+            ": density of vertex distances from the body centroid";
   p.x_label = "distance from the body centroid (mm)";
   p.y_label = "density (1/mm)";
   SvgSeries f;
-  f.name = std::string("density (") + to_string(weights) + " weights, h " + format_number(d.bandwidth_mm, 2) + " mm)";
+  f.name = std::string("density (") + to_string(weights) + " weights, h " + format_number(d.bandwidth_mm, 2) +
+           " mm)";
   f.x = d.curve.d_mm;
   f.y = d.curve.f;
   f.color = "#000000";
@@ -76,7 +79,8 @@ SvgPlot density_plot(const std::string& subject, const VertebraAnalysis& v, Dens
     m.color = "#999999";
     p.vlines.push_back(m);
   }
-  p.note = "status " + describe_outcome(v.status, v.reason) + "; T1-T3: falling-flank inflections (paper rule)" +
+  p.note = "status " + describe_outcome(v.status, v.reason) +
+           "; T1-T3: falling-flank inflections (paper rule)" +
            (method == RegionMethod::Paper ? ", regions d < T1 body, T1 <= d < T2 arch, beyond processes"
                                           : "; regions by the canal method, not by T") +
            "; dashed: the body's mode";
@@ -157,15 +161,6 @@ SvgPlot th_plot(const SpineDatasetResult& r, std::size_t q, const std::string& c
   p.note = "ringed: outlier vertebra (robust score > " + format_number(threshold, 1) +
            " against the other vertebrae of its subject)";
   return p;
-}
-
-//! Linear-interpolation quantile (Hyndman–Fan type 7) of sorted values; NaN when empty.
-double quantile(const std::vector<double>& sorted, double p) {
-  if (sorted.empty()) return NAN;
-  const double h = p * double(sorted.size() - 1);
-  const std::size_t lo = std::size_t(std::floor(h));
-  const std::size_t hi = std::min(lo + 1, sorted.size() - 1);
-  return sorted[lo] + (h - double(lo)) * (sorted[hi] - sorted[lo]);
 }
 
 //! Per vertebral level (spine_level), the values of the cohort and the named points flagged across subjects.
@@ -337,7 +332,8 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
       .add("status", [](const R& r) { return text(describe_outcome(r.v().status, r.v().reason)); })
       .add("centroid_source", [](const R& r) { return text(to_string(r.v().centroid_source)); });
   for (int a = 0; a < 3; ++a)
-    t.add(std::string("centroid_") + "xyz"[a] + "_mm", [a](const R& r) { return real(r.v().centroid_mm[a], 3); });
+    t.add(std::string("centroid_") + "xyz"[a] + "_mm",
+          [a](const R& r) { return real(r.v().centroid_mm[a], 3); });
   t.add("centroid_in_label", [](const R& r) { return flag(r.v().centroid_in_label); })
       .add("vertices", [](const R& r) { return integer(r.v().surface.vertices); })
       .add("area_mm2", [](const R& r) { return real(r.v().surface.area_mm2, 2); })
@@ -353,13 +349,20 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
            [](const R& r) {
              const auto& v = r.v();
              if (v.status == VertebraStatus::Failed) return text("");  // (a vertebra not failed has a mesh)
-             return text(r.c->analysis.region_method == RegionMethod::Paper ? to_string(v.density.density.status)
-                                                                            : to_string(v.canal.status));
+             return text(r.c->analysis.region_method == RegionMethod::Paper
+                             ? to_string(v.density.density.status)
+                             : to_string(v.canal.status));
            })
-      .add("density_status", [](const R& r) { return text(r.v().status != VertebraStatus::Failed ? to_string(r.v().density.density.status) : ""); })
+      .add("density_status",
+           [](const R& r) {
+             return text(r.v().status != VertebraStatus::Failed ? to_string(r.v().density.density.status)
+                                                                : "");
+           })
       .add("bandwidth_mm", [](const R& r) { return real(r.v().density.density.bandwidth_mm, 4); })
-      .add("inflections", [](const R& r) { return integer((long long)r.v().density.density.inflections_mm.size()); })
-      .add("inflection_points_mm", [](const R& r) { return text(join_numbers(r.v().density.density.inflections_mm, 3)); });
+      .add("inflections",
+           [](const R& r) { return integer((long long)r.v().density.density.inflections_mm.size()); })
+      .add("inflection_points_mm",
+           [](const R& r) { return text(join_numbers(r.v().density.density.inflections_mm, 3)); });
   for (int k = 0; k < 3; ++k)
     t.add("T" + std::to_string(k + 1) + "_mm", [k](const R& r) {
       return real(r.v().status != VertebraStatus::Failed ? r.v().density.density.t_mm[k] : NAN, 3);
@@ -370,17 +373,23 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
   };
   t.add("canal_front_mm", [canal](const R& r) { return canal(r, &VertebraLandmarks::canal_front_mm); })
       .add("canal_area_mm2", [canal](const R& r) { return canal(r, &VertebraLandmarks::canal_area_mm2); })
-      .add("ring_thickness_mm", [canal](const R& r) { return canal(r, &VertebraLandmarks::ring_thickness_mm); })
+      .add("ring_thickness_mm",
+           [canal](const R& r) { return canal(r, &VertebraLandmarks::ring_thickness_mm); })
       .add("body_radius_mm", [canal](const R& r) { return canal(r, &VertebraLandmarks::body_radius_mm); })
       .add("stability",
            [](const R& r) {
-             return text(!r.v().stability_checked ? "not_checked" : r.v().stability.stable ? "stable" : "unstable");
+             return text(!r.v().stability_checked ? "not_checked"
+                         : r.v().stability.stable ? "stable"
+                                                  : "unstable");
            })
       .add("stability_min_agreement",
            [](const R& r) { return real(r.v().stability_checked ? r.v().stability.min_agreement : NAN, 4); })
       .add("stability_max_dT_mm",
-           [](const R& r) { return real(r.v().stability_checked ? r.v().stability.max_threshold_change_mm : NAN, 3); })
-      .add("stability_worst", [](const R& r) { return text(r.v().stability_checked ? r.v().stability.worst : ""); });
+           [](const R& r) {
+             return real(r.v().stability_checked ? r.v().stability.max_threshold_change_mm : NAN, 3);
+           })
+      .add("stability_worst",
+           [](const R& r) { return text(r.v().stability_checked ? r.v().stability.worst : ""); });
   for (int k = 0; k < 3; ++k) {
     const std::string reg = kRegionName[k];
     t.add(reg + "_area_mm2", [k](const R& r) { return real(r.v().region_stats[k].area_mm2, 2); });
@@ -394,10 +403,14 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
   auto trab_ok = [](const R& r) { return r.v().status != VertebraStatus::Failed; };
   t.add("trabecular_status",
         [trab_ok](const R& r) { return text(trab_ok(r) ? to_string(r.v().trabecular.status) : ""); })
-      .add("trabecular_mean", [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.mean : NAN, 2); })
-      .add("trabecular_median", [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.median : NAN, 2); })
-      .add("trabecular_std", [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.std : NAN, 2); })
-      .add("trabecular_voxels", [trab_ok](const R& r) { return integer(trab_ok(r) ? r.v().trabecular.voxels : 0); })
+      .add("trabecular_mean",
+           [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.mean : NAN, 2); })
+      .add("trabecular_median",
+           [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.median : NAN, 2); })
+      .add("trabecular_std",
+           [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.std : NAN, 2); })
+      .add("trabecular_voxels",
+           [trab_ok](const R& r) { return integer(trab_ok(r) ? r.v().trabecular.voxels : 0); })
       .add("trabecular_volume_mm3",
            [trab_ok](const R& r) { return real(trab_ok(r) ? r.v().trabecular.volume_mm3 : NAN, 1); });
   t.add("outlier", [](const R& r) { return flag(r.within().outlier); })
@@ -505,7 +518,8 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
   const auto st = subject_table();
 
   ojson summary;
-  summary["units"] = "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
+  summary["units"] =
+      "world millimetres (NIfTI scanner frame); grey levels as stored in the image (HU for CT)";
   summary["criteria"] = ojson::array();
   for (MapCriterion m : criteria) summary["criteria"].push_back(to_string(m));
   summary["convention"] = to_string(so.convention);
@@ -521,15 +535,19 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
                                {"max_threshold_change_mm", so.stability_options.max_threshold_change_mm},
                                {"threshold_change_voxels", so.stability_options.threshold_change_voxels}};
   const SpineOutlierOptions& oo = o.options.outliers;
-  summary["outlier_rule"] = {{"threshold", oo.threshold},     {"t_floor_mm", oo.t_floor_mm},
-                             {"hu_floor", oo.hu_floor},       {"hu_floor_relative", oo.hu_floor_relative},
+  summary["outlier_rule"] = {{"threshold", oo.threshold},
+                             {"t_floor_mm", oo.t_floor_mm},
+                             {"hu_floor", oo.hu_floor},
+                             {"hu_floor_relative", oo.hu_floor_relative},
                              {"trabecular_floor_relative", oo.trabecular_floor_relative},
-                             {"min_group", oo.min_group},     {"detrend_min", oo.detrend_min}};
+                             {"min_group", oo.min_group},
+                             {"detrend_min", oo.detrend_min}};
   // Every vertebra's warnings, one line each ("<subject> <vertebra>: …"), as printed on stderr.
   summary["warnings"] = ojson::array();
   for (std::size_t i = 0; i < res.cases.size(); ++i)
     for (const auto& v : res.cases[i].analysis.vertebrae)
-      for (const auto& w : v.warnings) summary["warnings"].push_back(o.cases[i].subject + " " + v.name + ": " + w);
+      for (const auto& w : v.warnings)
+        summary["warnings"].push_back(o.cases[i].subject + " " + v.name + ": " + w);
   summary["subjects"] = ojson::array();
   for (std::size_t i = 0; i < res.cases.size(); ++i) {
     const SpineCaseResult& c = res.cases[i];

@@ -17,6 +17,7 @@
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
+#include "osteomap/core/statistics.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/jobs.h"
 #include "osteomap/io/mesh_io.h"
@@ -114,10 +115,7 @@ std::string soup_stl_bytes(const TriangleSoup& soup) {
 
 double median_of(std::vector<double> v) {
   v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
-  if (v.empty()) return kNaN;
-  std::sort(v.begin(), v.end());
-  const std::size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+  return osteomap::median(std::move(v));  // NaN when empty
 }
 
 //! summary.csv: medians over bones and seeds per (model, level, inside, criterion).

@@ -7,6 +7,7 @@
 #include <deque>
 #include <vector>
 
+#include "osteomap/core/statistics.h"
 #include "osteomap/core/volume.h"
 
 namespace osteomap::internal {
@@ -91,15 +92,10 @@ inline int connected_components(const std::vector<std::uint8_t>& mask, const Ind
   return n;
 }
 
-//! Percentile p in [0, 100] with linear interpolation between order statistics (numpy's default); the values
-//! are reordered. NaN for an empty sample.
-inline double percentile(std::vector<double>& v, double p) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  const double x = p / 100.0 * double(v.size() - 1);
-  const std::size_t i = std::size_t(std::floor(x));
-  const double f = x - double(i);
-  return i + 1 < v.size() ? v[i] + f * (v[i + 1] - v[i]) : v[i];
+//! Percentile p in [0, 100]: osteomap::quantile(v, p / 100) (core/statistics.h, type 7, numpy's default).
+//! NaN for an empty sample. \throw InvalidInput on a NaN value.
+inline double percentile(const std::vector<double>& v, double p) {
+  return quantile(v, p / 100.0);
 }
 
 }  // namespace osteomap::internal

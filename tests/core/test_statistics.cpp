@@ -1,4 +1,4 @@
-// Tests of algorithms/src/internal/statistics.h: the type-7 quantile against a sorted copy (the definition
+// Tests of core/include/osteomap/core/statistics.h: the type-7 quantile against a sorted copy (the definition
 // itself) and against numpy, on small samples (selection) and large ones (bucket selection), float and
 // double.
 #include <algorithm>
@@ -7,12 +7,11 @@
 #include <random>
 #include <vector>
 
-#include "internal/statistics.h"
+#include "osteomap/core/statistics.h"
 #include "osteomap/core/errors.h"
 #include "support.h"
 
 using namespace osteomap;
-using namespace osteomap::internal;
 
 namespace {
 

@@ -1,4 +1,4 @@
-#include "internal/statistics.h"
+#include "osteomap/core/statistics.h"
 
 #include <algorithm>
 #include <cmath>
@@ -7,7 +7,7 @@
 
 #include "osteomap/core/errors.h"
 
-namespace osteomap::internal {
+namespace osteomap {
 
 namespace {
 
@@ -169,4 +169,4 @@ void order_statistics(std::vector<float>& values, const std::vector<std::size_t>
   order_statistics_impl(values, ranks, out);
 }
 
-}  // namespace osteomap::internal
+}  // namespace osteomap

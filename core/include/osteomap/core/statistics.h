@@ -1,8 +1,8 @@
 #pragma once
 //! \file statistics.h
 //! \brief osteomap's one definition of quantiles, medians and the MAD, and the exact order-statistics
-//! selection behind them. Internal to the algorithms module; every median or percentile of the library
-//! is meant to come from here.
+//! selection behind them. Public (core), so that every module — the methods, the reports, the program, a
+//! caller's code — uses the same definition; every median or percentile of osteomap comes from here.
 //!
 //! **Definition (the only one).** For a sample of n values sorted as x_0 ≤ … ≤ x_{n−1} and a probability
 //! p in [0, 1], let h = p·(n − 1), a = ⌊h⌋, f = h − a. Then
@@ -29,7 +29,7 @@
 #include <cstddef>
 #include <vector>
 
-namespace osteomap::internal {
+namespace osteomap {
 
 //! 1 / Φ⁻¹(3/4): the MAD of normal data times this constant estimates its standard deviation.
 inline constexpr double kMadToSigma = 1.482602218505602;
@@ -59,4 +59,4 @@ double mad(std::vector<double> values);
 void order_statistics(std::vector<double>& values, const std::vector<std::size_t>& ranks, double* out);
 void order_statistics(std::vector<float>& values, const std::vector<std::size_t>& ranks, double* out);
 
-}  // namespace osteomap::internal
+}  // namespace osteomap
