@@ -115,7 +115,7 @@ set(_report_assets_cpp ${CMAKE_CURRENT_BINARY_DIR}/generated/report_assets.cpp)
 add_custom_command(OUTPUT ${_report_assets_cpp}
   COMMAND ${CMAKE_COMMAND} -DASSETS=${_report_assets} -DOUT=${_report_assets_cpp}
           -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_report_assets.cmake
-  DEPENDS ${_report_assets}/report.html ${_report_assets}/report.css ${_report_assets}/report.js
+  DEPENDS ${_report_assets}/report.html ${_report_assets}/report.css ${_report_assets}/report.js ${_report_assets}/report_cohort.js
           ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_report_assets.cmake
   COMMENT "Embedding the report's HTML, CSS and JS")
 target_sources(osteomap_io PRIVATE ${_report_assets_cpp})

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "osteomap/io/provenance.h"
+#include "osteomap/io/report_html.h"
 
 namespace osteomap::cli {
 
@@ -30,12 +31,14 @@ void add_map_command(CLI::App& app);
 void add_spine_command(CLI::App& app);
 void add_spine_dataset_command(CLI::App& app);
 void add_followup_command(CLI::App& app);
+void add_followup_dataset_command(CLI::App& app);
 void add_demo_command(CLI::App& app);
 void add_robustness_command(CLI::App& app);
 void add_report_command(CLI::App& app);
 
 //! Writes DIR/report.html (osteomap report DIR; the --report flag of map, spine, followup, demo).
-void write_report_for(const std::string& dir);
+//! A data set: the meshes of its first `max_subjects` subjects (ReportOptions::max_subjects).
+void write_report_for(const std::string& dir, int max_subjects = io::ReportOptions().max_subjects);
 
 //! Thrown after a data-set command wrote its outputs but some cases failed (exit code 3).
 struct PartialFailure {};

@@ -31,6 +31,7 @@ namespace report_assets {
 extern const char* const page_html;
 extern const char* const page_css;
 extern const char* const page_js;
+extern const char* const cohort_js;
 }  // namespace report_assets
 
 namespace fs = std::filesystem;
@@ -370,6 +371,226 @@ void replace_once(std::string& text, const std::string& key, const std::string& 
   text.replace(at, key.size(), value);
 }
 
+// --- a data set (cohort): the case folders its summary.json lists -----------------------------------------
+
+//! One subject of a data set as its summary.json lists it.
+struct CohortSubject {
+  std::string subject, status, folder;  //!< folder relative to the data set ("" when no file is listed)
+  std::vector<std::string> meshes;   //!< one file per (folder, stem), PLY preferred; relative to the data set
+  std::vector<std::string> plots;    //!< its SVGs (density plots)
+  std::vector<std::string> missing;  //!< listed files that are not there
+};
+
+//! Splits one CSV record (RFC 4180 quotes; the tables osteomap writes have no newline inside a field).
+std::vector<std::string> csv_fields(const std::string& line) {
+  std::vector<std::string> out(1);
+  bool q = false;
+  for (std::size_t i = 0; i < line.size(); ++i) {
+    const char ch = line[i];
+    if (q) {
+      if (ch == '"' && i + 1 < line.size() && line[i + 1] == '"')
+        out.back() += '"', ++i;
+      else if (ch == '"')
+        q = false;
+      else
+        out.back() += ch;
+    } else if (ch == '"') {
+      q = true;
+    } else if (ch == ',') {
+      out.emplace_back();
+    } else if (ch != '\r') {
+      out.back() += ch;
+    }
+  }
+  return out;
+}
+
+//! The header and the lines of `csv` whose `subject` column is `subject` (the lines as they are).
+std::string rows_of_subject(const std::string& csv, const std::string& subject) {
+  std::istringstream in(csv);
+  std::string line, out;
+  if (!std::getline(in, line)) return out;
+  const std::vector<std::string> head = csv_fields(line);
+  const auto col = std::size_t(std::find(head.begin(), head.end(), "subject") - head.begin());
+  if (col == head.size()) return out;
+  out = line + "\n";
+  while (std::getline(in, line)) {
+    const std::vector<std::string> f = csv_fields(line);
+    if (col < f.size() && f[col] == subject) out += line + "\n";
+  }
+  return out;
+}
+
+//! The subjects of a spine data set (summary.json of `spine --verse/--manifest` or `spine-dataset`) with the
+//! files each vertebra lists; false when `root` is not a data set (a single case's folder: its files are
+//! not in a case folder of their own).
+bool read_cohort(const fs::path& root, std::vector<CohortSubject>& subjects) {
+  const fs::path summary = root / "summary.json";
+  if (!fs::is_regular_file(summary)) return false;
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_text(summary));
+  } catch (const nlohmann::json::exception&) {
+    return false;
+  }
+  if (!j.is_object() || !j.contains("subjects") || !j["subjects"].is_array()) return false;
+  bool in_case_folders = j["subjects"].size() > 1;
+  for (const auto& js : j["subjects"]) {
+    if (!js.is_object() || !js.contains("subject") || !js["subject"].is_string()) return false;
+    CohortSubject s;
+    s.subject = js["subject"].get<std::string>();
+    s.status = js.value("status", std::string());
+    std::vector<fs::path> listed;
+    if (js.contains("vertebrae") && js["vertebrae"].is_array())
+      for (const auto& jv : js["vertebrae"])
+        if (jv.is_object() && jv.contains("files") && jv["files"].is_array())
+          for (const auto& f : jv["files"])
+            if (f.is_string()) listed.push_back(fs::path(f.get<std::string>()).lexically_normal());
+    // The case folder: where its meshes/ and plots/ are (<folder>/meshes/L1.ply).
+    for (const fs::path& p : listed) {
+      const fs::path folder = p.parent_path().parent_path();
+      if (!folder.empty() && folder != ".") in_case_folders = true;
+      if (s.folder.empty()) s.folder = folder.empty() ? "." : folder.generic_string();
+    }
+    if (s.folder.empty() && fs::is_directory(root / s.subject)) s.folder = s.subject;
+    const std::vector<std::string> rank{".ply", ".vtk", ".obj", ".off", ".stl"};
+    std::map<std::string, fs::path> best;
+    for (const fs::path& p : listed) {
+      if (!fs::is_regular_file(root / p)) {
+        s.missing.push_back(p.generic_string());
+        continue;
+      }
+      const std::string ext = lower_extension(p.string());
+      if (ext == ".svg") {
+        s.plots.push_back(p.generic_string());
+        continue;
+      }
+      const auto r = std::find(rank.begin(), rank.end(), ext) - rank.begin();
+      if (r == long(rank.size())) continue;
+      const std::string key = (p.parent_path() / p.stem()).generic_string();
+      auto it = best.find(key);
+      if (it == best.end() ||
+          r < std::find(rank.begin(), rank.end(), lower_extension(it->second.string())) - rank.begin())
+        best[key] = p;
+    }
+    for (const auto& kv : best) s.meshes.push_back(kv.second.generic_string());
+    subjects.push_back(std::move(s));
+  }
+  return in_case_folders;
+}
+
+//! The data-set section (its tables, its own plots/, summary.json) and one section per included subject.
+ordered_json collect_cohort(const fs::path& root, const std::vector<CohortSubject>& subjects,
+                            int max_subjects, ArrayStore& store, Collected& c, ordered_json& cohort,
+                            std::vector<std::string>& notes) {
+  ordered_json runs = ordered_json::array();
+  ordered_json ds;
+  ds["name"] = "data set: " + root.filename().string();
+  ds["folder"] = ".";
+  ds["kind"] = "spine";
+  ds["meshes"] = ordered_json::array();
+  ordered_json tables = ordered_json::array();
+  std::string vertebrae_csv;
+  for (const fs::path& p : sorted_entries(root))
+    if (fs::is_regular_file(p) && lower_extension(p.string()) == ".csv") {
+      tables.push_back({{"name", p.filename().string()}, {"text", read_text(p)}});
+      if (p.filename() == "vertebrae.csv") vertebrae_csv = tables.back()["text"].get<std::string>();
+    }
+  ds["tables"] = tables;
+  ordered_json plots = ordered_json::array();
+  if (fs::is_directory(root / "plots"))
+    for (const fs::path& p : sorted_entries(root / "plots"))
+      if (fs::is_regular_file(p) && lower_extension(p.string()) == ".svg") {
+        const std::string svg = read_text(p);
+        const auto start = svg.find("<svg");
+        if (start != std::string::npos)
+          plots.push_back({{"name", "plots/" + p.filename().string()}, {"svg", svg.substr(start)}});
+      }
+  ds["plots"] = plots;
+  ds["summary"] = nlohmann::json::parse(read_text(root / "summary.json")).dump(2);
+  runs.push_back(ds);
+
+  ordered_json list = ordered_json::array();
+  int included = 0;
+  for (const CohortSubject& s : subjects) {
+    ordered_json js;
+    js["subject"] = s.subject;
+    js["status"] = s.status;
+    js["folder"] = s.folder;
+    js["meshes"] = s.meshes.size();
+    js["missing"] = s.missing;
+    js["run"] = -1;
+    const bool failed = s.status.rfind("failed", 0) == 0;
+    if (failed) notes.push_back(s.subject + ": " + s.status);
+    if (!s.folder.empty() && s.folder != "." && !fs::is_directory(root / s.folder))
+      notes.push_back(s.subject + ": its case folder " + (root / s.folder).string() + " is missing");
+    else if (!s.missing.empty())
+      notes.push_back(s.subject + ": " + std::to_string(s.missing.size()) + " listed file(s) missing, e.g. " +
+                      (root / s.missing.front()).string());
+    if (s.meshes.empty()) {
+      if (!failed && s.missing.empty()) notes.push_back(s.subject + ": no mesh listed in summary.json");
+      js["note"] = failed ? "failed" : s.missing.empty() ? "no mesh" : "case folder or files missing";
+      list.push_back(js);
+      continue;
+    }
+    if (max_subjects >= 0 && included >= max_subjects) {
+      js["note"] = "not included (--max-subjects " + std::to_string(max_subjects) + ")";
+      list.push_back(js);
+      continue;
+    }
+    ++included;
+    ordered_json run;
+    run["name"] = s.subject;
+    run["folder"] = s.folder;
+    run["kind"] = "spine";
+    ordered_json meshes = ordered_json::array();
+    const fs::path folder = root / s.folder;
+    for (const std::string& m : s.meshes) {
+      const fs::path rel = fs::path(m).lexically_relative(s.folder);
+      meshes.push_back(
+          encode_mesh(root / m, (rel.parent_path() / rel.stem()).generic_string(), store, c.max_err, notes));
+      ++c.meshes;
+    }
+    run["meshes"] = meshes;
+    ordered_json t = ordered_json::array();
+    if (s.folder != "." &&
+        run_kind(folder) == "spine") {  // a case run of its own (spine-dataset, the workflow)
+      for (const fs::path& p : sorted_entries(folder))
+        if (fs::is_regular_file(p) && lower_extension(p.string()) == ".csv")
+          t.push_back({{"name", p.filename().string()}, {"text", read_text(p)}});
+      if (fs::is_regular_file(folder / "summary.json"))
+        run["summary"] = nlohmann::json::parse(read_text(folder / "summary.json")).dump(2);
+    } else if (!vertebrae_csv.empty()) {  // its rows of the data set's table
+      t.push_back({{"name", "vertebrae.csv"}, {"text", rows_of_subject(vertebrae_csv, s.subject)}});
+    }
+    run["tables"] = t;
+    ordered_json sp = ordered_json::array();
+    for (const std::string& p : s.plots) {
+      const std::string svg = read_text(root / p);
+      const auto start = svg.find("<svg");
+      if (start != std::string::npos)
+        sp.push_back({{"name", fs::path(p).lexically_relative(s.folder).generic_string()},
+                      {"svg", svg.substr(start)}});
+    }
+    run["plots"] = sp;
+    js["run"] = int(runs.size());
+    runs.push_back(run);
+    list.push_back(js);
+  }
+  if (max_subjects >= 0 && included == max_subjects) {
+    int left = 0;
+    for (const auto& js : list)
+      left += js.contains("note") && js["note"].get<std::string>().rfind("not included", 0) == 0;
+    if (left > 0)
+      notes.push_back(std::to_string(left) + " subject(s) with meshes not included (--max-subjects " +
+                      std::to_string(max_subjects) + "): listed in the page without their meshes");
+  }
+  cohort["subjects"] = list;
+  cohort["max_subjects"] = max_subjects;
+  cohort["included"] = included;
+  return runs;
+}
+
 }  // namespace
 
 double QuantisedValues::value(std::size_t i) const {
@@ -494,7 +715,11 @@ ReportResult write_report(const std::string& dir_arg, const ReportOptions& optio
   fs::path root = fs::absolute(dir).lexically_normal();
   if (root.filename().empty()) root = root.parent_path();
   std::vector<std::pair<fs::path, std::string>> runs;
-  if (const std::string k = run_kind(root); !k.empty()) {
+  std::vector<CohortSubject> subjects;
+  const bool cohort = run_kind(root) == "spine" && read_cohort(root, subjects);
+  if (cohort) {
+    runs.push_back({root, "spine"});
+  } else if (const std::string k = run_kind(root); !k.empty()) {
     runs.push_back({root, k});
   } else {
     for (const fs::path& p : sorted_entries(root))
@@ -520,14 +745,26 @@ ReportResult write_report(const std::string& dir_arg, const ReportOptions& optio
   data["version"] = OSTEOMAP_VERSION;
   data["compressed"] = options.compress;
   ordered_json jruns = ordered_json::array();
-  for (const auto& [path, kind] : runs) {
-    jruns.push_back(collect_run(root, path, kind, store, c, result.notes));
-    result.runs.push_back(kind + " " + jruns.back()["folder"].get<std::string>());
+  ordered_json jcohort;
+  if (cohort) {
+    jruns = collect_cohort(root, subjects, options.max_subjects, store, c, jcohort, result.notes);
+    for (const auto& r : jruns) result.runs.push_back("spine " + r["folder"].get<std::string>());
+    for (const auto& s : jcohort["subjects"]) {
+      const std::string name = s["subject"].get<std::string>();
+      (s["run"].get<int>() >= 0 ? result.subjects : result.subjects_left_out).push_back(name);
+      if (s["status"].get<std::string>().rfind("failed", 0) == 0) result.failed_subjects.push_back(name);
+    }
+  } else {
+    for (const auto& [path, kind] : runs) {
+      jruns.push_back(collect_run(root, path, kind, store, c, result.notes));
+      result.runs.push_back(kind + " " + jruns.back()["folder"].get<std::string>());
+    }
   }
   if (c.meshes == 0)
     throw InvalidInput(dir_arg +
                        ": no mesh in this osteomap output (written with --format none?): nothing to show");
   data["runs"] = jruns;
+  if (cohort) data["cohort"] = jcohort;  // only a data set's page has it: a single run's bytes are unchanged
   data["arrays"] = store.encoded;
   data["position_error_mm"] = c.max_err;
 
@@ -538,13 +775,23 @@ ReportResult write_report(const std::string& dir_arg, const ReportOptions& optio
   replace_once(page, "/*OSTEOMAP_CSS*/", report_assets::page_css);
   const std::string json_text = script_safe(data.dump());
   // The scripts go last, in this order (a replace of a key could otherwise find a key inside inlined text).
-  const std::string app = report_assets::page_js;
+  std::string app = report_assets::page_js;
+  // A data set's page: report_cohort.js opens a section through the page's showRun (its promise resolves
+  // when the section's meshes are drawn). Only that page gets the hook: a single run's bytes are unchanged.
+  if (cohort)
+    replace_once(app, "  var loaded = {};\n",
+                 "  var loaded = {};\n  window.osteomapShowRun = function (k) { return showRun(k); };\n");
   const auto k1 = page.find("/*OSTEOMAP_THREE*/"), k2 = page.find("/*OSTEOMAP_DATA*/"),
              k3 = page.find("/*OSTEOMAP_APP*/");
   if (k1 == std::string::npos || k2 == std::string::npos || k3 == std::string::npos || !(k1 < k2 && k2 < k3))
     throw std::logic_error("report template: script keys missing or out of order");
   std::string out = page.substr(0, k1) + three + page.substr(k1 + 18, k2 - k1 - 18) + json_text +
                     page.substr(k2 + 17, k3 - k2 - 17) + app + page.substr(k3 + 16);
+  if (cohort) {  // the subject selector and the subjects' list, after the page's own script
+    const auto body = out.rfind("</body>");
+    if (body == std::string::npos) throw std::logic_error("report template: no </body>");
+    out.insert(body, std::string("<script>") + report_assets::cohort_js + "</script>\n");
+  }
 
   result.path = (root / "report.html").string();
   write_file_atomically(result.path,

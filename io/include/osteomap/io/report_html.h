@@ -38,6 +38,9 @@ struct ReportOptions {
   std::string three_js;
   bool compress = true;  //!< deflate the arrays (zlib); false: plain base64 (larger file)
   std::string title;     //!< page title; empty: "osteomap report: <folder name>"
+  //! A data set: the first N subjects with meshes get their meshes in the page (the others are listed
+  //! without them); −1 = all. See write_report.
+  int max_subjects = 25;
 };
 
 struct ReportResult {
@@ -48,10 +51,24 @@ struct ReportResult {
   int arrays = 0;                      //!< distinct encoded arrays stored (after de-duplication)
   std::uintmax_t raw_array_bytes = 0;  //!< their bytes before delta coding, deflate and base64
   double max_position_error_mm = 0;    //!< the largest quantisation bound (step / 2) over the meshes' axes
-  std::vector<std::string> notes;      //!< files left out and why
+  std::vector<std::string> notes;      //!< files left out and why; failed subjects, missing case folders
+  // A data set only:
+  std::vector<std::string> subjects;           //!< subjects whose meshes are in the page, in its order
+  std::vector<std::string> subjects_left_out;  //!< listed without meshes: failed, missing, over max_subjects
+  std::vector<std::string> failed_subjects;    //!< status "failed: …" in the data set's summary.json
 };
 
 //! Writes DIR/report.html atomically (nothing is written on error).
+//!
+//! A data set (DIR is the output of `osteomap spine --verse/--manifest` or `osteomap spine-dataset`, or a
+//! workflow's OUT: its summary.json lists several subjects, or lists files in case folders): the page has a
+//! section for the data set (its tables, plots/ and summary.json, no mesh) and one per subject, whose meshes
+//! are the files its summary.json lists for its vertebrae (PLY preferred), its plots those listed too, and
+//! its table its rows of vertebrae.csv (or the case folder's own tables when that folder is a spine run of
+//! its own); a subject selector and the list of every subject with its status. A failed subject, a missing
+//! case folder or listed file is named in the page and in `notes`; subjects beyond
+//! ReportOptions::max_subjects are listed without their meshes (in `notes` too). Any other folder gives the
+//! same page as before data sets were handled, byte for byte.
 //! \throw InvalidInput when DIR is not an osteomap output folder or holds no mesh; IoError when a file
 //!        cannot be read or three.js is not found (naming the path and OSTEOMAP_THREE_JS).
 ReportResult write_report(const std::string& dir, const ReportOptions& options = {});
