@@ -8,12 +8,47 @@
 #include "commands.h"
 #include "common.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/io/followup_dataset.h"
 #include "osteomap/io/jobs.h"
 #include "osteomap/io/tables.h"
 
 namespace osteomap::cli {
 
 namespace fs = std::filesystem;
+
+namespace {
+
+//! followup --manifest: every pair, then the data-set tables (io/followup_dataset.h).
+void run_manifest(const io::FollowupJob& j, const std::vector<io::FollowupPairFiles>& pairs, bool report) {
+  io::FollowupManifestJob mj;
+  mj.pairs = pairs;
+  mj.out_dir = j.out_dir;
+  mj.job = j;
+  const io::FollowupManifestResult r = io::run_followup_manifest_job(mj);
+  const auto& ds = r.dataset;
+  std::cout << "followup: " << pairs.size() << " pair(s), " << ds.failed << " failed; wrote "
+            << (fs::path(j.out_dir) / "followup_pairs.csv").string()
+            << ", followup_bones.csv, followup_sites.csv, followup_oedema_sites.csv\n";
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    if (!r.errors[i].empty()) {
+      std::cout << "  " << pairs[i].subject << ": failed: " << r.errors[i] << "\n";
+      continue;
+    }
+    std::size_t sites = 0;
+    for (const auto& b : r.pairs[i].result.bones) sites += b.sites.size();
+    std::cout << "  " << pairs[i].subject << ": ok, " << r.pairs[i].result.bones.size() << " bone(s), "
+              << sites << " erosion site(s)\n";
+    warn_truncated(r.pairs[i].truncated, j.convention);
+    if (report) write_report_for((fs::path(j.out_dir) / pairs[i].subject).string());
+  }
+  if (ds.failed > 0) {
+    std::cerr << "osteomap: " << ds.failed << " of " << pairs.size()
+              << " pairs failed (see followup_pairs.csv)\n";
+    throw PartialFailure();
+  }
+}
+
+}  // namespace
 
 void add_followup_command(CLI::App& app) {
   auto job = std::make_shared<io::FollowupJob>();
@@ -52,23 +87,29 @@ void add_followup_command(CLI::App& app) {
       "v:intensity_followup, v:tex_diff, v:tex_change, v:geom_z, v:tex_change_z, v:followup_evidence,\n"
       "v:followup_site, v:followup_product, v:followup_eps_<eps>). World mm throughout.\n"
       "Example:\n"
+      "With --manifest pairs.csv (subject,baseline_image,baseline_labels,followup_image,followup_labels, "
+      "paths\n"
+      "relative to the CSV): every pair in parallel into DIR/<subject>/ (as --out DIR/<subject>), a pair "
+      "that\n"
+      "fails recorded in DIR/<subject>/failed.json, then DIR/followup_pairs.csv, followup_bones.csv,\n"
+      "followup_sites.csv, followup_oedema_sites.csv (osteomap followup-dataset); exit 3 when a pair "
+      "failed.\n"
+      "Example:\n"
       "  osteomap followup --baseline-image t1.nii.gz --baseline-labels t1_mask.nii.gz \\\n"
-      "                    --followup-image t2.nii.gz --followup-labels t2_mask.nii.gz --out change\n");
-  cmd->add_option("--baseline-image", job->baseline_image,
-                  "Baseline image (NIfTI or DICOM folder, intensities in [0,1])")
-      ->required()
-      ->check(CLI::ExistingPath);
-  cmd->add_option("--baseline-labels", job->baseline_labels,
-                  "Baseline bone mask (NIfTI or TotalSegmentator folder)")
-      ->required()
-      ->check(CLI::ExistingPath);
-  cmd->add_option("--followup-image", job->followup_image, "Follow-up image (NIfTI or DICOM folder)")
-      ->required()
-      ->check(CLI::ExistingPath);
-  cmd->add_option("--followup-labels", job->followup_labels,
-                  "Follow-up bone mask (NIfTI or TotalSegmentator folder)")
-      ->required()
-      ->check(CLI::ExistingPath);
+      "                    --followup-image t2.nii.gz --followup-labels t2_mask.nii.gz --out change\n"
+      "  osteomap followup --manifest pairs.csv --convention wrist --out study\n");
+  auto* bi = cmd->add_option("--baseline-image", job->baseline_image,
+                             "Baseline image (NIfTI or DICOM folder, intensities in [0,1])")
+                 ->check(CLI::ExistingPath);
+  auto* bl = cmd->add_option("--baseline-labels", job->baseline_labels,
+                             "Baseline bone mask (NIfTI or TotalSegmentator folder)")
+                 ->check(CLI::ExistingPath);
+  auto* fi =
+      cmd->add_option("--followup-image", job->followup_image, "Follow-up image (NIfTI or DICOM folder)")
+          ->check(CLI::ExistingPath);
+  auto* fl = cmd->add_option("--followup-labels", job->followup_labels,
+                             "Follow-up bone mask (NIfTI or TotalSegmentator folder)")
+                 ->check(CLI::ExistingPath);
   cmd->add_option("--only", job->options.only, "Labels to analyse (comma separated); default: all in both")
       ->delimiter(',');
   cmd->add_option("--convention", *conv, "Label names: wrist (the phantom's), verse, totalseg or none")
@@ -146,11 +187,44 @@ void add_followup_command(CLI::App& app) {
   cmd->add_option("--marrow-min-volume", job->options.marrow.min_volume_mm3, "Marrow: smallest region, mm3")
       ->default_val(job->options.marrow.min_volume_mm3);
   cmd->add_option("--format", *fmt, "Mesh formats to write: ply, vtk, off, obj")->default_val(*fmt);
-  cmd->add_option("--out", job->out_dir, "Output folder")->required();
+  auto manifest = std::make_shared<std::string>();
+  auto list_cases = std::make_shared<bool>(false);
+  cmd->add_option(
+         "--manifest", *manifest,
+         "A CSV of exam pairs: subject,baseline_image,baseline_labels,followup_image,followup_labels")
+      ->check(CLI::ExistingFile)
+      ->excludes(bi)
+      ->excludes(bl)
+      ->excludes(fi)
+      ->excludes(fl);
+  cmd->add_flag("--list-cases", *list_cases,
+                "With --manifest: print the pairs as CSV (the paths as osteomap reads them) and exit");
+  cmd->add_option("--out", job->out_dir, "Output folder (required unless --list-cases)");
   auto report = std::make_shared<bool>(false);
   cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");
   cmd->callback([report, job, eps, fmt, geom, quantity, texture, distance, hausdorff, conv, registration,
-                 tex_change, site_score, cmd] {
+                 tex_change, site_score, manifest, list_cases, cmd] {
+    std::vector<io::FollowupPairFiles> pairs;
+    if (!manifest->empty()) {
+      pairs = io::read_followup_manifest(*manifest);
+      if (*list_cases) {
+        io::CsvTable t({"subject", "baseline_image", "baseline_labels", "followup_image", "followup_labels"});
+        for (const auto& p : pairs)
+          t.row()
+              .add(p.subject)
+              .add(p.baseline_image)
+              .add(p.baseline_labels)
+              .add(p.followup_image)
+              .add(p.followup_labels);
+        std::cout << t.str();
+        return;
+      }
+    } else {
+      if (*list_cases) throw InvalidInput("--list-cases needs --manifest");
+      for (const char* o : {"--baseline-image", "--baseline-labels", "--followup-image", "--followup-labels"})
+        if (cmd->count(o) == 0) throw CLI::RequiredError(o);
+    }
+    if (job->out_dir.empty()) throw CLI::RequiredError("--out");
     const std::map<std::string, std::string> flags{{"formats", "--format"},
                                                    {"epsilons", "--epsilon"},
                                                    {"site_peak_factor", "--site-peak-factor"},
@@ -192,6 +266,7 @@ void add_followup_command(CLI::App& app) {
       j.options.site_score = parse_enum<SiteScore>(*site_score, "--site-score");
       j.progress = progress_printer();
       j.invocation = invocation(*cmd);
+      if (!pairs.empty()) return run_manifest(j, pairs, *report);
       const io::FollowupJobResult r = io::run_followup_job(j);
       print_followup_table(std::cout, r.result, j.convention);
       warn_truncated(r.truncated, j.convention);
@@ -199,6 +274,42 @@ void add_followup_command(CLI::App& app) {
                 << ", sites.csv, oedema_sites.csv, summary.json, meshes/\n";
       if (*report) write_report_for(j.out_dir);
     });
+  });
+}
+
+}  // namespace osteomap::cli
+
+namespace osteomap::cli {
+
+void add_followup_dataset_command(CLI::App& app) {
+  auto dirs = std::make_shared<std::vector<std::string>>();
+  auto out = std::make_shared<std::string>();
+  auto* cmd = app.add_subcommand("followup-dataset",
+                                 "Join the tables of single-pair osteomap followup runs into a data set's");
+  cmd->footer(
+      "DIR... are output folders of `osteomap followup` (one exam pair each; the pair's subject is the\n"
+      "folder's name, or its failed.json's), in the data set's order. Writes OUT/followup_pairs.csv "
+      "(subject,\n"
+      "status ok or \"failed: <error>\", folder relative to OUT), followup_bones.csv, followup_sites.csv "
+      "and\n"
+      "followup_oedema_sites.csv (every ok pair's rows with a leading subject column): the files `osteomap\n"
+      "followup --manifest` writes, and the workflow's followup_dataset step.\n"
+      "Exit codes: 0 done, 2 bad input, 3 some pairs failed (the others are written).\n"
+      "Example:\n  osteomap followup-dataset study/p01 study/p02 --out study\n");
+  cmd->add_option("DIR", *dirs, "Output folders of single-pair osteomap followup runs")->required();
+  cmd->add_option("--out", *out, "Output folder of the data-set tables")->required();
+  cmd->callback([dirs, out] {
+    const io::FollowupDatasetResult r = io::write_followup_dataset(*dirs, *out);
+    std::cout << "followup-dataset: " << r.subjects.size() << " pair(s), " << r.failed << " failed; wrote "
+              << (fs::path(*out) / "followup_pairs.csv").string()
+              << ", followup_bones.csv, followup_sites.csv, followup_oedema_sites.csv\n";
+    for (std::size_t i = 0; i < r.subjects.size(); ++i)
+      if (r.status[i] != "ok") std::cout << "  " << r.subjects[i] << ": " << r.status[i] << "\n";
+    if (r.failed > 0) {
+      std::cerr << "osteomap: " << r.failed << " of " << r.subjects.size()
+                << " pairs failed (see followup_pairs.csv)\n";
+      throw PartialFailure();
+    }
   });
 }
 

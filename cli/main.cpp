@@ -98,6 +98,7 @@ int main(int argc, char** argv) {
   cli::add_spine_command(app);
   cli::add_spine_dataset_command(app);
   cli::add_followup_command(app);
+  cli::add_followup_dataset_command(app);
   cli::add_robustness_command(app);
   cli::add_demo_command(app);
   cli::add_report_command(app);

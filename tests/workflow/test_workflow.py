@@ -8,9 +8,11 @@
                                 then the sbatch command lines the profile makes (a fake sbatch records them)
   test_workflow.py local_run    (b) snakemake --cores 2; the data-set files equal `osteomap spine --manifest`
                                 on the same cases byte for byte; the osteoporotic L3 is flagged across subjects;
-                                the follow-up tables combine every pair's rows
+                                the follow-up tables combine every pair's rows and are the bytes of
+                                `osteomap followup --manifest` on the same pairs (each pair's folder too)
   test_workflow.py failed       (c) the broken subject is listed as failed with osteomap's error, the others
-                                are complete
+                                are complete; `osteomap report` on the workflow's OUT gathers the subjects'
+                                meshes and names the failed one
   test_workflow.py rerun        (d) nothing to do after the run; after touching one subject's CT only that
                                 subject and the data-set step run, and the data-set files stay the same
 
@@ -193,18 +195,37 @@ def local_run(a):
         rows = list(csv.DictReader(f))
     flagged = sorted((r["subject"], r["name"]) for r in rows if r["outlier_dataset"] == "1")
     check(("s4", "L3") in flagged, f"the osteoporotic L3 of s4 is an outlier across subjects: {flagged}")
-    for name in ("bones", "sites"):
-        with open(os.path.join(d, "wf", f"followup_{name}.csv"), newline="") as f:
+    fu = os.path.join(d, "wf", "followup")
+    for name in ("bones", "sites", "oedema_sites"):
+        with open(os.path.join(fu, f"followup_{name}.csv"), newline="") as f:
             combined = list(csv.reader(f))
         expect = []
         for pair in ("w1", "w2"):
-            with open(os.path.join(d, "wf", "followup", pair, f"{name}.csv"), newline="") as f:
+            with open(os.path.join(fu, pair, f"{name}.csv"), newline="") as f:
                 t = list(csv.reader(f))
             if not expect:
                 expect.append(["subject"] + t[0])
             expect.extend([pair] + r for r in t[1:])
-        least = 8 if name == "bones" else 1  # 4 bones per pair; sites: what the per-pair runs found
+        least = {"bones": 8, "sites": 1, "oedema_sites": 0}[name]  # 4 bones per pair; sites: what the runs found
         check(combined == expect and len(combined) > least, f"followup_{name}.csv: every pair's rows ({len(combined) - 1})")
+    # One implementation: `osteomap followup --manifest` on the same pairs writes the same tables and folders.
+    t0 = time.time()
+    run([a.osteomap, "--quiet", "followup", "--manifest", "pairs.csv", "--out", "direct_followup",
+         *FOLLOWUP_ARGS.split()], d)
+    print(f"followup --manifest, 2 pairs: {time.time() - t0:.1f} s")
+    direct = os.path.join(d, "direct_followup")
+    for name in ("pairs", "bones", "sites", "oedema_sites"):
+        n = f"followup_{name}.csv"
+        check(read(os.path.join(fu, n)) == read(os.path.join(direct, n)), f"followup/{n}: the bytes of followup --manifest")
+    def files_of(top):  # without Snakemake's .snakemake_timestamp
+        return sorted(os.path.relpath(os.path.join(r, f), top) for r, _, fs in os.walk(top) for f in fs
+                      if not f.startswith("."))
+    for pair in ("w1", "w2"):
+        files = files_of(os.path.join(fu, pair))
+        same = files == files_of(os.path.join(direct, pair)) and all((summary_before_provenance if n == "summary.json" else read)(os.path.join(fu, pair, n)) ==
+                   (summary_before_provenance if n == "summary.json" else read)(os.path.join(direct, pair, n))
+                   for n in files)
+        check(same and "bones.csv" in files, f"followup/{pair}: {len(files)} files, the bytes of followup --manifest")
 
 
 def failed(a):
@@ -226,6 +247,27 @@ def failed(a):
         check(os.path.exists(os.path.join(wf, s, "meshes", "L3.ply")), f"{s}: its meshes are in wf/{s}/meshes")
     with open(os.path.join(wf, "vertebrae.csv"), newline="") as f:
         check(not any(r["subject"] == "broken" for r in csv.DictReader(f)), "no vertebra row for the broken subject")
+    # The cohort report of the workflow's OUT: every subject's meshes (its PLY files), the failed one named.
+    p = run([a.osteomap, "--quiet", "report", wf], cohort(a))
+    check("broken: failed: " in p.stderr, "osteomap report wf names the failed subject on stderr")
+    with open(os.path.join(wf, "report.html")) as f:
+        html = f.read()
+    key = '<script type="application/json" id="osteomap-data">'
+    data = json.loads(html[html.index(key) + len(key): html.index("</script>", html.index(key))])
+    subjects = {s["subject"]: s for s in data["cohort"]["subjects"]}
+    check(sorted(subjects) == sorted(SPINE_SUBJECTS) and subjects["broken"]["run"] == -1
+          and subjects["broken"]["status"].startswith("failed: "), "the report lists every subject, broken failed")
+    for s in ("s1", "s2", "s3", "s4"):
+        run_ = data["runs"][subjects[s]["run"]]
+        plys = sorted(f[:-4] for f in os.listdir(os.path.join(wf, s, "meshes")) if f.endswith(".ply"))
+        vertices = []
+        for m in sorted(run_["meshes"], key=lambda m: m["name"]):
+            with open(os.path.join(wf, s, m["name"] + ".ply"), "rb") as f:
+                head = f.read(4096).split(b"end_header")[0].decode()
+            vertices.append((m["vertices"], m["faces"]) == (int(re.search(r"element vertex (\d+)", head).group(1)),
+                                                            int(re.search(r"element face (\d+)", head).group(1))))
+        check(run_["name"] == s and sorted(m["name"] for m in run_["meshes"]) == ["meshes/" + n for n in plys]
+              and len(plys) == 5 and all(vertices), f"{s}: its 5 meshes in the report, vertex and face counts of its PLY files")
 
 
 def rerun(a):
