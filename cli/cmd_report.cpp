@@ -17,7 +17,7 @@ void write_report_for(const std::string& dir, int max_subjects) {
             << r.meshes << " mesh(es) in " << r.runs.size() << " section(s); positions within "
             << io::format_number(r.max_position_error_mm * 1e3, 2) << " um)\n";
   if (!r.subjects.empty() || !r.subjects_left_out.empty())
-    std::cout << "data set: " << r.subjects.size() << " subject(s) with their meshes, "
+    std::cout << "data set: " << r.subjects.size() << " subject(s) or pair(s) with their meshes, "
               << r.subjects_left_out.size() << " listed without (" << r.failed_subjects.size()
               << " failed)\n";
 }

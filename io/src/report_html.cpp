@@ -479,15 +479,40 @@ bool read_cohort(const fs::path& root, std::vector<CohortSubject>& subjects) {
   return in_case_folders;
 }
 
+//! One exam pair of a follow-up data set (followup_pairs.csv of `followup --manifest`, `followup-dataset`).
+struct CohortPair {
+  std::string subject, status, folder;  //!< folder relative to the report's root
+};
+
+//! The rows of `tables_dir`/followup_pairs.csv (subject,status,folder; folder relative to tables_dir), their
+//! folders made relative to `root`. Empty when there is no such table or it has other columns.
+std::vector<CohortPair> read_followup_pairs(const fs::path& root, const fs::path& tables_dir) {
+  std::vector<CohortPair> out;
+  const fs::path table = tables_dir / "followup_pairs.csv";
+  if (!fs::is_regular_file(table)) return out;
+  std::istringstream in(read_text(table));
+  std::string line;
+  if (!std::getline(in, line) || csv_fields(line) != std::vector<std::string>{"subject", "status", "folder"})
+    return out;
+  while (std::getline(in, line)) {
+    const std::vector<std::string> f = csv_fields(line);
+    if (f.size() != 3) continue;
+    const fs::path rel = (fs::path(tables_dir.lexically_relative(root)) / f[2]).lexically_normal();
+    out.push_back({f[0], f[1], rel.generic_string()});
+  }
+  return out;
+}
+
 //! The data-set section (its tables, its own plots/, summary.json) and one section per included subject.
 ordered_json collect_cohort(const fs::path& root, const std::vector<CohortSubject>& subjects,
-                            int max_subjects, ArrayStore& store, Collected& c, ordered_json& cohort,
+                            const std::vector<CohortPair>& pairs, const fs::path& pairs_dir, int max_subjects,
+                            ArrayStore& store, Collected& c, ordered_json& cohort,
                             std::vector<std::string>& notes) {
   ordered_json runs = ordered_json::array();
   ordered_json ds;
   ds["name"] = "data set: " + root.filename().string();
   ds["folder"] = ".";
-  ds["kind"] = "spine";
+  ds["kind"] = subjects.empty() ? "followup" : "spine";
   ds["meshes"] = ordered_json::array();
   ordered_json tables = ordered_json::array();
   std::string vertebrae_csv;
@@ -496,6 +521,10 @@ ordered_json collect_cohort(const fs::path& root, const std::vector<CohortSubjec
       tables.push_back({{"name", p.filename().string()}, {"text", read_text(p)}});
       if (p.filename() == "vertebrae.csv") vertebrae_csv = tables.back()["text"].get<std::string>();
     }
+  if (!pairs.empty() && pairs_dir != root)  // a workflow's OUT: the follow-up tables in OUT/followup/
+    for (const fs::path& p : sorted_entries(pairs_dir))
+      if (fs::is_regular_file(p) && lower_extension(p.string()) == ".csv")
+        tables.push_back({{"name", fs::relative(p, root).generic_string()}, {"text", read_text(p)}});
   ds["tables"] = tables;
   ordered_json plots = ordered_json::array();
   if (fs::is_directory(root / "plots"))
@@ -507,7 +536,8 @@ ordered_json collect_cohort(const fs::path& root, const std::vector<CohortSubjec
           plots.push_back({{"name", "plots/" + p.filename().string()}, {"svg", svg.substr(start)}});
       }
   ds["plots"] = plots;
-  ds["summary"] = nlohmann::json::parse(read_text(root / "summary.json")).dump(2);
+  if (fs::is_regular_file(root / "summary.json"))
+    ds["summary"] = nlohmann::json::parse(read_text(root / "summary.json")).dump(2);
   runs.push_back(ds);
 
   ordered_json list = ordered_json::array();
@@ -515,6 +545,7 @@ ordered_json collect_cohort(const fs::path& root, const std::vector<CohortSubjec
   for (const CohortSubject& s : subjects) {
     ordered_json js;
     js["subject"] = s.subject;
+    js["kind"] = "spine";
     js["status"] = s.status;
     js["folder"] = s.folder;
     js["meshes"] = s.meshes.size();
@@ -573,6 +604,45 @@ ordered_json collect_cohort(const fs::path& root, const std::vector<CohortSubjec
                       {"svg", svg.substr(start)}});
     }
     run["plots"] = sp;
+    js["run"] = int(runs.size());
+    runs.push_back(run);
+    list.push_back(js);
+  }
+  for (const CohortPair& p : pairs) {  // follow-up exam pairs: each folder a followup run of its own
+    ordered_json js;
+    js["subject"] = p.subject;
+    js["kind"] = "followup";
+    js["status"] = p.status;
+    js["folder"] = p.folder;
+    js["missing"] = ordered_json::array();
+    js["run"] = -1;
+    const fs::path folder = root / p.folder;
+    const bool failed = p.status.rfind("failed", 0) == 0;
+    const bool present = fs::is_directory(folder) && run_kind(folder) == "followup";
+    const std::size_t meshes = present ? run_meshes(folder).size() : 0;
+    js["meshes"] = meshes;
+    if (failed) {
+      notes.push_back("follow-up " + p.subject + ": " + p.status);
+    } else if (!present) {
+      notes.push_back("follow-up " + p.subject + ": its folder " + folder.string() +
+                      " is missing or not a followup output");
+      js["missing"].push_back(p.folder);
+    } else if (meshes == 0) {
+      notes.push_back("follow-up " + p.subject + ": no mesh in " + folder.string());
+    }
+    if (failed || !present || meshes == 0) {
+      js["note"] = failed ? "failed" : !present ? "case folder or files missing" : "no mesh";
+      list.push_back(js);
+      continue;
+    }
+    if (max_subjects >= 0 && included >= max_subjects) {
+      js["note"] = "not included (--max-subjects " + std::to_string(max_subjects) + ")";
+      list.push_back(js);
+      continue;
+    }
+    ++included;
+    ordered_json run = collect_run(root, folder, "followup", store, c, notes);
+    run["name"] = p.subject;
     js["run"] = int(runs.size());
     runs.push_back(run);
     list.push_back(js);
@@ -716,9 +786,19 @@ ReportResult write_report(const std::string& dir_arg, const ReportOptions& optio
   if (root.filename().empty()) root = root.parent_path();
   std::vector<std::pair<fs::path, std::string>> runs;
   std::vector<CohortSubject> subjects;
-  const bool cohort = run_kind(root) == "spine" && read_cohort(root, subjects);
+  const bool spine_cohort = run_kind(root) == "spine" && read_cohort(root, subjects);
+  if (!spine_cohort) subjects.clear();
+  // Follow-up pairs: a `followup --manifest` data set (its tables in DIR) or a workflow's OUT (OUT/followup).
+  std::vector<CohortPair> pairs;
+  fs::path pairs_dir;
+  for (const fs::path& d : {root, root / "followup"})
+    if (pairs.empty() && (d == root || spine_cohort)) {
+      pairs = read_followup_pairs(root, d);
+      pairs_dir = d;
+    }
+  const bool cohort = spine_cohort || !pairs.empty();
   if (cohort) {
-    runs.push_back({root, "spine"});
+    runs.push_back({root, "cohort"});
   } else if (const std::string k = run_kind(root); !k.empty()) {
     runs.push_back({root, k});
   } else {
@@ -747,8 +827,10 @@ ReportResult write_report(const std::string& dir_arg, const ReportOptions& optio
   ordered_json jruns = ordered_json::array();
   ordered_json jcohort;
   if (cohort) {
-    jruns = collect_cohort(root, subjects, options.max_subjects, store, c, jcohort, result.notes);
-    for (const auto& r : jruns) result.runs.push_back("spine " + r["folder"].get<std::string>());
+    jruns = collect_cohort(root, subjects, pairs, pairs_dir, options.max_subjects, store, c, jcohort,
+                           result.notes);
+    for (const auto& r : jruns)
+      result.runs.push_back(r["kind"].get<std::string>() + " " + r["folder"].get<std::string>());
     for (const auto& s : jcohort["subjects"]) {
       const std::string name = s["subject"].get<std::string>();
       (s["run"].get<int>() >= 0 ? result.subjects : result.subjects_left_out).push_back(name);

@@ -4,6 +4,7 @@
 // subject column (checked against the pairs' own tables), the same bytes for 1 thread and for all, and
 // followup-dataset on the pair folders writing the same tables. Two small wrist phantoms (~5 s).
 #include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -136,6 +137,42 @@ TEST_CASE("cli: followup --manifest runs every pair, records a broken one, write
                      q(d.str("ds1")))
               .rc == 3);
   check_same_folder(ds, d.path() / "ds1");
+
+  // osteomap report on the data set: a section per good pair with its meshes (its PLY files), the broken
+  // pair named in the page and on stderr.
+  const Run rep = run(d, "--quiet report " + q(ds.string()));
+  INFO(rep.err);
+  REQUIRE(rep.rc == 0);
+  CHECK_THAT(rep.err, Contains("follow-up broken: failed: "));
+  {
+    const std::string html = read_text(ds / "report.html");
+    const std::string key = "<script type=\"application/json\" id=\"osteomap-data\">";
+    const auto a = html.find(key), b = html.find("</script>", a);
+    REQUIRE((a != std::string::npos && b != std::string::npos));
+    const nlohmann::json data = nlohmann::json::parse(html.substr(a + key.size(), b - a - key.size()));
+    const auto& list = data.at("cohort").at("subjects");
+    REQUIRE(list.size() == 3);
+    CHECK(list[1]["subject"] == "broken");
+    CHECK(list[1]["run"] == -1);
+    CHECK(list[1]["status"] == pairs.rows[1][1]);
+    for (std::size_t i : {std::size_t(0), std::size_t(2)}) {
+      const std::string w = list[i]["subject"];
+      INFO(w);
+      const auto& section = data["runs"].at(list[i]["run"].get<std::size_t>());
+      std::map<std::string, std::string> ply_heads;  // mesh name -> its PLY header
+      for (const auto& e : fs::directory_iterator(ds / w / "meshes")) {
+        const std::string text = read_text(e.path());
+        ply_heads["meshes/" + e.path().stem().string()] = text.substr(0, text.find("end_header"));
+      }
+      REQUIRE(section["meshes"].size() == ply_heads.size());
+      REQUIRE(ply_heads.size() == 2);  // --only 1,2
+      for (const auto& m : section["meshes"]) {
+        const std::string& head = ply_heads.at(m["name"].get<std::string>());
+        CHECK_THAT(head, Contains("element vertex " + std::to_string(m["vertices"].get<int>()) + "\n"));
+        CHECK_THAT(head, Contains("element face " + std::to_string(m["faces"].get<int>()) + "\n"));
+      }
+    }
+  }
 
   // followup-dataset on the pair folders (the workflow's step): the same tables.
   const Run j = run(d, "--quiet followup-dataset " + q(d.str("ds/w1")) + " " + q(d.str("ds/broken")) + " " +

@@ -122,7 +122,8 @@ TEST_CASE("cli report: a data set's page has every subject's meshes, failed and 
   REQUIRE(r.rc == 0);
   CHECK_THAT(r.err, Contains("broken: failed: "));  // the failed subject on stderr, with its error
   CHECK_THAT(r.err, Contains("bad/ct.nii.gz: truncated"));
-  CHECK_THAT(r.out, Contains("data set: 3 subject(s) with their meshes, 1 listed without (1 failed)"));
+  CHECK_THAT(r.out,
+             Contains("data set: 3 subject(s) or pair(s) with their meshes, 1 listed without (1 failed)"));
   const nlohmann::json data = page_data(ds / "report.html");
   REQUIRE(data.contains("cohort"));
   const auto& subjects = data["cohort"]["subjects"];

@@ -254,9 +254,13 @@ def failed(a):
         html = f.read()
     key = '<script type="application/json" id="osteomap-data">'
     data = json.loads(html[html.index(key) + len(key): html.index("</script>", html.index(key))])
-    subjects = {s["subject"]: s for s in data["cohort"]["subjects"]}
+    subjects = {s["subject"]: s for s in data["cohort"]["subjects"] if s["kind"] == "spine"}
     check(sorted(subjects) == sorted(SPINE_SUBJECTS) and subjects["broken"]["run"] == -1
           and subjects["broken"]["status"].startswith("failed: "), "the report lists every subject, broken failed")
+    pairs = {s["subject"]: s for s in data["cohort"]["subjects"] if s["kind"] == "followup"}
+    check(sorted(pairs) == ["w1", "w2"] and all(
+        len(data["runs"][pairs[w]["run"]]["meshes"]) == len(os.listdir(os.path.join(wf, "followup", w, "meshes")))
+        == 4 for w in pairs), "the report has the follow-up pairs too, each with its 4 meshes")
     for s in ("s1", "s2", "s3", "s4"):
         run_ = data["runs"][subjects[s]["run"]]
         plys = sorted(f[:-4] for f in os.listdir(os.path.join(wf, s, "meshes")) if f.endswith(".ply"))

@@ -26,7 +26,7 @@
   cohort.subjects.forEach(function (s) {
     var o = document.createElement('option');
     o.value = String(s.run);
-    o.textContent = s.subject + (s.run >= 0 ? ' (' + s.meshes + ' meshes)' : ' — ' + (s.note || 'no mesh'));
+    o.textContent = (s.kind === 'followup' ? 'follow-up ' : '') + s.subject + (s.run >= 0 ? ' (' + s.meshes + ' meshes)' : ' — ' + (s.note || 'no mesh'));
     o.disabled = s.run < 0;
     select.appendChild(o);
   });
@@ -45,11 +45,11 @@
   box.id = 'cohort-subjects';
   var failed = cohort.subjects.filter(function (s) { return /^failed/.test(s.status); });
   var left = cohort.subjects.filter(function (s) { return s.run < 0; });
-  summary.textContent = 'Subjects: ' + cohort.subjects.length + ', ' + failed.length + ' failed, meshes of ' +
+  summary.textContent = 'Subjects and pairs: ' + cohort.subjects.length + ', ' + failed.length + ' failed, meshes of ' +
     cohort.included + ' in this page' + (left.length ? ' (' + left.length + ' without: see the list)' : '');
   box.appendChild(summary);
   var t = document.createElement('table'), head = document.createElement('tr');
-  ['subject', 'status', 'case folder', 'meshes', 'in this page'].forEach(function (c) {
+  ['subject', 'kind', 'status', 'case folder', 'meshes', 'in this page'].forEach(function (c) {
     var th = document.createElement('th'); th.textContent = c; head.appendChild(th);
   });
   t.appendChild(head);
@@ -58,7 +58,7 @@
     if (/^failed/.test(s.status) || s.missing.length) tr.style.background = '#fde8e8';  // report.css: unchanged
     var note = s.run >= 0 ? 'yes' : (s.note || 'no');
     if (s.missing.length) note += '; missing: ' + s.missing.slice(0, 5).join(', ') + (s.missing.length > 5 ? ', …' : '');
-    [s.subject, s.status, s.folder, String(s.meshes), note].forEach(function (c) {
+    [s.subject, s.kind === 'followup' ? 'follow-up pair' : 'spine', s.status, s.folder, String(s.meshes), note].forEach(function (c) {
       var td = document.createElement('td'); td.textContent = c; tr.appendChild(td);
     });
     t.appendChild(tr);

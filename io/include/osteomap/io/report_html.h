@@ -53,7 +53,7 @@ struct ReportResult {
   double max_position_error_mm = 0;    //!< the largest quantisation bound (step / 2) over the meshes' axes
   std::vector<std::string> notes;      //!< files left out and why; failed subjects, missing case folders
   // A data set only:
-  std::vector<std::string> subjects;           //!< subjects whose meshes are in the page, in its order
+  std::vector<std::string> subjects;           //!< subjects (then pairs) whose meshes are in the page
   std::vector<std::string> subjects_left_out;  //!< listed without meshes: failed, missing, over max_subjects
   std::vector<std::string> failed_subjects;    //!< status "failed: …" in the data set's summary.json
 };
@@ -67,8 +67,11 @@ struct ReportResult {
 //! its table its rows of vertebrae.csv (or the case folder's own tables when that folder is a spine run of
 //! its own); a subject selector and the list of every subject with its status. A failed subject, a missing
 //! case folder or listed file is named in the page and in `notes`; subjects beyond
-//! ReportOptions::max_subjects are listed without their meshes (in `notes` too). Any other folder gives the
-//! same page as before data sets were handled, byte for byte.
+//! ReportOptions::max_subjects are listed without their meshes (in `notes` too). Follow-up exam pairs are
+//! subjects of the page too: those of DIR/followup_pairs.csv (`followup --manifest`, `followup-dataset`) or,
+//! beside a spine data set, of DIR/followup/followup_pairs.csv (the workflow's OUT), each ok pair's folder a
+//! section (a followup run), a failed or missing one named. Any other folder gives the same page as before
+//! data sets were handled, byte for byte.
 //! \throw InvalidInput when DIR is not an osteomap output folder or holds no mesh; IoError when a file
 //!        cannot be read or three.js is not found (naming the path and OSTEOMAP_THREE_JS).
 ReportResult write_report(const std::string& dir, const ReportOptions& options = {});
