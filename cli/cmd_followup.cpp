@@ -39,8 +39,10 @@ void run_manifest(const io::FollowupJob& j, const std::vector<io::FollowupPairFi
     std::cout << "  " << pairs[i].subject << ": ok, " << r.pairs[i].result.bones.size() << " bone(s), "
               << sites << " erosion site(s)\n";
     warn_truncated(r.pairs[i].truncated, j.convention);
-    if (report) write_report_for((fs::path(j.out_dir) / pairs[i].subject).string());
   }
+  // --report: the data set's page (every pair a section, the failed ones named), when a pair is there to
+  // show.
+  if (report && ds.failed < int(pairs.size())) write_report_for(j.out_dir);
   if (ds.failed > 0) {
     std::cerr << "osteomap: " << ds.failed << " of " << pairs.size()
               << " pairs failed (see followup_pairs.csv)\n";

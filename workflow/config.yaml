@@ -8,6 +8,8 @@ out: "results"         # output folder: OUT/<subject>/ per case, the data-set fi
 osteomap: "osteomap"   # the program (on PATH by default)
 spine_args: ""         # more options of `osteomap spine`, e.g. "--regions paper --no-stability"
 followup_args: ""      # more options of `osteomap followup`, e.g. "--convention wrist"
+report: false          # true: also OUT/report.html, the cohort page (osteomap report OUT)
+report_args: ""        # more options of `osteomap report`, e.g. "--max-subjects 100"
 # Memory per job (mem_mb = base + per_mvoxel × million voxels of the image; × attempt on a retry):
 # bench/README.md "Cohorts" has the measurements these come from.
 memory:

@@ -174,6 +174,13 @@ TEST_CASE("cli: followup --manifest runs every pair, records a broken one, write
     }
   }
 
+  // --report with --manifest: that page, written by the run itself (then exit 3 for the broken pair).
+  const Run withr = run(d, "--quiet followup --manifest " + q(d.str("pairs.csv")) + kArgs +
+                               " --report --out " + q(d.str("dsr")));
+  CHECK(withr.rc == 3);
+  CHECK_THAT(withr.out, Contains("report.html"));
+  CHECK(fs::is_regular_file(d.path() / "dsr" / "report.html"));
+
   // followup-dataset on the pair folders (the workflow's step): the same tables.
   const Run j = run(d, "--quiet followup-dataset " + q(d.str("ds/w1")) + " " + q(d.str("ds/broken")) + " " +
                            q(d.str("ds/w2")) + " --out " + q(d.str("joined")));

@@ -56,9 +56,10 @@ def run(cmd, cwd, env=None, ok=(0,)):
     return p
 
 
-def snakemake(a, cwd, *extra, env=None, ok=(0,)):
+def snakemake(a, cwd, *extra, env=None, ok=(0,), config=()):
     cmd = ["snakemake", "-s", a.snakefile, "--config", "manifest=cases.csv", "followup_manifest=pairs.csv",
-           "out=wf", "osteomap=" + a.osteomap, "spine_args=" + SPINE_ARGS, "followup_args=" + FOLLOWUP_ARGS, *extra]
+           "out=wf", "osteomap=" + a.osteomap, "spine_args=" + SPINE_ARGS, "followup_args=" + FOLLOWUP_ARGS,
+           *config, *extra]
     e = dict(os.environ, CI="true", **(env or {}))  # CI=true: Snakemake polls cluster jobs every 1 s, not 10 s
     return run(cmd, cwd, env=e, ok=ok)
 
@@ -135,6 +136,8 @@ def slurm(a):
     stats = job_stats(out)
     check(stats == {"all": 1, "followup_dataset": 1, "followup_pair": 2, "spine_case": 5, "spine_dataset": 1},
           f"dry run on the profile lists every job: {stats}")
+    with_report = job_stats(snakemake(a, d, "--profile", profile, "--dry-run", config=["report=true"]).stdout)
+    check(with_report == dict(stats, cohort_report=1), f"report=true adds the cohort page's job: {with_report}")
     # Memory of a spine job: 300 MB + 40 MB per million voxels of its CT (config.yaml), one per subject.
     for s in range(1, 5):
         mvox = voxels(os.path.join(cohort(a), f"ph{s}", "phantom_ct.nii.gz")) / 1e6
