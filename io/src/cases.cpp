@@ -1,4 +1,5 @@
 // Data-set cases on disk: VerSe layouts, CSV manifests, loading a spine case.
+#include "internal/csv.h"
 #include "osteomap/io/cases.h"
 
 #include <algorithm>
@@ -29,34 +30,8 @@ std::string find_nifti(const fs::path& base) {
   return {};
 }
 
-//! Splits one CSV line (RFC 4180 quotes).
-std::vector<std::string> split_csv(const std::string& line) {
-  std::vector<std::string> out(1);
-  bool quoted = false;
-  for (std::size_t i = 0; i < line.size(); ++i) {
-    const char c = line[i];
-    if (quoted) {
-      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') out.back() += '"', ++i;
-      else if (c == '"') quoted = false;
-      else out.back() += c;
-    } else if (c == '"') {
-      quoted = true;
-    } else if (c == ',') {
-      out.emplace_back();
-    } else if (c != '\r') {
-      out.back() += c;
-    }
-  }
-  return out;
-}
-
-//! A subject id that is safe as a folder name under the output folder.
-bool safe_subject(const std::string& s) {
-  if (s.empty() || s == "." || s == "..") return false;
-  for (char c : s)
-    if (c == '/' || c == '\\' || c == '\0') return false;
-  return true;
-}
+using internal::safe_subject;
+using internal::split_csv;
 
 }  // namespace
 

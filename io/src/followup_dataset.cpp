@@ -10,6 +10,7 @@
 #include <set>
 #include <sstream>
 
+#include "internal/csv.h"
 #include "internal/report_table.h"
 #include "osteomap/io/atomic_file.h"
 #include "osteomap/io/output_folder.h"
@@ -21,36 +22,8 @@ using internal::ojson;
 
 namespace {
 
-//! Splits one CSV line (RFC 4180 quotes).
-std::vector<std::string> split_csv(const std::string& line) {
-  std::vector<std::string> out(1);
-  bool quoted = false;
-  for (std::size_t i = 0; i < line.size(); ++i) {
-    const char c = line[i];
-    if (quoted) {
-      if (c == '"' && i + 1 < line.size() && line[i + 1] == '"')
-        out.back() += '"', ++i;
-      else if (c == '"')
-        quoted = false;
-      else
-        out.back() += c;
-    } else if (c == '"') {
-      quoted = true;
-    } else if (c == ',') {
-      out.emplace_back();
-    } else if (c != '\r') {
-      out.back() += c;
-    }
-  }
-  return out;
-}
-
-bool safe_subject(const std::string& s) {
-  if (s.empty() || s == "." || s == "..") return false;
-  for (char c : s)
-    if (c == '/' || c == '\\' || c == '\0') return false;
-  return true;
-}
+using internal::safe_subject;
+using internal::split_csv;
 
 //! A CSV cell as CsvTable writes it (RFC 4180: quoted when it holds a comma, a quote or a line break).
 std::string csv_cell(const std::string& s) {
