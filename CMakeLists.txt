@@ -138,7 +138,16 @@ add_executable(osteomap ${cli_srcs})
 target_link_libraries(osteomap PRIVATE osteomap::io osteomap::algorithms osteomap::core CLI11::CLI11
   CGAL::CGAL TBB::tbb)
 osteomap_warnings(osteomap)
-osteomap_mesh_pch(osteomap)
+# cli/ as one translation unit: every cmd_*.cpp includes CLI11, whose header alone costs ~6 s per translation
+# unit at -O3 (its validators are objects with constructors, compiled into each); one unit compiles the 11
+# sources in 41 s instead of 133 s of CPU. The sources are written to allow it (no clashing names in their
+# anonymous namespaces). OFF: one unit per source, with the CGAL precompiled header.
+option(OSTEOMAP_UNITY_CLI "Compile cli/ as one translation unit" ON)
+if(OSTEOMAP_UNITY_CLI)
+  set_target_properties(osteomap PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
+else()
+  osteomap_mesh_pch(osteomap)
+endif()
 
 # Installable package: find_package(osteomap) gives osteomap::core, osteomap::io, osteomap::algorithms.
 install(TARGETS osteomap_core osteomap_io osteomap_algorithms EXPORT osteomapTargets
