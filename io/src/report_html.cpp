@@ -15,6 +15,7 @@
 #include <sstream>
 #include <unordered_map>
 
+#include "internal/csv.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/io/atomic_file.h"
@@ -381,41 +382,17 @@ struct CohortSubject {
   std::vector<std::string> missing;  //!< listed files that are not there
 };
 
-//! Splits one CSV record (RFC 4180 quotes; the tables osteomap writes have no newline inside a field).
-std::vector<std::string> csv_fields(const std::string& line) {
-  std::vector<std::string> out(1);
-  bool q = false;
-  for (std::size_t i = 0; i < line.size(); ++i) {
-    const char ch = line[i];
-    if (q) {
-      if (ch == '"' && i + 1 < line.size() && line[i + 1] == '"')
-        out.back() += '"', ++i;
-      else if (ch == '"')
-        q = false;
-      else
-        out.back() += ch;
-    } else if (ch == '"') {
-      q = true;
-    } else if (ch == ',') {
-      out.emplace_back();
-    } else if (ch != '\r') {
-      out.back() += ch;
-    }
-  }
-  return out;
-}
-
 //! The header and the lines of `csv` whose `subject` column is `subject` (the lines as they are).
 std::string rows_of_subject(const std::string& csv, const std::string& subject) {
   std::istringstream in(csv);
   std::string line, out;
   if (!std::getline(in, line)) return out;
-  const std::vector<std::string> head = csv_fields(line);
+  const std::vector<std::string> head = internal::split_csv(line);
   const auto col = std::size_t(std::find(head.begin(), head.end(), "subject") - head.begin());
   if (col == head.size()) return out;
   out = line + "\n";
   while (std::getline(in, line)) {
-    const std::vector<std::string> f = csv_fields(line);
+    const std::vector<std::string> f = internal::split_csv(line);
     if (col < f.size() && f[col] == subject) out += line + "\n";
   }
   return out;
@@ -492,10 +469,10 @@ std::vector<CohortPair> read_followup_pairs(const fs::path& root, const fs::path
   if (!fs::is_regular_file(table)) return out;
   std::istringstream in(read_text(table));
   std::string line;
-  if (!std::getline(in, line) || csv_fields(line) != std::vector<std::string>{"subject", "status", "folder"})
+  if (!std::getline(in, line) || internal::split_csv(line) != std::vector<std::string>{"subject", "status", "folder"})
     return out;
   while (std::getline(in, line)) {
-    const std::vector<std::string> f = csv_fields(line);
+    const std::vector<std::string> f = internal::split_csv(line);
     if (f.size() != 3) continue;
     const fs::path rel = (fs::path(tables_dir.lexically_relative(root)) / f[2]).lexically_normal();
     out.push_back({f[0], f[1], rel.generic_string()});
