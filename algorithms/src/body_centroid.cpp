@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
 
 namespace osteomap {
@@ -115,6 +116,13 @@ std::vector<double> squared_distance_transform(const std::vector<std::uint8_t>& 
 
 BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
                                           const BodyCentroidOptions& options) {
+  const auto boxes = label_boxes(labels);
+  const auto it = boxes.find(label);
+  return estimate_body_centroid(labels, label, it == boxes.end() ? LabelBox{} : it->second, options);
+}
+
+BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label, const LabelBox& box,
+                                          const BodyCentroidOptions& options) {
   if (!(options.core_fraction > 0.0 && options.core_fraction <= 1.0))
     throw InvalidInput("body centroid: core_fraction " + std::to_string(options.core_fraction) +
                        " not in (0, 1]");
@@ -122,19 +130,10 @@ BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
   if (labels.data.size() != std::size_t(g.size()))
     throw InvalidInput("body centroid: label volume holds " + std::to_string(labels.data.size()) +
                        " values for a grid of " + g.dims_string());
-
-  // Bounding box of the label.
-  Index3 lo{g.nx(), g.ny(), g.nz()}, hi{-1, -1, -1};
-  std::int64_t count = 0;
-  for (std::int64_t k = 0; k < g.nz(); ++k)
-    for (std::int64_t j = 0; j < g.ny(); ++j)
-      for (std::int64_t i = 0; i < g.nx(); ++i)
-        if (labels.at(i, j, k) == label) {
-          ++count;
-          lo = {std::min(lo[0], i), std::min(lo[1], j), std::min(lo[2], k)};
-          hi = {std::max(hi[0], i), std::max(hi[1], j), std::max(hi[2], k)};
-        }
+  const std::int64_t count = box.voxels;
   if (count == 0) throw InvalidInput("label " + std::to_string(label) + ": not present in the mask");
+  const Index3& lo = box.lo;
+  const Index3& hi = box.hi;
 
   // Padded box: one voxel of background all around (outside the volume counts as background too).
   const Index3 o{lo[0] - 1, lo[1] - 1, lo[2] - 1};

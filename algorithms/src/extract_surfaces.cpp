@@ -19,6 +19,7 @@
 #include "internal/mc_table.h"
 #include "internal/mesh_measures.h"
 #include "internal/union_find.h"
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 
@@ -27,57 +28,7 @@ namespace osteomap {
 namespace {
 
 // ---------------------------------------------------------------------------------------------------------
-// Bounding boxes and voxel counts of every label, in one pass over the volume (parallel over slices).
-struct LabelBox {
-  Index3 lo{std::numeric_limits<std::int64_t>::max(), std::numeric_limits<std::int64_t>::max(),
-            std::numeric_limits<std::int64_t>::max()};
-  Index3 hi{-1, -1, -1};  // inclusive
-  std::int64_t count = 0;
-  void add_run(std::int64_t i0, std::int64_t i1, std::int64_t j, std::int64_t k) {  // voxels i0..i1-1
-    lo = {std::min(lo[0], i0), std::min(lo[1], j), std::min(lo[2], k)};
-    hi = {std::max(hi[0], i1 - 1), std::max(hi[1], j), std::max(hi[2], k)};
-    count += i1 - i0;
-  }
-  void merge(const LabelBox& o) {
-    for (int d = 0; d < 3; ++d) {
-      lo[std::size_t(d)] = std::min(lo[std::size_t(d)], o.lo[std::size_t(d)]);
-      hi[std::size_t(d)] = std::max(hi[std::size_t(d)], o.hi[std::size_t(d)]);
-    }
-    count += o.count;
-  }
-};
-
-std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
-  const auto nx = v.grid.nx(), ny = v.grid.ny(), nz = v.grid.nz();
-  tbb::enumerable_thread_specific<std::map<int, LabelBox>> local;
-  tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, nz), [&](const tbb::blocked_range<std::int64_t>& r) {
-    auto& boxes = local.local();
-    for (std::int64_t k = r.begin(); k < r.end(); ++k)
-      for (std::int64_t j = 0; j < ny; ++j) {
-        const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(0, j, k))];
-        std::int64_t i = 0;
-        while (i < nx) {
-          while (i + 8 <= nx && (row[i] | row[i + 1] | row[i + 2] | row[i + 3] | row[i + 4] | row[i + 5] |
-                                 row[i + 6] | row[i + 7]) == 0)
-            i += 8;
-          if (i == nx) break;
-          const std::int32_t l = row[i];
-          if (l == 0) {
-            ++i;
-            continue;
-          }
-          std::int64_t e = i + 1;
-          while (e < nx && row[e] == l) ++e;
-          boxes[l].add_run(i, e, j, k);
-          i = e;
-        }
-      }
-  });
-  std::map<int, LabelBox> all;
-  for (const auto& boxes : local)
-    for (const auto& [l, b] : boxes) all[l].merge(b);
-  return all;
-}
+// (label_boxes, label_checks.h: bounding boxes and voxel counts of every label, in one pass.)
 
 // ---------------------------------------------------------------------------------------------------------
 // The clamped scalar field of one label on its padded crop.
@@ -573,7 +524,7 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
     const int l = wanted[idx];
     const LabelBox& box = boxes.at(l);
     const IsoSoup iso = marching_cubes(make_field(labels, l, box, options), labels.grid);
-    const double voxel_volume = double(box.count) * labels.grid.voxel_volume();
+    const double voxel_volume = double(box.voxels) * labels.grid.voxel_volume();
     const double c = options.preserve_volume
                          ? volume_preserving_iso(iso, voxel_volume, 0.5 - 0.5 * options.clamp_margin,
                                                  0.5 + 0.5 * options.clamp_margin)
@@ -624,7 +575,7 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
     out.mesh = to_mesh(soup, l);
     postprocess(*out.mesh, options);
     out.stats = surface_stats(*out.mesh);
-    out.stats.voxels = box.count;
+    out.stats.voxels = box.voxels;
     out.stats.voxel_volume_mm3 = voxel_volume;
     out.iso_level = c;
   };

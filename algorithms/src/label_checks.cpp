@@ -1,6 +1,10 @@
 // Is a label volume a mask of the chosen convention, and which bones does the field of view cut?
 #include "osteomap/algorithms/label_checks.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <set>
@@ -27,6 +31,58 @@ std::string list_conventions(const std::vector<LabelConvention>& c) {
 }
 
 }  // namespace
+
+void LabelBox::add_run(std::int64_t i0, std::int64_t i1, std::int64_t j, std::int64_t k) {
+  const std::int64_t n = i1 - i0;
+  lo = {std::min(lo[0], i0), std::min(lo[1], j), std::min(lo[2], k)};
+  hi = {std::max(hi[0], i1 - 1), std::max(hi[1], j), std::max(hi[2], k)};
+  voxels += n;
+  index_sum[0] += (i0 + i1 - 1) * n / 2;
+  index_sum[1] += j * n;
+  index_sum[2] += k * n;
+}
+
+void LabelBox::merge(const LabelBox& o) {
+  for (std::size_t d = 0; d < 3; ++d) {
+    lo[d] = std::min(lo[d], o.lo[d]);
+    hi[d] = std::max(hi[d], o.hi[d]);
+    index_sum[d] += o.index_sum[d];
+  }
+  voxels += o.voxels;
+}
+
+std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
+  const auto nx = v.grid.nx(), ny = v.grid.ny(), nz = v.grid.nz();
+  tbb::enumerable_thread_specific<std::map<int, LabelBox>> local;
+  tbb::parallel_for(tbb::blocked_range<std::int64_t>(0, nz), [&](const tbb::blocked_range<std::int64_t>& r) {
+    auto& boxes = local.local();
+    for (std::int64_t k = r.begin(); k < r.end(); ++k)
+      for (std::int64_t j = 0; j < ny; ++j) {
+        const std::int32_t* row = &v.data[std::size_t(v.grid.linear_index(0, j, k))];
+        std::int64_t i = 0;
+        while (i < nx) {
+          while (i + 8 <= nx && (row[i] | row[i + 1] | row[i + 2] | row[i + 3] | row[i + 4] | row[i + 5] |
+                                 row[i + 6] | row[i + 7]) == 0)
+            i += 8;
+          if (i == nx) break;
+          const std::int32_t l = row[i];
+          if (l == 0) {
+            ++i;
+            continue;
+          }
+          std::int64_t e = i + 1;
+          while (e < nx && row[e] == l) ++e;
+          boxes[l].add_run(i, e, j, k);
+          i = e;
+        }
+      }
+  });
+  // Integer sums and min/max: the merge order does not change the result.
+  std::map<int, LabelBox> all;
+  for (const auto& boxes : local)
+    for (const auto& [l, b] : boxes) all[l].merge(b);
+  return all;
+}
 
 void require_label_map(const LabelVolume& labels, const LabelMapLimits& limits) {
   std::set<std::int32_t> distinct;
@@ -115,24 +171,29 @@ void require_spine_convention(const std::vector<int>& present, LabelConvention c
 void require_vertebra_order(const LabelVolume& labels, const std::vector<int>& vertebrae,
                             LabelConvention convention, double min_step_mm) {
   if (vertebrae.size() < 2) return;
+  require_vertebra_order(label_boxes(labels), labels.grid, vertebrae, convention, min_step_mm);
+}
+
+void require_vertebra_order(const std::map<int, LabelBox>& boxes, const Grid& grid,
+                            const std::vector<int>& vertebrae, LabelConvention convention,
+                            double min_step_mm) {
+  if (vertebrae.size() < 2) return;
   std::map<int, std::pair<Vec3, std::int64_t>> sum;
-  for (int l : vertebrae) sum[l] = {Vec3::Zero(), 0};
-  const auto& d = labels.grid.dims();
-  for (std::int64_t k = 0; k < d[2]; ++k)
-    for (std::int64_t j = 0; j < d[1]; ++j)
-      for (std::int64_t i = 0; i < d[0]; ++i) {
-        const auto it = sum.find(labels.at(i, j, k));
-        if (it == sum.end()) continue;
-        it->second.first += Vec3(double(i), double(j), double(k));
-        ++it->second.second;
-      }
+  for (int l : vertebrae) {
+    const auto it = boxes.find(l);
+    sum[l] = it == boxes.end() ? std::make_pair(Vec3::Zero(), std::int64_t(0))
+                               : std::make_pair(Vec3(double(it->second.index_sum[0]),
+                                                     double(it->second.index_sum[1]),
+                                                     double(it->second.index_sum[2])),
+                                                it->second.voxels);
+  }
   std::vector<std::pair<double, int>> by_level;
   for (int l : vertebrae) by_level.emplace_back(spine_level(l, convention), l);
   std::sort(by_level.begin(), by_level.end());
   auto height = [&](int l) {
     const auto& s = sum.at(l);
     const Vec3 c = s.first / double(std::max<std::int64_t>(s.second, 1));
-    return labels.grid.to_world(c).z();
+    return grid.to_world(c).z();
   };
   for (std::size_t n = 0; n + 1 < by_level.size(); ++n) {
     const int a = by_level[n].second, b = by_level[n + 1].second;

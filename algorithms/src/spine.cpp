@@ -109,12 +109,12 @@ void bandwidth_warnings(VertebraAnalysis& v, const SpineOptions& o) {
 
 //! Steps 4–8 of the file comment on one vertebra whose surface, centroid and texture are done.
 void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const LabelVolume& labels,
-                         const SpineOptions& o) {
+                         const LabelBox& box, const SpineOptions& o) {
   Mesh& mesh = *v.mesh;
   // The canal method's runs on this vertebra (its regions, the trabecular ROI, the stability reruns) share
   // the label's crop, distance map and openings.
   VertebraRegionsOptions canal = o.canal;
-  canal.prepared = prepare_vertebra(labels, v.label, canal.parallel);
+  canal.prepared = prepare_vertebra(labels, v.label, canal.parallel, &box);
   v.density = paper_regions(mesh, v.centroid_mm, o.paper);  // v:dist_centroid_mm, T1–T3 (and v:region)
   std::string no_regions;
   if (o.region_method == RegionMethod::Paper) {
@@ -160,7 +160,10 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
   SpineAnalysis result;
   result.criteria = options.map.criteria;
   result.region_method = options.region_method;
-  const std::vector<int> present = labels_present(labels);
+  // Every label's box, once: the per-vertebra steps crop from it instead of scanning the whole volume.
+  const std::map<int, LabelBox> boxes = label_boxes(labels);
+  std::vector<int> present;
+  for (const auto& [l, b] : boxes) present.push_back(l);
   require_spine_convention(present, options.convention);
   std::vector<int> wanted;
   for (int l : present) {
@@ -186,7 +189,7 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
     std::vector<int> all_vertebrae;
     for (int l : present)
       if (is_vertebra(l, options.convention)) all_vertebrae.push_back(l);
-    require_vertebra_order(labels, all_vertebrae, options.convention);
+    require_vertebra_order(boxes, labels.grid, all_vertebrae, options.convention);
   }
   const auto at_border = labels_at_border(labels);
 
@@ -208,6 +211,7 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
                        std::to_string(surfaces.surfaces.size()) + ", " + std::to_string(s.stats.vertices) +
                        " vertices)");
     VertebraAnalysis& v = result.vertebrae[index];
+    const LabelBox& box = boxes.at(s.label);
     v.label = s.label;
     v.name = label_stem(s.label, options.convention);
     v.mesh = s.mesh;
@@ -218,14 +222,14 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
         v.centroid_mm = it->second;
         v.centroid_source = CentroidSource::File;
       } else {
-        v.centroid_mm = estimate_body_centroid(labels, s.label, options.centroid).centroid_mm;
+        v.centroid_mm = estimate_body_centroid(labels, s.label, box, options.centroid).centroid_mm;
         v.centroid_source = CentroidSource::Estimated;
       }
       const Index3 c = labels.grid.nearest_voxel(v.centroid_mm);
       v.centroid_in_label = labels.grid.contains(c[0], c[1], c[2]) && labels.at(c[0], c[1], c[2]) == s.label;
       if (v.centroid_source == CentroidSource::File) {
         // A given centroid is checked against the vertebra it is given for.
-        const BodyCentroidResult est = estimate_body_centroid(labels, s.label, options.centroid);
+        const BodyCentroidResult est = estimate_body_centroid(labels, s.label, box, options.centroid);
         const double off = (v.centroid_mm - est.centroid_mm).norm();
         if (!v.centroid_in_label)
           v.warnings.push_back("the centroid given lies outside the vertebra's voxels");
@@ -240,7 +244,7 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
       // warnings.
       v.warnings.insert(v.warnings.end(), s.warnings.begin(), s.warnings.end());
       v.warnings.insert(v.warnings.end(), v.texture.warnings.begin(), v.texture.warnings.end());
-      regions_and_density(v, image, labels, options);
+      regions_and_density(v, image, labels, box, options);
     } catch (const Error& e) {
       v.status = VertebraStatus::Failed;
       v.reason = e.what();

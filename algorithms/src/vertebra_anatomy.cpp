@@ -13,6 +13,7 @@
 
 #include "internal/vertebra_frame.h"
 #include "osteomap/algorithms/body_centroid.h"
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/algorithms/vertebra_regions.h"
 #include "osteomap/core/errors.h"
 
@@ -33,17 +34,17 @@ struct LabelCrop {
   std::vector<std::uint8_t> filled;  // the same with cavities (background not 6-connected to the border)
 };
 
-LabelCrop crop_label(const LabelVolume& labels, int label) {
+LabelCrop crop_label(const LabelVolume& labels, int label, const LabelBox* box) {
   const Grid& g = labels.grid;
-  Index3 lo{g.nx(), g.ny(), g.nz()}, hi{-1, -1, -1};
-  for (std::int64_t k = 0; k < g.nz(); ++k)
-    for (std::int64_t j = 0; j < g.ny(); ++j)
-      for (std::int64_t i = 0; i < g.nx(); ++i)
-        if (labels.data[std::size_t(g.linear_index(i, j, k))] == label) {
-          lo = {std::min(lo[0], i), std::min(lo[1], j), std::min(lo[2], k)};
-          hi = {std::max(hi[0], i), std::max(hi[1], j), std::max(hi[2], k)};
-        }
-  if (hi[0] < 0) throw InvalidInput("label " + std::to_string(label) + ": not present in the mask");
+  LabelBox scanned;
+  if (!box) {
+    const auto boxes = label_boxes(labels);
+    const auto it = boxes.find(label);
+    if (it != boxes.end()) scanned = it->second;
+    box = &scanned;
+  }
+  const Index3 lo = box->lo, hi = box->hi;
+  if (box->voxels == 0) throw InvalidInput("label " + std::to_string(label) + ": not present in the mask");
   LabelCrop c;
   Index3 dims{};
   for (std::size_t a = 0; a < 3; ++a) {
@@ -199,12 +200,12 @@ struct PreparedVertebra {
 };
 
 std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label,
-                                                         bool parallel) {
+                                                         bool parallel, const LabelBox* box) {
   auto p = std::make_shared<PreparedVertebra>();
   p->labels = &labels;
   p->label = label;
   p->parallel = parallel;
-  p->crop = crop_label(labels, label);
+  p->crop = crop_label(labels, label, box);
   const Index3 cd = p->crop.grid.dims();
   p->thick_src = close_cross(p->crop.filled, cd);
   p->edt2 = squared_distance_transform(p->thick_src, cd, p->crop.grid.spacing(), parallel);

@@ -1,4 +1,5 @@
 // Data-set cases on disk: VerSe layouts, CSV manifests, loading a spine case.
+#include "internal/concurrent.h"
 #include "internal/csv.h"
 #include "osteomap/io/cases.h"
 
@@ -146,8 +147,7 @@ std::map<int, Vec3> centroids_for_mask(const std::vector<VertebraCentroid>& ctd,
 SpineCaseData load_spine_case(const SpineCaseFiles& c, LabelConvention convention, const std::string& direction) {
   if (c.labels.empty()) throw InvalidInput("no vertebra mask found for this CT", c.image);
   SpineCaseData d;
-  d.image = read_image(c.image);
-  d.labels = read_labels(c.labels);
+  internal::run_both([&] { d.image = read_image(c.image); }, [&] { d.labels = read_labels(c.labels); });
   require_same_grid(d.image.grid, c.image, d.labels.grid, c.labels);
   if (!c.centroids.empty())
     d.centroids_mm = centroids_for_mask(read_verse_centroids(c.centroids, d.labels.grid, direction), convention);

@@ -7,6 +7,7 @@
 #include <map>
 #include <memory>
 
+#include "internal/concurrent.h"
 #include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -222,7 +223,14 @@ MapJobResult run_map_job(const MapJob& job) {
   rec.job_field("convention", to_string(job.report.convention));
   rec.job_field("formats", join(job.report.formats));
   rec.stage("read");
-  const ImageVolume image = read_image_normalised(job.image_path, job.normalize);
+  // The image and the mask are read side by side (internal/concurrent.h); a --mesh is read in "texture".
+  ImageVolume image;
+  LabelVolume labels;
+  std::vector<std::string> read_warnings;
+  internal::run_both([&] { image = read_image_normalised(job.image_path, job.normalize); },
+                     [&] {
+                       if (!job.labels_path.empty()) labels = read_label_mask(job.labels_path, &read_warnings);
+                     });
   MapJobResult out;
   MapReportOptions ro;
   ro.mesh = job.report;
@@ -237,8 +245,6 @@ MapJobResult run_map_job(const MapJob& job) {
     out.result.surfaces.push_back(std::move(m.surface));
     ro.mesh_stem = out.mesh_stem;
   } else {
-    std::vector<std::string> read_warnings;
-    const LabelVolume labels = read_label_mask(job.labels_path, &read_warnings);
     require_same_grid(image.grid, job.image_path, labels.grid, job.labels_path);
     rec.hash_inputs({{"image", job.image_path}, {"labels", job.labels_path}});
     MapSurfacesOptions o = job.options;
@@ -336,11 +342,14 @@ FollowupJobResult run_followup_job(const FollowupJob& job) {
   rec.job_field("convention", to_string(job.convention));
   rec.job_field("formats", join(job.formats));
   rec.stage("read");
-  const ImageVolume bi = read_image_normalised(job.baseline_image, job.normalize);
-  const LabelVolume bl = read_label_mask(job.baseline_labels);
+  // Each exam's image and mask side by side (internal/concurrent.h); errors in the order of the inputs.
+  ImageVolume bi, fi;
+  LabelVolume bl, fl;
+  internal::run_both([&] { bi = read_image_normalised(job.baseline_image, job.normalize); },
+                     [&] { bl = read_label_mask(job.baseline_labels); });
   require_same_grid(bi.grid, job.baseline_image, bl.grid, job.baseline_labels);
-  const ImageVolume fi = read_image_normalised(job.followup_image, job.normalize);
-  const LabelVolume fl = read_label_mask(job.followup_labels);
+  internal::run_both([&] { fi = read_image_normalised(job.followup_image, job.normalize); },
+                     [&] { fl = read_label_mask(job.followup_labels); });
   require_same_grid(fi.grid, job.followup_image, fl.grid, job.followup_labels);
   rec.hash_inputs({{"baseline_image", job.baseline_image},
                    {"baseline_labels", job.baseline_labels},

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "osteomap/algorithms/body_centroid.h"
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/core/errors.h"
 #include "support.h"
@@ -142,6 +143,23 @@ TEST_CASE("body centroid: inside the phantom's body, within 3 mm of the true cen
       CHECK(err < 3.0);
     }
   }
+}
+
+TEST_CASE("body centroid: from the label's box, the same as from a scan of the mask", "[spine]") {
+  // Oracle: estimate_body_centroid without a box (it scans the volume). analyse_spine passes the boxes of
+  // label_boxes; a box with no voxels is an absent label.
+  const SpinePhantom& ph = phantom(Vec3(1, 1, 1));
+  const auto boxes = osteomap::label_boxes(ph.labels);
+  for (const auto& v : ph.vertebrae) {
+    const BodyCentroidResult a = osteomap::estimate_body_centroid(ph.labels, v.label);
+    const BodyCentroidResult b = osteomap::estimate_body_centroid(ph.labels, v.label, boxes.at(v.label));
+    INFO(v.name);
+    CHECK(a.centroid_mm == b.centroid_mm);
+    CHECK(a.max_distance_mm == b.max_distance_mm);
+    CHECK(a.core_voxels == b.core_voxels);
+    CHECK(a.label_voxels == b.label_voxels);
+  }
+  CHECK_THROWS_AS(osteomap::estimate_body_centroid(ph.labels, 99, osteomap::LabelBox{}), osteomap::InvalidInput);
 }
 
 TEST_CASE("body centroid: a fractured vertebra's estimate stays in its body", "[spine]") {

@@ -1,6 +1,8 @@
 // Label checks (issue 10 part 4): an image given as a mask, labels of another convention, merged vertebrae,
 // vertebrae out of cranio-caudal order, bones cut by the field of view. Oracle: hand-built volumes and the
 // real masks of ../shared/data (skipped when absent).
+#include <map>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -9,6 +11,7 @@
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/algorithms/spine.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/core/parallel.h"
 #include "osteomap/io/nifti.h"
 #include "support.h"
 
@@ -128,4 +131,52 @@ TEST_CASE("label checks: the real total_mr mask and the TPTBox crop (real data)"
     CHECK(b.count(7) == 1);
     CHECK(b.count(6) == 0);
   }
+}
+
+TEST_CASE("label checks: label_boxes equals a brute-force scan, for any thread count", "[labels]") {
+  // Oracle: one voxel at a time, bounds, counts and index sums; runs of equal labels along rows (the fast
+  // path) and isolated voxels, labels touching the first and last row and slice.
+  LabelVolume v(Grid::axis_aligned({37, 23, 19}, Vec3(0.7, 0.9, 1.3)));
+  std::mt19937 rng(7);
+  for (std::size_t p = 0; p < v.data.size(); ++p) {
+    const unsigned r = rng() % 100;
+    v.data[p] = r < 60 ? 0 : r < 90 ? 1 + int((p / 5) % 4) : 5 + int(rng() % 7);
+  }
+  v.at(0, 0, 0) = 40;
+  v.at(36, 22, 18) = 40;
+  std::map<int, osteomap::LabelBox> brute;
+  for (std::int64_t k = 0; k < v.grid.nz(); ++k)
+    for (std::int64_t j = 0; j < v.grid.ny(); ++j)
+      for (std::int64_t i = 0; i < v.grid.nx(); ++i)
+        if (const int l = v.at(i, j, k)) brute[l].add_run(i, i + 1, j, k);
+  for (const int threads : {1, 2, 3}) {
+    osteomap::ThreadLimit limit(threads);
+    const auto boxes = osteomap::label_boxes(v);
+    REQUIRE(boxes.size() == brute.size());
+    for (const auto& [l, b] : brute) {
+      INFO("label " << l << ", " << threads << " threads");
+      REQUIRE(boxes.count(l));
+      const osteomap::LabelBox& f = boxes.at(l);
+      CHECK(f.lo == b.lo);
+      CHECK(f.hi == b.hi);
+      CHECK(f.voxels == b.voxels);
+      CHECK(f.index_sum == b.index_sum);
+    }
+  }
+  CHECK(osteomap::label_boxes(v).at(40).lo == osteomap::Index3{0, 0, 0});
+  CHECK(osteomap::label_boxes(v).at(40).hi == osteomap::Index3{36, 22, 18});
+  CHECK(osteomap::label_boxes(v).at(40).index_sum == osteomap::Index3{36, 22, 18});
+}
+
+TEST_CASE("label checks: the vertebra order from label_boxes equals the one from the mask", "[labels]") {
+  const LabelVolume good = column({20, 21, 22}), bad = column({20, 22, 21});
+  CHECK_NOTHROW(osteomap::require_vertebra_order(osteomap::label_boxes(good), good.grid, {20, 21, 22},
+                                                 LabelConvention::Verse));
+  const std::string a = message_of(
+      [&] { osteomap::require_vertebra_order(bad, {20, 21, 22}, LabelConvention::Verse); });
+  const std::string b = message_of([&] {
+    osteomap::require_vertebra_order(osteomap::label_boxes(bad), bad.grid, {20, 21, 22}, LabelConvention::Verse);
+  });
+  CHECK(!a.empty());
+  CHECK(a == b);
 }

@@ -10,6 +10,7 @@
 
 #include "osteomap/algorithms/body_centroid.h"
 #include "osteomap/algorithms/extract_surfaces.h"
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/algorithms/vertebra_regions.h"
 #include "osteomap/core/errors.h"
@@ -163,6 +164,18 @@ TEST_CASE("canal regions: a prepared vertebra gives the regions of the unprepare
       CHECK(a.landmarks.ring_thickness_mm == b.landmarks.ring_thickness_mm);
       CHECK(a.landmarks.canal_front_mm == b.landmarks.canal_front_mm);
     }
+  }
+  // The crop taken from the label's box (label_boxes, as analyse_spine does) is the crop of the scan.
+  {
+    const auto boxes = osteomap::label_boxes(p.ph.labels);
+    VertebraRegionsOptions boxed;
+    boxed.prepared = prepare_vertebra(p.ph.labels, vt.label, true, &boxes.at(vt.label));
+    const VertebraRegionVoxels a = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, shared);
+    const VertebraRegionVoxels b = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, boxed);
+    CHECK(a.offset == b.offset);
+    CHECK(a.grid.dims() == b.grid.dims());
+    CHECK(a.label_voxel == b.label_voxel);
+    CHECK(a.region == b.region);
   }
   // A prepared vertebra of another label or mask is refused, not used.
   CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, p.ph.vertebrae[2].label, vt.body_centroid_mm, shared),

@@ -29,6 +29,8 @@
 
 namespace osteomap {
 
+struct LabelBox;  // label_checks.h
+
 struct BodyCentroidOptions {
   double core_fraction = 0.8;  //!< in (0, 1]: core = voxels at ≥ this fraction of the maximum distance
   //! When the largest core component holds less than this share of the core (a flattened body no thicker
@@ -59,6 +61,10 @@ struct BodyCentroidResult {
 //! \throw InvalidInput when the label is absent from the volume ("label 22: not present in the mask"),
 //!        or core_fraction is not in (0, 1].
 BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
+                                          const BodyCentroidOptions& options = {});
+//! The same, the label's box taken from label_boxes(labels) (label_checks.h) instead of a scan of the whole
+//! volume: for analyses that visit every label. \throw InvalidInput as above, and for a box that is empty.
+BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label, const LabelBox& box,
                                           const BodyCentroidOptions& options = {});
 
 //! Exact squared Euclidean distance transform (mm²) of a binary mask on an index box: for every voxel with

@@ -4,6 +4,8 @@
 //! chosen convention, and bones that the field of view does not cut. Each check either throws a one-line
 //! InvalidInput that says what is wrong and what would fit, or returns what it found for the caller to flag.
 //! No geometry here: voxel indices only (the volume's own i, j, k).
+#include <cstdint>
+#include <limits>
 #include <map>
 #include <string>
 #include <vector>
@@ -17,6 +19,24 @@ namespace osteomap {
 struct LabelMapLimits {
   int max_labels = 500;  //!< more distinct non-zero values than this: an image, not a mask
 };
+
+//! Where one label lies: its voxels' index bounding box (inclusive), their count and the sum of their indices
+//! (exact integers: the mean index is index_sum / voxels).
+struct LabelBox {
+  Index3 lo{std::numeric_limits<std::int64_t>::max(), std::numeric_limits<std::int64_t>::max(),
+            std::numeric_limits<std::int64_t>::max()};
+  Index3 hi{-1, -1, -1};  //!< inclusive
+  std::int64_t voxels = 0;
+  Index3 index_sum{0, 0, 0};
+  //! Adds the voxels i0 … i1 − 1 of row (j, k).
+  void add_run(std::int64_t i0, std::int64_t i1, std::int64_t j, std::int64_t k);
+  void merge(const LabelBox& other);
+};
+
+//! The box of every non-zero label, in one pass over the volume (parallel over slices; the same result for
+//! any thread count). Analyses that visit each label in turn take their crops from it instead of scanning
+//! the whole volume once per label.
+std::map<int, LabelBox> label_boxes(const LabelVolume& labels);
 
 //! Throws when the volume does not look like a label mask: negative values (CT in HU has them, masks do not)
 //! or more than `max_labels` distinct non-zero values ("is this an image?"). Non-integer values never reach
@@ -52,5 +72,9 @@ void require_spine_convention(const std::vector<int>& present, LabelConvention c
 //! \throw InvalidInput naming the two labels and their heights.
 void require_vertebra_order(const LabelVolume& labels, const std::vector<int>& vertebrae,
                             LabelConvention convention, double min_step_mm = 5.0);
+//! The same from the mask's label_boxes (their index sums) and grid.
+void require_vertebra_order(const std::map<int, LabelBox>& boxes, const Grid& grid,
+                            const std::vector<int>& vertebrae, LabelConvention convention,
+                            double min_step_mm = 5.0);
 
 }  // namespace osteomap

@@ -77,6 +77,7 @@ const char* reason(VertebraRegionsStatus s);     //!< the one-line reason of the
 VertebraRegionsStatus parse_vertebra_regions_status(const std::string& name);
 
 struct PreparedVertebra;  // defined in vertebra_anatomy.cpp: see prepare_vertebra
+struct LabelBox;          // label_checks.h
 
 struct VertebraRegionsOptions {
   double body_ball_fraction = 0.5;  //!< r / R_b in (0, 1): ball of the opening that keeps the body
@@ -140,9 +141,10 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
 //! What vertebra_region_voxels computes from the label alone (the label's crop with its cavities filled, the
 //! squared distance map of the label closed by one voxel, R_b) and, as they are asked for, the openings by
 //! each ball radius: for VertebraRegionsOptions::prepared. Keeps a pointer to `labels`, which must outlive
-//! it; thread-safe. \throw InvalidInput when the label is absent.
+//! it; thread-safe. `box`, when given, is the label's entry of label_boxes(labels) (label_checks.h): the crop
+//! is taken from it instead of a scan of the whole volume. \throw InvalidInput when the label is absent.
 std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label,
-                                                         bool parallel = true);
+                                                         bool parallel = true, const LabelBox* box = nullptr);
 
 struct VertebraRegionsResult {
   VertebraRegionsStatus status = VertebraRegionsStatus::Ok;
