@@ -131,6 +131,12 @@ endif()
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/io/src/report_html.cpp PROPERTIES
   COMPILE_DEFINITIONS "OSTEOMAP_THREE_JS_DEFAULT=\"${_three_default}\"")
 target_link_libraries(osteomap_io PRIVATE ZLIB::ZLIB)
+if(TARGET osteomap_libdeflate)
+  target_link_libraries(osteomap_io PRIVATE osteomap_libdeflate)
+  target_compile_definitions(osteomap_io PRIVATE OSTEOMAP_HAVE_LIBDEFLATE=1)
+else()
+  message(STATUS "libdeflate not found (apt-get install libdeflate-dev): .nii.gz files are inflated by zlib")
+endif()
 
 # Command-line program.
 file(GLOB cli_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)

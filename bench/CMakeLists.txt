@@ -17,10 +17,13 @@ endforeach()
 foreach(name bench_provenance bench_whole_case)
   target_compile_definitions(${name} PRIVATE OSTEOMAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endforeach()
-# bench_whole_case's inflate floor: libdeflate beside zlib.
-find_library(OSTEOMAP_LIBDEFLATE deflate)
-if(OSTEOMAP_LIBDEFLATE)
-  target_link_libraries(bench_whole_case PRIVATE ${OSTEOMAP_LIBDEFLATE} ZLIB::ZLIB)
+# bench_whole_case's inflate floors: zlib and libdeflate.
+if(TARGET bench_whole_case)
+  target_link_libraries(bench_whole_case PRIVATE ZLIB::ZLIB)
+  if(TARGET osteomap_libdeflate)
+    target_link_libraries(bench_whole_case PRIVATE osteomap_libdeflate)
+    target_compile_definitions(bench_whole_case PRIVATE OSTEOMAP_HAVE_LIBDEFLATE=1)
+  endif()
 endif()
 # Evaluation driver of the independent follow-up simulator (bench/followup_sim/README.md).
 add_executable(followup_sim_driver ${CMAKE_CURRENT_SOURCE_DIR}/followup_sim/followup_sim_driver.cpp)

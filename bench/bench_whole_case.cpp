@@ -18,7 +18,9 @@
 //   BM_floor_inflate_*    the inputs' gzip streams inflated into memory, nothing else (zlib, libdeflate)
 //   BM_floor_write        the map command's output bytes written to new files (one write per file)
 #include <benchmark/benchmark.h>
+#ifdef OSTEOMAP_HAVE_LIBDEFLATE
 #include <libdeflate.h>
+#endif
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/resource.h>
@@ -264,13 +266,19 @@ void floor_inflate(benchmark::State& state, bool libdeflate) {
   std::size_t largest = 0;
   for (const auto& g : gz) largest = std::max(largest, gzip_isize(g));
   std::vector<unsigned char> out(largest);
+#ifdef OSTEOMAP_HAVE_LIBDEFLATE
   libdeflate_decompressor* d = libdeflate_alloc_decompressor();
+#else
+  if (libdeflate) return state.SkipWithError("built without libdeflate");
+#endif
   for (auto _ : state) {
     for (const auto& g : gz) {
       const std::size_t n = gzip_isize(g);
       if (libdeflate) {
+#ifdef OSTEOMAP_HAVE_LIBDEFLATE
         if (libdeflate_gzip_decompress(d, g.data(), g.size(), out.data(), n, nullptr) != LIBDEFLATE_SUCCESS)
           return state.SkipWithError("libdeflate failed");
+#endif
       } else {
         z_stream s{};
         inflateInit2(&s, 16 + MAX_WBITS);
@@ -285,7 +293,9 @@ void floor_inflate(benchmark::State& state, bool libdeflate) {
     }
     benchmark::DoNotOptimize(out.data());
   }
+#ifdef OSTEOMAP_HAVE_LIBDEFLATE
   libdeflate_free_decompressor(d);
+#endif
   state.SetBytesProcessed(std::int64_t(state.iterations()) * std::int64_t(bytes));
 }
 

@@ -10,3 +10,15 @@ if(NOT TARGET osteomap_niftilib)
     INTERFACE_INCLUDE_DIRECTORIES "${OSTEOMAP_NIFTI_INCLUDE_DIR}"
     INTERFACE_LINK_LIBRARIES "${OSTEOMAP_NIFTI2_LIBRARY};${OSTEOMAP_ZNZ_LIBRARY};ZLIB::ZLIB;m")
 endif()
+# libdeflate (Debian libdeflate-dev), optional: .nii.gz files are inflated by it in one call, 2–3× faster than
+# zlib's streaming inflate; without it (or where it cannot, nifti.cpp) zlib reads them.
+if(NOT TARGET osteomap_libdeflate)
+  find_path(OSTEOMAP_LIBDEFLATE_INCLUDE_DIR libdeflate.h)
+  find_library(OSTEOMAP_LIBDEFLATE_LIBRARY deflate)
+  if(OSTEOMAP_LIBDEFLATE_INCLUDE_DIR AND OSTEOMAP_LIBDEFLATE_LIBRARY)
+    add_library(osteomap_libdeflate INTERFACE IMPORTED)
+    set_target_properties(osteomap_libdeflate PROPERTIES
+      INTERFACE_INCLUDE_DIRECTORIES "${OSTEOMAP_LIBDEFLATE_INCLUDE_DIR}"
+      INTERFACE_LINK_LIBRARIES "${OSTEOMAP_LIBDEFLATE_LIBRARY}")
+  endif()
+endif()

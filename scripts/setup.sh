@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 job=${1:-demo}
 packages=(cmake g++ make pkg-config libcgal-dev libeigen3-dev libboost-dev libgmp-dev libmpfr-dev libtbb-dev
-  libnifti2-dev zlib1g-dev libgdcm-dev libcli11-dev nlohmann-json3-dev catch2 libbenchmark-dev libssl-dev git)
+  libnifti2-dev zlib1g-dev libdeflate-dev libgdcm-dev libcli11-dev nlohmann-json3-dev catch2 libbenchmark-dev libssl-dev git)
 # The HTML report: three.js is inlined into each report.html; chromium runs the report's browser test.
 packages+=(libjs-three chromium)
 # The test job's sanitizer run of the readers (scripts/sanitize.sh --readers): clang with libFuzzer and the

@@ -9,6 +9,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "internal/vertebra_frame.h"
@@ -173,6 +174,63 @@ struct PreparedVertebra {
   double body_radius_mm = 0.0;
   bool parallel = true;
 
+  //! The thick body of step 3 for the ball radius r whose opening's component `comp` holds the body (the
+  //! opened component grown back by rim_fraction × r, within the filled label), made once per (r, comp, g).
+  std::shared_ptr<const std::vector<std::uint8_t>> thick_body(double r, int body_comp, double g) const {
+    const std::shared_ptr<const Opening> o = opening(r);
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto& slot = thick_[{r, body_comp, g}];
+    if (!slot) {
+      const Index3 cd = crop.grid.dims();
+      const std::size_t nvox = crop.label.size();
+      std::vector<std::uint8_t> not_comp(nvox);
+      for (std::size_t p = 0; p < nvox; ++p) not_comp[p] = o->comp[p] != body_comp || body_comp == 0;
+      const std::vector<double> to_comp = squared_distance_transform(not_comp, cd, crop.grid.spacing(), parallel);
+      auto t = std::make_shared<std::vector<std::uint8_t>>(nvox);
+      for (std::size_t p = 0; p < nvox; ++p)
+        (*t)[p] = crop.filled[p] && (!not_comp[p] || to_comp[p] <= g * g * (1.0 + 1e-12));
+      slot = std::move(t);
+    }
+    return slot;
+  }
+
+  //! The filled label's voxel centres (world mm, x-fastest order) and their mean: the same for every run.
+  const std::vector<Vec3>& filled_points(Vec3& mean) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!points_ready_) {
+      const Grid& cg = crop.grid;
+      const Index3 cd = cg.dims();
+      points_.reserve(crop.label.size() / 4);
+      for (std::int64_t k = 0; k < cd[2]; ++k)
+        for (std::int64_t j = 0; j < cd[1]; ++j)
+          for (std::int64_t i = 0; i < cd[0]; ++i)
+            if (crop.filled[std::size_t(cg.linear_index(i, j, k))]) points_.push_back(cg.to_world(i, j, k));
+      points_mean_ = Vec3::Zero();
+      for (const Vec3& p : points_) points_mean_ += p;
+      points_mean_ /= double(points_.size());
+      points_ready_ = true;
+    }
+    mean = points_mean_;
+    return points_;
+  }
+
+  //! The last result of vertebra_region_voxels on this vertebra and the (centroid, options) it was for: the
+  //! spine asks for the same run up to three times in a row (the regions, the trabecular ROI, the stability
+  //! check's unperturbed run).
+  bool recall(const Vec3& c, const VertebraRegionsOptions& o, VertebraRegionVoxels& out) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!last_ || !same_run(c, o)) return false;
+    out = *last_;
+    return true;
+  }
+  void remember(const Vec3& c, const VertebraRegionsOptions& o, const VertebraRegionVoxels& r) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    last_centroid_ = c;
+    last_options_ = o;
+    last_options_.prepared.reset();
+    last_ = std::make_shared<const VertebraRegionVoxels>(r);
+  }
+
   //! The opening by a ball of radius r, made once per r.
   std::shared_ptr<const Opening> opening(double r) const {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -195,8 +253,22 @@ struct PreparedVertebra {
   }
 
  private:
+  bool same_run(const Vec3& c, const VertebraRegionsOptions& o) const {
+    const VertebraRegionsOptions& l = last_options_;
+    return c == last_centroid_ && o.body_ball_fraction == l.body_ball_fraction &&
+           o.rim_fraction == l.rim_fraction && o.frame_spacing_mm == l.frame_spacing_mm &&
+           o.max_closing_voxels == l.max_closing_voxels && o.canal_front_percentile == l.canal_front_percentile &&
+           o.body_height_percentile == l.body_height_percentile;
+  }
   mutable std::mutex mutex_;
   mutable std::map<double, std::shared_ptr<const Opening>> openings_;
+  mutable std::map<std::tuple<double, int, double>, std::shared_ptr<const std::vector<std::uint8_t>>> thick_;
+  mutable std::vector<Vec3> points_;
+  mutable Vec3 points_mean_ = Vec3::Zero();
+  mutable bool points_ready_ = false;
+  mutable Vec3 last_centroid_ = Vec3::Zero();
+  mutable VertebraRegionsOptions last_options_;
+  mutable std::shared_ptr<const VertebraRegionVoxels> last_;
 };
 
 std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label,
@@ -234,6 +306,11 @@ VertebraRegionsStatus parse_vertebra_regions_status(const std::string& name) {
   throw InvalidInput("unknown canal-regions status '" + name + "'");
 }
 
+namespace {
+VertebraRegionVoxels region_voxels(const PreparedVertebra& pv, const Vec3& centroid_mm,
+                                   const VertebraRegionsOptions& o);
+}  // namespace
+
 VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label, const Vec3& centroid_mm,
                                             const VertebraRegionsOptions& o) {
   const std::string who = "canal regions: label " + std::to_string(label) + ": ";
@@ -258,6 +335,19 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
     throw InvalidInput(who + "the prepared vertebra is of label " + std::to_string(prep->label) +
                        (prep->labels != &labels ? " of another mask" : ""));
   }
+  VertebraRegionVoxels out;
+  if (prep->recall(centroid_mm, o, out)) return out;
+  out = region_voxels(*prep, centroid_mm, o);
+  prep->remember(centroid_mm, o, out);
+  return out;
+}
+
+namespace {
+
+//! vertebra_region_voxels on a prepared vertebra, its options checked.
+VertebraRegionVoxels region_voxels(const PreparedVertebra& pv, const Vec3& centroid_mm,
+                                   const VertebraRegionsOptions& o) {
+  const PreparedVertebra* prep = &pv;
   const LabelCrop& crop = prep->crop;
   const Grid& cg = crop.grid;
   const Index3 cd = cg.dims();
@@ -301,25 +391,11 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
           }
     }
   }
-  {
-    std::vector<std::uint8_t> not_comp(nvox);
-    for (std::size_t p = 0; p < nvox; ++p) not_comp[p] = comp[p] != body_comp || body_comp == 0;
-    const std::vector<double> to_comp = squared_distance_transform(not_comp, cd, spacing, o.parallel);
-    const double g = o.rim_fraction * r;
-    for (std::size_t p = 0; p < nvox; ++p)
-      out.thick_body[p] = crop.filled[p] && (!not_comp[p] || to_comp[p] <= g * g * (1.0 + 1e-12));
-  }
+  out.thick_body = *prep->thick_body(r, body_comp, o.rim_fraction * r);
 
   // --- frame ----------------------------------------------------------------------------------------------
-  std::vector<Vec3> pts;
-  pts.reserve(nvox / 4);
-  for (std::int64_t k = 0; k < cd[2]; ++k)
-    for (std::int64_t j = 0; j < cd[1]; ++j)
-      for (std::int64_t i = 0; i < cd[0]; ++i)
-        if (crop.filled[std::size_t(cg.linear_index(i, j, k))]) pts.push_back(cg.to_world(i, j, k));
-  Vec3 mass = Vec3::Zero();
-  for (const Vec3& p : pts) mass += p;
-  mass /= double(pts.size());
+  Vec3 mass;
+  const std::vector<Vec3>& pts = prep->filled_points(mass);
   L.mass_centre_mm = mass;
   const Vec3 ap_raw = mass - centroid_mm;
   if (ap_raw.norm() < 0.5 * spacing.minCoeff()) {
@@ -570,5 +646,7 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
   out.status = VertebraRegionsStatus::Ok;
   return out;
 }
+
+}  // namespace
 
 }  // namespace osteomap

@@ -9,6 +9,10 @@
 #include <tbb/task_group.h>
 #include <unistd.h>
 #include <zlib.h>
+#ifdef OSTEOMAP_HAVE_LIBDEFLATE
+#include <fcntl.h>
+#include <libdeflate.h>
+#endif
 
 #include <algorithm>
 #include <atomic>
@@ -441,14 +445,73 @@ struct TaskGroupWait {
   }
 };
 
+//! Where the voxels end up: allocate() returns the destination's bytes (4 per voxel: float grey levels or
+//! int32 labels), which stream_voxels may use as its inflate buffer (see inflate_in_place).
+struct Destination {
+  unsigned char* base = nullptr;
+  std::size_t bytes = 0;
+};
+
+#ifdef OSTEOMAP_HAVE_LIBDEFLATE
+//! A read-only mapping of a whole file (empty when it cannot be mapped).
+struct MappedFile {
+  const unsigned char* data = nullptr;
+  std::size_t size = 0;
+  explicit MappedFile(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return;
+    const off_t n = ::lseek(fd, 0, SEEK_END);
+    if (n > 0) {
+      void* p = ::mmap(nullptr, std::size_t(n), PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+      if (p != MAP_FAILED) data = static_cast<const unsigned char*>(p), size = std::size_t(n);
+    }
+    ::close(fd);
+  }
+  ~MappedFile() {
+    if (data) ::munmap(const_cast<unsigned char*>(data), size);
+  }
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+};
+
+//! libdeflate's one-call inflate of the whole gzip file `data_file` into the end of the destination: the
+//! stream (header, `offset` bytes, then the voxels) is written so that its last byte is the destination's
+//! last, and the stored values are then converted in order, front to back, by the sink. Each voxel's stored
+//! bytes lie at or after the bytes its converted value overwrites (nbyper < 4 bytes stored per voxel, 4
+//! converted), so converting in order never overwrites a value not yet read. 2–3× faster than zlib's
+//! streaming inflate (bench/README.md) and no buffer beyond the destination.
+//! \return false when this path does not apply (stored values of 4 or more bytes, a destination too small
+//! for the header before the voxels) or libdeflate does not read exactly one gzip member holding exactly the
+//! header and the voxels (corrupt data, a bad CRC, a truncated file, several members, trailing bytes): the
+//! caller then streams the voxels with zlib, whose messages say what is wrong.
+bool inflate_in_place(const std::string& data_file, std::int64_t offset, std::int64_t expected, int nbyper,
+                      const Destination& dst, unsigned char*& voxels) {
+  if (!dst.base || nbyper >= 4 || std::int64_t(dst.bytes) < offset + expected) return false;
+  const MappedFile in(data_file);
+  if (!in.data) return false;
+  unsigned char* stream = dst.base + dst.bytes - std::size_t(offset + expected);
+  std::unique_ptr<libdeflate_decompressor, void (*)(libdeflate_decompressor*)> d(
+      libdeflate_alloc_decompressor(), libdeflate_free_decompressor);
+  if (!d) return false;
+  std::size_t used = 0, produced = 0;
+  const libdeflate_result rc = libdeflate_gzip_decompress_ex(d.get(), in.data, in.size, stream,
+                                                             std::size_t(offset + expected), &used, &produced);
+  if (rc != LIBDEFLATE_SUCCESS || used != in.size || produced != std::size_t(offset + expected)) return false;
+  voxels = stream + offset;
+  return true;
+}
+#endif
+
 //! Streams the `expected` voxel bytes that follow byte `offset` of `data_file` (decompressed when gzip'd),
 //! in order, in chunks of whole voxels swapped to native byte order (`swapsize` > 1: swap). niftilib's own
 //! loader is not used for this: nifti_read_buffer() silently replaces NaN and infinite floats by 0, which
 //! would turn a NaN label into background and NaN grey values into 0.
 //! allocate() is called once it is known that the file can hold every voxel (the size on disk for raw data;
-//! for gzip, the 1032:1 bound of deflate), so a truncated file with an absurd header allocates nothing;
-//! then sink(bytes, first_voxel, count) for each chunk, one chunk at a time, in order; the conversion of a
-//! chunk overlaps with the decompression of the next (a TBB task). The sink must not throw.
+//! for gzip, the 1032:1 bound of deflate), so a truncated file with an absurd header allocates nothing; it
+//! returns the Destination. Then sink(bytes, first_voxel, count) for each chunk, one chunk at a time, in
+//! order; with zlib the conversion of a chunk overlaps with the decompression of the next (a TBB task). A
+//! gzip file is first tried with libdeflate in place (inflate_in_place), where bytes point into the
+//! destination itself. The sink must not throw.
 //! \throw IoError naming `path` for a truncated file or a corrupt compressed stream.
 template <class Allocate, class Sink>
 void stream_voxels(const std::string& path, const std::string& data_file, std::int64_t offset,
@@ -498,9 +561,23 @@ void stream_voxels(const std::string& path, const std::string& data_file, std::i
     for (std::int64_t n; (n = read_into(scratch.data(), std::int64_t(scratch.size()))) > 0;) found += n;
     throw_truncated(path, data_file, expected, found);
   }
-  allocate();
+  const Destination dst = allocate();
 
   const std::int64_t chunk = std::min(kReadChunk, expected);
+#ifdef OSTEOMAP_HAVE_LIBDEFLATE
+  if (unsigned char* voxels = nullptr;
+      !gzdirect(f.get()) && inflate_in_place(data_file, offset, expected, nbyper, dst, voxels)) {
+    for (std::int64_t first_byte = 0; first_byte < expected; first_byte += chunk) {
+      unsigned char* bytes = voxels + first_byte;
+      const std::int64_t count = std::min(chunk, expected - first_byte) / nbyper;
+      if (swapsize > 1) nifti_swap_Nbytes(count, swapsize, bytes);
+      sink(static_cast<const unsigned char*>(bytes), first_byte / nbyper, count);
+    }
+    return;  // libdeflate checked the gzip trailer (CRC and length)
+  }
+#else
+  (void)dst;
+#endif
   std::vector<unsigned char> buf[2];
   for (auto& b : buf) resize_large(b, std::size_t(chunk));
   tbb::task_group tg;
@@ -610,7 +687,7 @@ Loaded load(const std::string& path, Prepare&& prepare, Sink&& sink, const BadVo
   const bool swap = nim.swapsize > 1 && nim.byteorder != nifti_short_order();
   stream_voxels(
       path, data_file, nim.iname_offset, raw.data_bytes, raw.nbyper, swap ? nim.swapsize : 0,
-      [&] { prepare(raw); }, sink);
+      [&] { return prepare(raw); }, sink);
 
   Mat4 a = Mat4::Identity();
   if (nim.sform_code > 0) {
@@ -1045,6 +1122,7 @@ ImageVolume read_image(const std::string& path, NiftiInfo* info) {
     }
     datatype = raw.datatype;
     resize_large(out.data, std::size_t(raw.nvox));
+    return Destination{reinterpret_cast<unsigned char*>(out.data.data()), out.data.size() * sizeof(float)};
   };
   auto sink = [&](const unsigned char* bytes, std::int64_t first, std::int64_t count) {
     if (bad.index >= 0) return;
@@ -1078,6 +1156,7 @@ LabelVolume read_labels(const std::string& path, NiftiInfo* info) {
     require_memory(path, raw, int(sizeof(std::int32_t)));
     datatype = raw.datatype;
     resize_large(out.data, std::size_t(raw.nvox));
+    return Destination{reinterpret_cast<unsigned char*>(out.data.data()), out.data.size() * sizeof(std::int32_t)};
   };
   auto sink = [&](const unsigned char* bytes, std::int64_t first, std::int64_t count) {
     if (bad.index >= 0) return;
