@@ -664,6 +664,74 @@ TEST_CASE("nifti: volumes of several read and write chunks round-trip, raw and g
   REQUIRE(be.data.back() == float(v.back()));
 }
 
+TEST_CASE("nifti: .nii.gz inflated in place (libdeflate) equals the raw file, every stored size and byte order",
+          "[io][nifti]") {
+  // Oracle: the same bytes as a raw .nii (read by plain file reads). Values of 1 and 2 bytes are inflated by
+  // libdeflate into the end of the destination and converted front to back (nifti.cpp inflate_in_place);
+  // 4- and 8-byte values, several gzip members and trailing bytes go through zlib. Sizes of several read
+  // chunks, so that the in-place conversion crosses chunks; the last voxel checked too.
+  TempDir d("nifti_inplace");
+  const std::int64_t nx = 1500, ny = 1100, nz = 3;  // 4.95M voxels
+  auto check = [&](HandNifti h, const std::string& name) {
+    const std::string raw = h.write(d, name + ".nii"), gz = d.str(name + ".nii.gz");
+    write_gz(gz, read_bytes(raw));
+    const ImageVolume a = io::read_image(raw), b = io::read_image(gz);
+    INFO(name);
+    REQUIRE(a.data.size() == std::size_t(nx * ny * nz));
+    CHECK(a.data == b.data);
+    const LabelVolume la = io::read_labels(raw), lb = io::read_labels(gz);
+    CHECK(la.data == lb.data);
+    return b;
+  };
+  for (const bool be : {false, true}) {
+    HandNifti h;
+    h.big_endian = be;
+    h.dim = {3, nx, ny, nz, 1, 1, 1, 1};
+    std::vector<std::int16_t> v16(std::size_t(nx * ny * nz));
+    for (std::size_t i = 0; i < v16.size(); ++i) v16[i] = std::int16_t(int(i * 2654435761u % 60000) - 30000);
+    h.set_values(v16);
+    const ImageVolume r = check(h, be ? "int16_be" : "int16");
+    CHECK(r.data.front() == float(v16.front()));
+    CHECK(r.data.back() == float(v16.back()));
+    std::vector<std::uint8_t> v8(v16.size());
+    for (std::size_t i = 0; i < v8.size(); ++i) v8[i] = std::uint8_t(i * 40503u % 251);
+    h.datatype = 2;  // DT_UINT8
+    h.bitpix = 8;
+    h.set_values(v8);
+    const ImageVolume r8 = check(h, be ? "uint8_be" : "uint8");
+    CHECK(r8.data.back() == float(v8.back()));
+    std::vector<std::int32_t> v32(v16.begin(), v16.end());
+    h.datatype = 8;  // DT_INT32: zlib
+    h.bitpix = 32;
+    h.set_values(v32);
+    check(h, be ? "int32_be" : "int32");
+  }
+  // Two gzip members (a concatenation, as `cat a.gz b.gz` makes): read through zlib, the same voxels.
+  HandNifti h;
+  h.dim = {3, nx, ny, nz, 1, 1, 1, 1};
+  std::vector<std::int16_t> v(std::size_t(nx * ny * nz));
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::int16_t(i % 30011);
+  h.set_values(v);
+  const std::vector<char> bytes = h.bytes();
+  const std::size_t half = bytes.size() / 2;
+  write_gz(d.str("m1.gz"), std::vector<char>(bytes.begin(), bytes.begin() + long(half)));
+  write_gz(d.str("m2.gz"), std::vector<char>(bytes.begin() + long(half), bytes.end()));
+  std::vector<char> two = read_bytes(d.str("m1.gz"));
+  const std::vector<char> second = read_bytes(d.str("m2.gz"));
+  two.insert(two.end(), second.begin(), second.end());
+  write_bytes(d.str("two_members.nii.gz"), two);
+  const ImageVolume m = io::read_image(d.str("two_members.nii.gz"));
+  REQUIRE(m.data.size() == v.size());
+  for (std::size_t i = 0; i < v.size(); i += 991) REQUIRE(m.data[i] == float(v[i]));
+  CHECK(m.data.back() == float(v.back()));
+  // A flipped byte inside the deflate data: libdeflate refuses it, and zlib's message names the file.
+  std::vector<char> bad = read_bytes(d.str("int16.nii.gz"));
+  bad[bad.size() / 2] ^= 0x55;
+  write_bytes(d.str("bad.nii.gz"), bad);
+  CHECK_THROWS_WITH(io::read_image(d.str("bad.nii.gz")),
+                    Catch::Matchers::Contains(d.str("bad.nii.gz")) && Catch::Matchers::Contains("corrupt"));
+}
+
 TEST_CASE("nifti: truncated multi-chunk .nii and .nii.gz files say how many bytes arrived", "[io][nifti]") {
   TempDir d("nifti_trunc_big");
   const Grid g = Grid::axis_aligned({1000, 1000, 3}, Vec3(1, 1, 1));  // 6 MB of int16 voxels
