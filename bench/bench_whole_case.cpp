@@ -22,7 +22,7 @@
 #include <libdeflate.h>
 #endif
 #include <fcntl.h>
-#include <spawn.h>
+#include <malloc.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <tbb/blocked_range.h>
@@ -48,8 +48,6 @@
 
 using namespace osteomap;
 namespace fs = std::filesystem;
-
-extern char** environ;
 
 namespace {
 
@@ -175,19 +173,26 @@ struct RunResult {
   double peak_rss_mb = 0;
 };
 
-//! Runs argv (stdout and stderr to /dev/null), returning its exit status, wall time and peak memory.
+//! Runs argv (stdout and stderr to /dev/null), returning its exit status, wall time and peak memory. A child's
+//! peak resident size starts at what its address space held before exec (Linux records the old address
+//! space's high-water mark at exec: for a fork, this process's resident size at the fork), so the memory
+//! this process freed after building a case is first returned to the system (malloc_trim).
 RunResult run(const std::vector<std::string>& args) {
   std::vector<char*> argv;
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 1, "/dev/null", O_WRONLY, 0);
-  posix_spawn_file_actions_addopen(&fa, 2, "/dev/null", O_WRONLY, 0);
   RunResult r;
+  ::malloc_trim(0);
   const auto t0 = std::chrono::steady_clock::now();
-  pid_t pid = 0;
-  if (posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ) == 0) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int null = ::open("/dev/null", O_WRONLY);
+    ::dup2(null, 1);
+    ::dup2(null, 2);
+    ::execv(argv[0], argv.data());
+    ::_exit(127);
+  }
+  if (pid > 0) {
     int status = 0;
     struct rusage ru {};
     if (::wait4(pid, &status, 0, &ru) == pid) {
@@ -196,7 +201,6 @@ RunResult run(const std::vector<std::string>& args) {
     }
   }
   r.wall_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  posix_spawn_file_actions_destroy(&fa);
   return r;
 }
 

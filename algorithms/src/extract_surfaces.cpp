@@ -6,8 +6,11 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+#include <tbb/task_group.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -65,7 +68,7 @@ Field make_field(const LabelVolume& v, int label, const LabelBox& box, const Ext
   // Zero beyond the crop, which is padded by the kernel radius: the same as smoothing the whole volume.
   if (o.smoothing_sigma_vox > 0)
     internal::gaussian_smooth(fd.f, fd.n, Vec3::Constant(o.smoothing_sigma_vox),
-                              internal::SmoothingBorder::Zero, internal::SmoothingSum::Float, false);
+                              internal::SmoothingBorder::Zero, internal::SmoothingSum::Float, o.parallel);
   const float hi = float(0.5 + o.clamp_margin), lo = float(0.5 - o.clamp_margin);
   for (std::size_t t = 0; t < total; ++t)
     fd.f[t] = fd.in[t] ? std::max(fd.f[t], hi) : std::min(std::max(fd.f[t], 0.f), lo);
@@ -579,9 +582,23 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
     out.stats.voxel_volume_mm3 = voxel_volume;
     out.iso_level = c;
   };
-  if (options.parallel)
-    tbb::parallel_for(std::size_t(0), wanted.size(), work);
-  else
+  if (options.parallel) {
+    // Largest labels first, one label per task (each into its own slot: the same result in any order): a
+    // hip bone is a fifth of a whole-body mask's work, and started last it would run alone at the end. The
+    // smoothing inside a label is parallel too.
+    std::vector<std::size_t> order(wanted.size());
+    std::iota(order.begin(), order.end(), std::size_t(0));
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+      return boxes.at(wanted[a]).voxels > boxes.at(wanted[b]).voxels;
+    });
+    std::atomic<std::size_t> next{0};
+    tbb::task_group tg;
+    for (int w = 0; w < tbb::this_task_arena::max_concurrency(); ++w)
+      tg.run([&] {
+        for (std::size_t i; (i = next.fetch_add(1)) < order.size();) work(order[i]);
+      });
+    tg.wait();
+  } else
     for (std::size_t i = 0; i < wanted.size(); ++i) work(i);
   return result;
 }

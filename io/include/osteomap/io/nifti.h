@@ -17,7 +17,10 @@
 //! or offset (niftilib would read them as 0) or a non-unit quaternion, an sform with a non-finite entry, a
 //! voxel spacing outside [1e-6, 1e6] mm, (nearly) linearly dependent axes or an origin beyond 1e9 mm are
 //! InvalidInput saying which. NaN and infinite float voxels are kept as they are (niftilib's own loader
-//! would silently turn them into 0, so osteomap reads the voxel bytes itself).
+//! would silently turn them into 0, so osteomap reads the voxel bytes itself). A .nii.gz of 1- or 2-byte
+//! values is inflated by libdeflate in one call into the end of the voxel buffer (no buffer beside it; when
+//! osteomap is built with libdeflate-dev), everything else, and every damaged file, by zlib's streaming
+//! inflate, whose messages are the ones reported; the voxels are the same either way.
 //!
 //! Writing produces NIfTI-1 (NIfTI-2 when a dimension exceeds 32767). NIfTI-1 stores the affine in float32,
 //! so an affine survives a round trip exactly when its entries are float32 numbers, else to ~1e-7 relative.
