@@ -156,14 +156,34 @@ TEST_CASE("canal regions: a prepared vertebra gives the regions of the unprepare
       const Vec3 c = vt.body_centroid_mm + move;
       const VertebraRegionVoxels a = vertebra_region_voxels(p.ph.labels, vt.label, c, fresh);
       const VertebraRegionVoxels b = vertebra_region_voxels(p.ph.labels, vt.label, c, shared);
+      // The same run again: recalled from the prepared vertebra (the spine asks for it three times).
+      const VertebraRegionVoxels b2 = vertebra_region_voxels(p.ph.labels, vt.label, c, shared);
       INFO("ball fraction " << fraction << ", centroid moved " << move.transpose());
       CHECK(a.status == b.status);
       CHECK(a.region == b.region);
       CHECK(a.thick_body == b.thick_body);
+      CHECK(b2.status == a.status);
+      CHECK(b2.region == a.region);
+      CHECK(b2.thick_body == a.thick_body);
+      CHECK(b2.landmarks.canal_front_mm == a.landmarks.canal_front_mm);
       CHECK(a.landmarks.ball_radius_mm == b.landmarks.ball_radius_mm);
       CHECK(a.landmarks.ring_thickness_mm == b.landmarks.ring_thickness_mm);
       CHECK(a.landmarks.canal_front_mm == b.landmarks.canal_front_mm);
     }
+  }
+  // Another option right after a run (same centroid): not the recalled run.
+  {
+    VertebraRegionsOptions other = shared;
+    other.body_ball_fraction = 0.5;
+    const VertebraRegionVoxels x = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, other);
+    other.rim_fraction = 1.0;
+    VertebraRegionsOptions fresh;
+    fresh.rim_fraction = 1.0;
+    const VertebraRegionVoxels y = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, other);
+    const VertebraRegionVoxels z = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, fresh);
+    CHECK(y.thick_body == z.thick_body);
+    CHECK(y.region == z.region);
+    CHECK(x.thick_body != y.thick_body);
   }
   // The crop taken from the label's box (label_boxes, as analyse_spine does) is the crop of the scan.
   {
