@@ -16,6 +16,7 @@
 //   BM_map_whole_case     osteomap --threads T map --image CT --labels BONES --out DIR
 //   BM_spine_whole_case   osteomap --threads T spine --image CT --labels VERTEBRAE --convention totalseg
 //   BM_floor_inflate_*    the inputs' gzip streams inflated into memory, nothing else (zlib, libdeflate)
+//   BM_floor_touch        fresh memory for the command's voxels (8 bytes per voxel), written once
 //   BM_floor_write        the map command's output bytes written to new files (one write per file)
 #include <benchmark/benchmark.h>
 #ifdef OSTEOMAP_HAVE_LIBDEFLATE
@@ -264,7 +265,9 @@ std::size_t gzip_isize(const std::string& gz) {
 void floor_inflate(benchmark::State& state, bool libdeflate) {
   const CaseFiles& c = whole_case(int(state.range(0)));
   if (!c.ok) return state.SkipWithError("../shared/data/totalsegmentator absent");
-  std::vector<std::string> gz{slurp(c.ct), slurp(c.bones)};
+  std::vector<std::string> gz;
+  if (state.range(1) != 1) gz.push_back(slurp(c.ct));
+  if (state.range(1) != 0) gz.push_back(slurp(c.bones));
   std::size_t bytes = 0;
   for (const auto& g : gz) bytes += gzip_isize(g);
   std::size_t largest = 0;
@@ -306,6 +309,20 @@ void floor_inflate(benchmark::State& state, bool libdeflate) {
 void BM_floor_inflate_zlib(benchmark::State& state) { floor_inflate(state, false); }
 void BM_floor_inflate_libdeflate(benchmark::State& state) { floor_inflate(state, true); }
 
+//! Fresh memory for the voxels the map command holds (the float image and the int32 labels: 8 bytes per
+//! voxel), allocated and written once, page by page: the other part of the read stage's floor. On a VM
+//! this is the host's page faults as much as the guest's zeroing, and it varies from run to run.
+void BM_floor_touch(benchmark::State& state) {
+  const CaseFiles& c = whole_case(int(state.range(0)));
+  if (!c.ok) return state.SkipWithError("../shared/data/totalsegmentator absent");
+  const std::size_t bytes = std::size_t(c.voxels) * 8;
+  for (auto _ : state) {
+    std::vector<unsigned char> v(bytes);
+    benchmark::DoNotOptimize(v.data());
+  }
+  state.SetBytesProcessed(std::int64_t(state.iterations()) * std::int64_t(bytes));
+}
+
 //! Writing the map command's outputs (its last run's files, read back into memory) to new files: the floor
 //! of the write stage (the page cache, not the disk, at these sizes).
 void BM_floor_write(benchmark::State& state) {
@@ -345,7 +362,9 @@ void whole_args(benchmark::internal::Benchmark* b) {
 
 BENCHMARK(BM_map_whole_case)->Apply(whole_args);
 BENCHMARK(BM_spine_whole_case)->Apply(whole_args);
-BENCHMARK(BM_floor_inflate_zlib)->Arg(4)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_floor_inflate_libdeflate)->Arg(4)->Unit(benchmark::kMillisecond);
+// Args: f, which input (0 the CT, 1 the bones mask, 2 both one after the other).
+BENCHMARK(BM_floor_inflate_zlib)->Args({4, 0})->Args({4, 1})->Args({4, 2})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_floor_inflate_libdeflate)->Args({4, 0})->Args({4, 1})->Args({4, 2})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_floor_touch)->Arg(4)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_floor_write)->Arg(4)->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

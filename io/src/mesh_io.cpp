@@ -49,6 +49,7 @@
 #include <CGAL/Surface_mesh/IO/OFF.h>
 #include <CGAL/boost/graph/IO/OBJ.h>
 #include <CGAL/exceptions.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <array>
@@ -59,6 +60,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <exception>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -2219,6 +2221,19 @@ void write_mesh(const std::string& path, const Mesh& mesh) {
   const std::string bytes = mesh_bytes(path, mesh);
   write_file_atomically(path,
                         [&](std::ostream& os) { os.write(bytes.data(), std::streamsize(bytes.size())); });
+}
+
+void write_meshes(const std::vector<MeshFile>& files) {
+  std::vector<std::exception_ptr> failed(files.size());
+  tbb::parallel_for(std::size_t(0), files.size(), [&](std::size_t i) {
+    try {
+      write_mesh(files[i].path, *files[i].mesh);
+    } catch (...) {
+      failed[i] = std::current_exception();
+    }
+  });
+  for (const auto& e : failed)
+    if (e) std::rethrow_exception(e);
 }
 
 std::string mesh_bytes(const std::string& path, const Mesh& mesh) {

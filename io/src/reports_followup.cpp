@@ -152,6 +152,7 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
   std::vector<const FollowupBone*> brows;
   std::vector<SiteRow> srows;
   std::vector<std::string> files;
+  std::vector<MeshFile> meshes;  // written at once (write_meshes) after the tables' rows
 
   ojson summary;
   summary["units"] = "world millimetres (NIfTI scanner frame); intensities in [0, 1]";
@@ -245,12 +246,13 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
     if (b.followup)
       for (const auto& ext : o.formats) {
         const std::string stem = label_stem(b.label, o.convention);
-        write_mesh((out / "meshes" / (stem + "." + ext)).string(), *b.followup);
+        meshes.push_back({(out / "meshes" / (stem + "." + ext)).string(), b.followup.get()});
         jb["files"].push_back("meshes/" + stem + "." + ext);
         files.push_back("meshes/" + stem + "." + ext);
       }
     summary["bones"].push_back(jb);
   }
+  write_meshes(meshes);
   bt.csv(brows).write((out / "bones.csv").string());
   st.csv(srows).write((out / "sites.csv").string());
   ot.csv(orows).write((out / "oedema_sites.csv").string());

@@ -31,15 +31,16 @@ std::vector<std::string> parse_mesh_formats(const std::string& list) {
 
 namespace {
 
-std::vector<std::string> write_meshes(const std::string& dir, const std::string& stem, const Mesh& mesh,
-                                      const std::vector<std::string>& formats) {
-  std::vector<std::string> files;
+//! Adds the files of one mesh in every format (dir/stem.ext) to `out`, their names relative to dir to
+//! `names`; write_meshes writes them all at once.
+void add_mesh_files(const std::string& dir, const std::string& stem, const Mesh& mesh,
+                    const std::vector<std::string>& formats, std::vector<MeshFile>& out,
+                    std::vector<std::string>& names) {
   for (const auto& ext : formats) {
     const std::string file = stem + "." + ext;
-    write_mesh((fs::path(dir) / file).string(), mesh);
-    files.push_back(file);
+    out.push_back({(fs::path(dir) / file).string(), &mesh});
+    names.push_back(file);
   }
-  return files;
 }
 
 //! meshes.csv of a list of surfaces.
@@ -132,11 +133,12 @@ std::vector<std::string> write_mesh_report(const std::string& dir, const std::ve
   ensure_directory(dir);
   std::vector<std::string> files;
   std::vector<SurfaceRow> rows;
+  std::vector<MeshFile> meshes;
   for (const auto& s : surfaces) {
-    for (auto& f : write_meshes(dir, label_stem(s.label, options.convention), *s.mesh, options.formats))
-      files.push_back(f);
+    add_mesh_files(dir, label_stem(s.label, options.convention), *s.mesh, options.formats, meshes, files);
     rows.push_back({s.label, s.iso_level, &s.stats, &s.warnings});
   }
+  write_meshes(meshes);
   const auto table = surface_table(options);
   table.csv(rows).write((fs::path(dir) / "meshes.csv").string());
   files.push_back("meshes.csv");
@@ -173,11 +175,13 @@ std::vector<std::string> write_map_report(const std::string& dir, const MapSurfa
   std::vector<std::string> files;
   std::vector<SurfaceRow> surfaces;
   std::vector<TextureRow> texture;
+  std::vector<MeshFile> meshes;
   for (const auto& s : result.surfaces) {
-    for (auto& f : write_meshes(dir, stem_of(s), *s.mesh, options.mesh.formats)) files.push_back(f);
+    add_mesh_files(dir, stem_of(s), *s.mesh, options.mesh.formats, meshes, files);
     if (options.mesh_stem.empty()) surfaces.push_back({s.label, s.iso_level, &s.stats, &s.warnings});
     for (const auto& st : s.texture.stats) texture.push_back({stem_of(s), s.label, &s.texture, &st});
   }
+  write_meshes(meshes);
   if (options.mesh_stem.empty()) {
     surface_table(options.mesh).csv(surfaces).write((fs::path(dir) / "meshes.csv").string());
     files.push_back("meshes.csv");

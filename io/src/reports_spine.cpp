@@ -509,6 +509,7 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
   const SpineOptions& so = o.options.spine;
   const auto& criteria = so.map.criteria;
   std::vector<std::string> files;
+  std::vector<MeshFile> meshes;  // written at once (write_meshes) after the tables' rows
 
   std::vector<VertebraRow> vrows;
   std::vector<RegionRow> rrows;
@@ -592,7 +593,7 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
         ensure_directory(mdir.string());
         for (const auto& ext : o.formats) {
           const fs::path p = mdir / (v.name + "." + ext);
-          write_mesh(p.string(), *v.mesh);
+          meshes.push_back({p.string(), v.mesh.get()});
           jv["files"].push_back(rel(p));
           files.push_back(rel(p));
         }
@@ -651,6 +652,7 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
       }
     }
   }
+  write_meshes(meshes);
   vt.csv(vrows).write((out / "vertebrae.csv").string());
   rt.csv(rrows).write((out / "regions.csv").string());
   st.csv(srows).write((out / "subjects.csv").string());

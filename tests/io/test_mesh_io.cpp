@@ -25,6 +25,7 @@
 
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
+#include "osteomap/core/parallel.h"
 #include "osteomap/core/property_names.h"
 #include "osteomap/io/mesh_io.h"
 #include "support.h"
@@ -291,6 +292,33 @@ TEST_CASE("mesh_io: PLY round trip keeps coordinates exactly, faces and every pr
                         "element face 320\nproperty list uchar int vertex_indices\nend_header\n"));
     CHECK(s.size() == header.size() + 162 * (24 + 8 + 1 + 4 + 4 + 4 + 12) + 320 * 13);
   }
+}
+
+TEST_CASE("mesh_io: write_meshes writes the bytes of write_mesh, several files at once", "[io]") {
+  // Oracle: mesh_bytes of each file (what write_mesh writes one at a time). A failure is the first file's
+  // in the list, whatever the order in which the files were written.
+  TempDir d("meshio_many");
+  std::vector<Mesh> meshes;
+  for (int l = 0; l < 4; ++l) {
+    meshes.push_back(icosphere(l % 3));
+    add_properties(meshes.back());
+  }
+  std::vector<io::MeshFile> files;
+  for (std::size_t i = 0; i < meshes.size(); ++i)
+    for (const char* ext : {".ply", ".vtk"}) files.push_back({d.str("m" + std::to_string(i) + ext), &meshes[i]});
+  for (const int threads : {1, 2}) {
+    osteomap::ThreadLimit limit(threads);
+    io::write_meshes(files);
+    for (const auto& f : files) {
+      INFO(f.path << ", " << threads << " threads");
+      CHECK(read_text(f.path) == io::mesh_bytes(f.path, *f.mesh));
+    }
+  }
+  CHECK(dir_entries(d.str()).size() == files.size());  // no temporary left behind
+  std::vector<io::MeshFile> bad = files;
+  bad.insert(bad.begin() + 3, {d.str("no_dir/a.ply"), &meshes[0]});
+  bad.push_back({d.str("x.stl"), &meshes[0]});
+  CHECK_THROWS_WITH(io::write_meshes(bad), Contains("no_dir/a.ply"));
 }
 
 TEST_CASE("mesh_io: VTK round trip keeps coordinates exactly, faces and every property type", "[io]") {

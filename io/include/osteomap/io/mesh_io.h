@@ -121,6 +121,16 @@ MirrorCheck check_lps_mirror(const Mesh& mesh, const Grid& grid);
 //! \throw IoError on failure (with the system's reason), and when two vertex properties share a name.
 void write_mesh(const std::string& path, const Mesh& mesh);
 
+//! One file to write: the mesh (not owned) and its path.
+struct MeshFile {
+  std::string path;
+  const Mesh* mesh = nullptr;
+};
+//! write_mesh for every file, several at once (TBB; the bytes of each file as write_mesh writes them): a
+//! command writes tens of meshes in two formats. \throw IoError as write_mesh; when several fail, the
+//! error of the first in the list.
+void write_meshes(const std::vector<MeshFile>& files);
+
 //! The bytes write_mesh writes for a file named `path` (its extension chooses the format).
 //! \throw as write_mesh.
 std::string mesh_bytes(const std::string& path, const Mesh& mesh);
