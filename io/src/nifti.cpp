@@ -349,24 +349,22 @@ RawHeader read_raw_header(const std::string& path) {
 
 // ------------------------------------------------------------------------------------------------ memory
 
-//! v.resize(n) for a new, large buffer. On Linux the buffer is first marked for transparent huge pages and
-//! populated in one call: faulting hundreds of MB in 4 KiB page by page is what reading and writing big
-//! volumes used to spend most of their time on (seconds per GB on a VM), far more than zlib. Both calls are
-//! hints; where they are unknown or refused nothing changes.
+//! v.resize(n) for a new, large buffer. On Linux the buffer is populated in one call: faulting hundreds of MB
+//! in 4 KiB page by page is what reading and writing big volumes used to spend most of their time on
+//! (seconds per GB on a VM), far more than zlib. Not marked for transparent huge pages: on this project's VMs
+//! (bench/README.md, "Whole cases") 1.26 GB of huge pages took 0.06–2.6 s to populate, run to run (the host
+//! re-supplying the 2 MB blocks the guest had reported free), 4 KiB pages a steady 0.33–0.37 s; the
+//! VerSe-sized spine's read stage was 2.1–3.9 s with huge pages and 0.9–1.7 s without, run against run.
+//! The call is a hint; where it is unknown or refused nothing changes.
 template <class T>
 void resize_large(std::vector<T>& v, std::size_t n) {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  constexpr std::uintptr_t kHuge = std::uintptr_t(1) << 21;
-  if (v.empty() && n * sizeof(T) >= 4 * kHuge) {
+#if defined(__linux__) && defined(MADV_POPULATE_WRITE)
+  constexpr std::uintptr_t kPage = std::uintptr_t(1) << 12;
+  if (v.empty() && n * sizeof(T) >= (std::uintptr_t(1) << 23)) {
     v.reserve(n);
-    const std::uintptr_t b = (reinterpret_cast<std::uintptr_t>(v.data()) + kHuge - 1) & ~(kHuge - 1);
-    const std::uintptr_t e = reinterpret_cast<std::uintptr_t>(v.data() + n) & ~(kHuge - 1);
-    if (e > b) {
-      ::madvise(reinterpret_cast<void*>(b), e - b, MADV_HUGEPAGE);
-#ifdef MADV_POPULATE_WRITE
-      ::madvise(reinterpret_cast<void*>(b), e - b, MADV_POPULATE_WRITE);
-#endif
-    }
+    const std::uintptr_t b = (reinterpret_cast<std::uintptr_t>(v.data()) + kPage - 1) & ~(kPage - 1);
+    const std::uintptr_t e = reinterpret_cast<std::uintptr_t>(v.data() + n) & ~(kPage - 1);
+    if (e > b) ::madvise(reinterpret_cast<void*>(b), e - b, MADV_POPULATE_WRITE);
   }
 #endif
   v.resize(n);
