@@ -87,11 +87,12 @@ std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
 void require_label_map(const LabelVolume& labels, const LabelMapLimits& limits) {
   std::set<std::int32_t> distinct;
   std::int64_t negative = 0;
-  std::int32_t lo = 0;
+  std::int32_t lo = 0, last = 0;  // a mask is runs of one label: the set sees each run once
   for (std::int32_t v : labels.data) {
     if (v == 0) continue;
     if (v < 0) ++negative, lo = std::min(lo, v);
-    if (distinct.size() <= std::size_t(limits.max_labels)) distinct.insert(v);
+    if (v != last && distinct.size() <= std::size_t(limits.max_labels)) distinct.insert(v);
+    last = v;
   }
   const bool too_many = distinct.size() > std::size_t(limits.max_labels);
   if (!negative && !too_many) return;
