@@ -32,7 +32,6 @@ std::string find_nifti(const fs::path& base) {
 }
 
 using internal::safe_subject;
-using internal::split_csv;
 
 }  // namespace
 
@@ -77,44 +76,24 @@ std::vector<SpineCaseFiles> find_verse_cases(const std::string& root) {
 }
 
 std::vector<SpineCaseFiles> read_spine_manifest(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw IoError("cannot open the manifest", path);
-  const fs::path base = fs::path(path).parent_path();
-  std::string line;
-  if (!std::getline(in, line)) throw InvalidInput("empty manifest (expected a header subject,image,labels[,centroids])", path);
-  const std::vector<std::string> head = split_csv(line);
-  auto col = [&](const std::string& name) {
-    const auto it = std::find(head.begin(), head.end(), name);
-    return it == head.end() ? -1 : int(it - head.begin());
-  };
-  const int cs = col("subject"), ci = col("image"), cl = col("labels"), cc = col("centroids");
-  if (cs < 0 || ci < 0 || cl < 0)
-    throw InvalidInput("the header must name the columns subject, image and labels (and optionally centroids)", path);
-  auto resolve = [&](const std::string& p) { return p.empty() || fs::path(p).is_absolute() ? p : (base / p).string(); };
   std::vector<SpineCaseFiles> out;
-  std::set<std::string> seen;
-  int n = 1;
-  while (std::getline(in, line)) {
-    ++n;
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    const std::vector<std::string> cells = split_csv(line);
-    const std::string where = path + ":" + std::to_string(n);
-    auto cell = [&](int c) { return c >= 0 && c < int(cells.size()) ? cells[std::size_t(c)] : std::string(); };
+  for (const internal::ManifestRow& r :
+       internal::read_manifest(path, {"subject", "image", "labels"}, {"centroids"},
+                               "empty manifest (expected a header subject,image,labels[,centroids])",
+                               "the header must name the columns subject, image and labels (and optionally centroids)",
+                               "the manifest lists no case")) {
     SpineCaseFiles f;
-    f.subject = cell(cs);
-    if (!safe_subject(f.subject)) throw InvalidInput("subject '" + f.subject + "' is empty or not a plain folder name", where);
-    if (!seen.insert(f.subject).second) throw InvalidInput("subject '" + f.subject + "' appears twice", where);
-    f.image = resolve(cell(ci));
-    f.labels = resolve(cell(cl));
-    f.centroids = resolve(cell(cc));
+    f.subject = r.subject;
+    f.image = r.cell.at("image");
+    f.labels = r.cell.at("labels");
+    if (const auto it = r.cell.find("centroids"); it != r.cell.end()) f.centroids = it->second;
     for (const std::string* p : {&f.image, &f.labels})
-      if (p->empty() || !fs::is_regular_file(*p)) throw InvalidInput("no such file '" + *p + "'", where);
+      if (p->empty() || !fs::is_regular_file(*p)) throw InvalidInput("no such file '" + *p + "'", r.where);
     if (!f.centroids.empty() && !fs::is_regular_file(f.centroids))
-      throw InvalidInput("no such file '" + f.centroids + "'", where);
+      throw InvalidInput("no such file '" + f.centroids + "'", r.where);
     f.out_subdir = f.subject;
     out.push_back(f);
   }
-  if (out.empty()) throw InvalidInput("the manifest lists no case", path);
   return out;
 }
 

@@ -23,7 +23,6 @@ using internal::ojson;
 namespace {
 
 using internal::safe_subject;
-using internal::split_csv;
 
 //! A CSV cell as CsvTable writes it (RFC 4180: quoted when it holds a comma, a quote or a line break).
 std::string csv_cell(const std::string& s) {
@@ -69,55 +68,26 @@ constexpr const char* kTables[3] = {"bones", "sites", "oedema_sites"};
 }  // namespace
 
 std::vector<FollowupPairFiles> read_followup_manifest(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw IoError("cannot open the manifest", path);
-  const fs::path base = fs::path(path).parent_path();
-  std::string line;
-  const char* header = "subject,baseline_image,baseline_labels,followup_image,followup_labels";
-  if (!std::getline(in, line))
-    throw InvalidInput(std::string("empty manifest (expected a header ") + header + ")", path);
-  const std::vector<std::string> head = split_csv(line);
+  const std::string header = "subject,baseline_image,baseline_labels,followup_image,followup_labels";
   const std::vector<std::string> names{"subject", "baseline_image", "baseline_labels", "followup_image",
                                        "followup_labels"};
-  std::vector<int> col;
-  for (const auto& n : names) {
-    const auto it = std::find(head.begin(), head.end(), n);
-    if (it == head.end()) throw InvalidInput(std::string("the header must name the columns ") + header, path);
-    col.push_back(int(it - head.begin()));
-  }
-  auto resolve = [&](const std::string& p) {
-    return p.empty() || fs::path(p).is_absolute() ? p : (base / p).string();
-  };
   std::vector<FollowupPairFiles> out;
-  std::set<std::string> seen;
-  int n = 1;
-  while (std::getline(in, line)) {
-    ++n;
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    const std::vector<std::string> cells = split_csv(line);
-    const std::string where = path + ":" + std::to_string(n);
-    auto cell = [&](int c) { return c < int(cells.size()) ? cells[std::size_t(c)] : std::string(); };
-    FollowupPairFiles f;
-    f.subject = cell(col[0]);
-    if (!safe_subject(f.subject))
-      throw InvalidInput("subject '" + f.subject + "' is empty or not a plain folder name", where);
-    if (!seen.insert(f.subject).second)
-      throw InvalidInput("subject '" + f.subject + "' appears twice", where);
-    f.baseline_image = resolve(cell(col[1]));
-    f.baseline_labels = resolve(cell(col[2]));
-    f.followup_image = resolve(cell(col[3]));
-    f.followup_labels = resolve(cell(col[4]));
+  for (const internal::ManifestRow& r :
+       internal::read_manifest(path, names, {}, "empty manifest (expected a header " + header + ")",
+                               "the header must name the columns " + header, "the manifest lists no pair")) {
     for (std::size_t k = 1; k < names.size(); ++k) {
-      const std::string& p = k == 1   ? f.baseline_image
-                             : k == 2 ? f.baseline_labels
-                             : k == 3 ? f.followup_image
-                                      : f.followup_labels;
-      if (p.empty()) throw InvalidInput("no " + names[k], where);
-      if (!fs::exists(p)) throw InvalidInput("no such file or folder '" + p + "' (" + names[k] + ")", where);
+      const std::string& p = r.cell.at(names[k]);
+      if (p.empty()) throw InvalidInput("no " + names[k], r.where);
+      if (!fs::exists(p)) throw InvalidInput("no such file or folder '" + p + "' (" + names[k] + ")", r.where);
     }
+    FollowupPairFiles f;
+    f.subject = r.subject;
+    f.baseline_image = r.cell.at("baseline_image");
+    f.baseline_labels = r.cell.at("baseline_labels");
+    f.followup_image = r.cell.at("followup_image");
+    f.followup_labels = r.cell.at("followup_labels");
     out.push_back(f);
   }
-  if (out.empty()) throw InvalidInput("the manifest lists no pair", path);
   return out;
 }
 
