@@ -21,15 +21,6 @@ using internal::ojson;
 
 namespace {
 
-const char* error_type(const Error& e) {
-  if (dynamic_cast<const InvalidOption*>(&e)) return "InvalidOption";
-  if (dynamic_cast<const InvalidInput*>(&e)) return "InvalidInput";
-  if (dynamic_cast<const IoError*>(&e)) return "IoError";
-  if (dynamic_cast<const TopologyError*>(&e)) return "TopologyError";
-  if (dynamic_cast<const NotConverged*>(&e)) return "NotConverged";
-  return "Error";
-}
-
 ojson read_json_file(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   if (!in) throw IoError("cannot open", p.string());
@@ -259,17 +250,10 @@ SpineDatasetOptions read_options(const Fields& f, std::string& key) {
 
 void write_spine_failure(const std::string& dir, const SpineCaseFiles& files, const Error& error,
                          int exit_code) {
-  ensure_directory(dir);
-  ojson j;
-  j["subject"] = files.subject;
-  j["image"] = files.image;
-  j["labels"] = files.labels;
-  j["centroids"] = files.centroids;
-  j["status"] = "failed";
-  j["reason"] = error.what();
-  j["error"] = error_type(error);
-  j["exit_code"] = exit_code;
-  internal::write_json((fs::path(dir) / "failed.json").string(), j);
+  internal::write_failure_json(
+      dir,
+      {{"subject", files.subject}, {"image", files.image}, {"labels", files.labels}, {"centroids", files.centroids}},
+      error, exit_code);
 }
 
 SpineCaseOutput read_spine_case_output(const std::string& folder) {

@@ -22,7 +22,6 @@ using internal::ojson;
 
 namespace {
 
-using internal::safe_subject;
 
 //! A CSV cell as CsvTable writes it (RFC 4180: quoted when it holds a comma, a quote or a line break).
 std::string csv_cell(const std::string& s) {
@@ -30,15 +29,6 @@ std::string csv_cell(const std::string& s) {
   std::string out = "\"";
   for (char c : s) out += c == '"' ? std::string("\"\"") : std::string(1, c);
   return out + "\"";
-}
-
-const char* error_type(const Error& e) {
-  if (dynamic_cast<const InvalidOption*>(&e)) return "InvalidOption";
-  if (dynamic_cast<const InvalidInput*>(&e)) return "InvalidInput";
-  if (dynamic_cast<const IoError*>(&e)) return "IoError";
-  if (dynamic_cast<const TopologyError*>(&e)) return "TopologyError";
-  if (dynamic_cast<const NotConverged*>(&e)) return "NotConverged";
-  return "Error";
 }
 
 std::string read_text(const fs::path& p) {
@@ -93,18 +83,13 @@ std::vector<FollowupPairFiles> read_followup_manifest(const std::string& path) {
 
 void write_followup_failure(const std::string& dir, const FollowupPairFiles& pair, const Error& error,
                             int exit_code) {
-  ensure_directory(dir);
-  ojson j;
-  j["subject"] = pair.subject;
-  j["baseline_image"] = pair.baseline_image;
-  j["baseline_labels"] = pair.baseline_labels;
-  j["followup_image"] = pair.followup_image;
-  j["followup_labels"] = pair.followup_labels;
-  j["status"] = "failed";
-  j["reason"] = error.what();
-  j["error"] = error_type(error);
-  j["exit_code"] = exit_code;
-  internal::write_json((fs::path(dir) / "failed.json").string(), j);
+  internal::write_failure_json(dir,
+                               {{"subject", pair.subject},
+                                {"baseline_image", pair.baseline_image},
+                                {"baseline_labels", pair.baseline_labels},
+                                {"followup_image", pair.followup_image},
+                                {"followup_labels", pair.followup_labels}},
+                               error, exit_code);
 }
 
 FollowupDatasetResult write_followup_dataset(const std::vector<std::string>& pair_dirs,

@@ -231,6 +231,24 @@ void write_json(const std::string& path, const ojson& j) {
   write_file_atomically(path, [&](std::ostream& os) { os << text; });
 }
 
+const char* error_type(const Error& e) {
+  if (dynamic_cast<const InvalidOption*>(&e)) return "InvalidOption";
+  if (dynamic_cast<const InvalidInput*>(&e)) return "InvalidInput";
+  if (dynamic_cast<const IoError*>(&e)) return "IoError";
+  if (dynamic_cast<const TopologyError*>(&e)) return "TopologyError";
+  if (dynamic_cast<const NotConverged*>(&e)) return "NotConverged";
+  return "Error";
+}
+
+void write_failure_json(const std::string& dir, ojson inputs, const Error& error, int exit_code) {
+  ensure_directory(dir);
+  inputs["status"] = "failed";
+  inputs["reason"] = error.what();
+  inputs["error"] = error_type(error);
+  inputs["exit_code"] = exit_code;
+  write_json((fs::path(dir) / "failed.json").string(), inputs);
+}
+
 }  // namespace internal
 
 }  // namespace osteomap::io

@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "osteomap/core/errors.h"
 #include "osteomap/io/tables.h"
 
 namespace osteomap::io::internal {
@@ -113,5 +114,14 @@ class ReportTable {
 
 //! Writes JSON text (2-space indent, trailing newline) atomically.
 void write_json(const std::string& path, const ojson& j);
+
+//! The name of an osteomap::Error's type ("InvalidInput", "IoError", …; "Error" for the base), as
+//! failed.json and the data-set tables record it.
+const char* error_type(const Error& e);
+
+//! dir/failed.json (dir created) of a case or a pair that failed: `inputs` (the subject and its input
+//! paths, in order), then "status": "failed", "reason" (the error's message), "error" (error_type) and
+//! "exit_code".
+void write_failure_json(const std::string& dir, ojson inputs, const Error& error, int exit_code);
 
 }  // namespace osteomap::io::internal
