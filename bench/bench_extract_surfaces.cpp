@@ -26,7 +26,8 @@ const LabelVolume& big_label_map() {
           for (std::int64_t i = std::int64_t(c[0] - r[0] - 1); i <= std::int64_t(c[0] + r[0] + 1); ++i) {
             const Vec3 d = (Vec3(double(i), double(j), double(k)) - c).cwiseQuotient(r);
             const bool body = d.squaredNorm() <= 1.0 && std::hypot(d[0], d[2]) > 0.25;  // hole along y
-            const bool process = std::abs(d[0]) < 0.2 && std::abs(d[2]) < 0.3 && d[1] < 0 && d[1] > -(r[1] + 24) / r[1];
+            const bool process =
+                std::abs(d[0]) < 0.2 && std::abs(d[2]) < 0.3 && d[1] < 0 && d[1] > -(r[1] + 24) / r[1];
             if (body || process) out.at(i, j, k) = l;
           }
     }
@@ -50,5 +51,10 @@ void BM_extract_20_labels_512x512x300(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_extract_20_labels_512x512x300)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinWarmUpTime(0.5);
+BENCHMARK(BM_extract_20_labels_512x512x300)
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinWarmUpTime(0.5);
 BENCHMARK_MAIN();

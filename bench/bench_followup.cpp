@@ -51,11 +51,11 @@ const WristFiles& wrist_files() {
 void BM_followup_cli(benchmark::State& state) {
   const WristFiles& f = wrist_files();
   const std::string d = f.dir.string();
-  const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" --quiet --threads " + std::to_string(state.range(0)) +
-                          " followup --baseline-image \"" + d + "/baseline_image.nii.gz\" --baseline-labels \"" + d +
-                          "/baseline_labels.nii.gz\" --followup-image \"" + d +
-                          "/followup_image.nii.gz\" --followup-labels \"" + d +
-                          "/followup_labels.nii.gz\" --only 1,2,3,4,5,6,7,8,9,10 --out \"" + d + "/out\" >/dev/null";
+  const std::string cmd =
+      std::string("\"") + OSTEOMAP_EXE + "\" --quiet --threads " + std::to_string(state.range(0)) +
+      " followup --baseline-image \"" + d + "/baseline_image.nii.gz\" --baseline-labels \"" + d +
+      "/baseline_labels.nii.gz\" --followup-image \"" + d + "/followup_image.nii.gz\" --followup-labels \"" +
+      d + "/followup_labels.nii.gz\" --only 1,2,3,4,5,6,7,8,9,10 --out \"" + d + "/out\" >/dev/null";
   if (std::system(cmd.c_str()) != 0) state.SkipWithError("osteomap followup failed");  // warm-up
   for (auto _ : state)
     if (std::system(cmd.c_str()) != 0) state.SkipWithError("osteomap followup failed");
@@ -87,8 +87,8 @@ void BM_intensity_refinement(benchmark::State& state) {
   for (auto _ : state) {
     voxels = 0;
     for (const auto& b : surface.bones) {
-      const auto r = refine_rigid_intensity(p.baseline_image, p.baseline_labels, p.followup_image, p.followup_labels,
-                                            b.label, b.registration.transform);
+      const auto r = refine_rigid_intensity(p.baseline_image, p.baseline_labels, p.followup_image,
+                                            p.followup_labels, b.label, b.registration.transform);
       if (!r.ok) state.SkipWithError(("refinement failed: " + r.status).c_str());
       voxels += r.voxels;
       benchmark::DoNotOptimize(r.transform);
@@ -99,7 +99,12 @@ void BM_intensity_refinement(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_intensity_refinement)->Arg(1)->Arg(2)->Iterations(5)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_intensity_refinement)
+    ->Arg(1)
+    ->Arg(2)
+    ->Iterations(5)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK(BM_followup_cli)->Arg(1)->Arg(2)->Iterations(3)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_followup_library)->Arg(1)->Arg(2)->Iterations(3)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -104,6 +104,11 @@ BENCHMARK(BM_map_euclidean_ties_inside_256)
     ->Args({2, 1})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
-BENCHMARK(BM_map_three_criteria_256_nocopy)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime()->MinWarmUpTime(0.3);
+BENCHMARK(BM_map_three_criteria_256_nocopy)
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinWarmUpTime(0.3);
 BENCHMARK(BM_map_auto_inside_256)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -4,8 +4,9 @@
 // io::read_labels + extract_surfaces (every label) + map_texture (euclidean, internal, external; inside test
 // auto) for every label, as `osteomap map` runs them; per-phase times are counters (ms per iteration).
 // map_texture alone (auto vs exact inside test) and writing the mapped meshes (PLY + VTK) are timed
-// separately, and `osteomap spine` on the case (BM_verse_spine_cli). One untimed warm-up run before each benchmark. OSTEOMAP_BENCH_DIR=DIR writes the case there and
-// keeps it (for peer comparisons), else a temporary folder.
+// separately, and `osteomap spine` on the case (BM_verse_spine_cli). One untimed warm-up run before each
+// benchmark. OSTEOMAP_BENCH_DIR=DIR writes the case there and keeps it (for peer comparisons), else a
+// temporary folder.
 #include <benchmark/benchmark.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -280,9 +281,9 @@ void BM_verse_write_mapped_meshes(benchmark::State& state) {
 //! summary.json), as a user runs it; centroids estimated from the mask.
 void BM_verse_spine_cli(benchmark::State& state) {
   const VerseFiles& f = verse_files();
-  const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" --quiet --threads " + std::to_string(state.range(0)) +
-                          " spine --image \"" + f.ct + "\" --labels \"" + f.mask + "\" --out \"" +
-                          (f.dir / "spine").string() + "\" >/dev/null";
+  const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" --quiet --threads " +
+                          std::to_string(state.range(0)) + " spine --image \"" + f.ct + "\" --labels \"" +
+                          f.mask + "\" --out \"" + (f.dir / "spine").string() + "\" >/dev/null";
   if (std::system(cmd.c_str()) != 0) state.SkipWithError("osteomap spine failed");  // warm-up
   for (auto _ : state)
     if (std::system(cmd.c_str()) != 0) state.SkipWithError("osteomap spine failed");

@@ -1,9 +1,9 @@
 // Performance of `osteomap spine`, from files to vertebrae.csv:
 // - BM_spine_phantom_cli/<threads>: the spine phantom (L1–L5, 0.5×0.5×1 mm, 219×240×170 voxels, fractured L2,
-//   osteoporotic L4; generated and written once, untimed) through the `osteomap spine` program, as a user runs
-//   it: read CT and mask, surfaces, estimated body centroids, texture mapping (euclidean, internal, external),
-//   densities and T1–T3, region statistics, outliers, then every output (vertebrae.csv, regions.csv,
-//   summary.json, 5 meshes as PLY + VTK, 8 SVG plots);
+//   osteoporotic L4; generated and written once, untimed) through the `osteomap spine` program, as a user
+//   runs it: read CT and mask, surfaces, estimated body centroids, texture mapping (euclidean, internal,
+//   external), densities and T1–T3, region statistics, outliers, then every output (vertebrae.csv,
+//   regions.csv, summary.json, 5 meshes as PLY + VTK, 8 SVG plots);
 // - BM_spine_phantom_library/<threads>: the same in-process without the outputs, split into phases
 //   (read_ms, analyse_ms; counters in ms per iteration).
 // The VerSe-sized case (512×512×600, 20 vertebrae) is bench_map_verse_sized's BM_verse_spine_cli.
@@ -29,7 +29,9 @@ namespace fs = std::filesystem;
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
 
 struct PhantomFiles {
   fs::path dir;
@@ -59,8 +61,9 @@ const PhantomFiles& phantom_files() {
 void BM_spine_phantom_cli(benchmark::State& state) {
   const PhantomFiles& f = phantom_files();
   const std::string out = (f.dir / "out").string();
-  const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" --quiet --threads " + std::to_string(state.range(0)) +
-                          " spine --image \"" + f.ct + "\" --labels \"" + f.mask + "\" --out \"" + out + "\" >/dev/null";
+  const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" --quiet --threads " +
+                          std::to_string(state.range(0)) + " spine --image \"" + f.ct + "\" --labels \"" +
+                          f.mask + "\" --out \"" + out + "\" >/dev/null";
   if (std::system(cmd.c_str()) != 0) state.SkipWithError("osteomap spine failed");  // warm-up
   for (auto _ : state)
     if (std::system(cmd.c_str()) != 0) state.SkipWithError("osteomap spine failed");
@@ -96,5 +99,10 @@ void BM_spine_phantom_library(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(BM_spine_phantom_cli)->Arg(1)->Arg(2)->Iterations(3)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_spine_phantom_library)->Arg(1)->Arg(2)->Iterations(3)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_spine_phantom_library)
+    ->Arg(1)
+    ->Arg(2)
+    ->Iterations(3)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK_MAIN();

@@ -4,12 +4,12 @@
 // judged against (inflating the inputs, writing the outputs' bytes).
 //
 // The cases are built once from ../shared/data/totalsegmentator (or $OSTEOMAP_SHARED_DATA): example_ct (HU,
-// 122×101×112 at 3 mm) resampled trilinearly, and its masks by nearest neighbour, to 3/f mm for f = 2, 3, 4, 6
-// (1.5, 1.0, 0.75, 0.5 mm; f = 4 is the large case, 488×404×448). The CT is written as INT16 .nii.gz,
-// the masks as UINT8 .nii.gz: `bones` = the bone labels of example_seg_fast_force_split (vertebrae, sacrum,
-// hips, femora, ribs; its organs dropped), `vertebrae` = example_ct_vertebrae. The grids keep the extent of
-// the 3 mm grid: voxel i of the fine grid is at index (i + 0.5)/f − 0.5 of the coarse one. Without the data
-// every benchmark is skipped. OSTEOMAP_BENCH_DIR=DIR keeps the cases there (they are reused), else a
+// 122×101×112 at 3 mm) resampled trilinearly, and its masks by nearest neighbour, to 3/f mm for f = 2, 3, 4,
+// 6 (1.5, 1.0, 0.75, 0.5 mm; f = 4 is the large case, 488×404×448). The CT is written as INT16
+// .nii.gz, the masks as UINT8 .nii.gz: `bones` = the bone labels of example_seg_fast_force_split (vertebrae,
+// sacrum, hips, femora, ribs; its organs dropped), `vertebrae` = example_ct_vertebrae. The grids keep the
+// extent of the 3 mm grid: voxel i of the fine grid is at index (i + 0.5)/f − 0.5 of the coarse one. Without
+// the data every benchmark is skipped. OSTEOMAP_BENCH_DIR=DIR keeps the cases there (they are reused), else a
 // temporary folder.
 //
 // Benchmarks (Args: f, threads):
@@ -80,7 +80,9 @@ Grid refine(const Grid& g, int f) {
   return Grid(Index3{g.nx() * f, g.ny() * f, g.nz() * f}, g.index_to_world() * t);
 }
 
-double coarse_index(std::int64_t i, int f) { return (double(i) + 0.5) / f - 0.5; }
+double coarse_index(std::int64_t i, int f) {
+  return (double(i) + 0.5) / f - 0.5;
+}
 
 ImageVolume resample_trilinear(const ImageVolume& v, int f) {
   ImageVolume out(refine(v.grid, f));
@@ -155,14 +157,15 @@ const CaseFiles& whole_case(int f) {
     for (int l : {69, 70, 75, 76, 77, 78}) bones.insert(l);
     for (int l = 92; l <= 116; ++l) bones.insert(l);
     if (!fs::exists(c.bones))
-      io::write_labels(c.bones,
-                       resample_nearest(io::read_labels((src / "example_seg_fast_force_split.nii.gz").string()),
-                                        f, bones),
-                       io::NiftiDatatype::UInt8);
+      io::write_labels(
+          c.bones,
+          resample_nearest(io::read_labels((src / "example_seg_fast_force_split.nii.gz").string()), f, bones),
+          io::NiftiDatatype::UInt8);
     if (!fs::exists(c.vertebrae))
-      io::write_labels(c.vertebrae,
-                       resample_nearest(io::read_labels((src / "example_ct_vertebrae.nii.gz").string()), f, {}),
-                       io::NiftiDatatype::UInt8);
+      io::write_labels(
+          c.vertebrae,
+          resample_nearest(io::read_labels((src / "example_ct_vertebrae.nii.gz").string()), f, {}),
+          io::NiftiDatatype::UInt8);
     c.ok = true;
   }
   return cache.emplace(f, c).first->second;
@@ -174,10 +177,10 @@ struct RunResult {
   double peak_rss_mb = 0;
 };
 
-//! Runs argv (stdout and stderr to /dev/null), returning its exit status, wall time and peak memory. A child's
-//! peak resident size starts at what its address space held before exec (Linux records the old address
-//! space's high-water mark at exec: for a fork, this process's resident size at the fork), so the memory
-//! this process freed after building a case is first returned to the system (malloc_trim).
+//! Runs argv (stdout and stderr to /dev/null), returning its exit status, wall time and peak memory. A
+//! child's peak resident size starts at what its address space held before exec (Linux records the old
+//! address space's high-water mark at exec: for a fork, this process's resident size at the fork), so the
+//! memory this process freed after building a case is first returned to the system (malloc_trim).
 RunResult run(const std::vector<std::string>& args) {
   std::vector<char*> argv;
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
@@ -221,9 +224,8 @@ void run_command(benchmark::State& state, const std::vector<std::string>& tail, 
   if (!c.ok) return state.SkipWithError("../shared/data/totalsegmentator absent");
   const fs::path out = work_dir() / (name + "_out_f" + std::to_string(f) + "_t" + std::to_string(threads));
   std::vector<std::string> args{OSTEOMAP_EXE, "--quiet", "--threads", std::to_string(threads)};
-  for (const auto& t : tail) args.push_back(t == "CT" ? c.ct : t == "BONES" ? c.bones
-                                             : t == "VERTEBRAE"         ? c.vertebrae
-                                                                        : t);
+  for (const auto& t : tail)
+    args.push_back(t == "CT" ? c.ct : t == "BONES" ? c.bones : t == "VERTEBRAE" ? c.vertebrae : t);
   args.insert(args.end(), {"--out", out.string()});
   fs::remove_all(out);
   RunResult warm = run(args);  // warm-up: the page cache holds the inputs, as for the runs timed
@@ -243,10 +245,13 @@ void run_command(benchmark::State& state, const std::vector<std::string>& tail, 
   state.counters["voxels_M"] = c.voxels / 1e6;
 }
 
-void BM_map_whole_case(benchmark::State& state) { run_command(state, {"map", "--image", "CT", "--labels", "BONES"}, "map"); }
+void BM_map_whole_case(benchmark::State& state) {
+  run_command(state, {"map", "--image", "CT", "--labels", "BONES"}, "map");
+}
 
 void BM_spine_whole_case(benchmark::State& state) {
-  run_command(state, {"spine", "--image", "CT", "--labels", "VERTEBRAE", "--convention", "totalseg"}, "spine");
+  run_command(state, {"spine", "--image", "CT", "--labels", "VERTEBRAE", "--convention", "totalseg"},
+              "spine");
 }
 
 std::string slurp(const std::string& path) {
@@ -306,8 +311,12 @@ void floor_inflate(benchmark::State& state, bool libdeflate) {
   state.SetBytesProcessed(std::int64_t(state.iterations()) * std::int64_t(bytes));
 }
 
-void BM_floor_inflate_zlib(benchmark::State& state) { floor_inflate(state, false); }
-void BM_floor_inflate_libdeflate(benchmark::State& state) { floor_inflate(state, true); }
+void BM_floor_inflate_zlib(benchmark::State& state) {
+  floor_inflate(state, false);
+}
+void BM_floor_inflate_libdeflate(benchmark::State& state) {
+  floor_inflate(state, true);
+}
 
 //! Fresh memory for the voxels the map command holds (the float image and the int32 labels: 8 bytes per
 //! voxel), allocated and written once, page by page: the other part of the read stage's floor. On a VM
@@ -364,7 +373,11 @@ BENCHMARK(BM_map_whole_case)->Apply(whole_args);
 BENCHMARK(BM_spine_whole_case)->Apply(whole_args);
 // Args: f, which input (0 the CT, 1 the bones mask, 2 both one after the other).
 BENCHMARK(BM_floor_inflate_zlib)->Args({4, 0})->Args({4, 1})->Args({4, 2})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_floor_inflate_libdeflate)->Args({4, 0})->Args({4, 1})->Args({4, 2})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_floor_inflate_libdeflate)
+    ->Args({4, 0})
+    ->Args({4, 1})
+    ->Args({4, 2})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_floor_touch)->Arg(4)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_floor_write)->Arg(4)->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

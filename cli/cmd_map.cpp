@@ -39,21 +39,28 @@ void add_map_command(CLI::App& app) {
       "DIR/summary.json.\n"
       "Examples:\n"
       "  osteomap map --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out texture\n"
-      "  osteomap map --image dicom_series/ --labels segmentations/ --out texture   # DICOM + TotalSegmentator\n"
+      "  osteomap map --image dicom_series/ --labels segmentations/ --out texture   # DICOM + "
+      "TotalSegmentator\n"
       "  osteomap map --image ct.nii.gz --mesh bone.ply --criteria internal,external --out texture\n"
       "  osteomap map --image t1.nii.gz --labels wrist.nii.gz --normalize percentile --criteria normal \\\n"
       "               --normal-depth 0,2 --out texture\n");
-  cmd->add_option("--image", a->job.image_path, "Image: NIfTI, or a DICOM series folder (CT in HU or MRI)")->required()->check(CLI::ExistingPath);
-  auto* labels = cmd->add_option("--labels", a->job.labels_path, "Label mask on the image's grid (NIfTI, or a TotalSegmentator folder)")->check(CLI::ExistingPath);
-  auto* mesh = cmd->add_option("--mesh", a->job.mesh_path, "A mesh in world mm (ply, vtk, off, obj, stl) instead of --labels")
+  cmd->add_option("--image", a->job.image_path, "Image: NIfTI, or a DICOM series folder (CT in HU or MRI)")
+      ->required()
+      ->check(CLI::ExistingPath);
+  auto* labels = cmd->add_option("--labels", a->job.labels_path,
+                                 "Label mask on the image's grid (NIfTI, or a TotalSegmentator folder)")
+                     ->check(CLI::ExistingPath);
+  auto* mesh = cmd->add_option("--mesh", a->job.mesh_path,
+                               "A mesh in world mm (ply, vtk, off, obj, stl) instead of --labels")
                    ->check(CLI::ExistingFile);
   labels->excludes(mesh);
-  cmd->add_option("--only", a->job.options.extract.labels, "Labels to map (comma separated); default: all")->delimiter(',');
+  cmd->add_option("--only", a->job.options.extract.labels, "Labels to map (comma separated); default: all")
+      ->delimiter(',');
   auto* conv = cmd->add_option("--convention", a->convention,
                                "Label names: verse, totalseg, total_mr, wrist (the wrist phantom) or none "
                                "(a TotalSegmentator folder as --labels: its task by default)")
-      ->check(CLI::IsMember(enum_choices<LabelConvention>()))
-      ->default_val(a->convention);
+                   ->check(CLI::IsMember(enum_choices<LabelConvention>()))
+                   ->default_val(a->convention);
   cmd->add_option("--criteria", a->criteria,
                   "euclidean, internal, external, normal, internal_deep, external_deep (comma separated)")
       ->default_val(a->criteria);
@@ -78,7 +85,8 @@ void add_map_command(CLI::App& app) {
       ->default_val(map.search_radius_mm)
       ->check(CLI::Range(1e-3, 1e3));
   cmd->add_flag("--trilinear", map.trilinear_euclidean, "Euclidean criterion by trilinear interpolation");
-  cmd->add_option("--normal-depth", a->normal_depth, "Normal profile depths MIN,MAX in mm (negative = inward)")
+  cmd->add_option("--normal-depth", a->normal_depth,
+                  "Normal profile depths MIN,MAX in mm (negative = inward)")
       ->delimiter(',')
       ->expected(2);
   cmd->add_option("--normal-step", map.normal.step_mm, "Normal profile sample spacing, mm")
@@ -87,17 +95,20 @@ void add_map_command(CLI::App& app) {
   cmd->add_option("--normal-reduce", a->reduce, "Normal profile: mean, max, or at (the value at MIN)")
       ->check(CLI::IsMember({"mean", "max", "at"}))
       ->default_val(a->reduce);
-  cmd->add_option("--normalize", a->job.normalize, "Intensity normalisation to [0,1] (MRI): none, minmax, percentile")
+  cmd->add_option("--normalize", a->job.normalize,
+                  "Intensity normalisation to [0,1] (MRI): none, minmax, percentile")
       ->check(CLI::IsMember({"none", "minmax", "percentile"}))
       ->default_val(a->job.normalize);
-  cmd->add_option("--format", a->formats, "Mesh formats to write: ply, vtk, off, obj")->default_val(a->formats);
+  cmd->add_option("--format", a->formats, "Mesh formats to write: ply, vtk, off, obj")
+      ->default_val(a->formats);
   cmd->add_option("--out", a->job.out_dir, "Output folder")->required();
   add_extract_options(*cmd, a->job.options.extract);
   auto report = std::make_shared<bool>(false);
   cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");
   cmd->callback([a, cmd, conv, report] {
     with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"labels", "--labels"}}, [&] {
-      if (a->job.labels_path.empty() && a->job.mesh_path.empty()) throw InvalidInput("map needs --labels or --mesh");
+      if (a->job.labels_path.empty() && a->job.mesh_path.empty())
+        throw InvalidInput("map needs --labels or --mesh");
       io::MapJob job = a->job;
       job.report.convention = parse_label_convention(a->convention);
       if (conv->count() == 0 && fs::is_directory(job.labels_path))
@@ -111,8 +122,9 @@ void add_map_command(CLI::App& app) {
       opt.normal.depth_min_mm = a->normal_depth.at(0);
       opt.normal.depth_max_mm = a->normal_depth.at(1);
       if (!(opt.normal.depth_min_mm <= opt.normal.depth_max_mm))
-        throw InvalidInput("--normal-depth: MIN must not exceed MAX (got " + io::format_number(opt.normal.depth_min_mm, 2) +
-                           "," + io::format_number(opt.normal.depth_max_mm, 2) + ")");
+        throw InvalidInput("--normal-depth: MIN must not exceed MAX (got " +
+                           io::format_number(opt.normal.depth_min_mm, 2) + "," +
+                           io::format_number(opt.normal.depth_max_mm, 2) + ")");
       opt.normal.reduce = a->reduce == "max"  ? NormalProfileOptions::Reduce::Max
                           : a->reduce == "at" ? NormalProfileOptions::Reduce::At
                                               : NormalProfileOptions::Reduce::Mean;

@@ -92,7 +92,8 @@ void run(const Args& a, const CLI::App& cmd) {
   const auto& res = r.result;
   std::cout << "spine: " << res.cases.size() << " case(s), " << res.failed_cases << " failed; wrote "
             << (fs::path(job.out_dir) / "vertebrae.csv").string() << "\n";
-  std::cout << "  subject               vertebra  status     centroid    T1 mm   T2 mm   T3 mm  trab.  stability  outlier\n";
+  std::cout << "  subject               vertebra  status     centroid    T1 mm   T2 mm   T3 mm  trab.  "
+               "stability  outlier\n";
   for (const auto& c : res.cases) {
     if (c.status != CaseStatus::Ok) {
       std::cout << "  " << c.subject << ": " << describe_outcome(c.status, c.reason) << "\n";
@@ -105,13 +106,13 @@ void run(const Args& a, const CLI::App& cmd) {
       const char* stab = !v.stability_checked ? "-" : v.stability.stable ? "stable" : "unstable";
       char line[512];
       std::snprintf(line, sizeof line, "  %-21s %-9s %-10s %-10s %7.2f %7.2f %7.2f %6.1f  %-9s  %s\n",
-                    c.subject.c_str(), v.name.c_str(), to_string(v.status), to_string(v.centroid_source), t[0], t[1],
-                    t[2], analysed ? v.trabecular.mean : NAN, stab,
+                    c.subject.c_str(), v.name.c_str(), to_string(v.status), to_string(v.centroid_source),
+                    t[0], t[1], t[2], analysed ? v.trabecular.mean : NAN, stab,
                     c.within[j].outlier ? ("yes (" + c.within[j].reason + ")").c_str() : "no");
       std::cout << line;
       if (v.status == VertebraStatus::Truncated || v.status == VertebraStatus::Failed)
-        std::cerr << "osteomap: " << c.subject << " " << v.name << ": " << describe_outcome(v.status, v.reason)
-                  << "\n";
+        std::cerr << "osteomap: " << c.subject << " " << v.name << ": "
+                  << describe_outcome(v.status, v.reason) << "\n";
       for (const auto& w : v.warnings)
         std::cerr << "osteomap: warning: " << c.subject << " " << v.name << ": " << w << "\n";
     }
@@ -124,7 +125,8 @@ void run(const Args& a, const CLI::App& cmd) {
     throw PartialFailure();
   }
   if (res.failed_cases > 0) {
-    std::cerr << "osteomap: " << res.failed_cases << " of " << res.cases.size() << " subjects failed (see subjects.csv)\n";
+    std::cerr << "osteomap: " << res.failed_cases << " of " << res.cases.size()
+              << " subjects failed (see subjects.csv)\n";
     throw PartialFailure();
   }
 }
@@ -154,21 +156,31 @@ void add_spine_command(CLI::App& app) {
     io::SpineJob job;
   };
   auto a = std::make_shared<SpineArgs>();
-  auto* cmd = app.add_subcommand("spine", "Vertebrae: functional regions, region grey levels, (T, HU) outliers");
+  auto* cmd =
+      app.add_subcommand("spine", "Vertebrae: functional regions, region grey levels, (T, HU) outliers");
   cmd->footer(
       "Per vertebra: surface (world mm), body centroid (from --centroids, else estimated from the mask),\n"
-      "texture mapping (euclidean, internal, external), the density of the vertex distances from the centroid\n"
-      "and its falling-flank inflections T1 < T2 < T3 (the paper's rule); regions body / arch / processes by\n"
-      "--regions: canal (default: the canal, the body's thickness and the ring) or paper (d < T1, T1 <= d < T2,\n"
+      "texture mapping (euclidean, internal, external), the density of the vertex distances from the "
+      "centroid\n"
+      "and its falling-flank inflections T1 < T2 < T3 (the paper's rule); regions body / arch / processes "
+      "by\n"
+      "--regions: canal (default: the canal, the body's thickness and the ring) or paper (d < T1, T1 <= d < "
+      "T2,\n"
       "beyond); per region and criterion area, vertices, mean/median/std grey level; the trabecular density\n"
-      "(cancellous core of the body, >= 3 mm from its walls, >= 5 mm from its endplates); the stability of the\n"
+      "(cancellous core of the body, >= 3 mm from its walls, >= 5 mm from its endplates); the stability of "
+      "the\n"
       "regions (8 reruns: centroid +-1 mm, scale +-10 %); outliers against the other vertebrae (robust\n"
-      "z-scores, Theil-Sen trend) from the region means, the trabecular mean and, under --regions paper, stable\n"
-      "T_k. A vertebra touching the volume's border is 'truncated' (written, not compared); S1/sacrum are not\n"
-      "compared. Non-vertebra labels (ribs, organs) are ignored; labels the convention does not name, or a mask\n"
+      "z-scores, Theil-Sen trend) from the region means, the trabecular mean and, under --regions paper, "
+      "stable\n"
+      "T_k. A vertebra touching the volume's border is 'truncated' (written, not compared); S1/sacrum are "
+      "not\n"
+      "compared. Non-vertebra labels (ribs, organs) are ignored; labels the convention does not name, or a "
+      "mask\n"
       "that looks like an image, are refused. Writes DIR/vertebrae.csv, regions.csv, subjects.csv,\n"
-      "summary.json, meshes/<name>.ply|vtk (v:region, v:dist_centroid_mm, v:hu_*), plots/density_<name>.svg,\n"
-      "plots/th_<criterion>.svg, plots/trabecular.svg. With --verse or --manifest, each subject's meshes and\n"
+      "summary.json, meshes/<name>.ply|vtk (v:region, v:dist_centroid_mm, v:hu_*), "
+      "plots/density_<name>.svg,\n"
+      "plots/th_<criterion>.svg, plots/trabecular.svg. With --verse or --manifest, each subject's meshes "
+      "and\n"
       "density plots go to DIR/<subject>/. For one process per subject (a cluster, workflow/Snakefile):\n"
       "--list-cases prints the data set's cases, --subject and --record-failure run one of them, and\n"
       "osteomap spine-dataset makes the data-set files from their folders.\n"
@@ -180,30 +192,38 @@ void add_spine_command(CLI::App& app) {
       "  osteomap spine --image ct.nii.gz --labels seg.nii.gz --convention totalseg --out spine\n"
       "  osteomap spine --verse /data/verse --out spine_all\n"
       "  osteomap spine --manifest cases.csv --out spine_all\n");
-  auto* image = cmd->add_option("--image", a->one.image, "CT (NIfTI or a DICOM series folder, HU)")->check(CLI::ExistingPath);
-  auto* labels = cmd->add_option("--labels", a->one.labels, "Vertebra mask on the CT's grid (NIfTI or TotalSegmentator folder)")->check(CLI::ExistingPath);
+  auto* image = cmd->add_option("--image", a->one.image, "CT (NIfTI or a DICOM series folder, HU)")
+                    ->check(CLI::ExistingPath);
+  auto* labels = cmd->add_option("--labels", a->one.labels,
+                                 "Vertebra mask on the CT's grid (NIfTI or TotalSegmentator folder)")
+                     ->check(CLI::ExistingPath);
   cmd->add_option("--centroids", a->one.centroids, "VerSe centroid file (*_ctd.json, voxel indices)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--direction", a->job.assume_direction,
                   "Axis codes (e.g. PIR) for old centroid files without a direction element");
-  auto* verse = cmd->add_option("--verse", a->verse_root, "A data set in VerSe layout (rawdata/, derivatives/)")
-                    ->check(CLI::ExistingDirectory);
+  auto* verse =
+      cmd->add_option("--verse", a->verse_root, "A data set in VerSe layout (rawdata/, derivatives/)")
+          ->check(CLI::ExistingDirectory);
   verse->excludes(image)->excludes(labels);
-  auto* manifest = cmd->add_option("--manifest", a->manifest, "A CSV manifest: subject,image,labels[,centroids]")
-                       ->check(CLI::ExistingFile);
+  auto* manifest =
+      cmd->add_option("--manifest", a->manifest, "A CSV manifest: subject,image,labels[,centroids]")
+          ->check(CLI::ExistingFile);
   manifest->excludes(image)->excludes(labels)->excludes(verse);
-  auto* conv = cmd->add_option("--convention", a->convention,
-                               "Label ids: verse, totalseg or total_mr (refused: one label for all vertebrae); a "
-                               "TotalSegmentator folder as --labels: its task by default")
-      ->check(CLI::IsMember({"verse", "totalseg", "total_mr"}))
-      ->default_val(a->convention);
-  cmd->add_option("--only", a->only, "Vertebra labels to analyse (comma separated); default: all")->delimiter(',');
+  auto* conv =
+      cmd->add_option("--convention", a->convention,
+                      "Label ids: verse, totalseg or total_mr (refused: one label for all vertebrae); a "
+                      "TotalSegmentator folder as --labels: its task by default")
+          ->check(CLI::IsMember({"verse", "totalseg", "total_mr"}))
+          ->default_val(a->convention);
+  cmd->add_option("--only", a->only, "Vertebra labels to analyse (comma separated); default: all")
+      ->delimiter(',');
   cmd->add_option("--criteria", a->criteria, "Mapping criteria (comma separated)")->default_val(a->criteria);
   cmd->add_option("--regions", a->regions, "Region method: canal (default) or paper")
       ->check(CLI::IsMember(enum_choices<RegionMethod>()))
       ->default_val(a->regions);
   cmd->add_flag("--no-stability", a->no_stability, "Do not rerun the region method to measure its stability");
-  cmd->add_option("--weights", a->weights, "Density weights: area (per vertex area) or vertex (as in the paper)")
+  cmd->add_option("--weights", a->weights,
+                  "Density weights: area (per vertex area) or vertex (as in the paper)")
       ->check(CLI::IsMember({"area", "vertex"}))
       ->default_val(a->weights);
   cmd->add_option("--bandwidth", a->bandwidth, "KDE bandwidth: silverman, scott or a number of mm")
@@ -211,13 +231,16 @@ void add_spine_command(CLI::App& app) {
   cmd->add_option("--inside", a->inside, "Inside test: auto, exact or winding")
       ->check(CLI::IsMember({"auto", "exact", "winding"}))
       ->default_val(a->inside);
-  cmd->add_option("--radius", a->job.options.spine.map.search_radius_mm, "Search radius for internal/external voxels, mm")
+  cmd->add_option("--radius", a->job.options.spine.map.search_radius_mm,
+                  "Search radius for internal/external voxels, mm")
       ->default_val(a->job.options.spine.map.search_radius_mm)
       ->check(CLI::Range(1e-3, 1e3));
-  cmd->add_option("--outlier-threshold", a->job.options.outliers.threshold, "Robust score above which a vertebra is an outlier")
+  cmd->add_option("--outlier-threshold", a->job.options.outliers.threshold,
+                  "Robust score above which a vertebra is an outlier")
       ->default_val(a->job.options.outliers.threshold)
       ->check(CLI::Range(0.1, 100.0));
-  cmd->add_option("--format", a->formats, "Mesh formats: ply, vtk, off, obj (none: no meshes)")->default_val(a->formats);
+  cmd->add_option("--format", a->formats, "Mesh formats: ply, vtk, off, obj (none: no meshes)")
+      ->default_val(a->formats);
   cmd->add_flag("--no-plots", a->no_plots, "Do not write the SVG plots");
   cmd->add_option("--out", a->job.out_dir, "Output folder (required unless --list-cases)");
   cmd->add_option("--subject", a->subject,

@@ -1,10 +1,9 @@
 // Pieces shared by the subcommands.
 #include "common.h"
 
-#include <iostream>
-
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <iostream>
 #include <ostream>
 
 #include "commands.h"
@@ -13,9 +12,11 @@
 namespace osteomap::cli {
 
 void add_extract_options(CLI::App& cmd, ExtractSurfacesOptions& extract) {
-  cmd.add_option("--sigma", extract.smoothing_sigma_vox, "Gaussian pre-smoothing of the mask, sigma in voxels (0 = none)")
+  cmd.add_option("--sigma", extract.smoothing_sigma_vox,
+                 "Gaussian pre-smoothing of the mask, sigma in voxels (0 = none)")
       ->default_val(extract.smoothing_sigma_vox)
-      ->check(CLI::Range(0.0, 5.0));  // as extract_surfaces requires; else its message would blame the mask file
+      ->check(
+          CLI::Range(0.0, 5.0));  // as extract_surfaces requires; else its message would blame the mask file
   cmd.add_flag(
       "--largest-component", extract.largest_component_only,
       "Keep only the largest connected component of each label (islands and closed cavities dropped)");
@@ -44,14 +45,16 @@ void with_flags(const std::map<std::string, std::string>& flags, const std::func
 }
 
 void print_followup_table(std::ostream& os, const FollowupResult& r, LabelConvention convention) {
-  os << "  bone        status  reg rmse mm  rot deg  shift mm  hausdorff mm  min dist mm  tex diff max  sites  "
+  os << "  bone        status  reg rmse mm  rot deg  shift mm  hausdorff mm  min dist mm  tex diff max  "
+        "sites  "
         "site mm2  RAMRIS est.\n";
   for (const auto& b : r.bones) {
     double area = 0;
     for (const auto& s : b.sites) area += s.area_mm2;
     const bool ok = b.status == BoneStatus::Ok;
     char line[400];
-    std::snprintf(line, sizeof line, "  %-11s %-7s %11.3f %8.2f %9.2f %13.3f %12.3f %13.3f %6zu %9.1f %12d%s\n",
+    std::snprintf(line, sizeof line,
+                  "  %-11s %-7s %11.3f %8.2f %9.2f %13.3f %12.3f %13.3f %6zu %9.1f %12d%s\n",
                   label_stem(b.label, convention).c_str(), to_string(b.status), b.registration.rmse_mm,
                   rotation_angle_deg(b.transform.rotation), b.centroid_shift_mm, b.hausdorff.symmetric_mm,
                   b.distance.min_mm, b.max_tex_diff, b.sites.size(), area, b.ramris_estimate,

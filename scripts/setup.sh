@@ -12,6 +12,8 @@ packages+=(libjs-three chromium)
 # The test job's sanitizer run of the readers (scripts/sanitize.sh --readers): clang with libFuzzer and the
 # ASan/UBSan runtimes.
 packages+=(clang libclang-rt-14-dev)
+# The test job's style check (scripts/check_format.sh): clang-format 14 against .clang-format.
+packages+=(clang-format)
 # Cohorts: workflow/Snakefile (Snakemake 7) and its tests.
 packages+=(snakemake)
 missing=()

@@ -62,6 +62,10 @@ set_tests_properties(install_consumer PROPERTIES LABELS "slow;install" TIMEOUT 9
 # tests/install/ is a separate project: keep its main.cpp (picked up by the glob above) out of osteomap_tests.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/install/main.cpp PROPERTIES HEADER_FILE_ONLY TRUE)
 
+# Style: every C++ file as .clang-format says (scripts/check_format.sh; skipped without clang-format).
+add_test(NAME clang_format COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check_format.sh)
+set_tests_properties(clang_format PROPERTIES LABELS style SKIP_RETURN_CODE 77 TIMEOUT 300)
+
 # The cohort workflow (workflow/Snakefile, its Slurm profile): tests/workflow/test_workflow.py on small phantoms,
 # ~30-60 s on 2 cores. Label `workflow` (`ctest -LE workflow` leaves them out); skipped (exit 77) without
 # snakemake. `setup` makes the cohort, `local_run` runs the workflow that `failed` and `rerun` look at.

@@ -1,9 +1,9 @@
 #pragma once
 // Shared helpers of the test suite: temporary folders, the real-data folder, running the osteomap program.
-#include <catch2/catch.hpp>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <catch2/catch.hpp>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
@@ -27,7 +27,9 @@ class TempDir {
     fs::remove_all(path_, ec);
   }
   const fs::path& path() const { return path_; }
-  std::string str(const std::string& name = "") const { return name.empty() ? path_.string() : (path_ / name).string(); }
+  std::string str(const std::string& name = "") const {
+    return name.empty() ? path_.string() : (path_ / name).string();
+  }
 
  private:
   fs::path path_;

@@ -233,7 +233,8 @@ BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label, 
   // holds at least min_component_share of the core.
   double fraction = options.core_fraction;
   Core best = find_core(fraction);
-  for (double f = fraction - 0.1; f >= 0.5 - 1e-9 && double(best.best_size) < options.min_component_share * double(best.voxels);
+  for (double f = fraction - 0.1;
+       f >= 0.5 - 1e-9 && double(best.best_size) < options.min_component_share * double(best.voxels);
        f -= 0.1) {
     const Core c = find_core(f);
     if (double(c.best_size) >= options.min_component_share * double(c.voxels)) {

@@ -6,10 +6,10 @@
 
 #include "internal/loops.h"
 #include "internal/smoothed_crop.h"
-#include "osteomap/core/statistics.h"
 #include "internal/vertex_normals.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 

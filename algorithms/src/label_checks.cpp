@@ -182,11 +182,11 @@ void require_vertebra_order(const std::map<int, LabelBox>& boxes, const Grid& gr
   std::map<int, std::pair<Vec3, std::int64_t>> sum;
   for (int l : vertebrae) {
     const auto it = boxes.find(l);
-    sum[l] = it == boxes.end() ? std::make_pair(Vec3::Zero(), std::int64_t(0))
-                               : std::make_pair(Vec3(double(it->second.index_sum[0]),
-                                                     double(it->second.index_sum[1]),
-                                                     double(it->second.index_sum[2])),
-                                                it->second.voxels);
+    sum[l] = it == boxes.end()
+                 ? std::make_pair(Vec3::Zero(), std::int64_t(0))
+                 : std::make_pair(Vec3(double(it->second.index_sum[0]), double(it->second.index_sum[1]),
+                                       double(it->second.index_sum[2])),
+                                  it->second.voxels);
   }
   std::vector<std::pair<double, int>> by_level;
   for (int l : vertebrae) by_level.emplace_back(spine_level(l, convention), l);
@@ -203,11 +203,11 @@ void require_vertebra_order(const std::map<int, LabelBox>& boxes, const Grid& gr
     if (za - zb >= min_step_mm) continue;
     char buf[64];
     std::snprintf(buf, sizeof buf, "%.1f and %.1f", za, zb);
-    throw InvalidInput("labels " + std::to_string(a) + " (" + label_stem(a, convention) + ") and " +
-                       std::to_string(b) + " (" + label_stem(b, convention) + ") are not in cranio-caudal order " +
-                       "(centroid heights z = " + buf + " mm, the first must lie >= " +
-                       std::to_string(int(min_step_mm)) + " mm above): the mask does not hold vertebrae of " +
-                       "--convention " + to_string(convention));
+    throw InvalidInput(
+        "labels " + std::to_string(a) + " (" + label_stem(a, convention) + ") and " + std::to_string(b) +
+        " (" + label_stem(b, convention) + ") are not in cranio-caudal order " +
+        "(centroid heights z = " + buf + " mm, the first must lie >= " + std::to_string(int(min_step_mm)) +
+        " mm above): the mask does not hold vertebrae of " + "--convention " + to_string(convention));
   }
 }
 

@@ -8,8 +8,9 @@ namespace osteomap {
 MapSurfacesResult map_label_surfaces(const ImageVolume& image, const LabelVolume& labels,
                                      const MapSurfacesOptions& options) {
   if (!image.grid.same_as(labels.grid))
-    throw InvalidInput("the image and the mask are on different grids: " + image.grid.describe_difference(labels.grid),
-                       options.labels_input);
+    throw InvalidInput(
+        "the image and the mask are on different grids: " + image.grid.describe_difference(labels.grid),
+        options.labels_input);
   ExtractSurfacesResult surfaces;
   try {
     surfaces = extract_surfaces(labels, options.extract);
@@ -29,8 +30,8 @@ MapSurfacesResult map_label_surfaces(const ImageVolume& image, const LabelVolume
     m.stats = s.stats;
     m.warnings = s.warnings;
     if (options.progress)
-      options.progress("mapping " + label_stem(s.label, options.convention) + " (" + std::to_string(s.stats.vertices) +
-                       " vertices)");
+      options.progress("mapping " + label_stem(s.label, options.convention) + " (" +
+                       std::to_string(s.stats.vertices) + " vertices)");
     try {
       m.texture = map_texture(*m.mesh, image, mo);
     } catch (const Error& e) {

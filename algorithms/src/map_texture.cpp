@@ -8,10 +8,10 @@
 #include <cmath>
 #include <limits>
 
-#include "osteomap/core/statistics.h"
 #include "internal/texture_mapper.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/property_names.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 

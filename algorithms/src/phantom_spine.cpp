@@ -10,9 +10,9 @@
 #include <nlohmann/json.hpp>
 #include <random>
 
-#include "osteomap/algorithms/phantom.h"
 #include "internal/loops.h"
 #include "internal/phantom_random.h"
+#include "osteomap/algorithms/phantom.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/core/orientation.h"
@@ -332,7 +332,9 @@ using internal::splitmix64;
 
 // ------------------------------------------------------------------------------------------------ options
 
-std::string num(double v) { return internal::format_number(v, "%.6g"); }
+std::string num(double v) {
+  return internal::format_number(v, "%.6g");
+}
 
 std::string upper_trim(const std::string& s) {
   std::string out;
@@ -853,6 +855,8 @@ ojson phantom_json(const SpinePhantom& ph) {
 
 }  // namespace
 
-std::string spine_phantom_truth_json(const SpinePhantom& ph) { return phantom_json(ph).dump(2) + "\n"; }
+std::string spine_phantom_truth_json(const SpinePhantom& ph) {
+  return phantom_json(ph).dump(2) + "\n";
+}
 
 }  // namespace osteomap

@@ -7,9 +7,9 @@
 #include <cmath>
 #include <vector>
 
-#include "internal/smoothed_crop.h"
 #include "internal/loops.h"
 #include "internal/robust_gauss_newton.h"
+#include "internal/smoothed_crop.h"
 #include "osteomap/core/errors.h"
 
 namespace osteomap {

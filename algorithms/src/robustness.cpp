@@ -16,7 +16,6 @@
 #include "internal/counter_random.h"
 #include "internal/loops.h"
 #include "internal/mesh_measures.h"
-#include "osteomap/core/statistics.h"
 #include "internal/union_find.h"
 #include "osteomap/algorithms/functional_regions.h"
 #include "osteomap/algorithms/map_surfaces.h"
@@ -24,6 +23,7 @@
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 

@@ -44,15 +44,18 @@ void score_spine_outliers(std::vector<SpineCaseResult>& cases, const SpineOutlie
       p.level = spine_level(v.label, convention);
       const bool ok = v.status == VertebraStatus::Ok;
       // T_k enter only when they make the regions (the paper rule) and are stable.
-      const bool use_t = ok && a.region_method == RegionMethod::Paper && (!v.stability_checked || v.stability.stable);
-      for (int k = 0; k < 3; ++k) p.t_mm[std::size_t(k)] = use_t ? v.density.density.t_mm[std::size_t(k)] : NAN;
+      const bool use_t =
+          ok && a.region_method == RegionMethod::Paper && (!v.stability_checked || v.stability.stable);
+      for (int k = 0; k < 3; ++k)
+        p.t_mm[std::size_t(k)] = use_t ? v.density.density.t_mm[std::size_t(k)] : NAN;
       for (std::size_t q = 0; q < a.criteria.size(); ++q) {
         std::array<double, 3> m{NAN, NAN, NAN};
         if (ok)
           for (int k = 0; k < 3; ++k) m[std::size_t(k)] = v.region_stats[std::size_t(k)].criteria[q].mean;
         p.mean_by_criterion.push_back(m);
       }
-      if (v.status == VertebraStatus::Ok || v.status == VertebraStatus::NoRegions) p.trabecular_mean = v.trabecular.mean;
+      if (v.status == VertebraStatus::Ok || v.status == VertebraStatus::NoRegions)
+        p.trabecular_mean = v.trabecular.mean;
       if (v.status == VertebraStatus::Truncated)
         p.excluded = "truncated: cut by the field of view";
       else if (v.status == VertebraStatus::Failed)
@@ -81,10 +84,12 @@ void score_spine_outliers(std::vector<SpineCaseResult>& cases, const SpineOutlie
   }
 }
 
-SpineDatasetResult analyse_spine_dataset(const std::vector<SpineCase>& cases, const SpineDatasetOptions& options) {
+SpineDatasetResult analyse_spine_dataset(const std::vector<SpineCase>& cases,
+                                         const SpineDatasetOptions& options) {
   std::set<std::string> ids;
   for (const auto& c : cases)
-    if (!ids.insert(c.subject).second) throw InvalidInput("subject id '" + c.subject + "' appears twice in the data set");
+    if (!ids.insert(c.subject).second)
+      throw InvalidInput("subject id '" + c.subject + "' appears twice in the data set");
   SpineDatasetResult res;
   res.cases.resize(cases.size());
   for (std::size_t i = 0; i < cases.size(); ++i) res.cases[i].subject = cases[i].subject;

@@ -46,9 +46,9 @@ std::vector<double> robust_z(const std::vector<double>& x, const std::vector<dou
   for (double v : r) dev.push_back(std::abs(v - med));
   const double s = std::max(1.4826 * median(dev), floor);
   for (std::size_t j = 0; j < ok.size(); ++j)
-    z[ok[j]] = s > 0                ? (r[j] - med) / s
-               : r[j] == med        ? 0.0
-                                    : std::copysign(std::numeric_limits<double>::infinity(), r[j] - med);
+    z[ok[j]] = s > 0         ? (r[j] - med) / s
+               : r[j] == med ? 0.0
+                             : std::copysign(std::numeric_limits<double>::infinity(), r[j] - med);
   return z;
 }
 
@@ -77,8 +77,9 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
                                             const SpineOutlierOptions& o) {
   if (!(o.threshold > 0) || !(o.t_floor_mm > 0) || !(o.hu_floor >= 0) || !(o.hu_floor_relative >= 0) ||
       o.min_group < 2 || o.detrend_min < 3 || !(o.trabecular_floor_relative >= 0))
-    throw InvalidInput("spine_outliers: threshold and t_floor_mm must be > 0, floors >= 0, min_group >= 2, "
-                       "detrend_min >= 3");
+    throw InvalidInput(
+        "spine_outliers: threshold and t_floor_mm must be > 0, floors >= 0, min_group >= 2, "
+        "detrend_min >= 3");
   const std::size_t n = vertebrae.size();
   const std::size_t nc = n ? vertebrae.front().mean_by_criterion.size() : 0;
   for (const auto& v : vertebrae)
@@ -139,8 +140,8 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
       // Not detrended: the cancellous density does not grow along the spine as the vertebrae's size does,
       // and a trend line through five vertebrae with two abnormal ones would absorb both.
       const double floor = std::max(o.hu_floor, o.trabecular_floor_relative * std::abs(median(vals)));
-      const auto z = robust_z(x, level, idx, std::isfinite(floor) ? floor : o.hu_floor,
-                              std::numeric_limits<int>::max());
+      const auto z =
+          robust_z(x, level, idx, std::isfinite(floor) ? floor : o.hu_floor, std::numeric_limits<int>::max());
       for (std::size_t i : idx) out[i].z_trabecular = z[i];
     }
     for (std::size_t i : idx) {
@@ -163,7 +164,8 @@ std::vector<VertebraOutlier> spine_outliers(const std::vector<VertebraPairs>& ve
             static const char* const kRegion[3] = {"body", "arch", "processes"};
             const std::string cname =
                 c < o.criterion_names.size() ? o.criterion_names[c] : "criterion " + std::to_string(c);
-            r.reason = cname + " " + kRegion[k] + ": " + (std::isfinite(zt) ? "z_T=" + signed_text(zt) + " " : "") +
+            r.reason = cname + " " + kRegion[k] + ": " +
+                       (std::isfinite(zt) ? "z_T=" + signed_text(zt) + " " : "") +
                        "z_mean=" + signed_text(zm);
           }
         }

@@ -1,6 +1,5 @@
 #include "osteomap/algorithms/surface_distance.h"
 
-
 // The kernel first: CGAL 5.5's distance.h calls CGAL::midpoint(Point_3, Point_3) without declaring it.
 // clang-format off
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
@@ -183,7 +182,6 @@ OneSidedHausdorff one_sided(const Mesh& from_mesh, const SurfaceArrays& from, co
 }
 
 }  // namespace
-
 
 // --- Hausdorff
 // -----------------------------------------------------------------------------------------------

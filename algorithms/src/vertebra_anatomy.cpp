@@ -185,7 +185,8 @@ struct PreparedVertebra {
       const std::size_t nvox = crop.label.size();
       std::vector<std::uint8_t> not_comp(nvox);
       for (std::size_t p = 0; p < nvox; ++p) not_comp[p] = o->comp[p] != body_comp || body_comp == 0;
-      const std::vector<double> to_comp = squared_distance_transform(not_comp, cd, crop.grid.spacing(), parallel);
+      const std::vector<double> to_comp =
+          squared_distance_transform(not_comp, cd, crop.grid.spacing(), parallel);
       auto t = std::make_shared<std::vector<std::uint8_t>>(nvox);
       for (std::size_t p = 0; p < nvox; ++p)
         (*t)[p] = crop.filled[p] && (!not_comp[p] || to_comp[p] <= g * g * (1.0 + 1e-12));
@@ -257,7 +258,8 @@ struct PreparedVertebra {
     const VertebraRegionsOptions& l = last_options_;
     return c == last_centroid_ && o.body_ball_fraction == l.body_ball_fraction &&
            o.rim_fraction == l.rim_fraction && o.frame_spacing_mm == l.frame_spacing_mm &&
-           o.max_closing_voxels == l.max_closing_voxels && o.canal_front_percentile == l.canal_front_percentile &&
+           o.max_closing_voxels == l.max_closing_voxels &&
+           o.canal_front_percentile == l.canal_front_percentile &&
            o.body_height_percentile == l.body_height_percentile;
   }
   mutable std::mutex mutex_;
@@ -271,8 +273,8 @@ struct PreparedVertebra {
   mutable std::shared_ptr<const VertebraRegionVoxels> last_;
 };
 
-std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label,
-                                                         bool parallel, const LabelBox* box) {
+std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label, bool parallel,
+                                                         const LabelBox* box) {
   auto p = std::make_shared<PreparedVertebra>();
   p->labels = &labels;
   p->label = label;

@@ -17,6 +17,8 @@ ThreadLimit::ThreadLimit(int max_threads) : impl_(new Impl) {
 
 ThreadLimit::~ThreadLimit() = default;
 
-int hardware_threads() { return tbb::info::default_concurrency(); }
+int hardware_threads() {
+  return tbb::info::default_concurrency();
+}
 
 }  // namespace osteomap

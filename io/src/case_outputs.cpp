@@ -250,10 +250,12 @@ SpineDatasetOptions read_options(const Fields& f, std::string& key) {
 
 void write_spine_failure(const std::string& dir, const SpineCaseFiles& files, const Error& error,
                          int exit_code) {
-  internal::write_failure_json(
-      dir,
-      {{"subject", files.subject}, {"image", files.image}, {"labels", files.labels}, {"centroids", files.centroids}},
-      error, exit_code);
+  internal::write_failure_json(dir,
+                               {{"subject", files.subject},
+                                {"image", files.image},
+                                {"labels", files.labels},
+                                {"centroids", files.centroids}},
+                               error, exit_code);
 }
 
 SpineCaseOutput read_spine_case_output(const std::string& folder) {

@@ -1,6 +1,4 @@
 // Data-set cases on disk: VerSe layouts, CSV manifests, loading a spine case.
-#include "internal/concurrent.h"
-#include "internal/csv.h"
 #include "osteomap/io/cases.h"
 
 #include <algorithm>
@@ -8,6 +6,8 @@
 #include <fstream>
 #include <set>
 
+#include "internal/concurrent.h"
+#include "internal/csv.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/io/nifti.h"
 #include "osteomap/io/verse.h"
@@ -47,7 +47,8 @@ std::vector<SpineCaseFiles> find_verse_cases(const std::string& root) {
     std::vector<fs::path> cts;
     for (const auto& e : fs::directory_iterator(sub)) {
       const std::string n = e.path().filename().string();
-      if (e.is_regular_file() && (ends_with(n, "_ct.nii.gz") || ends_with(n, "_ct.nii"))) cts.push_back(e.path());
+      if (e.is_regular_file() && (ends_with(n, "_ct.nii.gz") || ends_with(n, "_ct.nii")))
+        cts.push_back(e.path());
     }
     std::sort(cts.begin(), cts.end());
     for (const auto& ct : cts) {
@@ -55,7 +56,8 @@ std::vector<SpineCaseFiles> find_verse_cases(const std::string& root) {
       const std::string prefix = n.substr(0, n.rfind("_ct.nii"));
       const fs::path deriv = fs::path(root) / "derivatives" / sub.filename();
       if (!safe_subject(prefix) || prefix.find("..") != std::string::npos)
-        throw InvalidInput("CT name gives the subject id '" + prefix + "', which is not a plain folder name", ct.string());
+        throw InvalidInput("CT name gives the subject id '" + prefix + "', which is not a plain folder name",
+                           ct.string());
       for (const auto& other : out)
         if (other.subject == prefix)
           throw InvalidInput("two CTs give the subject id '" + prefix + "' (also " + other.image +
@@ -77,11 +79,11 @@ std::vector<SpineCaseFiles> find_verse_cases(const std::string& root) {
 
 std::vector<SpineCaseFiles> read_spine_manifest(const std::string& path) {
   std::vector<SpineCaseFiles> out;
-  for (const internal::ManifestRow& r :
-       internal::read_manifest(path, {"subject", "image", "labels"}, {"centroids"},
-                               "empty manifest (expected a header subject,image,labels[,centroids])",
-                               "the header must name the columns subject, image and labels (and optionally centroids)",
-                               "the manifest lists no case")) {
+  for (const internal::ManifestRow& r : internal::read_manifest(
+           path, {"subject", "image", "labels"}, {"centroids"},
+           "empty manifest (expected a header subject,image,labels[,centroids])",
+           "the header must name the columns subject, image and labels (and optionally centroids)",
+           "the manifest lists no case")) {
     SpineCaseFiles f;
     f.subject = r.subject;
     f.image = r.cell.at("image");
@@ -100,7 +102,8 @@ std::vector<SpineCaseFiles> read_spine_manifest(const std::string& path) {
 std::string subject_from_image_path(const std::string& image_path) {
   std::string n = fs::path(image_path).filename().string();
   for (const char* ext : {".nii.gz", ".nii"})
-    if (n.size() > std::string(ext).size() && ends_with(n, ext)) n = n.substr(0, n.size() - std::string(ext).size());
+    if (n.size() > std::string(ext).size() && ends_with(n, ext))
+      n = n.substr(0, n.size() - std::string(ext).size());
   if (n.size() > 3 && ends_with(n, "_ct")) n = n.substr(0, n.size() - 3);
   return n;
 }
@@ -123,21 +126,26 @@ std::map<int, Vec3> centroids_for_mask(const std::vector<VertebraCentroid>& ctd,
   return out;
 }
 
-SpineCaseData load_spine_case(const SpineCaseFiles& c, LabelConvention convention, const std::string& direction) {
+SpineCaseData load_spine_case(const SpineCaseFiles& c, LabelConvention convention,
+                              const std::string& direction) {
   if (c.labels.empty()) throw InvalidInput("no vertebra mask found for this CT", c.image);
   SpineCaseData d;
   internal::run_both([&] { d.image = read_image(c.image); }, [&] { d.labels = read_labels(c.labels); });
   require_same_grid(d.image.grid, c.image, d.labels.grid, c.labels);
   if (!c.centroids.empty())
-    d.centroids_mm = centroids_for_mask(read_verse_centroids(c.centroids, d.labels.grid, direction), convention);
+    d.centroids_mm =
+        centroids_for_mask(read_verse_centroids(c.centroids, d.labels.grid, direction), convention);
   return d;
 }
 
-SpineCase spine_case(const SpineCaseFiles& files, LabelConvention convention, const std::string& assume_direction) {
+SpineCase spine_case(const SpineCaseFiles& files, LabelConvention convention,
+                     const std::string& assume_direction) {
   SpineCase c;
   c.subject = files.subject;
   c.labels_input = files.labels;
-  c.load = [files, convention, assume_direction] { return load_spine_case(files, convention, assume_direction); };
+  c.load = [files, convention, assume_direction] {
+    return load_spine_case(files, convention, assume_direction);
+  };
   return c;
 }
 

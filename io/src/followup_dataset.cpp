@@ -22,7 +22,6 @@ using internal::ojson;
 
 namespace {
 
-
 //! A CSV cell as CsvTable writes it (RFC 4180: quoted when it holds a comma, a quote or a line break).
 std::string csv_cell(const std::string& s) {
   if (s.find_first_of(",\"\n\r") == std::string::npos) return s;
@@ -68,7 +67,8 @@ std::vector<FollowupPairFiles> read_followup_manifest(const std::string& path) {
     for (std::size_t k = 1; k < names.size(); ++k) {
       const std::string& p = r.cell.at(names[k]);
       if (p.empty()) throw InvalidInput("no " + names[k], r.where);
-      if (!fs::exists(p)) throw InvalidInput("no such file or folder '" + p + "' (" + names[k] + ")", r.where);
+      if (!fs::exists(p))
+        throw InvalidInput("no such file or folder '" + p + "' (" + names[k] + ")", r.where);
     }
     FollowupPairFiles f;
     f.subject = r.subject;

@@ -229,7 +229,8 @@ MapJobResult run_map_job(const MapJob& job) {
   std::vector<std::string> read_warnings;
   internal::run_both([&] { image = read_image_normalised(job.image_path, job.normalize); },
                      [&] {
-                       if (!job.labels_path.empty()) labels = read_label_mask(job.labels_path, &read_warnings);
+                       if (!job.labels_path.empty())
+                         labels = read_label_mask(job.labels_path, &read_warnings);
                      });
   MapJobResult out;
   MapReportOptions ro;

@@ -492,8 +492,8 @@ bool inflate_in_place(const std::string& data_file, std::int64_t offset, std::in
       libdeflate_alloc_decompressor(), libdeflate_free_decompressor);
   if (!d) return false;
   std::size_t used = 0, produced = 0;
-  const libdeflate_result rc = libdeflate_gzip_decompress_ex(d.get(), in.data, in.size, stream,
-                                                             std::size_t(offset + expected), &used, &produced);
+  const libdeflate_result rc = libdeflate_gzip_decompress_ex(
+      d.get(), in.data, in.size, stream, std::size_t(offset + expected), &used, &produced);
   if (rc != LIBDEFLATE_SUCCESS || used != in.size || produced != std::size_t(offset + expected)) return false;
   voxels = stream + offset;
   return true;
@@ -1145,8 +1145,10 @@ LabelVolume read_labels(const std::string& path, NiftiInfo* info) {
     return v;
   }
   if (is_dicom_input(path))
-    fail<InvalidInput>(path, "a DICOM file given as a label mask: DICOM-SEG is not read; convert the segmentation to "
-                             "NIfTI");
+    fail<InvalidInput>(
+        path,
+        "a DICOM file given as a label mask: DICOM-SEG is not read; convert the segmentation to "
+        "NIfTI");
   LabelVolume out;
   BadVoxel bad;
   int datatype = 0;
@@ -1154,7 +1156,8 @@ LabelVolume read_labels(const std::string& path, NiftiInfo* info) {
     require_memory(path, raw, int(sizeof(std::int32_t)));
     datatype = raw.datatype;
     resize_large(out.data, std::size_t(raw.nvox));
-    return Destination{reinterpret_cast<unsigned char*>(out.data.data()), out.data.size() * sizeof(std::int32_t)};
+    return Destination{reinterpret_cast<unsigned char*>(out.data.data()),
+                       out.data.size() * sizeof(std::int32_t)};
   };
   auto sink = [&](const unsigned char* bytes, std::int64_t first, std::int64_t count) {
     if (bad.index >= 0) return;

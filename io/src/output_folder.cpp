@@ -88,10 +88,12 @@ OutputFolder::OutputFolder(std::string out_dir, std::vector<std::string> inputs)
   std::error_code ec;
   fs::create_directories(parent, ec);
   if (ec || !fs::is_directory(parent))
-    throw IoError("cannot create the output's parent folder: " + (ec ? ec.message() : std::string("not a folder")),
-                  parent.string());
+    throw IoError(
+        "cannot create the output's parent folder: " + (ec ? ec.message() : std::string("not a folder")),
+        parent.string());
   remove_stale(parent, name);
-  temp_ = (parent / ("." + name + ".osteomap-tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++)))
+  temp_ = (parent /
+           ("." + name + ".osteomap-tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++)))
               .string();
   install_handlers();
   track(temp_, true);

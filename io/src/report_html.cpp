@@ -469,7 +469,8 @@ std::vector<CohortPair> read_followup_pairs(const fs::path& root, const fs::path
   if (!fs::is_regular_file(table)) return out;
   std::istringstream in(read_text(table));
   std::string line;
-  if (!std::getline(in, line) || internal::split_csv(line) != std::vector<std::string>{"subject", "status", "folder"})
+  if (!std::getline(in, line) ||
+      internal::split_csv(line) != std::vector<std::string>{"subject", "status", "folder"})
     return out;
   while (std::getline(in, line)) {
     const std::vector<std::string> f = internal::split_csv(line);

@@ -28,11 +28,20 @@ std::string escape(const std::string& t) {
   std::string o;
   for (char c : t) {
     switch (c) {
-      case '&': o += "&amp;"; break;
-      case '<': o += "&lt;"; break;
-      case '>': o += "&gt;"; break;
-      case '"': o += "&quot;"; break;
-      default: o += c;
+      case '&':
+        o += "&amp;";
+        break;
+      case '<':
+        o += "&lt;";
+        break;
+      case '>':
+        o += "&gt;";
+        break;
+      case '"':
+        o += "&quot;";
+        break;
+      default:
+        o += c;
     }
   }
   return o;
@@ -112,31 +121,35 @@ std::string render_svg(const SvgPlot& p) {
 
   std::ostringstream o;
   o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
-    << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << num(total_w, 0) << "\" height=\"" << num(p.height, 0)
-    << "\" viewBox=\"0 0 " << num(total_w, 0) << " " << num(p.height, 0)
+    << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << num(total_w, 0) << "\" height=\""
+    << num(p.height, 0) << "\" viewBox=\"0 0 " << num(total_w, 0) << " " << num(p.height, 0)
     << "\" font-family=\"Helvetica, Arial, sans-serif\" font-size=\"12\">\n"
     << "<rect x=\"0\" y=\"0\" width=\"" << num(total_w, 0) << "\" height=\"" << num(p.height, 0)
     << "\" fill=\"white\"/>\n";
-  o << "<text x=\"" << num(left + pw / 2) << "\" y=\"22\" text-anchor=\"middle\" font-size=\"14\" font-weight=\"bold\">"
-    << escape(p.title) << "</text>\n";
+  o << "<text x=\"" << num(left + pw / 2)
+    << "\" y=\"22\" text-anchor=\"middle\" font-size=\"14\" font-weight=\"bold\">" << escape(p.title)
+    << "</text>\n";
   // Frame, grid and ticks.
-  o << "<g class=\"axes\" stroke=\"#000\" fill=\"none\"><rect x=\"" << num(left) << "\" y=\"" << num(top) << "\" width=\""
-    << num(pw) << "\" height=\"" << num(ph) << "\"/></g>\n";
+  o << "<g class=\"axes\" stroke=\"#000\" fill=\"none\"><rect x=\"" << num(left) << "\" y=\"" << num(top)
+    << "\" width=\"" << num(pw) << "\" height=\"" << num(ph) << "\"/></g>\n";
   const auto xt = nice_ticks(x0, x1, 8), yt = nice_ticks(y0, y1, 6);
-  const int xd = xt.size() > 1 ? tick_decimals(xt[1] - xt[0]) : 2, yd = yt.size() > 1 ? tick_decimals(yt[1] - yt[0]) : 2;
+  const int xd = xt.size() > 1 ? tick_decimals(xt[1] - xt[0]) : 2,
+            yd = yt.size() > 1 ? tick_decimals(yt[1] - yt[0]) : 2;
   o << "<g class=\"xticks\">\n";
   for (double t : xt) {
-    o << "<line x1=\"" << num(X(t)) << "\" y1=\"" << num(top) << "\" x2=\"" << num(X(t)) << "\" y2=\"" << num(top + ph)
-      << "\" stroke=\"#e5e5e5\"/><line x1=\"" << num(X(t)) << "\" y1=\"" << num(top + ph) << "\" x2=\"" << num(X(t))
-      << "\" y2=\"" << num(top + ph + 5) << "\" stroke=\"#000\"/><text x=\"" << num(X(t)) << "\" y=\""
-      << num(top + ph + 18) << "\" text-anchor=\"middle\">" << num(t, xd) << "</text>\n";
+    o << "<line x1=\"" << num(X(t)) << "\" y1=\"" << num(top) << "\" x2=\"" << num(X(t)) << "\" y2=\""
+      << num(top + ph) << "\" stroke=\"#e5e5e5\"/><line x1=\"" << num(X(t)) << "\" y1=\"" << num(top + ph)
+      << "\" x2=\"" << num(X(t)) << "\" y2=\"" << num(top + ph + 5) << "\" stroke=\"#000\"/><text x=\""
+      << num(X(t)) << "\" y=\"" << num(top + ph + 18) << "\" text-anchor=\"middle\">" << num(t, xd)
+      << "</text>\n";
   }
   o << "</g>\n<g class=\"yticks\">\n";
   for (double t : yt) {
-    o << "<line x1=\"" << num(left) << "\" y1=\"" << num(Y(t)) << "\" x2=\"" << num(left + pw) << "\" y2=\"" << num(Y(t))
-      << "\" stroke=\"#e5e5e5\"/><line x1=\"" << num(left - 5) << "\" y1=\"" << num(Y(t)) << "\" x2=\"" << num(left)
-      << "\" y2=\"" << num(Y(t)) << "\" stroke=\"#000\"/><text x=\"" << num(left - 8) << "\" y=\"" << num(Y(t) + 4)
-      << "\" text-anchor=\"end\">" << num(t, yd) << "</text>\n";
+    o << "<line x1=\"" << num(left) << "\" y1=\"" << num(Y(t)) << "\" x2=\"" << num(left + pw) << "\" y2=\""
+      << num(Y(t)) << "\" stroke=\"#e5e5e5\"/><line x1=\"" << num(left - 5) << "\" y1=\"" << num(Y(t))
+      << "\" x2=\"" << num(left) << "\" y2=\"" << num(Y(t)) << "\" stroke=\"#000\"/><text x=\""
+      << num(left - 8) << "\" y=\"" << num(Y(t) + 4) << "\" text-anchor=\"end\">" << num(t, yd)
+      << "</text>\n";
   }
   o << "</g>\n";
   o << "<text x=\"" << num(left + pw / 2) << "\" y=\"" << num(top + ph + 40) << "\" text-anchor=\"middle\">"
@@ -147,7 +160,8 @@ std::string render_svg(const SvgPlot& p) {
   for (const auto& v : p.vlines) {
     if (!std::isfinite(v.x) || v.x < x0 || v.x > x1) continue;
     o << "<line class=\"vline\" x1=\"" << num(X(v.x)) << "\" y1=\"" << num(top) << "\" x2=\"" << num(X(v.x))
-      << "\" y2=\"" << num(top + ph) << "\" stroke=\"" << v.color << "\" stroke-width=\"" << num(v.width) << "\"";
+      << "\" y2=\"" << num(top + ph) << "\" stroke=\"" << v.color << "\" stroke-width=\"" << num(v.width)
+      << "\"";
     if (!v.dash.empty()) o << " stroke-dasharray=\"" << v.dash << "\"";
     o << "/>\n";
     if (!v.text.empty())
@@ -177,10 +191,11 @@ std::string render_svg(const SvgPlot& p) {
       o << "<g class=\"markers\" fill=\"" << s.color << "\">\n";
       for (std::size_t i = 0; i < n; ++i) {
         if (!std::isfinite(s.x[i]) || !std::isfinite(s.y[i]) || !inside(s.x[i], s.y[i])) continue;
-        o << "<circle cx=\"" << num(X(s.x[i])) << "\" cy=\"" << num(Y(s.y[i])) << "\" r=\"" << num(s.width) << "\"/>";
+        o << "<circle cx=\"" << num(X(s.x[i])) << "\" cy=\"" << num(Y(s.y[i])) << "\" r=\"" << num(s.width)
+          << "\"/>";
         if (i < s.highlight.size() && s.highlight[i])
-          o << "<circle cx=\"" << num(X(s.x[i])) << "\" cy=\"" << num(Y(s.y[i])) << "\" r=\"" << num(s.width + 4)
-            << "\" fill=\"none\" stroke=\"#000\" stroke-width=\"1.5\"/>";
+          o << "<circle cx=\"" << num(X(s.x[i])) << "\" cy=\"" << num(Y(s.y[i])) << "\" r=\""
+            << num(s.width + 4) << "\" fill=\"none\" stroke=\"#000\" stroke-width=\"1.5\"/>";
         if (i < s.labels.size() && !s.labels[i].empty())
           o << "<text x=\"" << num(X(s.x[i]) + s.width + 2) << "\" y=\"" << num(Y(s.y[i]) - s.width - 1)
             << "\" font-size=\"10\" fill=\"#333\">" << escape(s.labels[i]) << "</text>";
@@ -196,13 +211,13 @@ std::string render_svg(const SvgPlot& p) {
     if (s.name.empty()) continue;
     const double lx = left + pw + 14;
     if (s.style == SvgSeries::Style::Line) {
-      o << "<line x1=\"" << num(lx) << "\" y1=\"" << num(ly) << "\" x2=\"" << num(lx + 22) << "\" y2=\"" << num(ly)
-        << "\" stroke=\"" << s.color << "\" stroke-width=\"" << num(s.width) << "\"";
+      o << "<line x1=\"" << num(lx) << "\" y1=\"" << num(ly) << "\" x2=\"" << num(lx + 22) << "\" y2=\""
+        << num(ly) << "\" stroke=\"" << s.color << "\" stroke-width=\"" << num(s.width) << "\"";
       if (!s.dash.empty()) o << " stroke-dasharray=\"" << s.dash << "\"";
       o << "/>";
     } else {
-      o << "<circle cx=\"" << num(lx + 11) << "\" cy=\"" << num(ly) << "\" r=\"" << num(std::max(3.0, s.width))
-        << "\" fill=\"" << s.color << "\"/>";
+      o << "<circle cx=\"" << num(lx + 11) << "\" cy=\"" << num(ly) << "\" r=\""
+        << num(std::max(3.0, s.width)) << "\" fill=\"" << s.color << "\"/>";
     }
     o << "<text x=\"" << num(lx + 28) << "\" y=\"" << num(ly + 4) << "\">" << escape(s.name) << "</text>\n";
     ly += 18;

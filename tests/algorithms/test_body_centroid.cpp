@@ -159,7 +159,8 @@ TEST_CASE("body centroid: from the label's box, the same as from a scan of the m
     CHECK(a.core_voxels == b.core_voxels);
     CHECK(a.label_voxels == b.label_voxels);
   }
-  CHECK_THROWS_AS(osteomap::estimate_body_centroid(ph.labels, 99, osteomap::LabelBox{}), osteomap::InvalidInput);
+  CHECK_THROWS_AS(osteomap::estimate_body_centroid(ph.labels, 99, osteomap::LabelBox{}),
+                  osteomap::InvalidInput);
 }
 
 TEST_CASE("body centroid: a fractured vertebra's estimate stays in its body", "[spine]") {

@@ -86,20 +86,27 @@ TEST_CASE("extract_surfaces: hard configurations (edge/corner contacts, thin par
   };
   const std::vector<Case> cases = {
       {"single voxel", [](auto i, auto j, auto k) { return i == 2 && j == 2 && k == 2; }, 1, 0},
-      {"edge contact", [](auto i, auto j, auto k) { return k == 2 && ((i == 2 && j == 2) || (i == 3 && j == 3)); }, 2, 0},
-      {"corner contact", [](auto i, auto j, auto k) { return (i == 2 && j == 2 && k == 2) || (i == 3 && j == 3 && k == 3); }, 2, 0},
+      {"edge contact",
+       [](auto i, auto j, auto k) { return k == 2 && ((i == 2 && j == 2) || (i == 3 && j == 3)); }, 2, 0},
+      {"corner contact",
+       [](auto i, auto j, auto k) { return (i == 2 && j == 2 && k == 2) || (i == 3 && j == 3 && k == 3); }, 2,
+       0},
       {"checkerboard", [](auto i, auto j, auto k) { return (i + j + k) % 2 == 0; }, 0, 0},
       {"whole volume (touches border)", [](auto, auto, auto) { return 1; }, 1, 0},
       {"thin plane", [](auto i, auto, auto) { return i == 0; }, 1, 0},
       {"one-voxel line", [](auto i, auto j, auto) { return i == 3 && j == 3; }, 1, 0},
-      {"hollow cube (cavity)", [](auto i, auto j, auto k) {
+      {"hollow cube (cavity)",
+       [](auto i, auto j, auto k) {
          const bool shell = i >= 1 && i <= 4 && j >= 1 && j <= 4 && k >= 1 && k <= 4;
          const bool hole = i >= 2 && i <= 3 && j >= 2 && j <= 3 && k >= 2 && k <= 3;
          return shell && !hole;
-       }, 2, 0},
-      {"ring (genus 1)", [](auto i, auto j, auto k) {
+       },
+       2, 0},
+      {"ring (genus 1)",
+       [](auto i, auto j, auto k) {
          return k == 2 && i >= 1 && i <= 4 && j >= 1 && j <= 4 && !(i >= 2 && i <= 3 && j >= 2 && j <= 3);
-       }, 1, 1},
+       },
+       1, 1},
   };
   for (const auto& c : cases) {
     INFO(c.name);
@@ -118,20 +125,23 @@ TEST_CASE("extract_surfaces: hard configurations (edge/corner contacts, thin par
   }
 }
 
-TEST_CASE("extract_surfaces: spheres and ellipsoids match analytic area and volume", "[algorithms][extract]") {
+TEST_CASE("extract_surfaces: spheres and ellipsoids match analytic area and volume",
+          "[algorithms][extract]") {
   struct Shape {
     Vec3 radii;
     Vec3 spacing;
   };
   const std::vector<Shape> shapes = {
-      {{10, 10, 10}, {1, 1, 1}},     {{10, 10, 10}, {0.5, 0.5, 0.5}}, {{10, 10, 10}, {0.5, 0.5, 1.5}},
-      {{14, 9, 7}, {1, 1, 1}},       {{14, 9, 7}, {0.4, 0.6, 0.8}},   {{12, 12, 12}, {0.9, 0.9, 2.0}},
+      {{10, 10, 10}, {1, 1, 1}}, {{10, 10, 10}, {0.5, 0.5, 0.5}}, {{10, 10, 10}, {0.5, 0.5, 1.5}},
+      {{14, 9, 7}, {1, 1, 1}},   {{14, 9, 7}, {0.4, 0.6, 0.8}},   {{12, 12, 12}, {0.9, 0.9, 2.0}},
   };
   for (const auto& s : shapes) {
-    const Index3 dims{std::int64_t(2 * s.radii[0] / s.spacing[0]) + 5, std::int64_t(2 * s.radii[1] / s.spacing[1]) + 5,
+    const Index3 dims{std::int64_t(2 * s.radii[0] / s.spacing[0]) + 5,
+                      std::int64_t(2 * s.radii[1] / s.spacing[1]) + 5,
                       std::int64_t(2 * s.radii[2] / s.spacing[2]) + 5};
     const Vec3 origin = -0.5 * Vec3(double(dims[0] - 1) * s.spacing[0], double(dims[1] - 1) * s.spacing[1],
-                                    double(dims[2] - 1) * s.spacing[2]) + Vec3(0.13, -0.21, 0.07);
+                                    double(dims[2] - 1) * s.spacing[2]) +
+                        Vec3(0.13, -0.21, 0.07);
     const Grid g = Grid::axis_aligned(dims, s.spacing, origin);
     const auto v = make_mask(g, [&](auto i, auto j, auto k) {
       const Vec3 p = g.to_world(i, j, k);
@@ -141,13 +151,14 @@ TEST_CASE("extract_surfaces: spheres and ellipsoids match analytic area and volu
     const double vol = 4.0 / 3.0 * M_PI * a * b * c;
     const double pp = 1.6075;  // Knud Thomsen's formula, |error| ≤ 1.061%
     const double area =
-        4 * M_PI * std::pow((std::pow(a * b, pp) + std::pow(a * c, pp) + std::pow(b * c, pp)) / 3.0, 1.0 / pp);
+        4 * M_PI *
+        std::pow((std::pow(a * b, pp) + std::pow(a * c, pp) + std::pow(b * c, pp)) / 3.0, 1.0 / pp);
     const auto res = extract_surfaces(v);
     REQUIRE(res.surfaces.size() == 1);
     const auto& st = res.surfaces[0].stats;
-    INFO("radii " << s.radii.transpose() << " spacing " << s.spacing.transpose() << " volume " << st.volume_mm3
-                  << " analytic " << vol << " voxel " << st.voxel_volume_mm3 << " area " << st.area_mm2
-                  << " analytic " << area);
+    INFO("radii " << s.radii.transpose() << " spacing " << s.spacing.transpose() << " volume "
+                  << st.volume_mm3 << " analytic " << vol << " voxel " << st.voxel_volume_mm3 << " area "
+                  << st.area_mm2 << " analytic " << area);
     CHECK(std::abs(st.volume_mm3 - st.voxel_volume_mm3) <= 0.02 * st.voxel_volume_mm3);
     CHECK(std::abs(st.volume_mm3 - vol) <= 0.03 * vol);
     CHECK(std::abs(st.area_mm2 - area) <= 0.06 * area);
@@ -204,7 +215,7 @@ TEST_CASE("extract_surfaces: label selection, largest component, absent labels",
   const Grid g = Grid::axis_aligned({12, 8, 8}, Vec3(1, 1, 1));
   const auto v = make_mask(g, [](auto i, auto j, auto k) {
     if (i >= 1 && i <= 4 && j >= 1 && j <= 4 && k >= 1 && k <= 4) return 3;  // big cube of label 3
-    if (i == 8 && j == 2 && k == 2) return 3;                               // a lone voxel of label 3
+    if (i == 8 && j == 2 && k == 2) return 3;                                // a lone voxel of label 3
     if (i >= 7 && i <= 10 && j >= 5 && k >= 4) return 5;
     return 0;
   });
@@ -250,17 +261,20 @@ TEST_CASE("extract_surfaces: serial and parallel give identical meshes", "[algor
 
 TEST_CASE("extract_surfaces: decimation and remeshing keep closed meshes", "[algorithms][extract]") {
   const Grid g = Grid::axis_aligned({30, 30, 30}, Vec3(1, 1, 1), Vec3(-14.5, -14.5, -14.5));
-  const auto v = make_mask(g, [&](auto i, auto j, auto k) { return g.to_world(i, j, k).norm() <= 11.0 ? 1 : 0; });
+  const auto v =
+      make_mask(g, [&](auto i, auto j, auto k) { return g.to_world(i, j, k).norm() <= 11.0 ? 1 : 0; });
   const auto full = extract_surfaces(v);
   ExtractSurfacesOptions o;
   o.decimate_ratio = 0.3;
   const auto dec = extract_surfaces(v, o);
   CHECK(dec.surfaces[0].stats.faces < full.surfaces[0].stats.faces / 2);
   CHECK(check_mesh(*dec.surfaces[0].mesh).closed());
-  CHECK(std::abs(dec.surfaces[0].stats.volume_mm3 - full.surfaces[0].stats.volume_mm3) < 0.02 * full.surfaces[0].stats.volume_mm3);
+  CHECK(std::abs(dec.surfaces[0].stats.volume_mm3 - full.surfaces[0].stats.volume_mm3) <
+        0.02 * full.surfaces[0].stats.volume_mm3);
   o = {};
   o.remesh_edge_mm = 1.5;
   const auto rem = extract_surfaces(v, o);
   CHECK(check_mesh(*rem.surfaces[0].mesh).closed());
-  CHECK(std::abs(rem.surfaces[0].stats.volume_mm3 - full.surfaces[0].stats.volume_mm3) < 0.02 * full.surfaces[0].stats.volume_mm3);
+  CHECK(std::abs(rem.surfaces[0].stats.volume_mm3 - full.surfaces[0].stats.volume_mm3) <
+        0.02 * full.surfaces[0].stats.volume_mm3);
 }

@@ -36,13 +36,15 @@ const FollowupOptions& default_options() {
 }
 
 const FollowupResult& result() {
-  static const FollowupResult r = osteomap::analyse_followup(phantom().baseline_image, phantom().baseline_labels,
-                                                             phantom().followup_image, phantom().followup_labels,
-                                                             default_options());
+  static const FollowupResult r =
+      osteomap::analyse_followup(phantom().baseline_image, phantom().baseline_labels,
+                                 phantom().followup_image, phantom().followup_labels, default_options());
   return r;
 }
 
-Vec3 pos(const Mesh& m, VertexIndex v) { return Vec3(m.point(v).x(), m.point(v).y(), m.point(v).z()); }
+Vec3 pos(const Mesh& m, VertexIndex v) {
+  return Vec3(m.point(v).x(), m.point(v).y(), m.point(v).z());
+}
 
 osteomap::RigidTransform truth_transform(const osteomap::WristPhantomBone& b) {
   osteomap::RigidTransform t;
@@ -53,8 +55,8 @@ osteomap::RigidTransform truth_transform(const osteomap::WristPhantomBone& b) {
 
 //! Erosion-site truth per follow-up vertex: on the cavity surface of a (non-healing) site, within 0.6 mm.
 constexpr double kTruthTolMm = 0.6;
-//! Depth below the intact surface from which a vertex on a site counts as eroded in the ROC (about the surface
-//! placement error at 0.4 × 0.4 × 0.8 mm voxels); shallower ones (the rim) are not scored.
+//! Depth below the intact surface from which a vertex on a site counts as eroded in the ROC (about the
+//! surface placement error at 0.4 × 0.4 × 0.8 mm voxels); shallower ones (the rim) are not scored.
 constexpr double kRimDepthMm = 0.25;
 
 }  // namespace
@@ -87,7 +89,8 @@ TEST_CASE("follow-up: ROC AUC equals the pairwise count, RAMRIS steps", "[follow
   CHECK(osteomap::ramris_step(400.0) == 10);
 }
 
-TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosions present", "[followup][wrist_followup_shared]") {
+TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosions present",
+          "[followup][wrist_followup_shared]") {
   const auto& r = result();
   REQUIRE(r.bones.size() == 15);
   double surface_sum = 0, refined_sum = 0;
@@ -98,10 +101,10 @@ TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosio
     const auto disp = osteomap::displacement(b.transform, truth_transform(truth), *b.baseline);
     const double surface_angle = osteomap::rotation_angle_deg(g.transform, truth_transform(truth));
     INFO(truth.name << ": " << b.status << "; error " << angle << " deg, rms " << disp.rms_mm << " mm, max "
-                    << disp.max_mm << " mm (surface ICP alone " << surface_angle << " deg); rmse " << g.rmse_mm
-                    << ", " << g.iterations << " iterations, candidate "
-                    << g.candidates.at(std::size_t(g.candidate)).name << "; intensity " << b.intensity.status << ", "
-                    << b.intensity.iterations << " iterations");
+                    << disp.max_mm << " mm (surface ICP alone " << surface_angle << " deg); rmse "
+                    << g.rmse_mm << ", " << g.iterations << " iterations, candidate "
+                    << g.candidates.at(std::size_t(g.candidate)).name << "; intensity " << b.intensity.status
+                    << ", " << b.intensity.iterations << " iterations");
     REQUIRE(b.status == osteomap::BoneStatus::Ok);
     CHECK(g.converged);
     REQUIRE(b.intensity_refined);
@@ -117,21 +120,22 @@ TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosio
   CHECK(refined_sum < 0.25 * surface_sum);
 }
 
-TEST_CASE("follow-up: registration on other seeds (seed 3: the district alignment no longer fails)", "[followup]") {
+TEST_CASE("follow-up: registration on other seeds (seed 3: the district alignment no longer fails)",
+          "[followup]") {
   for (std::uint64_t seed : {2u, 3u}) {
     osteomap::WristPhantomOptions po;
     po.seed = seed;
     const WristPhantom ph = osteomap::make_wrist_phantom(po);
-    const FollowupResult r = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image,
-                                                        ph.followup_labels, default_options());
+    const FollowupResult r = osteomap::analyse_followup(
+        ph.baseline_image, ph.baseline_labels, ph.followup_image, ph.followup_labels, default_options());
     REQUIRE(r.bones.size() == 15);
     int within = 0;
     for (const auto& b : r.bones) {
       const auto& truth = ph.bone(b.label);
       const double angle = osteomap::rotation_angle_deg(b.transform, truth_transform(truth));
       const auto disp = osteomap::displacement(b.transform, truth_transform(truth), *b.baseline);
-      INFO("seed " << seed << ", " << truth.name << ": " << b.status << ", " << angle << " deg, max " << disp.max_mm
-                   << " mm; intensity " << b.intensity.status);
+      INFO("seed " << seed << ", " << truth.name << ": " << b.status << ", " << angle << " deg, max "
+                   << disp.max_mm << " mm; intensity " << b.intensity.status);
       REQUIRE(b.status == osteomap::BoneStatus::Ok);
       CHECK(b.intensity_refined);
       CHECK(disp.max_mm < 0.1);
@@ -181,8 +185,8 @@ TEST_CASE("follow-up: erosion detection against the phantom's sites", "[followup
         if ((rs.centroid_mm - site.centre_mm).norm() < site.radius_mm) {
           found = true;
           INFO("site " << s << ": depth " << site.depth_mm << " mm, cavity " << site.cavity_volume_mm3
-                       << " mm3; reported depth " << rs.max_depth_mm << ", volume " << rs.volume_mm3 << ", area "
-                       << rs.area_mm2);
+                       << " mm3; reported depth " << rs.max_depth_mm << ", volume " << rs.volume_mm3
+                       << ", area " << rs.area_mm2);
           CHECK(std::abs(rs.max_depth_mm - site.depth_mm) < 0.5);
           // An estimate: the patch also takes in some of the registration residue around the cavity.
           CHECK(rs.volume_mm3 > 0.5 * site.cavity_volume_mm3);
@@ -201,9 +205,11 @@ TEST_CASE("follow-up: erosion detection against the phantom's sites", "[followup
   CHECK(auc_product >= 0.75);
 }
 
-TEST_CASE("follow-up: the healing site gives a negative texture change", "[followup][wrist_followup_shared]") {
+TEST_CASE("follow-up: the healing site gives a negative texture change",
+          "[followup][wrist_followup_shared]") {
   const auto& ph = phantom();
-  const auto healing = std::find_if(ph.sites.begin(), ph.sites.end(), [](const auto& s) { return s.healing; });
+  const auto healing =
+      std::find_if(ph.sites.begin(), ph.sites.end(), [](const auto& s) { return s.healing; });
   REQUIRE(healing != ph.sites.end());
   const int index = int(healing - ph.sites.begin());
   for (const auto& b : result().bones) {
@@ -213,7 +219,8 @@ TEST_CASE("follow-up: the healing site gives a negative texture change", "[follo
     double sum = 0;
     int n = 0;
     for (VertexIndex v : m.vertices())
-      if (ph.site_at(b.label, pos(m, v), kTruthTolMm, true) == index && std::isfinite(td[v])) sum += td[v], ++n;
+      if (ph.site_at(b.label, pos(m, v), kTruthTolMm, true) == index && std::isfinite(td[v]))
+        sum += td[v], ++n;
     INFO(n << " vertices on the healing site, mean texture change " << sum / n);
     REQUIRE(n > 10);
     CHECK(sum / n < -0.1);
@@ -225,17 +232,19 @@ TEST_CASE("follow-up: one thread gives the same numbers, bad input", "[followup]
   const auto& ph = phantom();
   FollowupOptions o;
   o.only = {2, 7};  // lunate (healing) and capitate (two erosions)
-  const FollowupResult two = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image,
-                                                        ph.followup_labels, o);
+  const FollowupResult two = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels,
+                                                        ph.followup_image, ph.followup_labels, o);
   osteomap::ThreadLimit one(1);
-  const FollowupResult r1 = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image,
-                                                       ph.followup_labels, o);
+  const FollowupResult r1 = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels,
+                                                       ph.followup_image, ph.followup_labels, o);
   REQUIRE(two.bones.size() == 2);
   for (std::size_t i = 0; i < 2; ++i) {
     CHECK(two.bones[i].registration.transform.matrix() == r1.bones[i].registration.transform.matrix());
     CHECK(two.bones[i].transform.matrix() == r1.bones[i].transform.matrix());
-    const auto a = two.bones[i].followup->property_map<VertexIndex, float>(osteomap::prop::followup_product).first;
-    const auto b = r1.bones[i].followup->property_map<VertexIndex, float>(osteomap::prop::followup_product).first;
+    const auto a =
+        two.bones[i].followup->property_map<VertexIndex, float>(osteomap::prop::followup_product).first;
+    const auto b =
+        r1.bones[i].followup->property_map<VertexIndex, float>(osteomap::prop::followup_product).first;
     bool same = true;
     for (VertexIndex v : two.bones[i].followup->vertices())
       same = same && (a[v] == b[v] || (std::isnan(a[v]) && std::isnan(b[v])));
@@ -244,8 +253,9 @@ TEST_CASE("follow-up: one thread gives the same numbers, bad input", "[followup]
   }
   osteomap::ImageVolume bright = ph.followup_image;
   bright.data[100] = 3.0f;
-  CHECK_THROWS_WITH(osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, bright, ph.followup_labels, o),
-                    Catch::Matchers::Contains("not [0, 1]"));
+  CHECK_THROWS_WITH(
+      osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, bright, ph.followup_labels, o),
+      Catch::Matchers::Contains("not [0, 1]"));
   o.only = {99};
   CHECK_THROWS_AS(osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image,
                                              ph.followup_labels, o),

@@ -54,7 +54,8 @@ TEST_CASE("label checks: an image is not a label mask", "[labels]") {
   CHECK(m.find("negative (min -1024)") != std::string::npos);
   // Unsigned image data: no negatives, but 2000 distinct values.
   for (auto& v : ct.data) v += 1024;
-  CHECK(message_of([&] { osteomap::require_label_map(ct); }).find("more than 500 distinct values") != std::string::npos);
+  CHECK(message_of([&] { osteomap::require_label_map(ct); }).find("more than 500 distinct values") !=
+        std::string::npos);
   // A real mask: 500 labels is still a mask (TotalSegmentator has 117).
   for (std::size_t t = 0; t < ct.data.size(); ++t) ct.data[t] = std::int32_t(t % 501);
   CHECK_NOTHROW(osteomap::require_label_map(ct));
@@ -83,11 +84,15 @@ TEST_CASE("label checks: labels of another convention are refused with the one t
   CHECK(m.find("fit --convention totalseg") != std::string::npos);
   CHECK_NOTHROW(osteomap::require_spine_convention(tseg, LabelConvention::TotalSeg));
   // VerSe ids L1–L5 under totalseg: organs there, no vertebra.
-  const std::string v = message_of([&] { osteomap::require_spine_convention({20, 21, 22, 23, 24}, LabelConvention::TotalSeg); });
+  const std::string v = message_of([&] {
+    osteomap::require_spine_convention({20, 21, 22, 23, 24}, LabelConvention::TotalSeg);
+  });
   CHECK(v.find("no vertebra label under --convention totalseg") != std::string::npos);
   CHECK(v.find("--convention verse") != std::string::npos);
   // total_mr: one label for every vertebra.
-  const std::string mr = message_of([&] { osteomap::require_spine_convention({18, 19, 20}, LabelConvention::TotalMr); });
+  const std::string mr = message_of([&] {
+    osteomap::require_spine_convention({18, 19, 20}, LabelConvention::TotalMr);
+  });
   CHECK(mr.find("holds every vertebra as one label") != std::string::npos);
   CHECK(osteomap::label_name(19, LabelConvention::TotalMr) == std::string("vertebrae"));
   CHECK_FALSE(osteomap::is_vertebra(19, LabelConvention::TotalMr));
@@ -96,8 +101,9 @@ TEST_CASE("label checks: labels of another convention are refused with the one t
 TEST_CASE("label checks: vertebrae must descend cranio-caudally", "[labels]") {
   // VerSe L1 (20) above L2 (21) above L3 (22): fine; swapped: refused, naming both.
   CHECK_NOTHROW(osteomap::require_vertebra_order(column({20, 21, 22}), {20, 21, 22}, LabelConvention::Verse));
-  const std::string m = message_of(
-      [&] { osteomap::require_vertebra_order(column({20, 22, 21}), {20, 21, 22}, LabelConvention::Verse); });
+  const std::string m = message_of([&] {
+    osteomap::require_vertebra_order(column({20, 22, 21}), {20, 21, 22}, LabelConvention::Verse);
+  });
   INFO(m);
   CHECK(m.find("labels 21 (L2) and 22 (L3) are not in cranio-caudal order") != std::string::npos);
   // Side by side (left/right muscles read as C4/C5 under totalseg): the same height is refused too.
@@ -107,7 +113,8 @@ TEST_CASE("label checks: vertebrae must descend cranio-caudally", "[labels]") {
       for (std::int64_t i = 1; i < 8; ++i) side.at(i, j, k) = 46;
       for (std::int64_t i = 12; i < 19; ++i) side.at(i, j, k) = 47;
     }
-  CHECK_THROWS_AS(osteomap::require_vertebra_order(side, {46, 47}, LabelConvention::TotalSeg), osteomap::InvalidInput);
+  CHECK_THROWS_AS(osteomap::require_vertebra_order(side, {46, 47}, LabelConvention::TotalSeg),
+                  osteomap::InvalidInput);
 }
 
 TEST_CASE("label checks: the real total_mr mask and the TPTBox crop (real data)", "[labels][real]") {
@@ -172,10 +179,12 @@ TEST_CASE("label checks: the vertebra order from label_boxes equals the one from
   const LabelVolume good = column({20, 21, 22}), bad = column({20, 22, 21});
   CHECK_NOTHROW(osteomap::require_vertebra_order(osteomap::label_boxes(good), good.grid, {20, 21, 22},
                                                  LabelConvention::Verse));
-  const std::string a = message_of(
-      [&] { osteomap::require_vertebra_order(bad, {20, 21, 22}, LabelConvention::Verse); });
+  const std::string a = message_of([&] {
+    osteomap::require_vertebra_order(bad, {20, 21, 22}, LabelConvention::Verse);
+  });
   const std::string b = message_of([&] {
-    osteomap::require_vertebra_order(osteomap::label_boxes(bad), bad.grid, {20, 21, 22}, LabelConvention::Verse);
+    osteomap::require_vertebra_order(osteomap::label_boxes(bad), bad.grid, {20, 21, 22},
+                                     LabelConvention::Verse);
   });
   CHECK(!a.empty());
   CHECK(a == b);

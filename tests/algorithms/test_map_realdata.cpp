@@ -24,7 +24,6 @@ using osteomap::test::shared_file;
 
 namespace {
 
-
 //! Mean image value over the voxels of a label.
 double voxel_mean(const ImageVolume& img, const LabelVolume& labels, int label) {
   double s = 0;

@@ -48,8 +48,8 @@ struct Cavity {
 double tissue(const Body& b, const Cavity& cav, const Vec3& p) {
   if (cav.radius > 0 && (p - cav.m).norm() < cav.radius && b.sdf(p) < 0) return 0.15;  // pannus
   const double d = b.sdf(p);
-  if (d >= 0) return 0.40;                        // soft tissue
-  return d > -kCortexMm ? 0.05 : 0.85;            // cortex, marrow
+  if (d >= 0) return 0.40;              // soft tissue
+  return d > -kCortexMm ? 0.05 : 0.85;  // cortex, marrow
 }
 
 const osteomap::Grid& grid() {
@@ -82,7 +82,9 @@ void sample(const Body& b, const Cavity& cav, ImageVolume& img, LabelVolume& lab
         for (int c = 0; c < 4; ++c)
           for (int bb = 0; bb < 4; ++bb)
             for (int a = 0; a < 4; ++a)
-              s += tissue(b, cav, g.to_world(Vec3(i + (a + 0.5) / 4 - 0.5, j + (bb + 0.5) / 4 - 0.5, k + (c + 0.5) / 4 - 0.5)));
+              s += tissue(b, cav,
+                          g.to_world(Vec3(i + (a + 0.5) / 4 - 0.5, j + (bb + 0.5) / 4 - 0.5,
+                                          k + (c + 0.5) / 4 - 0.5)));
         img.at(i, j, k) = float(s / 64);
       }
 }
@@ -94,12 +96,15 @@ Body base_body() {
   return b;
 }
 
-RigidTransform truth() { return RigidTransform::about_point(Vec3(-1, 2, 0.5), 2.0 * M_PI / 180, base_body().c, Vec3(0.7, -0.4, 0.9)); }
+RigidTransform truth() {
+  return RigidTransform::about_point(Vec3(-1, 2, 0.5), 2.0 * M_PI / 180, base_body().c, Vec3(0.7, -0.4, 0.9));
+}
 
 //! A start off the truth by 0.8° and about 0.35 mm (what surface ICP leaves on a 0.8 mm slice grid).
 RigidTransform perturbed(const RigidTransform& t) {
   const Vec3 c = t.apply(base_body().c);
-  return compose(RigidTransform::about_point(Vec3(0.3, 1, -0.6), 0.8 * M_PI / 180, c, Vec3(0.2, -0.25, 0.15)), t);
+  return compose(RigidTransform::about_point(Vec3(0.3, 1, -0.6), 0.8 * M_PI / 180, c, Vec3(0.2, -0.25, 0.15)),
+                 t);
 }
 
 struct Exams {
@@ -138,13 +143,15 @@ double max_error_mm(const RigidTransform& a, const RigidTransform& b) {
 
 }  // namespace
 
-TEST_CASE("intensity refinement: recovers a known motion on a 0.4 x 0.4 x 0.8 mm grid", "[register_intensity]") {
+TEST_CASE("intensity refinement: recovers a known motion on a 0.4 x 0.4 x 0.8 mm grid",
+          "[register_intensity]") {
   const Exams& e = exams(false);
   const RigidTransform start = perturbed(truth());
   REQUIRE(max_error_mm(start, truth()) > 0.3);
   const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start);
-  INFO(r.status << ": " << r.iterations << " iterations, error " << osteomap::rotation_angle_deg(r.transform, truth())
-                << " deg, " << max_error_mm(r.transform, truth()) << " mm; rms " << r.rms_initial << " -> "
+  INFO(r.status << ": " << r.iterations << " iterations, error "
+                << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
+                << max_error_mm(r.transform, truth()) << " mm; rms " << r.rms_initial << " -> "
                 << r.rms_final);
   REQUIRE(r.ok);
   CHECK(r.converged);
@@ -163,8 +170,10 @@ TEST_CASE("intensity refinement: symmetric (both masks, both images interpolated
   const Exams& e = exams(true);
   IntensityRefinementOptions sym;
   sym.symmetric = true;
-  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), sym);
-  const auto one = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1,
+                                                  perturbed(truth()), sym);
+  const auto one =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   INFO(r.status << ": error " << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
                 << max_error_mm(r.transform, truth()) << " mm");
   REQUIRE(r.ok);
@@ -173,14 +182,18 @@ TEST_CASE("intensity refinement: symmetric (both masks, both images interpolated
   CHECK(max_error_mm(r.transform, truth()) < 0.04);
   // Needs the baseline mask on the baseline grid, with the label.
   LabelVolume empty(e.base_lab.grid, 0);
-  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, empty, e.fu_img, e.fu_lab, 1, perturbed(truth()), sym),
-                  osteomap::InvalidInput);
-  CHECK_NOTHROW(osteomap::refine_rigid_intensity(e.base_img, empty, e.fu_img, e.fu_lab, 1, perturbed(truth())));
+  CHECK_THROWS_AS(
+      osteomap::refine_rigid_intensity(e.base_img, empty, e.fu_img, e.fu_lab, 1, perturbed(truth()), sym),
+      osteomap::InvalidInput);
+  CHECK_NOTHROW(
+      osteomap::refine_rigid_intensity(e.base_img, empty, e.fu_img, e.fu_lab, 1, perturbed(truth())));
 }
 
-TEST_CASE("intensity refinement: the same image from a perturbed start returns to the identity", "[register_intensity]") {
+TEST_CASE("intensity refinement: the same image from a perturbed start returns to the identity",
+          "[register_intensity]") {
   const Exams& e = exams(false);
-  const auto r = osteomap::refine_rigid_intensity(e.fu_img, e.fu_lab, e.fu_img, e.fu_lab, 1, perturbed(RigidTransform{}));
+  const auto r = osteomap::refine_rigid_intensity(e.fu_img, e.fu_lab, e.fu_img, e.fu_lab, 1,
+                                                  perturbed(RigidTransform{}));
   REQUIRE(r.ok);
   CHECK(max_error_mm(r.transform, RigidTransform{}) < 1e-3);
   CHECK(r.rms_final < 1e-4);
@@ -188,7 +201,8 @@ TEST_CASE("intensity refinement: the same image from a perturbed start returns t
 
 TEST_CASE("intensity refinement: a carved cavity does not pull the fit", "[register_intensity]") {
   const Exams& e = exams(true);
-  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto r =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   INFO(r.status << ": error " << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
                 << max_error_mm(r.transform, truth()) << " mm; inliers " << r.inlier_fraction);
   REQUIRE(r.ok);
@@ -198,7 +212,8 @@ TEST_CASE("intensity refinement: a carved cavity does not pull the fit", "[regis
   // Without the robust kernel (a huge scale floor: every weight ≈ 1) the cavity drags the fit.
   IntensityRefinementOptions ls;
   ls.min_kernel_scale = 1e3;
-  const auto q = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), ls);
+  const auto q =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), ls);
   CHECK(max_error_mm(q.refined, truth()) > 2 * max_error_mm(r.transform, truth()));
 }
 
@@ -209,12 +224,15 @@ TEST_CASE("intensity refinement: the harmonisation map is applied to the follow-
   IntensityRefinementOptions h;
   h.followup_scale = 2.0;
   h.followup_offset = -0.4;
-  const auto a = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
-  const auto b = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, dim, e.fu_lab, 1, perturbed(truth()), h);
+  const auto a =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto b =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, dim, e.fu_lab, 1, perturbed(truth()), h);
   REQUIRE(b.ok);
   CHECK(max_error_mm(a.transform, b.transform) < 1e-4);
   // Unmapped, the contrast mismatch leaves the residuals large.
-  const auto c = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, dim, e.fu_lab, 1, perturbed(truth()));
+  const auto c =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, dim, e.fu_lab, 1, perturbed(truth()));
   CHECK(c.rms_final > 10 * a.rms_final);
 }
 
@@ -224,18 +242,21 @@ TEST_CASE("intensity refinement: fitting the follow-up's gain and offset per bon
   for (float& v : other.data) v = 0.7f * v + 0.1f;
   IntensityRefinementOptions fit;
   fit.fit_intensity_map = true;
-  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, other, e.fu_lab, 1, perturbed(truth()), fit);
+  const auto r =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, other, e.fu_lab, 1, perturbed(truth()), fit);
   INFO(r.status << ": gain " << r.gain << ", offset " << r.offset << "; error "
-                << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, " << max_error_mm(r.transform, truth())
-                << " mm");
+                << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
+                << max_error_mm(r.transform, truth()) << " mm");
   REQUIRE(r.ok);
   CHECK(r.gain == Approx(1 / 0.7).epsilon(0.01));
   CHECK(r.offset == Approx(-0.1 / 0.7).margin(0.01));
   CHECK(osteomap::rotation_angle_deg(r.transform, truth()) < 0.1);
   CHECK(max_error_mm(r.transform, truth()) < 0.04);
   // On the same contrast the fitted map stays the identity and the motion as without fitting.
-  const auto same = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), fit);
-  const auto plain = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto same = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1,
+                                                     perturbed(truth()), fit);
+  const auto plain =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   REQUIRE(same.ok);
   CHECK(same.gain == Approx(1.0).margin(0.01));
   CHECK(same.offset == Approx(0.0).margin(0.01));
@@ -243,12 +264,14 @@ TEST_CASE("intensity refinement: fitting the follow-up's gain and offset per bon
   CHECK(max_error_mm(same.transform, plain.transform) < 0.01);
 }
 
-TEST_CASE("intensity refinement: failures are reported and the initial transform kept", "[register_intensity]") {
+TEST_CASE("intensity refinement: failures are reported and the initial transform kept",
+          "[register_intensity]") {
   const Exams& e = exams(false);
   const RigidTransform start = perturbed(truth());
   IntensityRefinementOptions tight;
   tight.max_change_mm = 0.05;
-  const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, tight);
+  const auto r =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, tight);
   CHECK_FALSE(r.ok);
   CHECK(r.status.find("moved") != std::string::npos);
   CHECK(r.transform.matrix() == start.matrix());
@@ -261,14 +284,17 @@ TEST_CASE("intensity refinement: failures are reported and the initial transform
   CHECK(s.status.find("did not converge") != std::string::npos);
 
   // The bone mapped far outside the baseline image.
-  const RigidTransform away = compose(RigidTransform::from_axis_angle(Vec3::UnitX(), 0, Vec3(200, 0, 0)), start);
+  const RigidTransform away =
+      compose(RigidTransform::from_axis_angle(Vec3::UnitX(), 0, Vec3(200, 0, 0)), start);
   const auto o = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, away);
   CHECK_FALSE(o.ok);
   CHECK(o.status.find("outside the other exam's image") != std::string::npos);
 
-  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 7, start), osteomap::InvalidInput);
+  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 7, start),
+                  osteomap::InvalidInput);
   LabelVolume other(osteomap::Grid::axis_aligned({64, 48, 32}, Vec3(0.4, 0.4, 0.8)), 0);
-  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, other, 1, start), osteomap::InvalidInput);
+  CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, other, 1, start),
+                  osteomap::InvalidInput);
   IntensityRefinementOptions bad;
   bad.smoothing_sigma_vox = -1;
   CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, bad),
@@ -281,14 +307,17 @@ TEST_CASE("intensity refinement: failures are reported and the initial transform
 
 TEST_CASE("intensity refinement: one thread or many give the same bytes", "[register_intensity]") {
   const Exams& e = exams(true);
-  const auto many = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto many =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   osteomap::ThreadLimit one(1);
-  const auto single = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
+  const auto single =
+      osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   CHECK(single.transform.matrix() == many.transform.matrix());
   CHECK(single.iterations == many.iterations);
   CHECK(single.rms_final == many.rms_final);
   IntensityRefinementOptions serial;
   serial.parallel = false;
-  const auto s = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()), serial);
+  const auto s = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1,
+                                                  perturbed(truth()), serial);
   CHECK(s.transform.matrix() == many.transform.matrix());
 }

@@ -36,7 +36,8 @@ double trilinear(const ImageVolume& v, const Vec3& q) {
 
 }  // namespace
 
-TEST_CASE("intensity refinement on a real CT vertebra moved by a known motion", "[realdata][register_intensity]") {
+TEST_CASE("intensity refinement on a real CT vertebra moved by a known motion",
+          "[realdata][register_intensity]") {
   const std::string ct = shared_file("totalsegmentator/example_ct_dicom_converted.nii.gz");
   const std::string seg = shared_file("totalsegmentator/example_seg_dicom.nii.gz");
   if (ct.empty() || seg.empty()) return;
@@ -57,7 +58,8 @@ TEST_CASE("intensity refinement on a real CT vertebra moved by a known motion", 
         }
   REQUIRE(count > 1000);
   c /= double(count);
-  const RigidTransform truth = RigidTransform::about_point(Vec3(0.4, -1, 0.7), 1.5 * M_PI / 180, c, Vec3(0.8, -0.5, 0.6));
+  const RigidTransform truth =
+      RigidTransform::about_point(Vec3(0.4, -1, 0.7), 1.5 * M_PI / 180, c, Vec3(0.8, -0.5, 0.6));
   const RigidTransform inv = truth.inverse();
   ImageVolume fu(base.grid, 0.f);
   LabelVolume fu_lab(base.grid, 0);
@@ -69,9 +71,9 @@ TEST_CASE("intensity refinement on a real CT vertebra moved by a known motion", 
         const Index3 n = base.grid.nearest_voxel(inv.apply(base.grid.to_world(i, j, k)));
         if (base.grid.contains(n[0], n[1], n[2])) fu_lab.at(i, j, k) = base_lab.at(n[0], n[1], n[2]);
       }
-  const RigidTransform start =
-      compose(RigidTransform::about_point(Vec3(1, 0.2, -0.5), 0.8 * M_PI / 180, truth.apply(c), Vec3(-0.2, 0.25, 0.15)),
-              truth);
+  const RigidTransform start = compose(RigidTransform::about_point(Vec3(1, 0.2, -0.5), 0.8 * M_PI / 180,
+                                                                   truth.apply(c), Vec3(-0.2, 0.25, 0.15)),
+                                       truth);
   const auto r = refine_rigid_intensity(base, base_lab, fu, fu_lab, t12, start);
   // The error over the vertebra: its voxels' largest displacement.
   double err = 0, err0 = 0;
@@ -85,11 +87,12 @@ TEST_CASE("intensity refinement on a real CT vertebra moved by a known motion", 
         }
   const double angle = rotation_angle_deg(r.transform, truth);
   if (report_enabled())
-    std::printf("real CT T12 (%lld voxels): %s, %d iterations; start %.3f mm, %.3f deg; refined %.4f mm, %.4f deg\n",
-                static_cast<long long>(count), r.status.c_str(), r.iterations, err0,
-                rotation_angle_deg(start, truth), err, angle);
-  INFO(r.status << ": " << r.iterations << " iterations, error " << err << " mm, " << angle << " deg (start " << err0
-                << " mm)");
+    std::printf(
+        "real CT T12 (%lld voxels): %s, %d iterations; start %.3f mm, %.3f deg; refined %.4f mm, %.4f deg\n",
+        static_cast<long long>(count), r.status.c_str(), r.iterations, err0, rotation_angle_deg(start, truth),
+        err, angle);
+  INFO(r.status << ": " << r.iterations << " iterations, error " << err << " mm, " << angle << " deg (start "
+                << err0 << " mm)");
   REQUIRE(r.ok);
   CHECK(err0 > 0.3);
   CHECK(err < 0.1);

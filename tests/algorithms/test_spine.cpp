@@ -1,6 +1,6 @@
 // Single-exam spine analysis: region statistics against brute force, the phantom's ground truth (centroids,
-// regions, the fractured and the osteoporotic vertebrae as the outliers), non-vertebra labels, given centroids, a rigid motion of the
-// whole case, and the real data (skipped when ../shared/data is absent).
+// regions, the fractured and the osteoporotic vertebrae as the outliers), non-vertebra labels, given
+// centroids, a rigid motion of the whole case, and the real data (skipped when ../shared/data is absent).
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -63,9 +63,11 @@ TEST_CASE("spine: region statistics equal a brute-force computation", "[spine]")
   // A tetrahedron-free test: an octahedron with hand-set regions and grey levels.
   Mesh m;
   std::vector<VertexIndex> v;
-  for (const Vec3& p : {Vec3(1, 0, 0), Vec3(-1, 0, 0), Vec3(0, 2, 0), Vec3(0, -2, 0), Vec3(0, 0, 3), Vec3(0, 0, -3)})
+  for (const Vec3& p :
+       {Vec3(1, 0, 0), Vec3(-1, 0, 0), Vec3(0, 2, 0), Vec3(0, -2, 0), Vec3(0, 0, 3), Vec3(0, 0, -3)})
     v.push_back(m.add_vertex(osteomap::Point3(p[0], p[1], p[2])));
-  const int faces[8][3] = {{0, 2, 4}, {2, 1, 4}, {1, 3, 4}, {3, 0, 4}, {2, 0, 5}, {1, 2, 5}, {3, 1, 5}, {0, 3, 5}};
+  const int faces[8][3] = {{0, 2, 4}, {2, 1, 4}, {1, 3, 4}, {3, 0, 4},
+                           {2, 0, 5}, {1, 2, 5}, {3, 1, 5}, {0, 3, 5}};
   for (const auto& f : faces) m.add_face(v[std::size_t(f[0])], v[std::size_t(f[1])], v[std::size_t(f[2])]);
   auto reg = m.add_property_map<VertexIndex, int>(osteomap::prop::region, -1).first;
   auto hu = m.add_property_map<VertexIndex, float>(osteomap::prop::hu_internal, NAN).first;
@@ -98,7 +100,10 @@ TEST_CASE("spine: region statistics equal a brute-force computation", "[spine]")
   CHECK_THROWS_AS(osteomap::region_statistics(m, {MapCriterion::Euclidean}), osteomap::InvalidInput);
 }
 
-TEST_CASE("spine: the phantom's centroids, regions, trabecular density, its fractured and osteoporotic vertebrae as the outliers", "[spine][spine_analysis_shared]") {
+TEST_CASE(
+    "spine: the phantom's centroids, regions, trabecular density, its fractured and osteoporotic vertebrae "
+    "as the outliers",
+    "[spine][spine_analysis_shared]") {
   const SpinePhantom& ph = phantom_1mm();
   const SpineAnalysis& a = analysis_1mm();
   REQUIRE(a.vertebrae.size() == 5);
@@ -106,8 +111,8 @@ TEST_CASE("spine: the phantom's centroids, regions, trabecular density, its frac
   for (std::size_t i = 0; i < 5; ++i) {
     const auto& v = a.vertebrae[i];
     const auto& t = ph.vertebrae[i];
-    INFO(v.name << ": " << v.status << ", T " << v.density.density.t_mm[0] << " / " << v.density.density.t_mm[1]
-                << " / " << v.density.density.t_mm[2]);
+    INFO(v.name << ": " << v.status << ", T " << v.density.density.t_mm[0] << " / "
+                << v.density.density.t_mm[1] << " / " << v.density.density.t_mm[2]);
     REQUIRE(v.status == osteomap::VertebraStatus::Ok);
     CHECK(v.name == t.name);
     CHECK(v.centroid_source == osteomap::CentroidSource::Estimated);
@@ -132,14 +137,17 @@ TEST_CASE("spine: the phantom's centroids, regions, trabecular density, its frac
                              << a.vertebrae[i].trabecular.mean);
     CHECK(out[i].status == osteomap::OutlierStatus::Ok);
     CHECK(out[i].outlier == (ph.vertebrae[i].fractured || ph.vertebrae[i].osteoporotic));
-    CHECK(a.vertebrae[i].trabecular.mean ==
-          Approx(ph.vertebrae[i].osteoporotic ? 90.0 : ph.vertebrae[i].fractured ? 350.0 : 220.0).margin(3.0));
+    CHECK(a.vertebrae[i].trabecular.mean == Approx(ph.vertebrae[i].osteoporotic ? 90.0
+                                                   : ph.vertebrae[i].fractured  ? 350.0
+                                                                                : 220.0)
+                                                .margin(3.0));
     CHECK(a.vertebrae[i].stability_checked);
     CHECK(a.vertebrae[i].stability.stable);
   }
 }
 
-TEST_CASE("spine: given centroids are used, other labels are ignored, bad input", "[spine][spine_analysis_shared]") {
+TEST_CASE("spine: given centroids are used, other labels are ignored, bad input",
+          "[spine][spine_analysis_shared]") {
   const SpinePhantom& ph = phantom_1mm();
   LabelVolume labels = ph.labels;
   // A "sacrum" (VerSe label 26: named by the convention, not a vertebra) beside the spine.
@@ -156,7 +164,8 @@ TEST_CASE("spine: given centroids are used, other labels are ignored, bad input"
   CHECK(a.vertebrae[0].centroid_mm == ph.vertebrae[2].body_centroid_mm);
   CHECK(a.vertebrae[1].centroid_source == osteomap::CentroidSource::Estimated);
   // The true centroid gives thresholds close to the estimated one's (same vertebra shape as L3 at 1 mm).
-  CHECK(std::abs(a.vertebrae[0].density.density.t_mm[0] - analysis_1mm().vertebrae[2].density.density.t_mm[0]) < 1.0);
+  CHECK(std::abs(a.vertebrae[0].density.density.t_mm[0] -
+                 analysis_1mm().vertebrae[2].density.density.t_mm[0]) < 1.0);
 
   o.only = {26};
   CHECK_THROWS_AS(osteomap::analyse_spine(ph.ct, labels, o), osteomap::InvalidInput);
@@ -169,14 +178,17 @@ TEST_CASE("spine: given centroids are used, other labels are ignored, bad input"
   CHECK_THROWS_AS(osteomap::analyse_spine(other, ph.labels), osteomap::InvalidInput);
 }
 
-TEST_CASE("spine: a rigid motion of the whole case moves T1, T2 and the canal regions little, threads do not matter",
-          "[spine][slow]") {
+TEST_CASE(
+    "spine: a rigid motion of the whole case moves T1, T2 and the canal regions little, threads do not "
+    "matter",
+    "[spine][slow]") {
   // The same phantom sampled on a grid rotated by 23 degrees about an oblique axis and shifted: the spine
   // moves relative to the voxels, so every step (mask, surface, centroid, density) sees other samples.
   SpinePhantomOptions o;
   o.spacing_mm = Vec3(1, 1, 1);
   o.noise_hu = 0;
-  const Eigen::Matrix3d R = Eigen::AngleAxisd(23.0 * M_PI / 180.0, Vec3(1, 2, 0.5).normalized()).toRotationMatrix();
+  const Eigen::Matrix3d R =
+      Eigen::AngleAxisd(23.0 * M_PI / 180.0, Vec3(1, 2, 0.5).normalized()).toRotationMatrix();
   const SpinePhantom straight = osteomap::make_spine_phantom(o);
   o.grid = osteomap::spine_phantom_grid(R);
   const SpinePhantom rotated = osteomap::make_spine_phantom(o);
@@ -189,7 +201,8 @@ TEST_CASE("spine: a rigid motion of the whole case moves T1, T2 and the canal re
     const auto& va = a.vertebrae[i];
     const auto& vb = b.vertebrae[i];
     for (int k = 0; k < 3; ++k) {
-      const double dt = std::abs(va.density.density.t_mm[std::size_t(k)] - vb.density.density.t_mm[std::size_t(k)]);
+      const double dt =
+          std::abs(va.density.density.t_mm[std::size_t(k)] - vb.density.density.t_mm[std::size_t(k)]);
       INFO(va.name << " T" << k + 1 << ": " << va.density.density.t_mm[std::size_t(k)] << " vs "
                    << vb.density.density.t_mm[std::size_t(k)]);
       if (k < 2) CHECK(dt < 0.5);
@@ -198,8 +211,9 @@ TEST_CASE("spine: a rigid motion of the whole case moves T1, T2 and the canal re
       // bench/README "Stability"). One such jump is allowed, not more.
       if (k == 2 && dt >= 0.5) ++t3_jumps;
     }
-    // The default canal regions: the landmarks within a voxel (1 mm), each region's share of the surface within
-    // 5 points (the issue's stability bar: 95 % agreement; measured here 2.3-3.7 points at 1 mm voxels).
+    // The default canal regions: the landmarks within a voxel (1 mm), each region's share of the surface
+    // within 5 points (the issue's stability bar: 95 % agreement; measured here 2.3-3.7 points at 1 mm
+    // voxels).
     REQUIRE(va.has_regions);
     REQUIRE(vb.has_regions);
     CHECK(std::abs(va.canal.landmarks.canal_front_mm - vb.canal.landmarks.canal_front_mm) < 1.0);
@@ -228,7 +242,8 @@ TEST_CASE("spine: the TotalSegmentator example end to end (real data)", "[spine]
   if (ct.empty() || seg.empty()) return;
   SpineOptions o;
   o.convention = osteomap::LabelConvention::TotalSeg;
-  const SpineAnalysis a = osteomap::analyse_spine(osteomap::io::read_image(ct), osteomap::io::read_labels(seg), o);
+  const SpineAnalysis a =
+      osteomap::analyse_spine(osteomap::io::read_image(ct), osteomap::io::read_labels(seg), o);
   // S1, L5–L1, T12, T11; ribs, hips, femora and organs ignored.
   REQUIRE(a.vertebrae.size() == 8);
   CHECK(a.ignored_labels.size() >= 40);
@@ -269,7 +284,8 @@ TEST_CASE("spine: estimated body centroids of the VerSe sample lie near its cent
         for (std::int64_t i = 0; i < mask.grid.nx(); ++i)
           if (mask.at(i, j, k) == c.label) com += mask.grid.to_world(i, j, k), ++n;
     com /= double(n);
-    INFO("label " << c.label << ": estimate " << (e.centroid_mm - c.world_mm).norm() << " mm from the file's, centre "
+    INFO("label " << c.label << ": estimate " << (e.centroid_mm - c.world_mm).norm()
+                  << " mm from the file's, centre "
                   << "of mass " << (com - c.world_mm).norm() << " mm");
     // Regression: L1 (label 20) is flattened; before the core-fraction fallback its estimate fell 12 mm away.
     CHECK((e.centroid_mm - c.world_mm).norm() < 3.0);

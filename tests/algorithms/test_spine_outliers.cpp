@@ -19,8 +19,10 @@ VertebraPairs vertebra(const std::string& group, int level, double hu_shift = 0.
   v.group = group;
   v.level = level;
   const double w = 0.01 * std::sin(1.7 * level);
-  for (int k = 0; k < 3; ++k) v.t_mm[std::size_t(k)] = (15.0 + 10.0 * k + 0.6 * level) * (1 + w) + (k == 0 ? t_shift : 0);
-  v.mean_by_criterion.push_back({(400.0 - 6.0 * level) * (1 + w) + hu_shift, 500.0 * (1 - w), 450.0 * (1 + w)});
+  for (int k = 0; k < 3; ++k)
+    v.t_mm[std::size_t(k)] = (15.0 + 10.0 * k + 0.6 * level) * (1 + w) + (k == 0 ? t_shift : 0);
+  v.mean_by_criterion.push_back(
+      {(400.0 - 6.0 * level) * (1 + w) + hu_shift, 500.0 * (1 - w), 450.0 * (1 + w)});
   v.mean_by_criterion.push_back({900.0 * (1 + w), 950.0 * (1 - w), 920.0 * (1 + w)});
   return v;
 }
@@ -77,7 +79,8 @@ TEST_CASE("spine outliers: z-scores equal the median/MAD formula without trend",
 
 TEST_CASE("spine outliers: a trend along the spine is not an outlier, a deviation from it is", "[spine]") {
   std::vector<VertebraPairs> vs;
-  for (int level = 8; level <= 24; ++level) vs.push_back(vertebra("sub-01", level, level == 21 ? -70.0 : 0.0));
+  for (int level = 8; level <= 24; ++level)
+    vs.push_back(vertebra("sub-01", level, level == 21 ? -70.0 : 0.0));
   const auto r = osteomap::spine_outliers(vs);
   for (std::size_t i = 0; i < vs.size(); ++i) {
     INFO("level " << vs[i].level << ": score " << r[i].score << " (" << r[i].reason << ")");
@@ -94,7 +97,8 @@ TEST_CASE("spine outliers: a trend along the spine is not an outlier, a deviatio
   CHECK_FALSE(f[13].outlier);
 }
 
-TEST_CASE("spine outliers: groups are scored separately, too few vertebrae and missing thresholds", "[spine]") {
+TEST_CASE("spine outliers: groups are scored separately, too few vertebrae and missing thresholds",
+          "[spine]") {
   std::vector<VertebraPairs> vs;
   for (int level = 18; level <= 24; ++level) vs.push_back(vertebra("a", level));
   for (int level = 20; level <= 22; ++level) vs.push_back(vertebra("b", level, 500.0));  // 3 < min_group
@@ -121,7 +125,8 @@ TEST_CASE("spine outliers: groups are scored separately, too few vertebrae and m
   CHECK_FALSE(r[11].outlier);
 }
 
-TEST_CASE("spine outliers: without T the pair is the mean alone, the trabecular mean is not detrended", "[spine]") {
+TEST_CASE("spine outliers: without T the pair is the mean alone, the trabecular mean is not detrended",
+          "[spine]") {
   // Five vertebrae, two abnormal (40 %): a Theil-Sen line through five points would absorb both, so the
   // trabecular mean is compared with the median directly (issue 10: the demo's osteoporotic L4 was missed).
   std::vector<VertebraPairs> vs;

@@ -69,8 +69,8 @@ void index_box(const Grid& g, const Vec3& lo, const Vec3& hi, double pad, Index3
   const Vec3 il = g.to_index(lo - Vec3::Constant(pad)), ih = g.to_index(hi + Vec3::Constant(pad));
   for (int d = 0; d < 3; ++d) {
     a[std::size_t(d)] = std::max<std::int64_t>(0, std::int64_t(std::floor(std::min(il[d], ih[d]))));
-    b[std::size_t(d)] = std::min<std::int64_t>(g.dims()[std::size_t(d)],
-                                               std::int64_t(std::ceil(std::max(il[d], ih[d]))) + 1);
+    b[std::size_t(d)] =
+        std::min<std::int64_t>(g.dims()[std::size_t(d)], std::int64_t(std::ceil(std::max(il[d], ih[d]))) + 1);
   }
 }
 
@@ -81,7 +81,9 @@ void bone_box(const WristPhantomBone& b, Vec3& lo, Vec3& hi) {
   hi = b.centroid_mm + ext;
 }
 
-double cap_volume(double r, double d) { return kPi * d * d * (3 * r - d) / 3; }
+double cap_volume(double r, double d) {
+  return kPi * d * d * (3 * r - d) / 3;
+}
 
 struct Stats {
   std::int64_t n = 0;
@@ -178,7 +180,7 @@ TEST_CASE("wrist phantom: sites can be placed for every count and seed, as speci
           }
         }
         const std::size_t expected_bones = k <= 2 ? std::size_t(k) : std::size_t(2 + (k - 1) / 2);
-        CHECK(eroded.size() == expected_bones);  // ≥ 2 bones as soon as there are 2 sites
+        CHECK(eroded.size() == expected_bones);                   // ≥ 2 bones as soon as there are 2 sites
         if (healing) CHECK(touched.size() == eroded.size() + 1);  // the healing site has a bone of its own
         CHECK(osteomap::kWristBoneCount - int(touched.size()) >= 3);  // at least 3 clean bones
       }
@@ -188,8 +190,9 @@ TEST_CASE("wrist phantom: bones, names, grid and tissues", "[wrist]") {
   const WristPhantomModel m;
   const Grid& g = m.grid();
   REQUIRE(m.bones().size() == 15);
-  const char* names[] = {"scaphoid", "lunate", "triquetrum", "pisiform", "trapezium", "trapezoid", "capitate", "hamate",
-                         "radius",   "ulna",   "mc1",        "mc2",      "mc3",       "mc4",       "mc5"};
+  const char* names[] = {"scaphoid",  "lunate",   "triquetrum", "pisiform", "trapezium",
+                         "trapezoid", "capitate", "hamate",     "radius",   "ulna",
+                         "mc1",       "mc2",      "mc3",        "mc4",      "mc5"};
   for (int l = 1; l <= 15; ++l) {
     const WristPhantomBone& b = m.bone(l);
     CHECK(b.label == l);
@@ -219,8 +222,8 @@ TEST_CASE("wrist phantom: bones, names, grid and tissues", "[wrist]") {
   CHECK(g.linear().isApprox(Vec3(0.4, 0.4, 0.8).asDiagonal().toDenseMatrix()));
   CHECK(g.size() < 5'000'000);
   CHECK(g.size() > 1'000'000);
-  // Air in the grid's corners, soft tissue by the bones, fat under the outline, joint space between the lunate
-  // and the capitate.
+  // Air in the grid's corners, soft tissue by the bones, fat under the outline, joint space between the
+  // lunate and the capitate.
   CHECK(m.evaluate(g.to_world(0, 0, 0), false).tissue == WristTissue::Air);
   CHECK(m.evaluate(g.to_world(g.nx() - 1, g.ny() - 1, g.nz() - 1), true).tissue == WristTissue::Air);
   const auto& L = m.layout();
@@ -272,10 +275,12 @@ TEST_CASE("wrist phantom: the same seed gives identical bytes for any thread cou
   CHECK((d.baseline_labels.data != a.baseline_labels.data));  // the healing site's baseline cavity moved
   CHECK((d.followup_labels.data != a.followup_labels.data));
   int moved_differently = 0;
-  for (std::size_t i = 0; i < a.bones.size(); ++i) moved_differently += !a.bones[i].transform.isApprox(d.bones[i].transform);
+  for (std::size_t i = 0; i < a.bones.size(); ++i)
+    moved_differently += !a.bones[i].transform.isApprox(d.bones[i].transform);
   CHECK(moved_differently == 15);
   std::int64_t differ = 0;
-  for (std::size_t i = 0; i < a.followup_image.data.size(); ++i) differ += a.followup_image.data[i] != d.followup_image.data[i];
+  for (std::size_t i = 0; i < a.followup_image.data.size(); ++i)
+    differ += a.followup_image.data[i] != d.followup_image.data[i];
   CHECK(differ > std::int64_t(a.followup_image.data.size() * 9 / 10));
   // Spacing changes the sampling, not the phantom.
   const WristPhantomModel fine;
@@ -287,7 +292,8 @@ TEST_CASE("wrist phantom: the same seed gives identical bytes for any thread cou
     CHECK(fine.sites()[i].centre_mm == coarse_model.sites()[i].centre_mm);
 }
 
-TEST_CASE("wrist phantom: intensities in [0, 1], tissue means and noise models", "[wrist][wrist_phantom_shared]") {
+TEST_CASE("wrist phantom: intensities in [0, 1], tissue means and noise models",
+          "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const double sigma = ph.options.noise_sigma;
   REQUIRE(sigma == 0.02);
@@ -344,9 +350,9 @@ TEST_CASE("wrist phantom: intensities in [0, 1], tissue means and noise models",
   // Without noise every voxel away from boundaries holds exactly its tissue's value.
   o.noise_sigma = 0;
   const WristPhantom clean = osteomap::make_wrist_phantom(o);
-  const std::set<float> levels = {float(WristIntensity::air),    float(WristIntensity::fat),
+  const std::set<float> levels = {float(WristIntensity::air),         float(WristIntensity::fat),
                                   float(WristIntensity::soft_tissue), float(WristIntensity::joint),
-                                  float(WristIntensity::cortex), float(WristIntensity::marrow),
+                                  float(WristIntensity::cortex),      float(WristIntensity::marrow),
                                   float(WristIntensity::pannus)};
   std::int64_t exact = 0;
   for (float v : clean.followup_image.data) exact += levels.count(v);
@@ -360,8 +366,8 @@ TEST_CASE("wrist phantom: bone voxel volumes match the analytic volumes", "[wris
   for (const WristPhantomBone& b : ph.bones) {
     const double vb = double(count(ph.baseline_labels, b.label)) * vv;
     const double vf = double(count(ph.followup_labels, b.label)) * vv;
-    INFO(b.name << ": baseline " << vb << " mm3 vs " << b.baseline_volume_mm3 << ", follow-up " << vf << " mm3 vs "
-                << b.followup_volume_mm3);
+    INFO(b.name << ": baseline " << vb << " mm3 vs " << b.baseline_volume_mm3 << ", follow-up " << vf
+                << " mm3 vs " << b.followup_volume_mm3);
     CHECK(std::abs(vb - b.baseline_volume_mm3) < 0.02 * b.baseline_volume_mm3);
     CHECK(std::abs(vf - b.followup_volume_mm3) < 0.02 * b.followup_volume_mm3);
   }
@@ -370,8 +376,10 @@ TEST_CASE("wrist phantom: bone voxel volumes match the analytic volumes", "[wris
     for (std::int64_t k = 0; k < g.nz(); ++k)
       for (std::int64_t j = 0; j < g.ny(); ++j)
         for (std::int64_t i = 0; i < g.nx(); ++i) {
-          const bool border = i == 0 || j == 0 || k == 0 || i == g.nx() - 1 || j == g.ny() - 1 || k == g.nz() - 1;
-          if (border && lab->at(i, j, k) != 0) FAIL("bone voxel on the grid border at " << i << "," << j << "," << k);
+          const bool border =
+              i == 0 || j == 0 || k == 0 || i == g.nx() - 1 || j == g.ny() - 1 || k == g.nz() - 1;
+          if (border && lab->at(i, j, k) != 0)
+            FAIL("bone voxel on the grid border at " << i << "," << j << "," << k);
         }
   // Steiner's formula against Monte-Carlo integration of the exact SDF (independent of the grid).
   std::mt19937_64 rng(99);
@@ -390,7 +398,8 @@ TEST_CASE("wrist phantom: bone voxel volumes match the analytic volumes", "[wris
   }
 }
 
-TEST_CASE("wrist phantom: the follow-up mask is the baseline bone moved by its transform", "[wrist][wrist_phantom_shared]") {
+TEST_CASE("wrist phantom: the follow-up mask is the baseline bone moved by its transform",
+          "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const Grid& g = ph.followup_labels.grid;
   double mean_translation = 0;
@@ -446,7 +455,8 @@ TEST_CASE("wrist phantom: the follow-up mask is the baseline bone moved by its t
   CHECK(mean_translation > 0.5);
 }
 
-TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-cap volume", "[wrist][wrist_phantom_shared]") {
+TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-cap volume",
+          "[wrist][wrist_phantom_shared]") {
   const WristPhantom& ph = default_phantom();
   const Grid& g = ph.eroded_truth.grid;
   const double vv = g.voxel_volume();
@@ -476,7 +486,8 @@ TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-
     const WristPhantomBone& b = ph.bone(site.bone);
     const double r = site.radius_mm, d = site.depth_mm;
     INFO("site " << s << " on the " << b.name << ": r " << r << " mm, depth " << d << " mm, cap "
-                 << cap_volume(r, d) << " mm3, eroded voxels " << per_site[s] << " = " << per_site[s] * vv << " mm3");
+                 << cap_volume(r, d) << " mm3, eroded voxels " << per_site[s] << " = " << per_site[s] * vv
+                 << " mm3");
     CHECK(site.cavity_volume_mm3 == Approx(cap_volume(r, d)));
     // The construction: the centre on the intact follow-up surface, the normal its outward normal, the ball
     // reaching `depth` below the surface along −n.
@@ -485,7 +496,8 @@ TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-
     for (int c = 0; c < 3; ++c) {
       const Vec3 h = Vec3::Unit(c) * 1e-5;
       grad[c] = (ph.model.intact_bone_sdf(site.bone, true, site.centre_mm + h) -
-                 ph.model.intact_bone_sdf(site.bone, true, site.centre_mm - h)) / 2e-5;
+                 ph.model.intact_bone_sdf(site.bone, true, site.centre_mm - h)) /
+                2e-5;
     }
     CHECK((grad - site.normal).norm() < 1e-6);
     CHECK(ph.bone_sdf(site.bone, true, site.centre_mm - (d - 0.01) * site.normal) > 0);  // in the cavity
@@ -493,8 +505,10 @@ TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-
     // Facing soft tissue: just outside the surface there, and every other bone far away.
     CHECK(ph.model.evaluate(site.centre_mm + 0.5 * site.normal, true).tissue == WristTissue::SoftTissue);
     for (int l = 1; l <= 15; ++l)
-      if (l != site.bone) CHECK(ph.model.intact_bone_sdf(l, true, site.ball_centre_mm()) >= r + osteomap::kWristJointWidthMm);
-    // Monte-Carlo volume of (moved intact baseline bone) ∖ (follow-up bone) in the ball's cube: the cap formula.
+      if (l != site.bone)
+        CHECK(ph.model.intact_bone_sdf(l, true, site.ball_centre_mm()) >= r + osteomap::kWristJointWidthMm);
+    // Monte-Carlo volume of (moved intact baseline bone) ∖ (follow-up bone) in the ball's cube: the cap
+    // formula.
     const Vec3 m = site.ball_centre_mm();
     std::uniform_real_distribution<double> u(-r, r);
     const int n = 100000;
@@ -524,7 +538,8 @@ TEST_CASE("wrist phantom: eroded voxels are the cavities, each of the spherical-
       if ((p - m).norm() < r - reach && ph.model.intact_bone_sdf(site.bone, true, p) < -reach)
         pannus.add(ph.followup_image.data[std::size_t(idx)]);
     }
-    if (pannus.n > 0) CHECK(std::abs(pannus.mean() - WristIntensity::pannus) < 0.02 + 5 * 0.02 / std::sqrt(double(pannus.n)));
+    if (pannus.n > 0)
+      CHECK(std::abs(pannus.mean() - WristIntensity::pannus) < 0.02 + 5 * 0.02 / std::sqrt(double(pannus.n)));
   }
 }
 
@@ -545,7 +560,8 @@ TEST_CASE("wrist phantom: bones without a site are untouched", "[wrist][wrist_ph
     INFO(b.name);
     CHECK(b.followup_volume_mm3 == b.volume_mm3);
     CHECK(b.baseline_volume_mm3 == b.volume_mm3);
-    const double nb = double(count(ph.baseline_labels, b.label)), nf = double(count(ph.followup_labels, b.label));
+    const double nb = double(count(ph.baseline_labels, b.label)),
+                 nf = double(count(ph.followup_labels, b.label));
     CHECK(std::abs(nf - nb) * vv < 0.02 * b.volume_mm3);
     // No eroded or healed voxel inside or next to it.
     std::int64_t touched = 0;
@@ -594,7 +610,8 @@ TEST_CASE("wrist phantom: the healing site shrinks and loses its pannus", "[wris
     for (std::int64_t j = a[1]; j < z[1]; ++j)
       for (std::int64_t i = a[0]; i < z[0]; ++i) {
         const Vec3 p = g.to_world(i, j, k);
-        const double sb = ph.model.intact_bone_sdf(h.bone, false, p), sf = ph.model.intact_bone_sdf(h.bone, true, p);
+        const double sb = ph.model.intact_bone_sdf(h.bone, false, p),
+                     sf = ph.model.intact_bone_sdf(h.bone, true, p);
         if (sb < 0 && ph.baseline_labels.at(i, j, k) == 0) {
           ++cav_base;
           if (sb < -reach && (p - h.baseline_ball_centre_mm()).norm() < h.radius_mm - reach)
@@ -607,10 +624,10 @@ TEST_CASE("wrist phantom: the healing site shrinks and loses its pannus", "[wris
         }
         healed += ph.healed_truth.at(i, j, k);
       }
-  INFO("healing site on the " << b.name << ": r " << h.radius_mm << ", depth " << h.baseline_depth_mm << " -> "
-                              << h.depth_mm << " mm; cavity voxels " << cav_base << " -> " << cav_follow
-                              << ", healed " << healed << "; caps " << h.baseline_cavity_volume_mm3 << " -> "
-                              << h.cavity_volume_mm3 << " mm3");
+  INFO("healing site on the " << b.name << ": r " << h.radius_mm << ", depth " << h.baseline_depth_mm
+                              << " -> " << h.depth_mm << " mm; cavity voxels " << cav_base << " -> "
+                              << cav_follow << ", healed " << healed << "; caps "
+                              << h.baseline_cavity_volume_mm3 << " -> " << h.cavity_volume_mm3 << " mm3");
   CHECK(cav_follow < cav_base);
   CHECK(std::abs(double(cav_base) * vv - h.baseline_cavity_volume_mm3) < 0.12 * h.baseline_cavity_volume_mm3);
   CHECK(std::abs(double(cav_follow) * vv - h.cavity_volume_mm3) < 0.2 * h.cavity_volume_mm3);
@@ -621,9 +638,11 @@ TEST_CASE("wrist phantom: the healing site shrinks and loses its pannus", "[wris
   // Intensities: pannus in the baseline cavity, soft tissue in what remains of it at follow-up, so
   // baseline − follow-up is negative there.
   REQUIRE(base_pannus.n > 5);
-  CHECK(std::abs(base_pannus.mean() - WristIntensity::pannus) < 0.02 + 5 * 0.02 / std::sqrt(double(base_pannus.n)));
+  CHECK(std::abs(base_pannus.mean() - WristIntensity::pannus) <
+        0.02 + 5 * 0.02 / std::sqrt(double(base_pannus.n)));
   const Vec3 inside = h.centre_mm - 0.5 * h.depth_mm * h.normal;  // in the follow-up cavity
-  const osteomap::WristPoint pf = ph.model.evaluate(inside, true), pb = ph.model.evaluate(to_baseline(b, inside), false);
+  const osteomap::WristPoint pf = ph.model.evaluate(inside, true),
+                             pb = ph.model.evaluate(to_baseline(b, inside), false);
   CHECK(pf.tissue == WristTissue::SoftTissue);
   CHECK(pf.site == hk);
   CHECK(pf.label == 0);
@@ -685,8 +704,8 @@ TEST_CASE("wrist phantom: joint spaces of at least 1.5 mm in both exams", "[wris
         smallest[f] = std::min(smallest[f], gap);
         if (f == 0 && gap < 3.2) ++tight;
       }
-  INFO("smallest gap: baseline " << smallest[0] << " mm, follow-up " << smallest[1] << " mm; pairs closer than 3.2 mm "
-                                 << tight);
+  INFO("smallest gap: baseline " << smallest[0] << " mm, follow-up " << smallest[1]
+                                 << " mm; pairs closer than 3.2 mm " << tight);
   CHECK(smallest[0] >= 2.0 - 1e-9);
   CHECK(smallest[1] >= osteomap::kWristMinGapMm);
   CHECK(tight >= 18);  // a packed carpus, not bones spread apart
@@ -705,7 +724,8 @@ TEST_CASE("wrist phantom: joint spaces of at least 1.5 mm in both exams", "[wris
   for (const auto* lab : {&ph.baseline_labels, &ph.followup_labels}) {
     const Grid& g = lab->grid;
     const Vec3 sp = g.spacing();
-    const int ri = int(std::ceil(1.5 / sp[0])), rj = int(std::ceil(1.5 / sp[1])), rk = int(std::ceil(1.5 / sp[2]));
+    const int ri = int(std::ceil(1.5 / sp[0])), rj = int(std::ceil(1.5 / sp[1])),
+              rk = int(std::ceil(1.5 / sp[2]));
     std::vector<std::array<int, 3>> offsets;
     for (int dk = -rk; dk <= rk; ++dk)
       for (int dj = -rj; dj <= rj; ++dj)
@@ -765,7 +785,8 @@ TEST_CASE("wrist phantom: files are written atomically and read back", "[wrist]"
   const std::vector<std::string> files = osteomap::wrist_phantom_files();
   REQUIRE(files.size() == 7);
   for (const std::string& f : files) CHECK(osteomap::test::fs::exists(dir.str("out/" + f)));
-  CHECK(std::distance(osteomap::test::fs::directory_iterator(dir.str("out")), {}) == 7);  // no temporary files
+  CHECK(std::distance(osteomap::test::fs::directory_iterator(dir.str("out")), {}) ==
+        7);  // no temporary files
 
   io::NiftiInfo info;
   const osteomap::ImageVolume bi = io::read_image(dir.str("out/baseline_image.nii.gz"), &info);
@@ -800,7 +821,8 @@ TEST_CASE("wrist phantom: files are written atomically and read back", "[wrist]"
     CHECK(j["bones"][i]["name"] == b.name);
     CHECK(j["bones"][i]["label"] == b.label);
     for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) CHECK(j["bones"][i]["transform"][std::size_t(r)][std::size_t(c)].get<double>() == b.transform(r, c));
+      for (int c = 0; c < 4; ++c)
+        CHECK(j["bones"][i]["transform"][std::size_t(r)][std::size_t(c)].get<double>() == b.transform(r, c));
     CHECK(j["bones"][i]["volume_mm3"].get<double>() == b.volume_mm3);
   }
   REQUIRE(j["sites"].size() == 4);

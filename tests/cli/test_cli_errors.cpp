@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "osteomap/io/nifti.h"
 #include "cli_support.h"
+#include "osteomap/io/nifti.h"
 
 using namespace osteomap;
 using osteomap::test::TempDir;
@@ -46,8 +46,8 @@ void expect_bad_input(const TempDir& d, const std::string& args, const std::vect
     const fs::path out = d.path() / ("out" + tag);
     const std::string so = d.str("stdout" + tag), se = d.str("stderr" + tag);
     if (pre_existing) fs::create_directories(out);
-    const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" --quiet " + args + " --out " + q(out.string()) +
-                            " >" + q(so) + " 2>" + q(se);
+    const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" --quiet " + args + " --out " +
+                            q(out.string()) + " >" + q(so) + " 2>" + q(se);
     const int status = std::system(cmd.c_str());
     const int rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
     const std::string err = read_text(se), std_out = read_text(so);
@@ -122,11 +122,14 @@ TEST_CASE("cli errors: corrupt or inconsistent input files", "[cli]") {
   }
   SECTION("an image on a different grid (--image)") {
     const std::string img_path = d.str("in_image.nii.gz");
-    io::write_image(img_path, ImageVolume(Grid::axis_aligned({12, 10, 9}, Vec3(1.2, 1.0, 0.8), Vec3(-5, 3, 7))));
-    expect_bad_input(d, "mesh --labels " + q(good) + " --image " + q(img_path), {img_path, good, "different grids"});
+    io::write_image(img_path,
+                    ImageVolume(Grid::axis_aligned({12, 10, 9}, Vec3(1.2, 1.0, 0.8), Vec3(-5, 3, 7))));
+    expect_bad_input(d, "mesh --labels " + q(good) + " --image " + q(img_path),
+                     {img_path, good, "different grids"});
     // Same dimensions, shifted by 0.5 mm.
     const std::string moved = d.str("in_moved.nii.gz");
-    io::write_image(moved, ImageVolume(Grid::axis_aligned({12, 10, 8}, Vec3(1.2, 1.0, 0.8), Vec3(-5, 3.5, 7))));
+    io::write_image(moved,
+                    ImageVolume(Grid::axis_aligned({12, 10, 8}, Vec3(1.2, 1.0, 0.8), Vec3(-5, 3.5, 7))));
     expect_bad_input(d, "mesh --labels " + q(good) + " --image " + q(moved), {moved, "different grids"});
   }
   SECTION("a NaN or zero voxel spacing (pixdim) in the header") {
@@ -159,7 +162,9 @@ TEST_CASE("cli errors: bad options", "[cli]") {
   io::write_labels(good, small_mask());
   const std::string m = "mesh --labels " + q(good);
 
-  SECTION("an unknown --convention") { expect_bad_input(d, m + " --convention vrese", {"--convention", "vrese"}); }
+  SECTION("an unknown --convention") {
+    expect_bad_input(d, m + " --convention vrese", {"--convention", "vrese"});
+  }
   SECTION("an unknown --format") {
     expect_bad_input(d, m + " --format stl", {"--format", "stl"});
     expect_bad_input(d, m + " --format ply,stl", {"--format", "stl"});
@@ -180,8 +185,8 @@ TEST_CASE("cli errors: bad options", "[cli]") {
   SECTION("without --quiet the error is the last line of stderr, after the progress") {
     const fs::path out = d.path() / "out_loud";
     const std::string se = d.str("stderr_loud");
-    const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" " + m + " --only 99 --out " + q(out.string()) +
-                            " >/dev/null 2>" + q(se);
+    const std::string cmd = std::string("\"") + OSTEOMAP_EXE + "\" " + m + " --only 99 --out " +
+                            q(out.string()) + " >/dev/null 2>" + q(se);
     const int status = std::system(cmd.c_str());
     REQUIRE(WIFEXITED(status));
     CHECK(WEXITSTATUS(status) == 2);

@@ -32,7 +32,8 @@ TEST_CASE("cli: osteomap phantom wrist writes both exams and the ground truth", 
   CHECK(j["options"]["spacing_mm"][2].get<double>() == 1.2);
 
   // The same seed with one thread: byte-identical files.
-  const Run r1 = run(d, "--quiet --threads 1 phantom wrist --out " + q(b) + " --spacing 0.8,0.8,1.2 --seed 3");
+  const Run r1 =
+      run(d, "--quiet --threads 1 phantom wrist --out " + q(b) + " --spacing 0.8,0.8,1.2 --seed 3");
   REQUIRE(r1.rc == 0);
   for (const std::string& f : osteomap::wrist_phantom_files()) {
     INFO(f);
@@ -42,8 +43,9 @@ TEST_CASE("cli: osteomap phantom wrist writes both exams and the ground truth", 
 
   // Options reach the phantom.
   const std::string c = d.str("c");
-  const Run r2 = run(d, "--quiet phantom wrist --out " + q(c) +
-                            " --spacing 1 --seed 4 --erosions 2 --no-healing --noise 0.05 --noise-model gaussian");
+  const Run r2 =
+      run(d, "--quiet phantom wrist --out " + q(c) +
+                 " --spacing 1 --seed 4 --erosions 2 --no-healing --noise 0.05 --noise-model gaussian");
   INFO(r2.err);
   REQUIRE(r2.rc == 0);
   const nlohmann::json k = nlohmann::json::parse(read_text(std::filesystem::path(c) / "wrist_phantom.json"));
@@ -58,10 +60,12 @@ TEST_CASE("cli: osteomap phantom wrist writes both exams and the ground truth", 
 TEST_CASE("cli: osteomap phantom wrist rejects bad arguments with one line", "[wrist][cli]") {
   TempDir d("cli_wrist_bad");
   const std::pair<std::string, std::string> bad[] = {
-      {"--spacing 0", "spacing"},          {"--spacing 1,x,1", "--spacing"},   {"--spacing 1,1", "--spacing"},
-      {"--spacing 3", "spacing"},          {"--spacing 0.05", "2^27"},         {"--noise -0.1", "noise"},
-      {"--noise 0.5", "noise"},            {"--noise-model rice", "--noise-model"}, {"--erosions 13", "erosions"},
-      {"--erosions -1", "erosions"},       {"--erosions two", "--erosions"},   {"--seed -1", "--seed"},
+      {"--spacing 0", "spacing"},       {"--spacing 1,x,1", "--spacing"},
+      {"--spacing 1,1", "--spacing"},   {"--spacing 3", "spacing"},
+      {"--spacing 0.05", "2^27"},       {"--noise -0.1", "noise"},
+      {"--noise 0.5", "noise"},         {"--noise-model rice", "--noise-model"},
+      {"--erosions 13", "erosions"},    {"--erosions -1", "erosions"},
+      {"--erosions two", "--erosions"}, {"--seed -1", "--seed"},
       {"--seed 1.5", "--seed"}};
   for (const auto& [args, what] : bad) {
     INFO(args);

@@ -99,7 +99,8 @@ TEST_CASE("cli: osteomap robustness on the phantom writes the long table, its su
                      q(out1.string()))
               .rc == 0);
   CHECK(read_text(out / "robustness.csv") == read_text(out1 / "robustness.csv"));
-  CHECK(summary_without_provenance(out / "summary.json") == summary_without_provenance(out1 / "summary.json"));
+  CHECK(summary_without_provenance(out / "summary.json") ==
+        summary_without_provenance(out1 / "summary.json"));
 }
 
 TEST_CASE("cli: osteomap robustness refuses bad input with one line and writes nothing",

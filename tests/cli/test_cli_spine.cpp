@@ -1,10 +1,8 @@
-// End-to-end tests of `osteomap spine`: one phantom case with its centroid file, a VerSe-layout data set with a
-// failing subject, bad input, thread independence, and the TotalSegmentator example (real data).
-#include <nlohmann/json.hpp>
-
+// End-to-end tests of `osteomap spine`: one phantom case with its centroid file, a VerSe-layout data set with
+// a failing subject, bad input, thread independence, and the TotalSegmentator example (real data).
 #include <cmath>
-
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "cli_support.h"
@@ -20,7 +18,8 @@ const fs::path& phantom_dir() {
   static TempDir d("cli_spine_phantom");
   static const fs::path p = [] {
     const fs::path out = d.path() / "ph";
-    const Run r = run(d, "--quiet phantom spine --out " + q(out.string()) + " --spacing 1,1,1 --seed 5 --fracture L2");
+    const Run r =
+        run(d, "--quiet phantom spine --out " + q(out.string()) + " --spacing 1,1,1 --seed 5 --fracture L2");
     REQUIRE(r.rc == 0);
     return out;
   }();
@@ -49,7 +48,8 @@ TEST_CASE("cli: osteomap spine on the phantom with its centroid file", "[cli][sp
   for (std::size_t i = 0; i < 5; ++i) {
     const auto& row = v.rows[i];
     const std::string name = "L" + std::to_string(i + 1);
-    INFO(name << ": " << row.at("status") << " outlier " << row.at("outlier") << " " << row.at("outlier_reason"));
+    INFO(name << ": " << row.at("status") << " outlier " << row.at("outlier") << " "
+              << row.at("outlier_reason"));
     CHECK(row.at("subject") == "phantom");
     CHECK(row.at("name") == name);
     CHECK(row.at("status") == "ok");
@@ -66,9 +66,10 @@ TEST_CASE("cli: osteomap spine on the phantom with its centroid file", "[cli][sp
   CHECK(read_csv(out / "regions.csv").rows.size() == 5 * 3 * 3);
   // Exactly the documented per-vertex results (issue 11).
   CHECK(ply_vertex_properties(out / "meshes" / "L3.ply") ==
-        std::vector<std::string>{"dist_centroid_mm", "dist_euclidean_mm", "dist_external_mm", "dist_internal_mm",
-                                 "hu_euclidean", "hu_external", "hu_internal", "map_status", "region",
-                                 "voxel_euclidean", "voxel_external", "voxel_internal"});
+        std::vector<std::string>{"dist_centroid_mm", "dist_euclidean_mm", "dist_external_mm",
+                                 "dist_internal_mm", "hu_euclidean", "hu_external", "hu_internal",
+                                 "map_status", "region", "voxel_euclidean", "voxel_external",
+                                 "voxel_internal"});
   const Csv s = read_csv(out / "subjects.csv");
   REQUIRE(s.rows.size() == 1);
   CHECK(s.rows[0].at("status") == "ok");
@@ -101,17 +102,20 @@ TEST_CASE("cli: osteomap spine on the phantom with its centroid file", "[cli][sp
   const fs::path out1 = d.path() / "out1";
   const Run r1 = run(d, "--quiet --threads 1 spine " + case_args(ph, true) + " --out " + q(out1.string()));
   REQUIRE(r1.rc == 0);
-  for (const char* f : {"vertebrae.csv", "regions.csv", "summary.json", "meshes/L3.ply", "plots/density_L3.svg"}) {
+  for (const char* f :
+       {"vertebrae.csv", "regions.csv", "summary.json", "meshes/L3.ply", "plots/density_L3.svg"}) {
     INFO(f);
     CHECK(comparable_bytes(out1 / f) == comparable_bytes(out / f));  // summary.json: but its provenance
   }
 }
 
-TEST_CASE("cli: osteomap spine flags an osteoporotic vertebra by its trabecular density (issue 10)", "[cli][spine]") {
+TEST_CASE("cli: osteomap spine flags an osteoporotic vertebra by its trabecular density (issue 10)",
+          "[cli][spine]") {
   TempDir d("cli_spine_osteoporotic");
   const fs::path ph = d.path() / "ph";
-  REQUIRE(run(d, "--quiet phantom spine --out " + q(ph.string()) + " --spacing 1,1,1 --seed 3 --osteoporotic L3").rc ==
-          0);
+  REQUIRE(
+      run(d, "--quiet phantom spine --out " + q(ph.string()) + " --spacing 1,1,1 --seed 3 --osteoporotic L3")
+          .rc == 0);
   const fs::path out = d.path() / "out";
   const Run r = run(d, "--quiet spine " + case_args(ph, false) + " --format none --out " + q(out.string()));
   INFO(r.out << r.err);
@@ -123,7 +127,8 @@ TEST_CASE("cli: osteomap spine flags an osteoporotic vertebra by its trabecular 
     INFO(row.at("name") << ": trabecular " << row.at("trabecular_mean") << ", " << row.at("outlier_reason"));
     CHECK(row.at("region_method") == "canal");
     CHECK(row.at("trabecular_status") == "ok");
-    CHECK(std::stod(row.at("trabecular_mean")) == Approx(l3 ? 90.0 : 220.0).margin(3.0));  // the phantom's truth
+    CHECK(std::stod(row.at("trabecular_mean")) ==
+          Approx(l3 ? 90.0 : 220.0).margin(3.0));  // the phantom's truth
     CHECK(row.at("outlier") == (l3 ? "1" : "0"));
     if (l3) CHECK_THAT(row.at("outlier_reason"), Contains("trabecular"));
     CHECK(row.at("stability") == "stable");
@@ -131,8 +136,9 @@ TEST_CASE("cli: osteomap spine flags an osteoporotic vertebra by its trabecular 
   }
   CHECK(fs::is_regular_file(out / "plots" / "trabecular.svg"));
   // The paper's rule on request: the same T1–T3 columns, regions from them.
-  const Run p = run(d, "--quiet spine " + case_args(ph, false) + " --regions paper --no-stability --format none --out " +
-                           q((d.path() / "paper").string()));
+  const Run p =
+      run(d, "--quiet spine " + case_args(ph, false) +
+                 " --regions paper --no-stability --format none --out " + q((d.path() / "paper").string()));
   REQUIRE(p.rc == 0);
   const Csv vp = read_csv(d.path() / "paper" / "vertebrae.csv");
   for (std::size_t i = 0; i < 5; ++i) {
@@ -156,15 +162,18 @@ TEST_CASE("cli: osteomap spine --verse processes every subject, a failing one is
     fs::create_directories(root / "rawdata" / sub);
     fs::create_directories(root / "derivatives" / sub);
     fs::copy_file(ph / "phantom_ct.nii.gz", root / "rawdata" / sub / (sub + "_ct.nii.gz"));
-    fs::copy_file(ph / "phantom_seg-vert_msk.nii.gz", root / "derivatives" / sub / (sub + "_seg-vert_msk.nii.gz"));
+    fs::copy_file(ph / "phantom_seg-vert_msk.nii.gz",
+                  root / "derivatives" / sub / (sub + "_seg-vert_msk.nii.gz"));
   }
-  fs::copy_file(ph / "phantom_seg-subreg_ctd.json", root / "derivatives" / "sub-a" / "sub-a_seg-subreg_ctd.json");
+  fs::copy_file(ph / "phantom_seg-subreg_ctd.json",
+                root / "derivatives" / "sub-a" / "sub-a_seg-subreg_ctd.json");
   // sub-c: a truncated CT.
   const fs::path bad = root / "rawdata" / "sub-c" / "sub-c_ct.nii.gz";
   const std::string bytes = read_text(bad);
   write_text(bad, bytes.substr(0, bytes.size() / 2));
   const fs::path out = d.path() / "out";
-  const Run r = run(d, "--quiet spine --verse " + q(root.string()) + " --format ply --out " + q(out.string()));
+  const Run r =
+      run(d, "--quiet spine --verse " + q(root.string()) + " --format ply --out " + q(out.string()));
   INFO(r.out << r.err);
   CHECK(r.rc == 3);
   CHECK_THAT(r.err, Contains("1 of 3 subjects failed"));
@@ -197,13 +206,16 @@ TEST_CASE("cli: osteomap spine rejects bad input with one line and writes nothin
   CHECK_THAT(r.err, Contains("phantom_ct.nii.gz") && Contains("grid"));
   CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
   CHECK_FALSE(fs::exists(out));
-  const Run m = run(d, "--quiet spine --image " + q((ph / "phantom_ct.nii.gz").string()) + " --out " + q(out.string()));
+  const Run m =
+      run(d, "--quiet spine --image " + q((ph / "phantom_ct.nii.gz").string()) + " --out " + q(out.string()));
   CHECK(m.rc == 2);
   CHECK_THAT(m.err, Contains("--labels"));
-  const Run t = run(d, "--quiet spine " + case_args(ph, false) + " --convention totalseg --out " + q(out.string()));
+  const Run t =
+      run(d, "--quiet spine " + case_args(ph, false) + " --convention totalseg --out " + q(out.string()));
   CHECK(t.rc == 2);
   CHECK_THAT(t.err, Contains("no vertebra"));
-  const Run b = run(d, "--quiet spine " + case_args(ph, false) + " --bandwidth wide --out " + q(out.string()));
+  const Run b =
+      run(d, "--quiet spine " + case_args(ph, false) + " --bandwidth wide --out " + q(out.string()));
   CHECK(b.rc == 2);
   CHECK_FALSE(fs::exists(out));
 }
@@ -214,8 +226,8 @@ TEST_CASE("cli: osteomap spine on the TotalSegmentator example (real data)", "[c
   if (ct.empty() || seg.empty()) return;
   TempDir d("cli_spine_tseg");
   const fs::path out = d.path() / "out";
-  const Run r = run(d, "--quiet spine --image " + q(ct) + " --labels " + q(seg) + " --convention totalseg --out " +
-                           q(out.string()));
+  const Run r = run(d, "--quiet spine --image " + q(ct) + " --labels " + q(seg) +
+                           " --convention totalseg --out " + q(out.string()));
   INFO(r.out << r.err);
   REQUIRE(r.rc == 0);
   const Csv v = read_csv(out / "vertebrae.csv");

@@ -7,8 +7,8 @@
 #include <random>
 #include <vector>
 
-#include "osteomap/core/statistics.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/core/statistics.h"
 #include "support.h"
 
 using namespace osteomap;

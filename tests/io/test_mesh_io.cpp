@@ -305,7 +305,8 @@ TEST_CASE("mesh_io: write_meshes writes the bytes of write_mesh, several files a
   }
   std::vector<io::MeshFile> files;
   for (std::size_t i = 0; i < meshes.size(); ++i)
-    for (const char* ext : {".ply", ".vtk"}) files.push_back({d.str("m" + std::to_string(i) + ext), &meshes[i]});
+    for (const char* ext : {".ply", ".vtk"})
+      files.push_back({d.str("m" + std::to_string(i) + ext), &meshes[i]});
   for (const int threads : {1, 2}) {
     osteomap::ThreadLimit limit(threads);
     io::write_meshes(files);

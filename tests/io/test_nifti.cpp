@@ -664,8 +664,9 @@ TEST_CASE("nifti: volumes of several read and write chunks round-trip, raw and g
   REQUIRE(be.data.back() == float(v.back()));
 }
 
-TEST_CASE("nifti: .nii.gz inflated in place (libdeflate) equals the raw file, every stored size and byte order",
-          "[io][nifti]") {
+TEST_CASE(
+    "nifti: .nii.gz inflated in place (libdeflate) equals the raw file, every stored size and byte order",
+    "[io][nifti]") {
   // Oracle: the same bytes as a raw .nii (read by plain file reads). Values of 1 and 2 bytes are inflated by
   // libdeflate into the end of the destination and converted front to back (nifti.cpp inflate_in_place);
   // 4- and 8-byte values, several gzip members and trailing bytes go through zlib. Sizes of several read

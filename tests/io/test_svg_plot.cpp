@@ -41,7 +41,8 @@ TEST_CASE("svg plot: nice ticks", "[svg]") {
   CHECK_THROWS_AS(io::nice_ticks(0.0, NAN), osteomap::InvalidInput);
 }
 
-TEST_CASE("svg plot: markers land at their data coordinates, labels are escaped, same plot, same bytes", "[svg]") {
+TEST_CASE("svg plot: markers land at their data coordinates, labels are escaped, same plot, same bytes",
+          "[svg]") {
   io::SvgPlot p;
   p.title = "T <vs> HU & more";
   p.x_label = "T (mm)";

@@ -9,7 +9,8 @@
 
 using namespace osteomap;
 
-TEST_CASE("regression: surfaces do not jump when the affine changes by a rounding error", "[regression][extract]") {
+TEST_CASE("regression: surfaces do not jump when the affine changes by a rounding error",
+          "[regression][extract]") {
   Mat4 a = Mat4::Identity();
   a.topLeftCorner<3, 3>() = Vec3(0.9, 0.9, 1.3).asDiagonal();
   a.topRightCorner<3, 1>() = Vec3(-10.1, 3.3, 7.7);

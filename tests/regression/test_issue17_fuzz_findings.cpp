@@ -2,7 +2,6 @@
 // replays them. Each must give osteomap's own error (exit 2 in the program), never another exception
 // (exit 1, "internal error"), a crash or a sanitizer report.
 #include <catch2/catch.hpp>
-
 #include <string>
 
 #include "osteomap/core/errors.h"
@@ -35,8 +34,8 @@ TEST_CASE("regression: fuzz_off's face of 2^64 - 1 vertices is refused, not a le
           "[regression][mesh_io]") {
   // The finding as libFuzzer wrote it (fuzz/README.md, base64 there): the count, with leading zeros, wrapped
   // the check `k + 1 > tokens`, and `Polygon poly(k)` threw std::length_error.
-  const std::string finding =
-      "COFF\n# comment SP)CE=RAS\n00000 4\n" + std::string(59, '0') + "18446744073709551615 4\n3 2 3 4\n3\n0v1 0 9 ";
+  const std::string finding = "COFF\n# comment SP)CE=RAS\n00000 4\n" + std::string(59, '0') +
+                              "18446744073709551615 4\n3 2 3 4\n3\n0v1 0 9 ";
   const std::string msg = read_error(finding, "finding.off");
   CHECK(msg.find("finding.off") != std::string::npos);
   CHECK(msg.find("fewer than 18446744073709551615 vertices") != std::string::npos);

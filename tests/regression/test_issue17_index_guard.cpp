@@ -2,7 +2,6 @@
 // at 1e20–1e308 mm) were cast to indices: undefined behaviour that Release "mapped by luck".
 #include <cmath>
 #include <limits>
-
 #include <string>
 
 #include "osteomap/algorithms/map_texture.h"
@@ -41,7 +40,8 @@ TEST_CASE("regression: floor_index, ceil_index and nearest_voxel saturate beyond
   CHECK(g.nearest_voxel(g.to_world(Vec3(3.4, 7.6, 12.5))) == Index3{3, 8, 13});
 }
 
-TEST_CASE("regression: map_texture refuses a vertex at 1e20 mm instead of casting it to an index", "[regression]") {
+TEST_CASE("regression: map_texture refuses a vertex at 1e20 mm instead of casting it to an index",
+          "[regression]") {
   // Issue 17: vertices at 1e20–1e308 mm reached a double → int64 cast in the texture mapper (undefined).
   osteomap::ImageVolume img(osteomap::Grid::axis_aligned({8, 8, 8}, osteomap::Vec3(1, 1, 1)));
   osteomap::Mesh m;

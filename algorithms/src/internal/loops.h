@@ -15,9 +15,10 @@ namespace osteomap::internal {
 template <class F>
 void for_each_index(std::size_t n, bool parallel, F&& f, std::size_t grain = 256) {
   if (parallel && n > 1) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
-    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, grain),
+                      [&](const tbb::blocked_range<std::size_t>& r) {
+                        for (std::size_t i = r.begin(); i < r.end(); ++i) f(i);
+                      });
   } else {
     for (std::size_t i = 0; i < n; ++i) f(i);
   }

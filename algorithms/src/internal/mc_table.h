@@ -15,9 +15,18 @@ namespace osteomap::internal {
 
 // Corner c has offset (c & 1, (c >> 1) & 1, (c >> 2) & 1). Edge e joins kEdgeCorners[e][0] → [1].
 inline constexpr std::array<std::array<int, 2>, 12> kEdgeCorners = {{
-    {0, 1}, {2, 3}, {4, 5}, {6, 7},  // along x
-    {0, 2}, {1, 3}, {4, 6}, {5, 7},  // along y
-    {0, 4}, {1, 5}, {2, 6}, {3, 7},  // along z
+    {0, 1},
+    {2, 3},
+    {4, 5},
+    {6, 7},  // along x
+    {0, 2},
+    {1, 3},
+    {4, 6},
+    {5, 7},  // along y
+    {0, 4},
+    {1, 5},
+    {2, 6},
+    {3, 7},  // along z
 }};
 
 struct McCase {

@@ -137,12 +137,12 @@ class TextureMapper {
   // Set-up.
   std::vector<Vec3> U_;  // continuous voxel index of every vertex
   std::unique_ptr<VoxelClassifier> classifier_;
-  std::unique_ptr<SideCache> side_cache_;  // winding: computed on first use
-  std::unique_ptr<SideBits> side_bits_;    // exact: the whole box, two bits per voxel
+  std::unique_ptr<SideCache> side_cache_;              // winding: computed on first use
+  std::unique_ptr<SideBits> side_bits_;                // exact: the whole box, two bits per voxel
   std::unique_ptr<SurfaceDistance> surface_distance_;  // deep criteria
   std::vector<std::uint8_t> tie_;                      // per vertex: the euclidean nearest is tied
-  std::vector<Vec3> normals_;              // outward unit vertex normals (normal criterion)
-  std::vector<double> depths_;             // the normal profile's sample depths, mm
+  std::vector<Vec3> normals_;                          // outward unit vertex normals (normal criterion)
+  std::vector<double> depths_;                         // the normal profile's sample depths, mm
   // Outputs.
   int* status_ = nullptr;
   Column col_euclidean_, col_internal_, col_external_, col_normal_, col_internal_deep_, col_external_deep_;

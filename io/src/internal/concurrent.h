@@ -1,6 +1,6 @@
 #pragma once
-// Two input reads at once: a volume's reading is one inflate stream, which one core runs, so reading the image
-// and its mask side by side takes about the time of the larger one on two cores.
+// Two input reads at once: a volume's reading is one inflate stream, which one core runs, so reading the
+// image and its mask side by side takes about the time of the larger one on two cores.
 #include <tbb/task_group.h>
 
 #include <exception>

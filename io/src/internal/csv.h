@@ -56,15 +56,17 @@ struct ManifestRow {
 };
 
 //! Reads a CSV manifest: a header naming at least the `required` columns (the first is the subject) and
-//! maybe the `optional` ones, then one row per non-blank line. Each row's subject must be safe as a folder name
-//! (safe_subject) and unique; every other cell is a path, resolved against the manifest's folder unless it is
-//! empty or absolute. The caller checks that the files exist (its own messages).
-//! \throw IoError when the manifest cannot be opened; InvalidInput naming the manifest for an empty file
+//! maybe the `optional` ones, then one row per non-blank line. Each row's subject must be safe as a folder
+//! name (safe_subject) and unique; every other cell is a path, resolved against the manifest's folder unless
+//! it is empty or absolute. The caller checks that the files exist (its own messages). \throw IoError when
+//! the manifest cannot be opened; InvalidInput naming the manifest for an empty file
 //! (`empty_message`), a header without a required column (`header_message`) or no row (`no_rows_message`),
 //! and naming path:line for an unsafe or repeated subject.
-inline std::vector<ManifestRow> read_manifest(const std::string& path, const std::vector<std::string>& required,
+inline std::vector<ManifestRow> read_manifest(const std::string& path,
+                                              const std::vector<std::string>& required,
                                               const std::vector<std::string>& optional,
-                                              const std::string& empty_message, const std::string& header_message,
+                                              const std::string& empty_message,
+                                              const std::string& header_message,
                                               const std::string& no_rows_message) {
   namespace fs = std::filesystem;
   std::ifstream in(path);
@@ -77,8 +79,10 @@ inline std::vector<ManifestRow> read_manifest(const std::string& path, const std
   for (const auto* names : {&required, &optional})
     for (const auto& name : *names) {
       const auto it = std::find(head.begin(), head.end(), name);
-      if (it != head.end()) col[name] = int(it - head.begin());
-      else if (names == &required) throw InvalidInput(header_message, path);
+      if (it != head.end())
+        col[name] = int(it - head.begin());
+      else if (names == &required)
+        throw InvalidInput(header_message, path);
     }
   std::vector<ManifestRow> out;
   std::set<std::string> seen;
@@ -96,7 +100,8 @@ inline std::vector<ManifestRow> read_manifest(const std::string& path, const std
     }
     if (!safe_subject(r.subject))
       throw InvalidInput("subject '" + r.subject + "' is empty or not a plain folder name", r.where);
-    if (!seen.insert(r.subject).second) throw InvalidInput("subject '" + r.subject + "' appears twice", r.where);
+    if (!seen.insert(r.subject).second)
+      throw InvalidInput("subject '" + r.subject + "' appears twice", r.where);
     out.push_back(std::move(r));
   }
   if (out.empty()) throw InvalidInput(no_rows_message, path);

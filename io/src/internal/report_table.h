@@ -51,14 +51,20 @@ inline Cell flag(bool v) {
 }
 
 //! JSON of a real: the number at full precision, null when not finite.
-inline ojson json_number(double v) { return std::isfinite(v) ? ojson(v) : ojson(); }
+inline ojson json_number(double v) {
+  return std::isfinite(v) ? ojson(v) : ojson();
+}
 
 inline ojson to_json(const Cell& c) {
   switch (c.kind) {
-    case Cell::Kind::Text: return c.text;
-    case Cell::Kind::Integer: return c.integer;
-    case Cell::Kind::Real: return json_number(c.real);
-    case Cell::Kind::Flag: return c.flag;
+    case Cell::Kind::Text:
+      return c.text;
+    case Cell::Kind::Integer:
+      return c.integer;
+    case Cell::Kind::Real:
+      return json_number(c.real);
+    case Cell::Kind::Flag:
+      return c.flag;
   }
   return {};
 }
@@ -86,10 +92,18 @@ class ReportTable {
       for (const auto& c : columns_) {
         const Cell v = c.second(r);
         switch (v.kind) {
-          case Cell::Kind::Text: t.add(v.text); break;
-          case Cell::Kind::Integer: t.add(v.integer); break;
-          case Cell::Kind::Real: t.add(v.real, v.decimals); break;
-          case Cell::Kind::Flag: t.add(v.flag ? 1LL : 0LL); break;
+          case Cell::Kind::Text:
+            t.add(v.text);
+            break;
+          case Cell::Kind::Integer:
+            t.add(v.integer);
+            break;
+          case Cell::Kind::Real:
+            t.add(v.real, v.decimals);
+            break;
+          case Cell::Kind::Flag:
+            t.add(v.flag ? 1LL : 0LL);
+            break;
         }
       }
     }

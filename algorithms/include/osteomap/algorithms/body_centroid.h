@@ -39,7 +39,7 @@ struct BodyCentroidOptions {
   //! Count holes of the label (background not 6-connected to the outside of its bounding box, e.g. a
   //! cancellous body left unlabelled inside its cortex) as part of it before the distance transform.
   bool fill_holes = true;
-  bool parallel = true;        //!< distance-transform lines in parallel (TBB); identical result either way
+  bool parallel = true;  //!< distance-transform lines in parallel (TBB); identical result either way
 };
 
 struct BodyCentroidResult {

@@ -28,23 +28,23 @@
 namespace osteomap {
 
 struct ExtractSurfacesOptions {
-  std::vector<int> labels;             //!< labels to extract; empty = every non-zero label present
-  double smoothing_sigma_vox = 0.7;    //!< Gaussian pre-smoothing σ in voxels (0 = none, plain binary MC)
-  double clamp_margin = 0.25;          //!< m in (0, ½): field clamped to ≥ ½+m inside, ≤ ½−m outside; a
-                                       //!< wide margin keeps thin parts from shrinking under the smoothing
-  bool preserve_volume = true;         //!< choose the iso-level in [½ − m/2, ½ + m/2] so that the enclosed
-                                       //!< volume equals the voxel volume (or comes nearest to it)
-  int relax_iterations = 5;            //!< constrained smoothing passes: vertices slide along their grid
-                                       //!< edges toward their neighbours' mean (0 = off)
+  std::vector<int> labels;           //!< labels to extract; empty = every non-zero label present
+  double smoothing_sigma_vox = 0.7;  //!< Gaussian pre-smoothing σ in voxels (0 = none, plain binary MC)
+  double clamp_margin = 0.25;   //!< m in (0, ½): field clamped to ≥ ½+m inside, ≤ ½−m outside; a
+                                //!< wide margin keeps thin parts from shrinking under the smoothing
+  bool preserve_volume = true;  //!< choose the iso-level in [½ − m/2, ½ + m/2] so that the enclosed
+                                //!< volume equals the voxel volume (or comes nearest to it)
+  int relax_iterations = 5;     //!< constrained smoothing passes: vertices slide along their grid
+                                //!< edges toward their neighbours' mean (0 = off)
   bool largest_component_only = false;  //!< keep only the component of largest enclosed volume (islands
                                         //!< and closed cavities dropped)
   bool fill_cavities = false;           //!< drop the closed cavities (inner shells: components of negative
                                         //!< signed volume), as if the label's holes were filled
   bool skip_absent_labels = false;      //!< a requested label absent from the map is skipped with a warning
                                         //!< (ExtractSurfacesResult::warnings) instead of refused
-  double decimate_ratio = 1.0;         //!< (0,1]: keep this fraction of edges by CGAL edge collapse (1 = off)
-  double remesh_edge_mm = 0.0;         //!< > 0: CGAL isotropic remeshing to this target edge length (mm)
-  bool parallel = true;                //!< labels in parallel (TBB); results identical either way
+  double decimate_ratio = 1.0;  //!< (0,1]: keep this fraction of edges by CGAL edge collapse (1 = off)
+  double remesh_edge_mm = 0.0;  //!< > 0: CGAL isotropic remeshing to this target edge length (mm)
+  bool parallel = true;         //!< labels in parallel (TBB); results identical either way
 };
 
 //! Figures of one label's surface.
@@ -55,8 +55,8 @@ struct SurfaceStats {
   double volume_mm3 = 0.0;        //!< enclosed volume of the mesh
   double voxel_volume_mm3 = 0.0;  //!< voxel count × voxel volume
   std::int64_t voxels = 0;
-  int components = 0;             //!< connected components of the mesh
-  int genus = 0;                  //!< total genus Σ g_i, from χ = V − E + F = Σ (2 − 2 g_i)
+  int components = 0;  //!< connected components of the mesh
+  int genus = 0;       //!< total genus Σ g_i, from χ = V − E + F = Σ (2 − 2 g_i)
 };
 
 struct LabelSurface {

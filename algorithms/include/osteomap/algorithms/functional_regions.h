@@ -50,8 +50,9 @@ enum class BandwidthRule { Silverman, Scott, Fixed };
 template <>
 struct EnumNames<BandwidthRule> {
   static constexpr const char* what = "bandwidth rule";
-  static constexpr std::array<EnumName<BandwidthRule>, 3> names{
-      {{BandwidthRule::Silverman, "silverman"}, {BandwidthRule::Scott, "scott"}, {BandwidthRule::Fixed, "fixed"}}};
+  static constexpr std::array<EnumName<BandwidthRule>, 3> names{{{BandwidthRule::Silverman, "silverman"},
+                                                                 {BandwidthRule::Scott, "scott"},
+                                                                 {BandwidthRule::Fixed, "fixed"}}};
 };
 //! "silverman" | "scott" | a positive number of mm ("2.5": Fixed). \throw InvalidInput otherwise.
 BandwidthRule parse_bandwidth(const std::string& s, double* fixed_mm);
@@ -146,13 +147,14 @@ struct EnumNames<ThresholdStatus> {
 struct DensityThresholds {
   std::vector<InflectionPoint> inflections;  //!< every zero of f'', increasing
   //! T1 < T2 < T3, NaN unless status == Ok (also when the analysis never ran, e.g. a failed vertebra)
-  std::array<double, 3> t_mm{std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
+  std::array<double, 3> t_mm{std::numeric_limits<double>::quiet_NaN(),
+                             std::numeric_limits<double>::quiet_NaN(),
                              std::numeric_limits<double>::quiet_NaN()};
   ThresholdStatus status = ThresholdStatus::FewerThan3Inflections;  //!< Ok: T1–T3 found
   double first_mode_mm = std::numeric_limits<double>::quiet_NaN();  //!< M (NaN: no significant maximum)
   double bandwidth_mm = std::numeric_limits<double>::quiet_NaN();   //!< h used (NaN: not computed)
-  double effective_sample_size = 0.0;        //!< n_eff
-  DensityCurve curve;                        //!< the grid samples
+  double effective_sample_size = 0.0;                               //!< n_eff
+  DensityCurve curve;                                               //!< the grid samples
 };
 
 //! The density part of functional_regions, without a mesh: KDE of values with weights, inflection points

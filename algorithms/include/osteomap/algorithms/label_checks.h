@@ -41,8 +41,8 @@ std::map<int, LabelBox> label_boxes(const LabelVolume& labels);
 //! Throws when the volume does not look like a label mask: negative values (CT in HU has them, masks do not)
 //! or more than `max_labels` distinct non-zero values ("is this an image?"). Non-integer values never reach
 //! a LabelVolume (read_labels refuses them). The message starts with what was found, e.g.
-//! "holds 2113 distinct values, 1024 of them negative (min -1024): is this an image rather than a label mask?".
-//! \throw InvalidInput (no input set: the caller names the file with reraise_within).
+//! "holds 2113 distinct values, 1024 of them negative (min -1024): is this an image rather than a label
+//! mask?". \throw InvalidInput (no input set: the caller names the file with reraise_within).
 void require_label_map(const LabelVolume& labels, const LabelMapLimits& limits = {});
 
 //! Per label present, where it touches the border of the volume: "i=0", "i=max", "j=0", … (labels that do

@@ -52,7 +52,7 @@ struct MarrowChangeOptions {
   double smoothing_mm = 1.0;  //!< σ of the Gaussian of the change field, mm (≥ 0; 0 = none)
   double threshold_z = 4.0;   //!< candidate voxels: |z| ≥ this (> 0)
   double noise_quantile = 0.99;  //!< quantile of |z| over the interior outside every candidate …
-  double peak_factor = 7.0;      //!< … times this: the peak |z| a region reaches (≥ 0; calibration: bench/README)
+  double peak_factor = 7.0;  //!< … times this: the peak |z| a region reaches (≥ 0; calibration: bench/README)
   double extent_fraction = 0.4;  //!< a region keeps its voxels with |z| ≥ this × its peak, in [0, 1) (step 5)
   double min_volume_mm3 = 4.0;   //!< smallest region (a ball of radius ≈ 1 mm), mm³ (≥ 0)
   double min_sigma = 1e-4;       //!< floor of σ, image units (> 0)

@@ -207,5 +207,4 @@ std::vector<std::string> spine_phantom_files();
 //! part dimensions). io::write_spine_phantom writes it with the volumes.
 std::string spine_phantom_truth_json(const SpinePhantom& phantom);
 
-
 }  // namespace osteomap

@@ -77,37 +77,39 @@ struct IntensityRefinementOptions {
   //! whose contrast differs (other scanner settings, a slowly varying bias field). Off by default: with
   //! the same contrast it only adds two unknowns.
   bool fit_intensity_map = false;
-  bool symmetric = false;            //!< also the baseline's voxels against the follow-up image (see above)
-  bool parallel = true;              //!< per-voxel sampling in parallel (TBB); results identical either way
+  bool symmetric = false;  //!< also the baseline's voxels against the follow-up image (see above)
+  bool parallel = true;    //!< per-voxel sampling in parallel (TBB); results identical either way
 };
 
 struct IntensityRefinementResult {
   bool ok = false;
-  std::string status;                //!< "ok" | "failed: <reasons>"
-  RigidTransform initial;            //!< baseline world mm → follow-up world mm, as given
-  RigidTransform transform;          //!< refined when ok, else == initial
-  RigidTransform refined;            //!< where the iteration ended, ok or not
-  double gain = 1.0, offset = 0.0;   //!< the follow-up map at the end (= the options' unless fitted)
+  std::string status;               //!< "ok" | "failed: <reasons>"
+  RigidTransform initial;           //!< baseline world mm → follow-up world mm, as given
+  RigidTransform transform;         //!< refined when ok, else == initial
+  RigidTransform refined;           //!< where the iteration ended, ok or not
+  double gain = 1.0, offset = 0.0;  //!< the follow-up map at the end (= the options' unless fitted)
   int iterations = 0;
   bool converged = false;
-  int constrained_dofs = 6;          //!< motions the data determine in the last step (6 unless degenerate)
-  std::int64_t voxels = 0;           //!< region voxels
-  double sampled_fraction = 0.0;     //!< share of the region sampled at the final transform
-  double kernel_scale = 0.0;         //!< Tukey scale s at the last step, intensity units
+  int constrained_dofs = 6;       //!< motions the data determine in the last step (6 unless degenerate)
+  std::int64_t voxels = 0;        //!< region voxels
+  double sampled_fraction = 0.0;  //!< share of the region sampled at the final transform
+  double kernel_scale = 0.0;      //!< Tukey scale s at the last step, intensity units
   double rms_initial = std::numeric_limits<double>::quiet_NaN();  //!< RMS of |r| < s at the initial transform
   double rms_final = std::numeric_limits<double>::quiet_NaN();    //!< RMS of |r| < s at `refined`
-  double inlier_fraction = 0.0;      //!< share of sampled voxels with |r| < s at `refined`
-  double change_mm = 0.0;            //!< largest move of a region voxel, refined against initial
-  double change_deg = 0.0;           //!< rotation angle between refined and initial
+  double inlier_fraction = 0.0;  //!< share of sampled voxels with |r| < s at `refined`
+  double change_mm = 0.0;        //!< largest move of a region voxel, refined against initial
+  double change_deg = 0.0;       //!< rotation angle between refined and initial
 };
 
 //! Refines `initial` (baseline world → follow-up world) for bone `label` of the follow-up mask.
 //! baseline_labels is read only with options.symmetric.
 //! \throw InvalidInput when an image and its mask are on different grids (the baseline's only when
 //!        symmetric), the label is absent from a mask that is read, or an option is out of range.
-IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image, const LabelVolume& baseline_labels,
-                                                 const ImageVolume& followup_image, const LabelVolume& followup_labels,
-                                                 int label, const RigidTransform& initial,
+IntensityRefinementResult refine_rigid_intensity(const ImageVolume& baseline_image,
+                                                 const LabelVolume& baseline_labels,
+                                                 const ImageVolume& followup_image,
+                                                 const LabelVolume& followup_labels, int label,
+                                                 const RigidTransform& initial,
                                                  const IntensityRefinementOptions& options = {});
 
 }  // namespace osteomap

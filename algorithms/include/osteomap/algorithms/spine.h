@@ -33,13 +33,11 @@
 //! The result does not depend on the number of threads.
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
 #include <vector>
-
-#include <functional>
-#include <string>
 
 #include "osteomap/algorithms/body_centroid.h"
 #include "osteomap/algorithms/extract_surfaces.h"
@@ -77,15 +75,15 @@ struct SpineOptions {
   std::vector<int> only;                                //!< vertebra labels to analyse; empty = all present
   //! Body centroids given (world mm) per label, e.g. from a VerSe centroid file; other labels are estimated.
   std::map<int, Vec3> centroids_mm;
-  ExtractSurfacesOptions extract;      //!< surfaces (its `labels` is set from the vertebrae found)
-  MapTextureOptions map;               //!< texture mapping (criteria, inside test, search radius)
+  ExtractSurfacesOptions extract;  //!< surfaces (its `labels` is set from the vertebrae found)
+  MapTextureOptions map;           //!< texture mapping (criteria, inside test, search radius)
   RegionMethod region_method = RegionMethod::Canal;  //!< how v:region is made (see the file comment)
-  PaperRuleOptions paper;              //!< density thresholds T1–T3 (and the regions of RegionMethod::Paper)
-  VertebraRegionsOptions canal;        //!< the canal method (regions and the trabecular ROI's body)
-  TrabecularOptions trabecular;        //!< trabecular ROI margins (its `regions` is replaced by `canal`)
-  bool stability = true;               //!< rerun the region method under small perturbations (8 runs)
+  PaperRuleOptions paper;        //!< density thresholds T1–T3 (and the regions of RegionMethod::Paper)
+  VertebraRegionsOptions canal;  //!< the canal method (regions and the trabecular ROI's body)
+  TrabecularOptions trabecular;  //!< trabecular ROI margins (its `regions` is replaced by `canal`)
+  bool stability = true;         //!< rerun the region method under small perturbations (8 runs)
   RegionStabilityOptions stability_options;  //!< its limits (its paper/canal options are replaced by ours)
-  BodyCentroidOptions centroid;        //!< centroid estimate
+  BodyCentroidOptions centroid;              //!< centroid estimate
   //! T_k is flagged when the paper rule with the bandwidth × (1 ± this) takes T_k from another falling-flank
   //! inflection (the one nearest to T_k is not its k-th); 0 = no check. Two more density evaluations.
   double bandwidth_check = 0.1;
@@ -131,24 +129,24 @@ struct VertebraAnalysis {
   std::string reason;  //!< why, when not Ok (describe_outcome(status, reason) is the text reports print)
   Vec3 centroid_mm = Vec3::Constant(0.0);  //!< body centroid used, world mm
   CentroidSource centroid_source = CentroidSource::Estimated;
-  bool centroid_in_label = false;          //!< the centroid's nearest voxel carries this label
-  std::shared_ptr<Mesh> mesh;              //!< with v:hu_*, v:dist_centroid_mm, v:region (null when failed)
+  bool centroid_in_label = false;  //!< the centroid's nearest voxel carries this label
+  std::shared_ptr<Mesh> mesh;      //!< with v:hu_*, v:dist_centroid_mm, v:region (null when failed)
   SurfaceStats surface;
   MapTextureResult texture;
-  bool has_regions = false;                 //!< v:region holds regions (Ok, or Truncated with regions)
-  PaperRegionsResult density;               //!< the paper's T1–T3 (and its regions under RegionMethod::Paper)
-  VertebraRegionsResult canal;              //!< landmarks and status of the canal method (when it ran)
+  bool has_regions = false;     //!< v:region holds regions (Ok, or Truncated with regions)
+  PaperRegionsResult density;   //!< the paper's T1–T3 (and its regions under RegionMethod::Paper)
+  VertebraRegionsResult canal;  //!< landmarks and status of the canal method (when it ran)
   std::array<RegionStats, 3> region_stats;  //!< 0 body, 1 arch, 2 processes (zeros without regions)
   TrabecularResult trabecular;              //!< cancellous core of the body (grey levels as in the image)
   bool stability_checked = false;           //!< `stability` holds a result
   RegionStabilityResult stability;
-  std::vector<std::string> border_axes;     //!< "i=0", "k=max", … where the label touches the border
+  std::vector<std::string> border_axes;  //!< "i=0", "k=max", … where the label touches the border
   //! What makes this vertebra's figures doubtful, one line each (stderr, vertebrae.csv `warnings`,
   //! summary.json): the surface's (islands, closed cavities: LabelSurface::warnings) and the mapping's
-  //! (MapTextureResult::warnings); a given centroid outside the vertebra's voxels or farther from the thickest part of the
-  //! vertebra than that part's radius (a centroid of another vertebra or convention); a threshold T_k that
-  //! the paper's rule takes from another inflection when the bandwidth changes by ±bandwidth_check (the
-  //! density's features are fine, the rule's choice is not: T_k unreliable).
+  //! (MapTextureResult::warnings); a given centroid outside the vertebra's voxels or farther from the
+  //! thickest part of the vertebra than that part's radius (a centroid of another vertebra or convention); a
+  //! threshold T_k that the paper's rule takes from another inflection when the bandwidth changes by
+  //! ±bandwidth_check (the density's features are fine, the rule's choice is not: T_k unreliable).
   std::vector<std::string> warnings;
 };
 
@@ -164,6 +162,7 @@ struct SpineAnalysis {
 //! \param labels  vertebra mask (VerSe or TotalSegmentator ids per options.convention)
 //! \throw InvalidInput when the grids differ, the mask holds no vertebra (under the convention), a label of
 //!        `only` is absent, or an option is bad. A failure of one vertebra does not throw (its status).
-SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels, const SpineOptions& options = {});
+SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
+                            const SpineOptions& options = {});
 
 }  // namespace osteomap

@@ -7,8 +7,8 @@
 //! osteomap::io::load_spine_case), so that a data set never needs all its volumes in memory at once and the
 //! library does not depend on the file formats. Cases run in parallel (TBB) and the result does not depend on
 //! the thread count. A case whose loading or analysis throws an osteomap::Error is reported as Failed with
-//! the error's text and the others go on (with `fail_fast`, the first such error is thrown instead); any other
-//! exception is a bug and propagates.
+//! the error's text and the others go on (with `fail_fast`, the first such error is thrown instead); any
+//! other exception is a bug and propagates.
 //!
 //! Outliers (spine_outliers.h): within a subject, every vertebra is one VertebraPairs of group = subject and
 //! level = spine_level(label) (VerSe ids: C1 = 1 … L6 = 25, S1 = 26); across subjects, group = the
@@ -29,15 +29,15 @@ namespace osteomap {
 
 //! The data of one case, as the loader returns it.
 struct SpineCaseData {
-  ImageVolume image;                  //!< CT (HU) or MRI on the mask's grid
-  LabelVolume labels;                 //!< vertebra mask
-  std::map<int, Vec3> centroids_mm;   //!< body centroids given (world mm) per mask label; others estimated
+  ImageVolume image;                 //!< CT (HU) or MRI on the mask's grid
+  LabelVolume labels;                //!< vertebra mask
+  std::map<int, Vec3> centroids_mm;  //!< body centroids given (world mm) per mask label; others estimated
 };
 
 //! One case of a data set.
 struct SpineCase {
-  std::string subject;                   //!< subject id, unique within the data set
-  std::function<SpineCaseData()> load;   //!< reads the case; throws osteomap::Error naming the file
+  std::string subject;                  //!< subject id, unique within the data set
+  std::function<SpineCaseData()> load;  //!< reads the case; throws osteomap::Error naming the file
   std::string labels_input;  //!< what analyse_spine's errors are about (e.g. the mask's path); "" = nothing
 };
 
@@ -45,15 +45,16 @@ enum class CaseStatus { Ok, Failed };
 template <>
 struct EnumNames<CaseStatus> {
   static constexpr const char* what = "case status";
-  static constexpr std::array<EnumName<CaseStatus>, 2> names{{{CaseStatus::Ok, "ok"}, {CaseStatus::Failed, "failed"}}};
+  static constexpr std::array<EnumName<CaseStatus>, 2> names{
+      {{CaseStatus::Ok, "ok"}, {CaseStatus::Failed, "failed"}}};
 };
 
 struct SpineCaseResult {
   std::string subject;
   CaseStatus status = CaseStatus::Ok;
-  std::string reason;                    //!< the error's text when Failed
-  SpineAnalysis analysis;                //!< empty when Failed
-  std::vector<VertebraOutlier> within;   //!< per vertebra of `analysis`, against the subject's other vertebrae
+  std::string reason;                   //!< the error's text when Failed
+  SpineAnalysis analysis;               //!< empty when Failed
+  std::vector<VertebraOutlier> within;  //!< per vertebra of `analysis`, against the subject's other vertebrae
   std::vector<VertebraOutlier> dataset;  //!< per vertebra, against the same vertebra of the other subjects
 };
 
@@ -72,8 +73,10 @@ struct SpineDatasetResult {
 };
 
 //! Analyses every case and scores the outliers (see the file comment).
-//! \throw InvalidInput on duplicate subject ids; with fail_fast, the first case's error (same type and input).
-SpineDatasetResult analyse_spine_dataset(const std::vector<SpineCase>& cases, const SpineDatasetOptions& options = {});
+//! \throw InvalidInput on duplicate subject ids; with fail_fast, the first case's error (same type and
+//! input).
+SpineDatasetResult analyse_spine_dataset(const std::vector<SpineCase>& cases,
+                                         const SpineDatasetOptions& options = {});
 
 //! The outlier step alone, on analysed cases (fills `within` and `dataset` of every case). Exposed so that a
 //! data-set step can score cases analysed separately (e.g. one process per subject).

@@ -35,9 +35,9 @@ namespace osteomap {
 
 //! One vertebra's pairs.
 struct VertebraPairs {
-  std::string group;  //!< vertebrae are compared within the same group (e.g. the subject)
-  double level = 0;   //!< position along the spine (e.g. 20 for L1 in VerSe ids), for the trend
-  std::array<double, 3> t_mm{};                       //!< T1, T2, T3 (NaN when not found)
+  std::string group;             //!< vertebrae are compared within the same group (e.g. the subject)
+  double level = 0;              //!< position along the spine (e.g. 20 for L1 in VerSe ids), for the trend
+  std::array<double, 3> t_mm{};  //!< T1, T2, T3 (NaN when not found)
   std::vector<std::array<double, 3>> mean_by_criterion;  //!< [criterion][region] mean grey level (NaN: none)
   double trabecular_mean = std::numeric_limits<double>::quiet_NaN();  //!< cancellous core (NaN: none)
   std::string excluded;  //!< non-empty: not compared with the others, and why ("truncated", "sacrum")
@@ -52,8 +52,8 @@ struct SpineOutlierOptions {
   //! cancellous density of healthy neighbouring vertebrae of one subject differs by a few per cent, so a
   //! smaller difference is not a finding even when the others agree to the HU (a phantom).
   double trabecular_floor_relative = 0.05;
-  int min_group = 4;                //!< fewer valid vertebrae in a group → not scored
-  int detrend_min = 5;              //!< at least this many → Theil–Sen detrending along `level`
+  int min_group = 4;                         //!< fewer valid vertebrae in a group → not scored
+  int detrend_min = 5;                       //!< at least this many → Theil–Sen detrending along `level`
   std::vector<std::string> criterion_names;  //!< for the reason text ("internal"); default "criterion <c>"
 };
 
@@ -80,8 +80,8 @@ struct VertebraOutlier {
   bool outlier = false;
   std::string reason;  //!< the pair with the largest D, e.g. "internal body: z_T=+0.2 z_mean=+6.3"
   int worst_criterion = -1, worst_region = -1;  //!< that pair (−1 when not scored)
-  std::array<double, 3> z_t{};                          //!< z of T1..T3
-  std::vector<std::array<double, 3>> z_mean;            //!< [criterion][region]
+  std::array<double, 3> z_t{};                  //!< z of T1..T3
+  std::vector<std::array<double, 3>> z_mean;    //!< [criterion][region]
   double z_trabecular = std::numeric_limits<double>::quiet_NaN();
 };
 

@@ -97,11 +97,10 @@ enum class SignMethod { Auto, InsideTest, PseudoNormal, None };
 template <>
 struct EnumNames<SignMethod> {
   static constexpr const char* what = "sign method";
-  static constexpr std::array<EnumName<SignMethod>, 4> names{
-      {{SignMethod::Auto, "auto"},
-       {SignMethod::InsideTest, "inside_test"},
-       {SignMethod::PseudoNormal, "pseudonormal"},
-       {SignMethod::None, "none"}}};
+  static constexpr std::array<EnumName<SignMethod>, 4> names{{{SignMethod::Auto, "auto"},
+                                                              {SignMethod::InsideTest, "inside_test"},
+                                                              {SignMethod::PseudoNormal, "pseudonormal"},
+                                                              {SignMethod::None, "none"}}};
 };
 
 struct SurfaceDistanceOptions {
@@ -140,8 +139,7 @@ template <>
 struct EnumNames<NormaliseMethod> {
   static constexpr const char* what = "geometry normalisation";
   static constexpr std::array<EnumName<NormaliseMethod>, 2> names{
-      {{NormaliseMethod::MinMax, "minmax"},
-       {NormaliseMethod::FixedCap, "cap"}}};
+      {{NormaliseMethod::MinMax, "minmax"}, {NormaliseMethod::FixedCap, "cap"}}};
 };
 template <>
 struct EnumNames<NormaliseQuantity> {

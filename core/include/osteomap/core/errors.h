@@ -22,7 +22,9 @@ class Error : public std::runtime_error {
   //! \param message  one line, without the input (e.g. "mesh not closed, 14 boundary edges")
   //! \param input    what it is about (a path, "label 22", an option or a documented role); may be empty
   explicit Error(const std::string& message, const std::string& input = {})
-      : std::runtime_error(input.empty() ? message : input + ": " + message), message_(message), input_(input) {}
+      : std::runtime_error(input.empty() ? message : input + ": " + message),
+        message_(message),
+        input_(input) {}
   ~Error() override = default;
 
   const std::string& message() const noexcept { return message_; }  //!< the message without the input
@@ -47,15 +49,15 @@ class Error : public std::runtime_error {
   std::string message_, input_;
 };
 
-#define OSTEOMAP_DEFINE_ERROR(Name, Base)                                                  \
-  class Name : public Base {                                                               \
-   public:                                                                                 \
-    using Base::Base;                                                                      \
-                                                                                           \
-   protected:                                                                              \
+#define OSTEOMAP_DEFINE_ERROR(Name, Base)                                                          \
+  class Name : public Base {                                                                       \
+   public:                                                                                         \
+    using Base::Base;                                                                              \
+                                                                                                   \
+   protected:                                                                                      \
     [[noreturn]] void raise(const std::string& message, const std::string& input) const override { \
-      throw Name(message, input);                                                          \
-    }                                                                                      \
+      throw Name(message, input);                                                                  \
+    }                                                                                              \
   };
 
 //! The caller's data violate a documented precondition (mismatched grids, NaN spacing, empty label...).

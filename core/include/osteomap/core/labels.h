@@ -1,7 +1,8 @@
 #pragma once
 //! \file labels.h
 //! \brief Names of bone labels under the label conventions osteomap knows (VerSe, TotalSegmentator, and the
-//! wrist phantom's own: 1 scaphoid … 8 hamate, 9 radius, 10 ulna, 11–15 mc1–mc5, see algorithms/wrist_phantom.h).
+//! wrist phantom's own: 1 scaphoid … 8 hamate, 9 radius, 10 ulna, 11–15 mc1–mc5, see
+//! algorithms/wrist_phantom.h).
 #include <array>
 #include <optional>
 #include <string>
@@ -29,8 +30,8 @@ struct EnumNames<LabelConvention> {
 //! Parses "verse", "totalseg", "total_mr", "wrist" or "none" (parse_enum). \throw InvalidOption otherwise.
 LabelConvention parse_label_convention(const std::string& s);
 
-//! Anatomical name of a label ("L3", "T12", "C1", "S1", "rib_left_3", "femur_left", "scaphoid"), or nullopt when the
-//! convention does not name it (or is None).
+//! Anatomical name of a label ("L3", "T12", "C1", "S1", "rib_left_3", "femur_left", "scaphoid"), or nullopt
+//! when the convention does not name it (or is None).
 std::optional<std::string> label_name(int label, LabelConvention convention);
 
 //! True when the label is one vertebra (C1–L6, T13, S1) under the convention (never under TotalMr, whose
@@ -45,8 +46,8 @@ bool is_merged_vertebrae(int label, LabelConvention convention);
 double spine_level(int label, LabelConvention convention);
 
 //! TotalSegmentator's own class name of a label under TotalSeg (`total`) or TotalMr (`total_mr`): the name of
-//! its mask file in TotalSegmentator's output folder (`vertebrae_L1`, `vertebrae_S1`, `liver`, `aorta`), which
-//! differs from label_name for the vertebrae only ("L1", "S1"). nullopt for other conventions or ids.
+//! its mask file in TotalSegmentator's output folder (`vertebrae_L1`, `vertebrae_S1`, `liver`, `aorta`),
+//! which differs from label_name for the vertebrae only ("L1", "S1"). nullopt for other conventions or ids.
 std::optional<std::string> totalseg_class_name(int label, LabelConvention task);
 
 //! The label of a TotalSegmentator class name under TotalSeg or TotalMr, or nullopt.

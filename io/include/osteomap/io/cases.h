@@ -43,6 +43,7 @@ SpineCaseData load_spine_case(const SpineCaseFiles& files, LabelConvention conve
 
 //! The SpineCase of a file case: its loader reads the files with load_spine_case; errors of the analysis name
 //! the mask's path.
-SpineCase spine_case(const SpineCaseFiles& files, LabelConvention convention, const std::string& assume_direction = "");
+SpineCase spine_case(const SpineCaseFiles& files, LabelConvention convention,
+                     const std::string& assume_direction = "");
 
 }  // namespace osteomap::io

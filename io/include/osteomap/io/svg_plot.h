@@ -18,8 +18,8 @@ struct SvgSeries {
   std::vector<std::string> labels;  //!< optional text beside each marker (Markers only)
   std::string color = "#1f77b4";
   Style style = Style::Line;
-  double width = 1.5;       //!< line width or marker radius (px)
-  std::string dash;         //!< SVG stroke-dasharray, e.g. "4,3" ("" = solid)
+  double width = 1.5;           //!< line width or marker radius (px)
+  std::string dash;             //!< SVG stroke-dasharray, e.g. "4,3" ("" = solid)
   std::vector<bool> highlight;  //!< Markers: ring drawn around the marker where true (e.g. outliers)
 };
 
@@ -37,7 +37,7 @@ struct SvgPlot {
   std::string y_label;
   std::vector<SvgSeries> series;
   std::vector<SvgVLine> vlines;
-  std::string note;       //!< one line under the plot (e.g. a legend for the highlight ring)
+  std::string note;                  //!< one line under the plot (e.g. a legend for the highlight ring)
   double width = 720, height = 440;  //!< px (the picture widens when long legend entries need room)
   // Axis ranges; NaN (default) = from the data.
   double x_min, x_max, y_min, y_max;
