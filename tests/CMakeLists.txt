@@ -47,8 +47,12 @@ while(_shared_fixtures)
   set_tests_properties(${_tag} PROPERTIES LABELS shared_fixture
     SKIP_REGULAR_EXPRESSION "skipped: real data|skipped: chromium")
 endwhile()
-catch_discover_tests(osteomap_tests TEST_SPEC "${_discover_spec}"
+# Catch2's [slow] tag is the ctest label `slow` (`ctest -LE slow` leaves those cases out): the cases are
+# discovered twice, with and without the tag.
+catch_discover_tests(osteomap_tests TEST_SPEC "${_discover_spec}~[slow]"
   PROPERTIES SKIP_REGULAR_EXPRESSION "skipped: real data|skipped: chromium")
+catch_discover_tests(osteomap_tests TEST_SPEC "${_discover_spec}[slow]"
+  PROPERTIES LABELS slow SKIP_REGULAR_EXPRESSION "skipped: real data|skipped: chromium")
 
 # The installed package works for a user's project: cmake --install into a scratch prefix, then configure,
 # build and run tests/install/ against it (find_package(osteomap)). Slow (a CGAL translation unit): `ctest -LE slow`
