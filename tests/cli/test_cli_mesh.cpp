@@ -330,6 +330,35 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
     for (const auto& in : p["inputs"]) CHECK(in["sha256"].get<std::string>().size() == 64);
   }
   CHECK(fs::is_regular_file(out / "spine" / "plots" / "th_internal.svg"));
+  // Each command's meshes carry exactly the per-vertex properties README "Output files" lists for it (no
+  // scratch property of a step left on them), in the writer's order (by name).
+  const std::map<std::string, std::string> documented{
+      {"meshes/L1.ply", ""},
+      {"texture/L1.ply",
+       "dist_euclidean_mm dist_external_mm dist_internal_mm hu_euclidean hu_external hu_internal map_status "
+       "voxel_euclidean voxel_external voxel_internal"},
+      {"spine/meshes/L1.ply",
+       "dist_centroid_mm dist_euclidean_mm dist_external_mm dist_internal_mm hu_euclidean hu_external "
+       "hu_internal map_status region voxel_euclidean voxel_external voxel_internal"},
+      {"followup/meshes/capitate.ply",
+       "dist_followup_mm followup_eps_0.2 followup_eps_0.5 followup_eps_1 followup_evidence followup_product "
+       "followup_site geom_norm geom_z intensity_baseline intensity_followup marrow_change oedema_site "
+       "tex_change "
+       "tex_change_z tex_diff"}};
+  for (const auto& [file, names] : documented) {
+    INFO(file);
+    const std::string text = read_text(out / file);
+    std::istringstream header(text.substr(0, text.find("end_header")));
+    std::string got;
+    for (std::string l; std::getline(header, l);) {
+      std::istringstream w(l);
+      std::string word, type, name;
+      w >> word >> type >> name;
+      if (word == "property" && type != "list" && name != "x" && name != "y" && name != "z")
+        got += (got.empty() ? "" : " ") + name;
+    }
+    CHECK(got == names);
+  }
   for (const auto& [name, row] : rows) {
     INFO(row);
     CHECK(row.size() > 40);
