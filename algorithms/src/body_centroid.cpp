@@ -116,9 +116,7 @@ std::vector<double> squared_distance_transform(const std::vector<std::uint8_t>& 
 
 BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label,
                                           const BodyCentroidOptions& options) {
-  const auto boxes = label_boxes(labels);
-  const auto it = boxes.find(label);
-  return estimate_body_centroid(labels, label, it == boxes.end() ? LabelBox{} : it->second, options);
+  return estimate_body_centroid(labels, label, label_box(labels, label), options);
 }
 
 BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label, const LabelBox& box,

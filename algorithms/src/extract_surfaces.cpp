@@ -502,7 +502,14 @@ ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractS
   validate(options);
   if (labels.grid.size() == 0 || labels.data.size() != std::size_t(labels.grid.size()))
     throw InvalidInput("label map is empty or its data does not match its grid");
-  const auto boxes = label_boxes(labels);
+  return extract_surfaces(labels, label_boxes(labels), options);
+}
+
+ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const std::map<int, LabelBox>& boxes,
+                                       const ExtractSurfacesOptions& options) {
+  validate(options);
+  if (labels.grid.size() == 0 || labels.data.size() != std::size_t(labels.grid.size()))
+    throw InvalidInput("label map is empty or its data does not match its grid");
   std::vector<int> wanted = options.labels;
   if (wanted.empty()) {
     for (const auto& [l, b] : boxes) wanted.push_back(l);

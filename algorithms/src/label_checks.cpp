@@ -84,6 +84,12 @@ std::map<int, LabelBox> label_boxes(const LabelVolume& v) {
   return all;
 }
 
+LabelBox label_box(const LabelVolume& labels, int label) {
+  const auto boxes = label_boxes(labels);
+  const auto it = boxes.find(label);
+  return it == boxes.end() ? LabelBox{} : it->second;
+}
+
 void require_label_map(const LabelVolume& labels, const LabelMapLimits& limits) {
   std::set<std::int32_t> distinct;
   std::int64_t negative = 0;

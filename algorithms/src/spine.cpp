@@ -195,7 +195,7 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
 
   ExtractSurfacesOptions eo = options.extract;
   eo.labels = wanted;
-  ExtractSurfacesResult surfaces = extract_surfaces(labels, eo);
+  ExtractSurfacesResult surfaces = extract_surfaces(labels, boxes, eo);
 
   // The surfaces come from extract_surfaces: closed and free of self-intersections by construction, so the
   // auto inside test need not look for self-intersections.

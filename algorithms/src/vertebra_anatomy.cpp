@@ -39,9 +39,7 @@ LabelCrop crop_label(const LabelVolume& labels, int label, const LabelBox* box) 
   const Grid& g = labels.grid;
   LabelBox scanned;
   if (!box) {
-    const auto boxes = label_boxes(labels);
-    const auto it = boxes.find(label);
-    if (it != boxes.end()) scanned = it->second;
+    scanned = label_box(labels, label);
     box = &scanned;
   }
   const Index3 lo = box->lo, hi = box->hi;
@@ -309,7 +307,7 @@ VertebraRegionsStatus parse_vertebra_regions_status(const std::string& name) {
 }
 
 namespace {
-VertebraRegionVoxels region_voxels(const PreparedVertebra& pv, const Vec3& centroid_mm,
+VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& centroid_mm,
                                    const VertebraRegionsOptions& o);
 }  // namespace
 
@@ -347,10 +345,9 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
 namespace {
 
 //! vertebra_region_voxels on a prepared vertebra, its options checked.
-VertebraRegionVoxels region_voxels(const PreparedVertebra& pv, const Vec3& centroid_mm,
+VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& centroid_mm,
                                    const VertebraRegionsOptions& o) {
-  const PreparedVertebra* prep = &pv;
-  const LabelCrop& crop = prep->crop;
+  const LabelCrop& crop = prep.crop;
   const Grid& cg = crop.grid;
   const Index3 cd = cg.dims();
   const std::size_t nvox = std::size_t(cg.size());
@@ -369,11 +366,11 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& pv, const Vec3& centr
   L.canal_centre_mm = Vec3::Constant(kNaN);
 
   // --- thickness: R_b, the opening, the thick body (prepare_vertebra) -------------------------------------
-  const std::vector<double>& edt2 = prep->edt2;
-  L.body_radius_mm = prep->body_radius_mm;
+  const std::vector<double>& edt2 = prep.edt2;
+  L.body_radius_mm = prep.body_radius_mm;
   const double r = o.body_ball_fraction * L.body_radius_mm;
   L.ball_radius_mm = r;
-  const std::shared_ptr<const Opening> opening = prep->opening(r);
+  const std::shared_ptr<const Opening> opening = prep.opening(r);
   const std::vector<std::uint8_t>& opened = opening->opened;
   std::vector<int> comp = opening->comp;
   // The component at the centroid, or the opened voxel nearest to it.
@@ -393,11 +390,11 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& pv, const Vec3& centr
           }
     }
   }
-  out.thick_body = *prep->thick_body(r, body_comp, o.rim_fraction * r);
+  out.thick_body = *prep.thick_body(r, body_comp, o.rim_fraction * r);
 
   // --- frame ----------------------------------------------------------------------------------------------
   Vec3 mass;
-  const std::vector<Vec3>& pts = prep->filled_points(mass);
+  const std::vector<Vec3>& pts = prep.filled_points(mass);
   L.mass_centre_mm = mass;
   const Vec3 ap_raw = mass - centroid_mm;
   if (ap_raw.norm() < 0.5 * spacing.minCoeff()) {

@@ -389,24 +389,27 @@ std::vector<std::string> write_plots(const std::string& dir, const RobustnessRes
   return files;
 }
 
-std::vector<std::string> write_meshes(const std::string& dir, const RobustnessResult& r,
-                                      const RobustnessOptions& o, const std::vector<std::string>& formats) {
+std::vector<std::string> write_run_meshes(const std::string& dir, const RobustnessResult& r,
+                                          const RobustnessOptions& o,
+                                          const std::vector<std::string>& formats) {
   std::vector<std::string> files;
   if (formats.empty()) return files;
   ensure_directory((fs::path(dir) / "meshes").string());
-  auto write_run = [&](const RobustnessRun& run) {
+  std::vector<MeshFile> meshes;
+  auto add_run = [&](const RobustnessRun& run) {
     for (const RobustnessBone& b : run.bones) {
       if (!b.mesh) continue;
       for (const std::string& ext : formats) {
         const std::string file =
             "meshes/" + run_stem(run) + "_" + label_stem(b.label, o.convention) + "." + ext;
-        write_mesh((fs::path(dir) / file).string(), *b.mesh);
+        meshes.push_back({(fs::path(dir) / file).string(), b.mesh.get()});
         files.push_back(file);
       }
     }
   };
-  write_run(r.clean);
-  for (const RobustnessRun& run : r.runs) write_run(run);
+  add_run(r.clean);
+  for (const RobustnessRun& run : r.runs) add_run(run);
+  write_meshes(meshes);  // several at once (mesh_io.h)
   return files;
 }
 
@@ -568,7 +571,7 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
   const auto st = summary_table(out.result.spine);
   st.csv(summary).write((fs::path(dir) / "summary.csv").string());
   files.push_back("summary.csv");
-  for (auto& f : write_meshes(dir, out.result, o, job.formats)) files.push_back(f);
+  for (auto& f : write_run_meshes(dir, out.result, o, job.formats)) files.push_back(f);
   if (job.plots)
     for (auto& f : write_plots(dir, out.result, summary, o)) files.push_back(f);
 

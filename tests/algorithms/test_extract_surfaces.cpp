@@ -9,6 +9,7 @@
 #include <random>
 
 #include "osteomap/algorithms/extract_surfaces.h"
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/algorithms/mesh_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -250,12 +251,17 @@ TEST_CASE("extract_surfaces: serial and parallel give identical meshes", "[algor
   ExtractSurfacesOptions a, b;
   b.parallel = false;
   const auto ra = extract_surfaces(v, a), rb = extract_surfaces(v, b);
+  // From the mask's label_boxes given (as analyse_spine does): the same surfaces.
+  const auto rc = extract_surfaces(v, osteomap::label_boxes(v), a);
   REQUIRE(ra.surfaces.size() == rb.surfaces.size());
+  REQUIRE(ra.surfaces.size() == rc.surfaces.size());
   for (std::size_t s = 0; s < ra.surfaces.size(); ++s) {
-    const Mesh &ma = *ra.surfaces[s].mesh, &mb = *rb.surfaces[s].mesh;
+    const Mesh &ma = *ra.surfaces[s].mesh, &mb = *rb.surfaces[s].mesh, &mc = *rc.surfaces[s].mesh;
     REQUIRE(ma.number_of_vertices() == mb.number_of_vertices());
     REQUIRE(ma.number_of_faces() == mb.number_of_faces());
+    REQUIRE(ma.number_of_vertices() == mc.number_of_vertices());
     for (auto vi : ma.vertices()) REQUIRE(ma.point(vi) == mb.point(vi));
+    for (auto vi : ma.vertices()) REQUIRE(ma.point(vi) == mc.point(vi));
   }
 }
 

@@ -173,6 +173,9 @@ TEST_CASE("label checks: label_boxes equals a brute-force scan, for any thread c
   CHECK(osteomap::label_boxes(v).at(40).lo == osteomap::Index3{0, 0, 0});
   CHECK(osteomap::label_boxes(v).at(40).hi == osteomap::Index3{36, 22, 18});
   CHECK(osteomap::label_boxes(v).at(40).index_sum == osteomap::Index3{36, 22, 18});
+  CHECK(osteomap::label_box(v, 40).voxels == 2);
+  CHECK(osteomap::label_box(v, 40).hi == osteomap::Index3{36, 22, 18});
+  CHECK(osteomap::label_box(v, 99).voxels == 0);  // absent: an empty box
 }
 
 TEST_CASE("label checks: the vertebra order from label_boxes equals the one from the mask", "[labels]") {

@@ -18,12 +18,17 @@
 //! Vertices are mapped to world mm through the grid's full affine; faces are oriented outward even when the
 //! affine is a reflection (negative determinant).
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
 
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
+
+namespace osteomap {
+struct LabelBox;  // label_checks.h
+}
 
 namespace osteomap {
 
@@ -80,6 +85,10 @@ struct ExtractSurfacesResult {
 //! \throw InvalidInput when a requested label is absent from the map (naming it; unless
 //!        skip_absent_labels), or the map is empty.
 ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const ExtractSurfacesOptions& options = {});
+//! The same, with the mask's label_boxes (label_checks.h) already at hand (analyse_spine has them): the
+//! volume is not scanned again.
+ExtractSurfacesResult extract_surfaces(const LabelVolume& labels, const std::map<int, LabelBox>& boxes,
+                                       const ExtractSurfacesOptions& options);
 
 //! Every distinct non-zero label of the map, increasing.
 std::vector<int> labels_present(const LabelVolume& labels);

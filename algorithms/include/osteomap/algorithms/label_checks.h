@@ -38,6 +38,9 @@ struct LabelBox {
 //! the whole volume once per label.
 std::map<int, LabelBox> label_boxes(const LabelVolume& labels);
 
+//! The box of one label (label_boxes' entry; an empty box, voxels = 0, when the label is absent).
+LabelBox label_box(const LabelVolume& labels, int label);
+
 //! Throws when the volume does not look like a label mask: negative values (CT in HU has them, masks do not)
 //! or more than `max_labels` distinct non-zero values ("is this an image?"). Non-integer values never reach
 //! a LabelVolume (read_labels refuses them). The message starts with what was found, e.g.
