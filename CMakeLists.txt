@@ -8,6 +8,7 @@ endif()
 option(OSTEOMAP_BUILD_TESTS "Build the Catch2 test suite" ON)
 option(OSTEOMAP_BUILD_BENCH "Build the Google Benchmark programs" ON)
 option(OSTEOMAP_WERROR "Treat warnings as errors" OFF)
+option(OSTEOMAP_BUILD_PYTHON "Build the Python module (when pybind11 and the Python headers are found)" ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -167,6 +168,9 @@ write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/osteomapConfigVersi
 install(FILES cmake/osteomapNifti.cmake cmake/osteomapGdcm.cmake ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/osteomapConfigVersion.cmake
   DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/osteomap)
 
+if(OSTEOMAP_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
 if(OSTEOMAP_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

@@ -739,6 +739,36 @@ double SurfaceDistance::operator()(const Vec3& p) const {
 }
 
 // -------------------------------------------------------------------------------------------------------------
+struct PointWinding::Impl {
+  WindingTree tree;
+};
+
+PointWinding::PointWinding(const Mesh& mesh, double accuracy) : impl_(std::make_unique<Impl>()) {
+  if (!(accuracy >= 1.0)) throw InvalidOption("winding accuracy β must be ≥ 1", "winding_accuracy");
+  std::vector<std::array<Vec3, 3>> tris;
+  for (auto f : mesh.faces()) {
+    const HalfedgeIndex h0 = mesh.halfedge(f);
+    const P3& a = mesh.point(mesh.source(h0));
+    for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h)) {
+      const P3& b = mesh.point(mesh.target(h));
+      const P3& c = mesh.point(mesh.target(mesh.next(h)));
+      tris.push_back({Vec3(a.x(), a.y(), a.z()), Vec3(b.x(), b.y(), b.z()), Vec3(c.x(), c.y(), c.z())});
+    }
+  }
+  if (tris.empty()) throw InvalidInput("winding number: the mesh has no faces");
+  for (const auto& t : tris)
+    for (const Vec3& p : t)
+      if (!p.allFinite()) throw InvalidInput("winding number: the mesh has a non-finite vertex");
+  impl_->tree.build(std::move(tris), accuracy);
+}
+
+PointWinding::~PointWinding() = default;
+
+double PointWinding::operator()(const Vec3& p) const {
+  return impl_->tree.winding(p);
+}
+
+// -------------------------------------------------------------------------------------------------------------
 struct PointSide::Impl {
   explicit Impl(const Mesh& m) : side(m) {}
   CGAL::Side_of_triangle_mesh<Mesh, Kernel> side;

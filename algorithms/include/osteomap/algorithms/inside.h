@@ -108,6 +108,22 @@ class SurfaceDistance {
   std::unique_ptr<Impl> impl_;
 };
 
+//! Generalised winding numbers at arbitrary world points (mm) of any triangle mesh (open, non-manifold,
+//! self-intersecting): the tree of the Winding method (exact sum near a point, dipoles beyond β·r). Not
+//! negated for orientation: a closed inside-out mesh gives −1 inside. Const queries are thread-safe.
+class PointWinding {
+ public:
+  //! \param accuracy  β ≥ 1 (InsideOptions::winding_accuracy)
+  //! \throw InvalidInput on a mesh without faces, non-finite coordinates, or β < 1.
+  explicit PointWinding(const Mesh& mesh, double accuracy = 2.0);
+  ~PointWinding();
+  double operator()(const Vec3& p_mm) const;  //!< w(p): 1 inside a closed outward mesh, 0 outside
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 //! CGAL::Side_of_triangle_mesh for arbitrary world points (mm) of a closed mesh.
 class PointSide {
  public:
