@@ -7,6 +7,8 @@ cd "$(dirname "$0")/.."
 job=${1:-demo}
 packages=(cmake g++ make pkg-config libcgal-dev libeigen3-dev libboost-dev libgmp-dev libmpfr-dev libtbb-dev
   libnifti2-dev zlib1g-dev libdeflate-dev libgdcm-dev libcli11-dev nlohmann-json3-dev catch2 libbenchmark-dev libssl-dev git)
+# The Python module (python/, built with the program) and its tests (pytest, run by ctest).
+packages+=(pybind11-dev python3-pybind11 python3-dev python3-numpy python3-pytest)
 # The HTML report: three.js is inlined into each report.html; chromium runs the report's browser test.
 packages+=(libjs-three chromium)
 # The test job's sanitizer run of the readers (scripts/sanitize.sh --readers): clang with libFuzzer and the

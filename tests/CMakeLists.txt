@@ -89,3 +89,12 @@ if(OSTEOMAP_PYTHON3)
   set_tests_properties(workflow_rerun PROPERTIES DEPENDS "workflow_failed;workflow_slurm")
   # slurm and local_run both call osteomap at parse time on the same cohort but in their own folders.
 endif()
+
+# The Python module (python/): tests/python with pytest, against the osteomap program's files on the
+# phantoms. Skipped (exit 77 from the wrapper) without python3-pytest.
+if(TARGET osteomap_python)
+  add_test(NAME python_module COMMAND ${OSTEOMAP_PYTHON_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/run_pytest.py
+    ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python_module PROPERTIES LABELS python SKIP_RETURN_CODE 77 TIMEOUT 600
+    ENVIRONMENT "PYTHONPATH=${OSTEOMAP_PYTHON_MODULE_DIR};OSTEOMAP_EXE=$<TARGET_FILE:osteomap>;PYTHONDONTWRITEBYTECODE=1")
+endif()

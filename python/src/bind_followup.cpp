@@ -18,9 +18,11 @@ namespace {
 struct AlignmentValue {
   static InitialAlignment from(const py::handle& h, const std::string& name) {
     const std::string s = Value<std::string>::from(h, name);
-    for (InitialAlignment a : {InitialAlignment::PrincipalAxes, InitialAlignment::Identity, InitialAlignment::Given})
+    for (InitialAlignment a :
+         {InitialAlignment::PrincipalAxes, InitialAlignment::Identity, InitialAlignment::Given})
       if (s == to_string(a)) return a;
-    throw InvalidOption("unknown initial alignment '" + s + "' (one of principal_axes, identity or given)", name);
+    throw InvalidOption("unknown initial alignment '" + s + "' (one of principal_axes, identity or given)",
+                        name);
   }
   static py::object to(InitialAlignment a) { return py::str(to_string(a)); }
   static std::string text(InitialAlignment a) { return std::string("\"") + to_string(a) + "\""; }
@@ -51,30 +53,43 @@ struct EpsilonsValue {
 
 template <class O, class Sub>
 void add_registration_fields(OptionTable<O>& t, Sub sub) {
-  t.template add<AlignmentValue>("initial_alignment", [sub](O& o) -> auto& { return sub(o).initial_alignment; },
-                                 "start: principal_axes (candidates), identity or given (initial=)")
-      .add("max_iterations", [sub](O& o) -> int& { return sub(o).max_iterations; }, "ICP iterations")
-      .add("rotation_tolerance_rad", [sub](O& o) -> double& { return sub(o).rotation_tolerance_rad; },
-           "converged when the last rotation step is below this (rad) …")
-      .add("translation_tolerance_mm", [sub](O& o) -> double& { return sub(o).translation_tolerance_mm; },
-           "… and the last translation step below this (mm)")
-      .add("symmetric", [sub](O& o) -> bool& { return sub(o).symmetric; },
-           "also the fixed vertices against the moving surface")
-      .add("offset_invariant", [sub](O& o) -> bool& { return sub(o).offset_invariant; },
-           "fit a uniform normal offset too (a dilation is not a motion)")
-      .add("max_correspondence_mm", [sub](O& o) -> double& { return sub(o).max_correspondence_mm; },
-           "drop pairs farther apart, mm")
-      .add("trim_fraction", [sub](O& o) -> double& { return sub(o).trim_fraction; },
-           "keep this fraction of the closest pairs, (0, 1]")
-      .template add<KernelValue>("kernel", [sub](O& o) -> auto& { return sub(o).kernel; },
-                                 "robust kernel: none, huber or tukey")
-      .add("inlier_distance_mm", [sub](O& o) -> double& { return sub(o).inlier_distance_mm; },
-           "check: a vertex this close to the fixed surface is an inlier, mm")
-      .add("min_inlier_fraction", [sub](O& o) -> double& { return sub(o).min_inlier_fraction; },
-           "check: inlier share of the moving area")
-      .add("max_rmse_mm", [sub](O& o) -> double& { return sub(o).max_rmse_mm; }, "check: RMSE of the inliers, mm")
-      .add("require_convergence", [sub](O& o) -> bool& { return sub(o).require_convergence; },
-           "check: not converged is a failure");
+  t.template add<AlignmentValue>(
+       "initial_alignment", [sub](O & o) -> auto& { return sub(o).initial_alignment; },
+       "start: principal_axes (candidates), identity or given (initial=)")
+      .add(
+          "max_iterations", [sub](O& o) -> int& { return sub(o).max_iterations; }, "ICP iterations")
+      .add(
+          "rotation_tolerance_rad", [sub](O& o) -> double& { return sub(o).rotation_tolerance_rad; },
+          "converged when the last rotation step is below this (rad) …")
+      .add(
+          "translation_tolerance_mm", [sub](O& o) -> double& { return sub(o).translation_tolerance_mm; },
+          "… and the last translation step below this (mm)")
+      .add(
+          "symmetric", [sub](O& o) -> bool& { return sub(o).symmetric; },
+          "also the fixed vertices against the moving surface")
+      .add(
+          "offset_invariant", [sub](O& o) -> bool& { return sub(o).offset_invariant; },
+          "fit a uniform normal offset too (a dilation is not a motion)")
+      .add(
+          "max_correspondence_mm", [sub](O& o) -> double& { return sub(o).max_correspondence_mm; },
+          "drop pairs farther apart, mm")
+      .add(
+          "trim_fraction", [sub](O& o) -> double& { return sub(o).trim_fraction; },
+          "keep this fraction of the closest pairs, (0, 1]")
+      .template add<KernelValue>(
+          "kernel", [sub](O & o) -> auto& { return sub(o).kernel; }, "robust kernel: none, huber or tukey")
+      .add(
+          "inlier_distance_mm", [sub](O& o) -> double& { return sub(o).inlier_distance_mm; },
+          "check: a vertex this close to the fixed surface is an inlier, mm")
+      .add(
+          "min_inlier_fraction", [sub](O& o) -> double& { return sub(o).min_inlier_fraction; },
+          "check: inlier share of the moving area")
+      .add(
+          "max_rmse_mm", [sub](O& o) -> double& { return sub(o).max_rmse_mm; },
+          "check: RMSE of the inliers, mm")
+      .add(
+          "require_convergence", [sub](O& o) -> bool& { return sub(o).require_convergence; },
+          "check: not converged is a failure");
 }
 
 const OptionTable<RigidRegistrationOptions>& registration_table() {
@@ -89,37 +104,53 @@ const OptionTable<RigidRegistrationOptions>& registration_table() {
 const OptionTable<FollowupOptions>& followup_table() {
   static const OptionTable<FollowupOptions> t = [] {
     OptionTable<FollowupOptions> t;
-    t.add("district_alignment", [](FollowupOptions& o) -> bool& { return o.district_alignment; },
-          "align the whole district first, then each bone from it")
-        .add("intensity_refinement", [](FollowupOptions& o) -> bool& { return o.intensity_refinement; },
-             "refine each bone's registration from the images")
-        .add("harmonise", [](FollowupOptions& o) -> bool& { return o.harmonise; },
-             "linear p5/p95 match of the follow-up intensities to the baseline")
-        .add("search_radius_mm", [](FollowupOptions& o) -> double& { return o.search_radius_mm; },
-             "nearest outside voxel within this distance, mm")
-        .add("texture", [](FollowupOptions& o) -> auto& { return o.texture; },
-             "texture criterion: external or normal_profile")
-        .add("texture_change", [](FollowupOptions& o) -> auto& { return o.texture_change; },
-             "what tex_change holds: profile, absolute or signed")
-        .add("geometry_normalisation", [](FollowupOptions& o) -> auto& { return o.geometry.method; },
-             "per-vertex distance to [0, 1]: minmax (per bone) or cap")
-        .add("geometry_quantity", [](FollowupOptions& o) -> auto& { return o.geometry.quantity; },
-             "which part of the distance scores: absolute, loss, gain or signed")
-        .add("geometry_cap_mm", [](FollowupOptions& o) -> double& { return o.geometry.cap_mm; },
-             "cap: a distance of this (or more) scores 1, mm")
-        .template add<EpsilonsValue>("epsilons", [](FollowupOptions& o) -> auto& { return o.epsilons; },
-                                     "ε of the texture + ε·geometry scores")
-        .add("site_score", [](FollowupOptions& o) -> auto& { return o.site_score; },
-             "what finds the erosion sites: evidence, product or epsilon")
-        .add("site_evidence", [](FollowupOptions& o) -> double& { return o.site_evidence; },
-             "evidence: a site vertex's evidence, noise units")
-        .add("site_threshold", [](FollowupOptions& o) -> double& { return o.site_threshold; },
-             "product, epsilon: a site vertex's score")
-        .add("min_site_area_mm2", [](FollowupOptions& o) -> double& { return o.min_site_area_mm2; },
-             "smallest erosion site, mm²")
-        .add("marrow_change", [](FollowupOptions& o) -> bool& { return o.marrow_change; },
-             "marrow change and oedema sites");
-    add_registration_fields(t, [](FollowupOptions& o) -> RigidRegistrationOptions& { return o.registration; });
+    t.add(
+         "district_alignment", [](FollowupOptions& o) -> bool& { return o.district_alignment; },
+         "align the whole district first, then each bone from it")
+        .add(
+            "intensity_refinement", [](FollowupOptions& o) -> bool& { return o.intensity_refinement; },
+            "refine each bone's registration from the images")
+        .add(
+            "harmonise", [](FollowupOptions& o) -> bool& { return o.harmonise; },
+            "linear p5/p95 match of the follow-up intensities to the baseline")
+        .add(
+            "search_radius_mm", [](FollowupOptions& o) -> double& { return o.search_radius_mm; },
+            "nearest outside voxel within this distance, mm")
+        .add(
+            "texture", [](FollowupOptions & o) -> auto& { return o.texture; },
+            "texture criterion: external or normal_profile")
+        .add(
+            "texture_change", [](FollowupOptions & o) -> auto& { return o.texture_change; },
+            "what tex_change holds: profile, absolute or signed")
+        .add(
+            "geometry_normalisation", [](FollowupOptions & o) -> auto& { return o.geometry.method; },
+            "per-vertex distance to [0, 1]: minmax (per bone) or cap")
+        .add(
+            "geometry_quantity", [](FollowupOptions & o) -> auto& { return o.geometry.quantity; },
+            "which part of the distance scores: absolute, loss, gain or signed")
+        .add(
+            "geometry_cap_mm", [](FollowupOptions& o) -> double& { return o.geometry.cap_mm; },
+            "cap: a distance of this (or more) scores 1, mm")
+        .template add<EpsilonsValue>(
+            "epsilons", [](FollowupOptions & o) -> auto& { return o.epsilons; },
+            "ε of the texture + ε·geometry scores")
+        .add(
+            "site_score", [](FollowupOptions & o) -> auto& { return o.site_score; },
+            "what finds the erosion sites: evidence, product or epsilon")
+        .add(
+            "site_evidence", [](FollowupOptions& o) -> double& { return o.site_evidence; },
+            "evidence: a site vertex's evidence, noise units")
+        .add(
+            "site_threshold", [](FollowupOptions& o) -> double& { return o.site_threshold; },
+            "product, epsilon: a site vertex's score")
+        .add(
+            "min_site_area_mm2", [](FollowupOptions& o) -> double& { return o.min_site_area_mm2; },
+            "smallest erosion site, mm²")
+        .add(
+            "marrow_change", [](FollowupOptions& o) -> bool& { return o.marrow_change; },
+            "marrow change and oedema sites");
+    add_registration_fields(t,
+                            [](FollowupOptions& o) -> RigidRegistrationOptions& { return o.registration; });
     return t;
   }();
   return t;
@@ -268,7 +299,8 @@ moving and fixed: (vertices (n, 3) world mm, faces (m, 3)); initial: 4×4 rigid 
 candidate 0, or the start with initial_alignment="given". Returns {"transform" (4×4, moving world mm → fixed
 world mm), "ok" (passed every check), "status" ("ok" or "failed: <reasons>"), "converged", "settled",
 "iterations", "rmse_mm", "inlier_fraction", "mean_distance_mm", "offset_mm", "constrained_dofs",
-"candidates", "candidate"}.)" + registration_table().doc();
+"candidates", "candidate"}.)" +
+      registration_table().doc();
   m.def(
       "register_rigid",
       [](const py::object& mv, const py::object& mf, const py::object& fv, const py::object& ff,
@@ -305,7 +337,8 @@ world mm), "ok" (passed every check), "status" ("ok" or "failed: <reasons>"), "c
         return hausdorff_dict(r);
       },
       py::arg("a_vertices"), py::arg("a_faces"), py::arg("b_vertices"), py::arg("b_faces"),
-      py::arg("method") = "vertex_to_surface", py::arg("error_bound_mm") = 0.01, py::arg("threads") = py::none(),
+      py::arg("method") = "vertex_to_surface", py::arg("error_bound_mm") = 0.01,
+      py::arg("threads") = py::none(),
       R"(Symmetric Hausdorff distance between two triangle meshes in one frame (world mm).
 
 method: vertex_to_surface (every vertex to the other surface), vertex_to_vertex, or bounded_error (CGAL's
@@ -353,8 +386,9 @@ eroded_volume_mm3, eroded_percent, ramris_estimate, …], "district", "baseline_
       followup_table().doc();
   m.def(
       "analyse_followup",
-      [](const py::object& bi, const py::object& bl, const py::object& ba, const py::object& fi, const py::object& fl,
-         const py::object& fa, const py::object& only, std::optional<int> threads, const py::kwargs& kw) {
+      [](const py::object& bi, const py::object& bl, const py::object& ba, const py::object& fi,
+         const py::object& fl, const py::object& fa, const py::object& only, std::optional<int> threads,
+         const py::kwargs& kw) {
         FollowupOptions o;
         followup_table().apply(o, kw);
         o.only = label_list(only, "only");
@@ -393,9 +427,9 @@ eroded_volume_mm3, eroded_percent, ramris_estimate, …], "district", "baseline_
         out["provenance"] = prov;
         return out;
       },
-      py::arg("baseline_image"), py::arg("baseline_labels"), py::arg("baseline_affine"), py::arg("followup_image"),
-      py::arg("followup_labels"), py::arg("followup_affine"), py::arg("only") = py::none(),
-      py::arg("threads") = py::none(), followup_doc.c_str());
+      py::arg("baseline_image"), py::arg("baseline_labels"), py::arg("baseline_affine"),
+      py::arg("followup_image"), py::arg("followup_labels"), py::arg("followup_affine"),
+      py::arg("only") = py::none(), py::arg("threads") = py::none(), followup_doc.c_str());
 }
 
 }  // namespace osteomap::python

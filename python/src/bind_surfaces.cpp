@@ -41,59 +41,83 @@ using TiesValue = ParsedValue<EuclideanTies, parse_euclidean_ties>;
 
 template <class O, class Sub>
 void add_extract_fields(OptionTable<O>& t, Sub sub) {
-  t.add("smoothing_sigma_vox", [sub](O& o) -> double& { return sub(o).smoothing_sigma_vox; },
-        "Gaussian pre-smoothing σ in voxels (0: plain binary marching cubes)")
-      .add("clamp_margin", [sub](O& o) -> double& { return sub(o).clamp_margin; },
-           "m in (0, ½): the field is clamped to ≥ ½+m on the label's voxels, ≤ ½−m elsewhere")
-      .add("preserve_volume", [sub](O& o) -> bool& { return sub(o).preserve_volume; },
-           "iso-level chosen so that the enclosed volume equals the voxel volume")
-      .add("relax_iterations", [sub](O& o) -> int& { return sub(o).relax_iterations; },
-           "constrained smoothing passes along the grid edges")
-      .add("largest_component_only", [sub](O& o) -> bool& { return sub(o).largest_component_only; },
-           "keep only the largest component of each label")
-      .add("fill_cavities", [sub](O& o) -> bool& { return sub(o).fill_cavities; },
-           "drop closed cavities (inner shells)")
-      .add("skip_absent_labels", [sub](O& o) -> bool& { return sub(o).skip_absent_labels; },
-           "a requested label absent from the mask is skipped with a warning instead of refused")
-      .add("decimate_ratio", [sub](O& o) -> double& { return sub(o).decimate_ratio; },
-           "(0, 1]: fraction of edges kept by CGAL edge collapse (1: off)")
-      .add("remesh_edge_mm", [sub](O& o) -> double& { return sub(o).remesh_edge_mm; },
-           "> 0: isotropic remeshing to this edge length, mm (0: off)");
+  t.add(
+       "smoothing_sigma_vox", [sub](O& o) -> double& { return sub(o).smoothing_sigma_vox; },
+       "Gaussian pre-smoothing σ in voxels (0: plain binary marching cubes)")
+      .add(
+          "clamp_margin", [sub](O& o) -> double& { return sub(o).clamp_margin; },
+          "m in (0, ½): the field is clamped to ≥ ½+m on the label's voxels, ≤ ½−m elsewhere")
+      .add(
+          "preserve_volume", [sub](O& o) -> bool& { return sub(o).preserve_volume; },
+          "iso-level chosen so that the enclosed volume equals the voxel volume")
+      .add(
+          "relax_iterations", [sub](O& o) -> int& { return sub(o).relax_iterations; },
+          "constrained smoothing passes along the grid edges")
+      .add(
+          "largest_component_only", [sub](O& o) -> bool& { return sub(o).largest_component_only; },
+          "keep only the largest component of each label")
+      .add(
+          "fill_cavities", [sub](O& o) -> bool& { return sub(o).fill_cavities; },
+          "drop closed cavities (inner shells)")
+      .add(
+          "skip_absent_labels", [sub](O& o) -> bool& { return sub(o).skip_absent_labels; },
+          "a requested label absent from the mask is skipped with a warning instead of refused")
+      .add(
+          "decimate_ratio", [sub](O& o) -> double& { return sub(o).decimate_ratio; },
+          "(0, 1]: fraction of edges kept by CGAL edge collapse (1: off)")
+      .add(
+          "remesh_edge_mm", [sub](O& o) -> double& { return sub(o).remesh_edge_mm; },
+          "> 0: isotropic remeshing to this edge length, mm (0: off)");
 }
 
 template <class O, class Sub>
 void add_map_fields(OptionTable<O>& t, Sub sub) {
-  t.template add<CriteriaValue>("criteria", [sub](O& o) -> auto& { return sub(o).criteria; },
-                                "mapping criteria: euclidean, internal, external, normal, internal_deep, "
-                                "external_deep (a list or a comma-separated string)")
-      .template add<InsideValue>("inside", [sub](O& o) -> auto& { return sub(o).inside.method; },
-                                 "inside test: auto, exact (closed meshes) or winding")
-      .add("winding_threshold", [sub](O& o) -> double& { return sub(o).inside.winding_threshold; },
-           "winding: inside when w ≥ this")
-      .add("winding_accuracy", [sub](O& o) -> double& { return sub(o).inside.winding_accuracy; },
-           "winding: β of the dipole expansion (≥ 1)")
-      .add("check_self_intersections", [sub](O& o) -> bool& { return sub(o).inside.check_self_intersections; },
-           "auto: also test self-intersections before choosing the exact test")
-      .add("search_radius_mm", [sub](O& o) -> double& { return sub(o).search_radius_mm; },
-           "nearest inside/outside voxel looked for within this distance, mm")
-      .add("trilinear_euclidean", [sub](O& o) -> bool& { return sub(o).trilinear_euclidean; },
-           "euclidean = trilinear interpolation at the vertex")
-      .add("deep_offset_mm", [sub](O& o) -> double& { return sub(o).deep_offset_mm; },
-           "δ of internal_deep/external_deep, mm (0: one voxel)")
-      .template add<TiesValue>("euclidean_ties", [sub](O& o) -> auto& { return sub(o).euclidean_ties; },
-                               "euclidean ties broken by lowest_index or inside")
-      .add("tie_rate_warning", [sub](O& o) -> double& { return sub(o).tie_rate_warning; },
-           "a euclidean tie rate above this is a warning")
-      .add("normal_depth_min_mm", [sub](O& o) -> double& { return sub(o).normal.depth_min_mm; },
-           "normal criterion: first sample depth along the outward normal, mm (negative: inward)")
-      .add("normal_depth_max_mm", [sub](O& o) -> double& { return sub(o).normal.depth_max_mm; },
-           "normal criterion: last sample depth, mm")
-      .add("normal_step_mm", [sub](O& o) -> double& { return sub(o).normal.step_mm; },
-           "normal criterion: sample spacing, mm")
-      .template add<ReduceValue>("normal_reduce", [sub](O& o) -> auto& { return sub(o).normal.reduce; },
-                                 "normal criterion: mean, max, or at (the value at normal_depth_min_mm)")
-      .add("boundary_check", [sub](O& o) -> bool& { return sub(o).boundary_check; },
-           "warn when the image's edge lies a voxel or more off the surface (a grown or shrunk mask)");
+  t.template add<CriteriaValue>(
+       "criteria", [sub](O & o) -> auto& { return sub(o).criteria; },
+       "mapping criteria: euclidean, internal, external, normal, internal_deep, "
+       "external_deep (a list or a comma-separated string)")
+      .template add<InsideValue>(
+          "inside", [sub](O & o) -> auto& { return sub(o).inside.method; },
+          "inside test: auto, exact (closed meshes) or winding")
+      .add(
+          "winding_threshold", [sub](O& o) -> double& { return sub(o).inside.winding_threshold; },
+          "winding: inside when w ≥ this")
+      .add(
+          "winding_accuracy", [sub](O& o) -> double& { return sub(o).inside.winding_accuracy; },
+          "winding: β of the dipole expansion (≥ 1)")
+      .add(
+          "check_self_intersections", [sub](O& o) -> bool& { return sub(o).inside.check_self_intersections; },
+          "auto: also test self-intersections before choosing the exact test")
+      .add(
+          "search_radius_mm", [sub](O& o) -> double& { return sub(o).search_radius_mm; },
+          "nearest inside/outside voxel looked for within this distance, mm")
+      .add(
+          "trilinear_euclidean", [sub](O& o) -> bool& { return sub(o).trilinear_euclidean; },
+          "euclidean = trilinear interpolation at the vertex")
+      .add(
+          "deep_offset_mm", [sub](O& o) -> double& { return sub(o).deep_offset_mm; },
+          "δ of internal_deep/external_deep, mm (0: one voxel)")
+      .template add<TiesValue>(
+          "euclidean_ties", [sub](O & o) -> auto& { return sub(o).euclidean_ties; },
+          "euclidean ties broken by lowest_index or inside")
+      .add(
+          "tie_rate_warning", [sub](O& o) -> double& { return sub(o).tie_rate_warning; },
+          "a euclidean tie rate above this is a warning")
+      .add(
+          "normal_depth_min_mm", [sub](O& o) -> double& { return sub(o).normal.depth_min_mm; },
+          "normal criterion: first sample depth along the outward normal, mm (negative: inward)")
+      .add(
+          "normal_depth_max_mm", [sub](O& o) -> double& { return sub(o).normal.depth_max_mm; },
+          "normal criterion: last sample depth, mm")
+      .add(
+          "normal_step_mm", [sub](O& o) -> double& { return sub(o).normal.step_mm; },
+          "normal criterion: sample spacing, mm")
+      .template add<ReduceValue>(
+          "normal_reduce", [sub](O & o) -> auto& { return sub(o).normal.reduce; },
+          "normal criterion: mean, max, or at (the value at normal_depth_min_mm)")
+      .add(
+          "boundary_check", [sub](O& o) -> bool& { return sub(o).boundary_check; },
+          "warn when the image's edge lies a voxel or more off the surface (a grown or shrunk mask)");
 }
 
 const OptionTable<ExtractSurfacesOptions>& extract_table() {
@@ -124,16 +148,21 @@ const OptionTable<MapSurfacesOptions>& map_surfaces_table() {
 const OptionTable<SpineOptions>& spine_table() {
   static const OptionTable<SpineOptions> t = [] {
     OptionTable<SpineOptions> t;
-    t.add("region_method", [](SpineOptions& o) -> auto& { return o.region_method; },
-          "canal (the canal, body thickness and ring) or paper (radial shells at T1, T2)")
-        .add("stability", [](SpineOptions& o) -> bool& { return o.stability; },
-             "rerun the region method under small perturbations and report unstable vertebrae")
-        .add("bandwidth_check", [](SpineOptions& o) -> double& { return o.bandwidth_check; },
-             "flag T_k when the bandwidth × (1 ± this) takes it from another inflection (0: off)")
-        .add("density_weights", [](SpineOptions& o) -> auto& { return o.paper.weights; },
-             "weights of the density of distances: area or vertex")
-        .add("bandwidth_scale", [](SpineOptions& o) -> double& { return o.paper.bandwidth_scale; },
-             "KDE bandwidth × this");
+    t.add(
+         "region_method", [](SpineOptions & o) -> auto& { return o.region_method; },
+         "canal (the canal, body thickness and ring) or paper (radial shells at T1, T2)")
+        .add(
+            "stability", [](SpineOptions& o) -> bool& { return o.stability; },
+            "rerun the region method under small perturbations and report unstable vertebrae")
+        .add(
+            "bandwidth_check", [](SpineOptions& o) -> double& { return o.bandwidth_check; },
+            "flag T_k when the bandwidth × (1 ± this) takes it from another inflection (0: off)")
+        .add(
+            "density_weights", [](SpineOptions & o) -> auto& { return o.paper.weights; },
+            "weights of the density of distances: area or vertex")
+        .add(
+            "bandwidth_scale", [](SpineOptions& o) -> double& { return o.paper.bandwidth_scale; },
+            "KDE bandwidth × this");
     add_extract_fields(t, [](SpineOptions& o) -> ExtractSurfacesOptions& { return o.extract; });
     add_map_fields(t, [](SpineOptions& o) -> MapTextureOptions& { return o.map; });
     return t;
@@ -142,7 +171,6 @@ const OptionTable<SpineOptions>& spine_table() {
 }
 
 // --- results ----------------------------------------------------------------------------------------------
-
 
 py::dict stats_dict(const SurfaceStats& s) {
   py::dict d;
@@ -297,12 +325,11 @@ LabelConvention convention_from(const std::string& s) {
 
 void bind_surfaces(py::module_& m) {
   // Warnings: what makes a result doubtful also goes to Python's warnings (and stays in the result).
-  m.attr("OsteomapWarning") = py::reinterpret_steal<py::object>(
-      PyErr_NewExceptionWithDoc("osteomap.OsteomapWarning",
-                                "What makes a result doubtful (islands, an inverted mesh, a mask off the image's "
-                                "edge, …); the same lines are in the result's warnings.",
-                                PyExc_UserWarning, nullptr));
-
+  m.attr("OsteomapWarning") = py::reinterpret_steal<py::object>(PyErr_NewExceptionWithDoc(
+      "osteomap.OsteomapWarning",
+      "What makes a result doubtful (islands, an inverted mesh, a mask off the image's "
+      "edge, …); the same lines are in the result's warnings.",
+      PyExc_UserWarning, nullptr));
 
   static const std::string extract_doc =
       R"(Surfaces of a label mask: one closed, 2-manifold, outward-oriented triangle mesh per label, in world mm.
@@ -358,11 +385,12 @@ affine (mm). For every requested criterion c: "hu_<c>" (float32, grey level; NaN
 none); "map_status" (int32 bits: 1 outside the image, 2/4/8 no euclidean/internal/external voxel, 16 normal
 profile outside, 32/64 no deep voxel); "normal_out" ((n, 3), with the normal criterion). "provenance": the
 osteomap version, the options used, the inside test and why, per-criterion statistics and the warnings (also
-sent to warnings.warn).)" + map_table().doc();
+sent to warnings.warn).)" +
+      map_table().doc();
   m.def(
       "map_texture",
-      [](const py::object& vertices, const py::object& faces, const py::object& image, const py::object& affine,
-         std::optional<int> threads, const py::kwargs& kw) {
+      [](const py::object& vertices, const py::object& faces, const py::object& image,
+         const py::object& affine, std::optional<int> threads, const py::kwargs& kw) {
         MapTextureOptions o;
         map_table().apply(o, kw);
         const std::shared_ptr<Mesh> mesh = mesh_from(vertices, faces);
@@ -377,8 +405,8 @@ sent to warnings.warn).)" + map_table().doc();
         warn_all(r.warnings);
         return out;
       },
-      py::arg("vertices"), py::arg("faces"), py::arg("image"), py::arg("affine"), py::arg("threads") = py::none(),
-      map_doc.c_str());
+      py::arg("vertices"), py::arg("faces"), py::arg("image"), py::arg("affine"),
+      py::arg("threads") = py::none(), map_doc.c_str());
 
   static const std::string map_surfaces_doc =
       R"(What `osteomap map --labels` computes: the surface of every label of a mask and the image mapped onto
@@ -429,8 +457,9 @@ Returns {label: {"vertices", "faces", the per-vertex arrays of map_texture, "iso
 
   m.def(
       "classify_points",
-      [](const py::object& vertices, const py::object& faces, const py::object& points, const std::string& method,
-         double winding_threshold, double winding_accuracy, std::optional<int> threads) {
+      [](const py::object& vertices, const py::object& faces, const py::object& points,
+         const std::string& method, double winding_threshold, double winding_accuracy,
+         std::optional<int> threads) {
         const std::shared_ptr<Mesh> mesh = mesh_from(vertices, faces);
         const std::vector<Vec3> p = points_from(points, "points");
         if (method != "exact" && method != "winding")
@@ -471,8 +500,8 @@ exact only), winding float64 per point (None for exact).)");
 
   m.def(
       "kernel_density",
-      [](const py::object& values, const py::object& weights, const py::object& bandwidth, const py::object& x,
-         double inflection_step_mm) {
+      [](const py::object& values, const py::object& weights, const py::object& bandwidth,
+         const py::object& x, double inflection_step_mm) {
         KernelDensityOptions o;
         if (py::isinstance<py::str>(bandwidth)) {
           o.bandwidth = parse_bandwidth(bandwidth.cast<std::string>(), &o.fixed_bandwidth_mm);
@@ -481,7 +510,8 @@ exact only), winding float64 per point (None for exact).)");
           o.fixed_bandwidth_mm = Value<double>::from(bandwidth, "bandwidth");
         }
         std::vector<double> v = values_from(values, "values", true);
-        std::vector<double> wt = weights.is_none() ? std::vector<double>{} : values_from(weights, "weights", true);
+        std::vector<double> wt =
+            weights.is_none() ? std::vector<double>{} : values_from(weights, "weights", true);
         const std::vector<double> xs = x.is_none() ? std::vector<double>{} : values_from(x, "x", true);
         py::dict out;
         std::vector<double> f(xs.size()), df(xs.size()), d2f(xs.size()), infl;
@@ -523,8 +553,9 @@ number of mm. Returns {"bandwidth_mm", "effective_sample_size", "weighted_mean",
 
   m.def(
       "functional_regions",
-      [](const py::object& vertices, const py::object& faces, const py::object& centroid, const std::string& weights,
-         const py::object& bandwidth, double bandwidth_scale, double grid_step_mm) {
+      [](const py::object& vertices, const py::object& faces, const py::object& centroid,
+         const std::string& weights, const py::object& bandwidth, double bandwidth_scale,
+         double grid_step_mm) {
         PaperRuleOptions o;
         o.weights = parse_density_weights(weights);
         if (py::isinstance<py::str>(bandwidth)) {
@@ -545,7 +576,8 @@ number of mm. Returns {"bandwidth_mm", "effective_sample_size", "weighted_mean",
         py::dict out = paper_dict(r.density);
         for (const auto& item : vertex_properties(*mesh)) out[item.first] = item.second;
         out["region_area_mm2"] = array3(r.region_area_mm2);
-        out["region_vertices"] = py::make_tuple(r.region_vertices[0], r.region_vertices[1], r.region_vertices[2]);
+        out["region_vertices"] =
+            py::make_tuple(r.region_vertices[0], r.region_vertices[1], r.region_vertices[2]);
         return out;
       },
       py::arg("vertices"), py::arg("faces"), py::arg("centroid_mm"), py::arg("weights") = "area",
@@ -574,8 +606,9 @@ arch, processes: area_mm2, vertices, criteria}, trabecular, stability, border_ax
       spine_table().doc();
   m.def(
       "analyse_spine",
-      [](const py::object& image, const py::object& labels, const py::object& affine, const std::string& convention,
-         const py::object& only, const py::object& centroids, std::optional<int> threads, const py::kwargs& kw) {
+      [](const py::object& image, const py::object& labels, const py::object& affine,
+         const std::string& convention, const py::object& only, const py::object& centroids,
+         std::optional<int> threads, const py::kwargs& kw) {
         SpineOptions o;
         spine_table().apply(o, kw);
         o.convention = convention_from(convention);
@@ -600,7 +633,8 @@ arch, processes: area_mm2, vertices, criteria}, trabecular, stability, border_ax
         for (const VertebraAnalysis& v : r.vertebrae) {
           vertebrae.append(vertebra_dict(v, r.criteria));
           for (const auto& l : v.warnings) warnings.push_back(v.name + ": " + l);
-          if (v.status != VertebraStatus::Ok) warnings.push_back(v.name + ": " + describe_outcome(v.status, v.reason));
+          if (v.status != VertebraStatus::Ok)
+            warnings.push_back(v.name + ": " + describe_outcome(v.status, v.reason));
         }
         py::dict out;
         out["vertebrae"] = vertebrae;

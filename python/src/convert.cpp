@@ -94,8 +94,7 @@ py::array_t<double> affine_to_numpy(const Mat4& m) {
 ImageVolume image_from(const py::handle& h, const Mat4& affine, const char* what) {
   const py::array a = as_array(h, what);
   const Index3 dims = volume_dims(a, what);
-  if (!is_real(kind_of(a)))
-    throw InvalidInput("expected real grey levels, got dtype " + dtype_text(a), what);
+  if (!is_real(kind_of(a))) throw InvalidInput("expected real grey levels, got dtype " + dtype_text(a), what);
   Grid grid;
   try {
     grid = Grid(dims, affine);
@@ -147,7 +146,8 @@ LabelVolume labels_from(const py::handle& h, const Mat4& affine, const char* wha
                            std::to_string(ijk[2]) + ") holds " + value + ", " + why,
                        what);
   };
-  constexpr double lo = std::numeric_limits<std::int32_t>::min(), hi = std::numeric_limits<std::int32_t>::max();
+  constexpr double lo = std::numeric_limits<std::int32_t>::min(),
+                   hi = std::numeric_limits<std::int32_t>::max();
   if (k == 'f') {
     const auto d = py::array_t<double, py::array::f_style | py::array::forcecast>::ensure(a);
     for (std::size_t i = 0; i < v.data.size(); ++i) {
@@ -212,10 +212,11 @@ std::shared_ptr<Mesh> mesh_from(const py::handle& vh, const py::handle& fh) {
     if (c[0] == c[1] || c[1] == c[2] || c[0] == c[2])
       throw InvalidInput("row " + std::to_string(r) + " repeats a vertex", "faces");
     if (mesh->add_face(c[0], c[1], c[2]) == Mesh::null_face())
-      throw InvalidInput("row " + std::to_string(r) +
-                             " cannot join the others: an edge of three faces, two faces running along an edge "
-                             "in the same direction (inconsistent orientation), or a non-manifold vertex",
-                         "faces");
+      throw InvalidInput(
+          "row " + std::to_string(r) +
+              " cannot join the others: an edge of three faces, two faces running along an edge "
+              "in the same direction (inconsistent orientation), or a non-manifold vertex",
+          "faces");
   }
   return mesh;
 }

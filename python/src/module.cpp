@@ -41,10 +41,11 @@ void raise(PyObject* cls, const Error& e) {
 }
 
 void register_errors(py::module_& m) {
-  g_errors.error = new_error(m, "Error", PyExc_Exception,
-                             "Base class of osteomap's errors. str(e) is the one-line message the command line "
-                             "prints; e.input names what it is about (a path, an argument, an option, a "
-                             "label), e.message is the message without it.");
+  g_errors.error =
+      new_error(m, "Error", PyExc_Exception,
+                "Base class of osteomap's errors. str(e) is the one-line message the command line "
+                "prints; e.input names what it is about (a path, an argument, an option, a "
+                "label), e.message is the message without it.");
   py::tuple ii_bases = py::make_tuple(py::handle(g_errors.error), py::handle(PyExc_ValueError));
   g_errors.invalid_input =
       new_error(m, "InvalidInput", ii_bases.ptr(),
@@ -53,8 +54,9 @@ void register_errors(py::module_& m) {
   g_errors.invalid_option = new_error(m, "InvalidOption", g_errors.invalid_input,
                                       "An option out of its range; e.input names the keyword argument.");
   py::tuple io_bases = py::make_tuple(py::handle(g_errors.error), py::handle(PyExc_OSError));
-  g_errors.io_error = new_error(m, "IoError", io_bases.ptr(),
-                                "A file cannot be read or written, or is corrupt or truncated. Also an OSError.");
+  g_errors.io_error =
+      new_error(m, "IoError", io_bases.ptr(),
+                "A file cannot be read or written, or is corrupt or truncated. Also an OSError.");
   py::tuple topo_bases = py::make_tuple(py::handle(g_errors.error), py::handle(PyExc_ValueError));
   g_errors.topology = new_error(m, "TopologyError", topo_bases.ptr(),
                                 "A mesh without the topology the method needs (open, non-manifold).");
@@ -89,9 +91,10 @@ io::NiftiDatatype parse_datatype(const std::string& s) {
       {"int64", io::NiftiDatatype::Int64},     {"uint64", io::NiftiDatatype::UInt64}};
   for (const auto& [name, type] : names)
     if (s == name) return type;
-  throw InvalidOption("unknown NIfTI datatype '" + s +
-                          "' (one of uint8, int8, uint16, int16, uint32, int32, uint64, int64, float32, float64)",
-                      "dtype");
+  throw InvalidOption(
+      "unknown NIfTI datatype '" + s +
+          "' (one of uint8, int8, uint16, int16, uint32, int32, uint64, int64, float32, float64)",
+      "dtype");
 }
 
 py::dict nifti_info_dict(const io::NiftiInfo& info) {
@@ -160,7 +163,8 @@ Returns (labels, affine, warnings): labels int32 of shape (nx, ny, nz) indexed [
 index→world in world mm, warnings (overlapping masks of a folder).)");
   m.def(
       "write_image",
-      [](const std::string& path, const py::object& image, const py::object& affine, const std::string& dtype) {
+      [](const std::string& path, const py::object& image, const py::object& affine,
+         const std::string& dtype) {
         const ImageVolume v = image_from(image, affine_from(affine));
         const io::NiftiDatatype t = parse_datatype(dtype);
         Work w(std::nullopt);
@@ -172,7 +176,8 @@ as .nii or .nii.gz, atomically (a temporary file renamed when complete). dtype: 
 ("float32", "int16", …); integer types round to nearest and are range-checked.)");
   m.def(
       "write_labels",
-      [](const std::string& path, const py::object& labels, const py::object& affine, const std::string& dtype) {
+      [](const std::string& path, const py::object& labels, const py::object& affine,
+         const std::string& dtype) {
         const LabelVolume v = labels_from(labels, affine_from(affine));
         const io::NiftiDatatype t = parse_datatype(dtype);
         Work w(std::nullopt);
@@ -246,9 +251,9 @@ void bind_phantoms(py::module_& m) {
         d["truth"] = json_loads(truth);
         return d;
       },
-      py::arg("seed") = 1, py::arg("spacing_mm") = std::vector<double>{0.5, 0.5, 1.0}, py::arg("noise_hu") = 20.0,
-      py::arg("osteoporotic") = py::none(), py::arg("fractured") = py::none(), py::arg("supersampling") = 3,
-      py::arg("threads") = py::none(),
+      py::arg("seed") = 1, py::arg("spacing_mm") = std::vector<double>{0.5, 0.5, 1.0},
+      py::arg("noise_hu") = 20.0, py::arg("osteoporotic") = py::none(), py::arg("fractured") = py::none(),
+      py::arg("supersampling") = 3, py::arg("threads") = py::none(),
       R"(The lumbar spine phantom L1–L5 of `osteomap phantom spine`, the same bytes for the same arguments.
 
 Returns a dict: "image" (CT, HU, float32 (nx, ny, nz)), "labels" (VerSe ids 20–24, int32), "regions" (1 body,
@@ -288,10 +293,10 @@ world mm, design thresholds T1/T2, dimensions). osteoporotic / fractured: verteb
         d["truth"] = json_loads(truth);
         return d;
       },
-      py::arg("seed") = 1, py::arg("spacing_mm") = std::vector<double>{0.4, 0.4, 0.8}, py::arg("erosions") = 4,
-      py::arg("healing") = true, py::arg("oedema") = 0, py::arg("noise_sigma") = 0.02,
-      py::arg("max_rotation_deg") = 3.0, py::arg("max_translation_mm") = 1.5, py::arg("supersampling") = 3,
-      py::arg("threads") = py::none(),
+      py::arg("seed") = 1, py::arg("spacing_mm") = std::vector<double>{0.4, 0.4, 0.8},
+      py::arg("erosions") = 4, py::arg("healing") = true, py::arg("oedema") = 0,
+      py::arg("noise_sigma") = 0.02, py::arg("max_rotation_deg") = 3.0, py::arg("max_translation_mm") = 1.5,
+      py::arg("supersampling") = 3, py::arg("threads") = py::none(),
       R"(The wrist follow-up phantom of `osteomap phantom wrist` (15 bones, erosions in the follow-up), the same
 bytes for the same arguments. Returns a dict: "baseline_image", "followup_image" (intensities in [0, 1],
 float32), "baseline_labels", "followup_labels" (int32, bones 1–15), "eroded_truth", "healed_truth" (uint8,

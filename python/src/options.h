@@ -114,7 +114,8 @@ struct CriteriaValue {
   }
   static std::string text(const std::vector<MapCriterion>& v) {
     std::string s = "(";
-    for (std::size_t i = 0; i < v.size(); ++i) s += std::string(i ? ", " : "") + "\"" + to_string(v[i]) + "\"";
+    for (std::size_t i = 0; i < v.size(); ++i)
+      s += std::string(i ? ", " : "") + "\"" + to_string(v[i]) + "\"";
     return s + ")";
   }
 };
@@ -168,7 +169,8 @@ class OptionTable {
   //! "Keyword options (default):\n  name=default: doc" lines for a docstring.
   std::string doc(const O& defaults = O{}) const {
     std::string s = "\n\nKeyword options (default value):\n";
-    for (const Field& f : fields_) s += "  " + std::string(f.name) + "=" + f.text(defaults) + ": " + f.doc + "\n";
+    for (const Field& f : fields_)
+      s += "  " + std::string(f.name) + "=" + f.text(defaults) + ": " + f.doc + "\n";
     return s;
   }
 

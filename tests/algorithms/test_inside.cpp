@@ -275,3 +275,36 @@ TEST_CASE("inside: a vertex beyond the index range is refused before any integer
     }
   }
 }
+
+TEST_CASE("inside: PointWinding at arbitrary points — a cube, the cube open, the cube inside out",
+          "[algorithms][inside]") {
+  // The cube [-1, 1]^3 as 12 outward triangles (vertex index = 4·(x>0) + 2·(y>0) + (z>0)).
+  const int faces[12][3] = {{0, 1, 3}, {0, 3, 2}, {4, 6, 7}, {4, 7, 5}, {0, 4, 5}, {0, 5, 1},
+                            {2, 3, 7}, {2, 7, 6}, {0, 2, 6}, {0, 6, 4}, {1, 5, 7}, {1, 7, 3}};
+  auto cube = [&](bool drop_x_plus, bool flip) {
+    Mesh m;
+    std::vector<VertexIndex> v;
+    for (int i = 0; i < 8; ++i)
+      v.push_back(m.add_vertex(Point3(i & 4 ? 1 : -1, i & 2 ? 1 : -1, i & 1 ? 1 : -1)));
+    for (int f = 0; f < 12; ++f) {
+      if (drop_x_plus && (f == 2 || f == 3)) continue;
+      const auto& t = faces[f];
+      REQUIRE(m.add_face(v[std::size_t(t[0])], v[std::size_t(flip ? t[2] : t[1])],
+                         v[std::size_t(flip ? t[1] : t[2])]) != Mesh::null_face());
+    }
+    return m;
+  };
+  const PointWinding closed(cube(false, false));
+  CHECK(closed(Vec3(0, 0, 0)) == Approx(1.0).margin(1e-12));
+  CHECK(closed(Vec3(0.9, -0.3, 0.7)) == Approx(1.0).margin(1e-12));
+  CHECK(closed(Vec3(3, 0, 0)) == Approx(0.0).margin(1e-12));
+  CHECK(closed(Vec3(40, 50, -60)) == Approx(0.0).margin(1e-9));  // far: the dipole expansion
+  // Open: the face x = +1 removed; at the centre, the solid angle of the five faces left over 4π.
+  const PointWinding open(cube(true, false));
+  CHECK(open(Vec3(0, 0, 0)) == Approx(5.0 / 6.0).margin(1e-12));
+  // Inside out: not negated.
+  const PointWinding inverted(cube(false, true));
+  CHECK(inverted(Vec3(0, 0, 0)) == Approx(-1.0).margin(1e-12));
+  CHECK_THROWS_AS(PointWinding(cube(false, false), 0.5), InvalidOption);
+  CHECK_THROWS_AS(PointWinding(Mesh()), InvalidInput);
+}

@@ -1,0 +1,111 @@
+"""The spine and follow-up analyses, registration and distances: equal to the command line's results, or to
+an analytic oracle."""
+import csv
+
+import numpy as np
+import pytest
+
+import osteomap
+from conftest import read_ply, run, same
+from test_surfaces import CUBE_F, CUBE_V
+
+
+def test_analyse_spine_equals_osteomap_spine(exe, spine_dir, spine_files, spine_case):
+    out = spine_dir / "spine"
+    run(exe, "spine", "--image", spine_files["image"], "--labels", spine_files["labels"], "--out", str(out),
+        "--format", "ply", "--no-plots")
+    image, labels, affine = spine_case
+    r = osteomap.analyse_spine(image, labels, affine)
+    with open(out / "vertebrae.csv") as f:
+        rows = {int(row["label"]): row for row in csv.DictReader(f)}
+    assert [v["label"] for v in r["vertebrae"]] == sorted(rows)
+    for v in r["vertebrae"]:
+        row = rows[v["label"]]
+        assert v["status"] == row["status"] and v["name"] == row["name"]
+        cli = read_ply(str(out / "meshes" / f"{v['name']}.ply"))
+        assert sorted(cli) == sorted(v["mesh"])
+        for key, array in cli.items():
+            assert same(v["mesh"][key], array), (v["name"], key)
+        for k in range(3):
+            assert f"{v['thresholds']['t_mm'][k]:.3f}" == row[f"T{k + 1}_mm"]
+        assert f"{v['trabecular']['mean']:.2f}" == row["trabecular_mean"]
+        assert v["stability"]["stable"] == (row["stability"] == "stable")
+
+
+def test_osteoporotic_vertebra_has_the_lower_trabecular_density():
+    p = osteomap.spine_phantom(spacing_mm=(1.0, 1.0, 2.0), osteoporotic=["L3"])
+    r = osteomap.analyse_spine(p["image"], p["labels"], p["affine"], stability=False)
+    density = {v["name"]: v["trabecular"]["mean"] for v in r["vertebrae"]}
+    assert density["L3"] == pytest.approx(90.0, abs=15.0)
+    for name in ("L1", "L2", "L4", "L5"):
+        assert density[name] == pytest.approx(220.0, abs=15.0)
+
+
+def rotation(axis, deg):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    a = np.radians(deg)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k
+
+
+def test_register_rigid_recovers_a_known_motion(spine_case):
+    _, labels, affine = spine_case
+    s = osteomap.extract_surfaces(labels, affine, only=22)[22]
+    truth = np.eye(4)
+    truth[:3, :3] = rotation((1, 2, 3), 3.0)
+    truth[:3, 3] = (1.2, -0.7, 0.9)
+    moved = s["vertices"] @ truth[:3, :3].T + truth[:3, 3]
+    r = osteomap.register_rigid(s["vertices"], s["faces"], moved, s["faces"])
+    assert r["ok"] and r["status"] == "ok"
+    recovered = r["transform"]
+    err = s["vertices"] @ (recovered[:3, :3] - truth[:3, :3]).T + (recovered[:3, 3] - truth[:3, 3])
+    assert np.abs(err).max() < 1e-3  # mm
+    assert r["rmse_mm"] < 1e-3
+
+
+def test_hausdorff_and_signed_distance_of_nested_cubes():
+    outer = 2.0 * CUBE_V
+    h = osteomap.hausdorff_distance(CUBE_V, CUBE_F, outer, CUBE_F)
+    assert h["a_to_b"]["distance_mm"] == pytest.approx(1.0, abs=1e-12)  # inner corner → outer face
+    assert h["b_to_a"]["distance_mm"] == pytest.approx(np.sqrt(3.0), abs=1e-12)  # outer corner → inner corner
+    assert h["symmetric_mm"] == pytest.approx(np.sqrt(3.0), abs=1e-12)
+    d = osteomap.surface_distance(CUBE_V, CUBE_F, outer, CUBE_F)
+    assert d["sign_used"] == "inside_test"
+    np.testing.assert_allclose(d["dist_followup_mm"], -1.0, atol=1e-6)  # inside the baseline: bone lost
+    assert d["inside_vertices"] == 8
+
+
+def test_analyse_followup_equals_osteomap_followup(exe, wrist_dir):
+    ph = wrist_dir / "ph"
+    f = {k: str(ph / f"{k}.nii.gz") for k in ("baseline_image", "baseline_labels", "followup_image",
+                                                 "followup_labels")}
+    out = wrist_dir / "followup"
+    run(exe, "followup", "--baseline-image", f["baseline_image"], "--baseline-labels", f["baseline_labels"],
+        "--followup-image", f["followup_image"], "--followup-labels", f["followup_labels"], "--only", "3,4",
+        "--out", str(out), "--format", "ply")
+    bi, ba, _ = osteomap.read_image(f["baseline_image"])
+    bl, _, _ = osteomap.read_labels(f["baseline_labels"])
+    fi, fa, _ = osteomap.read_image(f["followup_image"])
+    fl, _, _ = osteomap.read_labels(f["followup_labels"])
+    r = osteomap.analyse_followup(bi, bl, ba, fi, fl, fa, only=[3, 4])
+    assert [b["label"] for b in r["bones"]] == [3, 4]
+    with open(out / "bones.csv") as fh:
+        rows = {int(row["label"]): row for row in csv.DictReader(fh)}
+    for b in r["bones"]:
+        assert b["status"] == "ok"
+        cli = read_ply(str(out / "meshes" / f"label_{b['label']}.ply"))
+        assert sorted(cli) == sorted(b["followup"])
+        for key, array in cli.items():
+            assert same(b["followup"][key], array), (b["label"], key)
+        assert f"{b['hausdorff']['symmetric_mm']:.4f}" == rows[b["label"]]["hausdorff_mm"]
+
+
+def test_followup_errors_name_the_exam():
+    p = osteomap.wrist_phantom(spacing_mm=(1.0, 1.0, 2.0), erosions=0, healing=False)
+    bl = p["baseline_labels"].copy()
+    bl[bl == 5] = 0
+    with pytest.raises(osteomap.InvalidInput) as e:
+        osteomap.analyse_followup(p["baseline_image"], bl, p["affine"], p["followup_image"], p["followup_labels"],
+                                  p["affine"], only=[5])
+    assert e.value.input == "baseline_labels"
+    assert str(e.value).startswith("baseline_labels: ")
