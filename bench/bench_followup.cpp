@@ -89,7 +89,7 @@ void BM_intensity_refinement(benchmark::State& state) {
     for (const auto& b : surface.bones) {
       const auto r = refine_rigid_intensity(p.baseline_image, p.baseline_labels, p.followup_image,
                                             p.followup_labels, b.label, b.registration.transform);
-      if (!r.ok) state.SkipWithError(("refinement failed: " + r.status).c_str());
+      if (!r.ok()) state.SkipWithError(("refinement failed: " + r.reason).c_str());
       voxels += r.voxels;
       benchmark::DoNotOptimize(r.transform);
     }

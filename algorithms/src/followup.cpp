@@ -343,9 +343,9 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
                   const RigidRegistrationOptions& reg, double h_scale, double h_offset) {
   b.registration = register_rigid(*b.baseline, *b.followup, reg);
   b.transform = b.registration.transform;
-  if (!b.registration.ok) {
+  if (!b.registration.ok()) {
     b.status = BoneStatus::Failed;
-    b.reason = "registration: " + b.registration.status;
+    b.reason = "registration: " + describe_outcome(b.registration.status, b.registration.reason);
     return;
   }
   if (o.intensity_refinement) {
@@ -354,7 +354,7 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
     io.followup_offset = h_offset;
     b.intensity = refine_rigid_intensity(base_img, base_labels, fu_img, fu_labels, b.label,
                                          b.registration.transform, io);
-    if (b.intensity.ok) {
+    if (b.intensity.ok()) {
       b.transform = b.intensity.transform;
       b.intensity_refined = true;
     }
@@ -596,8 +596,9 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
     d.max_rmse_mm = std::numeric_limits<double>::infinity();  // a start only: the bones move apart
     d.min_inlier_fraction = 0.0;
     r.district = register_rigid(ub, uf, d);
-    if (!r.district.ok)
-      throw NotConverged("the district-level alignment of the two exams failed: " + r.district.status);
+    if (!r.district.ok())
+      throw NotConverged("the district-level alignment of the two exams failed: " +
+                         describe_outcome(r.district.status, r.district.reason));
     reg.initial_alignment = InitialAlignment::Given;
     reg.initial = r.district.transform;
   }

@@ -271,11 +271,11 @@ class IntensityRefiner {
     res.initial = res.transform = res.refined = initial_;
     res.voxels = std::int64_t(rf_.vox.size() + rb_.vox.size());
     if (!prepare_sides()) {
-      res.status = "failed: the bone maps outside the other exam's image";
+      res.reason = "the bone maps outside the other exam's image";
       return res;
     }
     if (n_ == 0) {
-      res.status = "failed: empty region";
+      res.reason = "empty region";
       return res;
     }
     iterate(res);
@@ -477,12 +477,10 @@ class IntensityRefiner {
       why.push_back("moved " + format_number(res.change_mm) + " mm from the initial transform (> " +
                     format_number(o_.max_change_mm) + " mm)");
     if (why.empty()) {
-      res.ok = true;
-      res.status = "ok";
+      res.status = RegistrationStatus::Ok;
       res.transform = res.refined;
     } else {
-      res.status = "failed:";
-      for (std::size_t i = 0; i < why.size(); ++i) res.status += (i ? "; " : " ") + why[i];
+      for (std::size_t i = 0; i < why.size(); ++i) res.reason += (i ? "; " : "") + why[i];
     }
   }
 

@@ -527,13 +527,8 @@ RigidRegistrationResult register_rigid(const Mesh& moving, const Mesh& fixed,
                   (std::isnan(res.rmse_mm) ? std::string("undefined (no inliers)")
                                            : format_number(res.rmse_mm) + " mm") +
                   " > " + format_number(o.max_rmse_mm) + " mm");
-  res.ok = why.empty();
-  if (res.ok) {
-    res.status = "ok";
-  } else {
-    res.status = "failed: ";
-    for (std::size_t k = 0; k < why.size(); ++k) res.status += (k ? "; " : "") + why[k];
-  }
+  res.status = why.empty() ? RegistrationStatus::Ok : RegistrationStatus::Failed;
+  for (std::size_t k = 0; k < why.size(); ++k) res.reason += (k ? "; " : "") + why[k];
   return res;
 }
 

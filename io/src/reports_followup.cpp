@@ -41,13 +41,15 @@ ReportTable<const FollowupBone*> bone_table(LabelConvention conv,
              const auto it = truncated.find(b->label);
              return text(it == truncated.end() ? "" : join_border_axes(it->second));
            })
-      .add("registration", [](R b) { return text(b->registration.status); })
+      .add("registration",
+           [](R b) { return text(describe_outcome(b->registration.status, b->registration.reason)); })
       .add("rmse_mm", [](R b) { return real(b->registration.rmse_mm, 4); })
       .add("inlier_fraction", [](R b) { return real(b->registration.inlier_fraction, 4); })
       .add("iterations", [](R b) { return integer(b->registration.iterations); })
       .add("converged", [](R b) { return flag(b->registration.converged); })
       .add("intensity_refined", [](R b) { return flag(b->intensity_refined); })
-      .add("intensity_status", [](R b) { return text(b->intensity.status); })
+      .add("intensity_status",
+           [](R b) { return text(describe_outcome(b->intensity.status, b->intensity.reason)); })
       .add("intensity_iterations", [](R b) { return integer(b->intensity.iterations); })
       .add("intensity_rms_initial", [](R b) { return real(b->intensity.rms_initial, 5); })
       .add("intensity_rms_final", [](R b) { return real(b->intensity.rms_final, 5); })
@@ -200,8 +202,8 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
     const auto& in = b.intensity;
     jb["transform_baseline_to_followup"] = mat_json(b.transform.matrix());
     jb["transform_source"] = b.intensity_refined ? "intensity" : "surface";
-    jb["intensity_refinement"] = {{"status", in.status},
-                                  {"ok", in.ok},
+    jb["intensity_refinement"] = {{"status", describe_outcome(in.status, in.reason)},
+                                  {"ok", in.ok()},
                                   {"used", b.intensity_refined},
                                   {"iterations", in.iterations},
                                   {"converged", in.converged},
@@ -215,8 +217,8 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
                                   {"change_deg", in.change_deg},
                                   {"refined_transform", mat_json(in.refined.matrix())}};
     jb["registration_details"] = {
-        {"status", g.status},
-        {"ok", g.ok},
+        {"status", describe_outcome(g.status, g.reason)},
+        {"ok", g.ok()},
         {"transform_baseline_to_followup", mat_json(g.transform.matrix())},
         {"rotation_deg", rotation_angle_deg(g.transform.rotation)},
         {"rmse_mm", json_number(g.rmse_mm)},

@@ -174,8 +174,9 @@ RigidTransform transform_from(const py::handle& h, const char* what) {
 py::dict registration_dict(const RigidRegistrationResult& r) {
   py::dict d;
   d["transform"] = matrix(r.transform.matrix());
-  d["ok"] = r.ok;
-  d["status"] = r.status;
+  d["ok"] = r.ok();
+  d["status"] = to_string(r.status);
+  d["reason"] = r.reason;
   d["converged"] = r.converged;
   d["settled"] = r.settled;
   d["iterations"] = r.iterations;
@@ -249,7 +250,8 @@ py::dict bone_dict(const FollowupBone& b) {
   d["followup"] = b.followup ? py::object(mesh_dict(*b.followup)) : py::object(py::none());
   d["registration"] = registration_dict(b.registration);
   d["intensity_refined"] = b.intensity_refined;
-  d["intensity_status"] = b.intensity.status;
+  d["intensity_status"] = to_string(b.intensity.status);
+  d["intensity_reason"] = b.intensity.reason;
   d["transform"] = matrix(b.transform.matrix());
   d["centroid_shift_mm"] = b.centroid_shift_mm;
   d["hausdorff"] = hausdorff_dict(b.hausdorff);
@@ -297,7 +299,7 @@ void bind_followup(py::module_& m) {
 
 moving and fixed: (vertices (n, 3) world mm, faces (m, 3)); initial: 4×4 rigid matrix (moving → fixed) used as
 candidate 0, or the start with initial_alignment="given". Returns {"transform" (4×4, moving world mm → fixed
-world mm), "ok" (passed every check), "status" ("ok" or "failed: <reasons>"), "converged", "settled",
+world mm), "ok" (passed every check), "status" ("ok" or "failed"), "reason" (why it failed), "converged", "settled",
 "iterations", "rmse_mm", "inlier_fraction", "mean_distance_mm", "offset_mm", "constrained_dofs",
 "candidates", "candidate"}.)" +
       registration_table().doc();

@@ -103,8 +103,9 @@ TEST_CASE("follow-up: every bone registered within 0.1 mm and 0.2 degree, erosio
     INFO(truth.name << ": " << b.status << "; error " << angle << " deg, rms " << disp.rms_mm << " mm, max "
                     << disp.max_mm << " mm (surface ICP alone " << surface_angle << " deg); rmse "
                     << g.rmse_mm << ", " << g.iterations << " iterations, candidate "
-                    << g.candidates.at(std::size_t(g.candidate)).name << "; intensity " << b.intensity.status
-                    << ", " << b.intensity.iterations << " iterations");
+                    << g.candidates.at(std::size_t(g.candidate)).name << "; intensity "
+                    << describe_outcome(b.intensity.status, b.intensity.reason) << ", "
+                    << b.intensity.iterations << " iterations");
     REQUIRE(b.status == osteomap::BoneStatus::Ok);
     CHECK(g.converged);
     REQUIRE(b.intensity_refined);
@@ -135,7 +136,8 @@ TEST_CASE("follow-up: registration on other seeds (seed 3: the district alignmen
       const double angle = osteomap::rotation_angle_deg(b.transform, truth_transform(truth));
       const auto disp = osteomap::displacement(b.transform, truth_transform(truth), *b.baseline);
       INFO("seed " << seed << ", " << truth.name << ": " << b.status << ", " << angle << " deg, max "
-                   << disp.max_mm << " mm; intensity " << b.intensity.status);
+                   << disp.max_mm << " mm; intensity "
+                   << describe_outcome(b.intensity.status, b.intensity.reason));
       REQUIRE(b.status == osteomap::BoneStatus::Ok);
       CHECK(b.intensity_refined);
       CHECK(disp.max_mm < 0.1);

@@ -59,7 +59,7 @@ TEST_CASE("followup on a real lunate pair: Hausdorff distance and registration",
     const double ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t1).count();
     INFO(reg.status);
-    CHECK(reg.ok);
+    CHECK(reg.ok());
     Mesh moved = moving;
     transform_mesh(moved, reg.transform);
     const double after = mean_surface_distance(moved, fixed);
@@ -79,10 +79,10 @@ TEST_CASE("followup on a real lunate pair: Hausdorff distance and registration",
           "offset %.3f mm, rmse %.3f mm, inliers %.3f; mean surface distance %.6f -> %.6f mm; v2v Hausdorff "
           "%.4f -> "
           "%.4f mm\n",
-          dir == 0 ? "Mesh->Mesh2" : "Mesh2->Mesh", reg.status.c_str(), reg.settled ? " (settled)" : "",
-          reg.candidates[std::size_t(reg.candidate)].name.c_str(), reg.iterations, ms,
-          rotation_angle_deg(reg.transform.rotation), from_identity.max_mm, reg.offset_mm, reg.rmse_mm,
-          reg.inlier_fraction, before, after, v2v.symmetric_mm, h_after.symmetric_mm);
+          dir == 0 ? "Mesh->Mesh2" : "Mesh2->Mesh", describe_outcome(reg.status, reg.reason).c_str(),
+          reg.settled ? " (settled)" : "", reg.candidates[std::size_t(reg.candidate)].name.c_str(),
+          reg.iterations, ms, rotation_angle_deg(reg.transform.rotation), from_identity.max_mm, reg.offset_mm,
+          reg.rmse_mm, reg.inlier_fraction, before, after, v2v.symmetric_mm, h_after.symmetric_mm);
   }
   if (report_enabled())
     std::printf(

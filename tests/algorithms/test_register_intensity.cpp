@@ -14,6 +14,7 @@ using osteomap::ImageVolume;
 using osteomap::IntensityRefinementOptions;
 using osteomap::LabelVolume;
 using osteomap::Mat3;
+using osteomap::RegistrationStatus;
 using osteomap::RigidTransform;
 using osteomap::Vec3;
 
@@ -149,11 +150,11 @@ TEST_CASE("intensity refinement: recovers a known motion on a 0.4 x 0.4 x 0.8 mm
   const RigidTransform start = perturbed(truth());
   REQUIRE(max_error_mm(start, truth()) > 0.3);
   const auto r = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start);
-  INFO(r.status << ": " << r.iterations << " iterations, error "
-                << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
-                << max_error_mm(r.transform, truth()) << " mm; rms " << r.rms_initial << " -> "
-                << r.rms_final);
-  REQUIRE(r.ok);
+  INFO(describe_outcome(r.status, r.reason)
+       << ": " << r.iterations << " iterations, error " << osteomap::rotation_angle_deg(r.transform, truth())
+       << " deg, " << max_error_mm(r.transform, truth()) << " mm; rms " << r.rms_initial << " -> "
+       << r.rms_final);
+  REQUIRE(r.ok());
   CHECK(r.converged);
   CHECK(r.constrained_dofs == 6);
   CHECK(r.sampled_fraction == 1.0);
@@ -174,9 +175,10 @@ TEST_CASE("intensity refinement: symmetric (both masks, both images interpolated
                                                   perturbed(truth()), sym);
   const auto one =
       osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
-  INFO(r.status << ": error " << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
-                << max_error_mm(r.transform, truth()) << " mm");
-  REQUIRE(r.ok);
+  INFO(describe_outcome(r.status, r.reason)
+       << ": error " << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
+       << max_error_mm(r.transform, truth()) << " mm");
+  REQUIRE(r.ok());
   CHECK(r.voxels > 1.9 * one.voxels);  // both regions
   CHECK(osteomap::rotation_angle_deg(r.transform, truth()) < 0.1);
   CHECK(max_error_mm(r.transform, truth()) < 0.04);
@@ -194,7 +196,7 @@ TEST_CASE("intensity refinement: the same image from a perturbed start returns t
   const Exams& e = exams(false);
   const auto r = osteomap::refine_rigid_intensity(e.fu_img, e.fu_lab, e.fu_img, e.fu_lab, 1,
                                                   perturbed(RigidTransform{}));
-  REQUIRE(r.ok);
+  REQUIRE(r.ok());
   CHECK(max_error_mm(r.transform, RigidTransform{}) < 1e-3);
   CHECK(r.rms_final < 1e-4);
 }
@@ -203,9 +205,10 @@ TEST_CASE("intensity refinement: a carved cavity does not pull the fit", "[regis
   const Exams& e = exams(true);
   const auto r =
       osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
-  INFO(r.status << ": error " << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
-                << max_error_mm(r.transform, truth()) << " mm; inliers " << r.inlier_fraction);
-  REQUIRE(r.ok);
+  INFO(describe_outcome(r.status, r.reason)
+       << ": error " << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
+       << max_error_mm(r.transform, truth()) << " mm; inliers " << r.inlier_fraction);
+  REQUIRE(r.ok());
   CHECK(osteomap::rotation_angle_deg(r.transform, truth()) < 0.1);
   CHECK(max_error_mm(r.transform, truth()) < 0.04);
   CHECK(r.inlier_fraction < 1.0);  // the cavity's voxels are outliers
@@ -228,7 +231,7 @@ TEST_CASE("intensity refinement: the harmonisation map is applied to the follow-
       osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
   const auto b =
       osteomap::refine_rigid_intensity(e.base_img, e.base_lab, dim, e.fu_lab, 1, perturbed(truth()), h);
-  REQUIRE(b.ok);
+  REQUIRE(b.ok());
   CHECK(max_error_mm(a.transform, b.transform) < 1e-4);
   // Unmapped, the contrast mismatch leaves the residuals large.
   const auto c =
@@ -244,10 +247,10 @@ TEST_CASE("intensity refinement: fitting the follow-up's gain and offset per bon
   fit.fit_intensity_map = true;
   const auto r =
       osteomap::refine_rigid_intensity(e.base_img, e.base_lab, other, e.fu_lab, 1, perturbed(truth()), fit);
-  INFO(r.status << ": gain " << r.gain << ", offset " << r.offset << "; error "
-                << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
-                << max_error_mm(r.transform, truth()) << " mm");
-  REQUIRE(r.ok);
+  INFO(describe_outcome(r.status, r.reason) << ": gain " << r.gain << ", offset " << r.offset << "; error "
+                                            << osteomap::rotation_angle_deg(r.transform, truth()) << " deg, "
+                                            << max_error_mm(r.transform, truth()) << " mm");
+  REQUIRE(r.ok());
   CHECK(r.gain == Approx(1 / 0.7).epsilon(0.01));
   CHECK(r.offset == Approx(-0.1 / 0.7).margin(0.01));
   CHECK(osteomap::rotation_angle_deg(r.transform, truth()) < 0.1);
@@ -257,7 +260,7 @@ TEST_CASE("intensity refinement: fitting the follow-up's gain and offset per bon
                                                      perturbed(truth()), fit);
   const auto plain =
       osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, perturbed(truth()));
-  REQUIRE(same.ok);
+  REQUIRE(same.ok());
   CHECK(same.gain == Approx(1.0).margin(0.01));
   CHECK(same.offset == Approx(0.0).margin(0.01));
   CHECK(plain.gain == 1.0);
@@ -272,23 +275,26 @@ TEST_CASE("intensity refinement: failures are reported and the initial transform
   tight.max_change_mm = 0.05;
   const auto r =
       osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, tight);
-  CHECK_FALSE(r.ok);
-  CHECK(r.status.find("moved") != std::string::npos);
+  CHECK_FALSE(r.ok());
+  CHECK(r.status == RegistrationStatus::Failed);
+  CHECK(r.reason.find("moved") != std::string::npos);
   CHECK(r.transform.matrix() == start.matrix());
   CHECK(r.change_mm > 0.05);
 
   IntensityRefinementOptions one;
   one.max_iterations = 1;
   const auto s = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, start, one);
-  CHECK_FALSE(s.ok);
-  CHECK(s.status.find("did not converge") != std::string::npos);
+  CHECK_FALSE(s.ok());
+  CHECK(s.status == RegistrationStatus::Failed);
+  CHECK(s.reason.find("did not converge") != std::string::npos);
 
   // The bone mapped far outside the baseline image.
   const RigidTransform away =
       compose(RigidTransform::from_axis_angle(Vec3::UnitX(), 0, Vec3(200, 0, 0)), start);
   const auto o = osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 1, away);
-  CHECK_FALSE(o.ok);
-  CHECK(o.status.find("outside the other exam's image") != std::string::npos);
+  CHECK_FALSE(o.ok());
+  CHECK(o.status == RegistrationStatus::Failed);
+  CHECK(o.reason.find("outside the other exam's image") != std::string::npos);
 
   CHECK_THROWS_AS(osteomap::refine_rigid_intensity(e.base_img, e.base_lab, e.fu_img, e.fu_lab, 7, start),
                   osteomap::InvalidInput);

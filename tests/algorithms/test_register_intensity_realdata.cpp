@@ -89,11 +89,11 @@ TEST_CASE("intensity refinement on a real CT vertebra moved by a known motion",
   if (report_enabled())
     std::printf(
         "real CT T12 (%lld voxels): %s, %d iterations; start %.3f mm, %.3f deg; refined %.4f mm, %.4f deg\n",
-        static_cast<long long>(count), r.status.c_str(), r.iterations, err0, rotation_angle_deg(start, truth),
-        err, angle);
-  INFO(r.status << ": " << r.iterations << " iterations, error " << err << " mm, " << angle << " deg (start "
-                << err0 << " mm)");
-  REQUIRE(r.ok);
+        static_cast<long long>(count), describe_outcome(r.status, r.reason).c_str(), r.iterations, err0,
+        rotation_angle_deg(start, truth), err, angle);
+  INFO(describe_outcome(r.status, r.reason) << ": " << r.iterations << " iterations, error " << err << " mm, "
+                                            << angle << " deg (start " << err0 << " mm)");
+  REQUIRE(r.ok());
   CHECK(err0 > 0.3);
   CHECK(err < 0.1);
   CHECK(angle < 0.2);

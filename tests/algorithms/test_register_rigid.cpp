@@ -42,9 +42,9 @@ Errors errors(const RigidRegistrationResult& r, const RigidTransform& truth, con
 void report(const char* what, const RigidRegistrationResult& r, const Errors& e, double ms = -1) {
   if (!report_enabled()) return;
   std::printf("%-44s %-8s cand %-8s it %3d%s err %.2e deg  max %.2e mm  rms %.2e mm  rmse %.2e  inl %.4f%s",
-              what, r.ok ? "ok" : "FAILED", r.candidates[std::size_t(r.candidate)].name.c_str(), r.iterations,
-              r.settled ? "s" : " ", e.angle_deg, e.max_mm, e.rms_mm, r.rmse_mm, r.inlier_fraction,
-              ms >= 0 ? "" : "\n");
+              what, r.ok() ? "ok" : "FAILED", r.candidates[std::size_t(r.candidate)].name.c_str(),
+              r.iterations, r.settled ? "s" : " ", e.angle_deg, e.max_mm, e.rms_mm, r.rmse_mm,
+              r.inlier_fraction, ms >= 0 ? "" : "\n");
   if (ms >= 0) std::printf("  %.0f ms\n", ms);
 }
 
@@ -117,8 +117,8 @@ TEST_CASE("register_rigid: exact copies moved by known rotations (up to 20°) an
       const auto r = register_rigid(moving, fixed, o);
       const Errors e = errors(r, truths[k], moving);
       report((std::string("exact copy ") + std::to_string(k) + " " + to_string(init)).c_str(), r, e);
-      CHECK(r.ok);
-      CHECK(r.status == "ok");
+      CHECK(r.ok());
+      CHECK(r.status == RegistrationStatus::Ok);
       CHECK(r.converged);
       CHECK(r.constrained_dofs == 6);
       CHECK(e.angle_deg < 1e-3);
@@ -140,7 +140,7 @@ TEST_CASE("register_rigid: different tessellations of one surface (issue bar 0.1
   const auto r = register_rigid(moving, fixed);
   const Errors e = errors(r, truth, moving);
   report("different tessellations", r, e);
-  CHECK(r.ok);
+  CHECK(r.ok());
   CHECK(e.angle_deg < 0.2);
   CHECK(e.max_mm < 0.1);
   CHECK(e.angle_deg < 0.05);  // what it actually reaches: chords of two samplings of one smooth surface
@@ -165,7 +165,7 @@ TEST_CASE("register_rigid: a dent (10% of the surface, 2 mm deep) does not pull 
       const auto robust = register_rigid(moving, fixed);  // defaults: Tukey, offset-invariant, untrimmed
       const Errors er = errors(robust, truth, moving);
       report(where == 0 ? "dent moving: defaults (Tukey)" : "dent fixed: defaults (Tukey)", robust, er);
-      CHECK(robust.ok);
+      CHECK(robust.ok());
       CHECK(er.angle_deg < 0.1);
       CHECK(er.max_mm < 0.05);
       CHECK(er.angle_deg < 1e-3);  // what it reaches: the intact 90% fit exactly
@@ -228,7 +228,7 @@ TEST_CASE("register_rigid: a dilated follow-up with a dent (segmentation offset 
     const auto r = register_rigid(baseline, followup, o);
     const Errors e = errors(r, truth, baseline);
     report(symmetric ? "dilated + dent, symmetric" : "dilated + dent", r, e);
-    CHECK(r.ok);
+    CHECK(r.ok());
     CHECK(e.angle_deg < 0.2);  // the issue's bar ...
     CHECK(e.max_mm < 0.1);
     CHECK(e.angle_deg < 0.02);  // ... and what it reaches (two tessellations, an offset to O(h²κ))
@@ -263,7 +263,7 @@ TEST_CASE("register_rigid: principal-axis sign candidates resolve large rotation
     const auto r = register_rigid(moving, fixed);
     const Errors e = errors(r, truths[k], moving);
     report((std::string("large rotation ") + std::to_string(k)).c_str(), r, e);
-    CHECK(r.ok);
+    CHECK(r.ok());
     CHECK(e.angle_deg < 1e-3);
     CHECK(e.max_mm < 1e-3);
     const std::string& name = r.candidates[std::size_t(r.candidate)].name;
@@ -275,7 +275,7 @@ TEST_CASE("register_rigid: principal-axis sign candidates resolve large rotation
     id.max_iterations = 10;  // (far-off poses make slow closest-point queries)
     const auto ri = register_rigid(moving, fixed, id);
     const Errors ei = errors(ri, truths[k], moving);
-    CHECK((!ri.ok || ei.angle_deg > 1.0));
+    CHECK((!ri.ok() || ei.angle_deg > 1.0));
   }
   CHECK(non_trivial_sign >= 2);  // the other sign patterns were needed, not only the first
 }
@@ -291,7 +291,7 @@ TEST_CASE("register_rigid: symmetric shapes (ellipsoid, sphere) are aligned up t
           RigidTransform::about_point(Vec3(0.1, 0.2, 1), deg * M_PI / 180, c, Vec3(4, 0, -2));
       const Mesh moving = moved_copy(fixed, truth);
       const auto r = register_rigid(moving, fixed);
-      CHECK(r.ok);
+      CHECK(r.ok());
       CHECK(r.rmse_mm < 1e-6);
       // sym = result ∘ truth⁻¹ maps the ellipsoid onto itself: a proper diag(±1) about its centre.
       const RigidTransform sym = compose(r.transform, truth.inverse());
@@ -312,8 +312,8 @@ TEST_CASE("register_rigid: symmetric shapes (ellipsoid, sphere) are aligned up t
       const RigidTransform truth = RigidTransform::about_point(Vec3(1, 0, 1), 0.3, c, Vec3(2, -1, 3));
       const Mesh moving = moved_copy(fixed, truth);
       const auto r = register_rigid(moving, fixed);
-      INFO(r.status);
-      CHECK(r.ok);
+      INFO(describe_outcome(r.status, r.reason));
+      CHECK(r.ok());
       CHECK(r.constrained_dofs == 3);  // only the translation: the facets do not fix a rotation
       const double centre_err = (r.transform.apply(truth.inverse().apply(c)) - c).norm();
       CHECK(centre_err < 1e-3);
@@ -378,15 +378,17 @@ TEST_CASE("register_rigid: a registration that fails its checks says so", "[regi
     o.initial_alignment = InitialAlignment::Identity;
     o.max_correspondence_mm = 5.0;
     const auto r = register_rigid(far, bone, o);
-    CHECK(!r.ok);
-    CHECK_THAT(r.status, Catch::StartsWith("failed: no correspondences within 5 mm"));
+    CHECK(!r.ok());
+    CHECK_THAT(describe_outcome(r.status, r.reason),
+               Catch::StartsWith("failed: no correspondences within 5 mm"));
     CHECK(r.inlier_fraction == 0.0);
   }
   SECTION("different shapes: the inlier and RMSE checks fail") {
     const Mesh ball = star_mesh(20, osteomap::test::sphere_radius(5));
     const auto r = register_rigid(ball, bone);
-    CHECK(!r.ok);
-    CHECK_THAT(r.status, Catch::StartsWith("failed:") && Catch::Contains("inlier fraction"));
+    CHECK(!r.ok());
+    CHECK_THAT(describe_outcome(r.status, r.reason),
+               Catch::StartsWith("failed:") && Catch::Contains("inlier fraction"));
   }
   SECTION("too few iterations: not converged") {
     const Mesh moving = moved_copy(bone, RigidTransform::from_axis_angle(Vec3(1, 0, 0), 0.3, Vec3(1, 1, 1)));
@@ -394,12 +396,13 @@ TEST_CASE("register_rigid: a registration that fails its checks says so", "[regi
     o.initial_alignment = InitialAlignment::Identity;
     o.max_iterations = 2;
     const auto r = register_rigid(moving, bone, o);
-    CHECK(!r.ok);
+    CHECK(!r.ok());
     CHECK(!r.converged);
     CHECK(r.iterations == 2);
-    CHECK_THAT(r.status, Catch::Contains("not converged after 2 iterations"));
+    CHECK_THAT(describe_outcome(r.status, r.reason), Catch::Contains("not converged after 2 iterations"));
     o.require_convergence = false;
-    CHECK_THAT(register_rigid(moving, bone, o).status, !Catch::Contains("not converged"));
+    const RigidRegistrationResult again = register_rigid(moving, bone, o);
+    CHECK_THAT(describe_outcome(again.status, again.reason), !Catch::Contains("not converged"));
   }
   SECTION("a given start") {
     const RigidTransform truth = RigidTransform::from_axis_angle(Vec3(1, 0, 0), 2.5, Vec3(1, 1, 1));
@@ -408,7 +411,7 @@ TEST_CASE("register_rigid: a registration that fails its checks says so", "[regi
     o.initial_alignment = InitialAlignment::Given;
     o.initial = compose(RigidTransform::from_axis_angle(Vec3(0, 1, 1), 0.05), truth);  // ≈ 3° off
     const auto r = register_rigid(moving, bone, o);
-    CHECK(r.ok);
+    CHECK(r.ok());
     CHECK(r.candidates.size() == 1);
     CHECK(r.candidates[0].name == "given");
     CHECK(rotation_angle_deg(r.transform, truth) < 1e-3);
@@ -472,7 +475,7 @@ TEST_CASE("register_rigid: time per registration of a ~20k-vertex bone with a de
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
     const Errors e = errors(r, truth, moving);
     report((std::string("20k vertices, dent, 20 deg, ") + to_string(init)).c_str(), r, e, ms);
-    CHECK(r.ok);
+    CHECK(r.ok());
     CHECK(e.angle_deg < 0.1);
     CHECK(e.max_mm < 0.05);
   }

@@ -82,8 +82,10 @@ struct IntensityRefinementOptions {
 };
 
 struct IntensityRefinementResult {
-  bool ok = false;
-  std::string status;               //!< "ok" | "failed: <reasons>"
+  RegistrationStatus status = RegistrationStatus::Failed;  //!< Ok: refined and passed its checks
+  std::string
+      reason;  //!< why, when Failed: "<reason>[; <reason>...]" (describe_outcome: "failed: <reasons>")
+  bool ok() const { return status == RegistrationStatus::Ok; }
   RigidTransform initial;           //!< baseline world mm → follow-up world mm, as given
   RigidTransform transform;         //!< refined when ok, else == initial
   RigidTransform refined;           //!< where the iteration ended, ok or not

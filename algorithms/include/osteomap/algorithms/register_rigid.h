@@ -9,7 +9,7 @@
 //! For the follow-up pipeline the baseline is usually the moving mesh and the follow-up the fixed one, so
 //! that per-vertex results stay on the follow-up surface (surface_distance.h):
 //!     auto reg = register_rigid(baseline, followup);
-//!     if (!reg.ok) ...;                                    // never used silently: reg.status says why
+//!     if (!reg.ok()) ...;                                  // never used silently: reg.reason says why
 //!     Mesh b = baseline; transform_mesh(b, reg.transform);
 //!     surface_distance(followup, b);
 //!
@@ -75,6 +75,7 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
@@ -150,6 +151,15 @@ Displacement displacement(const RigidTransform& a, const RigidTransform& b, cons
 //! Applies t to every vertex of the mesh, and rotates `v:normal_out` when the mesh has it (nothing else).
 void transform_mesh(Mesh& mesh, const RigidTransform& t);
 
+//! How a registration ended (RigidRegistrationResult, IntensityRefinementResult).
+enum class RegistrationStatus { Ok, Failed };
+template <>
+struct EnumNames<RegistrationStatus> {
+  static constexpr const char* what = "registration status";
+  static constexpr std::array<EnumName<RegistrationStatus>, 2> names{
+      {{RegistrationStatus::Ok, "ok"}, {RegistrationStatus::Failed, "failed"}}};
+};
+
 enum class InitialAlignment {
   PrincipalAxes,  //!< candidates: `initial`, then the 4 principal-axis sign patterns; the best is kept
   Identity,       //!< start from the identity only
@@ -201,12 +211,14 @@ struct RegistrationCandidate {
 };
 
 struct RigidRegistrationResult {
-  RigidTransform transform;  //!< moving world mm → fixed world mm
-  bool ok = false;           //!< passed every check
-  std::string status;        //!< "ok" or "failed: <reason>[; <reason>...]"
-  bool converged = false;    //!< the last step was below both tolerances, or the iteration settled
-  bool settled = false;      //!< converged by the settle criterion (µm-level oscillation of real data)
-  int iterations = 0;        //!< ICP iterations on all vertices (after the candidate phase)
+  RigidTransform transform;                                //!< moving world mm → fixed world mm
+  RegistrationStatus status = RegistrationStatus::Failed;  //!< Ok: passed every check
+  std::string
+      reason;  //!< why, when Failed: "<reason>[; <reason>...]" (describe_outcome: "failed: <reasons>")
+  bool ok() const { return status == RegistrationStatus::Ok; }
+  bool converged = false;  //!< the last step was below both tolerances, or the iteration settled
+  bool settled = false;    //!< converged by the settle criterion (µm-level oscillation of real data)
+  int iterations = 0;      //!< ICP iterations on all vertices (after the candidate phase)
   double rmse_mm = std::numeric_limits<double>::quiet_NaN();  //!< area-weighted RMS distance of the inliers
   double inlier_fraction = 0.0;                               //!< inlier share of the moving surface area
   double mean_distance_mm = std::numeric_limits<double>::quiet_NaN();  //!< area-weighted mean d, all vertices
