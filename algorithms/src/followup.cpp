@@ -13,6 +13,7 @@
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 
@@ -35,7 +36,8 @@ void require_unit_range(const ImageVolume& img, const char* role) {
   }
 }
 
-//! 5th and 95th percentiles of the voxels in the bounding box of every bone, padded by 10 mm.
+//! 5th and 95th percentiles (type 7, statistics.h; up to 8ad22fd the nearest order statistic) of the voxels
+//! in the bounding box of every bone, padded by 10 mm.
 std::pair<double, double> bone_window_percentiles(const ImageVolume& img, const LabelVolume& labels) {
   const Grid& g = labels.grid;
   Index3 lo{g.nx(), g.ny(), g.nz()}, hi{-1, -1, -1};
@@ -56,12 +58,8 @@ std::pair<double, double> bone_window_percentiles(const ImageVolume& img, const 
   for (std::int64_t k = lo[2]; k <= hi[2]; ++k)
     for (std::int64_t j = lo[1]; j <= hi[1]; ++j)
       for (std::int64_t i = lo[0]; i <= hi[0]; ++i) v.push_back(img.at(i, j, k));
-  auto pct = [&](double p) {
-    const std::size_t n = std::size_t(std::llround(p / 100.0 * double(v.size() - 1)));
-    std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(n), v.end());
-    return double(v[n]);
-  };
-  return {pct(5.0), pct(95.0)};
+  const std::vector<double> q = quantiles_in_place(v, {0.05, 0.95});  // statistics.h (type 7)
+  return {q[0], q[1]};
 }
 
 std::string format_option(double v) {
@@ -453,13 +451,6 @@ CueNoise robust_noise(const std::vector<double>& values, double min_sigma) {
   for (double x : values)
     if (std::isfinite(x)) v.push_back(x);
   if (v.empty()) throw InvalidInput("robust_noise: no finite value");
-  auto median = [](std::vector<double>& a) {
-    const std::size_t h = a.size() / 2;
-    std::nth_element(a.begin(), a.begin() + std::ptrdiff_t(h), a.end());
-    const double hi = a[h];
-    if (a.size() % 2) return hi;
-    return 0.5 * (hi + *std::max_element(a.begin(), a.begin() + std::ptrdiff_t(h)));
-  };
   CueNoise r;
   r.vertices = std::int64_t(v.size());
   r.median = median(v);

@@ -11,6 +11,7 @@
 #include "internal/robust_gauss_newton.h"
 #include "internal/smoothed_crop.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 namespace {
@@ -97,11 +98,14 @@ double tukey_rho(double u) {  // ρ(u)/c² for u = r/c: (1 − (1 − u²)³)/6,
   return (1 - t * t * t) / 6.0;
 }
 
-double median_of(std::vector<double> v) {
+//! The upper middle order statistic (rank ⌊n/2⌋; the median for odd n), 0 when empty: the exact element,
+//! as the Tukey scale of this method has always used (statistics.h's median() averages the two middle values
+//! for even n).
+double upper_middle(std::vector<double> v) {
   if (v.empty()) return 0;
-  const std::size_t h = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(h), v.end());
-  return v[h];
+  double out = 0;
+  order_statistics(v, {v.size() / 2}, &out);
+  return out;
 }
 
 //! A bone's region in one exam: its voxels (label, plus unlabelled ones within the ring) and their index box.
@@ -349,7 +353,7 @@ class IntensityRefiner {
     a.reserve(s.sampled);
     for (double r : s.r)
       if (std::isfinite(r)) a.push_back(std::abs(r));
-    return std::max(o_.kernel_c * 1.4826 * median_of(std::move(a)), o_.min_kernel_scale);
+    return std::max(o_.kernel_c * 1.4826 * upper_middle(std::move(a)), o_.min_kernel_scale);
   }
   double cost_of(const Samples& s, double c) const {
     double sum = 0;

@@ -13,6 +13,7 @@
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/core/property_names.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 
@@ -220,10 +221,10 @@ class Icp {
     if (kept.empty()) return st;
     // Robust centre (offset_invariant) and scale of the residuals (lower medians, exact selection): the
     // kernel judges |r − centre|.
-    auto lower_median = [](std::vector<double> v) {
-      const std::size_t mid = (v.size() - 1) / 2;
-      std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(mid), v.end());
-      return v[mid];
+    auto lower_median = [](std::vector<double> v) {  // the exact element of rank ⌊(n − 1)/2⌋
+      double out = 0;
+      order_statistics(v, {(v.size() - 1) / 2}, &out);
+      return out;
     };
     std::vector<double> r(kept.size());
     for (std::size_t j = 0; j < kept.size(); ++j) r[j] = kept[j].m->r;
@@ -288,10 +289,8 @@ class Icp {
       for (const Match& m : dir.m) d.push_back(m.r < 0 ? -m.d : m.d);
     double centre = 0.0;
     if (o_.offset_invariant) {
-      std::vector<double> tmp = d;
-      const std::size_t mid = (tmp.size() - 1) / 2;
-      std::nth_element(tmp.begin(), tmp.begin() + std::ptrdiff_t(mid), tmp.end());
-      centre = tmp[mid];
+      std::vector<double> tmp = d;  // the lower median, the exact element of rank ⌊(n − 1)/2⌋
+      order_statistics(tmp, {(tmp.size() - 1) / 2}, &centre);
     }
     for (double& v : d) v = std::min(std::abs(v - centre), o_.max_correspondence_mm);
     const std::size_t quota =

@@ -8,21 +8,13 @@
 #include <map>
 
 #include "osteomap/core/errors.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap {
 
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-double median(std::vector<double> v) {
-  if (v.empty()) return kNaN;
-  const std::size_t n = v.size(), m = n / 2;
-  std::nth_element(v.begin(), v.begin() + std::ptrdiff_t(m), v.end());
-  const double hi = v[m];
-  if (n % 2) return hi;
-  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + std::ptrdiff_t(m)));
-}
 
 //! Robust z-scores of the values at `idx` (finite), NaN elsewhere. floor: least scale.
 std::vector<double> robust_z(const std::vector<double>& x, const std::vector<double>& level,

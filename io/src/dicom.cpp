@@ -28,6 +28,7 @@
 
 #include "internal/memory_budget.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/core/statistics.h"
 
 namespace osteomap::io {
 
@@ -423,13 +424,7 @@ ImageVolume read_dicom_series(const std::string& path, const DicomReadOptions& o
   if (n > 1) {
     std::vector<double> gaps(n - 1);
     for (std::size_t k = 0; k + 1 < n; ++k) gaps[k] = slices[k + 1].s - slices[k].s;
-    std::vector<double> sorted = gaps;
-    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-    double median = sorted[sorted.size() / 2];
-    if (sorted.size() % 2 == 0) {
-      std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2 - 1, sorted.end());
-      median = 0.5 * (median + sorted[sorted.size() / 2 - 1]);
-    }
+    const double median = osteomap::median(gaps);  // statistics.h
     for (std::size_t k = 0; k + 1 < n; ++k) {
       const std::string a = rel(slices[k].file, folder), b = rel(slices[k + 1].file, folder);
       if (gaps[k] <= kTiltTolMm)
