@@ -484,24 +484,8 @@ VoxelSide VoxelClassifier::Impl::side_exact(std::int64_t i, std::int64_t j, std:
 
 // -------------------------------------------------------------------------------------------------------------
 InsideMethod parse_inside_method(const std::string& s) {
-  if (s == "auto") return InsideMethod::Auto;
-  if (s == "exact") return InsideMethod::Exact;
-  if (s == "winding") return InsideMethod::Winding;
-  throw InvalidInput("unknown inside method '" + s + "' (expected auto, exact or winding)");
-}
-
-const char* to_string(InsideMethod m) {
-  switch (m) {
-    case InsideMethod::Auto:
-      return "auto";
-    case InsideMethod::Exact:
-      return "exact";
-    case InsideMethod::Winding:
-      return "winding";
-    case InsideMethod::None:
-      return "none";
-  }
-  return "?";
+  if (s == "none") throw InvalidOption("unknown inside method 'none' (one of auto, exact or winding)");
+  return parse_enum<InsideMethod>(s);
 }
 
 VoxelClassifier::VoxelClassifier(const Mesh& mesh, const Grid& grid, const InsideOptions& options)

@@ -15,24 +15,6 @@
 
 namespace osteomap {
 
-const char* to_string(MapCriterion c) {
-  switch (c) {
-    case MapCriterion::Euclidean:
-      return "euclidean";
-    case MapCriterion::Internal:
-      return "internal";
-    case MapCriterion::External:
-      return "external";
-    case MapCriterion::Normal:
-      return "normal";
-    case MapCriterion::InternalDeep:
-      return "internal_deep";
-    case MapCriterion::ExternalDeep:
-      return "external_deep";
-  }
-  return "?";
-}
-
 const std::vector<MapCriterion>& all_criteria() {
   static const std::vector<MapCriterion> all{MapCriterion::Euclidean,    MapCriterion::Internal,
                                              MapCriterion::External,     MapCriterion::Normal,
@@ -40,14 +22,8 @@ const std::vector<MapCriterion>& all_criteria() {
   return all;
 }
 
-const char* to_string(EuclideanTies t) {
-  return t == EuclideanTies::Inside ? "inside" : "lowest_index";
-}
-
 EuclideanTies parse_euclidean_ties(const std::string& s) {
-  if (s == "lowest_index") return EuclideanTies::LowestIndex;
-  if (s == "inside") return EuclideanTies::Inside;
-  throw InvalidInput("unknown euclidean tie rule '" + s + "' (expected lowest_index or inside)");
+  return parse_enum<EuclideanTies>(s);
 }
 
 const char* hu_property(MapCriterion c) {
@@ -74,12 +50,7 @@ std::vector<MapCriterion> parse_criteria(const std::string& list) {
   while (start <= list.size()) {
     const auto end = std::min(list.find(',', start), list.size());
     const std::string w = list.substr(start, end - start);
-    const auto& all = all_criteria();
-    const auto it = std::find_if(all.begin(), all.end(), [&](MapCriterion c) { return w == to_string(c); });
-    if (it == all.end())
-      throw InvalidInput("unknown mapping criterion '" + w +
-                         "' (expected euclidean, internal, external, normal, internal_deep, external_deep)");
-    out.push_back(*it);
+    out.push_back(parse_enum<MapCriterion>(w));
     if (std::find(out.begin(), out.end() - 1, out.back()) != out.end() - 1)
       throw InvalidInput("mapping criterion '" + w + "' is listed twice");
     start = end + 1;

@@ -48,16 +48,8 @@ std::vector<double> thresholds(const Outcome& o, const Outcome& ref, RegionMetho
 
 }  // namespace
 
-const char* to_string(RegionMethod m) {
-  for (const auto& n : kRegionMethodNames)
-    if (n.value == m) return n.name;
-  return "?";
-}
-
 RegionMethod parse_region_method(const std::string& name) {
-  for (const auto& n : kRegionMethodNames)
-    if (name == n.name) return n.value;
-  throw InvalidInput("unknown region method '" + name + "' (canal or paper)");
+  return parse_enum<RegionMethod>(name);
 }
 
 std::vector<double> canal_thresholds(const VertebraLandmarks& run, const VertebraLandmarks& frame) {

@@ -357,30 +357,6 @@ void transform_mesh(Mesh& mesh, const RigidTransform& t) {
     }
 }
 
-const char* to_string(InitialAlignment a) {
-  switch (a) {
-    case InitialAlignment::PrincipalAxes:
-      return "principal_axes";
-    case InitialAlignment::Identity:
-      return "identity";
-    case InitialAlignment::Given:
-      return "given";
-  }
-  return "?";
-}
-
-const char* to_string(RobustKernel k) {
-  switch (k) {
-    case RobustKernel::None:
-      return "none";
-    case RobustKernel::Huber:
-      return "huber";
-    case RobustKernel::Tukey:
-      return "tukey";
-  }
-  return "?";
-}
-
 PrincipalAxes principal_axes(const Mesh& mesh) {
   return principal_axes_of(internal::make_surface_arrays(mesh, "principal_axes"), "principal_axes");
 }

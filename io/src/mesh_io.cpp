@@ -2183,18 +2183,6 @@ void read_mesh_bytes(const std::string& data, const std::string& path, Mesh& mes
   if (report) *report = std::move(rep);
 }
 
-const char* to_string(CoordinateSpace s) {
-  switch (s) {
-    case CoordinateSpace::Ras:
-      return "RAS";
-    case CoordinateSpace::Lps:
-      return "LPS";
-    case CoordinateSpace::Unknown:
-      break;
-  }
-  return "unknown";
-}
-
 MirrorCheck check_lps_mirror(const Mesh& mesh, const Grid& grid) {
   MirrorCheck c;
   std::int64_t n = 0, in = 0, in_mirror = 0;

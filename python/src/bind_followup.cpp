@@ -15,28 +15,6 @@
 namespace osteomap::python {
 namespace {
 
-struct AlignmentValue {
-  static InitialAlignment from(const py::handle& h, const std::string& name) {
-    const std::string s = Value<std::string>::from(h, name);
-    for (InitialAlignment a :
-         {InitialAlignment::PrincipalAxes, InitialAlignment::Identity, InitialAlignment::Given})
-      if (s == to_string(a)) return a;
-    throw InvalidOption("unknown initial alignment '" + s + "' (one of principal_axes, identity or given)",
-                        name);
-  }
-  static py::object to(InitialAlignment a) { return py::str(to_string(a)); }
-  static std::string text(InitialAlignment a) { return std::string("\"") + to_string(a) + "\""; }
-};
-struct KernelValue {
-  static RobustKernel from(const py::handle& h, const std::string& name) {
-    const std::string s = Value<std::string>::from(h, name);
-    for (RobustKernel k : {RobustKernel::None, RobustKernel::Huber, RobustKernel::Tukey})
-      if (s == to_string(k)) return k;
-    throw InvalidOption("unknown robust kernel '" + s + "' (one of none, huber or tukey)", name);
-  }
-  static py::object to(RobustKernel k) { return py::str(to_string(k)); }
-  static std::string text(RobustKernel k) { return std::string("\"") + to_string(k) + "\""; }
-};
 struct EpsilonsValue {
   static std::vector<double> from(const py::handle& h, const std::string& name) {
     std::vector<double> out;
@@ -53,7 +31,7 @@ struct EpsilonsValue {
 
 template <class O, class Sub>
 void add_registration_fields(OptionTable<O>& t, Sub sub) {
-  t.template add<AlignmentValue>(
+  t.add(
        "initial_alignment", [sub](O & o) -> auto& { return sub(o).initial_alignment; },
        "start: principal_axes (candidates), identity or given (initial=)")
       .add(
@@ -76,7 +54,7 @@ void add_registration_fields(OptionTable<O>& t, Sub sub) {
       .add(
           "trim_fraction", [sub](O& o) -> double& { return sub(o).trim_fraction; },
           "keep this fraction of the closest pairs, (0, 1]")
-      .template add<KernelValue>(
+      .add(
           "kernel", [sub](O & o) -> auto& { return sub(o).kernel; }, "robust kernel: none, huber or tukey")
       .add(
           "inlier_distance_mm", [sub](O& o) -> double& { return sub(o).inlier_distance_mm; },

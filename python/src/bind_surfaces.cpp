@@ -37,7 +37,6 @@ struct ReduceValue {
   static std::string text(R r) { return std::string("\"") + name(r) + "\""; }
 };
 using InsideValue = ParsedValue<InsideMethod, parse_inside_method>;
-using TiesValue = ParsedValue<EuclideanTies, parse_euclidean_ties>;
 
 template <class O, class Sub>
 void add_extract_fields(OptionTable<O>& t, Sub sub) {
@@ -97,7 +96,7 @@ void add_map_fields(OptionTable<O>& t, Sub sub) {
       .add(
           "deep_offset_mm", [sub](O& o) -> double& { return sub(o).deep_offset_mm; },
           "δ of internal_deep/external_deep, mm (0: one voxel)")
-      .template add<TiesValue>(
+      .add(
           "euclidean_ties", [sub](O & o) -> auto& { return sub(o).euclidean_ties; },
           "euclidean ties broken by lowest_index or inside")
       .add(

@@ -36,6 +36,7 @@
 #include <memory>
 #include <string>
 
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
@@ -44,10 +45,16 @@ namespace osteomap {
 enum class VoxelSide : std::uint8_t { Outside = 0, Inside = 1, Boundary = 2 };
 //! None: no inside test was run (reported by map_texture when no criterion needs one).
 enum class InsideMethod { Auto, Exact, Winding, None };
-
-//! "auto", "exact", "winding" → InsideMethod. \throw InvalidInput.
+template <>
+struct EnumNames<InsideMethod> {
+  static constexpr const char* what = "inside method";
+  static constexpr std::array<EnumName<InsideMethod>, 4> names{{{InsideMethod::Auto, "auto"},
+                                                                {InsideMethod::Exact, "exact"},
+                                                                {InsideMethod::Winding, "winding"},
+                                                                {InsideMethod::None, "none"}}};
+};
+//! "auto", "exact", "winding" → InsideMethod ("none" is a report, not a choice). \throw InvalidOption.
 InsideMethod parse_inside_method(const std::string& s);
-const char* to_string(InsideMethod m);
 
 struct InsideOptions {
   InsideMethod method = InsideMethod::Auto;  //!< see the file comment

@@ -52,8 +52,17 @@
 namespace osteomap {
 
 enum class MapCriterion { Euclidean, Internal, External, Normal, InternalDeep, ExternalDeep };
-//! "euclidean", "internal", "external", "normal", "internal_deep", "external_deep"
-const char* to_string(MapCriterion c);
+template <>
+struct EnumNames<MapCriterion> {
+  static constexpr const char* what = "mapping criterion";
+  static constexpr std::array<EnumName<MapCriterion>, 6> names{
+      {{MapCriterion::Euclidean, "euclidean"},
+       {MapCriterion::Internal, "internal"},
+       {MapCriterion::External, "external"},
+       {MapCriterion::Normal, "normal"},
+       {MapCriterion::InternalDeep, "internal_deep"},
+       {MapCriterion::ExternalDeep, "external_deep"}}};
+};
 //! Every criterion, in the order of the enum (for option choices and tables).
 const std::vector<MapCriterion>& all_criteria();
 //! Parses a comma-separated list ("euclidean,internal"). \throw InvalidInput on an unknown or repeated name.
@@ -78,8 +87,13 @@ enum class EuclideanTies {
   LowestIndex,  //!< the lowest linear index (osteomap up to this version)
   Inside        //!< a tied voxel inside the surface if there is one (the lowest such index), else as above
 };
-const char* to_string(EuclideanTies t);                    //!< "lowest_index", "inside"
-EuclideanTies parse_euclidean_ties(const std::string& s);  //!< \throw InvalidInput
+template <>
+struct EnumNames<EuclideanTies> {
+  static constexpr const char* what = "euclidean tie rule";
+  static constexpr std::array<EnumName<EuclideanTies>, 2> names{
+      {{EuclideanTies::LowestIndex, "lowest_index"}, {EuclideanTies::Inside, "inside"}}};
+};
+EuclideanTies parse_euclidean_ties(const std::string& s);  //!< parse_enum. \throw InvalidOption
 
 struct NormalProfileOptions {
   enum class Reduce { Mean, Max, At };

@@ -32,24 +32,13 @@ namespace osteomap {
 
 //! The region methods.
 enum class RegionMethod { Canal, Paper };
-struct RegionMethodName {
-  RegionMethod value;
-  const char* name;
-  const char* reason;  //!< one-line description
-};
-inline constexpr std::array<RegionMethodName, 2> kRegionMethodNames{{
-    {RegionMethod::Canal, "canal", "canal, body thickness and ring (vertebra_regions.h)"},
-    {RegionMethod::Paper, "paper",
-     "first falling-flank inflections of the distance density (paper_regions.h)"},
-}};
 template <>
-struct EnumNames<RegionMethod> {  // for parse_enum / enum_choices (the command line's --regions)
+struct EnumNames<RegionMethod> {
   static constexpr const char* what = "region method";
   static constexpr std::array<EnumName<RegionMethod>, 2> names{
       {{RegionMethod::Canal, "canal"}, {RegionMethod::Paper, "paper"}}};
 };
-const char* to_string(RegionMethod m);  //!< "canal", "paper"
-//! \throw InvalidInput on another name.
+//! parse_enum. \throw InvalidOption on another name.
 RegionMethod parse_region_method(const std::string& name);
 
 struct RegionStabilityOptions {

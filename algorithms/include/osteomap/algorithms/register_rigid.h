@@ -165,10 +165,22 @@ enum class InitialAlignment {
   Identity,       //!< start from the identity only
   Given,          //!< start from `initial` only
 };
-const char* to_string(InitialAlignment a);  //!< "principal_axes", "identity", "given"
+template <>
+struct EnumNames<InitialAlignment> {
+  static constexpr const char* what = "initial alignment";
+  static constexpr std::array<EnumName<InitialAlignment>, 3> names{
+      {{InitialAlignment::PrincipalAxes, "principal_axes"},
+       {InitialAlignment::Identity, "identity"},
+       {InitialAlignment::Given, "given"}}};
+};
 
 enum class RobustKernel { None, Huber, Tukey };
-const char* to_string(RobustKernel k);  //!< "none", "huber", "tukey"
+template <>
+struct EnumNames<RobustKernel> {
+  static constexpr const char* what = "robust kernel";
+  static constexpr std::array<EnumName<RobustKernel>, 3> names{
+      {{RobustKernel::None, "none"}, {RobustKernel::Huber, "huber"}, {RobustKernel::Tukey, "tukey"}}};
+};
 
 struct RigidRegistrationOptions {
   // --- start

@@ -31,6 +31,7 @@
 #include <utility>
 #include <vector>
 
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
@@ -38,7 +39,19 @@ namespace osteomap::io {
 
 //! The coordinate system a mesh file declares.
 enum class CoordinateSpace { Unknown, Ras, Lps };
-const char* to_string(CoordinateSpace s);  //!< "RAS", "LPS", "unknown"
+}  // namespace osteomap::io
+namespace osteomap {
+template <>
+struct EnumNames<io::CoordinateSpace> {
+  static constexpr const char* what = "coordinate space";
+  static constexpr std::array<EnumName<io::CoordinateSpace>, 3> names{
+      {{io::CoordinateSpace::Ras, "RAS"},
+       {io::CoordinateSpace::Lps, "LPS"},
+       {io::CoordinateSpace::Unknown, "unknown"}}};
+};
+}  // namespace osteomap
+namespace osteomap::io {
+using osteomap::to_string;
 
 struct MeshReadOptions {
   enum class Topology {
