@@ -320,16 +320,16 @@ LabelConvention convention_from(const std::string& s) {
   }
 }
 
-}  // namespace
-
-void bind_surfaces(py::module_& m) {
+void bind_warning_class(py::module_& m) {
   // Warnings: what makes a result doubtful also goes to Python's warnings (and stays in the result).
   m.attr("OsteomapWarning") = py::reinterpret_steal<py::object>(PyErr_NewExceptionWithDoc(
       "osteomap.OsteomapWarning",
       "What makes a result doubtful (islands, an inverted mesh, a mask off the image's "
       "edge, …); the same lines are in the result's warnings.",
       PyExc_UserWarning, nullptr));
+}
 
+void bind_extract(py::module_& m) {
   static const std::string extract_doc =
       R"(Surfaces of a label mask: one closed, 2-manifold, outward-oriented triangle mesh per label, in world mm.
 
@@ -374,7 +374,9 @@ increasing. Warnings (islands, cavities, absent labels) also go to warnings.warn
       },
       py::arg("labels"), py::arg("affine"), py::arg("only") = py::none(), py::arg("check_mask") = true,
       py::arg("threads") = py::none(), extract_doc.c_str());
+}
 
+void bind_mapping(py::module_& m) {
   static const std::string map_doc =
       R"(Maps an image's grey levels onto a mesh's vertices (the command line's `map` on one mesh).
 
@@ -453,7 +455,9 @@ Returns {label: {"vertices", "faces", the per-vertex arrays of map_texture, "iso
       },
       py::arg("image"), py::arg("labels"), py::arg("affine"), py::arg("only") = py::none(),
       py::arg("convention") = "none", py::arg("threads") = py::none(), map_surfaces_doc.c_str());
+}
 
+void bind_inside(py::module_& m) {
   m.def(
       "classify_points",
       [](const py::object& vertices, const py::object& faces, const py::object& points,
@@ -496,7 +500,9 @@ method "exact": CGAL's Side_of_triangle_mesh (AABB tree, exact predicates) on a 
 otherwise). "winding": the generalised winding number w (any mesh: open, self-intersecting), inside when
 w ≥ winding_threshold. Returns (side, winding): side uint8 per point (0 outside, 1 inside, 2 on the surface,
 exact only), winding float64 per point (None for exact).)");
+}
 
+void bind_densities(py::module_& m) {
   m.def(
       "kernel_density",
       [](const py::object& values, const py::object& weights, const py::object& bandwidth,
@@ -589,7 +595,9 @@ Returns {"status" (ok, no_t3, only_t1), "t_mm" (3, NaN where not found), "body_m
 "effective_sample_size", "inflections_mm", "falling_inflections_mm", "curve" {d_mm, f, df, d2f},
 "dist_centroid_mm" (float32 per vertex), "region" (int32 per vertex: 0 body, 1 arch, 2 processes, −1 without
 regions), "region_area_mm2", "region_vertices"}.)");
+}
 
+void bind_spine(py::module_& m) {
   static const std::string spine_doc =
       R"(What `osteomap spine` computes for one case: per vertebra the surface, the body centroid, the texture,
 the density thresholds T1–T3, the regions, their grey-level statistics, the trabecular density of the body
@@ -653,6 +661,17 @@ arch, processes: area_mm2, vertices, criteria}, trabecular, stability, border_ax
       py::arg("image"), py::arg("labels"), py::arg("affine"), py::arg("convention") = "verse",
       py::arg("only") = py::none(), py::arg("centroids") = py::none(), py::arg("threads") = py::none(),
       spine_doc.c_str());
+}
+
+}  // namespace
+
+void bind_surfaces(py::module_& m) {
+  bind_warning_class(m);
+  bind_extract(m);
+  bind_mapping(m);
+  bind_inside(m);
+  bind_densities(m);
+  bind_spine(m);
 }
 
 }  // namespace osteomap::python
