@@ -487,26 +487,41 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
       const auto tp = reference_regions_at_vertices(*p.mesh, plab, l, ptruth, kPhantomClasses);
       out.push_back(region_agreement(*b.mesh, tb, transfer(*p.mesh, tp, *b.mesh)));
     };
-    auto floor_text = [&](const std::vector<double>& v) {
+    // The same floor without a truth: the unperturbed canal regions as a partition of space (its region
+    // voxels) read at both surfaces' vertices and compared as the method's outputs are. What a method whose
+    // regions did not move at all would score: the part of the disagreement that the surfaces' change makes.
+    std::map<int, VertebraRegionVoxels> base_voxels;
+    auto self_floor = [&](const Subject& b, const Subject& p, int l, std::vector<double>& out) {
+      auto it = base_voxels.find(l);
+      if (it == base_voxels.end())
+        it = base_voxels.emplace(l, vertebra_region_voxels(c.labels, l, centroid(c.labels, l))).first;
+      if (it->second.status != VertebraRegionsStatus::Ok) return;
+      const auto rb = regions_at_vertices(*b.mesh, it->second);
+      const auto rp = regions_at_vertices(*p.mesh, it->second);
+      out.push_back(region_agreement(*b.mesh, rb, transfer(*p.mesh, rp, *b.mesh)));
+    };
+    auto floor_text = [&](const std::vector<double>& v, const char* what = "truth") {
       if (v.empty()) return std::string();
       char b[64];
-      std::snprintf(b, sizeof b, " truth: %.1f / %.1f %%", 100 * Tally::median(v),
+      std::snprintf(b, sizeof b, " %s: %.1f / %.1f %%", what, 100 * Tally::median(v),
                     100 * *std::min_element(v.begin(), v.end()));
       return std::string(b);
     };
     // (a) resampling
     {
       Tally tp, tk;
-      std::vector<double> fl;
+      std::vector<double> fl, sf;
       const LabelVolume r = c.resampled();
       for (std::size_t i = 0; i < base.size(); ++i) {
         const int l = c.vertebrae[i].second;
         const Subject p = analyse(base[i].name + " resampled", r, l, centroid(r, l));
         compare(base[i], p, tp, tk, verbose);
         truth_floor(base[i], p, r, c.resampled_truth, l, fl);
+        self_floor(base[i], p, l, sf);
       }
-      std::printf("| %s | resampled to %g mm%s | %s | %s |\n", c.tag.c_str(), c.resample_mm,
-                  floor_text(fl).c_str(), tp.text().c_str(), tk.text().c_str());
+      std::printf("| %s | resampled to %g mm%s%s | %s | %s |\n", c.tag.c_str(), c.resample_mm,
+                  floor_text(fl).c_str(), floor_text(sf, "unmoved canal regions").c_str(), tp.text().c_str(),
+                  tk.text().c_str());
     }
     // (b) centroid moved by 1.5 mm along ±x, ±y, ±z
     {
@@ -535,7 +550,7 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
     // (c) boundary noise
     for (double pr : {0.25, 0.5}) {
       Tally tp, tk;
-      std::vector<double> fl;
+      std::vector<double> fl, sf;
       for (std::size_t i = 0; i < base.size(); ++i) {
         const int l = c.vertebrae[i].second;
         for (std::uint64_t seed = 1; seed <= 2; ++seed) {
@@ -543,10 +558,12 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
           const Subject p = analyse(base[i].name + " noise", n, l, centroid(n, l));
           compare(base[i], p, tp, tk, verbose);
           truth_floor(base[i], p, n, c.truth, l, fl);
+          self_floor(base[i], p, l, sf);
         }
       }
-      std::printf("| %s | boundary noise p = %.2f (2 seeds)%s | %s | %s |\n", c.tag.c_str(), pr,
-                  floor_text(fl).c_str(), tp.text().c_str(), tk.text().c_str());
+      std::printf("| %s | boundary noise p = %.2f (2 seeds)%s%s | %s | %s |\n", c.tag.c_str(), pr,
+                  floor_text(fl).c_str(), floor_text(sf, "unmoved canal regions").c_str(), tp.text().c_str(),
+                  tk.text().c_str());
     }
   }
 }
