@@ -29,10 +29,6 @@ using internal::counter_uniform;
 using internal::for_each_index;
 using internal::format_number;
 
-constexpr std::array<const char*, 11> kNames{{"boundary_flips", "surface_offset", "dilate6", "dilate26",
-                                              "erode6", "erode26", "islands", "cavities",
-                                              "smooth_displacement", "contact_swaps", "slice_dropout"}};
-
 //! The random stream of a model (part of every counter key).
 std::uint64_t stream_of(MaskNoiseModel m) {
   return 0x6d61736b6e6f6973ull + std::uint64_t(m);  // "masknois" + model
@@ -677,22 +673,13 @@ void validate(const MaskNoiseOptions& o) {
 
 // ---------------------------------------------------------------------------------------------------------
 
-const char* to_string(MaskNoiseModel m) {
-  const auto i = std::size_t(m);
-  return i < kNames.size() ? kNames[i] : "?";
-}
-
 MaskNoiseModel parse_mask_noise_model(const std::string& name) {
-  for (std::size_t i = 0; i < kNames.size(); ++i)
-    if (name == kNames[i]) return MaskNoiseModel(i);
-  std::string all;
-  for (std::size_t i = 0; i < kNames.size(); ++i) all += std::string(i ? ", " : "") + kNames[i];
-  throw InvalidInput("unknown mask noise model '" + name + "' (one of " + all + ")");
+  return parse_enum<MaskNoiseModel>(name);
 }
 
 std::vector<MaskNoiseModel> all_mask_noise_models() {
   std::vector<MaskNoiseModel> out;
-  for (std::size_t i = 0; i < kNames.size(); ++i) out.push_back(MaskNoiseModel(i));
+  for (const auto& n : EnumNames<MaskNoiseModel>::names) out.push_back(n.value);
   return out;
 }
 

@@ -37,22 +37,12 @@ double bisect(const Fn& fn, double a, double b, bool a_nonneg) {
 
 }  // namespace
 
-const char* to_string(PaperRuleStatus s) {
-  for (const auto& n : kPaperRuleStatusNames)
-    if (n.value == s) return n.name;
-  return "?";
-}
-
 const char* reason(PaperRuleStatus s) {
-  for (const auto& n : kPaperRuleStatusNames)
-    if (n.value == s) return n.reason;
-  return "?";
+  return enum_reason(s);
 }
 
 PaperRuleStatus parse_paper_rule_status(const std::string& name) {
-  for (const auto& n : kPaperRuleStatusNames)
-    if (name == n.name) return n.value;
-  throw InvalidInput("unknown paper-rule status '" + name + "'");
+  return parse_enum<PaperRuleStatus>(name);
 }
 
 PaperThresholds paper_thresholds(const std::vector<double>& values, const std::vector<double>& weights,

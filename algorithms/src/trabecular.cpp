@@ -15,22 +15,12 @@
 
 namespace osteomap {
 
-const char* to_string(TrabecularStatus s) {
-  for (const auto& n : kTrabecularStatusNames)
-    if (n.value == s) return n.name;
-  return "?";
-}
-
 const char* reason(TrabecularStatus s) {
-  for (const auto& n : kTrabecularStatusNames)
-    if (n.value == s) return n.reason;
-  return "?";
+  return enum_reason(s);
 }
 
 TrabecularStatus parse_trabecular_status(const std::string& name) {
-  for (const auto& n : kTrabecularStatusNames)
-    if (name == n.name) return n.value;
-  throw InvalidInput("unknown trabecular status '" + name + "'");
+  return parse_enum<TrabecularStatus>(name);
 }
 
 TrabecularResult trabecular_density(const ImageVolume& image, const LabelVolume& labels, int label,

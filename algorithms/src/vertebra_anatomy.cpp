@@ -288,22 +288,12 @@ std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labe
   return p;
 }
 
-const char* to_string(VertebraRegionsStatus s) {
-  for (const auto& n : kVertebraRegionsStatusNames)
-    if (n.value == s) return n.name;
-  return "?";
-}
-
 const char* reason(VertebraRegionsStatus s) {
-  for (const auto& n : kVertebraRegionsStatusNames)
-    if (n.value == s) return n.reason;
-  return "?";
+  return enum_reason(s);
 }
 
 VertebraRegionsStatus parse_vertebra_regions_status(const std::string& name) {
-  for (const auto& n : kVertebraRegionsStatusNames)
-    if (name == n.name) return n.value;
-  throw InvalidInput("unknown canal-regions status '" + name + "'");
+  return parse_enum<VertebraRegionsStatus>(name);
 }
 
 namespace {

@@ -89,11 +89,13 @@ void parse_outcome(const std::string& text, E& status, std::string& reason, cons
   throw InvalidInput("unknown " + std::string(EnumNames<E>::what) + " '" + text + "'", where);
 }
 
-template <class Table, class E>
-E parse_named(const Table& table, const std::string& text, const char* what, const std::string& where) {
-  for (const auto& n : table)
-    if (text == n.name) return n.value;
-  throw InvalidInput(std::string("unknown ") + what + " '" + text + "'", where);
+template <class E>
+E parse_named(const std::string& text, const std::string& where) {
+  try {
+    return parse_enum<E>(text);
+  } catch (const InvalidOption& e) {
+    throw InvalidInput(e.message(), where);
+  }
 }
 
 std::vector<std::string> split(const std::string& s, const std::string& sep) {
@@ -142,9 +144,7 @@ VertebraAnalysis read_vertebra(const ojson& jv, const SpineAnalysis& a,
   d.body_mode_mm = fv.num("body_mode_mm");
   d.falling_inflections_mm = fv.numbers("falling_inflections_mm");
   if (a.region_method == RegionMethod::Canal) {
-    if (!failed)
-      v.canal.status = parse_named<decltype(kVertebraRegionsStatusNames), VertebraRegionsStatus>(
-          kVertebraRegionsStatusNames, fv.str("regions_status"), "canal method status", fv.where);
+    if (!failed) v.canal.status = parse_named<VertebraRegionsStatus>(fv.str("regions_status"), fv.where);
     v.has_regions = !failed && v.canal.status == VertebraRegionsStatus::Ok;
     v.canal.landmarks.canal_front_mm = fv.num("canal_front_mm");
     v.canal.landmarks.canal_area_mm2 = fv.num("canal_area_mm2");
@@ -188,9 +188,7 @@ VertebraAnalysis read_vertebra(const ojson& jv, const SpineAnalysis& a,
       rs.criteria.push_back(cs);
     }
   }
-  if (!failed)
-    v.trabecular.status = parse_named<decltype(kTrabecularStatusNames), TrabecularStatus>(
-        kTrabecularStatusNames, fv.str("trabecular_status"), "trabecular status", fv.where);
+  if (!failed) v.trabecular.status = parse_named<TrabecularStatus>(fv.str("trabecular_status"), fv.where);
   v.trabecular.mean = fv.num("trabecular_mean");
   v.trabecular.median = fv.num("trabecular_median");
   v.trabecular.std = fv.num("trabecular_std");

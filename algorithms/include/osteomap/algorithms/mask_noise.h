@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/volume.h"
 
 namespace osteomap {
@@ -83,8 +84,24 @@ enum class MaskNoiseModel {
   SliceDropout,
 };
 
-const char* to_string(MaskNoiseModel m);  //!< "boundary_flips", "surface_offset", "dilate6", …
-//! \throw InvalidInput on an unknown name (listing the valid ones).
+template <>
+struct EnumNames<MaskNoiseModel> {
+  static constexpr const char* what = "mask noise model";
+  static constexpr std::array<EnumName<MaskNoiseModel>, 11> names{{
+      {MaskNoiseModel::BoundaryFlips, "boundary_flips"},
+      {MaskNoiseModel::SurfaceOffset, "surface_offset"},
+      {MaskNoiseModel::Dilate6, "dilate6"},
+      {MaskNoiseModel::Dilate26, "dilate26"},
+      {MaskNoiseModel::Erode6, "erode6"},
+      {MaskNoiseModel::Erode26, "erode26"},
+      {MaskNoiseModel::Islands, "islands"},
+      {MaskNoiseModel::Cavities, "cavities"},
+      {MaskNoiseModel::SmoothDisplacement, "smooth_displacement"},
+      {MaskNoiseModel::ContactSwaps, "contact_swaps"},
+      {MaskNoiseModel::SliceDropout, "slice_dropout"},
+  }};
+};
+//! parse_enum. \throw InvalidOption on an unknown name (listing the valid ones).
 MaskNoiseModel parse_mask_noise_model(const std::string& name);
 //! Every model, in declaration order.
 std::vector<MaskNoiseModel> all_mask_noise_models();

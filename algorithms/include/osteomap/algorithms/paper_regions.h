@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "osteomap/algorithms/functional_regions.h"
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
@@ -31,21 +32,19 @@ namespace osteomap {
 //! (At least one falling-flank inflection always exists: the density's last tail, beyond the largest value.)
 enum class PaperRuleStatus { Ok, NoT3, OnlyT1 };
 
-struct PaperRuleStatusName {
-  PaperRuleStatus value;
-  const char* name;    //!< snake_case, for tables and reports
-  const char* reason;  //!< one line, what happened
+template <>
+struct EnumNames<PaperRuleStatus> {
+  static constexpr const char* what = "paper-rule status";
+  static constexpr std::array<EnumName<PaperRuleStatus>, 3> names{{
+      {PaperRuleStatus::Ok, "ok", "T1, T2 and T3 found"},
+      {PaperRuleStatus::NoT3, "no_t3",
+       "two falling-flank inflections beyond the body's mode: regions from T1 and T2, no T3"},
+      {PaperRuleStatus::OnlyT1, "only_t1",
+       "one falling-flank inflection beyond the body's mode: T1 only, no regions"},
+  }};
 };
-inline constexpr std::array<PaperRuleStatusName, 3> kPaperRuleStatusNames{{
-    {PaperRuleStatus::Ok, "ok", "T1, T2 and T3 found"},
-    {PaperRuleStatus::NoT3, "no_t3",
-     "two falling-flank inflections beyond the body's mode: regions from T1 and T2, no T3"},
-    {PaperRuleStatus::OnlyT1, "only_t1",
-     "one falling-flank inflection beyond the body's mode: T1 only, no regions"},
-}};
-const char* to_string(PaperRuleStatus s);  //!< "ok", "no_t3", "only_t1"
-const char* reason(PaperRuleStatus s);     //!< the one-line reason of the table
-//! \throw InvalidInput on a name that is not in the table.
+const char* reason(PaperRuleStatus s);  //!< enum_reason: the one-line reason of the table
+//! parse_enum. \throw InvalidOption on a name that is not in the table.
 PaperRuleStatus parse_paper_rule_status(const std::string& name);
 //! True when the status carries regions (Ok, NoT3).
 inline bool has_regions(PaperRuleStatus s) {

@@ -24,29 +24,28 @@
 #include <string>
 
 #include "osteomap/algorithms/vertebra_regions.h"
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/volume.h"
 
 namespace osteomap {
 
 //! How the trabecular ROI was made (first = success).
 enum class TrabecularStatus { Ok, ThickBodyOnly, NoFrame, TooSmall };
-struct TrabecularStatusName {
-  TrabecularStatus value;
-  const char* name;
-  const char* reason;
+template <>
+struct EnumNames<TrabecularStatus> {
+  static constexpr const char* what = "trabecular status";
+  static constexpr std::array<EnumName<TrabecularStatus>, 4> names{{
+      {TrabecularStatus::Ok, "ok", "ROI in the body region of the canal method"},
+      {TrabecularStatus::ThickBodyOnly, "thick_body_only",
+       "no canal found: ROI in the thick part of the vertebra at the centroid (posterior limit not checked)"},
+      {TrabecularStatus::NoFrame, "no_frame",
+       "no anterior-posterior axis (centroid at the centre of mass): no ROI"},
+      {TrabecularStatus::TooSmall, "too_small",
+       "the eroded body holds fewer voxels than min_voxels: no statistics"},
+  }};
 };
-inline constexpr std::array<TrabecularStatusName, 4> kTrabecularStatusNames{{
-    {TrabecularStatus::Ok, "ok", "ROI in the body region of the canal method"},
-    {TrabecularStatus::ThickBodyOnly, "thick_body_only",
-     "no canal found: ROI in the thick part of the vertebra at the centroid (posterior limit not checked)"},
-    {TrabecularStatus::NoFrame, "no_frame",
-     "no anterior-posterior axis (centroid at the centre of mass): no ROI"},
-    {TrabecularStatus::TooSmall, "too_small",
-     "the eroded body holds fewer voxels than min_voxels: no statistics"},
-}};
-const char* to_string(TrabecularStatus s);  //!< "ok", "thick_body_only", "no_frame", "too_small"
-const char* reason(TrabecularStatus s);
-//! \throw InvalidInput on a name that is not in the table.
+const char* reason(TrabecularStatus s);  //!< enum_reason: the one-line reason of the table
+//! parse_enum. \throw InvalidOption on a name that is not in the table.
 TrabecularStatus parse_trabecular_status(const std::string& name);
 
 struct TrabecularOptions {

@@ -49,6 +49,7 @@
 #include <string>
 #include <vector>
 
+#include "osteomap/core/enum_names.h"
 #include "osteomap/core/mesh_fwd.h"
 #include "osteomap/core/volume.h"
 
@@ -57,23 +58,22 @@ namespace osteomap {
 //! How the canal method ended (first = success).
 enum class VertebraRegionsStatus { Ok, NoAxis, NoCanal, NoRing };
 
-struct VertebraRegionsStatusName {
-  VertebraRegionsStatus value;
-  const char* name;    //!< snake_case, for tables and reports
-  const char* reason;  //!< one line, what happened
+template <>
+struct EnumNames<VertebraRegionsStatus> {
+  static constexpr const char* what = "canal-regions status";
+  static constexpr std::array<EnumName<VertebraRegionsStatus>, 4> names{{
+      {VertebraRegionsStatus::Ok, "ok", "regions from the canal, the body's thickness and the ring"},
+      {VertebraRegionsStatus::NoAxis, "no_axis",
+       "the body centroid is at the vertebra's centre of mass: no anterior-posterior axis, no regions"},
+      {VertebraRegionsStatus::NoCanal, "no_canal",
+       "no vertebral canal: the bony ring is open in every axial slice even with its gaps closed, no "
+       "regions"},
+      {VertebraRegionsStatus::NoRing, "no_ring",
+       "no bone around the canal to measure the ring's thickness, no regions"},
+  }};
 };
-inline constexpr std::array<VertebraRegionsStatusName, 4> kVertebraRegionsStatusNames{{
-    {VertebraRegionsStatus::Ok, "ok", "regions from the canal, the body's thickness and the ring"},
-    {VertebraRegionsStatus::NoAxis, "no_axis",
-     "the body centroid is at the vertebra's centre of mass: no anterior-posterior axis, no regions"},
-    {VertebraRegionsStatus::NoCanal, "no_canal",
-     "no vertebral canal: the bony ring is open in every axial slice even with its gaps closed, no regions"},
-    {VertebraRegionsStatus::NoRing, "no_ring",
-     "no bone around the canal to measure the ring's thickness, no regions"},
-}};
-const char* to_string(VertebraRegionsStatus s);  //!< "ok", "no_axis", "no_canal", "no_ring"
-const char* reason(VertebraRegionsStatus s);     //!< the one-line reason of the table
-//! \throw InvalidInput on a name that is not in the table.
+const char* reason(VertebraRegionsStatus s);  //!< enum_reason: the one-line reason of the table
+//! parse_enum. \throw InvalidOption on a name that is not in the table.
 VertebraRegionsStatus parse_vertebra_regions_status(const std::string& name);
 
 struct PreparedVertebra;  // defined in vertebra_anatomy.cpp: see prepare_vertebra

@@ -34,6 +34,7 @@ template <class E>
 struct EnumName {
   E value;
   const char* name;
+  const char* reason = nullptr;  //!< optional one-line description (outcome tables: what happened)
 };
 
 //! Specialised for every enum that has names (see the file comment).
@@ -57,6 +58,14 @@ const char* to_string(E value) {
 template <class E, std::enable_if_t<has_enum_names<E>::value, int> = 0>
 std::ostream& operator<<(std::ostream& os, E value) {
   return os << to_string(value);
+}
+
+//! The table's one-line reason of an enum value ("" when the table has none for it).
+template <class E, std::enable_if_t<has_enum_names<E>::value, int> = 0>
+const char* enum_reason(E value) {
+  for (const auto& n : EnumNames<E>::names)
+    if (n.value == value) return n.reason ? n.reason : "";
+  return "";
 }
 
 //! Every name of the enum, in table order.
