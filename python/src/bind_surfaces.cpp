@@ -15,6 +15,7 @@
 #include "osteomap/algorithms/map_texture.h"
 #include "osteomap/algorithms/paper_regions.h"
 #include "osteomap/algorithms/spine.h"
+#include "osteomap/algorithms/spine_dataset.h"
 #include "osteomap/core/labels.h"
 #include "osteomap/core/mesh.h"
 #include "osteomap/io/provenance.h"
@@ -597,70 +598,212 @@ Returns {"status" (ok, no_t3, only_t1), "t_mm" (3, NaN where not found), "body_m
 regions), "region_area_mm2", "region_vertices"}.)");
 }
 
+py::dict outlier_dict(const VertebraOutlier& o) {
+  py::dict d;
+  d["status"] = to_string(o.status);
+  d["score"] = o.score;
+  d["outlier"] = o.outlier;
+  d["reason"] = o.reason;
+  d["z_trabecular"] = o.z_trabecular;
+  return d;
+}
+
+//! One case's inputs, converted while the GIL is held; the data-set loader moves them out (once).
+struct SpineInput {
+  std::string subject;
+  ImageVolume image;
+  LabelVolume labels;
+  std::map<int, Vec3> centroids;
+};
+
+std::map<int, Vec3> centroids_from(const py::object& centroids) {
+  std::map<int, Vec3> out;
+  if (centroids.is_none()) return out;
+  if (!py::isinstance<py::dict>(centroids))
+    throw InvalidInput("expected {label: (x, y, z) world mm}", "centroids");
+  for (const auto& item : centroids.cast<py::dict>())
+    out[Value<int>::from(item.first, "centroids")] = vec3_from(item.second, "centroids");
+  return out;
+}
+
+//! Runs analyse_spine_dataset on converted inputs (the mask check inside each case's loader, as the
+//! command line's reader does).
+SpineDatasetResult run_spine_dataset(std::vector<SpineInput>& inputs, const SpineDatasetOptions& o,
+                                     std::optional<int> threads) {
+  std::vector<SpineCase> cases;
+  for (SpineInput& in : inputs) {
+    SpineCase c;
+    c.subject = in.subject;
+    c.labels_input = inputs.size() == 1 ? "labels" : in.subject + ": labels";
+    c.load = [p = &in] {
+      SpineCaseData d;
+      try {
+        require_label_map(p->labels);
+      } catch (const Error& e) {
+        e.reraise_as("labels");
+      }
+      d.image = std::move(p->image);
+      d.labels = std::move(p->labels);
+      d.centroids_mm = std::move(p->centroids);
+      return d;
+    };
+    cases.push_back(std::move(c));
+  }
+  Work w(threads);
+  return analyse_spine_dataset(cases, o);
+}
+
+py::list vertebrae_list(const SpineCaseResult& c, std::vector<std::string>& warnings,
+                        const std::string& prefix) {
+  py::list vertebrae;
+  const SpineAnalysis& r = c.analysis;
+  for (std::size_t i = 0; i < r.vertebrae.size(); ++i) {
+    const VertebraAnalysis& v = r.vertebrae[i];
+    py::dict d = vertebra_dict(v, r.criteria);
+    d["outlier"] = i < c.within.size() ? py::object(outlier_dict(c.within[i])) : py::object(py::none());
+    d["outlier_dataset"] =
+        i < c.dataset.size() ? py::object(outlier_dict(c.dataset[i])) : py::object(py::none());
+    vertebrae.append(d);
+    for (const auto& l : v.warnings) warnings.push_back(prefix + v.name + ": " + l);
+    if (v.status != VertebraStatus::Ok)
+      warnings.push_back(prefix + v.name + ": " + describe_outcome(v.status, v.reason));
+  }
+  return vertebrae;
+}
+
+py::dict spine_provenance(const SpineDatasetOptions& o) {
+  py::dict prov;
+  prov["osteomap"] = io::build_info().version;
+  prov["options"] = spine_table().values(o.spine);
+  prov["outlier_threshold"] = o.outliers.threshold;
+  prov["convention"] = to_string(o.spine.convention);
+  return prov;
+}
+
+py::list criteria_list(const std::vector<MapCriterion>& criteria) {
+  py::list crit;
+  for (MapCriterion c : criteria) crit.append(to_string(c));
+  return crit;
+}
+
+SpineDatasetOptions spine_dataset_options(const std::string& convention, const py::object& only,
+                                          double outlier_threshold, const py::kwargs& kw) {
+  SpineDatasetOptions o;
+  spine_table().apply(o.spine, kw);
+  o.spine.convention = convention_from(convention);
+  o.spine.only = label_list(only, "only");
+  o.outliers.threshold = outlier_threshold;
+  return o;
+}
+
 void bind_spine(py::module_& m) {
   static const std::string spine_doc =
       R"(What `osteomap spine` computes for one case: per vertebra the surface, the body centroid, the texture,
-the density thresholds T1–T3, the regions, their grey-level statistics, the trabecular density of the body
-and the stability of the regions. World mm throughout.
+the density thresholds T1–T3, the regions, their grey-level statistics, the trabecular density of the body,
+the stability of the regions, and the (T, HU) outlier score against the subject's other vertebrae. World mm
+throughout.
 
 image (CT in HU, or MRI) and labels on one grid (arrays (nx, ny, nz) indexed [i, j, k]) with its 4×4
 index→world affine; convention: verse, totalseg (or none); only: vertebra labels (None: all); centroids: None
-(estimated) or {label: (x, y, z) world mm}. Returns {"vertebrae": [per vertebra: label, name, status (ok,
-no_regions, truncated, failed), reason, centroid_mm, centroid_source, mesh (vertices, faces, hu_<c>,
-dist_<c>_mm, voxel_<c>, map_status, dist_centroid_mm, region), surface, texture, thresholds, regions {body,
-arch, processes: area_mm2, vertices, criteria}, trabecular, stability, border_axes, warnings], "ignored_labels",
-"criteria", "region_method"}.)" +
+(estimated) or {label: (x, y, z) world mm}; outlier_threshold: a robust distance above it is an outlier.
+Returns {"vertebrae": [per vertebra: label, name, status (ok, no_regions, truncated, failed), reason,
+centroid_mm, centroid_source, mesh (vertices, faces, hu_<c>, dist_<c>_mm, voxel_<c>, map_status,
+dist_centroid_mm, region), surface, texture, thresholds, regions {body, arch, processes: area_mm2, vertices,
+criteria}, trabecular, stability, outlier {status, score, outlier, reason, z_trabecular}, border_axes,
+warnings], "ignored_labels", "criteria", "region_method", "provenance"}.)" +
       spine_table().doc();
   m.def(
       "analyse_spine",
       [](const py::object& image, const py::object& labels, const py::object& affine,
          const std::string& convention, const py::object& only, const py::object& centroids,
-         std::optional<int> threads, const py::kwargs& kw) {
-        SpineOptions o;
-        spine_table().apply(o, kw);
-        o.convention = convention_from(convention);
-        o.only = label_list(only, "only");
-        if (!centroids.is_none()) {
-          if (!py::isinstance<py::dict>(centroids))
-            throw InvalidInput("expected {label: (x, y, z) world mm}", "centroids");
-          for (const auto& item : centroids.cast<py::dict>())
-            o.centroids_mm[Value<int>::from(item.first, "centroids")] = vec3_from(item.second, "centroids");
-        }
+         double outlier_threshold, std::optional<int> threads, const py::kwargs& kw) {
+        SpineDatasetOptions o = spine_dataset_options(convention, only, outlier_threshold, kw);
+        o.fail_fast = true;  // one case: a bad input raises, as the command line's single case does
+        std::vector<SpineInput> inputs(1);
+        inputs[0].subject = "case";
+        inputs[0].centroids = centroids_from(centroids);
         const Mat4 a = affine_from(affine);
-        const ImageVolume img = image_from(image, a);
-        const LabelVolume lab = labels_from(labels, a, "labels");
-        SpineAnalysis r;
-        {
-          Work w(threads);
-          require_label_map(lab);
-          r = analyse_spine(img, lab, o);
-        }
-        py::list vertebrae;
+        inputs[0].image = image_from(image, a);
+        inputs[0].labels = labels_from(labels, a, "labels");
+        const SpineDatasetResult r = run_spine_dataset(inputs, o, threads);
+        const SpineCaseResult& c = r.cases.at(0);
         std::vector<std::string> warnings;
-        for (const VertebraAnalysis& v : r.vertebrae) {
-          vertebrae.append(vertebra_dict(v, r.criteria));
-          for (const auto& l : v.warnings) warnings.push_back(v.name + ": " + l);
-          if (v.status != VertebraStatus::Ok)
-            warnings.push_back(v.name + ": " + describe_outcome(v.status, v.reason));
-        }
         py::dict out;
-        out["vertebrae"] = vertebrae;
-        out["ignored_labels"] = r.ignored_labels;
-        py::list crit;
-        for (MapCriterion c : r.criteria) crit.append(to_string(c));
-        out["criteria"] = crit;
-        out["region_method"] = to_string(r.region_method);
-        py::dict prov;
-        prov["osteomap"] = io::build_info().version;
-        prov["options"] = spine_table().values(o);
-        prov["convention"] = to_string(o.convention);
-        out["provenance"] = prov;
+        out["vertebrae"] = vertebrae_list(c, warnings, "");
+        out["ignored_labels"] = c.analysis.ignored_labels;
+        out["criteria"] = criteria_list(c.analysis.criteria);
+        out["region_method"] = to_string(c.analysis.region_method);
+        out["provenance"] = spine_provenance(o);
         warn_all(warnings);
         return out;
       },
       py::arg("image"), py::arg("labels"), py::arg("affine"), py::arg("convention") = "verse",
-      py::arg("only") = py::none(), py::arg("centroids") = py::none(), py::arg("threads") = py::none(),
+      py::arg("only") = py::none(), py::arg("centroids") = py::none(),
+      py::arg("outlier_threshold") = SpineOutlierOptions{}.threshold, py::arg("threads") = py::none(),
       spine_doc.c_str());
+
+  static const std::string dataset_doc =
+      R"(What `osteomap spine --verse/--manifest` computes: every case through analyse_spine, then the outlier
+scores within each subject and, per vertebral level, across subjects (each vertebra against the same vertebra
+of the other subjects). World mm throughout.
+
+cases: a list of dicts {"subject": str (unique), "image", "labels", "affine" (as analyse_spine), optionally
+"centroids": {label: (x, y, z) mm}}. A case whose data are refused is reported as failed (its reason) and the
+others go on. Returns {"cases": [{"subject", "status" (ok, failed), "reason", "vertebrae" (as analyse_spine,
+each with "outlier" within the subject and "outlier_dataset" across subjects), "ignored_labels"}],
+"failed_cases", "provenance"}. The other keywords as analyse_spine.)";
+  m.def(
+      "analyse_spine_dataset",
+      [](const py::list& cases, const std::string& convention, const py::object& only,
+         double outlier_threshold, std::optional<int> threads, const py::kwargs& kw) {
+        const SpineDatasetOptions o = spine_dataset_options(convention, only, outlier_threshold, kw);
+        std::vector<SpineInput> inputs;
+        for (const auto& item : cases) {
+          if (!py::isinstance<py::dict>(item))
+            throw InvalidInput("expected a list of dicts {subject, image, labels, affine[, centroids]}",
+                               "cases");
+          const py::dict c = item.cast<py::dict>();
+          for (const char* key : {"subject", "image", "labels", "affine"})
+            if (!c.contains(key)) throw InvalidInput(std::string("a case without \"") + key + "\"", "cases");
+          SpineInput in;
+          in.subject = Value<std::string>::from(c["subject"], "subject");
+          const std::string who = in.subject + ": ";
+          try {
+            const Mat4 a = affine_from(c["affine"]);
+            in.image = image_from(c["image"], a);
+            in.labels = labels_from(c["labels"], a, "labels");
+            in.centroids =
+                centroids_from(c.contains("centroids") ? py::object(c["centroids"]) : py::object(py::none()));
+          } catch (const Error& e) {
+            e.reraise_within(in.subject);
+          }
+          inputs.push_back(std::move(in));
+        }
+        if (inputs.empty()) throw InvalidInput("no cases", "cases");
+        const SpineDatasetResult r = run_spine_dataset(inputs, o, threads);
+        std::vector<std::string> warnings;
+        py::list out_cases;
+        for (const SpineCaseResult& c : r.cases) {
+          py::dict d;
+          d["subject"] = c.subject;
+          d["status"] = to_string(c.status);
+          d["reason"] = c.reason;
+          d["vertebrae"] = vertebrae_list(c, warnings, c.subject + " ");
+          d["ignored_labels"] = c.analysis.ignored_labels;
+          if (c.status != CaseStatus::Ok)
+            warnings.push_back(c.subject + ": " + describe_outcome(c.status, c.reason));
+          out_cases.append(d);
+        }
+        py::dict out;
+        out["cases"] = out_cases;
+        out["failed_cases"] = r.failed_cases;
+        out["provenance"] = spine_provenance(o);
+        warn_all(warnings);
+        return out;
+      },
+      py::arg("cases"), py::arg("convention") = "verse", py::arg("only") = py::none(),
+      py::arg("outlier_threshold") = SpineOutlierOptions{}.threshold, py::arg("threads") = py::none(),
+      dataset_doc.c_str());
 }
 
 }  // namespace

@@ -30,6 +30,10 @@ def test_analyse_spine_equals_osteomap_spine(exe, spine_dir, spine_files, spine_
             assert f"{v['thresholds']['t_mm'][k]:.3f}" == row[f"T{k + 1}_mm"]
         assert f"{v['trabecular']['mean']:.2f}" == row["trabecular_mean"]
         assert v["stability"]["stable"] == (row["stability"] == "stable")
+        assert v["outlier"]["status"] == row["outlier_status"]
+        assert int(v["outlier"]["outlier"]) == int(row["outlier"])
+        assert f"{v['outlier']['score']:.3f}" == row["outlier_score"]
+        assert v["outlier"]["reason"] == row["outlier_reason"]
 
 
 def test_osteoporotic_vertebra_has_the_lower_trabecular_density():
@@ -39,6 +43,25 @@ def test_osteoporotic_vertebra_has_the_lower_trabecular_density():
     assert density["L3"] == pytest.approx(90.0, abs=15.0)
     for name in ("L1", "L2", "L4", "L5"):
         assert density[name] == pytest.approx(220.0, abs=15.0)
+    flagged = {v["name"]: v["outlier"]["outlier"] for v in r["vertebrae"]}
+    assert flagged == {"L1": False, "L2": False, "L3": True, "L4": False, "L5": False}
+
+
+def test_spine_dataset_scores_across_subjects_and_reports_a_bad_case():
+    cases = []
+    for seed in (1, 2, 3, 4):
+        p = osteomap.spine_phantom(seed=seed, spacing_mm=(1.0, 1.0, 2.0), osteoporotic=["L3"] if seed == 4 else None)
+        cases.append({"subject": f"s{seed}", "image": p["image"], "labels": p["labels"], "affine": p["affine"]})
+    bad = dict(cases[0], subject="bad", labels=cases[0]["image"].astype(np.int32))  # a CT given as the mask
+    with pytest.warns(osteomap.OsteomapWarning, match="bad: failed"):
+        r = osteomap.analyse_spine_dataset(cases + [bad], stability=False)
+    assert r["failed_cases"] == 1
+    status = {c["subject"]: c["status"] for c in r["cases"]}
+    assert status == {"s1": "ok", "s2": "ok", "s3": "ok", "s4": "ok", "bad": "failed"}
+    assert "label mask" in r["cases"][4]["reason"]
+    across = {(c["subject"], v["name"]): v["outlier_dataset"]["outlier"] for c in r["cases"][:4] for v in c["vertebrae"]}
+    assert across[("s4", "L3")]
+    assert sum(across.values()) == 1
 
 
 def rotation(axis, deg):
