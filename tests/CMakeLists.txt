@@ -93,8 +93,11 @@ endif()
 # The Python module (python/): tests/python with pytest, against the osteomap program's files on the
 # phantoms. Skipped (exit 77 from the wrapper) without python3-pytest.
 if(TARGET osteomap_python)
-  add_test(NAME python_module COMMAND ${OSTEOMAP_PYTHON_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/run_pytest.py
-    ${CMAKE_CURRENT_SOURCE_DIR}/python)
-  set_tests_properties(python_module PROPERTIES LABELS python SKIP_RETURN_CODE 77 TIMEOUT 600
-    ENVIRONMENT "PYTHONPATH=${OSTEOMAP_PYTHON_MODULE_DIR};OSTEOMAP_EXE=$<TARGET_FILE:osteomap>;PYTHONDONTWRITEBYTECODE=1")
+  set(_py ${OSTEOMAP_PYTHON_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/python/run_pytest.py)
+  add_test(NAME python_module COMMAND ${_py} ${CMAKE_CURRENT_SOURCE_DIR}/python
+    --ignore=${CMAKE_CURRENT_SOURCE_DIR}/python/test_realdata.py)
+  # The real-data tests (../shared/data) as their own entry: skipped, not passed, when the data are absent.
+  add_test(NAME python_realdata COMMAND ${_py} --realdata ${CMAKE_CURRENT_SOURCE_DIR}/python/test_realdata.py)
+  set_tests_properties(python_module python_realdata PROPERTIES LABELS python SKIP_RETURN_CODE 77 TIMEOUT 600
+    ENVIRONMENT "PYTHONPATH=${OSTEOMAP_PYTHON_MODULE_DIR};OSTEOMAP_EXE=$<TARGET_FILE:osteomap>;PYTHONDONTWRITEBYTECODE=1;OSTEOMAP_SHARED_DATA=${PROJECT_SOURCE_DIR}/../shared/data")
 endif()
