@@ -51,6 +51,7 @@ def test_totalsegmentator_map_equals_osteomap_map(exe, ts_files, tmp_path):
     image, affine, _ = osteomap.read_image(ts_files["image"])
     labels, _, _ = osteomap.read_labels(ts_files["labels"])
     r = osteomap.map_surfaces(image, labels, affine, convention="totalseg")
+    compared = 0
     for label, s in r.items():
         name = {27: "L5", 28: "L4", 29: "L3", 30: "L2", 31: "L1", 32: "T12", 33: "T11", 26: "S1"}.get(label)
         path = out / f"{name}.ply"
@@ -59,3 +60,5 @@ def test_totalsegmentator_map_equals_osteomap_map(exe, ts_files, tmp_path):
         cli = read_ply(str(path))
         for key, array in cli.items():
             assert same(s[key], array), (label, key)
+        compared += 1
+    assert compared >= 7  # T11 … S1
