@@ -202,22 +202,30 @@ std::int64_t max_valence(const Mesh& mesh) {
   return m;
 }
 
+//! Calls f(a, b, c) (world points) for every triangle of the faces' fans, in face order: a face
+//! (v0, v1, …, vk) gives (v0, v1, v2), (v0, v2, v3), …
+template <class F>
+void for_each_fan_triangle(const Mesh& mesh, F&& f) {
+  for (auto fc : mesh.faces()) {
+    const HalfedgeIndex h0 = mesh.halfedge(fc);
+    const P3& a = mesh.point(mesh.source(h0));
+    for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
+      f(a, mesh.point(mesh.target(h)), mesh.point(mesh.target(mesh.next(h))));
+  }
+}
+
+Vec3 to_vec3(const P3& p) {
+  return Vec3(p.x(), p.y(), p.z());
+}
+
 //! Signed volume (mm³) enclosed by the faces (fan-triangulated), about the area centroid of the surface (for
 //! a closed mesh the reference point does not matter). Serial sum in face order: deterministic.
 double mesh_signed_volume(const Mesh& mesh) {
   Vec3 c = Vec3::Zero();
   double area = 0.0;
   auto fan = [&](auto&& f) {
-    for (auto fc : mesh.faces()) {
-      const HalfedgeIndex h0 = mesh.halfedge(fc);
-      const auto& a = mesh.point(mesh.source(h0));
-      for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
-        f(Vec3(a.x(), a.y(), a.z()),
-          Vec3(mesh.point(mesh.target(h)).x(), mesh.point(mesh.target(h)).y(),
-               mesh.point(mesh.target(h)).z()),
-          Vec3(mesh.point(mesh.target(mesh.next(h))).x(), mesh.point(mesh.target(mesh.next(h))).y(),
-               mesh.point(mesh.target(mesh.next(h))).z()));
-    }
+    for_each_fan_triangle(
+        mesh, [&](const P3& a, const P3& b, const P3& d) { f(to_vec3(a), to_vec3(b), to_vec3(d)); });
   };
   fan([&](const Vec3& a, const Vec3& b, const Vec3& d) {
     const double w = 0.5 * (b - a).cross(d - a).norm();
@@ -703,12 +711,8 @@ struct SurfaceDistance::Impl {
 };
 
 SurfaceDistance::SurfaceDistance(const Mesh& mesh) : impl_(std::make_unique<Impl>()) {
-  for (auto f : mesh.faces()) {
-    const HalfedgeIndex h0 = mesh.halfedge(f);
-    const P3 a = mesh.point(mesh.source(h0));
-    for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h))
-      impl_->triangles.emplace_back(a, mesh.point(mesh.target(h)), mesh.point(mesh.target(mesh.next(h))));
-  }
+  for_each_fan_triangle(
+      mesh, [&](const P3& a, const P3& b, const P3& c) { impl_->triangles.emplace_back(a, b, c); });
   if (impl_->triangles.empty()) throw InvalidInput("surface distance: the mesh has no faces");
   impl_->tree.insert(impl_->triangles.cbegin(), impl_->triangles.cend());
   impl_->tree.build();
@@ -730,15 +734,9 @@ struct PointWinding::Impl {
 PointWinding::PointWinding(const Mesh& mesh, double accuracy) : impl_(std::make_unique<Impl>()) {
   if (!(accuracy >= 1.0)) throw InvalidOption("winding accuracy β must be ≥ 1", "winding_accuracy");
   std::vector<std::array<Vec3, 3>> tris;
-  for (auto f : mesh.faces()) {
-    const HalfedgeIndex h0 = mesh.halfedge(f);
-    const P3& a = mesh.point(mesh.source(h0));
-    for (HalfedgeIndex h = h0; mesh.next(h) != mesh.prev(h0); h = mesh.next(h)) {
-      const P3& b = mesh.point(mesh.target(h));
-      const P3& c = mesh.point(mesh.target(mesh.next(h)));
-      tris.push_back({Vec3(a.x(), a.y(), a.z()), Vec3(b.x(), b.y(), b.z()), Vec3(c.x(), c.y(), c.z())});
-    }
-  }
+  for_each_fan_triangle(mesh, [&](const P3& a, const P3& b, const P3& c) {
+    tris.push_back({to_vec3(a), to_vec3(b), to_vec3(c)});
+  });
   if (tris.empty()) throw InvalidInput("winding number: the mesh has no faces");
   for (const auto& t : tris)
     for (const Vec3& p : t)

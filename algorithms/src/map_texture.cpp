@@ -16,9 +16,11 @@
 namespace osteomap {
 
 const std::vector<MapCriterion>& all_criteria() {
-  static const std::vector<MapCriterion> all{MapCriterion::Euclidean,    MapCriterion::Internal,
-                                             MapCriterion::External,     MapCriterion::Normal,
-                                             MapCriterion::InternalDeep, MapCriterion::ExternalDeep};
+  static const std::vector<MapCriterion> all = [] {
+    std::vector<MapCriterion> v;
+    for (const auto& n : EnumNames<MapCriterion>::names) v.push_back(n.value);
+    return v;
+  }();
   return all;
 }
 

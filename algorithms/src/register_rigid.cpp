@@ -130,6 +130,14 @@ struct Direction {
   std::vector<Match> m;
 };
 
+//! The lower median: the exact element of rank ⌊(n − 1)/2⌋ (statistics.h's median() averages the two middle
+//! values for even n; the ICP's robust centre and scale have always taken this element). n ≥ 1.
+double lower_median(std::vector<double> v) {
+  double out = 0;
+  order_statistics(v, {(v.size() - 1) / 2}, &out);
+  return out;
+}
+
 class Icp {
  public:
   Icp(const SurfaceArrays& moving, const SurfaceArrays& fixed, const FaceTree& fixed_tree,
@@ -221,11 +229,6 @@ class Icp {
     if (kept.empty()) return st;
     // Robust centre (offset_invariant) and scale of the residuals (lower medians, exact selection): the
     // kernel judges |r − centre|.
-    auto lower_median = [](std::vector<double> v) {  // the exact element of rank ⌊(n − 1)/2⌋
-      double out = 0;
-      order_statistics(v, {(v.size() - 1) / 2}, &out);
-      return out;
-    };
     std::vector<double> r(kept.size());
     for (std::size_t j = 0; j < kept.size(); ++j) r[j] = kept[j].m->r;
     const double centre = o_.offset_invariant ? lower_median(r) : 0.0;
@@ -287,11 +290,7 @@ class Icp {
     std::vector<double> d;
     for (const Direction& dir : dirs_)
       for (const Match& m : dir.m) d.push_back(m.r < 0 ? -m.d : m.d);
-    double centre = 0.0;
-    if (o_.offset_invariant) {
-      std::vector<double> tmp = d;  // the lower median, the exact element of rank ⌊(n − 1)/2⌋
-      order_statistics(tmp, {(tmp.size() - 1) / 2}, &centre);
-    }
+    const double centre = o_.offset_invariant ? lower_median(d) : 0.0;
     for (double& v : d) v = std::min(std::abs(v - centre), o_.max_correspondence_mm);
     const std::size_t quota =
         std::max<std::size_t>(1, std::size_t(std::ceil(o_.candidate_score_fraction * double(d.size()))));

@@ -134,13 +134,6 @@ const OptionTable<FollowupOptions>& followup_table() {
   return t;
 }
 
-py::array_t<double> matrix(const Mat4& m) {
-  py::array_t<double> a({4, 4});
-  for (int r = 0; r < 4; ++r)
-    for (int c = 0; c < 4; ++c) a.mutable_at(r, c) = m(r, c);
-  return a;
-}
-
 RigidTransform transform_from(const py::handle& h, const char* what) {
   const Mat4 m = affine_from(h, what);
   RigidTransform t;
@@ -151,7 +144,7 @@ RigidTransform transform_from(const py::handle& h, const char* what) {
 
 py::dict registration_dict(const RigidRegistrationResult& r) {
   py::dict d;
-  d["transform"] = matrix(r.transform.matrix());
+  d["transform"] = affine_to_numpy(r.transform.matrix());
   d["ok"] = r.ok();
   d["status"] = to_string(r.status);
   d["reason"] = r.reason;
@@ -167,8 +160,8 @@ py::dict registration_dict(const RigidRegistrationResult& r) {
   for (const RegistrationCandidate& c : r.candidates) {
     py::dict cd;
     cd["name"] = c.name;
-    cd["start"] = matrix(c.start.matrix());
-    cd["refined"] = matrix(c.refined.matrix());
+    cd["start"] = affine_to_numpy(c.start.matrix());
+    cd["refined"] = affine_to_numpy(c.refined.matrix());
     cd["score_mm"] = c.score_mm;
     cands.append(cd);
   }
@@ -230,7 +223,7 @@ py::dict bone_dict(const FollowupBone& b) {
   d["intensity_refined"] = b.intensity_refined;
   d["intensity_status"] = to_string(b.intensity.status);
   d["intensity_reason"] = b.intensity.reason;
-  d["transform"] = matrix(b.transform.matrix());
+  d["transform"] = affine_to_numpy(b.transform.matrix());
   d["centroid_shift_mm"] = b.centroid_shift_mm;
   d["hausdorff"] = hausdorff_dict(b.hausdorff);
   d["distance"] = distance_stats(b.distance);

@@ -241,7 +241,7 @@ py::dict paper_dict(const PaperThresholds& p) {
   return d;
 }
 
-py::dict vertebra_dict(const VertebraAnalysis& v, const std::vector<MapCriterion>& criteria) {
+py::dict vertebra_dict(const VertebraAnalysis& v) {
   py::dict d;
   d["label"] = v.label;
   d["name"] = v.name;
@@ -302,7 +302,6 @@ py::dict vertebra_dict(const VertebraAnalysis& v, const std::vector<MapCriterion
   }
   d["border_axes"] = strings(v.border_axes);
   d["warnings"] = strings(v.warnings);
-  (void)criteria;
   return d;
 }
 
@@ -503,18 +502,24 @@ w ≥ winding_threshold. Returns (side, winding): side uint8 per point (0 outsid
 exact only), winding float64 per point (None for exact).)");
 }
 
+//! bandwidth=: "silverman", "scott" or a number of mm (parse_bandwidth's rules for a string).
+KernelDensityOptions kde_options(const py::object& bandwidth) {
+  KernelDensityOptions o;
+  if (py::isinstance<py::str>(bandwidth)) {
+    o.bandwidth = parse_bandwidth(bandwidth.cast<std::string>(), &o.fixed_bandwidth_mm);
+  } else {
+    o.bandwidth = BandwidthRule::Fixed;
+    o.fixed_bandwidth_mm = Value<double>::from(bandwidth, "bandwidth");
+  }
+  return o;
+}
+
 void bind_densities(py::module_& m) {
   m.def(
       "kernel_density",
       [](const py::object& values, const py::object& weights, const py::object& bandwidth,
          const py::object& x, double inflection_step_mm) {
-        KernelDensityOptions o;
-        if (py::isinstance<py::str>(bandwidth)) {
-          o.bandwidth = parse_bandwidth(bandwidth.cast<std::string>(), &o.fixed_bandwidth_mm);
-        } else {
-          o.bandwidth = BandwidthRule::Fixed;
-          o.fixed_bandwidth_mm = Value<double>::from(bandwidth, "bandwidth");
-        }
+        const KernelDensityOptions o = kde_options(bandwidth);
         std::vector<double> v = values_from(values, "values", true);
         std::vector<double> wt =
             weights.is_none() ? std::vector<double>{} : values_from(weights, "weights", true);
@@ -564,12 +569,7 @@ number of mm. Returns {"bandwidth_mm", "effective_sample_size", "weighted_mean",
          double grid_step_mm) {
         PaperRuleOptions o;
         o.weights = parse_density_weights(weights);
-        if (py::isinstance<py::str>(bandwidth)) {
-          o.kde.bandwidth = parse_bandwidth(bandwidth.cast<std::string>(), &o.kde.fixed_bandwidth_mm);
-        } else {
-          o.kde.bandwidth = BandwidthRule::Fixed;
-          o.kde.fixed_bandwidth_mm = Value<double>::from(bandwidth, "bandwidth");
-        }
+        o.kde = kde_options(bandwidth);
         o.bandwidth_scale = bandwidth_scale;
         o.grid_step_mm = grid_step_mm;
         const std::shared_ptr<Mesh> mesh = mesh_from(vertices, faces);
@@ -659,7 +659,7 @@ py::list vertebrae_list(const SpineCaseResult& c, std::vector<std::string>& warn
   const SpineAnalysis& r = c.analysis;
   for (std::size_t i = 0; i < r.vertebrae.size(); ++i) {
     const VertebraAnalysis& v = r.vertebrae[i];
-    py::dict d = vertebra_dict(v, r.criteria);
+    py::dict d = vertebra_dict(v);
     d["outlier"] = i < c.within.size() ? py::object(outlier_dict(c.within[i])) : py::object(py::none());
     d["outlier_dataset"] =
         i < c.dataset.size() ? py::object(outlier_dict(c.dataset[i])) : py::object(py::none());
