@@ -6,7 +6,6 @@
 #include "convert.h"
 #include "options.h"
 #include "osteomap/algorithms/followup.h"
-#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/algorithms/register_rigid.h"
 #include "osteomap/algorithms/surface_distance.h"
 #include "osteomap/core/mesh.h"
@@ -374,16 +373,8 @@ eroded_volume_mm3, eroded_percent, ramris_estimate, …], "district", "baseline_
         FollowupResult r;
         {
           Work w(threads);
-          try {
-            require_label_map(base_labels);
-          } catch (const Error& e) {
-            e.reraise_as("baseline_labels");
-          }
-          try {
-            require_label_map(follow_labels);
-          } catch (const Error& e) {
-            e.reraise_as("followup_labels");
-          }
+          require_mask(base_labels, "baseline_labels");
+          require_mask(follow_labels, "followup_labels");
           r = analyse_followup(base_image, base_labels, follow_image, follow_labels, o);
         }
         py::list bones;

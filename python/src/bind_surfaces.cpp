@@ -637,11 +637,7 @@ SpineDatasetResult run_spine_dataset(std::vector<SpineInput>& inputs, const Spin
     c.labels_input = inputs.size() == 1 ? "labels" : in.subject + ": labels";
     c.load = [p = &in] {
       SpineCaseData d;
-      try {
-        require_label_map(p->labels);
-      } catch (const Error& e) {
-        e.reraise_as("labels");
-      }
+      require_mask(p->labels, "labels");
       d.image = std::move(p->image);
       d.labels = std::move(p->labels);
       d.centroids_mm = std::move(p->centroids);

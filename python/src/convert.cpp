@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 
+#include "osteomap/algorithms/label_checks.h"
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
 
@@ -181,6 +182,14 @@ py::array labels_to_numpy(LabelVolume&& v) {
 }
 py::array bytes_to_numpy(Volume<std::uint8_t>&& v) {
   return owned_volume(std::move(v.data), v.grid.dims());
+}
+
+void require_mask(const LabelVolume& labels, const char* role) {
+  try {
+    require_label_map(labels);
+  } catch (const Error& e) {
+    e.reraise_as(role);
+  }
 }
 
 std::shared_ptr<Mesh> mesh_from(const py::handle& vh, const py::handle& fh) {

@@ -33,6 +33,9 @@ py::array image_to_numpy(ImageVolume&& v);
 py::array labels_to_numpy(LabelVolume&& v);
 py::array bytes_to_numpy(Volume<std::uint8_t>&& v);
 
+//! require_label_map (label_checks.h), its error re-raised about `role` ("labels", "baseline_labels").
+void require_mask(const LabelVolume& labels, const char* role);
+
 //! A triangle mesh from vertices (n, 3) and faces (m, 3). \throw InvalidInput naming the argument (shape,
 //! dtype, NaN, an index out of range, a face that Surface_mesh cannot add: non-manifold or misoriented).
 std::shared_ptr<Mesh> mesh_from(const py::handle& vertices, const py::handle& faces);
