@@ -165,6 +165,9 @@ void add_followup_command(CLI::App& app) {
   cmd->add_option("--site-peak-factor", job->options.site_peak_factor,
                   "Evidence: a site's peak reaches this x the bone's noise quantile of the evidence")
       ->default_val(job->options.site_peak_factor);
+  cmd->add_option("--site-min-depth-voxels", job->options.site_min_depth_voxels,
+                  "Evidence: a site's loss reaches this x the voxel's extent along the normal somewhere")
+      ->default_val(job->options.site_min_depth_voxels);
   cmd->add_option("--site-noise-quantile", job->options.site_noise_quantile,
                   "Evidence: the quantile of the evidence over the bone's background")
       ->default_val(job->options.site_noise_quantile);
@@ -230,6 +233,7 @@ void add_followup_command(CLI::App& app) {
     const std::map<std::string, std::string> flags{{"formats", "--format"},
                                                    {"epsilons", "--epsilon"},
                                                    {"site_peak_factor", "--site-peak-factor"},
+                                                   {"site_min_depth_voxels", "--site-min-depth-voxels"},
                                                    {"site_noise_quantile", "--site-noise-quantile"},
                                                    {"site_evidence", "--site-evidence"},
                                                    {"site_threshold", "--site-threshold"},

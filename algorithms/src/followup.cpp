@@ -9,6 +9,7 @@
 #include <set>
 #include <unordered_map>
 
+#include "internal/vertex_normals.h"
 #include "osteomap/algorithms/functional_regions.h"  // vertex_areas
 #include "osteomap/core/errors.h"
 #include "osteomap/core/mesh.h"
@@ -99,12 +100,20 @@ std::vector<float> external_intensity(Mesh& mesh, const ImageVolume& img, const 
   return out;
 }
 
-//! Connected patches (edge-connected) of the vertices with `candidate` set, of area ≥ min_site_area_mm2 and
-//! maximum score ≥ min_peak, by decreasing area; `score` gives each site its mean and maximum. Replaces
-//! b.sites; site_of (when given) receives each vertex's site id, 0 for none.
+//! A second score whose maximum over a patch must reach `min_peak` (find_sites).
+struct PeakCondition {
+  const std::vector<double>* score = nullptr;
+  double min_peak = -std::numeric_limits<double>::infinity();
+};
+
+//! Connected patches (edge-connected) of the vertices with `candidate` set, of area ≥ min_site_area_mm2,
+//! maximum score ≥ min_peak and, for each condition of `also`, maximum of its score ≥ its min_peak, by
+//! decreasing area; `score` gives each site its mean and maximum, `depth_voxels` (when given) its
+//! max_depth_voxels. Replaces b.sites; site_of (when given) receives each vertex's site id, 0 for none.
 void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
                 const std::vector<std::uint8_t>& candidate, double min_peak, const FollowupOptions& o,
-                std::vector<int>* site_of = nullptr) {
+                std::vector<int>* site_of = nullptr, const std::vector<PeakCondition>& also = {},
+                const std::vector<double>* depth_voxels = nullptr) {
   b.sites.clear();
   const auto d = m.property_map<VertexIndex, float>(prop::dist_followup_mm).first;
   const std::vector<double> area = vertex_areas(m);
@@ -120,6 +129,7 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
     comp[si] = 1;
     queue.assign(1, s);
     double sum_score = 0;
+    std::vector<double> also_peak(also.size(), -std::numeric_limits<double>::infinity());
     site.max_depth_mm = -std::numeric_limits<double>::infinity();
     site.max_score = -std::numeric_limits<double>::infinity();
     for (std::size_t q = 0; q < queue.size(); ++q) {
@@ -133,6 +143,9 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
       site.volume_mm3 += a * std::max(0.0, -double(d[v]));
       site.max_score = std::max(site.max_score, double(score[vi]));
       sum_score += score[vi];
+      for (std::size_t c = 0; c < also.size(); ++c)
+        also_peak[c] = std::max(also_peak[c], (*also[c].score)[vi]);
+      if (depth_voxels) site.max_depth_voxels = std::max(site.max_depth_voxels, (*depth_voxels)[vi]);
       ++site.vertices;
       for (VertexIndex w : CGAL::vertices_around_target(m.halfedge(v), m)) {
         const std::size_t wi = std::size_t(w);
@@ -143,6 +156,9 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
       }
     }
     if (site.area_mm2 < o.min_site_area_mm2 || site.max_score < min_peak) continue;
+    bool peaks = true;
+    for (std::size_t c = 0; c < also.size(); ++c) peaks = peaks && also_peak[c] >= also[c].min_peak;
+    if (!peaks) continue;
     site.centroid_mm /= site.area_mm2;
     site.mean_score = sum_score / double(site.vertices);
     b.sites.push_back(site);
@@ -221,10 +237,11 @@ double quantile(std::vector<double> v, double q) {
 //! every vertex, the candidate patches (vertices with evidence ≥ site_evidence and z_g ≥ site_min_loss_z,
 //! area ≥ min_site_area_mm2); the background = the vertices farther than noise_exclusion_mm from all of them.
 //! Round 1: the noise from the background, the candidate patches again, and the sites = those whose peak
-//! evidence reaches site_peak_factor × the site_noise_quantile of the evidence over the background.
+//! evidence reaches site_peak_factor × the site_noise_quantile of the evidence over the background and whose
+//! loss reaches site_min_depth_voxels × resolution_mm (the voxel's extent along the normal) somewhere.
 void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& loss,
                         const std::vector<double>& tex, const std::vector<float>& paper_score,
-                        const FollowupOptions& o) {
+                        const std::vector<double>& resolution_mm, const FollowupOptions& o) {
   const std::size_t n = fu.num_vertices();
   std::vector<double> zg(n, kNaN), zt(n, kNaN);
   std::vector<float> ev(n, kNaNf);
@@ -269,7 +286,13 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
   b.evidence_noise_quantile = quantile(e_bg, o.site_noise_quantile);
   b.site_peak_threshold = std::max(o.site_evidence, o.site_peak_factor * b.evidence_noise_quantile);
   if (o.site_score == SiteScore::Evidence) {
-    find_sites(b, fu, ev, cand, b.site_peak_threshold, o, &site_of);
+    // Bone was lost deeper than the masks can place a surface. A layer of voxels that flips at a flat face
+    // (the top slice of a bone moved by a fraction of a slice) is a loss of up to one voxel along the normal;
+    // a change of grey levels there (an oedema under the cortex) raises the evidence of such a patch.
+    std::vector<double> depth_voxels(n);
+    for (std::size_t i = 0; i < n; ++i) depth_voxels[i] = loss[i] / resolution_mm[i];
+    const std::vector<PeakCondition> lost{{&depth_voxels, o.site_min_depth_voxels}};
+    find_sites(b, fu, ev, cand, b.site_peak_threshold, o, &site_of, lost, &depth_voxels);
     // Each site keeps only its vertices with evidence ≥ site_extent_fraction × its peak: two erosions joined
     // by a band of registration residue come apart, each part that still reaches the threshold a site.
     std::vector<std::uint8_t> core(n, 0);
@@ -278,7 +301,7 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
       if (site_of[i] > 0)
         core[i] = ev[i] >= o.site_extent_fraction * b.sites[std::size_t(site_of[i] - 1)].max_score;
     }
-    find_sites(b, fu, ev, core, b.site_peak_threshold, o, &site_of);
+    find_sites(b, fu, ev, core, b.site_peak_threshold, o, &site_of, lost, &depth_voxels);
   } else {
     std::vector<std::uint8_t> c(n, 0);
     for (std::size_t i = 0; i < n; ++i) c[i] = paper_score[i] >= o.site_threshold;
@@ -334,6 +357,23 @@ void oedema_sites(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
     pm[v] = float(mc.vertex_change[i]);
     po[v] = new_id[std::size_t(mc.vertex_region[i])];
   }
+}
+
+//! Per follow-up vertex: the extent of a voxel along its normal n, Σ_a |n · axis_a| (the grid's axis vectors,
+//! spacing included), the larger of the follow-up grid's (n) and the baseline grid's (R⁻¹ n, R the
+//! rotation of baseline → follow-up): how far a surface from either mask can move when one layer of voxels
+//! flips. mm.
+std::vector<double> voxel_extent_along_normals(const Mesh& fu, const Grid& base, const Grid& followup,
+                                               const RigidTransform& t) {
+  const std::vector<Vec3> normals = internal::vertex_normals(fu);
+  const Mat3 rt = t.rotation.transpose();
+  std::vector<double> h(normals.size());
+  for (std::size_t i = 0; i < normals.size(); ++i) {
+    const Vec3 nf = followup.linear().transpose() * normals[i];
+    const Vec3 nb = base.linear().transpose() * (rt * normals[i]);
+    h[i] = std::max(nf.cwiseAbs().sum(), nb.cwiseAbs().sum());
+  }
+  return h;
 }
 
 void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels,
@@ -428,7 +468,8 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
     loss[i] = -double(dist[v]);
     b.tex_change_missing += std::isfinite(tex[i]) ? 0 : 1;
   }
-  evidence_and_sites(b, fu, loss, tex, score, o);
+  evidence_and_sites(b, fu, loss, tex, score,
+                     voxel_extent_along_normals(fu, base_labels.grid, fu_labels.grid, b.transform), o);
   if (o.marrow_change) oedema_sites(b, base_img, base_labels, fu_img, o);
   for (const auto& s : b.sites) b.eroded_volume_mm3 += s.volume_mm3;
   b.eroded_percent =
@@ -515,6 +556,9 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
   if (!(o.site_peak_factor >= 0) || !std::isfinite(o.site_peak_factor))
     throw InvalidOption("must be finite and >= 0, got " + format_option(o.site_peak_factor),
                         "site_peak_factor");
+  if (!(o.site_min_depth_voxels >= 0) || !std::isfinite(o.site_min_depth_voxels))
+    throw InvalidOption("must be finite and >= 0, got " + format_option(o.site_min_depth_voxels),
+                        "site_min_depth_voxels");
   if (!(o.site_extent_fraction >= 0 && o.site_extent_fraction < 1))
     throw InvalidOption("must lie in [0, 1), got " + format_option(o.site_extent_fraction),
                         "site_extent_fraction");

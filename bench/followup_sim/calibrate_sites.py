@@ -6,7 +6,12 @@ evidence >= 6 and v:geom_z >= 2 of area >= 1 mm2), the peak evidence of every ca
 farther than 3 mm from the carved balls (noise), and the peak evidence on each carved ball (erosion), as ratios
 to q. A factor between the largest noise ratio and the smallest erosion ratio separates them.
 
-    /usr/bin/python3 bench/followup_sim/calibrate_sites.py --work /tmp/fsim --tag new
+`--cue geometry` measures the same for the loss alone (followup.h: site_geometry_factor): q = the 99th
+percentile of v:geom_z over the same background, the peaks those of v:geom_z. Cases with oedema
+(simulate.py --oedema-sites, the phantom's --oedema) are read as well: their candidate patches on the oedema
+bones are noise to the erosion rule.
+
+    /usr/bin/python3 bench/followup_sim/calibrate_sites.py --work /tmp/fsim --tag new [--cue geometry]
 """
 import argparse
 import glob
@@ -53,13 +58,17 @@ def main():
     ap.add_argument("--work", required=True)
     ap.add_argument("--tag", required=True, help="the run's folder under runs/")
     ap.add_argument("--osteomap", default=os.path.join(evaluate.HERE, "..", "..", "build", "osteomap"))
+    ap.add_argument("--cue", choices=["evidence", "geometry"], default="evidence",
+                    help="the score whose peaks are measured against its own noise tail")
+    ap.add_argument("--joint", action="store_true", help="print both ratios of every noise patch and erosion")
     a = ap.parse_args()
-    noise, erosion = [], []
+    noise, erosion, joint = [], [], []
     dirs = sorted(glob.glob(os.path.join(a.work, "*", "runs", a.tag)))
     for rdir in dirs:
         d = os.path.dirname(os.path.dirname(rdir))
         if os.path.basename(d).startswith("phantom_s"):
-            truth = evaluate.phantom_case(a.work, a.osteomap, int(d.rsplit("_s", 1)[1]))[2]
+            seed, _, oedema = os.path.basename(d)[len("phantom_s"):].partition("_oedema")
+            truth = evaluate.phantom_case(a.work, a.osteomap, int(seed), int(oedema or 0))[2]
         else:
             truth = json.load(open(os.path.join(d, "truth.json")))
         for c in sorted(os.listdir(rdir)):
@@ -81,19 +90,29 @@ def main():
                 bg = cKDTree(p[patch]).query(p)[0] > 3 if patch.any() else np.ones(len(p), bool)
                 if bg.sum() < len(p) / 4:
                     bg = np.ones(len(p), bool)
-                q = np.quantile(e[bg], 0.99)
+                score = e if a.cue == "evidence" else zg
+                q = np.quantile(score[bg], 0.99)
+                qe, qg = np.quantile(e[bg], 0.99), np.quantile(zg[bg], 0.99)
                 dball = np.full(len(p), np.inf)
                 sites = [s for s in truth["sites"] if s["bone"] == b["label"]]
                 for s in sites:
                     dball = np.minimum(dball, np.linalg.norm(p - np.array(s["ball_centre_mm"]), axis=1) - s["radius_mm"])
                 for m in patches:
                     if (dball[m] > 3).all():
-                        noise.append((e[m].max() / q, f"{os.path.basename(d)} {c} {b['name']}"))
+                        noise.append((score[m].max() / q, f"{os.path.basename(d)} {c} {b['name']}"))
+                        joint.append(("noise", e[m].max() / qe, zg[m].max() / qg, noise[-1][1]))
                 for s in sites:
                     inside = np.linalg.norm(p - np.array(s["ball_centre_mm"]), axis=1) <= s["radius_mm"]
-                    erosion.append((e[inside].max() / q if inside.any() else 0.0, f"{os.path.basename(d)} {c} {b['name']}"))
+                    erosion.append((score[inside].max() / q if inside.any() else 0.0, f"{os.path.basename(d)} {c} {b['name']}"))
+                    if inside.any():
+                        joint.append(("erosion", e[inside].max() / qe, zg[inside].max() / qg, erosion[-1][1]))
     noise.sort()
     erosion.sort()
+    if a.joint:
+        for kind, re, rg, where in sorted(joint, key=lambda j: (j[0], -j[1])):
+            if kind == "erosion" and rg > 6 and re > 12:
+                continue
+            print(f"{kind:8s} evidence/q {re:6.2f} geometry/q {rg:6.2f}  {where}")
     print(f"{len(dirs)} cases; {len(noise)} noise patches, {len(erosion)} carved sites")
     if noise:
         print(f"largest noise peak / q99: {noise[-1][0]:.2f} ({noise[-1][1]}); next {[round(x, 2) for x, _ in noise[-4:-1]]}")

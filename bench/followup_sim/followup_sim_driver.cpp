@@ -7,7 +7,9 @@
 //                       [--threads N] [--texture-change profile|absolute|signed] [--site-score
 //                       evidence|product|epsilon]
 //                       [--site-evidence Z] [--site-min-loss-z Z] [--site-threshold S] [--min-site-area MM2]
-//                       [--site-peak-factor F] [--site-noise-quantile Q] [--site-extent-fraction F]
+//                       [--site-peak-factor F] [--site-min-depth-voxels V]
+//                       [--site-noise-quantile Q]
+//                       [--site-extent-fraction F]
 //                       [--site-epsilon E] [--evidence-gate-z Z] [--noise-exclusion MM] [--profile-depth
 //                       MIN,MAX]
 //                       [--profile-smoothing VOX] [--profile-margin MM] [--registration intensity|surface]
@@ -90,6 +92,8 @@ int main(int argc, char** argv) {
       o.site_min_loss_z = number(k, v);
     else if (k == "--site-peak-factor")
       o.site_peak_factor = number(k, v);
+    else if (k == "--site-min-depth-voxels")
+      o.site_min_depth_voxels = number(k, v);
     else if (k == "--site-noise-quantile")
       o.site_noise_quantile = number(k, v);
     else if (k == "--site-extent-fraction")

@@ -102,6 +102,7 @@ ReportTable<SiteRow> site_table(LabelConvention conv) {
       .add("site", [](const R& r) { return integer(r.s->id); })
       .add("area_mm2", [](const R& r) { return real(r.s->area_mm2, 3); })
       .add("max_depth_mm", [](const R& r) { return real(r.s->max_depth_mm, 3); })
+      .add("max_depth_voxels", [](const R& r) { return real(r.s->max_depth_voxels, 3); })
       .add("volume_mm3", [](const R& r) { return real(r.s->volume_mm3, 3); });
   for (int a = 0; a < 3; ++a)
     t.add(std::string("centroid_") + "xyz"[a] + "_mm",
@@ -179,6 +180,7 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
                         {"site_min_loss_z", fo.site_min_loss_z},
                         {"site_noise_quantile", fo.site_noise_quantile},
                         {"site_peak_factor", fo.site_peak_factor},
+                        {"site_min_depth_voxels", fo.site_min_depth_voxels},
                         {"site_extent_fraction", fo.site_extent_fraction},
                         {"site_epsilon", fo.site_epsilon},
                         {"evidence_gate_z", fo.evidence_gate_z},

@@ -118,6 +118,12 @@ const OptionTable<FollowupOptions>& followup_table() {
             "site_evidence", [](FollowupOptions& o) -> double& { return o.site_evidence; },
             "evidence: a site vertex's evidence, noise units")
         .add(
+            "site_peak_factor", [](FollowupOptions& o) -> double& { return o.site_peak_factor; },
+            "evidence: a site's peak evidence reaches this × the bone's noise quantile of it")
+        .add(
+            "site_min_depth_voxels", [](FollowupOptions& o) -> double& { return o.site_min_depth_voxels; },
+            "evidence: a site's loss reaches this × the voxel's extent along the normal")
+        .add(
             "site_threshold", [](FollowupOptions& o) -> double& { return o.site_threshold; },
             "product, epsilon: a site vertex's score")
         .add(
@@ -229,12 +235,14 @@ py::dict bone_dict(const FollowupBone& b) {
   d["mean_tex_diff"] = b.mean_tex_diff;
   d["max_tex_diff"] = b.max_tex_diff;
   d["max_evidence"] = b.max_evidence;
+  d["site_peak_threshold"] = b.site_peak_threshold;
   py::list sites;
   for (const ErosionSite& s : b.sites) {
     py::dict sd;
     sd["id"] = s.id;
     sd["area_mm2"] = s.area_mm2;
     sd["max_depth_mm"] = s.max_depth_mm;
+    sd["max_depth_voxels"] = s.max_depth_voxels;
     sd["volume_mm3"] = s.volume_mm3;
     sd["centroid_mm"] = vec3_to_numpy(s.centroid_mm);
     sd["mean_score"] = s.mean_score;

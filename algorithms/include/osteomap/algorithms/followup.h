@@ -45,9 +45,12 @@
 //!    vertices with evidence ≥ site_evidence and z_g ≥ site_min_loss_z (bone was lost), whose peak evidence
 //!    reaches site_peak_factor × the site_noise_quantile of the evidence over the bone's background — a
 //!    threshold from this bone's own noise tail, which surfaces from masks and registration residue make
-//!    heavier than Gaussian and different from bone to bone. The background: the vertices farther than
-//!    noise_exclusion_mm from every candidate patch found with the noise of all vertices (a first round);
-//!    the noise is then estimated again on it. A site keeps its vertices with evidence ≥
+//!    heavier than Gaussian and different from bone to bone — and whose loss somewhere reaches
+//!    site_min_depth_voxels × the extent of a voxel along the normal (Σ_a |n · axis_a|, the larger of the
+//!    two grids'): a surface from a mask moves by up to one layer of voxels when the layer flips, as at the
+//!    flat top of a bone moved by a fraction of a slice. The background: the vertices
+//!    farther than noise_exclusion_mm from every candidate patch found with the noise of all vertices (a
+//!    first round); the noise is then estimated again on it. A site keeps its vertices with evidence ≥
 //!    site_extent_fraction × its peak (each part that still reaches the threshold a site of its own, so two
 //!    erosions joined by a band of registration residue come apart). Product or Epsilon (the paper's
 //!    scores): score ≥ site_threshold (0.1: e.g. 0.5 mm of loss with an intensity drop of 0.4). Per site:
@@ -175,6 +178,9 @@ struct FollowupOptions {
   double site_min_loss_z = 2.0;       //!< Evidence: and its loss z_g (bone was lost beyond the noise)
   double site_noise_quantile = 0.99;  //!< Evidence: quantile of the evidence over the background …
   double site_peak_factor = 6.0;      //!< … times this: the peak evidence a site reaches
+  //! Evidence: and its loss reaches this × the extent of a voxel along the normal somewhere (a mask places
+  //! a surface to within one layer of voxels; ErosionSite::max_depth_voxels)
+  double site_min_depth_voxels = 1.0;
   double site_extent_fraction = 0.1;  //!< Evidence: a site's vertices reach this share of its peak
   double site_epsilon = 1.0;          //!< the ε whose score finds sites when site_score == Epsilon
   double site_threshold = 0.1;        //!< Product, Epsilon: a site vertex's score
@@ -191,7 +197,10 @@ struct ErosionSite {
   int id = 0;  //!< 1, 2, … per bone, by decreasing area
   double area_mm2 = 0.0;
   double max_depth_mm = 0.0;  //!< max over the patch of −v:dist_followup_mm (≥ 0 when bone was lost)
-  double volume_mm3 = 0.0;    //!< ∫ max(0, −d) dA over the patch
+  //! max over the patch of −v:dist_followup_mm / the extent of a voxel along the vertex's normal (the larger
+  //! of the two exams' grids): the loss in layers of voxels (Evidence sites only, else 0)
+  double max_depth_voxels = 0.0;
+  double volume_mm3 = 0.0;          //!< ∫ max(0, −d) dA over the patch
   Vec3 centroid_mm = Vec3::Zero();  //!< area-weighted, follow-up world
   double mean_score = 0.0, max_score = 0.0;
   std::int64_t vertices = 0;
