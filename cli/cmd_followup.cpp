@@ -186,6 +186,10 @@ void add_followup_command(CLI::App& app) {
   cmd->add_option("--marrow-depth", job->options.marrow.depth_mm,
                   "Marrow: baseline voxels at least this far below the bone's surface are compared, mm")
       ->default_val(job->options.marrow.depth_mm);
+  cmd->add_option(
+         "--marrow-district-factor", job->options.marrow_district_factor,
+         "Oedema: a bone's marrow noise is capped at this x the median of the exam's bones (0 = off)")
+      ->default_val(job->options.marrow_district_factor);
   cmd->add_option("--marrow-peak-factor", job->options.marrow.peak_factor,
                   "Marrow: a region's peak reaches this times the 99th percentile of the bone's |z|")
       ->default_val(job->options.marrow.peak_factor);
@@ -241,6 +245,7 @@ void add_followup_command(CLI::App& app) {
                                                    {"geometry.cap_mm", "--cap"},
                                                    {"marrow.depth_mm", "--marrow-depth"},
                                                    {"marrow.peak_factor", "--marrow-peak-factor"},
+                                                   {"marrow_district_factor", "--marrow-district-factor"},
                                                    {"marrow.min_volume_mm3", "--marrow-min-volume"},
                                                    {"search_radius_mm", "--radius"}};
     with_flags(flags, [&] {

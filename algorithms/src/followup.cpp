@@ -322,9 +322,12 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
 
 //! Step 6: the marrow regions, and the oedema sites among them (those whose patch shows no geometric change).
 void oedema_sites(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels,
-                  const ImageVolume& fu_img, const FollowupOptions& o) {
+                  const ImageVolume& fu_img, const FollowupOptions& o,
+                  double max_sigma = std::numeric_limits<double>::infinity()) {
   Mesh& fu = *b.followup;
   MarrowChangeOptions mo = o.marrow;
+  mo.max_sigma = std::max(mo.min_sigma, std::min(mo.max_sigma, max_sigma));
+  b.oedema_sites.clear();
   const bool fitted = b.intensity_refined && o.intensity.fit_intensity_map;
   mo.followup_scale = fitted ? b.intensity.gain : b.harmonise_scale;
   mo.followup_offset = fitted ? b.intensity.offset : b.harmonise_offset;
@@ -333,6 +336,8 @@ void oedema_sites(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
   b.marrow_regions = std::int64_t(mc.regions.size());
   b.marrow_voxels = mc.interior_voxels;
   b.marrow_sigma = mc.sigma;
+  b.marrow_own_sigma = mc.own_sigma;
+  b.marrow_sigma_capped = mc.sigma < mc.own_sigma;
   b.marrow_peak_threshold_z = mc.peak_threshold_z;
   const auto gz = fu.property_map<VertexIndex, float>(prop::geom_z).first;
   const auto site = fu.property_map<VertexIndex, int>(prop::followup_site).first;
@@ -574,6 +579,9 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
   if (!(o.noise_exclusion_mm >= 0))
     throw InvalidOption("must be >= 0 mm, got " + format_option(o.noise_exclusion_mm), "noise_exclusion_mm");
   if (o.marrow_change) check_marrow_change_options(o.marrow);
+  if (!(o.marrow_district_factor >= 0) || !std::isfinite(o.marrow_district_factor))
+    throw InvalidOption("must be finite and >= 0, got " + format_option(o.marrow_district_factor),
+                        "marrow_district_factor");
   require_unit_range(baseline_image, "baseline_image");
   require_unit_range(followup_image, "followup_image");
 
@@ -653,6 +661,27 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
       b.reason = e.what();
     }
     r.bones.push_back(std::move(b));
+  }
+  if (o.marrow_change && o.marrow_district_factor > 0) {
+    // District noise reference (file comment, step 6): bones whose own marrow noise is far above the exam's.
+    std::vector<double> s;
+    for (const FollowupBone& b : r.bones)
+      if (b.status == BoneStatus::Ok && b.marrow_voxels > 0) s.push_back(b.marrow_own_sigma);
+    if (s.size() >= 3) {
+      const double cap = o.marrow_district_factor * median(s);
+      for (FollowupBone& b : r.bones)
+        if (b.status == BoneStatus::Ok && b.marrow_voxels > 0 && b.marrow_own_sigma > cap) {
+          try {
+            const double own = b.marrow_own_sigma;  // the bone's own estimate, as reported
+            oedema_sites(b, baseline_image, baseline_labels, followup_image, o, cap);
+            b.marrow_own_sigma = own;
+            b.marrow_sigma_capped = true;
+          } catch (const Error& e) {
+            b.status = BoneStatus::Failed;
+            b.reason = e.what();
+          }
+        }
+    }
   }
   return r;
 }

@@ -40,6 +40,7 @@ void check_marrow_change_options(const MarrowChangeOptions& o) {
   if (!(o.min_volume_mm3 >= 0) || !std::isfinite(o.min_volume_mm3))
     bad("marrow.min_volume_mm3", "must be finite and >= 0 mm3");
   if (!(o.min_sigma > 0) || !std::isfinite(o.min_sigma)) bad("marrow.min_sigma", "must be finite and > 0");
+  if (!(o.max_sigma >= o.min_sigma)) bad("marrow.max_sigma", "must be >= marrow.min_sigma");
   if (!(o.vertex_reach_mm > 0) || !std::isfinite(o.vertex_reach_mm))
     bad("marrow.vertex_reach_mm", "must be finite and > 0 mm");
   if (!(o.patch_margin_mm >= 0) || !std::isfinite(o.patch_margin_mm))
@@ -184,6 +185,7 @@ MarrowChangeResult marrow_change(const Mesh& baseline_surface, const Mesh* follo
   std::vector<std::vector<std::size_t>> comps;
   std::vector<std::size_t> queue;
   CueNoise noise, raw_noise;
+  double own_sigma = 0.0;
   std::size_t previous_bg = 0;
   for (int round = 0; round < kNoiseRounds; ++round) {
     std::vector<double> cs_bg, raw_bg;
@@ -196,6 +198,8 @@ MarrowChangeResult marrow_change(const Mesh& baseline_surface, const Mesh* follo
       break;  // converged, or most of the marrow changed: keep the last estimate
     previous_bg = cs_bg.size();
     noise = robust_noise(cs_bg, o.min_sigma);
+    own_sigma = noise.sigma;
+    noise.sigma = std::min(noise.sigma, o.max_sigma);
     raw_noise = robust_noise(raw_bg, o.min_sigma);
     for (std::size_t t = 0; t < interior.size(); ++t) z[interior[t]] = (cs[t] - noise.median) / noise.sigma;
     std::fill(comp.begin(), comp.end(), 0);
@@ -226,6 +230,7 @@ MarrowChangeResult marrow_change(const Mesh& baseline_surface, const Mesh* follo
   }
   res.median = noise.median;
   res.sigma = noise.sigma;
+  res.own_sigma = own_sigma;
   res.raw_sigma = raw_noise.sigma;
   res.candidates = std::int64_t(comps.size());
   std::vector<double> bg;

@@ -85,6 +85,8 @@ ReportTable<const FollowupBone*> bone_table(LabelConvention conv,
       .add("marrow_regions", [](R b) { return integer(b->marrow_regions); })
       .add("marrow_voxels", [](R b) { return integer(b->marrow_voxels); })
       .add("marrow_noise", [](R b) { return real(b->marrow_sigma, 5); })
+      .add("marrow_own_noise", [](R b) { return real(b->marrow_own_sigma, 5); })
+      .add("marrow_noise_capped", [](R b) { return integer(b->marrow_sigma_capped ? 1 : 0); })
       .add("marrow_peak_threshold_z", [](R b) { return real(b->marrow_peak_threshold_z, 3); });
   return t;
 }
@@ -192,6 +194,7 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
                         {"marrow_threshold_z", fo.marrow.threshold_z},
                         {"marrow_noise_quantile", fo.marrow.noise_quantile},
                         {"marrow_peak_factor", fo.marrow.peak_factor},
+                        {"marrow_district_factor", fo.marrow_district_factor},
                         {"marrow_extent_fraction", fo.marrow.extent_fraction},
                         {"marrow_min_volume_mm3", fo.marrow.min_volume_mm3}};
   summary["baseline_only_labels"] = r.baseline_only;

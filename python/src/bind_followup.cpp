@@ -131,7 +131,10 @@ const OptionTable<FollowupOptions>& followup_table() {
             "smallest erosion site, mm²")
         .add(
             "marrow_change", [](FollowupOptions& o) -> bool& { return o.marrow_change; },
-            "marrow change and oedema sites");
+            "marrow change and oedema sites")
+        .add(
+            "marrow_district_factor", [](FollowupOptions& o) -> double& { return o.marrow_district_factor; },
+            "oedema: a bone's marrow noise is capped at this × the median of the exam's bones (0: off)");
     add_registration_fields(t,
                             [](FollowupOptions& o) -> RigidRegistrationOptions& { return o.registration; });
     return t;
@@ -236,6 +239,8 @@ py::dict bone_dict(const FollowupBone& b) {
   d["max_tex_diff"] = b.max_tex_diff;
   d["max_evidence"] = b.max_evidence;
   d["site_peak_threshold"] = b.site_peak_threshold;
+  d["marrow_sigma"] = b.marrow_sigma;
+  d["marrow_sigma_capped"] = b.marrow_sigma_capped;
   py::list sites;
   for (const ErosionSite& s : b.sites) {
     py::dict sd;

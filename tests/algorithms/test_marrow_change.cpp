@@ -138,6 +138,43 @@ TEST_CASE("marrow_change: noise alone gives no region (several seeds), any threa
       FAIL("vertex " << i << " differs");
 }
 
+TEST_CASE("marrow_change: a change over much of the marrow inflates the own noise; max_sigma caps it") {
+  // The noise the bone would have without the change (same seed, no lesion), and a lesion over a large share
+  // of the interior.
+  const BallCase clean = make_ball(0.0, 6.0, 0.02, 11);
+  const MarrowChangeResult r0 = marrow_change(*clean.surface, clean.surface.get(), 1,
+                                              RigidTransform::identity(), clean.base, clean.labels, clean.fu);
+  REQUIRE(r0.regions.empty());
+  const BallCase b = make_ball(-0.30, 6.0, 0.02, 11);
+  const MarrowChangeResult own =
+      marrow_change(*b.surface, b.surface.get(), 1, RigidTransform::identity(), b.base, b.labels, b.fu);
+  const double truth = lesion_voxel_volume(b);
+  const double interior = double(own.interior_voxels) * b.labels.grid.voxel_volume();
+  INFO("lesion " << truth << " mm3 of an interior of " << interior << " mm3; noise without it " << r0.sigma
+                 << ", own estimate with it " << own.sigma);
+  CHECK(own.own_sigma == own.sigma);  // no cap by default
+  CHECK(own.sigma > 1.5 * r0.sigma);  // inflated by the change itself
+  MarrowChangeOptions capped;
+  capped.max_sigma = 1.5 * r0.sigma;
+  const MarrowChangeResult c = marrow_change(*b.surface, b.surface.get(), 1, RigidTransform::identity(),
+                                             b.base, b.labels, b.fu, capped);
+  CHECK(c.own_sigma >= c.sigma);
+  CHECK(c.sigma == capped.max_sigma);
+  REQUIRE(!c.regions.empty());
+  CHECK(c.regions[0].volume_mm3 == Approx(truth).epsilon(0.25));
+  CHECK(c.regions[0].mean_change == Approx(-0.30).epsilon(0.15));
+  // The same cap on the clean ball finds nothing: it is the noise level, not a lower threshold.
+  const MarrowChangeResult c0 =
+      marrow_change(*clean.surface, clean.surface.get(), 1, RigidTransform::identity(), clean.base,
+                    clean.labels, clean.fu, capped);
+  CHECK(c0.regions.empty());
+  MarrowChangeOptions bad;
+  bad.max_sigma = 0.5 * bad.min_sigma;
+  CHECK_THROWS_AS(
+      marrow_change(*b.surface, b.surface.get(), 1, RigidTransform::identity(), b.base, b.labels, b.fu, bad),
+      InvalidOption);
+}
+
 TEST_CASE("marrow_change: options out of range are refused") {
   MarrowChangeOptions o;
   o.depth_mm = 0;
@@ -172,6 +209,7 @@ TEST_CASE("followup on the wrist phantom with oedema: every oedema site found, n
     o.only = only;
     const FollowupResult r =
         analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image, ph.followup_labels, o);
+    int large = 0;
     for (const auto& b : r.bones) {
       INFO("bone " << b.label);
       REQUIRE(b.status == BoneStatus::Ok);
@@ -185,11 +223,13 @@ TEST_CASE("followup on the wrist phantom with oedema: every oedema site found, n
       INFO("oedema " << t.volume_mm3 << " mm3 in an interior of " << interior_mm3 << " mm3, marrow noise "
                      << b.marrow_sigma);
       if (t.volume_mm3 > 0.15 * interior_mm3) {
-        // Known limitation (marrow_change.h): a change over a large share of a small bone's marrow (the
-        // pisiform) inflates the bone's own noise estimate and is not found; it must not be reported as
-        // anything else either.
-        CHECK(b.sites.empty());
-        continue;
+        // A change over a large share of a small bone's marrow (the pisiform) inflates the bone's own noise
+        // estimate; the district's noise reference (followup.h step 6) caps it.
+        CHECK(b.marrow_sigma_capped);
+        CHECK(b.marrow_own_sigma > b.marrow_sigma);
+        ++large;
+      } else {
+        CHECK(!b.marrow_sigma_capped);
       }
       REQUIRE(b.oedema_sites.size() == truth.size());
       const MarrowRegion& s = b.oedema_sites[0];
@@ -208,6 +248,23 @@ TEST_CASE("followup on the wrist phantom with oedema: every oedema site found, n
       REQUIRE(oid.second);
       const auto mc = b.followup->property_map<VertexIndex, float>(prop::marrow_change);
       REQUIRE(mc.second);
+    }
+    if (seed == 1) CHECK(large == 1);  // seed 1's pisiform: 45 mm³ in an interior of 233 mm³
+    if (large > 0) {
+      // Without the district's reference the bone's own inflated noise hides it (the limitation it lifts).
+      FollowupOptions own = o;
+      own.marrow_district_factor = 0;
+      const FollowupResult r1 =
+          analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image, ph.followup_labels, own);
+      for (const auto& b : r1.bones) {
+        const auto& truth = ph.bone(b.label).oedema_sites;
+        if (truth.empty()) continue;
+        const double interior_mm3 = double(b.marrow_voxels) * ph.baseline_labels.grid.voxel_volume();
+        if (ph.oedema_sites[std::size_t(truth[0])].volume_mm3 > 0.15 * interior_mm3) {
+          CHECK(!b.marrow_sigma_capped);
+          CHECK(b.oedema_sites.empty());
+        }
+      }
     }
     // The eroded bone keeps its erosion sites; with the marrow step off they are the same.
     FollowupOptions off = o;

@@ -67,7 +67,12 @@
 //!    erosion (or of a bone change) and are counted in marrow_regions only. `v:marrow_change` = the signed
 //!    normalised change of largest size within marrow.vertex_reach_mm (3 mm) below each vertex (NaN where no
 //!    interior voxel is that close), `v:oedema_site` = the oedema site whose patch holds the vertex (0 =
-//!    none). The follow-up intensities are mapped as for the texture change (the fitted gain and offset);
+//!    none). The follow-up intensities are mapped as for the texture change (the fitted gain and offset).
+//!    **District noise reference**: the bones share one image, its noise and its registration quality, so a
+//!    bone whose own marrow noise exceeds marrow_district_factor × the median over the exam's bones (at least
+//!    3 with a marrow) is not noisier: a change covers most of its marrow (an oedema over 20–30 % of a
+//!    pisiform's interior, which the 1 mm smoothing spreads over nearly all of it). Its step 6 is run again
+//!    with σ capped at that multiple (FollowupBone::marrow_sigma_capped; marrow_district_factor = 0: off);
 //! 7. **RAMRIS-style estimate (an estimate, not a reading)**: the eroded volume Σ site volumes relative to
 //! the
 //!    baseline bone volume, in RAMRIS erosion steps of 10 % (0: none; 1: up to 10 %; … 10: over 90 %).
@@ -187,6 +192,9 @@ struct FollowupOptions {
   double min_site_area_mm2 = 1.0;
   bool marrow_change = true;   //!< step 6: marrow change and oedema sites
   MarrowChangeOptions marrow;  //!< for step 6; its follow-up map is set per bone
+  //! Step 6: a bone's marrow noise is capped at this × the median over the exam's bones (file comment; the
+  //! clean bones of a district lie within 2× of their median: bench/README; 0 = off)
+  double marrow_district_factor = 3.0;
   //! Called before each bone is analysed, once every surface of both exams is extracted: its label, its
   //! 1-based index and the number of bones; may be empty. Called from the calling thread.
   std::function<void(int label, std::size_t index, std::size_t count)> on_bone;
@@ -241,7 +249,9 @@ struct FollowupBone {
   std::vector<MarrowRegion> oedema_sites;
   std::int64_t marrow_regions = 0;       //!< every marrow region found (oedema sites and the others)
   std::int64_t marrow_voxels = 0;        //!< interior voxels compared
-  double marrow_sigma = 0.0;             //!< noise of the smoothed marrow change, image units
+  double marrow_sigma = 0.0;             //!< noise of the smoothed marrow change used, image units
+  double marrow_own_sigma = 0.0;         //!< the bone's own estimate of it (before the district cap)
+  bool marrow_sigma_capped = false;      //!< step 6 ran with the district's cap (file comment)
   double marrow_peak_threshold_z = 0.0;  //!< the peak |z| a marrow region had to reach
   double eroded_volume_mm3 = 0.0;
   double eroded_percent = 0.0;  //!< of the baseline bone volume

@@ -20,7 +20,8 @@
 //!    min_sigma): the bone's own noise and registration residue. Estimated over every interior voxel, then
 //!    again over those outside the candidates (step 5) until these stop changing (≤ 10 rounds), so that a
 //!    change over a large share of a small bone's marrow (an oedema of 45 mm³ in the phantom's pisiform, 20 %
-//!    of its interior) does not inflate its own noise;
+//!    of its interior) does not inflate its own noise; σ is at most max_sigma (followup.cpp sets it from the
+//!    other bones of the exam when a change over most of a small bone's marrow inflates even that estimate);
 //! 5. **regions**: connected (6-neighbour) interior voxels of one sign with |z| ≥ threshold_z form a
 //!    candidate; its peak |z| must reach the peak threshold max(threshold_z, peak_factor × q), q the
 //!    noise_quantile of |z| over the interior voxels outside every candidate (the bone's own noise tail, as
@@ -39,6 +40,7 @@
 //! shows no geometric change (followup.h). Every voxel and vertex is computed into its own slot (TBB), the
 //! smoothing in fixed lines and the medians by sorting: the same numbers for any thread count.
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "osteomap/algorithms/register_rigid.h"
@@ -54,8 +56,9 @@ struct MarrowChangeOptions {
   double noise_quantile = 0.99;  //!< quantile of |z| over the interior outside every candidate …
   double peak_factor = 7.0;  //!< … times this: the peak |z| a region reaches (≥ 0; calibration: bench/README)
   double extent_fraction = 0.4;  //!< a region keeps its voxels with |z| ≥ this × its peak, in [0, 1) (step 5)
-  double min_volume_mm3 = 4.0;   //!< smallest region (a ball of radius ≈ 1 mm), mm³ (≥ 0)
-  double min_sigma = 1e-4;       //!< floor of σ, image units (> 0)
+  double min_volume_mm3 = 4.0;  //!< smallest region (a ball of radius ≈ 1 mm), mm³ (≥ 0)
+  double min_sigma = 1e-4;      //!< floor of σ, image units (> 0)
+  double max_sigma = std::numeric_limits<double>::infinity();  //!< ceiling of σ, image units (> min_sigma)
   double vertex_reach_mm = 3.0;  //!< vertex_change: interior voxels within this of the vertex, mm (> 0)
   double patch_margin_mm = 1.0;  //!< a region's patch: vertices within its depth + this of it, mm (≥ 0)
   double followup_scale = 1.0;   //!< follow-up intensities v ↦ followup_scale·v + followup_offset
@@ -88,9 +91,10 @@ struct MarrowRegion {
 struct MarrowChangeResult {
   std::vector<MarrowRegion> regions;  //!< by decreasing volume
   std::int64_t interior_voxels = 0;
-  double median = 0.0;            //!< of the smoothed change c_s, image units
-  double sigma = 0.0;             //!< 1.4826 × MAD of c_s (floored), image units
-  double raw_sigma = 0.0;         //!< 1.4826 × MAD of the unsmoothed c, image units
+  double median = 0.0;     //!< of the smoothed change c_s, image units
+  double sigma = 0.0;      //!< 1.4826 × MAD of c_s (floored, capped at max_sigma), image units
+  double own_sigma = 0.0;  //!< the same before the cap (of the last round: its background), image units
+  double raw_sigma = 0.0;  //!< 1.4826 × MAD of the unsmoothed c, image units
   double noise_quantile_z = 0.0;  //!< q of |z| outside the candidates
   double peak_threshold_z = 0.0;  //!< the peak |z| a region had to reach
   std::int64_t candidates =
