@@ -352,7 +352,7 @@ increasing. Warnings (islands, cavities, absent labels) also go to warnings.warn
         ExtractSurfacesResult r;
         {
           Work w(threads);
-          if (check_mask) require_label_map(v);
+          if (check_mask) require_mask(v, "labels");
           r = extract_surfaces(v, o);
         }
         py::dict out;
@@ -433,7 +433,7 @@ Returns {label: {"vertices", "faces", the per-vertex arrays of map_texture, "iso
         MapSurfacesResult r;
         {
           Work w(threads);
-          require_label_map(lab);
+          require_mask(lab, "labels");
           r = map_label_surfaces(img, lab, o);
         }
         py::dict out;

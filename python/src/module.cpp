@@ -216,7 +216,7 @@ columns osteomap writes: "hu_external", "map_status", "region", …).)");
       [](const py::object& labels, const py::object& affine) {
         const LabelVolume v = labels_from(labels, affine_from(affine));
         Work w(std::nullopt);
-        require_label_map(v);
+        require_mask(v, "labels");
       },
       py::arg("labels"), py::arg("affine"),
       "Raises InvalidInput when an array is not a label mask (negative values, too many distinct values: an "

@@ -31,8 +31,12 @@ def test_a_ct_given_as_a_mask_is_refused(spine_files):
     with pytest.raises(osteomap.InvalidInput, match="image rather than a label mask"):
         osteomap.read_labels(spine_files["image"])
     image, affine, _ = osteomap.read_image(spine_files["image"])
-    with pytest.raises(osteomap.InvalidInput, match="label mask"):
+    with pytest.raises(osteomap.InvalidInput, match="label mask") as e:
         osteomap.extract_surfaces(image.astype(np.int32), affine)
+    assert e.value.input == "labels"  # the argument is named, as the follow-up's and the spine's masks are
+    with pytest.raises(osteomap.InvalidInput, match="label mask") as e:
+        osteomap.check_label_map(image.astype(np.int32), affine)
+    assert e.value.input == "labels"
 
 
 def test_arrays_are_validated():
