@@ -367,16 +367,17 @@ void oedema_sites(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
 //! Per follow-up vertex: the extent of a voxel along its normal n, Σ_a |n · axis_a| (the grid's axis vectors,
 //! spacing included), the larger of the follow-up grid's (n) and the baseline grid's (R⁻¹ n, R the
 //! rotation of baseline → follow-up): how far a surface from either mask can move when one layer of voxels
-//! flips. mm.
+//! flips. mm. A vertex without a normal (no face) takes the largest extent, the voxel's diagonal.
 std::vector<double> voxel_extent_along_normals(const Mesh& fu, const Grid& base, const Grid& followup,
                                                const RigidTransform& t) {
   const std::vector<Vec3> normals = internal::vertex_normals(fu);
   const Mat3 rt = t.rotation.transpose();
+  const double diagonal = std::max(base.spacing().norm(), followup.spacing().norm());
   std::vector<double> h(normals.size());
   for (std::size_t i = 0; i < normals.size(); ++i) {
     const Vec3 nf = followup.linear().transpose() * normals[i];
     const Vec3 nb = base.linear().transpose() * (rt * normals[i]);
-    h[i] = std::max(nf.cwiseAbs().sum(), nb.cwiseAbs().sum());
+    h[i] = normals[i].squaredNorm() > 0.5 ? std::max(nf.cwiseAbs().sum(), nb.cwiseAbs().sum()) : diagonal;
   }
   return h;
 }
