@@ -209,5 +209,14 @@ TEST_CASE("cli: followup errors name the right file and the flag (regression, is
   const Run c = run(d, "--quiet followup " + inputs(w) + " --cap -1 --out " + q(out.string()));
   CHECK(c.rc == 2);
   CHECK_THAT(c.err, Contains("--cap:"));
+  // The site depth and the marrow's district reference (issue 14) are named the same way.
+  const Run dv =
+      run(d, "--quiet followup " + inputs(w) + " --site-min-depth-voxels -1 --out " + q(out.string()));
+  CHECK(dv.rc == 2);
+  CHECK_THAT(dv.err, Contains("--site-min-depth-voxels: must be finite and >= 0"));
+  const Run mf =
+      run(d, "--quiet followup " + inputs(w) + " --marrow-district-factor -2 --out " + q(out.string()));
+  CHECK(mf.rc == 2);
+  CHECK_THAT(mf.err, Contains("--marrow-district-factor: must be finite and >= 0"));
   CHECK_FALSE(fs::exists(out));
 }
