@@ -100,20 +100,14 @@ std::vector<float> external_intensity(Mesh& mesh, const ImageVolume& img, const 
   return out;
 }
 
-//! A second score whose maximum over a patch must reach `min_peak` (find_sites).
-struct PeakCondition {
-  const std::vector<double>* score = nullptr;
-  double min_peak = -std::numeric_limits<double>::infinity();
-};
-
 //! Connected patches (edge-connected) of the vertices with `candidate` set, of area ≥ min_site_area_mm2,
-//! maximum score ≥ min_peak and, for each condition of `also`, maximum of its score ≥ its min_peak, by
-//! decreasing area; `score` gives each site its mean and maximum, `depth_voxels` (when given) its
-//! max_depth_voxels. Replaces b.sites; site_of (when given) receives each vertex's site id, 0 for none.
+//! maximum score ≥ min_peak and (when `depth_voxels` is given: the loss per vertex in voxels along its
+//! normal) maximum depth in voxels ≥ min_depth_voxels, by decreasing area; `score` gives each site its mean
+//! and maximum. Replaces b.sites; site_of (when given) receives each vertex's site id, 0 for none.
 void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
                 const std::vector<std::uint8_t>& candidate, double min_peak, const FollowupOptions& o,
-                std::vector<int>* site_of = nullptr, const std::vector<PeakCondition>& also = {},
-                const std::vector<double>* depth_voxels = nullptr) {
+                std::vector<int>* site_of = nullptr, const std::vector<double>* depth_voxels = nullptr,
+                double min_depth_voxels = -std::numeric_limits<double>::infinity()) {
   b.sites.clear();
   const auto d = m.property_map<VertexIndex, float>(prop::dist_followup_mm).first;
   const std::vector<double> area = vertex_areas(m);
@@ -129,7 +123,7 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
     comp[si] = 1;
     queue.assign(1, s);
     double sum_score = 0;
-    std::vector<double> also_peak(also.size(), -std::numeric_limits<double>::infinity());
+    double depth_peak = -std::numeric_limits<double>::infinity();
     site.max_depth_mm = -std::numeric_limits<double>::infinity();
     site.max_score = -std::numeric_limits<double>::infinity();
     for (std::size_t q = 0; q < queue.size(); ++q) {
@@ -143,9 +137,7 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
       site.volume_mm3 += a * std::max(0.0, -double(d[v]));
       site.max_score = std::max(site.max_score, double(score[vi]));
       sum_score += score[vi];
-      for (std::size_t c = 0; c < also.size(); ++c)
-        also_peak[c] = std::max(also_peak[c], (*also[c].score)[vi]);
-      if (depth_voxels) site.max_depth_voxels = std::max(site.max_depth_voxels, (*depth_voxels)[vi]);
+      if (depth_voxels) depth_peak = std::max(depth_peak, (*depth_voxels)[vi]);
       ++site.vertices;
       for (VertexIndex w : CGAL::vertices_around_target(m.halfedge(v), m)) {
         const std::size_t wi = std::size_t(w);
@@ -156,9 +148,8 @@ void find_sites(FollowupBone& b, const Mesh& m, const std::vector<float>& score,
       }
     }
     if (site.area_mm2 < o.min_site_area_mm2 || site.max_score < min_peak) continue;
-    bool peaks = true;
-    for (std::size_t c = 0; c < also.size(); ++c) peaks = peaks && also_peak[c] >= also[c].min_peak;
-    if (!peaks) continue;
+    if (depth_voxels && !(depth_peak >= min_depth_voxels)) continue;
+    if (depth_voxels) site.max_depth_voxels = std::max(0.0, depth_peak);
     site.centroid_mm /= site.area_mm2;
     site.mean_score = sum_score / double(site.vertices);
     b.sites.push_back(site);
@@ -291,8 +282,7 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
     // a change of grey levels there (an oedema under the cortex) raises the evidence of such a patch.
     std::vector<double> depth_voxels(n);
     for (std::size_t i = 0; i < n; ++i) depth_voxels[i] = loss[i] / resolution_mm[i];
-    const std::vector<PeakCondition> lost{{&depth_voxels, o.site_min_depth_voxels}};
-    find_sites(b, fu, ev, cand, b.site_peak_threshold, o, &site_of, lost, &depth_voxels);
+    find_sites(b, fu, ev, cand, b.site_peak_threshold, o, &site_of, &depth_voxels, o.site_min_depth_voxels);
     // Each site keeps only its vertices with evidence ≥ site_extent_fraction × its peak: two erosions joined
     // by a band of registration residue come apart, each part that still reaches the threshold a site.
     std::vector<std::uint8_t> core(n, 0);
@@ -301,7 +291,7 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
       if (site_of[i] > 0)
         core[i] = ev[i] >= o.site_extent_fraction * b.sites[std::size_t(site_of[i] - 1)].max_score;
     }
-    find_sites(b, fu, ev, core, b.site_peak_threshold, o, &site_of, lost, &depth_voxels);
+    find_sites(b, fu, ev, core, b.site_peak_threshold, o, &site_of, &depth_voxels, o.site_min_depth_voxels);
   } else {
     std::vector<std::uint8_t> c(n, 0);
     for (std::size_t i = 0; i < n; ++i) c[i] = paper_score[i] >= o.site_threshold;
@@ -321,12 +311,15 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
 }
 
 //! Step 6: the marrow regions, and the oedema sites among them (those whose patch shows no geometric change).
+//! district_cap (finite): the rerun with the district's noise reference; the bone's own σ stays the one of
+//! its first run.
 void oedema_sites(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels,
                   const ImageVolume& fu_img, const FollowupOptions& o,
-                  double max_sigma = std::numeric_limits<double>::infinity()) {
+                  double district_cap = std::numeric_limits<double>::infinity()) {
+  const bool rerun = std::isfinite(district_cap);
   Mesh& fu = *b.followup;
   MarrowChangeOptions mo = o.marrow;
-  mo.max_sigma = std::max(mo.min_sigma, std::min(mo.max_sigma, max_sigma));
+  mo.max_sigma = std::max(mo.min_sigma, std::min(mo.max_sigma, district_cap));
   b.oedema_sites.clear();
   const bool fitted = b.intensity_refined && o.intensity.fit_intensity_map;
   mo.followup_scale = fitted ? b.intensity.gain : b.harmonise_scale;
@@ -336,8 +329,8 @@ void oedema_sites(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
   b.marrow_regions = std::int64_t(mc.regions.size());
   b.marrow_voxels = mc.interior_voxels;
   b.marrow_sigma = mc.sigma;
-  b.marrow_own_sigma = mc.own_sigma;
-  b.marrow_sigma_capped = mc.sigma < mc.own_sigma;
+  if (!rerun) b.marrow_own_sigma = mc.own_sigma;
+  b.marrow_sigma_capped = rerun || mc.sigma < mc.own_sigma;
   b.marrow_peak_threshold_z = mc.peak_threshold_z;
   const auto gz = fu.property_map<VertexIndex, float>(prop::geom_z).first;
   const auto site = fu.property_map<VertexIndex, int>(prop::followup_site).first;
@@ -673,10 +666,7 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
       for (FollowupBone& b : r.bones)
         if (b.status == BoneStatus::Ok && b.marrow_voxels > 0 && b.marrow_own_sigma > cap) {
           try {
-            const double own = b.marrow_own_sigma;  // the bone's own estimate, as reported
             oedema_sites(b, baseline_image, baseline_labels, followup_image, o, cap);
-            b.marrow_own_sigma = own;
-            b.marrow_sigma_capped = true;
           } catch (const Error& e) {
             b.status = BoneStatus::Failed;
             b.reason = e.what();

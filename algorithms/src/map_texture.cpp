@@ -16,11 +16,7 @@
 namespace osteomap {
 
 const std::vector<MapCriterion>& all_criteria() {
-  static const std::vector<MapCriterion> all = [] {
-    std::vector<MapCriterion> v;
-    for (const auto& n : EnumNames<MapCriterion>::names) v.push_back(n.value);
-    return v;
-  }();
+  static const std::vector<MapCriterion> all = enum_values<MapCriterion>();
   return all;
 }
 

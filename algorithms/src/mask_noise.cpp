@@ -678,9 +678,7 @@ MaskNoiseModel parse_mask_noise_model(const std::string& name) {
 }
 
 std::vector<MaskNoiseModel> all_mask_noise_models() {
-  std::vector<MaskNoiseModel> out;
-  for (const auto& n : EnumNames<MaskNoiseModel>::names) out.push_back(n.value);
-  return out;
+  return enum_values<MaskNoiseModel>();
 }
 
 int slice_dropout_axis(const Grid& grid) {

@@ -68,6 +68,14 @@ const char* enum_reason(E value) {
   return "";
 }
 
+//! Every value of the enum, in table order.
+template <class E>
+std::vector<E> enum_values() {
+  std::vector<E> out;
+  for (const auto& n : EnumNames<E>::names) out.push_back(n.value);
+  return out;
+}
+
 //! Every name of the enum, in table order.
 template <class E>
 std::vector<std::string> enum_choices() {
