@@ -114,7 +114,7 @@ void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const La
   // The canal method's runs on this vertebra (its regions, the trabecular ROI, the stability reruns) share
   // the label's crop, distance map and openings.
   VertebraRegionsOptions canal = o.canal;
-  canal.prepared = prepare_vertebra(labels, v.label, canal.parallel, &box);
+  canal.prepared = prepare_vertebra(labels, v.label, canal, &box);
   v.density = paper_regions(mesh, v.centroid_mm, o.paper);  // v:dist_centroid_mm, T1–T3 (and v:region)
   std::string no_regions;
   if (o.region_method == RegionMethod::Paper) {

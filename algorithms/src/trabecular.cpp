@@ -90,25 +90,28 @@ TrabecularResult trabecular_density(const ImageVolume& image, const LabelVolume&
       squared_distance_transform(fbody, fd, Vec3(fg.s, fg.s, fg.s * ratio), o.regions.parallel);
   const double need = o.cortex_margin_mm + 0.5 * fg.s;
 
-  // Image voxels in the ROI.
+  // Image voxels in the ROI: the label's voxels of the mask's own grid (the crop the analysis grid covers)
+  // whose nearest analysis cell is body and whose frame cell lies deep enough in it.
   std::vector<double> values;
   Vec3 centre = Vec3::Zero();
-  for (std::int64_t k = 0; k < cd[2]; ++k)
-    for (std::int64_t j = 0; j < cd[1]; ++j)
-      for (std::int64_t i = 0; i < cd[0]; ++i) {
-        const std::size_t p = std::size_t(cg.linear_index(i, j, k));
-        if (!body[p] || !vox.label_voxel[p]) continue;
-        const Vec3 x = cg.to_world(i, j, k);
+  const Grid& lg = labels.grid;
+  for (std::int64_t k = 0; k < vox.native_dims[2]; ++k)
+    for (std::int64_t j = 0; j < vox.native_dims[1]; ++j)
+      for (std::int64_t i = 0; i < vox.native_dims[0]; ++i) {
+        const std::int64_t a = i + vox.offset[0], b = j + vox.offset[1], cc = k + vox.offset[2];
+        if (!lg.contains(a, b, cc) || labels.at(a, b, cc) != label) continue;
+        const Vec3 x = lg.to_world(a, b, cc);
+        const Index3 q = cg.nearest_voxel(x);
+        if (!cg.contains(q[0], q[1], q[2]) || !body[std::size_t(cg.linear_index(q[0], q[1], q[2]))]) continue;
         const Index3 c = fg.nearest_cell(fg.to_frame(x));
         if (d2[std::size_t(fg.index(c[0], c[1], c[2]))] < need * need) continue;
-        const std::int64_t a = i + vox.offset[0], b = j + vox.offset[1], cc = k + vox.offset[2];
         const double v = image.at(a, b, cc);
         if (!std::isfinite(v)) continue;
         values.push_back(v);
         centre += x;
       }
   r.voxels = std::int64_t(values.size());
-  r.volume_mm3 = double(r.voxels) * cg.voxel_volume();
+  r.volume_mm3 = double(r.voxels) * lg.voxel_volume();
   if (r.voxels < o.min_voxels) {
     r.status = TrabecularStatus::TooSmall;
     return r;

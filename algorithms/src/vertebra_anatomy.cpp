@@ -12,6 +12,7 @@
 #include <tuple>
 #include <vector>
 
+#include "internal/gaussian_smoothing.h"
 #include "internal/vertebra_frame.h"
 #include "osteomap/algorithms/body_centroid.h"
 #include "osteomap/algorithms/label_checks.h"
@@ -34,6 +35,19 @@ struct LabelCrop {
   std::vector<std::uint8_t> label;   // the label's voxels
   std::vector<std::uint8_t> filled;  // the same with cavities (background not 6-connected to the border)
 };
+
+//! c.filled = c.label with its cavities (background cells not 6-connected to the crop's border) filled. The
+//! crop's border cells are background.
+void fill_cavities(LabelCrop& c) {
+  std::vector<std::uint8_t> bg(c.label.size());
+  for (std::size_t i = 0; i < bg.size(); ++i) bg[i] = !c.label[i];
+  std::vector<int> comp;
+  internal::connected_components(bg, c.grid.dims(), false, comp);
+  const int outside = comp[0];  // cell (0,0,0) is padding, hence background
+  c.filled = c.label;
+  for (std::size_t i = 0; i < bg.size(); ++i)
+    if (bg[i] && comp[i] != outside) c.filled[i] = 1;
+}
 
 LabelCrop crop_label(const LabelVolume& labels, int label, const LabelBox* box) {
   const Grid& g = labels.grid;
@@ -60,15 +74,67 @@ LabelCrop crop_label(const LabelVolume& labels, int label, const LabelBox* box) 
       for (std::int64_t i = 1; i + 1 < dims[0]; ++i)
         if (labels.at(i + c.offset[0], j + c.offset[1], k + c.offset[2]) == label)
           c.label[std::size_t(c.grid.linear_index(i, j, k))] = 1;
-  // Cavities: background voxels not 6-connected to the crop's border.
-  std::vector<std::uint8_t> bg(c.label.size());
-  for (std::size_t i = 0; i < bg.size(); ++i) bg[i] = !c.label[i];
-  std::vector<int> comp;
-  internal::connected_components(bg, dims, false, comp);
-  const int outside = comp[0];  // voxel (0,0,0) is padding, hence background
-  c.filled = c.label;
-  for (std::size_t i = 0; i < bg.size(); ++i)
-    if (bg[i] && comp[i] != outside) c.filled[i] = 1;
+  fill_cavities(c);
+  return c;
+}
+
+//! Step 0 (vertebra_regions.h): the native crop's indicator, Gaussian-smoothed by sigma_vox voxels of its
+//! grid (per axis), read trilinearly at ½ on an isotropic grid of spacing h along the mask's axes, covering
+//! the crop (whose one-voxel background border it keeps as a one-cell border); cavities filled as in
+//! crop_label. offset and the native dims are the crop's.
+LabelCrop analysis_crop(const LabelCrop& nat, double h, double sigma_vox, bool parallel) {
+  const Grid& ng = nat.grid;
+  const Index3 n0 = ng.dims();
+  // The smoothing's reach beyond the crop (background there): ⌈3σ⌉ voxels, as gaussian_kernel's radius.
+  const std::int64_t pad = std::int64_t(std::ceil(3.0 * sigma_vox));
+  Index3 n{};
+  for (std::size_t a = 0; a < 3; ++a) n[a] = n0[a] + 2 * pad;
+  std::vector<float> f(std::size_t(n[0] * n[1] * n[2]), 0.0f);
+  for (std::int64_t k = 0; k < n0[2]; ++k)
+    for (std::int64_t j = 0; j < n0[1]; ++j)
+      for (std::int64_t i = 0; i < n0[0]; ++i)
+        if (nat.label[std::size_t(ng.linear_index(i, j, k))])
+          f[std::size_t((i + pad) + n[0] * ((j + pad) + n[1] * (k + pad)))] = 1.0f;
+  if (sigma_vox > 0.0)
+    internal::gaussian_smooth(f, n, Vec3::Constant(sigma_vox), internal::SmoothingBorder::Zero,
+                              internal::SmoothingSum::Float, parallel);
+  const Vec3 sp = ng.spacing();
+  Mat3 dir = ng.index_to_world().topLeftCorner<3, 3>();
+  for (int a = 0; a < 3; ++a) dir.col(a) /= sp[a];
+  // Cell (i, j, k) of the analysis grid sits at native index (i, j, k)·h/sp: the crop's voxel (0, 0, 0) is
+  // the origin of both, and the last cell lies within the crop.
+  Index3 fd{};
+  for (std::size_t a = 0; a < 3; ++a)
+    fd[a] = std::int64_t(std::floor(double(n0[a] - 1) * sp[std::size_t(a)] / h + 1e-9)) + 1;
+  Mat4 fa = Mat4::Identity();
+  fa.topLeftCorner<3, 3>() = dir * h;
+  fa.topRightCorner<3, 1>() = ng.to_world(Vec3::Zero());
+  LabelCrop c;
+  c.grid = Grid(fd, fa);
+  c.offset = nat.offset;
+  c.label.assign(std::size_t(c.grid.size()), 0);
+  auto at = [&](std::int64_t i, std::int64_t j, std::int64_t k) -> double {
+    i += pad, j += pad, k += pad;
+    if (i < 0 || j < 0 || k < 0 || i >= n[0] || j >= n[1] || k >= n[2]) return 0.0;
+    return f[std::size_t(i + n[0] * (j + n[1] * k))];
+  };
+  const Vec3 step = Vec3::Constant(h).cwiseQuotient(sp);
+  for (std::int64_t k = 1; k + 1 < fd[2]; ++k)
+    for (std::int64_t j = 1; j + 1 < fd[1]; ++j)
+      for (std::int64_t i = 1; i + 1 < fd[0]; ++i) {
+        const Vec3 q = Vec3(double(i), double(j), double(k)).cwiseProduct(step);
+        const std::int64_t i0 = std::int64_t(std::floor(q[0])), j0 = std::int64_t(std::floor(q[1])),
+                           k0 = std::int64_t(std::floor(q[2]));
+        const double x = q[0] - double(i0), y = q[1] - double(j0), z = q[2] - double(k0);
+        double v = 0.0;
+        for (int dk = 0; dk < 2; ++dk)
+          for (int dj = 0; dj < 2; ++dj)
+            for (int di = 0; di < 2; ++di)
+              v += (di ? x : 1.0 - x) * (dj ? y : 1.0 - y) * (dk ? z : 1.0 - z) *
+                   at(i0 + di, j0 + dj, k0 + dk);
+        if (v >= 0.5) c.label[std::size_t(c.grid.linear_index(i, j, k))] = 1;
+      }
+  fill_cavities(c);
   return c;
 }
 
@@ -164,7 +230,10 @@ struct Opening {
 struct PreparedVertebra {
   const LabelVolume* labels = nullptr;
   int label = 0;
-  LabelCrop crop;
+  double analysis_spacing_mm = 0.0, analysis_smoothing_vox = 0.0;  // the options it was made with
+  LabelCrop crop;                                                  // on the analysis grid
+  Index3 native_dims{};                                            // the crop of the mask's own grid
+  int reach_cells = 3;                                             // VertebraRegionVoxels::vertex_reach_cells
   // Thickness is measured on the label closed by one voxel: an inscribed ball shrinks at every one-voxel dent
   // of the boundary (and grows at no bump), so boundary noise would bias every thickness down.
   std::vector<std::uint8_t> thick_src;
@@ -271,13 +340,35 @@ struct PreparedVertebra {
   mutable std::shared_ptr<const VertebraRegionVoxels> last_;
 };
 
-std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label, bool parallel,
+namespace {
+//! The analysis options' checks, shared by prepare_vertebra and vertebra_region_voxels.
+void check_analysis_options(const VertebraRegionsOptions& o, const std::string& who) {
+  if (!(o.analysis_spacing_mm >= 0.0) || !std::isfinite(o.analysis_spacing_mm))
+    throw InvalidInput(who + "analysis_spacing_mm must be finite and >= 0");
+  if (!(o.analysis_smoothing_vox >= 0.0 && o.analysis_smoothing_vox <= 3.0))
+    throw InvalidInput(who + "analysis_smoothing_vox must be in [0, 3]");
+}
+}  // namespace
+
+std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label,
+                                                         const VertebraRegionsOptions& options,
                                                          const LabelBox* box) {
+  check_analysis_options(options, "canal regions: label " + std::to_string(label) + ": ");
   auto p = std::make_shared<PreparedVertebra>();
   p->labels = &labels;
   p->label = label;
-  p->parallel = parallel;
+  p->parallel = options.parallel;
+  p->analysis_spacing_mm = options.analysis_spacing_mm;
+  p->analysis_smoothing_vox = options.analysis_smoothing_vox;
   p->crop = crop_label(labels, label, box);
+  p->native_dims = p->crop.grid.dims();
+  const Vec3 native_spacing = p->crop.grid.spacing();
+  if (options.analysis_spacing_mm > 0.0) {
+    const double h = std::min(options.analysis_spacing_mm, native_spacing.minCoeff());
+    p->crop = analysis_crop(p->crop, h, options.analysis_smoothing_vox, options.parallel);
+    p->reach_cells = std::max(3, int(std::ceil(3.0 * native_spacing.maxCoeff() / h - 1e-9)));
+  }
+  const bool parallel = options.parallel;
   const Index3 cd = p->crop.grid.dims();
   p->thick_src = close_cross(p->crop.filled, cd);
   p->edt2 = squared_distance_transform(p->thick_src, cd, p->crop.grid.spacing(), parallel);
@@ -318,12 +409,17 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
   if (!(o.body_height_percentile >= 0.0 && o.body_height_percentile < 50.0))
     throw InvalidInput(who + "body_height_percentile must be in [0, 50)");
 
+  check_analysis_options(o, who);
+
   std::shared_ptr<const PreparedVertebra> prep = o.prepared;
   if (!prep) {
-    prep = prepare_vertebra(labels, label, o.parallel);
+    prep = prepare_vertebra(labels, label, o);
   } else if (prep->labels != &labels || prep->label != label) {
     throw InvalidInput(who + "the prepared vertebra is of label " + std::to_string(prep->label) +
                        (prep->labels != &labels ? " of another mask" : ""));
+  } else if (prep->analysis_spacing_mm != o.analysis_spacing_mm ||
+             prep->analysis_smoothing_vox != o.analysis_smoothing_vox) {
+    throw InvalidInput(who + "the prepared vertebra was made with another analysis grid");
   }
   VertebraRegionVoxels out;
   if (prep->recall(centroid_mm, o, out)) return out;
@@ -346,6 +442,8 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
   VertebraRegionVoxels out;
   out.grid = cg;
   out.offset = crop.offset;
+  out.native_dims = prep.native_dims;
+  out.vertex_reach_cells = prep.reach_cells;
   out.label_voxel = crop.label;
   out.region.assign(nvox, -1);
   out.thick_body.assign(nvox, 0);

@@ -18,7 +18,7 @@ namespace osteomap {
 std::vector<int> regions_at_vertices(const Mesh& mesh, const VertebraRegionVoxels& vox) {
   const Grid& g = vox.grid;
   std::vector<int> out(mesh.num_vertices(), -1);
-  constexpr int kReach = 3;  // voxels; a surface of the label lies within one voxel of its voxel centres
+  const int kReach = vox.vertex_reach_cells;  // a surface of the label lies within a voxel of its centres
   std::array<double, 3> inv_rows{};
   for (int a = 0; a < 3; ++a) inv_rows[std::size_t(a)] = g.world_to_index().block<1, 3>(a, 0).norm();
   for (VertexIndex v : mesh.vertices()) {

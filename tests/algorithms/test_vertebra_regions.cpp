@@ -189,7 +189,7 @@ TEST_CASE("canal regions: a prepared vertebra gives the regions of the unprepare
   {
     const auto boxes = osteomap::label_boxes(p.ph.labels);
     VertebraRegionsOptions boxed;
-    boxed.prepared = prepare_vertebra(p.ph.labels, vt.label, true, &boxes.at(vt.label));
+    boxed.prepared = prepare_vertebra(p.ph.labels, vt.label, {}, &boxes.at(vt.label));
     const VertebraRegionVoxels a = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, shared);
     const VertebraRegionVoxels b = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, boxed);
     CHECK(a.offset == b.offset);

@@ -14,7 +14,8 @@
 //!    (the body's boundary lies half a cell beyond its last cell). So the ROI keeps ≥ 3 mm from the body's
 //!    walls (the cortical shell, about 1 mm, and its partial volume) and ≥ 5 mm from the endplates by
 //!    default;
-//! 4. the voxels of the image whose centre carries the label, lies in the body and falls in an ROI cell.
+//! 4. the voxels of the image whose centre carries the label, whose nearest analysis cell is body and which
+//!    fall in an ROI cell.
 //! Statistics over those voxels: mean, median (linear interpolation between order statistics), standard
 //! deviation (n − 1), 5th and 95th percentiles; their number and volume (count × voxel volume).
 //! Published screening thresholds for L1 in CT (about ≤ 110 HU likely osteoporosis, ≥ 160 HU likely normal)

@@ -6,13 +6,24 @@
 //!
 //! All positions and lengths are world millimetres (NIfTI RAS+ scanner frame, through the mask's full
 //! affine). Method, on the voxels of one label (cropped, cavities filled):
+//! 0. **Analysis grid.** The label's indicator is Gaussian-smoothed by `analysis_smoothing_vox` voxels of
+//!    its own grid (per axis) and read trilinearly at ½ on an isotropic grid of `analysis_spacing_mm` (the
+//!    mask's axes; its finest spacing when that is finer): the steps below run on that grid. Why: every
+//!    landmark below (the canal's wall, the ring's thickness, the body's inscribed radius) is a distance
+//!    on voxels; on the mask's own voxels it moves by whole voxels with a resampling or a one-voxel
+//!    boundary error (measured: region agreement 86–95 % with the unperturbed run), on the smoothed field
+//!    it moves by a fraction of one (95–98 %). σ = 0.7 voxel is the surfaces' own smoothing
+//!    (extract_surfaces): it removes a one-voxel bump and fills a one-voxel dent of a flat boundary
+//!    (their centres read 0.38 and 0.62) and keeps a plate one voxel thick (0.52 at its centre). 0.5 mm is
+//!    finer than the clinical spine grids (0.5–3 mm) and keeps a vertebra under a few million cells.
+//!    `analysis_spacing_mm` = 0 runs on the mask's own voxels (no smoothing), the method before.
 //! 1. **Frame.** e_ap = the unit vector from the body centroid c to the centre of mass of the label's voxels
 //!    (the posterior elements put the centre of mass behind the body); e_lr and e_si = the principal axes of
 //!    the voxel centres projected on the plane ⟂ e_ap, e_lr the one of larger variance (a vertebra is wider
 //!    than high); e_si·z ≥ 0, e_lr = e_ap × e_si. Frame coordinates (u, v, w) = (e_lr, e_ap, e_si)·(x − c):
 //!    v > 0 is posterior of the centroid.
-//! 2. **Canal.** The label is resampled (nearest voxel) on a grid aligned with the frame (spacing s =
-//!    `frame_spacing_mm`, default the finest voxel spacing of the mask) and projected along e_si (a cell of
+//! 2. **Canal.** The label is resampled (nearest analysis cell) on a grid aligned with the frame (spacing s =
+//!    `frame_spacing_mm`, default the analysis grid's spacing) and projected along e_si (a cell of
 //!    the (u, v) plane is bone when any cell of its column is): a ring closed at any height, even in a
 //!    tilted or noisy slice, is closed in the projection. Its holes (background not 4-connected to the
 //!    border) whose centre lies posterior of the centroid (v > 0) and on the midline (|u| ≤ R_b, see 3) are
@@ -30,7 +41,7 @@
 //! 4. **Arch and processes.** Rays are cast in every axial slice of the body's height (below) from each
 //!    boundary cell of F outward, away from F's centre (not toward the body); a ray that meets bone within
 //!    two cells of the wall measures twice the largest distance to the background (3-D Euclidean distance
-//!    transform of the label closed by one voxel: an inscribed ball shrinks at every one-voxel dent) along
+//!    transform of the label closed by one cell: an inscribed ball shrinks at every one-voxel dent) along
 //!    its first run of bone: the ring's thickness there. t = the interquartile mean of all rays; the local
 //!    thickness t_k = the median of the rays of each 22.5° sector around F's centre (t where fewer than 5):
 //!    pedicles are wider than laminae. The arch's height is that of the body (the `body_height_percentile`
@@ -40,7 +51,8 @@
 //!    (spinous, transverse, articular: they extend beyond the ring).
 //! 5. **Pieces attached only to the body.** A 6-connected component of the non-body voxels without an arch
 //!    voxel (a rim lip, an osteophyte: it touches nothing but the body) is body.
-//! 6. **Surface.** Each vertex takes the region of the nearest voxel centre of the label (ties: lowest linear
+//! 6. **Surface.** Each vertex takes the region of the nearest analysis cell centre of the label (ties:
+//! lowest linear
 //!    index), as the reference regions of an expert mask are compared with a surface.
 //! The result does not depend on the number of threads.
 #include <array>
@@ -82,8 +94,12 @@ struct LabelBox;          // label_checks.h
 struct VertebraRegionsOptions {
   double body_ball_fraction = 0.5;  //!< r / R_b in (0, 1): ball of the opening that keeps the body
   double rim_fraction = 0.5;        //!< in [0, 2]: the opened body is grown back by this × r
-  double frame_spacing_mm = 0.0;    //!< cell of the frame-aligned grid, mm; 0 = finest voxel spacing
-  int max_closing_voxels = 2;       //!< in [0, 5]: largest gap of the ring (cells) closed to find the canal
+  //! Step 0: spacing of the isotropic analysis grid, mm (the mask's finest spacing when finer); 0 = the
+  //! mask's own voxels, unsmoothed.
+  double analysis_spacing_mm = 0.5;
+  double analysis_smoothing_vox = 0.7;  //!< step 0: Gaussian σ in voxels of the mask's grid, in [0, 3]
+  double frame_spacing_mm = 0.0;  //!< cell of the frame-aligned grid, mm; 0 = the analysis grid's finest
+  int max_closing_voxels = 2;     //!< in [0, 5]: largest gap of the ring (cells) closed to find the canal
   double canal_front_percentile = 5.0;  //!< in [0, 50]: percentile of v over the canal's cells = its front
   double body_height_percentile = 2.0;  //!< in [0, 50): arch height = this … 100 − this percentile of w
   bool parallel = true;                 //!< distance transforms in parallel (TBB); same result either way
@@ -119,15 +135,23 @@ struct VertebraLandmarks {
 struct VertebraRegionVoxels {
   VertebraRegionsStatus status = VertebraRegionsStatus::Ok;
   VertebraLandmarks landmarks;
-  Grid grid;        //!< the crop (its affine in world mm), the bounding box padded by one voxel
-  Index3 offset{};  //!< index of the crop's voxel (0, 0, 0) in the label volume (may be −1 at a border)
+  //! The analysis grid (step 0; its affine in world mm): the label's bounding box padded by one voxel,
+  //! sampled at analysis_spacing_mm (or the crop of the mask's own grid when that is 0).
+  Grid grid;
+  //! The crop of the mask the analysis grid covers: its voxels offset … offset + native_dims − 1 of the
+  //! label volume (offset may be −1 at a border).
+  Index3 offset{};
+  Index3 native_dims{};
+  //! Search reach of regions_at_vertices, cells of `grid`: 3 voxels of the mask's coarsest spacing.
+  int vertex_reach_cells = 3;
   //! Per crop voxel (x-fastest): −1 not in the label (nor a cavity of it), else 0 body, 1 arch, 2 processes;
   //! all −1 when status != Ok.
   std::vector<std::int8_t> region;
   //! Per crop voxel: 1 for the thick body of step 3 before the cut at the canal's front (computed whenever
   //! the frame is, i.e. also for NoCanal and NoRing), else 0. Used for a body ROI when the canal fails.
   std::vector<std::uint8_t> thick_body;
-  std::vector<std::uint8_t> label_voxel;        //!< per crop voxel: 1 when it carries the label (cavities 0)
+  //! Per cell: 1 when it carries the label (on the analysis grid: the smoothed indicator ≥ ½; cavities 0).
+  std::vector<std::uint8_t> label_voxel;
   std::array<std::int64_t, 3> region_voxels{};  //!< label voxels (cavities excluded) per region
 };
 
@@ -138,13 +162,16 @@ struct VertebraRegionVoxels {
 VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label, const Vec3& centroid_mm,
                                             const VertebraRegionsOptions& options = {});
 
-//! What vertebra_region_voxels computes from the label alone (the label's crop with its cavities filled, the
-//! squared distance map of the label closed by one voxel, R_b) and, as they are asked for, the openings by
-//! each ball radius: for VertebraRegionsOptions::prepared. Keeps a pointer to `labels`, which must outlive
-//! it; thread-safe. `box`, when given, is the label's entry of label_boxes(labels) (label_checks.h): the crop
-//! is taken from it instead of a scan of the whole volume. \throw InvalidInput when the label is absent.
+//! What vertebra_region_voxels computes from the label alone (the label on its analysis grid with its
+//! cavities filled, the squared distance map of the label closed by one cell, R_b) and, as they are asked
+//! for, the openings by each ball radius: for VertebraRegionsOptions::prepared, which must then have the same
+//! analysis_spacing_mm and analysis_smoothing_vox as `options` (its `parallel` is used too). Keeps a pointer
+//! to `labels`, which must outlive it; thread-safe. `box`, when given, is the label's entry of
+//! label_boxes(labels) (label_checks.h): the crop is taken from it instead of a scan of the whole volume.
+//! \throw InvalidInput when the label is absent or an analysis option is out of range.
 std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labels, int label,
-                                                         bool parallel = true, const LabelBox* box = nullptr);
+                                                         const VertebraRegionsOptions& options = {},
+                                                         const LabelBox* box = nullptr);
 
 struct VertebraRegionsResult {
   VertebraRegionsStatus status = VertebraRegionsStatus::Ok;
@@ -165,8 +192,8 @@ struct VertebraRegionsResult {
 VertebraRegionsResult vertebra_regions(Mesh& mesh, const LabelVolume& labels, int label,
                                        const Vec3& centroid_mm, const VertebraRegionsOptions& options = {});
 
-//! Region of each vertex (index = vertex index) from a voxel classification: the region of the nearest voxel
-//! centre carrying the label within 3 voxels (ties: lowest linear index), −1 when none.
+//! Region of each vertex (index = vertex index) from a voxel classification: the region of the nearest cell
+//! centre carrying the label within vertex_reach_cells (ties: lowest linear index), −1 when none.
 std::vector<int> regions_at_vertices(const Mesh& mesh, const VertebraRegionVoxels& voxels);
 
 //! Area-weighted agreement of a surface's regions with a reference.
