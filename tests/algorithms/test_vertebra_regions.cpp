@@ -90,7 +90,8 @@ TEST_CASE("canal regions: the spine phantom's true regions and landmarks", "[spi
                    << L.ring_thickness_mm << ", front " << L.canal_front_mm << ", canal centre "
                    << L.canal_centre_mm.transpose() << ", w " << L.arch_w_lo_mm << ".." << L.arch_w_hi_mm);
       REQUIRE(r.status == VertebraRegionsStatus::Ok);
-      // The bar (>= 90 %) is for the healthy vertebrae; the wedge-fractured L2 is reported (measured 90.9 %).
+      // The bar (>= 90 %) is for the healthy vertebrae; the wedge-fractured L2 is reported
+      // (measured 92.0–92.2 %).
       CHECK(a.agreement >= (vt.fractured ? 0.85 : 0.90));
       CHECK(r.unassigned_vertices == 0);
       // Frame: the phantom's posterior is −y, its axis +z; e_ap points at the centre of mass, which the
@@ -125,7 +126,7 @@ TEST_CASE("canal regions: an oblique, anisotropic grid", "[spine][canal]") {
         region_agreement(mesh, vertex_regions_of(mesh), p.ph.labels, vt.label, p.truth, kPhantomClasses);
     INFO(vt.name << ": " << to_string(r.status) << ", agreement " << a.agreement);
     REQUIRE(r.status == VertebraRegionsStatus::Ok);
-    CHECK(a.agreement >= (vt.fractured ? 0.85 : 0.90));  // fractured L2: measured 89.4 %
+    CHECK(a.agreement >= (vt.fractured ? 0.85 : 0.90));  // fractured L2: measured 91.1 %
     CHECK(r.landmarks.axes.row(2).dot(Vec3(0, 0, 1).transpose()) > (vt.fractured ? 0.97 : 0.99));
   }
 }
