@@ -278,6 +278,18 @@ TEST_CASE("canal regions: bad input throws", "[spine][canal]") {
   o = {};
   o.max_closing_voxels = 9;
   CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  o = {};
+  o.analysis_spacing_mm = -0.5;
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  CHECK_THROWS_AS(prepare_vertebra(p.ph.labels, vt.label, o), InvalidInput);
+  o = {};
+  o.analysis_smoothing_vox = 3.5;
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  // A prepared vertebra made on another analysis grid is refused, not silently used.
+  o = {};
+  o.prepared = prepare_vertebra(p.ph.labels, vt.label);
+  o.analysis_spacing_mm = 0.0;
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
   Mesh empty;
   CHECK_THROWS_AS(vertebra_regions(empty, p.ph.labels, vt.label, vt.body_centroid_mm), InvalidInput);
   const Mesh& m = *p.meshes.at(vt.label);
