@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <memory>
@@ -460,12 +461,12 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
   L.ball_radius_mm = r;
   const std::shared_ptr<const Opening> opening = prep.opening(r);
   const std::vector<std::uint8_t>& opened = opening->opened;
-  std::vector<int> comp = opening->comp;
+  const std::vector<int>& comp_open = opening->comp;
   // The component at the centroid, or the opened voxel nearest to it.
   int body_comp = 0;
   {
     const Index3 c = cg.nearest_voxel(centroid_mm);
-    if (cg.contains(c[0], c[1], c[2])) body_comp = comp[std::size_t(cg.linear_index(c[0], c[1], c[2]))];
+    if (cg.contains(c[0], c[1], c[2])) body_comp = comp_open[std::size_t(cg.linear_index(c[0], c[1], c[2]))];
     if (body_comp == 0) {
       double best = std::numeric_limits<double>::infinity();
       for (std::int64_t k = 0; k < cd[2]; ++k)
@@ -474,7 +475,7 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
             const std::size_t p = std::size_t(cg.linear_index(i, j, k));
             if (!opened[p]) continue;
             const double d = (cg.to_world(i, j, k) - centroid_mm).squaredNorm();
-            if (d < best) best = d, body_comp = comp[p];
+            if (d < best) best = d, body_comp = comp_open[p];
           }
     }
   }
@@ -531,14 +532,30 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
   const FrameGrid fg = internal::make_frame_grid(centroid_mm, L.axes, fmin, fmax, s0);
   L.frame_spacing_mm = fg.s;
   const Index3 fd = fg.dims;
+  // Frame cell (i, j, k) → continuous crop index c0 + B·(i, j, k): one affine map instead of two per cell.
+  const Mat3 w2i = cg.world_to_index().topLeftCorner<3, 3>();
+  const Vec3 w2i_t = cg.world_to_index().topRightCorner<3, 1>();
+  const Mat3 frame_to_index = w2i * fg.axes.transpose();  // frame mm → crop index
+  const Vec3 frame_origin_index = w2i * fg.origin + w2i_t;
+  const Mat3 B = frame_to_index * fg.s;
+  const Vec3 c0 = frame_to_index * fg.lo + frame_origin_index;
+  // Linear index of the nearest crop cell, or −1 outside the crop (x + ½ ≥ 0 is tested before the
+  // truncation, which then equals floor without a libm call: this runs for every frame cell of every run).
+  const double lim0 = double(cd[0]) - 0.5, lim1 = double(cd[1]) - 0.5, lim2 = double(cd[2]) - 0.5;
+  auto crop_cell = [&](const Vec3& q) -> std::int64_t {
+    if (!(q[0] >= -0.5 && q[1] >= -0.5 && q[2] >= -0.5 && q[0] < lim0 && q[1] < lim1 && q[2] < lim2))
+      return -1;
+    return std::int64_t(q[0] + 0.5) + cd[0] * (std::int64_t(q[1] + 0.5) + cd[1] * std::int64_t(q[2] + 0.5));
+  };
   std::vector<std::uint8_t> fbone(std::size_t(fg.size()), 0);
   for (std::int64_t k = 0; k < fd[2]; ++k)
-    for (std::int64_t j = 0; j < fd[1]; ++j)
+    for (std::int64_t j = 0; j < fd[1]; ++j) {
+      const Vec3 row = c0 + B.col(1) * double(j) + B.col(2) * double(k);
       for (std::int64_t i = 0; i < fd[0]; ++i) {
-        const Index3 c = cg.nearest_voxel(fg.to_world(fg.cell_frame(i, j, k)));
-        if (cg.contains(c[0], c[1], c[2]) && crop.filled[std::size_t(cg.linear_index(c[0], c[1], c[2]))])
-          fbone[std::size_t(fg.index(i, j, k))] = 1;
+        const std::int64_t p = crop_cell(row + B.col(0) * double(i));
+        if (p >= 0 && crop.filled[std::size_t(p)]) fbone[std::size_t(fg.index(i, j, k))] = 1;
       }
+    }
 
   // --- canal: the largest midline hole of the bone's projection along e_si, closing gaps if needed --------
   const Slice2D sl{fd[0], fd[1]};
@@ -599,12 +616,15 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
   std::vector<Vec3> frame_pos(nvox);
   std::vector<double> body_w;
   std::vector<std::uint8_t> is_body(nvox, 0);
+  // Crop index → frame mm, one affine map.
+  const Mat3 index_to_frame = fg.axes * cg.index_to_world().topLeftCorner<3, 3>();
+  const Vec3 index_origin_frame = fg.axes * (cg.index_to_world().topRightCorner<3, 1>() - fg.origin);
   for (std::int64_t k = 0; k < cd[2]; ++k)
     for (std::int64_t j = 0; j < cd[1]; ++j)
       for (std::int64_t i = 0; i < cd[0]; ++i) {
         const std::size_t p = std::size_t(cg.linear_index(i, j, k));
         if (!crop.filled[p]) continue;
-        frame_pos[p] = fg.to_frame(cg.to_world(i, j, k));
+        frame_pos[p] = index_to_frame * Vec3(double(i), double(j), double(k)) + index_origin_frame;
         if (out.thick_body[p] && frame_pos[p][1] <= L.canal_front_mm) {
           is_body[p] = 1;
           body_w.push_back(frame_pos[p][2]);
@@ -659,9 +679,8 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
             if (a < 0 || b < 0 || a >= fd[0] || b >= fd[1]) break;
             if (fbone[std::size_t(fg.index(a, b, k))]) {
               started = true;
-              const Index3 c = cg.nearest_voxel(fg.to_world(q));
-              if (cg.contains(c[0], c[1], c[2]))
-                emax = std::max(emax, edt2[std::size_t(cg.linear_index(c[0], c[1], c[2]))]);
+              const std::int64_t c = crop_cell(frame_to_index * q + frame_origin_index);
+              if (c >= 0) emax = std::max(emax, edt2[std::size_t(c)]);
             } else if (started) {
               break;
             } else if (!in_foot(a, b)) {
@@ -701,6 +720,19 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
   // --- regions
   // ----------------------------------------------------------------------------------------------
   std::vector<std::uint8_t> rest(nvox, 0), arch(nvox, 0);
+  // The canal's wall lies half a cell beyond its last cell: a ring of thickness t reaches t + s/2 from it.
+  const auto [t_min, t_max] =
+      std::minmax_element(L.ring_sector_thickness_mm.begin(), L.ring_sector_thickness_mm.end());
+  const double tl_min = *t_min + 0.5 * fg.s, tl_max = *t_max + 0.5 * fg.s;
+  // The nearest (u, v) cell, clamped: truncation of x + ½ is floor for x ≥ −½, and below that both clamp to
+  // 0.
+  auto nearest_uv = [&](const Vec3& f) {
+    const std::int64_t a =
+        std::clamp<std::int64_t>(std::int64_t((f[0] - fg.lo[0]) / fg.s + 0.5), 0, fd[0] - 1);
+    const std::int64_t b =
+        std::clamp<std::int64_t>(std::int64_t((f[1] - fg.lo[1]) / fg.s + 0.5), 0, fd[1] - 1);
+    return std::size_t(a + fd[0] * b);
+  };
   for (std::size_t p = 0; p < nvox; ++p) {
     if (!crop.filled[p]) continue;
     if (is_body[p]) {
@@ -709,17 +741,21 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
     }
     rest[p] = 1;
     const Vec3& f = frame_pos[p];
-    const Index3 c = fg.nearest_cell(f);
-    const double d2 = foot_d2[std::size_t(c[0] + fd[0] * c[1])];
+    const double d2 = foot_d2[nearest_uv(f)];
     const double dw = std::max({0.0, L.arch_w_lo_mm - f[2], f[2] - L.arch_w_hi_mm});
-    // The canal's wall lies half a cell beyond its last cell: a ring of thickness t reaches t + s/2 from it.
-    const double tl =
-        L.ring_sector_thickness_mm[std::size_t(bin_of(f[0] - cc.x(), f[1] - cc.y()))] + 0.5 * fg.s;
-    const bool a = d2 + dw * dw <= tl * tl;
+    const double r2 = d2 + dw * dw;
+    // The sector's thickness (an atan2) only where it decides.
+    bool a = r2 <= tl_min * tl_min;
+    if (!a && r2 <= tl_max * tl_max) {
+      const double tl =
+          L.ring_sector_thickness_mm[std::size_t(bin_of(f[0] - cc.x(), f[1] - cc.y()))] + 0.5 * fg.s;
+      a = r2 <= tl * tl;
+    }
     out.region[p] = a ? 1 : 2;
     arch[p] = a;
   }
   // Pieces of the rest that touch no arch voxel: attached to the body only.
+  std::vector<int> comp;
   internal::connected_components(rest, cd, false, comp);
   int ncomp = 0;
   for (int c : comp) ncomp = std::max(ncomp, c);

@@ -91,7 +91,7 @@ TEST_CASE("canal regions: the spine phantom's true regions and landmarks", "[spi
                    << L.canal_centre_mm.transpose() << ", w " << L.arch_w_lo_mm << ".." << L.arch_w_hi_mm);
       REQUIRE(r.status == VertebraRegionsStatus::Ok);
       // The bar (>= 90 %) is for the healthy vertebrae; the wedge-fractured L2 is reported
-      // (measured 92.0–92.2 %).
+      // (measured 91.2–91.4 %).
       CHECK(a.agreement >= (vt.fractured ? 0.85 : 0.90));
       CHECK(r.unassigned_vertices == 0);
       // Frame: the phantom's posterior is −y, its axis +z; e_ap points at the centre of mass, which the

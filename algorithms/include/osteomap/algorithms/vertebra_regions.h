@@ -14,8 +14,10 @@
 //!    boundary error (measured: region agreement 86–95 % with the unperturbed run), on the smoothed field
 //!    it moves by a fraction of one (95–98 %). σ = 0.7 voxel is the surfaces' own smoothing
 //!    (extract_surfaces): it removes a one-voxel bump and fills a one-voxel dent of a flat boundary
-//!    (their centres read 0.38 and 0.62) and keeps a plate one voxel thick (0.52 at its centre). 0.5 mm is
-//!    finer than the clinical spine grids (0.5–3 mm) and keeps a vertebra under a few million cells.
+//!    (their centres read 0.38 and 0.62) and keeps a plate one voxel thick (0.52 at its centre). 0.75 mm
+//!    halves the common 1.5 mm clinical spine grid; 0.5 and 0.35 mm gave the same stability within a point
+//!    at 3.4× and 10× the cells (bench/README.md), and the cost of 0.75 mm on a 0.8 mm CT is that of the
+//!    mask's own voxels.
 //!    `analysis_spacing_mm` = 0 runs on the mask's own voxels (no smoothing), the method before.
 //! 1. **Frame.** e_ap = the unit vector from the body centroid c to the centre of mass of the label's voxels
 //!    (the posterior elements put the centre of mass behind the body); e_lr and e_si = the principal axes of
@@ -96,7 +98,7 @@ struct VertebraRegionsOptions {
   double rim_fraction = 0.5;        //!< in [0, 2]: the opened body is grown back by this × r
   //! Step 0: spacing of the isotropic analysis grid, mm (the mask's finest spacing when finer); 0 = the
   //! mask's own voxels, unsmoothed.
-  double analysis_spacing_mm = 0.5;
+  double analysis_spacing_mm = 0.75;
   double analysis_smoothing_vox = 0.7;  //!< step 0: Gaussian σ in voxels of the mask's grid, in [0, 3]
   double frame_spacing_mm = 0.0;  //!< cell of the frame-aligned grid, mm; 0 = the analysis grid's finest
   int max_closing_voxels = 2;     //!< in [0, 5]: largest gap of the ring (cells) closed to find the canal
