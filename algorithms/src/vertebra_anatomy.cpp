@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
 #include <map>
 #include <memory>
@@ -235,7 +234,7 @@ struct PreparedVertebra {
   LabelCrop crop;                                                  // on the analysis grid
   Index3 native_dims{};                                            // the crop of the mask's own grid
   int reach_cells = 3;                                             // VertebraRegionVoxels::vertex_reach_cells
-  // Thickness is measured on the label closed by one voxel: an inscribed ball shrinks at every one-voxel dent
+  // Thickness is measured on the label closed by one cell: an inscribed ball shrinks at every one-cell dent
   // of the boundary (and grows at no bump), so boundary noise would bias every thickness down.
   std::vector<std::uint8_t> thick_src;
   std::vector<double> edt2;  // squared distance of each voxel of thick_src to its background, mm²
