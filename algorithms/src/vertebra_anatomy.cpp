@@ -219,6 +219,41 @@ std::vector<std::uint8_t> close_cross(const std::vector<std::uint8_t>& m, const 
   return out;
 }
 
+//! Binary closing by a ball of radius rho mm (exact Euclidean distances on the grid's spacing): the mask
+//! dilated by rho and eroded by rho, on a copy padded by enough background that the ball fits beyond the
+//! mask's box (so the closing adds nothing at the box's faces); the mask's own cells are kept.
+std::vector<std::uint8_t> close_ball(const std::vector<std::uint8_t>& m, const Grid& g, double rho,
+                                     bool parallel) {
+  const Index3 d = g.dims();
+  const Vec3 sp = g.spacing();
+  Index3 pad{}, n{};
+  for (std::size_t a = 0; a < 3; ++a) {
+    pad[a] = std::int64_t(std::ceil(rho / sp[std::size_t(a)])) + 1;
+    n[a] = d[a] + 2 * pad[a];
+  }
+  auto at = [&](std::int64_t i, std::int64_t j, std::int64_t k) {
+    return std::size_t((i + pad[0]) + n[0] * ((j + pad[1]) + n[1] * (k + pad[2])));
+  };
+  std::vector<std::uint8_t> bg(std::size_t(n[0] * n[1] * n[2]), 1);
+  for (std::int64_t k = 0; k < d[2]; ++k)
+    for (std::int64_t j = 0; j < d[1]; ++j)
+      for (std::int64_t i = 0; i < d[0]; ++i)
+        if (m[std::size_t(g.linear_index(i, j, k))]) bg[at(i, j, k)] = 0;
+  const double r2 = rho * rho * (1.0 + 1e-12);
+  const std::vector<double> to_mask = squared_distance_transform(bg, n, sp, parallel);
+  std::vector<std::uint8_t> dil(bg.size());
+  for (std::size_t q = 0; q < bg.size(); ++q) dil[q] = !bg[q] || to_mask[q] <= r2;
+  const std::vector<double> to_outside = squared_distance_transform(dil, n, sp, parallel);
+  std::vector<std::uint8_t> out(m.size());
+  for (std::int64_t k = 0; k < d[2]; ++k)
+    for (std::int64_t j = 0; j < d[1]; ++j)
+      for (std::int64_t i = 0; i < d[0]; ++i) {
+        const std::size_t p = std::size_t(g.linear_index(i, j, k)), q = at(i, j, k);
+        out[p] = m[p] || (dil[q] && to_outside[q] > r2);
+      }
+  return out;
+}
+
 //! The opening of the filled label by a ball of radius r and its components (26-connected).
 struct Opening {
   std::vector<std::uint8_t> opened;
@@ -234,8 +269,8 @@ struct PreparedVertebra {
   LabelCrop crop;                                                  // on the analysis grid
   Index3 native_dims{};                                            // the crop of the mask's own grid
   int reach_cells = 3;                                             // VertebraRegionVoxels::vertex_reach_cells
-  // Thickness is measured on the label closed by one cell: an inscribed ball shrinks at every one-cell dent
-  // of the boundary (and grows at no bump), so boundary noise would bias every thickness down.
+  // Thickness is measured on the label closed by one voxel of the mask: an inscribed ball shrinks at every
+  // dent of the boundary (and grows at no bump), so boundary noise would bias every thickness down.
   std::vector<std::uint8_t> thick_src;
   std::vector<double> edt2;  // squared distance of each voxel of thick_src to its background, mm²
   double body_radius_mm = 0.0;
@@ -370,7 +405,12 @@ std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labe
   }
   const bool parallel = options.parallel;
   const Index3 cd = p->crop.grid.dims();
-  p->thick_src = close_cross(p->crop.filled, cd);
+  // The thickness source: the label closed by one voxel of the mask (on the analysis grid, a ball of the
+  // mask's coarsest spacing: a one-voxel dent of the mask is that deep, and a one-cell closing would leave
+  // it).
+  p->thick_src = options.analysis_spacing_mm > 0.0
+                     ? close_ball(p->crop.filled, p->crop.grid, native_spacing.maxCoeff(), parallel)
+                     : close_cross(p->crop.filled, cd);
   p->edt2 = squared_distance_transform(p->thick_src, cd, p->crop.grid.spacing(), parallel);
   double max_d2 = 0.0;
   for (std::size_t q = 0; q < p->thick_src.size(); ++q)

@@ -43,7 +43,8 @@
 //! 4. **Arch and processes.** Rays are cast in every axial slice of the body's height (below) from each
 //!    boundary cell of F outward, away from F's centre (not toward the body); a ray that meets bone within
 //!    two cells of the wall measures twice the largest distance to the background (3-D Euclidean distance
-//!    transform of the label closed by one cell: an inscribed ball shrinks at every one-voxel dent) along
+//!    transform of the label closed by one voxel of the mask — on the analysis grid by a ball of its
+//!    coarsest spacing: an inscribed ball shrinks at every one-voxel dent) along
 //!    its first run of bone: the ring's thickness there. t = the interquartile mean of all rays; the local
 //!    thickness t_k = the median of the rays of each 22.5° sector around F's centre (t where fewer than 5):
 //!    pedicles are wider than laminae. The arch's height is that of the body (the `body_height_percentile`
