@@ -126,7 +126,7 @@ TEST_CASE("canal regions: an oblique, anisotropic grid", "[spine][canal]") {
         region_agreement(mesh, vertex_regions_of(mesh), p.ph.labels, vt.label, p.truth, kPhantomClasses);
     INFO(vt.name << ": " << to_string(r.status) << ", agreement " << a.agreement);
     REQUIRE(r.status == VertebraRegionsStatus::Ok);
-    CHECK(a.agreement >= (vt.fractured ? 0.85 : 0.90));  // fractured L2: measured 91.1 %
+    CHECK(a.agreement >= (vt.fractured ? 0.85 : 0.90));  // fractured L2: measured 91.3 %
     CHECK(r.landmarks.axes.row(2).dot(Vec3(0, 0, 1).transpose()) > (vt.fractured ? 0.97 : 0.99));
   }
 }
