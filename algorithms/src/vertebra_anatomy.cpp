@@ -763,15 +763,6 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
   const auto [t_min, t_max] =
       std::minmax_element(L.ring_sector_thickness_mm.begin(), L.ring_sector_thickness_mm.end());
   const double tl_min = *t_min + 0.5 * fg.s, tl_max = *t_max + 0.5 * fg.s;
-  // The nearest (u, v) cell, clamped: truncation of x + ½ is floor for x ≥ −½, and below that both clamp to
-  // 0.
-  auto nearest_uv = [&](const Vec3& f) {
-    const std::int64_t a =
-        std::clamp<std::int64_t>(std::int64_t((f[0] - fg.lo[0]) / fg.s + 0.5), 0, fd[0] - 1);
-    const std::int64_t b =
-        std::clamp<std::int64_t>(std::int64_t((f[1] - fg.lo[1]) / fg.s + 0.5), 0, fd[1] - 1);
-    return std::size_t(a + fd[0] * b);
-  };
   for (std::size_t p = 0; p < nvox; ++p) {
     if (!crop.filled[p]) continue;
     if (is_body[p]) {
@@ -780,7 +771,8 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
     }
     rest[p] = 1;
     const Vec3& f = frame_pos[p];
-    const double d2 = foot_d2[nearest_uv(f)];
+    const Index3 c = fg.nearest_cell(f);
+    const double d2 = foot_d2[std::size_t(c[0] + fd[0] * c[1])];
     const double dw = std::max({0.0, L.arch_w_lo_mm - f[2], f[2] - L.arch_w_hi_mm});
     const double r2 = d2 + dw * dw;
     // The sector's thickness (an atan2) only where it decides.

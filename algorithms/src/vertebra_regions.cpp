@@ -18,7 +18,7 @@ namespace osteomap {
 std::vector<int> regions_at_vertices(const Mesh& mesh, const VertebraRegionVoxels& vox) {
   const Grid& g = vox.grid;
   std::vector<int> out(mesh.num_vertices(), -1);
-  const int kReach = vox.vertex_reach_cells;  // a surface of the label lies within a voxel of its centres
+  const int reach = vox.vertex_reach_cells;  // a surface of the label lies within a voxel of its centres
   std::array<double, 3> inv_rows{};
   for (int a = 0; a < 3; ++a) inv_rows[std::size_t(a)] = g.world_to_index().block<1, 3>(a, 0).norm();
   for (VertexIndex v : mesh.vertices()) {
@@ -31,7 +31,7 @@ std::vector<int> regions_at_vertices(const Mesh& mesh, const VertebraRegionVoxel
                        k0 = std::int64_t(std::floor(q[2]));
     double best = std::numeric_limits<double>::infinity();
     std::int64_t best_p = -1;
-    for (int ring = 1; ring <= kReach && best_p < 0; ++ring)
+    for (int ring = 1; ring <= reach && best_p < 0; ++ring)
       for (std::int64_t k = k0 - ring + 1; k <= k0 + ring; ++k)
         for (std::int64_t j = j0 - ring + 1; j <= j0 + ring; ++j)
           for (std::int64_t i = i0 - ring + 1; i <= i0 + ring; ++i) {

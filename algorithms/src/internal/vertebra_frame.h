@@ -29,11 +29,13 @@ struct FrameGrid {
   std::int64_t index(std::int64_t i, std::int64_t j, std::int64_t k) const {
     return i + dims[0] * (j + dims[1] * k);
   }
-  //! Nearest cell of frame point f, clamped into the grid.
+  //! Nearest cell of frame point f, clamped into the grid. The truncation of x + ½ is the rounding for
+  //! x ≥ −½, and below that both clamp to 0: no libm call (the canal method calls this for every cell of
+  //! every run).
   Index3 nearest_cell(const Vec3& f) const {
     Index3 c{};
     for (int a = 0; a < 3; ++a) {
-      const double x = std::round((f[a] - lo[a]) / s);
+      const double x = (f[a] - lo[a]) / s + 0.5;
       c[std::size_t(a)] = std::clamp<std::int64_t>(std::int64_t(x), 0, dims[std::size_t(a)] - 1);
     }
     return c;

@@ -44,8 +44,8 @@
 //!    boundary cell of F outward, away from F's centre (not toward the body); a ray that meets bone within
 //!    two cells of the wall measures twice the largest distance to the background (3-D Euclidean distance
 //!    transform of the label closed by one voxel of the mask — on the analysis grid by a ball of its
-//!    coarsest spacing: an inscribed ball shrinks at every one-voxel dent) along
-//!    its first run of bone: the ring's thickness there. t = the interquartile mean of all rays; the local
+//!    coarsest spacing: an inscribed ball shrinks at every one-voxel dent) along its first run of bone: the
+//!    ring's thickness there. t = the interquartile mean of all rays; the local
 //!    thickness t_k = the median of the rays of each 22.5° sector around F's centre (t where fewer than 5):
 //!    pedicles are wider than laminae. The arch's height is that of the body (the `body_height_percentile`
 //!    and 100 − that percentile of w over the body's voxels: pedicles and laminae sit behind the body). A
@@ -55,8 +55,7 @@
 //! 5. **Pieces attached only to the body.** A 6-connected component of the non-body voxels without an arch
 //!    voxel (a rim lip, an osteophyte: it touches nothing but the body) is body.
 //! 6. **Surface.** Each vertex takes the region of the nearest analysis cell centre of the label (ties:
-//! lowest linear
-//!    index), as the reference regions of an expert mask are compared with a surface.
+//!    lowest linear index), as the reference regions of an expert mask are compared with a surface.
 //! The result does not depend on the number of threads.
 #include <array>
 #include <cstdint>
