@@ -785,16 +785,30 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
     out.region[p] = a ? 1 : 2;
     arch[p] = a;
   }
-  // Pieces of the rest that touch no arch voxel: attached to the body only.
+  // Pieces of the rest that touch no arch voxel but the body: attached to the body only.
   std::vector<int> comp;
   internal::connected_components(rest, cd, false, comp);
   int ncomp = 0;
   for (int c : comp) ncomp = std::max(ncomp, c);
-  std::vector<std::uint8_t> has_arch(std::size_t(ncomp) + 1, 0);
+  // A piece that touches neither (a fragment of a process that noise or a gap of the mask cut off) stays a
+  // process: measured, TotalSegmentator's transverse processes at 3 mm under boundary noise became body.
+  std::vector<std::uint8_t> has_arch(std::size_t(ncomp) + 1, 0), touches_body(std::size_t(ncomp) + 1, 0);
   for (std::size_t p = 0; p < nvox; ++p)
     if (arch[p]) has_arch[std::size_t(comp[p])] = 1;
+  for (std::int64_t k = 0; k < cd[2]; ++k)
+    for (std::int64_t j = 0; j < cd[1]; ++j)
+      for (std::int64_t i = 0; i < cd[0]; ++i) {
+        const std::size_t p = std::size_t(i + cd[0] * (j + cd[1] * k));
+        if (!rest[p] || touches_body[std::size_t(comp[p])]) continue;
+        const bool body = (i > 0 && out.region[p - 1] == 0) || (i + 1 < cd[0] && out.region[p + 1] == 0) ||
+                          (j > 0 && out.region[p - std::size_t(cd[0])] == 0) ||
+                          (j + 1 < cd[1] && out.region[p + std::size_t(cd[0])] == 0) ||
+                          (k > 0 && out.region[p - std::size_t(cd[0] * cd[1])] == 0) ||
+                          (k + 1 < cd[2] && out.region[p + std::size_t(cd[0] * cd[1])] == 0);
+        if (body) touches_body[std::size_t(comp[p])] = 1;
+      }
   for (std::size_t p = 0; p < nvox; ++p)
-    if (rest[p] && !has_arch[std::size_t(comp[p])]) out.region[p] = 0;
+    if (rest[p] && !has_arch[std::size_t(comp[p])] && touches_body[std::size_t(comp[p])]) out.region[p] = 0;
   for (std::size_t p = 0; p < nvox; ++p)
     if (crop.label[p] && out.region[p] >= 0) ++out.region_voxels[std::size_t(out.region[p])];
   out.status = VertebraRegionsStatus::Ok;

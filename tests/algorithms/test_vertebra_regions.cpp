@@ -237,6 +237,48 @@ TEST_CASE("canal regions: each vertex takes the region of the nearest voxel of t
   CHECK(checked > 100);
 }
 
+TEST_CASE("canal regions: a fragment that touches neither body nor arch stays a process", "[spine][canal]") {
+  // Regression: step 5 made every non-body piece without an arch voxel body, so a process cut off by noise
+  // (TotalSegmentator's transverse processes at 3 mm under boundary noise) became body. A ball of the
+  // label 6 mm behind the most posterior voxel of L3 (the spinous process's tip) touches nothing.
+  const Phantom1mm& p = phantom();
+  const auto& vt = p.ph.vertebrae.at(2);
+  LabelVolume lab = p.ph.labels;
+  const Grid& g = lab.grid;
+  Vec3 tip = Vec3::Zero();
+  double best = std::numeric_limits<double>::infinity();
+  for (std::int64_t k = 0; k < g.nz(); ++k)
+    for (std::int64_t j = 0; j < g.ny(); ++j)
+      for (std::int64_t i = 0; i < g.nx(); ++i)
+        if (lab.at(i, j, k) == vt.label && g.to_world(i, j, k).y() < best) {
+          best = g.to_world(i, j, k).y();
+          tip = g.to_world(i, j, k);
+        }
+  const Vec3 centre = tip - Vec3(0, 6.5, 0);  // the phantom's posterior is −y
+  std::int64_t added = 0;
+  for (std::int64_t k = 0; k < g.nz(); ++k)
+    for (std::int64_t j = 0; j < g.ny(); ++j)
+      for (std::int64_t i = 0; i < g.nx(); ++i)
+        if ((g.to_world(i, j, k) - centre).norm() <= 2.6) {
+          REQUIRE(lab.at(i, j, k) == 0);
+          lab.at(i, j, k) = vt.label;
+          ++added;
+        }
+  REQUIRE(added > 50);
+  const VertebraRegionVoxels vox = vertebra_region_voxels(lab, vt.label, vt.body_centroid_mm);
+  REQUIRE(vox.status == VertebraRegionsStatus::Ok);
+  const Vec3 ijk = vox.grid.to_index(centre);
+  const Index3 c{std::llround(ijk.x()), std::llround(ijk.y()), std::llround(ijk.z())};
+  REQUIRE(vox.grid.contains(c[0], c[1], c[2]));
+  CHECK(int(vox.region[std::size_t(vox.grid.linear_index(c[0], c[1], c[2]))]) == 2);
+  // Every cell of the fragment is a process.
+  for (std::int64_t k = 0; k < vox.grid.nz(); ++k)
+    for (std::int64_t j = 0; j < vox.grid.ny(); ++j)
+      for (std::int64_t i = 0; i < vox.grid.nx(); ++i)
+        if ((vox.grid.to_world(i, j, k) - centre).norm() <= 2.0)
+          REQUIRE(int(vox.region[std::size_t(vox.grid.linear_index(i, j, k))]) == 2);
+}
+
 TEST_CASE("canal regions: statuses no_axis and no_canal leave no regions", "[spine][canal]") {
   SECTION("a ball around its own centroid: no anterior-posterior axis") {
     const LabelVolume lab = shape([](const Vec3& x) { return x.norm() <= 12.0; });

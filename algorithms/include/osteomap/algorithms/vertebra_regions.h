@@ -53,7 +53,9 @@
 //!    F) is at most t_k + s/2 for its sector k (F's wall lies half a cell s beyond its cells), else a process
 //!    (spinous, transverse, articular: they extend beyond the ring).
 //! 5. **Pieces attached only to the body.** A 6-connected component of the non-body voxels without an arch
-//!    voxel (a rim lip, an osteophyte: it touches nothing but the body) is body.
+//!    voxel that touches the body (a rim lip, an osteophyte: it touches nothing but the body) is body; one
+//!    that touches neither (a fragment of a process cut off by noise or by a gap of the mask) stays a
+//!    process.
 //! 6. **Surface.** Each vertex takes the region of the nearest analysis cell centre of the label (ties:
 //!    lowest linear index), as the reference regions of an expert mask are compared with a surface.
 //! The result does not depend on the number of threads.
