@@ -26,6 +26,7 @@
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/algorithms/paper_regions.h"
 #include "osteomap/algorithms/phantom.h"
+#include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/algorithms/region_stability.h"
 #include "osteomap/algorithms/trabecular.h"
 #include "osteomap/algorithms/vertebra_regions.h"
@@ -550,19 +551,20 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
     // (c) boundary noise
     for (double pr : {0.25, 0.5}) {
       Tally tp, tk;
-      std::vector<double> fl, sf;
+      std::vector<double> fl, sf, dice;
       for (std::size_t i = 0; i < base.size(); ++i) {
         const int l = c.vertebrae[i].second;
         for (std::uint64_t seed = 1; seed <= 2; ++seed) {
           const LabelVolume n = boundary_noise(c.labels, l, pr, seed * 7919 + std::uint64_t(l));
+          dice.push_back(mask_agreement(c.labels, n, l).dice);
           const Subject p = analyse(base[i].name + " noise", n, l, centroid(n, l));
           compare(base[i], p, tp, tk, verbose);
           truth_floor(base[i], p, n, c.truth, l, fl);
           self_floor(base[i], p, l, sf);
         }
       }
-      std::printf("| %s | boundary noise p = %.2f (2 seeds)%s%s | %s | %s |\n", c.tag.c_str(), pr,
-                  floor_text(fl).c_str(), floor_text(sf, "unmoved canal regions").c_str(), tp.text().c_str(),
+      std::printf("| %s | boundary noise p = %.2f (2 seeds, Dice %.3f)%s%s | %s | %s |\n", c.tag.c_str(), pr,
+                  Tally::median(dice), floor_text(fl).c_str(), floor_text(sf, "unmoved canal regions").c_str(), tp.text().c_str(),
                   tk.text().c_str());
     }
   }
