@@ -24,9 +24,9 @@
 
 #include "osteomap/algorithms/body_centroid.h"
 #include "osteomap/algorithms/extract_surfaces.h"
+#include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/algorithms/paper_regions.h"
 #include "osteomap/algorithms/phantom.h"
-#include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/algorithms/region_stability.h"
 #include "osteomap/algorithms/trabecular.h"
 #include "osteomap/algorithms/vertebra_regions.h"
@@ -564,8 +564,8 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
         }
       }
       std::printf("| %s | boundary noise p = %.2f (2 seeds, Dice %.3f)%s%s | %s | %s |\n", c.tag.c_str(), pr,
-                  Tally::median(dice), floor_text(fl).c_str(), floor_text(sf, "unmoved canal regions").c_str(), tp.text().c_str(),
-                  tk.text().c_str());
+                  Tally::median(dice), floor_text(fl).c_str(),
+                  floor_text(sf, "unmoved canal regions").c_str(), tp.text().c_str(), tk.text().c_str());
     }
   }
 }

@@ -158,6 +158,9 @@ void add_followup_command(CLI::App& app) {
          "What v:tex_change holds: profile (baseline bone's voxels along the normal), absolute or signed")
       ->check(CLI::IsMember(enum_choices<TextureChange>()))
       ->default_val(*tex_change);
+  cmd->add_flag(
+      "--evidence-external-texture,!--no-evidence-external-texture", job->options.evidence_external_texture,
+      "Evidence: its texture term is the mean of the profile change's and |tex_diff|'s noise units");
   cmd->add_option("--site-score", *site_score,
                   "Score that finds sites: evidence (default), product or epsilon (the paper)")
       ->check(CLI::IsMember(enum_choices<SiteScore>()))

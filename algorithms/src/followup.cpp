@@ -231,33 +231,48 @@ double quantile(std::vector<double> v, double q) {
 //! evidence reaches site_peak_factor × the site_noise_quantile of the evidence over the background and whose
 //! loss reaches site_min_depth_voxels × resolution_mm (the voxel's extent along the normal) somewhere.
 void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& loss,
-                        const std::vector<double>& tex, const std::vector<float>& paper_score,
-                        const std::vector<double>& resolution_mm, const FollowupOptions& o) {
+                        const std::vector<double>& tex, const std::vector<double>& external,
+                        const std::vector<float>& paper_score, const std::vector<double>& resolution_mm,
+                        const FollowupOptions& o) {
   const std::size_t n = fu.num_vertices();
-  std::vector<double> zg(n, kNaN), zt(n, kNaN);
+  const bool use_external = !external.empty();
+  std::vector<double> zg(n, kNaN), zt(n, kNaN), za(n, kNaN);
   std::vector<float> ev(n, kNaNf);
   std::vector<std::uint8_t> cand(n, 0), background(n, 1);
   std::vector<int> site_of(n, 0);
   for (int round = 0; round < 2; ++round) {
-    std::vector<double> l, t;
+    std::vector<double> l, t, a;
     for (VertexIndex v : fu.vertices()) {
       const std::size_t i = std::size_t(v);
       if (!background[i]) continue;
       l.push_back(loss[i]);
       t.push_back(tex[i]);
+      if (use_external) a.push_back(external[i]);
     }
     if (l.size() < n / 4) break;  // most of the bone changed: keep the estimate from every vertex
     b.loss_noise = robust_noise(l, o.min_loss_sigma_mm);
     bool any_tex = false;
     for (double x : t) any_tex = any_tex || std::isfinite(x);
     b.texture_noise = any_tex ? robust_noise(t, o.min_texture_sigma) : CueNoise{};
+    bool any_ext = false;
+    for (double x : a) any_ext = any_ext || std::isfinite(x);
+    b.external_noise = any_ext ? robust_noise(a, o.min_texture_sigma) : CueNoise{};
     b.max_evidence = 0;
     for (VertexIndex v : fu.vertices()) {
       const std::size_t i = std::size_t(v);
       zg[i] = (loss[i] - b.loss_noise.median) / b.loss_noise.sigma;
       zt[i] =
           std::isfinite(tex[i]) && any_tex ? (tex[i] - b.texture_noise.median) / b.texture_noise.sigma : kNaN;
-      const double e = loss_evidence(zg[i], zt[i], o.evidence_gate_z);
+      double z_texture = zt[i];
+      if (use_external) {
+        za[i] = any_ext && std::isfinite(external[i])
+                    ? (external[i] - b.external_noise.median) / b.external_noise.sigma
+                    : kNaN;
+        // Two measurements of one change, each in its own noise units; a missing one counts as no change.
+        const auto pos = [](double z) { return std::isfinite(z) ? std::max(0.0, z) : 0.0; };
+        z_texture = std::isfinite(zt[i]) || std::isfinite(za[i]) ? 0.5 * (pos(zt[i]) + pos(za[i])) : kNaN;
+      }
+      const double e = loss_evidence(zg[i], z_texture, o.evidence_gate_z);
       ev[i] = float(e);
       b.max_evidence = std::max(b.max_evidence, e);
       cand[i] = e >= o.site_evidence && zg[i] >= o.site_min_loss_z;
@@ -301,6 +316,10 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
   auto pzt = fu.add_property_map<VertexIndex, float>(prop::tex_change_z, kNaNf).first;
   auto pev = fu.add_property_map<VertexIndex, float>(prop::followup_evidence, kNaNf).first;
   auto pst = fu.add_property_map<VertexIndex, int>(prop::followup_site, 0).first;
+  if (use_external) {
+    auto pza = fu.add_property_map<VertexIndex, float>(prop::tex_external_z, kNaNf).first;
+    for (VertexIndex v : fu.vertices()) pza[v] = float(za[std::size_t(v)]);
+  }
   for (VertexIndex v : fu.vertices()) {
     const std::size_t i = std::size_t(v);
     pzg[v] = float(zg[i]);
@@ -467,7 +486,12 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
     loss[i] = -double(dist[v]);
     b.tex_change_missing += std::isfinite(tex[i]) ? 0 : 1;
   }
-  evidence_and_sites(b, fu, loss, tex, score,
+  std::vector<double> external;
+  if (o.evidence_external_texture && o.texture_change == TextureChange::Profile) {
+    external.assign(nv, kNaN);
+    for (VertexIndex v : fu.vertices()) external[std::size_t(v)] = std::abs(double(td[v]));
+  }
+  evidence_and_sites(b, fu, loss, tex, external, score,
                      voxel_extent_along_normals(fu, base_labels.grid, fu_labels.grid, b.transform), o);
   if (o.marrow_change) oedema_sites(b, base_img, base_labels, fu_img, o);
   for (const auto& s : b.sites) b.eroded_volume_mm3 += s.volume_mm3;

@@ -186,6 +186,7 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
                         {"site_extent_fraction", fo.site_extent_fraction},
                         {"site_epsilon", fo.site_epsilon},
                         {"evidence_gate_z", fo.evidence_gate_z},
+                        {"evidence_external_texture", fo.evidence_external_texture},
                         {"site_threshold", fo.site_threshold},
                         {"min_site_area_mm2", fo.min_site_area_mm2},
                         {"marrow_change", fo.marrow_change},

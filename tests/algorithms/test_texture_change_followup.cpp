@@ -157,6 +157,46 @@ TEST_CASE("follow-up evidence: the texture change carries the erosions whatever 
   check_sites(ph, b, "inverted");
 }
 
+TEST_CASE("follow-up evidence: the external texture term is the mean of the two texture z's",
+          "[followup][evidence]") {
+  const WristPhantom ph = osteomap::make_wrist_phantom();
+  FollowupOptions o;
+  o.only = {2, 3, 7, 8, 12};
+  o.evidence_external_texture = true;
+  const FollowupResult r = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels,
+                                                      ph.followup_image, ph.followup_labels, o);
+  auto pos0 = [](float z) { return std::isfinite(z) ? std::max(0.0, double(z)) : 0.0; };
+  for (const auto& b : r.bones) {
+    REQUIRE(b.status == osteomap::BoneStatus::Ok);
+    const Mesh& m = *b.followup;
+    const auto zg = m.property_map<VertexIndex, float>(osteomap::prop::geom_z).first;
+    const auto zt = m.property_map<VertexIndex, float>(osteomap::prop::tex_change_z).first;
+    const auto [za, has_za] = m.property_map<VertexIndex, float>(osteomap::prop::tex_external_z);
+    const auto td = m.property_map<VertexIndex, float>(osteomap::prop::tex_diff).first;
+    const auto ev = m.property_map<VertexIndex, float>(osteomap::prop::followup_evidence).first;
+    REQUIRE(has_za);
+    REQUIRE(b.external_noise.sigma > 0);
+    for (VertexIndex v : m.vertices()) {
+      if (std::isfinite(td[v]))
+        REQUIRE(double(za[v]) ==
+                Approx((std::abs(double(td[v])) - b.external_noise.median) / b.external_noise.sigma)
+                    .epsilon(1e-5)
+                    .margin(1e-4));
+      const double want =
+          osteomap::loss_evidence(double(zg[v]), 0.5 * (pos0(zt[v]) + pos0(za[v])), o.evidence_gate_z);
+      REQUIRE(double(ev[v]) == Approx(want).epsilon(1e-5).margin(1e-4));
+    }
+  }
+  check_sites(ph, r, "external texture term");
+  // Off by default: no such property.
+  FollowupOptions d;
+  d.only = {8};
+  const FollowupResult r0 = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels,
+                                                       ph.followup_image, ph.followup_labels, d);
+  CHECK_FALSE(
+      r0.bones.at(0).followup->property_map<VertexIndex, float>(osteomap::prop::tex_external_z).second);
+}
+
 TEST_CASE("follow-up sites: every carved site, none on a clean bone, over phantom seeds",
           "[followup][evidence][slow]") {
   // Seed 4: the lowest AUC of seeds 1-10; seed 8: the largest noise peak relative to its bone's noise tail

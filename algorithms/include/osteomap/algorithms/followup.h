@@ -178,6 +178,10 @@ struct FollowupOptions {
   double min_loss_sigma_mm = 0.02;   //!< floor of σ_ℓ, mm (> 0)
   double min_texture_sigma = 0.005;  //!< floor of σ_c, intensity units (> 0)
   double evidence_gate_z = 1.0;      //!< the texture counts with weight Φ(z_g − this)
+  //! Step 4: the evidence's texture term z_t is the mean of max(0, the profile change's z) and max(0, the
+  //! z of |tex_diff|) (`v:tex_external_z`), two measurements of one change; false = the texture change's
+  //! z alone. Only with texture_change = Profile.
+  bool evidence_external_texture = false;
   SiteScore site_score = SiteScore::Evidence;
   double site_evidence = 6.0;         //!< Evidence: a site vertex's evidence, noise units
   double site_min_loss_z = 2.0;       //!< Evidence: and its loss z_g (bone was lost beyond the noise)
@@ -241,6 +245,7 @@ struct FollowupBone {
   std::int64_t tex_change_missing = 0;                   //!< vertices without a `v:tex_change`
   CueNoise loss_noise;                                   //!< of the loss −v:dist_followup_mm, mm
   CueNoise texture_noise;                                //!< of v:tex_change
+  CueNoise external_noise;                               //!< of |v:tex_diff| (when evidence_external_texture)
   double max_evidence = 0.0;                             //!< max of v:followup_evidence, noise units
   double evidence_noise_quantile = 0.0;  //!< site_noise_quantile of the evidence over the background
   double site_peak_threshold = 0.0;      //!< the peak evidence a site had to reach on this bone

@@ -42,10 +42,11 @@ inline constexpr const char* intensity_baseline = "v:intensity_baseline";  //!< 
 inline constexpr const char* intensity_followup = "v:intensity_followup";  //!< follow-up image, external
 inline constexpr const char* tex_diff = "v:tex_diff";                      //!< baseline − follow-up, [-1,1]
 inline constexpr const char* followup_product = "v:followup_product";      //!< geom_norm × tex_diff
-inline constexpr const char* followup_eps_prefix = "v:followup_eps_";    //!< + ε, e.g. "v:followup_eps_0.5"
-inline constexpr const char* tex_change = "v:tex_change";                //!< texture change (followup.h)
-inline constexpr const char* geom_z = "v:geom_z";                        //!< bone loss in noise units
-inline constexpr const char* tex_change_z = "v:tex_change_z";            //!< texture change in noise units
+inline constexpr const char* followup_eps_prefix = "v:followup_eps_";  //!< + ε, e.g. "v:followup_eps_0.5"
+inline constexpr const char* tex_change = "v:tex_change";              //!< texture change (followup.h)
+inline constexpr const char* geom_z = "v:geom_z";                      //!< bone loss in noise units
+inline constexpr const char* tex_change_z = "v:tex_change_z";          //!< texture change in noise units
+inline constexpr const char* tex_external_z = "v:tex_external_z";  //!< |tex_diff| in noise units (followup.h)
 inline constexpr const char* followup_evidence = "v:followup_evidence";  //!< evidence of loss, noise units
 inline constexpr const char* followup_site = "v:followup_site";          //!< erosion site id (int), 0 = none
 inline constexpr const char* marrow_change = "v:marrow_change";          //!< marrow change below, noise units
