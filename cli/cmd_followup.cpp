@@ -160,7 +160,7 @@ void add_followup_command(CLI::App& app) {
       ->default_val(*tex_change);
   cmd->add_flag(
       "--evidence-external-texture,!--no-evidence-external-texture", job->options.evidence_external_texture,
-      "Evidence: its texture term is the mean of the profile change's and |tex_diff|'s noise units");
+      "Evidence: its texture term is the mean of the profile change's and |tex_diff|'s z (default on)");
   cmd->add_option("--site-score", *site_score,
                   "Score that finds sites: evidence (default), product or epsilon (the paper)")
       ->check(CLI::IsMember(enum_choices<SiteScore>()))

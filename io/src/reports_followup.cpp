@@ -1,6 +1,7 @@
 // Report of `osteomap followup`: bones.csv, sites.csv (erosions), oedema_sites.csv (texture-only sites),
 // summary.json, the follow-up meshes.
 #include <filesystem>
+#include <limits>
 
 #include "internal/provenance_json.h"
 #include "internal/report_table.h"
@@ -69,6 +70,12 @@ ReportTable<const FollowupBone*> bone_table(LabelConvention conv,
       .add("texture_missing", [](R b) { return integer(b->texture_missing); })
       .add("loss_noise_mm", [](R b) { return real(b->loss_noise.sigma, 4); })
       .add("texture_noise", [](R b) { return real(b->texture_noise.sigma, 5); })
+      .add("external_noise",
+           [](R b) {
+             return real(b->external_noise.vertices > 0 ? b->external_noise.sigma
+                                                        : std::numeric_limits<double>::quiet_NaN(),
+                         5);
+           })
       .add("max_evidence", [](R b) { return real(b->max_evidence, 3); })
       .add("evidence_noise_quantile", [](R b) { return real(b->evidence_noise_quantile, 3); })
       .add("site_peak_threshold", [](R b) { return real(b->site_peak_threshold, 3); })

@@ -160,9 +160,8 @@ TEST_CASE("follow-up evidence: the texture change carries the erosions whatever 
 TEST_CASE("follow-up evidence: the external texture term is the mean of the two texture z's",
           "[followup][evidence]") {
   const WristPhantom ph = osteomap::make_wrist_phantom();
-  FollowupOptions o;
+  FollowupOptions o;  // the default: evidence_external_texture
   o.only = {2, 3, 7, 8, 12};
-  o.evidence_external_texture = true;
   const FollowupResult r = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels,
                                                       ph.followup_image, ph.followup_labels, o);
   auto pos0 = [](float z) { return std::isfinite(z) ? std::max(0.0, double(z)) : 0.0; };
@@ -188,9 +187,10 @@ TEST_CASE("follow-up evidence: the external texture term is the mean of the two 
     }
   }
   check_sites(ph, r, "external texture term");
-  // Off by default: no such property.
+  // Off: the texture change's z alone, no such property.
   FollowupOptions d;
   d.only = {8};
+  d.evidence_external_texture = false;
   const FollowupResult r0 = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels,
                                                        ph.followup_image, ph.followup_labels, d);
   CHECK_FALSE(

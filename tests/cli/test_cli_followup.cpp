@@ -74,7 +74,7 @@ TEST_CASE("cli: osteomap followup on the wrist phantom", "[cli][followup]") {
         std::vector<std::string>{"dist_followup_mm", "followup_eps_0.2", "followup_eps_0.5", "followup_eps_1",
                                  "followup_evidence", "followup_product", "followup_site", "geom_norm",
                                  "geom_z", "intensity_baseline", "intensity_followup", "marrow_change",
-                                 "oedema_site", "tex_change", "tex_change_z", "tex_diff"});
+                                 "oedema_site", "tex_change", "tex_change_z", "tex_diff", "tex_external_z"});
   osteomap::Mesh m;
   osteomap::io::read_mesh((out / "meshes" / "capitate.ply").string(), m);
   for (const char* p :

@@ -37,9 +37,13 @@
 //!    NaN where c is missing), σ = 1.4826 × the median absolute deviation (floored at min_loss_sigma_mm,
 //!    min_texture_sigma), medians and deviations over the bone's background (below); then
 //!    `v:followup_evidence` = loss_evidence(z_g, z_t) = max(0, z_g) + Φ(z_g − evidence_gate_z)·max(0, z_t),
-//!    Φ the standard normal distribution: the texture counts in proportion to how sure the geometry is that
-//!    bone was lost (half at evidence_gate_z = 1 noise unit of loss), so a change of grey levels without
-//!    loss (healing, oedema) is not read as erosion;
+//!    where by default (evidence_external_texture) the texture term is the mean of max(0, z_t) and max(0,
+//!    z_a), z_a the same robust z of |tex_diff| (`v:tex_external_z`): the profile change reads the baseline
+//!    bone's own voxels, |tex_diff| the grey level just outside the surface, two measurements of the one
+//!    change that each miss part of it (bench/README: 32 against 28 of 46 evaluation rows reach the best
+//!    single cue), Φ the standard normal distribution: the texture counts in proportion to how sure the
+//!    geometry is that bone was lost (half at evidence_gate_z = 1 noise unit of loss), so a change of grey
+//!    levels without loss (healing, oedema) is not read as erosion;
 //! 5. **erosion sites**: connected patches (edge-connected vertices) of the follow-up surface, of area ≥
 //!    min_site_area_mm2 (default 1 mm²). Rule (site_score): Evidence (default): the candidate patches, of
 //!    vertices with evidence ≥ site_evidence and z_g ≥ site_min_loss_z (bone was lost), whose peak evidence
@@ -181,7 +185,7 @@ struct FollowupOptions {
   //! Step 4: the evidence's texture term z_t is the mean of max(0, the profile change's z) and max(0, the
   //! z of |tex_diff|) (`v:tex_external_z`), two measurements of one change; false = the texture change's
   //! z alone. Only with texture_change = Profile.
-  bool evidence_external_texture = false;
+  bool evidence_external_texture = true;
   SiteScore site_score = SiteScore::Evidence;
   double site_evidence = 6.0;         //!< Evidence: a site vertex's evidence, noise units
   double site_min_loss_z = 2.0;       //!< Evidence: and its loss z_g (bone was lost beyond the noise)
