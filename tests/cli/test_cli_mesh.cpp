@@ -344,7 +344,7 @@ TEST_CASE("cli: osteomap demo writes the phantom and the meshes and prints a tab
        "dist_followup_mm followup_eps_0.2 followup_eps_0.5 followup_eps_1 followup_evidence followup_product "
        "followup_site geom_norm geom_z intensity_baseline intensity_followup marrow_change oedema_site "
        "tex_change "
-       "tex_change_z tex_diff"}};
+       "tex_change_z tex_diff tex_external_z"}};
   for (const auto& [file, names] : documented) {
     INFO(file);
     const std::string text = read_text(out / file);
