@@ -112,6 +112,10 @@ const OptionTable<FollowupOptions>& followup_table() {
             "epsilons", [](FollowupOptions & o) -> auto& { return o.epsilons; },
             "ε of the texture + ε·geometry scores")
         .add(
+            "evidence_external_texture",
+            [](FollowupOptions& o) -> bool& { return o.evidence_external_texture; },
+            "evidence: its texture term is the mean of the profile change's and |tex_diff|'s noise z")
+        .add(
             "site_score", [](FollowupOptions & o) -> auto& { return o.site_score; },
             "what finds the erosion sites: evidence, product or epsilon")
         .add(

@@ -123,6 +123,22 @@ def test_analyse_followup_equals_osteomap_followup(exe, wrist_dir):
         assert f"{b['hausdorff']['symmetric_mm']:.4f}" == rows[b["label"]]["hausdorff_mm"]
 
 
+def test_followup_evidence_texture_option(wrist_dir):
+    ph = wrist_dir / "ph"
+    bi, ba, _ = osteomap.read_image(str(ph / "baseline_image.nii.gz"))
+    bl, _, _ = osteomap.read_labels(str(ph / "baseline_labels.nii.gz"))
+    fi, fa, _ = osteomap.read_image(str(ph / "followup_image.nii.gz"))
+    fl, _, _ = osteomap.read_labels(str(ph / "followup_labels.nii.gz"))
+    on = osteomap.analyse_followup(bi, bl, ba, fi, fl, fa, only=[3])["bones"][0]["followup"]
+    off = osteomap.analyse_followup(bi, bl, ba, fi, fl, fa, only=[3],
+                                    evidence_external_texture=False)["bones"][0]["followup"]
+    assert "tex_external_z" in on and "tex_external_z" not in off
+    # The option changes the evidence's texture term (and, through the candidate patches, the background the
+    # noise is read on): the cues themselves are the same.
+    for key in ("dist_followup_mm", "tex_change", "tex_diff"):
+        assert same(on[key], off[key]), key
+
+
 def test_followup_errors_name_the_exam():
     p = osteomap.wrist_phantom(spacing_mm=(1.0, 1.0, 2.0), erosions=0, healing=False)
     bl = p["baseline_labels"].copy()
