@@ -236,7 +236,18 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
                         const FollowupOptions& o) {
   const std::size_t n = fu.num_vertices();
   const bool use_external = !external.empty();
-  std::vector<double> zg(n, kNaN), zt(n, kNaN), za(n, kNaN);
+  std::vector<double> zg(n, kNaN), zt(n, kNaN), za(use_external ? n : 0, kNaN);
+  // A texture cue's noise over the background (none when it has no finite value there) and its z.
+  auto texture_noise = [&](const std::vector<double>& v) {
+    for (double x : v)
+      if (std::isfinite(x)) return robust_noise(v, o.min_texture_sigma);
+    return CueNoise{};
+  };
+  auto z_of = [](double x, const CueNoise& c) {
+    return std::isfinite(x) && c.vertices > 0 ? (x - c.median) / c.sigma : kNaN;
+  };
+  // Two measurements of one change, each in its own noise units; a missing one counts as no change.
+  auto positive = [](double z) { return std::isfinite(z) ? std::max(0.0, z) : 0.0; };
   std::vector<float> ev(n, kNaNf);
   std::vector<std::uint8_t> cand(n, 0), background(n, 1);
   std::vector<int> site_of(n, 0);
@@ -251,26 +262,18 @@ void evidence_and_sites(FollowupBone& b, Mesh& fu, const std::vector<double>& lo
     }
     if (l.size() < n / 4) break;  // most of the bone changed: keep the estimate from every vertex
     b.loss_noise = robust_noise(l, o.min_loss_sigma_mm);
-    bool any_tex = false;
-    for (double x : t) any_tex = any_tex || std::isfinite(x);
-    b.texture_noise = any_tex ? robust_noise(t, o.min_texture_sigma) : CueNoise{};
-    bool any_ext = false;
-    for (double x : a) any_ext = any_ext || std::isfinite(x);
-    b.external_noise = any_ext ? robust_noise(a, o.min_texture_sigma) : CueNoise{};
+    b.texture_noise = texture_noise(t);
+    b.external_noise = texture_noise(a);
     b.max_evidence = 0;
     for (VertexIndex v : fu.vertices()) {
       const std::size_t i = std::size_t(v);
       zg[i] = (loss[i] - b.loss_noise.median) / b.loss_noise.sigma;
-      zt[i] =
-          std::isfinite(tex[i]) && any_tex ? (tex[i] - b.texture_noise.median) / b.texture_noise.sigma : kNaN;
+      zt[i] = z_of(tex[i], b.texture_noise);
       double z_texture = zt[i];
       if (use_external) {
-        za[i] = any_ext && std::isfinite(external[i])
-                    ? (external[i] - b.external_noise.median) / b.external_noise.sigma
-                    : kNaN;
-        // Two measurements of one change, each in its own noise units; a missing one counts as no change.
-        const auto pos = [](double z) { return std::isfinite(z) ? std::max(0.0, z) : 0.0; };
-        z_texture = std::isfinite(zt[i]) || std::isfinite(za[i]) ? 0.5 * (pos(zt[i]) + pos(za[i])) : kNaN;
+        za[i] = z_of(external[i], b.external_noise);
+        z_texture =
+            std::isfinite(zt[i]) || std::isfinite(za[i]) ? 0.5 * (positive(zt[i]) + positive(za[i])) : kNaN;
       }
       const double e = loss_evidence(zg[i], z_texture, o.evidence_gate_z);
       ev[i] = float(e);
