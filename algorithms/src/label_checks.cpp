@@ -152,27 +152,111 @@ std::vector<LabelConvention> spine_conventions_that_fit(const std::vector<int>& 
   return out;
 }
 
-void require_spine_convention(const std::vector<int>& present, LabelConvention convention) {
+namespace {
+
+enum class NameProblem { None, Merged, Unnamed, NoVertebra };
+
+//! What is wrong with the names of `present` under `convention`, and the message without its hint.
+NameProblem name_problem(const std::vector<int>& present, LabelConvention convention, std::string& msg) {
   const std::string conv = std::string("--convention ") + to_string(convention);
   for (int l : present)
-    if (is_merged_vertebrae(l, convention))
-      throw InvalidInput("label " + std::to_string(l) + " holds every vertebra as one label under " + conv +
-                         ": a per-vertebra analysis needs a mask with one label per vertebral level "
-                         "(VerSe or TotalSegmentator `total` ids)");
-  if (convention == LabelConvention::None) return;  // labels taken as they are (is_vertebra is false)
+    if (is_merged_vertebrae(l, convention)) {
+      msg = "label " + std::to_string(l) + " holds every vertebra as one label under " + conv +
+            ": a per-vertebra analysis needs a mask with one label per vertebral level (VerSe or "
+            "TotalSegmentator `total` ids)";
+      return NameProblem::Merged;
+    }
+  if (convention == LabelConvention::None) return NameProblem::None;  // labels taken as they are
   std::vector<int> unnamed;
   bool any_vertebra = false;
   for (int l : present) {
     if (!label_name(l, convention)) unnamed.push_back(l);
     any_vertebra = any_vertebra || is_vertebra(l, convention);
   }
-  if (unnamed.empty() && any_vertebra) return;
-  const auto fit = spine_conventions_that_fit(present);
-  const std::string hint = fit.empty() ? " (no convention osteomap knows names every label)"
-                                       : " (the labels fit " + list_conventions(fit) + ")";
-  if (!unnamed.empty())
-    throw InvalidInput("labels " + list_labels(unnamed) + " are not labels of " + conv + hint);
-  throw InvalidInput("the mask holds no vertebra label under " + conv + hint);
+  if (!unnamed.empty()) {
+    msg = "labels " + list_labels(unnamed) + " are not labels of " + conv;
+    return NameProblem::Unnamed;
+  }
+  if (!any_vertebra) {
+    msg = "the mask holds no vertebra label under " + conv;
+    return NameProblem::NoVertebra;
+  }
+  return NameProblem::None;
+}
+
+std::string fit_hint(const std::vector<LabelConvention>& fit) {
+  return fit.empty() ? " (no convention osteomap knows names every label)"
+                     : " (the labels fit " + list_conventions(fit) + ")";
+}
+
+std::vector<int> present_of(const std::map<int, LabelBox>& boxes) {
+  std::vector<int> present;
+  for (const auto& [l, b] : boxes)
+    if (b.voxels > 0) present.push_back(l);
+  return present;
+}
+
+std::vector<int> vertebrae_of(const std::vector<int>& present, LabelConvention convention) {
+  std::vector<int> v;
+  for (int l : present)
+    if (is_vertebra(l, convention)) v.push_back(l);
+  return v;
+}
+
+}  // namespace
+
+void require_spine_convention(const std::vector<int>& present, LabelConvention convention) {
+  std::string msg;
+  const NameProblem p = name_problem(present, convention, msg);
+  if (p == NameProblem::None) return;
+  throw InvalidInput(p == NameProblem::Merged ? msg : msg + fit_hint(spine_conventions_that_fit(present)));
+}
+
+std::vector<LabelConvention> spine_conventions_that_fit(const std::map<int, LabelBox>& boxes,
+                                                        const Grid& grid, double min_step_mm) {
+  const std::vector<int> present = present_of(boxes);
+  std::vector<LabelConvention> out;
+  for (const auto& n : EnumNames<LabelConvention>::names) {
+    if (n.value == LabelConvention::None) continue;
+    bool all_named = !present.empty(), any_vertebra = false;
+    for (int l : present) {
+      all_named = all_named && label_name(l, n.value).has_value();
+      any_vertebra = any_vertebra || is_vertebra(l, n.value) || is_merged_vertebrae(l, n.value);
+    }
+    if (!all_named || !any_vertebra) continue;
+    try {
+      require_vertebra_order(boxes, grid, vertebrae_of(present, n.value), n.value, min_step_mm);
+    } catch (const InvalidInput&) {
+      continue;
+    }
+    out.push_back(n.value);
+  }
+  return out;
+}
+
+void require_spine_mask(const std::map<int, LabelBox>& boxes, const Grid& grid, LabelConvention convention,
+                        double min_step_mm) {
+  const std::vector<int> present = present_of(boxes);
+  // The other conventions that fit the mask: computed only for a message (each runs the order check).
+  auto others = [&] {
+    std::vector<LabelConvention> fit = spine_conventions_that_fit(boxes, grid, min_step_mm);
+    fit.erase(std::remove(fit.begin(), fit.end(), convention), fit.end());
+    return fit;
+  };
+  std::string msg;
+  const NameProblem p = name_problem(present, convention, msg);
+  if (p == NameProblem::Merged) {
+    const auto fit = others();
+    throw InvalidInput(fit.empty() ? msg : msg + fit_hint(fit));
+  }
+  if (p != NameProblem::None) throw InvalidInput(msg + fit_hint(others()));
+  try {
+    require_vertebra_order(boxes, grid, vertebrae_of(present, convention), convention, min_step_mm);
+  } catch (const InvalidInput& e) {
+    const auto fit = others();
+    if (fit.empty()) throw;
+    throw InvalidInput(std::string(e.what()) + fit_hint(fit));
+  }
 }
 
 void require_vertebra_order(const LabelVolume& labels, const std::vector<int>& vertebrae,

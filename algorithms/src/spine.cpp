@@ -164,7 +164,8 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
   const std::map<int, LabelBox> boxes = label_boxes(labels);
   std::vector<int> present;
   for (const auto& [l, b] : boxes) present.push_back(l);
-  require_spine_convention(present, options.convention);
+  // Names and cranio-caudal order; a message names the conventions that fit the mask.
+  require_spine_mask(boxes, labels.grid, options.convention);
   std::vector<int> wanted;
   for (int l : present) {
     if (is_vertebra(l, options.convention))
@@ -185,12 +186,6 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
     wanted = keep;
   }
   if (wanted.empty()) throw InvalidInput("the mask holds no vertebra label under this label convention");
-  {
-    std::vector<int> all_vertebrae;
-    for (int l : present)
-      if (is_vertebra(l, options.convention)) all_vertebrae.push_back(l);
-    require_vertebra_order(boxes, labels.grid, all_vertebrae, options.convention);
-  }
   const auto at_border = labels_at_border(labels);
 
   ExtractSurfacesOptions eo = options.extract;

@@ -13,13 +13,24 @@ LabelConvention parse_label_convention(const std::string& s) {
 namespace {
 
 // VerSe: 1–7 C1–C7, 8–19 T1–T12, 20–25 L1–L6, 26 sacrum, 28 T13.
-std::optional<std::string> verse_name(int l) {
+std::optional<std::string> verse_vertebra_name(int l) {
   if (l >= 1 && l <= 7) return "C" + std::to_string(l);
   if (l >= 8 && l <= 19) return "T" + std::to_string(l - 7);
   if (l >= 20 && l <= 25) return "L" + std::to_string(l - 19);
-  if (l == 26) return std::string("sacrum");
   if (l == 28) return std::string("T13");
   return std::nullopt;
+}
+
+// VerSe ids, and the SPINEPS / TPTBox vertebra masks' additions (github.com/Hendrik-code/TPTBox, its
+// vertebra-mask convention): 100 + id the intervertebral disc below vertebra id, 200 + id its endplate.
+std::optional<std::string> verse_name(int l) {
+  if (l == 26) return std::string("sacrum");
+  if (l > 200 && l <= 228) {
+    if (auto v = verse_vertebra_name(l - 200)) return *v + "_endplate";
+  } else if (l > 100 && l <= 128) {
+    if (auto v = verse_vertebra_name(l - 100)) return *v + "_disc";
+  }
+  return verse_vertebra_name(l);
 }
 
 // The class lists of TotalSegmentator v2 are its `class_map["total"]` and `class_map["total_mr"]` in

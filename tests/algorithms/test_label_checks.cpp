@@ -117,6 +117,61 @@ TEST_CASE("label checks: vertebrae must descend cranio-caudally", "[labels]") {
                   osteomap::InvalidInput);
 }
 
+TEST_CASE("label checks: a total_mr mask is told that total_mr fits it, not totalseg", "[labels]") {
+  // total_mr ids: 18 sacrum, 19 every vertebra, 46/47 left/right back muscles side by side (C5/C4 under
+  // totalseg, where every one of these ids has a name too).
+  LabelVolume v(Grid::axis_aligned({20, 10, 24}, Vec3(2, 2, 2)));
+  for (std::int64_t k = 2; k < 8; ++k)
+    for (std::int64_t j = 2; j < 8; ++j) {
+      for (std::int64_t i = 1; i < 8; ++i) v.at(i, j, k + 12) = 46;
+      for (std::int64_t i = 12; i < 19; ++i) v.at(i, j, k + 12) = 47;
+      for (std::int64_t i = 8; i < 12; ++i) v.at(i, j, k + 8) = 19, v.at(i, j, k) = 18;
+    }
+  const auto boxes = osteomap::label_boxes(v);
+  // By names alone totalseg fits (the label-list overload); the order of its "vertebrae" rules it out.
+  CHECK(osteomap::spine_conventions_that_fit({18, 19, 46, 47}) ==
+        std::vector<LabelConvention>{LabelConvention::TotalSeg});
+  CHECK(osteomap::spine_conventions_that_fit(boxes, v.grid) ==
+        std::vector<LabelConvention>{LabelConvention::TotalMr});
+  const std::string ts =
+      message_of([&] { osteomap::require_spine_mask(boxes, v.grid, LabelConvention::TotalSeg); });
+  INFO(ts);
+  CHECK(ts.find("are not in cranio-caudal order") != std::string::npos);
+  CHECK(ts.find("(the labels fit --convention total_mr)") != std::string::npos);
+  const std::string vs =
+      message_of([&] { osteomap::require_spine_mask(boxes, v.grid, LabelConvention::Verse); });
+  INFO(vs);
+  CHECK(
+      vs.find("labels 46, 47 are not labels of --convention verse (the labels fit --convention total_mr)") !=
+      std::string::npos);
+  const std::string mr =
+      message_of([&] { osteomap::require_spine_mask(boxes, v.grid, LabelConvention::TotalMr); });
+  INFO(mr);
+  CHECK(mr.find("label 19 holds every vertebra as one label under --convention total_mr") !=
+        std::string::npos);
+  CHECK(mr.find("the labels fit") == std::string::npos);  // nothing else fits
+  // A VerSe column passes, and the same checks as the two calls it replaces.
+  const LabelVolume good = column({20, 21, 22});
+  CHECK_NOTHROW(osteomap::require_spine_mask(osteomap::label_boxes(good), good.grid, LabelConvention::Verse));
+  const LabelVolume bad = column({20, 22, 21});
+  const std::string b = message_of(
+      [&] { osteomap::require_spine_mask(osteomap::label_boxes(bad), bad.grid, LabelConvention::Verse); });
+  CHECK(b.find("labels 21 (L2) and 22 (L3) are not in cranio-caudal order") != std::string::npos);
+}
+
+TEST_CASE("label checks: SPINEPS / TPTBox discs and endplates are VerSe labels, not vertebrae", "[labels]") {
+  CHECK(osteomap::label_name(105, LabelConvention::Verse) == std::string("C5_disc"));
+  CHECK(osteomap::label_name(206, LabelConvention::Verse) == std::string("C6_endplate"));
+  CHECK(osteomap::label_name(124, LabelConvention::Verse) == std::string("L5_disc"));
+  CHECK(osteomap::label_name(228, LabelConvention::Verse) == std::string("T13_endplate"));
+  CHECK_FALSE(osteomap::label_name(126, LabelConvention::Verse).has_value());  // 26 is the sacrum
+  CHECK_FALSE(osteomap::label_name(127, LabelConvention::Verse).has_value());
+  CHECK_FALSE(osteomap::label_name(100, LabelConvention::Verse).has_value());
+  for (int l : {105, 106, 205, 206, 207}) CHECK_FALSE(osteomap::is_vertebra(l, LabelConvention::Verse));
+  CHECK_NOTHROW(
+      osteomap::require_spine_convention({5, 6, 7, 105, 106, 205, 206, 207}, LabelConvention::Verse));
+}
+
 TEST_CASE("label checks: the real total_mr mask and the TPTBox crop (real data)", "[labels][real]") {
   const std::string mr = osteomap::test::shared_file("totalsegmentator/example_seg_mr.nii.gz");
   if (!mr.empty()) {
@@ -137,6 +192,16 @@ TEST_CASE("label checks: the real total_mr mask and the TPTBox crop (real data)"
     CHECK(b.count(5) == 1);
     CHECK(b.count(7) == 1);
     CHECK(b.count(6) == 0);
+    // The SPINEPS mask as it is (discs 105/106, endplates 205–207 beside C5–C7) runs under verse: C6 whole
+    // and ok, C5 and C7 truncated, the discs and endplates ignored.
+    const LabelVolume m = osteomap::io::read_labels(tpt);
+    const osteomap::ImageVolume img(m.grid);
+    const osteomap::SpineAnalysis a = osteomap::analyse_spine(img, m, {});
+    CHECK(a.ignored_labels == std::vector<int>{105, 106, 205, 206, 207});
+    REQUIRE(a.vertebrae.size() == 3);
+    std::map<int, std::string> status;
+    for (const auto& vt : a.vertebrae) status[vt.label] = osteomap::to_string(vt.status);
+    CHECK(status == std::map<int, std::string>{{5, "truncated"}, {6, "ok"}, {7, "truncated"}});
   }
 }
 

@@ -59,6 +59,14 @@ std::string join_border_axes(const std::vector<std::string>& axes);
 //! vertebra, in the table's order.
 std::vector<LabelConvention> spine_conventions_that_fit(const std::vector<int>& present);
 
+//! The conventions (other than None) that fit the mask itself, in the table's order: every label present
+//! has a name, at least one is a vertebra or the convention's merged-vertebrae label (total_mr's 19), and
+//! the vertebrae lie in cranio-caudal order (require_vertebra_order, `min_step_mm`). Finer than the
+//! label-list overload: a `total_mr` mask is named by `totalseg` too, but there its back muscles would be
+//! C2–C5 side by side, so only `total_mr` fits it.
+std::vector<LabelConvention> spine_conventions_that_fit(const std::map<int, LabelBox>& boxes,
+                                                        const Grid& grid, double min_step_mm = 5.0);
+
 //! Throws when the labels do not fit `convention` for a spine analysis: a label the convention does not name
 //! (listed, with the conventions that would fit), a merged-vertebrae label (total_mr: "per-level analysis
 //! needs a per-level mask"), or no vertebra at all. Labels the convention names but that are not vertebrae
@@ -79,5 +87,13 @@ void require_vertebra_order(const LabelVolume& labels, const std::vector<int>& v
 void require_vertebra_order(const std::map<int, LabelBox>& boxes, const Grid& grid,
                             const std::vector<int>& vertebrae, LabelConvention convention,
                             double min_step_mm = 5.0);
+
+//! require_spine_convention and then require_vertebra_order of every vertebra present, on a mask's
+//! label_boxes and grid: the checks of a spine analysis. The hint of either message names the conventions
+//! that fit the mask itself (the boxes overload of spine_conventions_that_fit), e.g. "labels 49 (C2) and
+//! 48 (C3) are not in cranio-caudal order (…): the mask does not hold vertebrae of --convention totalseg
+//! (the labels fit --convention total_mr)". \throw InvalidInput
+void require_spine_mask(const std::map<int, LabelBox>& boxes, const Grid& grid, LabelConvention convention,
+                        double min_step_mm = 5.0);
 
 }  // namespace osteomap
