@@ -113,7 +113,7 @@ void add_demo_command(CLI::App& app) {
     // Single-exam spine characterisation (osteomap spine), centroids estimated from the mask.
     progress("spine: functional regions, region grey levels, outliers");
     io::SpineJob sj;
-    sj.cases = {{"phantom", job.image_path, job.labels_path, "", ""}};
+    sj.cases = {{"phantom", job.image_path, job.labels_path, "", "", ""}};
     sj.out_dir = (out / "spine").string();
     sj.progress = progress_printer();
     sj.invocation = job.invocation;

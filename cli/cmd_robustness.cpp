@@ -12,51 +12,7 @@
 
 namespace osteomap::cli {
 
-namespace {
-
-std::vector<std::string> split_commas(const std::string& list) {
-  std::vector<std::string> out;
-  std::size_t start = 0;
-  while (start <= list.size()) {
-    const auto end = std::min(list.find(',', start), list.size());
-    out.push_back(list.substr(start, end - start));
-    start = end + 1;
-  }
-  return out;
-}
-
-//! "49,50;41;42-48" → the values of body, arch, processes.
-std::array<std::vector<int>, 3> parse_reference_values(const std::string& spec) {
-  std::array<std::vector<int>, 3> out;
-  std::size_t k = 0, start = 0;
-  auto bad = [&](const std::string& why) {
-    throw InvalidOption("--reference-values '" + spec + "': " + why, "reference_values");
-  };
-  while (start <= spec.size()) {
-    const auto end = std::min(spec.find(';', start), spec.size());
-    if (k == 3) bad("more than three classes (body;arch;processes)");
-    for (const std::string& item : split_commas(spec.substr(start, end - start))) {
-      const auto dash = item.find('-', 1);
-      try {
-        std::size_t u1 = 0, u2 = 0;
-        const int lo = std::stoi(item.substr(0, dash), &u1);
-        const int hi = dash == std::string::npos ? lo : std::stoi(item.substr(dash + 1), &u2);
-        if (u1 != item.substr(0, dash).size() ||
-            (dash != std::string::npos && u2 != item.size() - dash - 1) || hi < lo || hi - lo > 10000)
-          throw std::invalid_argument(item);
-        for (int v = lo; v <= hi; ++v) out[k].push_back(v);
-      } catch (const std::exception&) {
-        bad("'" + item + "' is not a value or a range a-b");
-      }
-    }
-    ++k;
-    start = end + 1;
-  }
-  if (k != 3) bad("needs three classes separated by ';' (body;arch;processes)");
-  return out;
-}
-
-}  // namespace
+namespace {}  // namespace
 
 void add_robustness_command(CLI::App& app) {
   struct Args {

@@ -40,6 +40,9 @@ void run(const Args& a, const CLI::App& cmd) {
   io::SpineJob job = a.job;
   if (!a.verse_root.empty() || !a.manifest.empty()) {
     if (!a.one.centroids.empty()) throw InvalidInput("--centroids cannot be used with --verse or --manifest");
+    if (!a.one.reference.empty())
+      throw InvalidInput(
+          "--reference cannot be used with --verse or --manifest (a manifest's reference column)");
     if (!a.subject.empty()) throw InvalidInput("--subject cannot be used with --verse or --manifest");
     if (a.record_failure) throw InvalidInput("--record-failure is for one case (--image, --labels)");
     job.cases =
@@ -67,6 +70,7 @@ void run(const Args& a, const CLI::App& cmd) {
   so.paper.weights = parse_density_weights(a.weights);
   so.paper.kde.bandwidth = parse_bandwidth(a.bandwidth, &so.paper.kde.fixed_bandwidth_mm);
   so.stability = !a.no_stability;
+  so.reference_values = parse_reference_values(a.reference_values);
   job.formats = a.formats == "none" ? std::vector<std::string>{} : io::parse_mesh_formats(a.formats);
   job.plots = !a.no_plots;
   job.progress = progress_printer();
@@ -116,6 +120,14 @@ void run(const Args& a, const CLI::App& cmd) {
       for (const auto& w : v.warnings)
         std::cerr << "osteomap: warning: " << c.subject << " " << v.name << ": " << w << "\n";
     }
+    for (const auto& v : c.analysis.vertebrae)
+      if (v.reference_checked) {
+        char line[256];
+        std::snprintf(
+            line, sizeof line, "  %-21s %-9s agreement with the reference regions %.1f %% of %.0f mm^2\n",
+            c.subject.c_str(), v.name.c_str(), 100.0 * v.reference.agreement, v.reference.compared_area_mm2);
+        std::cout << line;
+      }
   }
   std::size_t vertebrae = 0, failed = 0;
   for (const auto& c : res.cases)
@@ -148,6 +160,7 @@ void add_spine_command(CLI::App& app) {
     std::string regions = "canal";
     bool no_stability = false;
     std::string bandwidth = "silverman";
+    std::string reference_values = "49,50;41;42-48";
     std::string inside = "auto";
     std::string formats = "ply,vtk";
     bool no_plots = false;
@@ -199,15 +212,22 @@ void add_spine_command(CLI::App& app) {
                      ->check(CLI::ExistingPath);
   cmd->add_option("--centroids", a->one.centroids, "VerSe centroid file (*_ctd.json, voxel indices)")
       ->check(CLI::ExistingFile);
+  cmd->add_option("--reference", a->one.reference,
+                  "Reference subregion mask on the mask's grid (TPTBox/SPINEPS seg-subreg): each vertebra's "
+                  "area agreement with it (reference_agreement)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--reference-values", a->reference_values,
+                  "Reference values of body;arch;processes (default: TPTBox subregions)")
+      ->default_val(a->reference_values);
   cmd->add_option("--direction", a->job.assume_direction,
                   "Axis codes (e.g. PIR) for old centroid files without a direction element");
   auto* verse =
       cmd->add_option("--verse", a->verse_root, "A data set in VerSe layout (rawdata/, derivatives/)")
           ->check(CLI::ExistingDirectory);
   verse->excludes(image)->excludes(labels);
-  auto* manifest =
-      cmd->add_option("--manifest", a->manifest, "A CSV manifest: subject,image,labels[,centroids]")
-          ->check(CLI::ExistingFile);
+  auto* manifest = cmd->add_option("--manifest", a->manifest,
+                                   "A CSV manifest: subject,image,labels[,centroids][,reference]")
+                       ->check(CLI::ExistingFile);
   manifest->excludes(image)->excludes(labels)->excludes(verse);
   auto* conv =
       cmd->add_option("--convention", a->convention,
@@ -256,15 +276,19 @@ void add_spine_command(CLI::App& app) {
   cmd->add_flag("--report", *report, "Also write DIR/report.html, the interactive report (osteomap report)");
   cmd->callback([a, cmd, conv, report] {
     a->convention_given = conv->count() > 0;
-    with_flags({{"formats", "--format"}, {"criteria", "--criteria"}, {"bandwidth", "--bandwidth"}}, [&] {
-      try {
-        run(*a, *cmd);
-      } catch (const PartialFailure&) {  // what could be done is written: report it too
-        if (*report) write_report_for(a->job.out_dir);
-        throw;
-      }
-      if (*report && !a->list_cases) write_report_for(a->job.out_dir);
-    });
+    with_flags({{"formats", "--format"},
+                {"criteria", "--criteria"},
+                {"bandwidth", "--bandwidth"},
+                {"reference_values", "--reference-values"}},
+               [&] {
+                 try {
+                   run(*a, *cmd);
+                 } catch (const PartialFailure&) {  // what could be done is written: report it too
+                   if (*report) write_report_for(a->job.out_dir);
+                   throw;
+                 }
+                 if (*report && !a->list_cases) write_report_for(a->job.out_dir);
+               });
   });
 }
 

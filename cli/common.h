@@ -1,9 +1,11 @@
 #pragma once
 // Pieces shared by the subcommands: extraction flags, option-field → flag mapping, printed tables.
+#include <array>
 #include <functional>
 #include <iosfwd>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "osteomap/algorithms/extract_surfaces.h"
 #include "osteomap/algorithms/followup.h"
@@ -19,6 +21,13 @@ namespace osteomap::cli {
 //! Options of extract_surfaces as CLI flags (--sigma, --largest-component, --fill-cavities, --decimate,
 //! --remesh, --no-volume-preservation).
 void add_extract_options(CLI::App& cmd, ExtractSurfacesOptions& extract);
+
+//! "a,b,c" → {"a", "b", "c"} (empty items kept).
+std::vector<std::string> split_commas(const std::string& list);
+
+//! "49,50;41;42-48" → the reference values of body, arch, processes (--reference-values of spine and
+//! robustness). \throw InvalidOption naming the flag.
+std::array<std::vector<int>, 3> parse_reference_values(const std::string& spec);
 
 //! The progress printer of the command line (stderr, unless --quiet), for the library's jobs.
 io::Progress progress_printer();

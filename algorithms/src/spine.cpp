@@ -126,6 +126,15 @@ void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const La
     if (!v.has_regions) no_regions = std::string("canal method: ") + reason(v.canal.status);
   }
   if (v.has_regions) v.region_stats = region_statistics(mesh, o.map.criteria);
+  if (o.reference && v.has_regions) {
+    try {
+      v.reference =
+          region_agreement(mesh, vertex_regions_of(mesh), labels, v.label, *o.reference, o.reference_values);
+      v.reference_checked = true;
+    } catch (const InvalidInput& e) {  // the reference has no voxel of this vertebra's label
+      v.warnings.push_back(std::string("no agreement with the reference: ") + e.what());
+    }
+  }
   bandwidth_warnings(v, o);
   TrabecularOptions to = o.trabecular;
   to.regions = canal;
@@ -157,6 +166,9 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
     throw InvalidInput("analyse_spine: the image and the mask are on different grids: " +
                        image.grid.describe_difference(labels.grid));
   require_label_map(labels);
+  if (options.reference && !options.reference->grid.same_as(labels.grid))
+    throw InvalidInput("analyse_spine: the reference subregion mask is not on the mask's grid: " +
+                       labels.grid.describe_difference(options.reference->grid));
   SpineAnalysis result;
   result.criteria = options.map.criteria;
   result.region_method = options.region_method;

@@ -19,6 +19,7 @@ void analyse_case(const SpineCase& c, const SpineDatasetOptions& o, SpineCaseRes
   if (o.on_case_loaded) o.on_case_loaded(c, data);
   SpineOptions opt = o.spine;
   opt.centroids_mm = data.centroids_mm;
+  opt.reference = data.reference;
   if (o.spine.progress)  // each line names its subject
     opt.progress = [&c, &o](const std::string& line) { o.spine.progress(c.subject + " " + line); };
   try {

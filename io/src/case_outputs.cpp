@@ -170,6 +170,12 @@ VertebraAnalysis read_vertebra(const ojson& jv, const SpineAnalysis& a,
       v.stability.runs.push_back(run);
     }
   }
+  if (const auto it = fv.j.find("reference_confusion_mm2"); it != fv.j.end()) {
+    v.reference_checked = true;
+    v.reference.agreement = fv.num("reference_agreement");
+    v.reference.compared_area_mm2 = fv.num("reference_compared_mm2");
+    v.reference.confusion_mm2 = it->get<std::array<std::array<double, 3>, 3>>();
+  }
   for (int k = 0; k < 3; ++k) {
     const std::string reg = kRegionName[k];
     RegionStats& rs = v.region_stats[std::size_t(k)];

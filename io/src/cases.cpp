@@ -80,15 +80,18 @@ std::vector<SpineCaseFiles> find_verse_cases(const std::string& root) {
 std::vector<SpineCaseFiles> read_spine_manifest(const std::string& path) {
   std::vector<SpineCaseFiles> out;
   for (const internal::ManifestRow& r : internal::read_manifest(
-           path, {"subject", "image", "labels"}, {"centroids"},
-           "empty manifest (expected a header subject,image,labels[,centroids])",
-           "the header must name the columns subject, image and labels (and optionally centroids)",
+           path, {"subject", "image", "labels"}, {"centroids", "reference"},
+           "empty manifest (expected a header subject,image,labels[,centroids][,reference])",
+           "the header must name the columns subject, image and labels (and optionally centroids, reference)",
            "the manifest lists no case")) {
     SpineCaseFiles f;
     f.subject = r.subject;
     f.image = r.cell.at("image");
     f.labels = r.cell.at("labels");
     if (const auto it = r.cell.find("centroids"); it != r.cell.end()) f.centroids = it->second;
+    if (const auto it = r.cell.find("reference"); it != r.cell.end()) f.reference = it->second;
+    if (!f.reference.empty() && !fs::is_regular_file(f.reference))
+      throw InvalidInput("no such file '" + f.reference + "'", r.where);
     for (const std::string* p : {&f.image, &f.labels})
       if (p->empty() || !fs::is_regular_file(*p)) throw InvalidInput("no such file '" + *p + "'", r.where);
     if (!f.centroids.empty() && !fs::is_regular_file(f.centroids))
@@ -135,6 +138,11 @@ SpineCaseData load_spine_case(const SpineCaseFiles& c, LabelConvention conventio
   if (!c.centroids.empty())
     d.centroids_mm =
         centroids_for_mask(read_verse_centroids(c.centroids, d.labels.grid, direction), convention);
+  if (!c.reference.empty()) {
+    auto reference = std::make_shared<LabelVolume>(read_labels(c.reference));
+    require_same_grid(reference->grid, c.reference, d.labels.grid, c.labels);
+    d.reference = std::move(reference);
+  }
   return d;
 }
 

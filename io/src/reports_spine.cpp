@@ -389,7 +389,12 @@ ReportTable<VertebraRow> vertebra_table(const std::vector<MapCriterion>& criteri
              return real(r.v().stability_checked ? r.v().stability.max_threshold_change_mm : NAN, 3);
            })
       .add("stability_worst",
-           [](const R& r) { return text(r.v().stability_checked ? r.v().stability.worst : ""); });
+           [](const R& r) { return text(r.v().stability_checked ? r.v().stability.worst : ""); })
+      .add("reference_agreement",
+           [](const R& r) { return real(r.v().reference_checked ? r.v().reference.agreement : NAN, 4); })
+      .add("reference_compared_mm2", [](const R& r) {
+        return real(r.v().reference_checked ? r.v().reference.compared_area_mm2 : NAN, 1);
+      });
   for (int k = 0; k < 3; ++k) {
     const std::string reg = kRegionName[k];
     t.add(reg + "_area_mm2", [k](const R& r) { return real(r.v().region_stats[k].area_mm2, 2); });
@@ -525,6 +530,9 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
   for (MapCriterion m : criteria) summary["criteria"].push_back(to_string(m));
   summary["convention"] = to_string(so.convention);
   summary["region_method"] = to_string(so.region_method);
+  summary["reference_values"] = {{"body", so.reference_values[0]},
+                                 {"arch", so.reference_values[1]},
+                                 {"processes", so.reference_values[2]}};
   summary["density_weights"] = to_string(so.paper.weights);
   summary["bandwidth"] = to_string(so.paper.kde.bandwidth);
   summary["trabecular_roi"] = {{"cortex_margin_mm", so.trabecular.cortex_margin_mm},
@@ -574,6 +582,7 @@ std::vector<std::string> write_spine_report(const std::string& dir, const SpineD
                                           {"agreement", json_number(run.agreement)},
                                           {"max_dT_mm", json_number(run.max_threshold_change_mm)}});
       }
+      if (v.reference_checked) jv["reference_confusion_mm2"] = v.reference.confusion_mm2;
       jv["regions"] = ojson::array();
       for (int k = 0; k < 3; ++k)
         for (const auto& cs : v.region_stats[std::size_t(k)].criteria) {

@@ -2,6 +2,7 @@
 // vertebrae out of cranio-caudal order, bones cut by the field of view. Oracle: hand-built volumes and the
 // real masks of ../shared/data (skipped when absent).
 #include <map>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -196,12 +197,24 @@ TEST_CASE("label checks: the real total_mr mask and the TPTBox crop (real data)"
     // and ok, C5 and C7 truncated, the discs and endplates ignored.
     const LabelVolume m = osteomap::io::read_labels(tpt);
     const osteomap::ImageVolume img(m.grid);
-    const osteomap::SpineAnalysis a = osteomap::analyse_spine(img, m, {});
+    // With the expert subregions as the reference (spine --reference): C6 meets the bar (>= 85 %;
+    // bench/README: 89.5 %), and the cut C5 / C7 get a figure only where they have regions.
+    osteomap::SpineOptions o;
+    o.stability = false;
+    const std::string sub = osteomap::test::shared_file("tptbox_mri/sub-mri_seg-subreg_label-6_msk.nii.gz");
+    if (!sub.empty()) o.reference = std::make_shared<LabelVolume>(osteomap::io::read_labels(sub));
+    const osteomap::SpineAnalysis a = osteomap::analyse_spine(img, m, o);
     CHECK(a.ignored_labels == std::vector<int>{105, 106, 205, 206, 207});
     REQUIRE(a.vertebrae.size() == 3);
     std::map<int, std::string> status;
     for (const auto& vt : a.vertebrae) status[vt.label] = osteomap::to_string(vt.status);
     CHECK(status == std::map<int, std::string>{{5, "truncated"}, {6, "ok"}, {7, "truncated"}});
+    if (o.reference) {
+      const auto& c6 = a.vertebrae[1];
+      REQUIRE(c6.reference_checked);
+      CHECK(c6.reference.agreement >= 0.85);
+      CHECK(c6.reference.agreement == Approx(0.895).margin(0.005));
+    }
   }
 }
 

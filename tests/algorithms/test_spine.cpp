@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <memory>
 #include <vector>
 
 #include "osteomap/algorithms/phantom.h"
@@ -144,6 +145,46 @@ TEST_CASE(
     CHECK(a.vertebrae[i].stability_checked);
     CHECK(a.vertebrae[i].stability.stable);
   }
+}
+
+TEST_CASE("spine: a reference subregion mask gives each vertebra its agreement",
+          "[spine][spine_analysis_shared]") {
+  // Oracle: the phantom's true regions (1 body, 2 arch, 3 processes) as the reference, and region_agreement
+  // called on the analysed meshes directly.
+  const SpinePhantom& ph = phantom_1mm();
+  auto truth = std::make_shared<LabelVolume>(ph.labels.grid);
+  for (std::size_t i = 0; i < truth->data.size(); ++i) truth->data[i] = ph.regions.data[i];
+  // Without L5's voxels in the reference: L5 gets a warning, not a figure.
+  for (std::size_t i = 0; i < truth->data.size(); ++i)
+    if (ph.labels.data[i] == 24) truth->data[i] = 0;
+  SpineOptions o;
+  o.only = {21, 22, 24};
+  o.stability = false;
+  o.reference = truth;
+  o.reference_values = {{{1}, {2}, {3}}};
+  const SpineAnalysis a = osteomap::analyse_spine(ph.ct, ph.labels, o);
+  REQUIRE(a.vertebrae.size() == 3);
+  for (const auto& v : a.vertebrae) {
+    INFO(v.name << ": " << v.reference.agreement);
+    if (v.label == 24) {
+      CHECK_FALSE(v.reference_checked);
+      CHECK(std::any_of(v.warnings.begin(), v.warnings.end(), [](const std::string& w) {
+        return w.find("no agreement with the reference") != std::string::npos &&
+               w.find("label 24 has no reference voxel") != std::string::npos;
+      }));
+      continue;
+    }
+    REQUIRE(v.reference_checked);
+    const osteomap::RegionAgreement direct = osteomap::region_agreement(
+        *v.mesh, osteomap::vertex_regions_of(*v.mesh), ph.labels, v.label, *truth, o.reference_values);
+    CHECK(v.reference.agreement == direct.agreement);
+    CHECK(v.reference.compared_area_mm2 == direct.compared_area_mm2);
+    CHECK(v.reference.confusion_mm2 == direct.confusion_mm2);
+    CHECK(v.reference.agreement >= (v.label == 21 ? 0.85 : 0.90));  // the phantom's bar; L2 is fractured
+  }
+  // A reference on another grid is refused.
+  o.reference = std::make_shared<LabelVolume>(ph.labels.grid.crop({0, 0, 0}, {10, 10, 10}));
+  CHECK_THROWS_AS(osteomap::analyse_spine(ph.ct, ph.labels, o), osteomap::InvalidInput);
 }
 
 TEST_CASE("spine: given centroids are used, other labels are ignored, bad input",

@@ -194,6 +194,43 @@ TEST_CASE("cli: osteomap spine --verse processes every subject, a failing one is
   CHECK(fs::is_regular_file(out / "plots" / "th_internal.svg"));
 }
 
+TEST_CASE("cli: osteomap spine --reference reports each vertebra's agreement with a subregion mask",
+          "[cli][spine]") {
+  // The phantom's true regions (1 body, 2 arch, 3 processes) as the reference: the phantom's bar, >= 90 %.
+  TempDir d("cli_spine_reference");
+  const fs::path ph = phantom_dir();
+  const fs::path out = d.path() / "out";
+  const std::string ref = " --reference " + q((ph / "phantom_seg-regions_msk.nii.gz").string());
+  const Run r = run(d, "--quiet spine " + case_args(ph, true) + ref +
+                           " --reference-values '1;2;3' --only 22,23 --no-stability --format none --out " +
+                           q(out.string()));
+  INFO(r.out << r.err);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.out, Contains("L3        agreement with the reference regions"));
+  const Csv v = read_csv(out / "vertebrae.csv");
+  REQUIRE(v.rows.size() == 2);
+  for (const auto& row : v.rows) {
+    INFO(row.at("name") << ": " << row.at("reference_agreement"));
+    CHECK(std::stod(row.at("reference_agreement")) >= 0.90);
+    CHECK(std::stod(row.at("reference_compared_mm2")) > 1000.0);
+  }
+  const auto js = nlohmann::json::parse(read_text(out / "summary.json"));
+  const auto& conf = js.at("subjects").at(0).at("vertebrae").at(0).at("reference_confusion_mm2");
+  CHECK(conf.size() == 3);
+  // Without --reference the columns are there, "nan"; bad values are refused, naming the flag.
+  const fs::path out2 = d.path() / "out2";
+  const Run n = run(d, "--quiet spine " + case_args(ph, true) +
+                           " --only 22 --no-stability --format none --out " + q(out2.string()));
+  REQUIRE(n.rc == 0);
+  CHECK(read_csv(out2 / "vertebrae.csv").rows.at(0).at("reference_agreement") == "nan");
+  const fs::path out3 = d.path() / "out3";
+  const Run b = run(d, "--quiet spine " + case_args(ph, true) + ref + " --reference-values '1;2' --out " +
+                           q(out3.string()));
+  CHECK(b.rc == 2);
+  CHECK_THAT(b.err, Contains("--reference-values"));
+  CHECK_FALSE(fs::exists(out3));
+}
+
 TEST_CASE("cli: osteomap spine rejects bad input with one line and writes nothing", "[cli][spine]") {
   TempDir d("cli_spine_bad");
   const fs::path ph = phantom_dir();

@@ -82,6 +82,12 @@ VertebraAnalysis ok_vertebra(int label, const std::string& name, double shift) {
   v.stability.max_threshold_change_mm = 0.5;
   v.stability.worst = label != 21 ? "" : "centroid +x 1 mm";
   v.stability.runs = {{"centroid +x 1 mm", "ok", 0.95, 0.25}, {"scale x0.9", "no_canal", NAN, 0.0}};
+  if (label == 22) {  // agreement with a reference subregion mask (spine --reference)
+    v.reference_checked = true;
+    v.reference.agreement = 0.8951;
+    v.reference.compared_area_mm2 = 13125.5;
+    v.reference.confusion_mm2 = {{{6516.25, 102.5, 16.75}, {271.5, 743.75, 474.25}, {14.0, 499.0, 4487.5}}};
+  }
   return v;
 }
 
@@ -123,7 +129,7 @@ TEST_CASE("read_spine_case_output: the data-set report from a read-back case is 
   res.cases.push_back(c);
 
   SpineReportOptions ro;
-  ro.cases = {SpineCaseFiles{"sub one", "ct, with a comma.nii.gz", "mask.nii.gz", "", ""}};
+  ro.cases = {SpineCaseFiles{"sub one", "ct, with a comma.nii.gz", "mask.nii.gz", "", "", ""}};
   ro.formats = {};
   ro.options.spine.map.criteria = c.analysis.criteria;
   ro.options.outliers.threshold = 2.5;
@@ -183,7 +189,7 @@ TEST_CASE("read_spine_case_output: the data-set report from a read-back case is 
 TEST_CASE("read_spine_case_output: failed.json and a folder without outputs are failed cases",
           "[io][cohort]") {
   TempDir d("case_outputs_failed");
-  const SpineCaseFiles files{"s7", "img.nii.gz", "lab.nii.gz", "ctd.json", ""};
+  const SpineCaseFiles files{"s7", "img.nii.gz", "lab.nii.gz", "ctd.json", "", ""};
   io::write_spine_failure(d.str("s7"), files, IoError("truncated: expected 10 bytes", "img.nii.gz"), 2);
   const io::SpineCaseOutput f = io::read_spine_case_output(d.str("s7"));
   CHECK(f.result.status == CaseStatus::Failed);

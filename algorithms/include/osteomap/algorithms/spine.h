@@ -87,6 +87,14 @@ struct SpineOptions {
   //! T_k is flagged when the paper rule with the bandwidth × (1 ± this) takes T_k from another falling-flank
   //! inflection (the one nearest to T_k is not its k-th); 0 = no check. Two more density evaluations.
   double bandwidth_check = 0.1;
+  //! A reference subregion mask on the mask's grid (e.g. TPTBox / SPINEPS `seg-subreg`), or null: each
+  //! vertebra with regions then gets VertebraAnalysis::reference, the area-weighted agreement of its regions
+  //! with it (region_agreement, vertebra_regions.h: every vertex takes the class of the nearest voxel of its
+  //! own label whose reference value is one of reference_values[k]).
+  std::shared_ptr<const LabelVolume> reference;
+  //! The reference values of body, arch and processes; the default is TPTBox's subregions (49 corpus
+  //! border, 50 corpus; 41 arcus; 42–48 spinous, transverse and articular processes).
+  std::array<std::vector<int>, 3> reference_values{{{49, 50}, {41}, {42, 43, 44, 45, 46, 47, 48}}};
   //! Vertebrae analysed in parallel (TBB; the result is the same for any thread count).
   bool parallel = true;
   //! Called with one line before each vertebra is analysed, once every surface is extracted
@@ -141,6 +149,10 @@ struct VertebraAnalysis {
   bool stability_checked = false;           //!< `stability` holds a result
   RegionStabilityResult stability;
   std::vector<std::string> border_axes;  //!< "i=0", "k=max", … where the label touches the border
+  //! SpineOptions::reference given, the vertebra has regions and the reference has voxels of its label:
+  //! `reference` holds the agreement of its regions with the reference (else a warning says why not).
+  bool reference_checked = false;
+  RegionAgreement reference;
   //! What makes this vertebra's figures doubtful, one line each (stderr, vertebrae.csv `warnings`,
   //! summary.json): the surface's (islands, closed cavities: LabelSurface::warnings) and the mapping's
   //! (MapTextureResult::warnings); a given centroid outside the vertebra's voxels or farther from the
@@ -160,7 +172,8 @@ struct SpineAnalysis {
 //! Analyses every vertebra of a case (see the file comment).
 //! \param image   CT (HU) or MRI on the mask's grid
 //! \param labels  vertebra mask (VerSe or TotalSegmentator ids per options.convention)
-//! \throw InvalidInput when the grids differ, the mask holds no vertebra (under the convention), a label of
+//! \throw InvalidInput when the grids differ (image, mask and options.reference), the mask holds no vertebra
+//! (under the convention), a label of
 //!        `only` is absent, or an option is bad. A failure of one vertebra does not throw (its status).
 SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
                             const SpineOptions& options = {});

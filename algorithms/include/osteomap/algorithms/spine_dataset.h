@@ -32,6 +32,7 @@ struct SpineCaseData {
   ImageVolume image;                 //!< CT (HU) or MRI on the mask's grid
   LabelVolume labels;                //!< vertebra mask
   std::map<int, Vec3> centroids_mm;  //!< body centroids given (world mm) per mask label; others estimated
+  std::shared_ptr<const LabelVolume> reference;  //!< reference subregions (SpineOptions::reference), or null
 };
 
 //! One case of a data set.

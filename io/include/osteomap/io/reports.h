@@ -79,6 +79,8 @@ struct SpineCaseFiles {
   std::string subject;
   std::string image, labels, centroids;  //!< paths ("" = none)
   std::string out_subdir;                //!< relative to the report folder ("" = the folder itself)
+  //! A reference subregion mask on the mask's grid ("" = none): SpineOptions::reference.
+  std::string reference;
 };
 
 struct SpineReportOptions {
