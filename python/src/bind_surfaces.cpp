@@ -300,6 +300,18 @@ py::dict vertebra_dict(const VertebraAnalysis& v) {
   } else {
     d["stability"] = py::none();
   }
+  if (v.reference_checked) {
+    py::dict rf;
+    rf["agreement"] = v.reference.agreement;
+    rf["compared_area_mm2"] = v.reference.compared_area_mm2;
+    rf["unmatched_area_mm2"] = v.reference.unmatched_area_mm2;
+    py::list conf;
+    for (const auto& row : v.reference.confusion_mm2) conf.append(array3(row));
+    rf["confusion_mm2"] = conf;
+    d["reference"] = rf;
+  } else {
+    d["reference"] = py::none();
+  }
   d["border_axes"] = strings(v.border_axes);
   d["warnings"] = strings(v.warnings);
   return d;
@@ -614,6 +626,7 @@ struct SpineInput {
   ImageVolume image;
   LabelVolume labels;
   std::map<int, Vec3> centroids;
+  std::shared_ptr<const LabelVolume> reference;  //!< subregion mask on the labels' grid, or null
 };
 
 std::map<int, Vec3> centroids_from(const py::object& centroids) {
@@ -641,6 +654,7 @@ SpineDatasetResult run_spine_dataset(std::vector<SpineInput>& inputs, const Spin
       d.image = std::move(p->image);
       d.labels = std::move(p->labels);
       d.centroids_mm = std::move(p->centroids);
+      d.reference = p->reference;
       return d;
     };
     cases.push_back(std::move(c));
@@ -701,26 +715,40 @@ throughout.
 
 image (CT in HU, or MRI) and labels on one grid (arrays (nx, ny, nz) indexed [i, j, k]) with its 4×4
 index→world affine; convention: verse, totalseg (or none); only: vertebra labels (None: all); centroids: None
-(estimated) or {label: (x, y, z) world mm}; outlier_threshold: a robust distance above it is an outlier.
+(estimated) or {label: (x, y, z) world mm}; outlier_threshold: a robust distance above it is an outlier;
+reference: None or a subregion mask on the same grid (e.g. TPTBox / SPINEPS seg-subreg), reference_values:
+None (TPTBox: ([49, 50], [41], [42, …, 48])) or the values of (body, arch, processes) — each vertebra's
+"reference" is then {agreement, compared_area_mm2, unmatched_area_mm2, confusion_mm2} (as `spine
+--reference`), else None.
 Returns {"vertebrae": [per vertebra: label, name, status (ok, no_regions, truncated, failed), reason,
 centroid_mm, centroid_source, mesh (vertices, faces, hu_<c>, dist_<c>_mm, voxel_<c>, map_status,
 dist_centroid_mm, region), surface, texture, thresholds, regions {body, arch, processes: area_mm2, vertices,
-criteria}, trabecular, stability, outlier {status, score, outlier, reason, z_trabecular}, border_axes,
+criteria}, trabecular, stability, reference, outlier {status, score, outlier, reason, z_trabecular}, border_axes,
 warnings], "ignored_labels", "criteria", "region_method", "provenance"}.)" +
       spine_table().doc();
   m.def(
       "analyse_spine",
       [](const py::object& image, const py::object& labels, const py::object& affine,
          const std::string& convention, const py::object& only, const py::object& centroids,
-         double outlier_threshold, std::optional<int> threads, const py::kwargs& kw) {
+         double outlier_threshold, const py::object& reference, const py::object& reference_values,
+         std::optional<int> threads, const py::kwargs& kw) {
         SpineDatasetOptions o = spine_dataset_options(convention, only, outlier_threshold, kw);
         o.fail_fast = true;  // one case: a bad input raises, as the command line's single case does
+        if (!reference_values.is_none()) {
+          const py::sequence seq = reference_values.cast<py::sequence>();
+          if (seq.size() != 3)
+            throw InvalidOption("expected the values of (body, arch, processes)", "reference_values");
+          for (std::size_t k = 0; k < 3; ++k)
+            o.spine.reference_values[k] = label_list(seq[k], "reference_values");
+        }
         std::vector<SpineInput> inputs(1);
         inputs[0].subject = "case";
         inputs[0].centroids = centroids_from(centroids);
         const Mat4 a = affine_from(affine);
         inputs[0].image = image_from(image, a);
         inputs[0].labels = labels_from(labels, a, "labels");
+        if (!reference.is_none())
+          inputs[0].reference = std::make_shared<LabelVolume>(labels_from(reference, a, "reference"));
         const SpineDatasetResult r = run_spine_dataset(inputs, o, threads);
         const SpineCaseResult& c = r.cases.at(0);
         std::vector<std::string> warnings;
@@ -735,8 +763,8 @@ warnings], "ignored_labels", "criteria", "region_method", "provenance"}.)" +
       },
       py::arg("image"), py::arg("labels"), py::arg("affine"), py::arg("convention") = "verse",
       py::arg("only") = py::none(), py::arg("centroids") = py::none(),
-      py::arg("outlier_threshold") = SpineOutlierOptions{}.threshold, py::arg("threads") = py::none(),
-      spine_doc.c_str());
+      py::arg("outlier_threshold") = SpineOutlierOptions{}.threshold, py::arg("reference") = py::none(),
+      py::arg("reference_values") = py::none(), py::arg("threads") = py::none(), spine_doc.c_str());
 
   static const std::string dataset_doc =
       R"(What `osteomap spine --verse/--manifest` computes: every case through analyse_spine, then the outlier

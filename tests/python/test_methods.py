@@ -47,6 +47,25 @@ def test_osteoporotic_vertebra_has_the_lower_trabecular_density():
     assert flagged == {"L1": False, "L2": False, "L3": True, "L4": False, "L5": False}
 
 
+def test_analyse_spine_reference_agreement_with_the_phantom_truth():
+    # The phantom's true regions (1 body, 2 arch, 3 processes) as the reference: the phantom's bar (>= 90 %
+    # on the healthy vertebrae), and the figure is the area share on the diagonal of the confusion.
+    p = osteomap.spine_phantom(spacing_mm=(1.0, 1.0, 2.0))
+    r = osteomap.analyse_spine(p["image"], p["labels"], p["affine"], only=[22], stability=False,
+                               reference=p["regions"], reference_values=([1], [2], [3]))
+    ref = r["vertebrae"][0]["reference"]
+    assert ref["agreement"] >= 0.90
+    conf = np.array(ref["confusion_mm2"])
+    assert conf.shape == (3, 3)
+    assert ref["agreement"] == pytest.approx(np.trace(conf) / conf.sum())
+    assert ref["compared_area_mm2"] == pytest.approx(conf.sum())
+    plain = osteomap.analyse_spine(p["image"], p["labels"], p["affine"], only=[22], stability=False)
+    assert plain["vertebrae"][0]["reference"] is None
+    with pytest.raises(osteomap.InvalidInput):
+        osteomap.analyse_spine(p["image"], p["labels"], p["affine"], only=[22], stability=False,
+                               reference=p["regions"], reference_values=([1], [2]))
+
+
 def test_spine_dataset_scores_across_subjects_and_reports_a_bad_case():
     cases = []
     for seed in (1, 2, 3, 4):
