@@ -138,17 +138,25 @@ std::string join_border_axes(const std::vector<std::string>& axes) {
   return s;
 }
 
+namespace {
+
+//! Every label of `present` has a name under c, and one is a vertebra (or, when `merged` counts, c's
+//! merged-vertebrae label).
+bool names_fit(const std::vector<int>& present, LabelConvention c, bool merged) {
+  bool all_named = !present.empty(), any_vertebra = false;
+  for (int l : present) {
+    all_named = all_named && label_name(l, c).has_value();
+    any_vertebra = any_vertebra || is_vertebra(l, c) || (merged && is_merged_vertebrae(l, c));
+  }
+  return all_named && any_vertebra;
+}
+
+}  // namespace
+
 std::vector<LabelConvention> spine_conventions_that_fit(const std::vector<int>& present) {
   std::vector<LabelConvention> out;
-  for (const auto& n : EnumNames<LabelConvention>::names) {
-    if (n.value == LabelConvention::None) continue;
-    bool all_named = !present.empty(), any_vertebra = false;
-    for (int l : present) {
-      all_named = all_named && label_name(l, n.value).has_value();
-      any_vertebra = any_vertebra || is_vertebra(l, n.value);
-    }
-    if (all_named && any_vertebra) out.push_back(n.value);
-  }
+  for (const auto& n : EnumNames<LabelConvention>::names)
+    if (n.value != LabelConvention::None && names_fit(present, n.value, false)) out.push_back(n.value);
   return out;
 }
 
@@ -217,13 +225,7 @@ std::vector<LabelConvention> spine_conventions_that_fit(const std::map<int, Labe
   const std::vector<int> present = present_of(boxes);
   std::vector<LabelConvention> out;
   for (const auto& n : EnumNames<LabelConvention>::names) {
-    if (n.value == LabelConvention::None) continue;
-    bool all_named = !present.empty(), any_vertebra = false;
-    for (int l : present) {
-      all_named = all_named && label_name(l, n.value).has_value();
-      any_vertebra = any_vertebra || is_vertebra(l, n.value) || is_merged_vertebrae(l, n.value);
-    }
-    if (!all_named || !any_vertebra) continue;
+    if (n.value == LabelConvention::None || !names_fit(present, n.value, true)) continue;
     try {
       require_vertebra_order(boxes, grid, vertebrae_of(present, n.value), n.value, min_step_mm);
     } catch (const InvalidInput&) {
