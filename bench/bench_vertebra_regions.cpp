@@ -101,6 +101,14 @@ std::array<double, 3> fractions(const Mesh& mesh, const std::vector<int>& reg) {
 
 // --- evaluation: agreement --------------------------------------------------------------------------------
 
+//! A real lumbar CT with expert subregions that is not in ../shared/data, for evaluation only (never in the
+//! repository): TPTBox's tests/sample_ct (github.com/Hendrik-code/TPTBox, Apache-2.0; L2–L4, L3 whole,
+//! 1.5 mm) in the folder OSTEOMAP_TPTBOX_CT. "" when unset.
+std::string tptbox_ct_dir() {
+  const char* d = std::getenv("OSTEOMAP_TPTBOX_CT");
+  return d ? std::string(d) : std::string();
+}
+
 std::string confusion_text(const RegionAgreement& a) {
   // Rows: reference body, arch, processes; entries: % of the compared area given body / arch / processes.
   std::string out;
@@ -154,6 +162,15 @@ void evaluate_agreement(const std::string& data) {
       }
     }
   }
+  if (const std::string ct = tptbox_ct_dir(); !ct.empty()) {
+    const LabelVolume vert = io::read_labels(ct + "/sub-ct_seg-vert_label-22_msk.nii.gz");
+    const LabelVolume sub = io::read_labels(ct + "/sub-ct_seg-subreg_label-22_msk.nii.gz");
+    for (const auto& [l, what] : std::vector<std::pair<int, const char*>>{{22, "L3"}, {23, "L4 (cut)"}}) {
+      auto mesh = surface_of(vert, l);
+      agreement_row(std::string("tptbox sample_ct ") + what + ", estimated centroid", *mesh, vert, l, sub,
+                    kTptboxClasses, estimate_body_centroid(vert, l).centroid_mm);
+    }
+  }
   if (data.empty()) {
     std::printf("(real data absent: C6 skipped)\n");
     return;
@@ -183,6 +200,13 @@ struct RealSet {
 
 std::vector<RealSet> real_sets(const std::string& data) {
   std::vector<RealSet> out;
+  if (const std::string ct = tptbox_ct_dir(); !ct.empty()) {
+    RealSet s;
+    s.tag = "tptbox_ct";
+    s.labels = io::read_labels(ct + "/sub-ct_seg-vert_label-22_msk.nii.gz");
+    s.vertebrae.push_back({s.tag, "L3", 22, false, estimate_body_centroid(s.labels, 22).centroid_mm});
+    out.push_back(std::move(s));
+  }
   if (data.empty()) return out;
   {
     RealSet s;
@@ -465,7 +489,7 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
       c.vertebrae.push_back({v.name, v.label});
       if (v.file_centroid) c.file_centroids[v.label] = v.centroid;
     }
-    c.resample_mm = s.tag == "totalseg" ? 1.5 : s.tag == "tptbox" ? 3.0 : 1.5;
+    c.resample_mm = s.tag == "totalseg" ? 1.5 : s.tag == "tptbox" || s.tag == "tptbox_ct" ? 3.0 : 1.5;
     const LabelVolume* lp = &s.labels;
     const double mm = c.resample_mm;
     c.resampled = [lp, mm] { return resample_labels(*lp, mm); };
@@ -599,6 +623,12 @@ void evaluate_trabecular(const std::string& data) {
       trabecular_row("phantom 0.5x0.5x1, noise 20 HU", vt.name, ph.ct, ph.labels, vt.label,
                      estimate_body_centroid(ph.labels, vt.label).centroid_mm, truth);
     }
+  }
+  if (const std::string dir = tptbox_ct_dir(); !dir.empty()) {
+    const ImageVolume ct = io::read_image(dir + "/sub-ct_label-22_ct.nii.gz");
+    const LabelVolume lab = io::read_labels(dir + "/sub-ct_seg-vert_label-22_msk.nii.gz");
+    trabecular_row("tptbox sample_ct (1.5 mm)", "L3", ct, lab, 22,
+                   estimate_body_centroid(lab, 22).centroid_mm, "not in shared/");
   }
   if (data.empty()) return;
   {
