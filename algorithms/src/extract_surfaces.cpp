@@ -339,10 +339,11 @@ struct EdgeRelaxation {
   }
 };
 
-// A volume for a warning: one decimal ("0.5"), so that a one-voxel island is not "0".
+// A volume for a warning: one decimal ("0.5"), so that a one-voxel island is not "0", and two significant
+// digits below 0.05 ("0.012": the inner shell of a one-voxel hole of a 1.5 mm mask is not "0.0").
 std::string mm3(double v) {
   char b[32];
-  std::snprintf(b, sizeof b, "%.1f", v);
+  std::snprintf(b, sizeof b, v != 0.0 && std::abs(v) < 0.05 ? "%.2g" : "%.1f", v);
   return b;
 }
 

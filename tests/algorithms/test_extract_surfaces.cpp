@@ -126,6 +126,33 @@ TEST_CASE("extract_surfaces: hard configurations (edge/corner contacts, thin par
   }
 }
 
+TEST_CASE("extract_surfaces: the warning of a one-voxel hole gives its shell's volume, not 0.0",
+          "[algorithms][extract][regression]") {
+  // Regression (TPTBox's CT sample: "1 closed cavities (inner shells, 0.0 mm^3)"): a one-voxel hole in a
+  // 5-voxel cube, smoothed by 0.7 voxel, leaves a tiny inner shell. Its volume is printed to two
+  // significant digits, and it equals the inner component's enclosed volume (the oracle: the mesh's
+  // volume with and without the cavity filled).
+  const Grid g = Grid::axis_aligned({9, 9, 9}, Vec3(1.5, 1.5, 1.5));
+  const auto v = make_mask(g, [](auto i, auto j, auto k) {
+    const bool cube = i >= 2 && i <= 6 && j >= 2 && j <= 6 && k >= 2 && k <= 6;
+    return cube && !(i == 4 && j == 4 && k == 4) ? 1 : 0;
+  });
+  const auto res = extract_surfaces(v);
+  REQUIRE(res.surfaces.size() == 1);
+  REQUIRE(res.surfaces[0].warnings.size() == 1);
+  const std::string& w = res.surfaces[0].warnings[0];
+  INFO(w);
+  CHECK(w.find("1 closed cavities (inner shells, ") != std::string::npos);
+  CHECK(w.find("(inner shells, 0.0 mm^3)") == std::string::npos);
+  ExtractSurfacesOptions filled;
+  filled.fill_cavities = true;
+  const double cavity =
+      extract_surfaces(v, filled).surfaces[0].stats.volume_mm3 - res.surfaces[0].stats.volume_mm3;
+  REQUIRE(cavity > 0.0);
+  const auto at = w.find("(inner shells, ") + std::string("(inner shells, ").size();
+  CHECK(std::stod(w.substr(at)) == Approx(cavity).epsilon(0.05));
+}
+
 TEST_CASE("extract_surfaces: spheres and ellipsoids match analytic area and volume",
           "[algorithms][extract]") {
   struct Shape {
