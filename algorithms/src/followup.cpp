@@ -397,6 +397,23 @@ std::vector<double> voxel_extent_along_normals(const Mesh& fu, const Grid& base,
   return h;
 }
 
+//! For a failed registration: when the two surfaces' volumes differ by more than the factor 0.7 (an erosion
+//! removes a few per cent of a carpal bone; the phantom's deepest sites take < 3 %), the labels most likely
+//! name two different bones (a mask of another subject or convention, labels swapped): say so. "" otherwise.
+std::string volume_mismatch_hint(const SurfaceStats& base, const SurfaceStats& fu) {
+  const double vb = base.volume_mm3, vf = fu.volume_mm3;
+  if (!(vb > 0.0 && vf > 0.0)) return "";
+  const double r = vf / vb;
+  if (r >= 0.7 && r <= 1.0 / 0.7) return "";
+  char b[192];
+  std::snprintf(
+      b, sizeof b,
+      "; the bone is %.0f mm^3 at baseline and %.0f mm^3 at follow-up (x%.2f): are the two labels the "
+      "same bone?",
+      vb, vf, r);
+  return b;
+}
+
 void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolume& base_labels,
                   const ImageVolume& fu_img, const LabelVolume& fu_labels, const FollowupOptions& o,
                   const RigidRegistrationOptions& reg, double h_scale, double h_offset) {
@@ -404,7 +421,8 @@ void analyse_bone(FollowupBone& b, const ImageVolume& base_img, const LabelVolum
   b.transform = b.registration.transform;
   if (!b.registration.ok()) {
     b.status = BoneStatus::Failed;
-    b.reason = "registration: " + describe_outcome(b.registration.status, b.registration.reason);
+    b.reason = "registration: " + describe_outcome(b.registration.status, b.registration.reason) +
+               volume_mismatch_hint(b.baseline_surface, b.followup_surface);
     return;
   }
   if (o.intensity_refinement) {

@@ -230,6 +230,32 @@ TEST_CASE("follow-up: the healing site gives a negative texture change",
   }
 }
 
+TEST_CASE("follow-up: two bones swapped between the exams fail, and the reason says why",
+          "[followup][regression]") {
+  // Regression: the scaphoid (2608 mm^3) and the trapezoid (1127 mm^3) swapped in the follow-up mask failed
+  // with the registration's technical reason alone. The reason now names the volumes and asks whether the
+  // labels are the same bone; the other bones (the district alignment is led by them) are unaffected.
+  osteomap::WristPhantomOptions po;
+  po.spacing_mm = Vec3(0.6, 0.6, 1.2);
+  const WristPhantom ph = osteomap::make_wrist_phantom(po);
+  osteomap::LabelVolume swapped = ph.followup_labels;
+  for (auto& v : swapped.data) v = v == 1 ? 6 : v == 6 ? 1 : v;
+  const FollowupResult r = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels,
+                                                      ph.followup_image, swapped, default_options());
+  REQUIRE(r.bones.size() == 15);
+  for (const auto& b : r.bones) {
+    INFO("bone " << b.label << ": " << osteomap::to_string(b.status) << " " << b.reason);
+    if (b.label == 1 || b.label == 6) {
+      CHECK(b.status == osteomap::BoneStatus::Failed);
+      CHECK_THAT(b.reason, Catch::Matchers::Contains("are the two labels the same bone?"));
+      CHECK_THAT(b.reason,
+                 Catch::Matchers::Contains(b.label == 1 ? "at follow-up (x0.43)" : "at follow-up (x2.32)"));
+    } else {
+      CHECK(b.status == osteomap::BoneStatus::Ok);
+    }
+  }
+}
+
 TEST_CASE("follow-up: one thread gives the same numbers, bad input", "[followup][wrist_followup_shared]") {
   const auto& ph = phantom();
   FollowupOptions o;
