@@ -400,11 +400,16 @@ std::vector<double> voxel_extent_along_normals(const Mesh& fu, const Grid& base,
 //! For a failed registration: when the two surfaces' volumes differ by more than the factor 0.7 (an erosion
 //! removes a few per cent of a carpal bone; the phantom's deepest sites take < 3 %), the labels most likely
 //! name two different bones (a mask of another subject or convention, labels swapped): say so. "" otherwise.
-std::string volume_mismatch_hint(const SurfaceStats& base, const SurfaceStats& fu) {
+bool volumes_mismatch(const SurfaceStats& base, const SurfaceStats& fu) {
   const double vb = base.volume_mm3, vf = fu.volume_mm3;
-  if (!(vb > 0.0 && vf > 0.0)) return "";
+  if (!(vb > 0.0 && vf > 0.0)) return false;
   const double r = vf / vb;
-  if (r >= 0.7 && r <= 1.0 / 0.7) return "";
+  return !(r >= 0.7 && r <= 1.0 / 0.7);
+}
+
+std::string volume_mismatch_hint(const SurfaceStats& base, const SurfaceStats& fu) {
+  if (!volumes_mismatch(base, fu)) return "";
+  const double vb = base.volume_mm3, vf = fu.volume_mm3, r = vf / vb;
   char b[192];
   std::snprintf(
       b, sizeof b,
@@ -667,8 +672,20 @@ FollowupResult analyse_followup(const ImageVolume& baseline_image, const LabelVo
   }
   RigidRegistrationOptions reg = o.registration;
   if (o.district_alignment && common.size() > 1) {
-    Mesh ub, uf;
+    // Bones whose volumes do not match stay out of the union (when others remain): they would pull it.
+    std::vector<std::size_t> in_union;
     for (std::size_t i = 0; i < common.size(); ++i) {
+      if (volumes_mismatch(sb_.surfaces[i].stats, sf_.surfaces[i].stats))
+        r.district_excluded.push_back(common[i]);
+      else
+        in_union.push_back(i);
+    }
+    if (in_union.empty()) {
+      r.district_excluded.clear();
+      for (std::size_t i = 0; i < common.size(); ++i) in_union.push_back(i);
+    }
+    Mesh ub, uf;
+    for (std::size_t i : in_union) {
       ub += *sb_.surfaces[i].mesh;
       uf += *sf_.surfaces[i].mesh;
     }

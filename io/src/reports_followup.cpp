@@ -206,6 +206,7 @@ std::vector<std::string> write_followup_report(const std::string& dir, const Fol
                         {"marrow_extent_fraction", fo.marrow.extent_fraction},
                         {"marrow_min_volume_mm3", fo.marrow.min_volume_mm3}};
   summary["baseline_only_labels"] = r.baseline_only;
+  summary["district_excluded_labels"] = r.district_excluded;
   summary["followup_only_labels"] = r.followup_only;
   summary["bones"] = ojson::array();
   for (const auto& b : r.bones) {

@@ -370,7 +370,8 @@ Each exam: image (intensities in [0, 1], e.g. MRI normalised) and labels (arrays
 labels (None: all in both). Returns {"bones": [per bone: label, status, reason, baseline {vertices, faces},
 followup {vertices, faces and every per-vertex result: dist_followup_mm, geom_norm, tex_change, …},
 registration, transform (4×4 baseline world → follow-up world), hausdorff, distance, sites, oedema_sites,
-eroded_volume_mm3, eroded_percent, ramris_estimate, …], "district", "baseline_only", "followup_only",
+eroded_volume_mm3, eroded_percent, ramris_estimate, …], "district", "district_excluded" (labels whose two
+volumes differ by more than ×0.7, left out of the district's union), "baseline_only", "followup_only",
 "epsilon_properties"}.)" +
       followup_table().doc();
   m.def(
@@ -400,6 +401,7 @@ eroded_volume_mm3, eroded_percent, ramris_estimate, …], "district", "baseline_
         out["bones"] = bones;
         out["district"] = registration_dict(r.district);
         out["baseline_only"] = r.baseline_only;
+        out["district_excluded"] = r.district_excluded;
         out["followup_only"] = r.followup_only;
         out["epsilon_properties"] = strings(r.epsilon_properties);
         py::dict prov;

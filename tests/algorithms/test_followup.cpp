@@ -243,6 +243,7 @@ TEST_CASE("follow-up: two bones swapped between the exams fail, and the reason s
   const FollowupResult r = osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels,
                                                       ph.followup_image, swapped, default_options());
   REQUIRE(r.bones.size() == 15);
+  CHECK(r.district_excluded == std::vector<int>{1, 6});
   for (const auto& b : r.bones) {
     INFO("bone " << b.label << ": " << osteomap::to_string(b.status) << " " << b.reason);
     if (b.label == 1 || b.label == 6) {
@@ -254,6 +255,21 @@ TEST_CASE("follow-up: two bones swapped between the exams fail, and the reason s
       CHECK(b.status == osteomap::BoneStatus::Ok);
     }
   }
+  // Two bones, one of them swapped: the swapped one stays out of the district's union, so the capitate
+  // still registers (with the scaphoid in the union, both failed).
+  FollowupOptions o;
+  o.only = {1, 7};
+  const FollowupResult two =
+      osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image, swapped, o);
+  REQUIRE(two.bones.size() == 2);
+  CHECK(two.district_excluded == std::vector<int>{1});
+  INFO("capitate: " << two.bones[1].reason);
+  CHECK(two.bones[0].status == osteomap::BoneStatus::Failed);
+  CHECK(two.bones[1].status == osteomap::BoneStatus::Ok);
+  // The clean phantom excludes no bone.
+  CHECK(osteomap::analyse_followup(ph.baseline_image, ph.baseline_labels, ph.followup_image,
+                                   ph.followup_labels, o)
+            .district_excluded.empty());
 }
 
 TEST_CASE("follow-up: one thread gives the same numbers, bad input", "[followup][wrist_followup_shared]") {

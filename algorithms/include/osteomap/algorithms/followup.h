@@ -161,7 +161,9 @@ struct FollowupOptions {
   //! the union of the follow-up ones (principal axes + sign candidates, at most district_iterations ICP
   //! iterations); each bone's ICP then starts from it (InitialAlignment::Given). Single bones are often
   //! nearly symmetric (a principal-axis flip by 180° fits them as well as the truth), the whole district
-  //! is not. Off: each bone uses `registration` as it is.
+  //! is not. A bone whose two surfaces' volumes differ by more than ×0.7 (most likely two bones under one
+  //! label: FollowupResult::district_excluded) stays out of the union when others remain, so that it does
+  //! not pull the start of the bones that match. Off: each bone uses `registration` as it is.
   bool district_alignment = true;
   int district_iterations = 30;
   //! Sub-voxel refinement of each bone's surface registration from the images (register_intensity.h); the
@@ -272,6 +274,8 @@ struct FollowupResult {
   //! The district-level alignment (when enabled). Only a start for the bones: its RMSE and inlier checks
   //! are off (bones move by their own motions, so the district never fits as one body).
   RigidRegistrationResult district;
+  //! Bones left out of the district's union: their volumes differ by more than ×0.7 between the exams.
+  std::vector<int> district_excluded;
   std::vector<int> baseline_only, followup_only;  //!< labels present in one exam only (not analysed)
   std::vector<std::string> epsilon_properties;    //!< "v:followup_eps_1", …
 };
