@@ -1,6 +1,7 @@
 """The spine and follow-up analyses, registration and distances: equal to the command line's results, or to
 an analytic oracle."""
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -131,6 +132,19 @@ def test_analyse_followup_equals_osteomap_followup(exe, wrist_dir):
     fl, _, _ = osteomap.read_labels(f["followup_labels"])
     r = osteomap.analyse_followup(bi, bl, ba, fi, fl, fa, only=[3, 4])
     assert [b["label"] for b in r["bones"]] == [3, 4]
+    # The same bones in both exams: none left out of the district alignment (as summary.json says).
+    assert list(r["district_excluded"]) == []
+    with open(out / "summary.json") as fh:
+        assert json.load(fh)["district_excluded_labels"] == []
+    # The triquetrum's (1350 mm^3) and the pisiform's (681 mm^3) follow-up labels swapped: both fail and say
+    # why; no bone is left to lead the district, so none is left out of it.
+    swapped = fl.copy()
+    swapped[fl == 3] = 4
+    swapped[fl == 4] = 3
+    w = osteomap.analyse_followup(bi, bl, ba, fi, swapped, fa, only=[3, 4])
+    assert list(w["district_excluded"]) == []
+    assert [b["status"] for b in w["bones"]] == ["failed", "failed"]
+    assert all("are the two labels the same bone?" in b["reason"] for b in w["bones"])
     with open(out / "bones.csv") as fh:
         rows = {int(row["label"]): row for row in csv.DictReader(fh)}
     for b in r["bones"]:
