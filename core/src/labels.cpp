@@ -22,11 +22,12 @@ std::optional<std::string> verse_vertebra_name(int l) {
 }
 
 // VerSe ids, and the SPINEPS / TPTBox vertebra masks' additions (github.com/Hendrik-code/TPTBox, its
-// vertebra-mask convention): 100 + id the intervertebral disc below vertebra id, 200 + id its endplate.
+// vertebra-mask convention): 100 + id the intervertebral disc below vertebra id, 200 + id the endplates
+// around that disc (of id and of the vertebra below: the TPTBox sample's 205 touches C5, C6 and 105).
 std::optional<std::string> verse_name(int l) {
   if (l == 26) return std::string("sacrum");
   if (l > 200 && l <= 228) {
-    if (auto v = verse_vertebra_name(l - 200)) return *v + "_endplate";
+    if (auto v = verse_vertebra_name(l - 200)) return *v + "_endplates";
   } else if (l > 100 && l <= 128) {
     if (auto v = verse_vertebra_name(l - 100)) return *v + "_disc";
   }

@@ -162,9 +162,9 @@ TEST_CASE("label checks: a total_mr mask is told that total_mr fits it, not tota
 
 TEST_CASE("label checks: SPINEPS / TPTBox discs and endplates are VerSe labels, not vertebrae", "[labels]") {
   CHECK(osteomap::label_name(105, LabelConvention::Verse) == std::string("C5_disc"));
-  CHECK(osteomap::label_name(206, LabelConvention::Verse) == std::string("C6_endplate"));
+  CHECK(osteomap::label_name(206, LabelConvention::Verse) == std::string("C6_endplates"));
   CHECK(osteomap::label_name(124, LabelConvention::Verse) == std::string("L5_disc"));
-  CHECK(osteomap::label_name(228, LabelConvention::Verse) == std::string("T13_endplate"));
+  CHECK(osteomap::label_name(228, LabelConvention::Verse) == std::string("T13_endplates"));
   CHECK_FALSE(osteomap::label_name(126, LabelConvention::Verse).has_value());  // 26 is the sacrum
   CHECK_FALSE(osteomap::label_name(127, LabelConvention::Verse).has_value());
   CHECK_FALSE(osteomap::label_name(100, LabelConvention::Verse).has_value());
@@ -196,6 +196,21 @@ TEST_CASE("label checks: the real total_mr mask and the TPTBox crop (real data)"
     // The SPINEPS mask as it is (discs 105/106, endplates 205–207 beside C5–C7) runs under verse: C6 whole
     // and ok, C5 and C7 truncated, the discs and endplates ignored.
     const LabelVolume m = osteomap::io::read_labels(tpt);
+    // Why 200 + id is "the endplates around the disc below id": 205 touches C5, C6 and the disc 105.
+    std::map<int, int> touches;
+    const Grid& g = m.grid;
+    for (std::int64_t k = 0; k + 1 < g.nz(); ++k)
+      for (std::int64_t j = 0; j + 1 < g.ny(); ++j)
+        for (std::int64_t i = 0; i + 1 < g.nx(); ++i) {
+          const int a = m.at(i, j, k);
+          for (const int b : {m.at(i + 1, j, k), m.at(i, j + 1, k), m.at(i, j, k + 1)}) {
+            if (a == 205 && b != 205) ++touches[b];
+            if (b == 205 && a != 205) ++touches[a];
+          }
+        }
+    CHECK(touches[5] > 100);
+    CHECK(touches[6] > 100);
+    CHECK(touches[105] > 100);
     const osteomap::ImageVolume img(m.grid);
     // With the expert subregions as the reference (spine --reference): C6 meets the issue's bar (>= 85 %;
     // bench/README: 89.5 %), and the cut C5 / C7 get a figure only where they have regions.

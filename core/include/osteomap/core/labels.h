@@ -13,8 +13,9 @@ namespace osteomap {
 
 //! Verse: VerSe ids (1–7 C1–C7, 8–19 T1–T12, 20–25 L1–L6, 26 sacrum, 28 T13), and the labels that SPINEPS /
 //! TPTBox vertebra masks add to them: 100 + id the intervertebral disc below vertebra id ("C5_disc"), 200 +
-//! id its endplate ("C5_endplate"); named, not vertebrae (a spine analysis ignores them, and the vertebra is
-//! label id alone, without its endplate label); TotalSeg: TotalSegmentator v2
+//! id the endplates around that disc ("C5_endplates": in the TPTBox sample, 205 touches C5, C6 and the disc
+//! 105 between them); named, not vertebrae (a spine analysis ignores them: each vertebra is its label id
+//! alone, since an endplate label holds parts of two vertebrae); TotalSeg: TotalSegmentator v2
 //! `total` (CT; 26 S1, 27–31 L5–L1, 32–43 T12–T1, 44–50 C7–C1, ribs, organs); TotalMr: TotalSegmentator v2
 //! `total_mr` (MR; 18 sacrum, 19 all vertebrae as ONE label, 20 intervertebral discs, organs and muscles:
 //! it names bones but no vertebral level, so it cannot feed a per-vertebra analysis); Wrist: the wrist
