@@ -12,8 +12,6 @@
 
 namespace osteomap::cli {
 
-namespace {}  // namespace
-
 void add_robustness_command(CLI::App& app) {
   struct Args {
     io::RobustnessJob job;

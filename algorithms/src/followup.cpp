@@ -397,9 +397,9 @@ std::vector<double> voxel_extent_along_normals(const Mesh& fu, const Grid& base,
   return h;
 }
 
-//! For a failed registration: when the two surfaces' volumes differ by more than the factor 0.7 (an erosion
-//! removes a few per cent of a carpal bone; the phantom's deepest sites take < 3 %), the labels most likely
-//! name two different bones (a mask of another subject or convention, labels swapped): say so. "" otherwise.
+//! The two surfaces' volumes differ by more than the factor 0.7 (an erosion removes a few per cent of a
+//! carpal bone; the phantom's deepest sites take < 3 %): the labels most likely name two different bones (a
+//! mask of another subject or convention, labels swapped).
 bool volumes_mismatch(const SurfaceStats& base, const SurfaceStats& fu) {
   const double vb = base.volume_mm3, vf = fu.volume_mm3;
   if (!(vb > 0.0 && vf > 0.0)) return false;
@@ -407,6 +407,7 @@ bool volumes_mismatch(const SurfaceStats& base, const SurfaceStats& fu) {
   return !(r >= 0.7 && r <= 1.0 / 0.7);
 }
 
+//! For a failed registration of such a pair: say so, with both volumes. "" otherwise.
 std::string volume_mismatch_hint(const SurfaceStats& base, const SurfaceStats& fu) {
   if (!volumes_mismatch(base, fu)) return "";
   const double vb = base.volume_mm3, vf = fu.volume_mm3, r = vf / vb;

@@ -90,12 +90,10 @@ std::vector<SpineCaseFiles> read_spine_manifest(const std::string& path) {
     f.labels = r.cell.at("labels");
     if (const auto it = r.cell.find("centroids"); it != r.cell.end()) f.centroids = it->second;
     if (const auto it = r.cell.find("reference"); it != r.cell.end()) f.reference = it->second;
-    if (!f.reference.empty() && !fs::is_regular_file(f.reference))
-      throw InvalidInput("no such file '" + f.reference + "'", r.where);
     for (const std::string* p : {&f.image, &f.labels})
       if (p->empty() || !fs::is_regular_file(*p)) throw InvalidInput("no such file '" + *p + "'", r.where);
-    if (!f.centroids.empty() && !fs::is_regular_file(f.centroids))
-      throw InvalidInput("no such file '" + f.centroids + "'", r.where);
+    for (const std::string* p : {&f.centroids, &f.reference})
+      if (!p->empty() && !fs::is_regular_file(*p)) throw InvalidInput("no such file '" + *p + "'", r.where);
     f.out_subdir = f.subject;
     out.push_back(f);
   }

@@ -519,11 +519,7 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
     if (o.convention == LabelConvention::Verse || o.convention == LabelConvention::TotalSeg ||
         o.convention == LabelConvention::TotalMr) {
       try {
-        require_spine_convention(present, o.convention);
-        std::vector<int> vertebrae;
-        for (int l : present)
-          if (is_vertebra(l, o.convention)) vertebrae.push_back(l);
-        require_vertebra_order(labels, vertebrae, o.convention);
+        require_spine_mask(label_boxes(labels), labels.grid, o.convention);
       } catch (const InvalidInput& e) {
         e.reraise_within(job.labels_path);
       }
