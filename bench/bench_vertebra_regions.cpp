@@ -347,6 +347,13 @@ LabelVolume resample_labels(const LabelVolume& in, double spacing) {
   return out;
 }
 
+//! Seeds of each noise row: 2, or OSTEOMAP_EVAL_SEEDS (1 … 20).
+std::uint64_t noise_seeds() {
+  const char* e = std::getenv("OSTEOMAP_EVAL_SEEDS");
+  const long n = e ? std::strtol(e, nullptr, 10) : 2;
+  return std::uint64_t(std::clamp(n, 1L, 20L));
+}
+
 //! One-voxel boundary noise: every voxel of `label` with a 6-neighbour outside it, and every background
 //! voxel with a 6-neighbour in it, flips (label ↔ background) with probability p.
 LabelVolume boundary_noise(const LabelVolume& in, int label, double p, std::uint64_t seed) {
@@ -578,7 +585,7 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
       std::vector<double> fl, sf, dice;
       for (std::size_t i = 0; i < base.size(); ++i) {
         const int l = c.vertebrae[i].second;
-        for (std::uint64_t seed = 1; seed <= 2; ++seed) {
+        for (std::uint64_t seed = 1; seed <= noise_seeds(); ++seed) {
           const LabelVolume n = boundary_noise(c.labels, l, pr, seed * 7919 + std::uint64_t(l));
           dice.push_back(mask_agreement(c.labels, n, l).dice);
           const Subject p = analyse(base[i].name + " noise", n, l, centroid(n, l));
@@ -587,8 +594,8 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
           self_floor(base[i], p, l, sf);
         }
       }
-      std::printf("| %s | boundary noise p = %.2f (2 seeds, Dice %.3f)%s%s | %s | %s |\n", c.tag.c_str(), pr,
-                  Tally::median(dice), floor_text(fl).c_str(),
+      std::printf("| %s | boundary noise p = %.2f (%d seeds, Dice %.3f)%s%s | %s | %s |\n", c.tag.c_str(), pr,
+                  int(noise_seeds()), Tally::median(dice), floor_text(fl).c_str(),
                   floor_text(sf, "unmoved canal regions").c_str(), tp.text().c_str(), tk.text().c_str());
     }
   }

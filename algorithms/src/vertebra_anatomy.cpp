@@ -602,8 +602,15 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
   for (std::int64_t k = 0; k < fd[2]; ++k)
     for (std::int64_t p = 0; p < sl.size(); ++p)
       proj[std::size_t(p)] |= fbone[std::size_t(p + sl.size() * k)];
+  // Every closing level is searched and the largest candidate of all kept (the lowest closing on a tie).
+  // Stopping at the first level with a candidate let a small hole of the processes be the canal whenever
+  // the ring itself was open: measured, boundary noise at p = 0.5 opened the phantom L1's ring at 1.5 mm
+  // and a hole behind it became the canal (front 42.4 instead of 16.9 mm). A closing only adds bone, so the
+  // canal found without one is never beaten by its own closed copy: masks whose ring is closed keep their
+  // regions.
   std::vector<std::uint8_t> foot;  // the canal's cells of the projection
-  for (int closing = 0; closing <= o.max_closing_voxels && foot.empty(); ++closing) {
+  double foot_cells = 0.0;
+  for (int closing = 0; closing <= o.max_closing_voxels; ++closing) {
     const std::vector<std::uint8_t> holes = holes_2d(closing > 0 ? close_2d(proj, sl, closing) : proj, sl);
     std::vector<int> hc;
     const int nh = internal::connected_components(holes, {fd[0], fd[1], 1}, false, hc);
@@ -623,7 +630,8 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
       if (!(v > 0.0) || std::abs(u) > L.body_radius_mm) continue;
       if (best == 0 || cnt[std::size_t(c)] > cnt[std::size_t(best)]) best = c;
     }
-    if (best != 0) {
+    if (best != 0 && cnt[std::size_t(best)] > foot_cells) {
+      foot_cells = cnt[std::size_t(best)];
       foot.assign(proj.size(), 0);
       for (std::size_t p = 0; p < foot.size(); ++p) foot[p] = hc[p] == best;
       L.closing_voxels = closing;

@@ -279,6 +279,62 @@ TEST_CASE("canal regions: a fragment that touches neither body nor arch stays a 
           REQUIRE(int(vox.region[std::size_t(vox.grid.linear_index(i, j, k))]) == 2);
 }
 
+TEST_CASE("canal regions: a ring opened by a gap is still the canal, not a hole of the processes",
+          "[spine][canal]") {
+  // Regression: the canal search stopped at the first closing level with a candidate. With the ring open
+  // (boundary noise cut the phantom L1's lamina at 1.5 mm), a small hole behind it, found without closing,
+  // became the canal: front 42.4 instead of 16.9 mm, agreement with the clean run 75 %. Here: L3's ring cut
+  // open on one side by a 2 mm slot (closed at 2 cells), and a hole of radius 1.6 mm drilled along e_si
+  // through the bone on the midline behind the canal.
+  const Phantom1mm& p = phantom();
+  const auto& vt = p.ph.vertebrae.at(2);
+  const VertebraRegionVoxels clean = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm);
+  REQUIRE(clean.status == VertebraRegionsStatus::Ok);
+  REQUIRE(clean.landmarks.closing_voxels == 0);
+  const VertebraLandmarks& L = clean.landmarks;
+  const Vec3 cc = L.axes * (L.canal_centre_mm - L.centroid_mm);  // the canal's centre, frame mm
+  LabelVolume lab = p.ph.labels;
+  const Grid& g = lab.grid;
+  // The posterior-most label voxel on the midline: the hole sits halfway between it and the canal's centre.
+  double v_tip = -std::numeric_limits<double>::infinity();
+  for (std::int64_t k = 0; k < g.nz(); ++k)
+    for (std::int64_t j = 0; j < g.ny(); ++j)
+      for (std::int64_t i = 0; i < g.nx(); ++i)
+        if (lab.at(i, j, k) == vt.label) {
+          const Vec3 f = L.axes * (g.to_world(i, j, k) - L.centroid_mm);
+          if (std::abs(f.x() - cc.x()) <= 1.0) v_tip = std::max(v_tip, f.y());
+        }
+  const Eigen::Vector2d hole(cc.x(), 0.5 * (cc.y() + v_tip));
+  std::int64_t slot = 0, drilled = 0;
+  for (std::int64_t k = 0; k < g.nz(); ++k)
+    for (std::int64_t j = 0; j < g.ny(); ++j)
+      for (std::int64_t i = 0; i < g.nx(); ++i) {
+        if (lab.at(i, j, k) != vt.label) continue;
+        const Vec3 f = L.axes * (g.to_world(i, j, k) - L.centroid_mm);
+        if (f.x() < cc.x() && std::abs(f.y() - cc.y()) < 1.0) {
+          lab.at(i, j, k) = 0;
+          ++slot;
+        } else if ((Eigen::Vector2d(f.x(), f.y()) - hole).norm() <= 1.6) {
+          lab.at(i, j, k) = 0;
+          ++drilled;
+        }
+      }
+  REQUIRE(slot > 20);
+  REQUIRE(drilled > 20);
+  const VertebraRegionVoxels cut = vertebra_region_voxels(lab, vt.label, vt.body_centroid_mm);
+  REQUIRE(cut.status == VertebraRegionsStatus::Ok);
+  CHECK(cut.landmarks.closing_voxels > 0);
+  CHECK(std::abs(cut.landmarks.canal_front_mm - L.canal_front_mm) < 1.0);
+  CHECK(cut.landmarks.canal_area_mm2 > 0.8 * L.canal_area_mm2);
+  // The old rule's candidate, for the record: the drilled hole is a hole of the projection without closing.
+  VertebraRegionsOptions no_closing;
+  no_closing.max_closing_voxels = 0;
+  const VertebraRegionVoxels first = vertebra_region_voxels(lab, vt.label, vt.body_centroid_mm, no_closing);
+  REQUIRE(first.status == VertebraRegionsStatus::Ok);
+  CHECK(first.landmarks.canal_area_mm2 < 0.2 * L.canal_area_mm2);
+  CHECK(first.landmarks.canal_front_mm > L.canal_front_mm + 5.0);
+}
+
 TEST_CASE("canal regions: statuses no_axis and no_canal leave no regions", "[spine][canal]") {
   SECTION("a ball around its own centroid: no anterior-posterior axis") {
     const LabelVolume lab = shape([](const Vec3& x) { return x.norm() <= 12.0; });
