@@ -444,6 +444,8 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
     throw InvalidInput(who + "frame_spacing_mm must be finite and >= 0");
   if (o.max_closing_voxels < 0 || o.max_closing_voxels > 5)
     throw InvalidInput(who + "max_closing_voxels must be in [0, 5]");
+  if (!(o.min_canal_radius_fraction >= 0.0 && o.min_canal_radius_fraction <= 1.0))
+    throw InvalidInput(who + "min_canal_radius_fraction must be in [0, 1]");
   if (!(o.canal_front_percentile >= 0.0 && o.canal_front_percentile <= 50.0))
     throw InvalidInput(who + "canal_front_percentile must be in [0, 50]");
   if (!(o.body_height_percentile >= 0.0 && o.body_height_percentile < 50.0))
@@ -637,7 +639,9 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
       L.closing_voxels = closing;
     }
   }
-  if (foot.empty()) {
+  // A hole too small to hold the dural sac is not the canal (a hole of the processes with the ring open).
+  if (foot.empty() ||
+      std::sqrt(foot_cells * fg.s * fg.s / M_PI) < o.min_canal_radius_fraction * L.body_radius_mm) {
     out.status = VertebraRegionsStatus::NoCanal;
     return out;
   }

@@ -326,13 +326,20 @@ TEST_CASE("canal regions: a ring opened by a gap is still the canal, not a hole 
   CHECK(cut.landmarks.closing_voxels > 0);
   CHECK(std::abs(cut.landmarks.canal_front_mm - L.canal_front_mm) < 1.0);
   CHECK(cut.landmarks.canal_area_mm2 > 0.8 * L.canal_area_mm2);
-  // The old rule's candidate, for the record: the drilled hole is a hole of the projection without closing.
+  // Without closing, the drilled hole is the only candidate: the old rule's canal. It is too small to be a
+  // canal (equivalent radius < 0.25 R_b), so the method says no_canal rather than regions around it.
   VertebraRegionsOptions no_closing;
   no_closing.max_closing_voxels = 0;
+  CHECK(vertebra_region_voxels(lab, vt.label, vt.body_centroid_mm, no_closing).status ==
+        VertebraRegionsStatus::NoCanal);
+  no_closing.min_canal_radius_fraction = 0.0;
   const VertebraRegionVoxels first = vertebra_region_voxels(lab, vt.label, vt.body_centroid_mm, no_closing);
   REQUIRE(first.status == VertebraRegionsStatus::Ok);
+  CAPTURE(first.landmarks.canal_area_mm2, L.canal_area_mm2, L.body_radius_mm);
   CHECK(first.landmarks.canal_area_mm2 < 0.2 * L.canal_area_mm2);
   CHECK(first.landmarks.canal_front_mm > L.canal_front_mm + 5.0);
+  CHECK(std::sqrt(first.landmarks.canal_area_mm2 / M_PI) < 0.25 * L.body_radius_mm);
+  CHECK(std::sqrt(L.canal_area_mm2 / M_PI) > 0.4 * L.body_radius_mm);
 }
 
 TEST_CASE("canal regions: statuses no_axis and no_canal leave no regions", "[spine][canal]") {

@@ -29,10 +29,14 @@
 //!    the (u, v) plane is bone when any cell of its column is): a ring closed at any height, even in a
 //!    tilted or noisy slice, is closed in the projection. Its holes (background not 4-connected to the
 //!    border) whose centre lies posterior of the centroid (v > 0) and on the midline (|u| ≤ R_b, see 3) are
-//!    candidates; the canal's footprint F is the largest. When there is none, gaps of the ring are closed
-//!    (2-D morphological closing by a disc of 1, 2, … `max_closing_voxels` cells) and the search repeated.
-//!    The canal's *front* is the `canal_front_percentile` percentile of v over F's cells: the posterior
-//!    wall of the body.
+//!    candidates. The search is repeated with the ring's gaps closed (2-D morphological closing by a disc
+//!    of 1, 2, … `max_closing_voxels` cells), and the canal's footprint F is the largest candidate over
+//!    every closing level (the lowest closing on a tie: a closing only adds bone, so a ring closed without
+//!    one keeps its canal, and a small hole of the processes does not win over a ring with a gap). F is no
+//!    canal when its equivalent radius
+//!    √(area/π) is below `min_canal_radius_fraction` × R_b: measured 0.49–0.99 × R_b on 16 real vertebrae
+//!    (C6, T9–L5; CT and MRI masks; the phantom 0.77), so 0.25 is half the smallest. At R_b = 13 mm it is
+//!    34 mm², under the ~75 mm² of an absolutely stenosed lumbar dural sac, which lies inside the bony canal.
 //! 3. **Body.** R_b = the largest inscribed-ball radius of the label (its maximal Euclidean distance to the
 //!    background: the body is the thickest part of a vertebra). The body is the 26-connected component at c
 //!    of the morphological opening of the label by a ball of radius r = `body_ball_fraction` × R_b (the
@@ -82,8 +86,8 @@ struct EnumNames<VertebraRegionsStatus> {
       {VertebraRegionsStatus::NoAxis, "no_axis",
        "the body centroid is at the vertebra's centre of mass: no anterior-posterior axis, no regions"},
       {VertebraRegionsStatus::NoCanal, "no_canal",
-       "no vertebral canal: the bony ring is open in every axial slice even with its gaps closed, no "
-       "regions"},
+       "no vertebral canal: the bony ring is open in every axial slice even with its gaps closed, or its "
+       "only hole behind the body is too small to be the canal, no regions"},
       {VertebraRegionsStatus::NoRing, "no_ring",
        "no bone around the canal to measure the ring's thickness, no regions"},
   }};
@@ -104,6 +108,8 @@ struct VertebraRegionsOptions {
   double analysis_smoothing_vox = 0.7;  //!< step 0: Gaussian σ in voxels of the mask's grid, in [0, 3]
   double frame_spacing_mm = 0.0;  //!< cell of the frame-aligned grid, mm; 0 = the analysis grid's finest
   int max_closing_voxels = 2;     //!< in [0, 5]: largest gap of the ring (cells) closed to find the canal
+  //! In [0, 1]: the canal's equivalent radius √(area/π) must reach this × R_b (step 2), else no_canal.
+  double min_canal_radius_fraction = 0.25;
   double canal_front_percentile = 5.0;  //!< in [0, 50]: percentile of v over the canal's cells = its front
   double body_height_percentile = 2.0;  //!< in [0, 50): arch height = this … 100 − this percentile of w
   bool parallel = true;                 //!< distance transforms in parallel (TBB); same result either way
