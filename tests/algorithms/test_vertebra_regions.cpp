@@ -384,6 +384,11 @@ TEST_CASE("canal regions: bad input throws", "[spine][canal]") {
   o.max_closing_voxels = 9;
   CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
   o = {};
+  o.min_canal_radius_fraction = std::nan("");
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  o.min_canal_radius_fraction = 1.5;
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  o = {};
   o.analysis_spacing_mm = -0.5;
   CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
   CHECK_THROWS_AS(prepare_vertebra(p.ph.labels, vt.label, o), InvalidInput);
