@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <limits>
 #include <set>
 
 #include "osteomap/algorithms/extract_surfaces.h"  // labels_present
@@ -227,7 +228,9 @@ std::vector<LabelConvention> spine_conventions_that_fit(const std::map<int, Labe
   for (const auto& n : EnumNames<LabelConvention>::names) {
     if (n.value == LabelConvention::None || !names_fit(present, n.value, true)) continue;
     try {
-      require_vertebra_order(boxes, grid, vertebrae_of(present, n.value), n.value, min_step_mm);
+      const std::vector<int> v = vertebrae_of(present, n.value);
+      require_vertebra_order(boxes, grid, v, n.value, min_step_mm);
+      require_one_vertebra_per_label(boxes, grid, v, n.value);
     } catch (const InvalidInput&) {
       continue;
     }
@@ -253,11 +256,38 @@ void require_spine_mask(const std::map<int, LabelBox>& boxes, const Grid& grid, 
   }
   if (p != NameProblem::None) throw InvalidInput(msg + fit_hint(others()));
   try {
-    require_vertebra_order(boxes, grid, vertebrae_of(present, convention), convention, min_step_mm);
+    const std::vector<int> v = vertebrae_of(present, convention);
+    require_vertebra_order(boxes, grid, v, convention, min_step_mm);
+    require_one_vertebra_per_label(boxes, grid, v, convention);
   } catch (const InvalidInput& e) {
     const auto fit = others();
     if (fit.empty()) throw;
     throw InvalidInput(std::string(e.what()) + fit_hint(fit));
+  }
+}
+
+void require_one_vertebra_per_label(const std::map<int, LabelBox>& boxes, const Grid& grid,
+                                    const std::vector<int>& vertebrae, LabelConvention convention,
+                                    double max_height_mm) {
+  for (int l : vertebrae) {
+    const auto it = boxes.find(l);
+    if (it == boxes.end() || it->second.voxels == 0) continue;
+    const LabelBox& b = it->second;
+    double z_lo = std::numeric_limits<double>::infinity(), z_hi = -z_lo;
+    for (int c = 0; c < 8; ++c) {
+      Vec3 corner;
+      for (int a = 0; a < 3; ++a) corner[a] = (c >> a & 1) ? double(b.hi[a]) + 0.5 : double(b.lo[a]) - 0.5;
+      const double z = grid.to_world(corner).z();
+      z_lo = std::min(z_lo, z);
+      z_hi = std::max(z_hi, z);
+    }
+    if (z_hi - z_lo <= max_height_mm) continue;
+    char buf[160];
+    std::snprintf(buf, sizeof buf,
+                  " spans %.0f mm from foot to head (its box; one vertebra spans under %.0f mm)", z_hi - z_lo,
+                  max_height_mm);
+    throw InvalidInput("label " + std::to_string(l) + " (" + label_stem(l, convention) + ")" + buf +
+                       ": it holds several vertebrae, and a per-vertebra analysis needs one label per level");
   }
 }
 

@@ -1,6 +1,7 @@
 // Label checks (issue 10 part 4): an image given as a mask, labels of another convention, merged vertebrae,
 // vertebrae out of cranio-caudal order, bones cut by the field of view. Oracle: hand-built volumes and the
 // real masks of ../shared/data (skipped when absent).
+#include <algorithm>
 #include <map>
 #include <memory>
 #include <random>
@@ -116,6 +117,36 @@ TEST_CASE("label checks: vertebrae must descend cranio-caudally", "[labels]") {
     }
   CHECK_THROWS_AS(osteomap::require_vertebra_order(side, {46, 47}, LabelConvention::TotalSeg),
                   osteomap::InvalidInput);
+}
+
+TEST_CASE("label checks: a vertebra label taller than 100 mm holds several vertebrae", "[labels]") {
+  // Every vertebra merged into one label (a total_mr-style mask read as VerSe: 19 is T12 there) ran as one
+  // "T12" with thresholds and a trabecular density. Column boxes of 2 mm voxels: 50 voxels span 100 mm by
+  // their box (the limit, kept), 51 span 102 mm (refused).
+  const LabelVolume tall = column({19}, 51), taller = column({19}, 52);
+  CHECK_NOTHROW(osteomap::require_one_vertebra_per_label(osteomap::label_boxes(tall), tall.grid, {19},
+                                                         LabelConvention::Verse));
+  const std::string m = message_of([&] {
+    osteomap::require_one_vertebra_per_label(osteomap::label_boxes(taller), taller.grid, {19},
+                                             LabelConvention::Verse);
+  });
+  INFO(m);
+  CHECK(m.find("label 19 (T12) spans 102 mm from foot to head") != std::string::npos);
+  CHECK(m.find("holds several vertebrae") != std::string::npos);
+  // The spine checks refuse it, and name the convention whose label 19 is every vertebra.
+  const std::string s = message_of([&] {
+    osteomap::require_spine_mask(osteomap::label_boxes(taller), taller.grid, LabelConvention::Verse);
+  });
+  INFO(s);
+  CHECK(s.find("holds several vertebrae") != std::string::npos);
+  CHECK(s.find("(the labels fit --convention total_mr)") != std::string::npos);
+  CHECK(osteomap::spine_conventions_that_fit(osteomap::label_boxes(taller), taller.grid) ==
+        std::vector<LabelConvention>{LabelConvention::TotalMr});
+  const auto fit = osteomap::spine_conventions_that_fit(osteomap::label_boxes(tall), tall.grid);
+  CHECK(std::find(fit.begin(), fit.end(), LabelConvention::Verse) != fit.end());
+  // Single vertebrae of the usual height pass.
+  CHECK_NOTHROW(osteomap::require_spine_mask(osteomap::label_boxes(column({20, 21, 22}, 20)),
+                                             column({20, 21, 22}, 20).grid, LabelConvention::Verse));
 }
 
 TEST_CASE("label checks: a total_mr mask is told that total_mr fits it, not totalseg", "[labels]") {

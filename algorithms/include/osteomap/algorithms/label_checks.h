@@ -61,9 +61,9 @@ std::vector<LabelConvention> spine_conventions_that_fit(const std::vector<int>& 
 
 //! The conventions (other than None) that fit the mask itself, in the table's order: every label present
 //! has a name, at least one is a vertebra or the convention's merged-vertebrae label (total_mr's 19), and
-//! the vertebrae lie in cranio-caudal order (require_vertebra_order, `min_step_mm`). Finer than the
-//! label-list overload: a `total_mr` mask is named by `totalseg` too, but there its back muscles would be
-//! C2–C5 side by side, so only `total_mr` fits it.
+//! the vertebrae lie in cranio-caudal order (require_vertebra_order, `min_step_mm`), one per label
+//! (require_one_vertebra_per_label). Finer than the label-list overload: a `total_mr` mask is named by
+//! `totalseg` too, but there its back muscles would be C2–C5 side by side, so only `total_mr` fits it.
 std::vector<LabelConvention> spine_conventions_that_fit(const std::map<int, LabelBox>& boxes,
                                                         const Grid& grid, double min_step_mm = 5.0);
 
@@ -88,11 +88,21 @@ void require_vertebra_order(const std::map<int, LabelBox>& boxes, const Grid& gr
                             const std::vector<int>& vertebrae, LabelConvention convention,
                             double min_step_mm = 5.0);
 
-//! require_spine_convention and then require_vertebra_order of every vertebra present, on a mask's
-//! label_boxes and grid: the checks of a spine analysis. The hint of either message names the conventions
-//! that fit the mask itself (the boxes overload of spine_conventions_that_fit), e.g. "labels 49 (C2) and
-//! 48 (C3) are not in cranio-caudal order (…): the mask does not hold vertebrae of --convention totalseg
-//! (the labels fit --convention total_mr)". \throw InvalidInput
+//! Throws when a vertebra label spans more than `max_height_mm` from foot to head (world z, RAS+, over the
+//! corners of its box): one label holding several levels (every vertebra merged into one label, or two or
+//! three levels a segmenter did not split). The vertebrae of the real masks osteomap is checked on span
+//! 39–56 mm with their processes (VerSe, TotalSegmentator, TPTBox; 58 mm by their boxes); 100 mm is
+//! almost twice the tallest, and two lumbar levels already span ~85 mm, three ~120 mm.
+//! \throw InvalidInput naming the label and its height.
+void require_one_vertebra_per_label(const std::map<int, LabelBox>& boxes, const Grid& grid,
+                                    const std::vector<int>& vertebrae, LabelConvention convention,
+                                    double max_height_mm = 100.0);
+
+//! require_spine_convention, then require_vertebra_order and require_one_vertebra_per_label of every
+//! vertebra present, on a mask's label_boxes and grid: the checks of a spine analysis. The hint of either
+//! message names the conventions that fit the mask itself (the boxes overload of spine_conventions_that_fit),
+//! e.g. "labels 49 (C2) and 48 (C3) are not in cranio-caudal order (…): the mask does not hold vertebrae of
+//! --convention totalseg (the labels fit --convention total_mr)". \throw InvalidInput
 void require_spine_mask(const std::map<int, LabelBox>& boxes, const Grid& grid, LabelConvention convention,
                         double min_step_mm = 5.0);
 
