@@ -611,6 +611,7 @@ struct Loaded {
   NimPtr nim;  // header only: nim->data stays null
   Grid grid;
   std::string affine_source;
+  std::string spatial_units;
 };
 
 Mat4 to_eigen(const nifti_dmat44& m) {
@@ -718,6 +719,23 @@ Loaded load(const std::string& path, Prepare&& prepare, Sink&& sink, const BadVo
     for (int d = 0; d < 3; ++d) a(d, d) = raw.pixdim[d + 1];
     out.affine_source = "pixdim";
   }
+  // The affine is in the header's spatial units; osteomap's world is millimetres (as ITK's reader does).
+  // Without this a file in metres would be read 1000x too small, and every distance and threshold with it.
+  switch (nim.xyz_units) {
+    case NIFTI_UNITS_METER:
+      a.topRows<3>() *= 1000.0;
+      out.spatial_units = "m";
+      break;
+    case NIFTI_UNITS_MICRON:
+      a.topRows<3>() *= 1e-3;
+      out.spatial_units = "um";
+      break;
+    case NIFTI_UNITS_MM:
+      out.spatial_units = "mm";
+      break;
+    default:
+      out.spatial_units = "unknown";  // read as mm, the convention of every scanner and segmenter
+  }
   check_affine(path, out.affine_source, a);
   try {
     out.grid = Grid({raw.dim[1], raw.dim[2], raw.dim[3]}, a);
@@ -734,6 +752,7 @@ void fill_info(NiftiInfo* info, const Loaded& l, double slope, double inter) {
   info->datatype = l.raw.datatype;
   info->datatype_name = datatype_name(l.raw.datatype);
   info->affine_source = l.affine_source;
+  info->spatial_units = l.spatial_units;
   info->scl_slope = slope;
   info->scl_inter = inter;
 }
@@ -1101,6 +1120,7 @@ ImageVolume read_image(const std::string& path, NiftiInfo* info) {
       *info = NiftiInfo{};
       info->datatype_name = "DICOM";
       info->affine_source = "dicom";
+      info->spatial_units = "mm";
     }
     return v;
   }
@@ -1141,6 +1161,7 @@ LabelVolume read_labels(const std::string& path, NiftiInfo* info) {
       *info = NiftiInfo{};
       info->datatype_name = "FOLDER";
       info->affine_source = "masks";
+      info->spatial_units = "mm";
     }
     return v;
   }

@@ -102,6 +102,7 @@ py::dict nifti_info_dict(const io::NiftiInfo& info) {
   d["version"] = info.version;
   d["datatype"] = info.datatype_name;
   d["affine_source"] = info.affine_source;
+  d["spatial_units"] = info.spatial_units;
   d["scl_slope"] = info.scl_slope;
   d["scl_inter"] = info.scl_inter;
   return d;

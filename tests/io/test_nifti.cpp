@@ -108,6 +108,7 @@ struct HandNifti {
   std::string magic;                // "" = the standard one for the version
   std::vector<unsigned char> data;  // voxel bytes in little-endian order
   int elem_size = 2;                // for swapping `data` when big_endian
+  int xyz_units = 2;                // NIFTI_UNITS_MM
 
   template <class T>
   void set_values(const std::vector<T>& v) {
@@ -133,7 +134,7 @@ struct HandNifti {
       put(108, float(off));
       put(112, float(scl_slope));
       put(116, float(scl_inter));
-      b[123] = 2;  // xyzt_units: mm
+      b[123] = char(xyz_units);  // xyzt_units (no time units)
       put(252, std::int16_t(qform_code));
       put(254, std::int16_t(sform_code));
       for (int q = 0; q < 3; ++q) put(256 + 4 * q, float(quatern[q]));
@@ -158,7 +159,7 @@ struct HandNifti {
       for (int q = 0; q < 3; ++q) put(376 + 8 * q, qoffset[q]);
       for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 4; ++c) put(400 + 32 * r + 8 * c, srow[r][c]);
-      put(500, std::int32_t(2));  // xyzt_units: mm
+      put(500, std::int32_t(xyz_units));  // xyzt_units
     }
     const std::size_t start = b.size();
     b.insert(b.end(), data.begin(), data.end());
@@ -455,6 +456,43 @@ TEST_CASE("nifti: diag(pixdim) is used when both codes are 0", "[io]") {
   Mat4 want = Mat4::Identity();
   want.diagonal() << 0.5, 0.75, 3, 1;
   REQUIRE(v.grid.index_to_world() == want);
+}
+
+TEST_CASE("nifti: an affine in metres or microns is read in millimetres", "[io]") {
+  // Regression: xyzt_units was ignored, so a header in metres gave a world 1000x too small.
+  TempDir d("nifti_units");
+  for (int version : {1, 2}) {
+    HandNifti h = small_int16();
+    h.version = version;
+    h.sform_code = 1;
+    h.srow = {{{0.0005, 0, 0, 0.1}, {0, 0.00075, 0, -0.2}, {0, 0, 0.003, 0.05}}};  // metres
+    h.xyz_units = 1;                                                               // NIFTI_UNITS_METER
+    NiftiInfo info;
+    const ImageVolume m = io::read_image(h.write(d, "m" + std::to_string(version) + ".nii"), &info);
+    CHECK(info.spatial_units == "m");
+    Mat4 want = Mat4::Identity();
+    want.diagonal() << 0.5, 0.75, 3, 1;
+    want.topRightCorner<3, 1>() = Vec3(100, -200, 50);
+    CHECK((m.grid.index_to_world() - want).cwiseAbs().maxCoeff() < 1e-4);
+    // Microns, from pixdim alone: 500 um = 0.5 mm.
+    HandNifti u = small_int16();
+    u.version = version;
+    u.pixdim = {1, 500, 750, 3000, 1, 0, 0, 0};
+    u.xyz_units = 3;  // NIFTI_UNITS_MICRON
+    const LabelVolume l = io::read_labels(u.write(d, "u" + std::to_string(version) + ".nii"), &info);
+    CHECK(info.spatial_units == "um");
+    CHECK((l.grid.spacing() - Vec3(0.5, 0.75, 3)).norm() < 1e-9);
+    // Unknown units (0) are millimetres, as every scanner and segmenter writes them.
+    u.xyz_units = 0;
+    const ImageVolume z = io::read_image(u.write(d, "z" + std::to_string(version) + ".nii"), &info);
+    CHECK(info.spatial_units == "unknown");
+    CHECK((z.grid.spacing() - Vec3(500, 750, 3000)).norm() < 1e-9);
+    // What osteomap writes says mm, and reads back unchanged.
+    io::write_image(d.str("w.nii"), m);
+    const ImageVolume w = io::read_image(d.str("w.nii"), &info);
+    CHECK(info.spatial_units == "mm");
+    CHECK((w.grid.index_to_world() - want).cwiseAbs().maxCoeff() < 1e-4);
+  }
 }
 
 TEST_CASE("nifti: big-endian NIfTI-1 and NIfTI-2 files are read", "[io]") {

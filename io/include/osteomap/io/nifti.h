@@ -36,7 +36,10 @@ struct NiftiInfo {
   int datatype = 0;           //!< NIfTI datatype code (DT_INT16 = 4, ...)
   std::string datatype_name;  //!< "INT16", "FLOAT64", ...
   std::string affine_source;  //!< "sform", "qform" or "pixdim"
-  double scl_slope = 1.0;     //!< as applied (1 when the header had 0 or NaN, and for labels)
+  //! The header's spatial units: "mm"; "m" or "um", whose affine was converted to mm (×1000, ×0.001); or
+  //! "unknown" (code 0 or undefined), read as mm.
+  std::string spatial_units;
+  double scl_slope = 1.0;  //!< as applied (1 when the header had 0 or NaN, and for labels)
   double scl_inter = 0.0;
 };
 
