@@ -17,6 +17,7 @@ def test_image_round_trip_keeps_index_order_and_affine(tmp_path):
     assert same(back, image)  # float32 written as FLOAT32: exact
     assert np.array_equal(back_affine, affine)  # entries that are float32 numbers survive exactly
     assert info["affine_source"] == "sform" and info["datatype"] == "FLOAT32"
+    assert info["spatial_units"] == "mm"
     # [i, j, k] indexing whatever the memory order of the input
     osteomap.write_image(path, np.ascontiguousarray(image), affine)
     assert same(osteomap.read_image(path)[0], image)
