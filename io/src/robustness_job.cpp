@@ -506,8 +506,11 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
       throw InvalidInput(job.labels_path + ": not on the image's grid (" + job.image_path +
                          "): " + image.grid.describe_difference(labels.grid));
     const std::vector<int> present = labels_present(labels);
+    const std::map<int, LabelBox> boxes = label_boxes(labels);
     if (job.detect_convention) {
-      const std::vector<LabelConvention> fit = spine_conventions_that_fit(present);
+      // The conventions that fit the mask itself (names, cranio-caudal order, one vertebra per label): a
+      // total_mr mask is total_mr, not totalseg whose C2-C5 its back muscles would be.
+      const std::vector<LabelConvention> fit = spine_conventions_that_fit(boxes, labels.grid);
       o.convention = fit.size() == 1 ? fit.front() : LabelConvention::None;
       if (fit.size() > 1) {
         std::string names;
@@ -516,10 +519,18 @@ RobustnessJobResult run_robustness_job(const RobustnessJob& job) {
                          "): compared as plain bones; give --convention for the spine analysis";
       }
     }
-    if (o.convention == LabelConvention::Verse || o.convention == LabelConvention::TotalSeg ||
-        o.convention == LabelConvention::TotalMr) {
+    const bool merged = std::any_of(present.begin(), present.end(),
+                                    [&](int l) { return is_merged_vertebrae(l, o.convention); });
+    if (merged) {
+      // Nothing per vertebra to compare: the mask's bones are benchmarked as they are (robustness's rows are
+      // per bone), and the reader is told why there are no vertebra rows.
+      detect_warning =
+          job.labels_path + ": every vertebra is one label under --convention " + to_string(o.convention) +
+          " (19): compared as plain bones; per-vertebra rows need a mask with one label per level";
+    } else if (o.convention == LabelConvention::Verse || o.convention == LabelConvention::TotalSeg ||
+               o.convention == LabelConvention::TotalMr) {
       try {
-        require_spine_mask(label_boxes(labels), labels.grid, o.convention);
+        require_spine_mask(boxes, labels.grid, o.convention);
       } catch (const InvalidInput& e) {
         e.reraise_within(job.labels_path);
       }

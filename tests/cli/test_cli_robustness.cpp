@@ -5,6 +5,8 @@
 #include <nlohmann/json.hpp>
 
 #include "cli/cli_support.h"
+#include "osteomap/core/labels.h"
+#include "osteomap/io/nifti.h"
 
 using namespace osteomap::test;
 using Catch::Matchers::Contains;
@@ -123,4 +125,38 @@ TEST_CASE("cli: osteomap robustness refuses bad input with one line and writes n
     CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
     CHECK_FALSE(fs::exists(out));
   }
+}
+
+TEST_CASE(
+    "cli: osteomap robustness compares a mask whose vertebrae are one label as plain bones, and says why",
+    "[cli][robustness]") {
+  // The phantom with every vertebra merged into label 19 (TotalSegmentator total_mr's "vertebrae"). The
+  // label-list detection took it as VerSe (19 = T12) and then refused it; the mask-aware one finds total_mr.
+  TempDir d("cli_robustness_merged");
+  const fs::path ph = phantom_2mm();
+  osteomap::LabelVolume lab = osteomap::io::read_labels((ph / "phantom_seg-vert_msk.nii.gz").string());
+  for (auto& v : lab.data)
+    if (v != 0) v = 19;
+  const std::string merged = d.str("merged.nii.gz");
+  osteomap::io::write_labels(merged, lab);
+  const std::string args =
+      "--image " + q((ph / "phantom_ct.nii.gz").string()) + " --labels " + q(merged) + " --noise dilate6:0,1";
+  const fs::path out = d.path() / "out";
+  const Run r = run(d, "--quiet robustness " + args + " --out " + q(out.string()));
+  INFO(r.err);
+  REQUIRE(r.rc == 0);
+  CHECK_THAT(r.err,
+             Contains("every vertebra is one label under --convention total_mr (19): compared as plain "
+                      "bones"));
+  const Csv t = read_csv(out / "robustness.csv");
+  REQUIRE_FALSE(t.rows.empty());
+  const std::string stem = osteomap::label_stem(19, osteomap::LabelConvention::TotalMr);
+  for (const auto& row : t.rows) REQUIRE(row.at("bone") == stem);
+  CHECK(nlohmann::json::parse(read_text(out / "summary.json"))["spine"] == false);
+  // Read as VerSe, label 19 is one "T12" 150 mm tall: refused, nothing written.
+  const fs::path out2 = d.path() / "out2";
+  const Run v = run(d, "--quiet robustness " + args + " --convention verse --out " + q(out2.string()));
+  CHECK(v.rc == 2);
+  CHECK_THAT(v.err, Contains("holds several vertebrae"));
+  CHECK_FALSE(fs::exists(out2));
 }

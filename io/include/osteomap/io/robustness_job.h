@@ -40,8 +40,10 @@ struct RobustnessJob {
   //! Reference subregion mask on the mask's grid (e.g. TPTBox `seg-subreg`): reference_agreement rows;
   //! its values per class are options.reference_values. Empty: none.
   std::string reference_path;
-  //! Pick options.convention from the mask: the one spine convention whose labels fit it (the spine
-  //! analysis then runs), none when no or several fit (a warning says so). The phantom is VerSe.
+  //! Pick options.convention from the mask: the one spine convention that fits it (spine_conventions_that_fit
+  //! of its label boxes: names, order, one vertebra per label; the spine analysis then runs), none when no
+  //! or several fit (a warning says so). The phantom is VerSe. Under total_mr, whose label 19 is every
+  //! vertebra, the bones are compared as plain bones, with a warning.
   bool detect_convention = false;
   std::string out_dir;
   std::vector<std::string> formats{"ply"};  //!< mesh formats of the kept surfaces (empty: no meshes)
