@@ -79,8 +79,9 @@ void add_robustness_command(CLI::App& app) {
       ->default_val(a->criteria);
   cmd->add_option("--inside", a->inside, "Inside tests to compare: exact, winding, auto (comma separated)")
       ->default_val(a->inside);
-  cmd->add_option("--convention", a->convention,
-                  "Label names: auto (vertebrae by the spine conventions that fit), verse, totalseg, none")
+  cmd->add_option(
+         "--convention", a->convention,
+         "Label names: auto (the spine convention that fits the mask), verse, totalseg, total_mr, none")
       ->default_val(a->convention);
   cmd->add_option("--only", a->job.options.labels, "Bones to compare (comma separated); default: all")
       ->delimiter(',');
