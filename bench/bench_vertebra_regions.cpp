@@ -48,6 +48,14 @@ std::string shared_dir() {
   return {};
 }
 
+//! The estimated body centroid (estimate_body_centroid, defaults); with OSTEOMAP_EVAL_CORE_CENTROID set, the
+//! estimate before its refinement by the body region (refine off: the core's centroid), for the comparison.
+Vec3 estimated_centroid(const LabelVolume& labels, int label) {
+  BodyCentroidOptions o;
+  o.refine = std::getenv("OSTEOMAP_EVAL_CORE_CENTROID") == nullptr;
+  return estimate_body_centroid(labels, label, o).centroid_mm;
+}
+
 std::shared_ptr<Mesh> surface_of(const LabelVolume& labels, int label) {
   ExtractSurfacesOptions o;
   o.labels = {label};
@@ -154,7 +162,7 @@ void evaluate_agreement(const std::string& data) {
     for (const auto& vt : ph.vertebrae) {
       auto mesh = surface_of(ph.labels, vt.label);
       for (int est = 0; est < 2; ++est) {
-        const Vec3 c = est ? estimate_body_centroid(ph.labels, vt.label).centroid_mm : vt.body_centroid_mm;
+        const Vec3 c = est ? estimated_centroid(ph.labels, vt.label) : vt.body_centroid_mm;
         char name[128];
         std::snprintf(name, sizeof name, "phantom %gx%gx%g %s, %s centroid", sp[0], sp[1], sp[2],
                       vt.name.c_str(), est ? "estimated" : "true");
@@ -168,7 +176,7 @@ void evaluate_agreement(const std::string& data) {
     for (const auto& [l, what] : std::vector<std::pair<int, const char*>>{{22, "L3"}, {23, "L4 (cut)"}}) {
       auto mesh = surface_of(vert, l);
       agreement_row(std::string("tptbox sample_ct ") + what + ", estimated centroid", *mesh, vert, l, sub,
-                    kTptboxClasses, estimate_body_centroid(vert, l).centroid_mm);
+                    kTptboxClasses, estimated_centroid(vert, l));
     }
   }
   if (data.empty()) {
@@ -178,7 +186,7 @@ void evaluate_agreement(const std::string& data) {
   const LabelVolume vert = io::read_labels(data + "/tptbox_mri/sub-mri_seg-vert_label-6_msk.nii.gz");
   const LabelVolume sub = io::read_labels(data + "/tptbox_mri/sub-mri_seg-subreg_label-6_msk.nii.gz");
   auto mesh = surface_of(vert, 6);
-  const Vec3 c = estimate_body_centroid(vert, 6).centroid_mm;
+  const Vec3 c = estimated_centroid(vert, 6);
   agreement_row("tptbox_mri C6, estimated centroid", *mesh, vert, 6, sub, kTptboxClasses, c);
 }
 
@@ -204,7 +212,7 @@ std::vector<RealSet> real_sets(const std::string& data) {
     RealSet s;
     s.tag = "tptbox_ct";
     s.labels = io::read_labels(ct + "/sub-ct_seg-vert_label-22_msk.nii.gz");
-    s.vertebrae.push_back({s.tag, "L3", 22, false, estimate_body_centroid(s.labels, 22).centroid_mm});
+    s.vertebrae.push_back({s.tag, "L3", 22, false, estimated_centroid(s.labels, 22)});
     out.push_back(std::move(s));
   }
   if (data.empty()) return out;
@@ -223,15 +231,15 @@ std::vector<RealSet> real_sets(const std::string& data) {
     s.tag = "totalseg";
     s.labels = io::read_labels(data + "/totalsegmentator/example_ct_vertebrae.nii.gz");
     for (int l = 31; l >= 27; --l)  // L1–L5 (T12 touches the volume's border, T11 is cut, S1 is no vertebra)
-      s.vertebrae.push_back({s.tag, label_stem(l, LabelConvention::TotalSeg), l, false,
-                             estimate_body_centroid(s.labels, l).centroid_mm});
+      s.vertebrae.push_back(
+          {s.tag, label_stem(l, LabelConvention::TotalSeg), l, false, estimated_centroid(s.labels, l)});
     out.push_back(std::move(s));
   }
   {
     RealSet s;
     s.tag = "tptbox";
     s.labels = io::read_labels(data + "/tptbox_mri/sub-mri_seg-vert_label-6_msk.nii.gz");
-    s.vertebrae.push_back({s.tag, "C6", 6, false, estimate_body_centroid(s.labels, 6).centroid_mm});
+    s.vertebrae.push_back({s.tag, "C6", 6, false, estimated_centroid(s.labels, 6)});
     out.push_back(std::move(s));
   }
   return out;
@@ -505,7 +513,7 @@ void evaluate_stability(const std::vector<RealSet>& sets, bool verbose) {
   for (Case& c : cases) {
     auto centroid = [&](const LabelVolume& lab, int l) {
       auto it = c.file_centroids.find(l);
-      return it != c.file_centroids.end() ? it->second : estimate_body_centroid(lab, l).centroid_mm;
+      return it != c.file_centroids.end() ? it->second : estimated_centroid(lab, l);
     };
     std::vector<Subject> base;
     for (const auto& [n, l] : c.vertebrae) base.push_back(analyse(n, c.labels, l, centroid(c.labels, l)));
@@ -628,14 +636,14 @@ void evaluate_trabecular(const std::string& data) {
       std::snprintf(truth, sizeof truth, "%.0f HU%s%s", vt.body_cancellous_hu,
                     vt.osteoporotic ? ", osteoporotic" : "", vt.fractured ? ", fractured" : "");
       trabecular_row("phantom 0.5x0.5x1, noise 20 HU", vt.name, ph.ct, ph.labels, vt.label,
-                     estimate_body_centroid(ph.labels, vt.label).centroid_mm, truth);
+                     estimated_centroid(ph.labels, vt.label), truth);
     }
   }
   if (const std::string dir = tptbox_ct_dir(); !dir.empty()) {
     const ImageVolume ct = io::read_image(dir + "/sub-ct_label-22_ct.nii.gz");
     const LabelVolume lab = io::read_labels(dir + "/sub-ct_seg-vert_label-22_msk.nii.gz");
-    trabecular_row("tptbox sample_ct (1.5 mm)", "L3", ct, lab, 22,
-                   estimate_body_centroid(lab, 22).centroid_mm, "not in shared/");
+    trabecular_row("tptbox sample_ct (1.5 mm)", "L3", ct, lab, 22, estimated_centroid(lab, 22),
+                   "not in shared/");
   }
   if (data.empty()) return;
   {
@@ -643,20 +651,19 @@ void evaluate_trabecular(const std::string& data) {
     const LabelVolume lab = io::read_labels(data + "/totalsegmentator/example_ct_vertebrae.nii.gz");
     for (int l = 32; l >= 26; --l)
       trabecular_row("totalseg example_ct (3 mm)", label_stem(l, LabelConvention::TotalSeg), ct, lab, l,
-                     estimate_body_centroid(lab, l).centroid_mm, l == 32 ? "touches the volume's top" : "");
+                     estimated_centroid(lab, l), l == 32 ? "touches the volume's top" : "");
   }
   {
     const ImageVolume ct = io::read_image(data + "/totalsegmentator/example_ct_dicom_converted.nii.gz");
     const LabelVolume lab = io::read_labels(data + "/totalsegmentator/example_seg_dicom.nii.gz");
     for (int l : {32, 33})
       trabecular_row("totalseg dicom (0.98x0.98x2 mm)", label_stem(l, LabelConvention::TotalSeg), ct, lab, l,
-                     estimate_body_centroid(lab, l).centroid_mm, "cut by the field of view");
+                     estimated_centroid(lab, l), "cut by the field of view");
   }
   {
     const ImageVolume mr = io::read_image(data + "/tptbox_mri/sub-mri_label-6_T2w.nii.gz");
     const LabelVolume lab = io::read_labels(data + "/tptbox_mri/sub-mri_seg-vert_label-6_msk.nii.gz");
-    trabecular_row("tptbox T2w MRI (raw intensity)", "C6", mr, lab, 6,
-                   estimate_body_centroid(lab, 6).centroid_mm, "");
+    trabecular_row("tptbox T2w MRI (raw intensity)", "C6", mr, lab, 6, estimated_centroid(lab, 6), "");
   }
 }
 
@@ -677,7 +684,7 @@ const SpeedCase& speed_case(int spacing_code) {
     if (spacing_code == 1) po.spacing_mm = Vec3(1, 1, 1);
     slot->ph = make_spine_phantom(po);
     slot->mesh = surface_of(slot->ph.labels, 22);
-    slot->c = estimate_body_centroid(slot->ph.labels, 22).centroid_mm;
+    slot->c = estimated_centroid(slot->ph.labels, 22);
   }
   return *slot;
 }
@@ -734,7 +741,7 @@ void evaluate_debug() {
   po.fractured = {"L2"};
   const SpinePhantom ph = make_spine_phantom(po);
   const int l = 21;
-  const Vec3 c0 = estimate_body_centroid(ph.labels, l).centroid_mm;
+  const Vec3 c0 = estimated_centroid(ph.labels, l);
   auto mesh = surface_of(ph.labels, l);
   print_landmarks("base", vertebra_regions(*mesh, ph.labels, l, c0));
   Vec3 c = c0;
@@ -746,14 +753,13 @@ void evaluate_debug() {
       auto m = surface_of(n, l);
       char b[64];
       std::snprintf(b, sizeof b, "noise %.2f seed %d", pr, int(seed));
-      print_landmarks(b, vertebra_regions(*m, n, l, estimate_body_centroid(n, l).centroid_mm));
+      print_landmarks(b, vertebra_regions(*m, n, l, estimated_centroid(n, l)));
     }
   SpinePhantomOptions q = po;
   q.spacing_mm = Vec3::Constant(3.0);
   const SpinePhantom p3 = make_spine_phantom(q);
   auto m3 = surface_of(p3.labels, l);
-  print_landmarks("3 mm",
-                  vertebra_regions(*m3, p3.labels, l, estimate_body_centroid(p3.labels, l).centroid_mm));
+  print_landmarks("3 mm", vertebra_regions(*m3, p3.labels, l, estimated_centroid(p3.labels, l)));
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 // Body centroid from the mask: exact EDT (Felzenszwalb–Huttenlocher), core at a fraction of the maximum
-// distance, largest 26-connected component, centroid. No CGAL here.
+// distance, largest 26-connected component, centroid, refined by the canal method's body region. No CGAL
+// here.
 #include "osteomap/algorithms/body_centroid.h"
 
 #include <tbb/blocked_range.h>
@@ -12,6 +13,7 @@
 #include <vector>
 
 #include "osteomap/algorithms/label_checks.h"
+#include "osteomap/algorithms/vertebra_regions.h"
 #include "osteomap/core/errors.h"
 
 namespace osteomap {
@@ -254,6 +256,18 @@ BodyCentroidResult estimate_body_centroid(const LabelVolume& labels, int label, 
   r.centroid_voxels = best_size;
   r.core_components = ncomp;
   r.core_fraction = fraction;
+  r.core_centroid_mm = r.centroid_mm;
+  if (options.refine) {
+    VertebraRegionsOptions ro;
+    ro.parallel = options.parallel;
+    ro.prepared = prepare_vertebra(labels, label, ro, &box);
+    const BodyRegionCentroid b = body_region_centroid(labels, label, r.core_centroid_mm, ro);
+    if (b.refined) {
+      r.refined = true;
+      r.centroid_mm = b.centroid_mm;
+      r.centroid_voxel = g.to_index(b.centroid_mm);
+    }
+  }
   return r;
 }
 

@@ -108,13 +108,12 @@ void bandwidth_warnings(VertebraAnalysis& v, const SpineOptions& o) {
 }
 
 //! Steps 4–8 of the file comment on one vertebra whose surface, centroid and texture are done.
+//! `canal`: o.canal with the vertebra's prepare_vertebra, which the canal method's runs on it (the centroid's
+//! refinement, its regions, the trabecular ROI, the stability reruns) share: its crop, distance map and
+//! openings.
 void regions_and_density(VertebraAnalysis& v, const ImageVolume& image, const LabelVolume& labels,
-                         const LabelBox& box, const SpineOptions& o) {
+                         const VertebraRegionsOptions& canal, const SpineOptions& o) {
   Mesh& mesh = *v.mesh;
-  // The canal method's runs on this vertebra (its regions, the trabecular ROI, the stability reruns) share
-  // the label's crop, distance map and openings.
-  VertebraRegionsOptions canal = o.canal;
-  canal.prepared = prepare_vertebra(labels, v.label, canal, &box);
   v.density = paper_regions(mesh, v.centroid_mm, o.paper);  // v:dist_centroid_mm, T1–T3 (and v:region)
   std::string no_regions;
   if (o.region_method == RegionMethod::Paper) {
@@ -225,18 +224,26 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
     v.surface = s.stats;
     if (auto it = at_border.find(s.label); it != at_border.end()) v.border_axes = it->second;
     try {
+      VertebraRegionsOptions canal = options.canal;
+      canal.prepared = prepare_vertebra(labels, s.label, canal, &box);
+      // The core centroid (step 5 of body_centroid.h); its refinement by the body region (step 6) runs here,
+      // with the analysis's canal options and its prepared vertebra.
+      BodyCentroidOptions core = options.centroid;
+      core.refine = false;
       if (auto it = options.centroids_mm.find(s.label); it != options.centroids_mm.end()) {
         v.centroid_mm = it->second;
         v.centroid_source = CentroidSource::File;
       } else {
-        v.centroid_mm = estimate_body_centroid(labels, s.label, box, options.centroid).centroid_mm;
+        v.centroid_mm = estimate_body_centroid(labels, s.label, box, core).centroid_mm;
+        if (options.centroid.refine)
+          v.centroid_mm = body_region_centroid(labels, s.label, v.centroid_mm, canal).centroid_mm;
         v.centroid_source = CentroidSource::Estimated;
       }
       const Index3 c = labels.grid.nearest_voxel(v.centroid_mm);
       v.centroid_in_label = labels.grid.contains(c[0], c[1], c[2]) && labels.at(c[0], c[1], c[2]) == s.label;
       if (v.centroid_source == CentroidSource::File) {
         // A given centroid is checked against the vertebra it is given for.
-        const BodyCentroidResult est = estimate_body_centroid(labels, s.label, box, options.centroid);
+        const BodyCentroidResult est = estimate_body_centroid(labels, s.label, box, core);
         const double off = (v.centroid_mm - est.centroid_mm).norm();
         if (!v.centroid_in_label)
           v.warnings.push_back("the centroid given lies outside the vertebra's voxels");
@@ -251,7 +258,7 @@ SpineAnalysis analyse_spine(const ImageVolume& image, const LabelVolume& labels,
       // warnings.
       v.warnings.insert(v.warnings.end(), s.warnings.begin(), s.warnings.end());
       v.warnings.insert(v.warnings.end(), v.texture.warnings.begin(), v.texture.warnings.end());
-      regions_and_density(v, image, labels, box, options);
+      regions_and_density(v, image, labels, canal, options);
     } catch (const Error& e) {
       v.status = VertebraStatus::Failed;
       v.reason = e.what();

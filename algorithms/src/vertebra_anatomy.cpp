@@ -470,6 +470,32 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
   return out;
 }
 
+BodyRegionCentroid body_region_centroid(const LabelVolume& labels, int label, const Vec3& seed_mm,
+                                        const VertebraRegionsOptions& o) {
+  const VertebraRegionVoxels rv = vertebra_region_voxels(labels, label, seed_mm, o);
+  BodyRegionCentroid out;
+  out.centroid_mm = seed_mm;
+  out.status = rv.status;
+  if (rv.status != VertebraRegionsStatus::Ok) return out;
+  // Sum of the body cells' indices in linear order (deterministic), mapped once through the affine.
+  const Grid& g = rv.grid;
+  Vec3 sum = Vec3::Zero();
+  std::int64_t n = 0;
+  for (std::int64_t k = 0; k < g.nz(); ++k)
+    for (std::int64_t j = 0; j < g.ny(); ++j)
+      for (std::int64_t i = 0; i < g.nx(); ++i)
+        if (rv.region[std::size_t(g.linear_index(i, j, k))] == 0) {
+          sum += Vec3(double(i), double(j), double(k));
+          ++n;
+        }
+  if (n == 0) return out;
+  out.centroid_mm = g.to_world(sum / double(n));
+  out.refined = true;
+  out.body_cells = n;
+  out.shift_mm = (out.centroid_mm - seed_mm).norm();
+  return out;
+}
+
 namespace {
 
 //! vertebra_region_voxels on a prepared vertebra, its options checked.

@@ -1,5 +1,6 @@
 // Body centroid from the mask: the exact distance transform against brute force, input checks, and the
-// spine phantom (inside the true body, within 3 mm of its true centroid).
+// spine phantom (inside the true body, within 3 mm of its true centroid; the body region's refinement nearer
+// the truth and steadier under boundary noise than the core).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -11,8 +12,10 @@
 
 #include "osteomap/algorithms/body_centroid.h"
 #include "osteomap/algorithms/label_checks.h"
+#include "osteomap/algorithms/mask_noise.h"
 #include "osteomap/algorithms/phantom.h"
 #include "osteomap/core/errors.h"
+#include "osteomap/io/nifti.h"
 #include "support.h"
 
 using osteomap::BodyCentroidOptions;
@@ -192,4 +195,109 @@ TEST_CASE("body centroid: oblique grid gives the same world centroid", "[spine]"
   const auto rb = osteomap::estimate_body_centroid(b, 1);
   CHECK((rb.centroid_mm - (rot * ra.centroid_mm + Vec3(5, -7, 11))).norm() < 1e-9);
   CHECK(rb.max_distance_mm == Approx(ra.max_distance_mm));
+}
+
+TEST_CASE(
+    "body centroid: the body region's centroid is nearer the phantom's true one and steadier under "
+    "boundary noise than the core's",
+    "[spine]") {
+  // Oracle: the phantom's true body centroids (exact SDF). Step 6 (the body region's centroid) against step
+  // 5 (the core's, refine off), on the 3 mm and the 1.5 mm phantom, the latter with a fractured (flattened)
+  // L2; then one-voxel boundary flips (p = 0.5, two seeds per vertebra) on the 1.5 mm one, each estimate
+  // compared with its own clean value. (At 3 mm, p = 0.5 opens the phantom's thin laminae: no canal.)
+  for (const double h : {3.0, 1.5}) {
+    const SpinePhantom& ph =
+        phantom(Vec3::Constant(h), h > 2.0 ? std::vector<std::string>{} : std::vector<std::string>{"L2"});
+    double err_refined = 0.0, err_core = 0.0;
+    std::vector<double> moved_refined, moved_core;
+    BodyCentroidOptions core_only;
+    core_only.refine = false;
+    for (const auto& v : ph.vertebrae) {
+      const BodyCentroidResult r = osteomap::estimate_body_centroid(ph.labels, v.label);
+      const BodyCentroidResult c = osteomap::estimate_body_centroid(ph.labels, v.label, core_only);
+      INFO(h << " mm " << v.name << ": refined error " << (r.centroid_mm - v.body_centroid_mm).norm()
+             << " mm, core error " << (c.centroid_mm - v.body_centroid_mm).norm() << " mm");
+      REQUIRE(r.refined);
+      CHECK_FALSE(c.refined);
+      CHECK(c.centroid_mm == c.core_centroid_mm);
+      CHECK(r.core_centroid_mm == c.centroid_mm);  // step 6 starts from step 5
+      CHECK((r.centroid_mm - v.body_centroid_mm).norm() < 0.5 * h);
+      err_refined += (r.centroid_mm - v.body_centroid_mm).norm();
+      err_core += (c.centroid_mm - v.body_centroid_mm).norm();
+      if (h > 2.0) continue;
+      for (std::uint64_t seed = 1; seed <= 2; ++seed) {
+        osteomap::MaskNoiseOptions no;
+        no.level = 0.5;
+        no.seed = seed;
+        no.labels = {v.label};
+        const LabelVolume noisy = osteomap::perturb_mask(ph.labels, no).mask;
+        moved_refined.push_back(
+            (osteomap::estimate_body_centroid(noisy, v.label).centroid_mm - r.centroid_mm).norm());
+        moved_core.push_back(
+            (osteomap::estimate_body_centroid(noisy, v.label, core_only).centroid_mm - c.centroid_mm).norm());
+      }
+    }
+    INFO(h << " mm: mean error refined " << err_refined / 5 << " mm, core " << err_core / 5 << " mm");
+    CHECK(err_refined < err_core);
+    if (h > 2.0) continue;
+    std::sort(moved_refined.begin(), moved_refined.end());
+    std::sort(moved_core.begin(), moved_core.end());
+    INFO("moved by noise: refined median " << moved_refined[5] << " max " << moved_refined.back()
+                                           << " mm; core median " << moved_core[5] << " max "
+                                           << moved_core.back() << " mm");
+    CHECK(moved_refined.back() < 1.0 / 3.0 * h);  // under a third of a voxel
+  }
+}
+
+TEST_CASE("body centroid: without a canal the core's centroid is kept", "[spine]") {
+  // A solid box has no vertebral canal: the canal method gives no body, step 6 keeps step 5's centroid.
+  LabelVolume a(Grid::axis_aligned({14, 12, 10}, Vec3(1, 1, 1)));
+  for (std::int64_t k = 1; k < 9; ++k)
+    for (std::int64_t j = 1; j < 8; ++j)
+      for (std::int64_t i = 1; i < 13; ++i) a.at(i, j, k) = 1;
+  const BodyCentroidResult r = osteomap::estimate_body_centroid(a, 1);
+  CHECK_FALSE(r.refined);
+  CHECK(r.centroid_mm == r.core_centroid_mm);
+  CHECK((r.centroid_mm - Vec3(6.5, 4.0, 4.5)).norm() < 1e-9);
+}
+
+TEST_CASE(
+    "body centroid: on TotalSegmentator's 3 mm lumbar vertebrae boundary noise moves the body region's "
+    "centroid less than the core's",
+    "[spine][real]") {
+  // Regression: the core (voxels at >= 0.8 of the largest thickness, a few 3 mm voxels) moved by a median
+  // 1.0 mm and up to 6.3 mm under one-voxel boundary flips (p = 0.5), which moved the canal regions of the
+  // stability bench; the body region's centroid moves by a median 0.5 mm. Oracle: each estimate on the
+  // clean mask.
+  const std::string path = osteomap::test::shared_file("totalsegmentator/example_ct_vertebrae.nii.gz");
+  if (path.empty()) return;
+  const LabelVolume mask = osteomap::io::read_labels(path);
+  BodyCentroidOptions core_only;
+  core_only.refine = false;
+  std::vector<double> moved_refined, moved_core;
+  for (int label = 27; label <= 31; ++label) {  // L5 … L1
+    const BodyCentroidResult r = osteomap::estimate_body_centroid(mask, label);
+    const BodyCentroidResult c = osteomap::estimate_body_centroid(mask, label, core_only);
+    REQUIRE(r.refined);
+    for (std::uint64_t seed = 1; seed <= 2; ++seed) {
+      osteomap::MaskNoiseOptions no;
+      no.level = 0.5;
+      no.seed = seed;
+      no.labels = {label};
+      const LabelVolume noisy = osteomap::perturb_mask(mask, no).mask;
+      moved_refined.push_back(
+          (osteomap::estimate_body_centroid(noisy, label).centroid_mm - r.centroid_mm).norm());
+      moved_core.push_back(
+          (osteomap::estimate_body_centroid(noisy, label, core_only).centroid_mm - c.centroid_mm).norm());
+    }
+  }
+  std::sort(moved_refined.begin(), moved_refined.end());
+  std::sort(moved_core.begin(), moved_core.end());
+  const double med_r = 0.5 * (moved_refined[4] + moved_refined[5]),
+               med_c = 0.5 * (moved_core[4] + moved_core[5]);
+  INFO("refined: median " << med_r << " max " << moved_refined.back() << " mm; core: median " << med_c
+                          << " max " << moved_core.back() << " mm");
+  CHECK(med_r < 1.0);  // a third of a voxel
+  CHECK(med_r < med_c);
+  CHECK(moved_refined.back() < moved_core.back());
 }

@@ -68,7 +68,7 @@ TEST_CASE("spine warnings: the check can be switched off and never fires on the 
 }
 
 TEST_CASE(
-    "spine warnings: the TotalSegmentator example's L4 T2/T3, which move under resampling, are flagged "
+    "spine warnings: the TotalSegmentator example's L4 T3, which moves with the bandwidth, is flagged "
     "(real data)",
     "[spine][real]") {
   const std::string ct = test::shared_file("totalsegmentator/example_ct.nii.gz");
@@ -77,11 +77,13 @@ TEST_CASE(
   SpineOptions o;
   o.convention = LabelConvention::TotalSeg;
   o.stability = false;
-  o.only = {
-      28};  // L4: T2/T3 48.4/66.5 mm from this mask, 38.2/48.8 mm from it resampled to 1.5 mm (issue 10)
+  // L4. From the core centroid its T2/T3 were 48.4/66.5 mm on this mask and 38.2/48.8 mm on it resampled
+  // to 1.5 mm (issue 10); from the body region's centroid they are 37.8/46.9 mm here and 37.1/46.9 mm
+  // resampled (bench/README.md), and T3 still takes another inflection at bandwidth × 1.1 (64.8 mm).
+  o.only = {28};
   const SpineAnalysis a = analyse_spine(io::read_image(ct), io::read_labels(seg), o);
   REQUIRE(a.vertebrae.size() == 1);
-  CHECK(has_warning(a.vertebrae[0], "T2 48.4 mm"));
-  CHECK(has_warning(a.vertebrae[0], "T3 66.5 mm"));
+  CHECK(has_warning(a.vertebrae[0], "T3 46.9 mm"));
+  CHECK_FALSE(has_warning(a.vertebrae[0], "T2 "));
   CHECK_FALSE(has_warning(a.vertebrae[0], "T1 "));
 }

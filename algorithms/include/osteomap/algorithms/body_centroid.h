@@ -19,7 +19,15 @@
 //!    body no thicker than the arch splits the core into pieces), steps 3–4 are repeated with the fraction
 //!    lowered by 0.1 at a time, down to 0.5, until it does (VerSe sub-verse004's L1: 7 pieces at 0.8, the
 //!    largest outside the body; at 0.7 one piece holds 74 % and lies 1 mm from the file's centroid);
-//! 5. the centroid of that component's voxel centres, mapped through the full affine to world mm.
+//! 5. the centroid of that component's voxel centres, mapped through the full affine to world mm: the
+//!    *core centroid*;
+//! 6. unless refine is off, the centroid of the body region that the canal method finds from that seed
+//!    (body_region_centroid, vertebra_regions.h, its default options): the core is a few voxels at the
+//!    label's largest thickness and moves by whole voxels with a one-voxel boundary error (TotalSegmentator's
+//!    3 mm L1–L5, boundary noise p = 0.5: median 1.3 mm, up to 3.4 mm), the body region's mean by a fraction
+//!    of one (median 0.5 mm); it is also nearer the VerSe files' body centroids (median 1.1 against 1.3 mm on
+//!    sub-verse004's nine vertebrae) and the phantom's true ones (0.55 against 0.65 mm). When the canal
+//!    method gives no body (no canal, no ring) the core centroid is kept (`refined` false).
 //! The result is independent of the thread count.
 #include <cstdint>
 #include <string>
@@ -39,20 +47,24 @@ struct BodyCentroidOptions {
   //! Count holes of the label (background not 6-connected to the outside of its bounding box, e.g. a
   //! cancellous body left unlabelled inside its cortex) as part of it before the distance transform.
   bool fill_holes = true;
+  //! Step 6: the centroid of the canal method's body region seeded at the core centroid; off = the core's.
+  bool refine = true;
   bool parallel = true;  //!< distance-transform lines in parallel (TBB); identical result either way
 };
 
 struct BodyCentroidResult {
-  Vec3 centroid_mm = Vec3::Zero();     //!< world mm (NIfTI RAS+ scanner frame)
+  Vec3 centroid_mm = Vec3::Zero();     //!< world mm (NIfTI RAS+ scanner frame): step 6's, else step 5's
   Vec3 centroid_voxel = Vec3::Zero();  //!< the same as continuous 0-based voxel indices of labels.grid
   //! Maximum over the label of the distance (mm) from a voxel centre to the nearest non-label voxel
   //! centre: the radius of the thickest part (about half its thickness, plus half a voxel).
   double max_distance_mm = 0.0;
-  std::int64_t label_voxels = 0;     //!< voxels of the label
-  std::int64_t core_voxels = 0;      //!< voxels of the core, every component
-  std::int64_t centroid_voxels = 0;  //!< voxels of the component whose centroid is returned
-  int core_components = 0;           //!< 26-connected components of the core
-  double core_fraction = 0.0;        //!< the core fraction used (see min_component_share)
+  std::int64_t label_voxels = 0;         //!< voxels of the label
+  std::int64_t core_voxels = 0;          //!< voxels of the core, every component
+  std::int64_t centroid_voxels = 0;      //!< voxels of the component whose centroid is returned
+  int core_components = 0;               //!< 26-connected components of the core
+  double core_fraction = 0.0;            //!< the core fraction used (see min_component_share)
+  Vec3 core_centroid_mm = Vec3::Zero();  //!< step 5's centroid (world mm); = centroid_mm when !refined
+  bool refined = false;                  //!< centroid_mm is the body region's centroid (step 6)
 };
 
 //! Estimates the body centroid of one label (see the file comment).

@@ -10,7 +10,8 @@
 //! other label are ignored and listed in SpineAnalysis::ignored_labels):
 //! 1. surface: extract_surfaces (closed, manifold, outward; world mm);
 //! 2. body centroid: the centroid given for L (a VerSe centroid file), else estimate_body_centroid (the
-//!    thickest part of the vertebra); `centroid_source` says which ("file" or "estimated");
+//!    thickest part of the vertebra, refined to the centroid of the canal method's body region, with this
+//!    analysis's canal options); `centroid_source` says which ("file" or "estimated");
 //! 3. texture: map_texture with the requested criteria (default euclidean, internal, external);
 //! 4. density thresholds: the paper's rule (paper_regions.h) on v:dist_centroid_mm — T1–T3, the first
 //!    falling-flank inflections of the area-weighted density of distances to the centroid — always computed

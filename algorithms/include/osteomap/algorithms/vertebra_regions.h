@@ -183,6 +183,24 @@ std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labe
                                                          const VertebraRegionsOptions& options = {},
                                                          const LabelBox* box = nullptr);
 
+//! The centroid of a vertebra's body region: the centre of the analysis cells that the canal method
+//! (vertebra_region_voxels seeded at `seed_mm`) classifies as body (region 0), world mm. It refines a seed
+//! from the thickest part of the label (estimate_body_centroid's core): the body's centroid is what the
+//! paper's distances and the canal method's frame are measured from, and a mean over the thousands of cells
+//! of the body moves by a fraction of a voxel where the core (a few voxels at the label's largest
+//! thickness) moves by whole voxels under a one-voxel boundary error (bench/README.md, "The body centroid").
+//! One step, not iterated to a fixed point (a second step moved it more under noise, not less).
+struct BodyRegionCentroid {
+  Vec3 centroid_mm = Vec3::Zero();  //!< the body region's centroid; the seed when !refined (world mm)
+  bool refined = false;             //!< false: the canal method gave no body (status != ok), seed kept
+  VertebraRegionsStatus status = VertebraRegionsStatus::Ok;  //!< the canal method's, at the seed
+  std::int64_t body_cells = 0;                               //!< analysis cells of the body region
+  double shift_mm = 0.0;                                     //!< |centroid − seed|
+};
+//! 	hrow InvalidInput as vertebra_region_voxels.
+BodyRegionCentroid body_region_centroid(const LabelVolume& labels, int label, const Vec3& seed_mm,
+                                        const VertebraRegionsOptions& options = {});
+
 struct VertebraRegionsResult {
   VertebraRegionsStatus status = VertebraRegionsStatus::Ok;
   VertebraLandmarks landmarks;
