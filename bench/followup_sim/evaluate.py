@@ -62,6 +62,39 @@ def auc(scores, truth):
     return float((ranks[t].sum() - npos * (npos + 1) / 2.0) / (npos * nneg))
 
 
+def _midranks(x):
+    """Midranks (1-based, ties averaged) of x."""
+    order = np.argsort(x, kind="mergesort")
+    xs = x[order]
+    _, first, counts = np.unique(xs, return_index=True, return_counts=True)
+    r = np.empty(len(x))
+    r[order] = np.repeat(first + (counts + 1) / 2.0, counts)
+    return r
+
+
+def delong_difference(score_a, score_b, truth):
+    """AUC(a) − AUC(b) on the same vertices and its standard error by DeLong, DeLong & Clarke-Pearson (1988),
+    "Comparing the areas under two or more correlated ROC curves", Biometrics 44: 837–845, with the midrank
+    placements of Sun & Xu (2014). It treats the vertices as independent samples; neighbouring vertices of a
+    mesh are not, so the error is a lower bound of the real one."""
+    a, b = np.asarray(score_a, float), np.asarray(score_b, float)
+    t = np.asarray(truth, bool)
+    ok = np.isfinite(a) & np.isfinite(b)
+    a, b, t = a[ok], b[ok], t[ok]
+    m, n = int(t.sum()), int((~t).sum())
+    if m < 2 or n < 2:
+        return float("nan"), float("nan")
+    v10, v01 = [], []
+    for s in (a, b):
+        r_all, r_pos, r_neg = _midranks(s), _midranks(s[t]), _midranks(s[~t])
+        v10.append((r_all[t] - r_pos) / n)        # placement of each positive among the negatives
+        v01.append(1.0 - (r_all[~t] - r_neg) / m)  # of each negative among the positives
+    aucs = [float(x.mean()) for x in v10]
+    s10, s01 = np.cov(np.stack(v10)), np.cov(np.stack(v01))
+    var = (s10[0, 0] + s10[1, 1] - 2 * s10[0, 1]) / m + (s01[0, 0] + s01[1, 1] - 2 * s01[0, 1]) / n
+    return aucs[0] - aucs[1], float(np.sqrt(max(var, 0.0)))
+
+
 def simulate_case(work, subject, seed, spacing, sim_args):
     """A simulated case: (case dir, spacing tag, truth, {contrast: (baseline image, follow-up image)}, labels)."""
     tag = "iso" if spacing == [0.4, 0.4, 0.4] else "x".join(f"{s:g}" for s in spacing)
@@ -199,6 +232,13 @@ def evaluate_case(args, truth, out, score_names):
         per_bone.append(row)
     t = np.concatenate(pooled_truth)
     aucs = {k: auc(np.concatenate(v), t) for k, v in pooled.items() if len(v) == len(pooled_truth)}
+    # The site score against each single cue on the same vertices: AUC difference and its DeLong error.
+    delong = {}
+    site = pooled.get(args.site_score_property)
+    if site is not None and len(site) == len(pooled_truth):
+        for k in args.single_cues.split(","):
+            if k in pooled and len(pooled[k]) == len(pooled_truth):
+                delong[k] = delong_difference(np.concatenate(site), np.concatenate(pooled[k]), t)
     # sites
     reported = read_sites(out)
     found, missed, false_sites = 0, 0, 0
@@ -213,7 +253,7 @@ def evaluate_case(args, truth, out, score_names):
                  <= s["radius_mm"] + args.match_mm for s in truth["sites"])
         false_sites += not ok
     false_bones = sorted({r["label"] for r in reported if r["label"] in truth["clean_bones"]})
-    return dict(auc=aucs, per_bone=per_bone, found=found, missed=missed, false_sites=false_sites,
+    return dict(auc=aucs, delong=delong, per_bone=per_bone, found=found, missed=missed, false_sites=false_sites,
                 false_bones=false_bones, reported=len(reported), oedema=score_oedema(args, truth, out))
 
 
@@ -272,10 +312,18 @@ def main(argv=None):
             site_auc = a.get(args.site_score_property, float("nan"))
             r["best_single"] = best
             r["bar"] = bool(site_auc >= 0.95 and site_auc >= best and not r["false_bones"] and not r["missed"])
+            # The same bar with the site score's shortfall against the best cue judged by its DeLong error:
+            # "not worse" when the difference is > −1.96 standard errors (one-sided 2.5 %).
+            best_cue = max((k for k in args.single_cues.split(",") if k in a), key=lambda k: a[k], default=None)
+            diff, se = r["delong"].get(best_cue, (float("nan"), float("nan")))
+            r["best_cue"], r["diff_best"], r["se_best"] = best_cue, diff, se
+            r["bar_within_error"] = bool(site_auc >= 0.95 and diff > -1.96 * se and not r["false_bones"] and
+                                         not r["missed"])
             print(f"{subject:8s} s{seed:<2d} {stag:11s} {c:5s} " +
                   " ".join(f"{k.replace('v:', '')}={a[k]:.4f}" for k in (score_names or sorted(a)) if k in a) +
                   f"  sites {r['found']}/{r['found'] + r['missed']} false {r['false_sites']}"
-                  f" false_bones {r['false_bones']} best_single {best:.4f} bar {'met' if r['bar'] else 'NOT met'}" +
+                  f" false_bones {r['false_bones']} best_single {best:.4f} bar {'met' if r['bar'] else 'NOT met'}"
+                  f" diff {diff:+.5f} se {se:.5f} within_error {'met' if r['bar_within_error'] else 'NOT met'}" +
                   (f"  oedema {r['oedema']['found']}/{r['oedema']['found'] + r['oedema']['missed']}"
                    f" false {r['oedema']['false_sites']} false_bones {r['oedema']['false_bones']}"
                    f" eroded_flagged {r['oedema']['eroded_bones_flagged']}" if r.get("oedema") else ""),
