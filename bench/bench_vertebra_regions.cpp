@@ -707,6 +707,16 @@ void BM_vertebra_regions(benchmark::State& state) {
 }
 BENCHMARK(BM_vertebra_regions)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond)->UseRealTime();
 
+//! estimate_body_centroid on the phantom's L3 at 1 mm: the core alone (Arg 0, refine off) and refined by the
+//! canal method's body region (Arg 1, the default; it prepares the vertebra as vertebra_regions does).
+void BM_body_centroid(benchmark::State& state) {
+  const SpeedCase& s = speed_case(1);
+  BodyCentroidOptions o;
+  o.refine = state.range(0) != 0;
+  for (auto _ : state) benchmark::DoNotOptimize(estimate_body_centroid(s.ph.labels, 22, o));
+}
+BENCHMARK(BM_body_centroid)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_trabecular_density(benchmark::State& state) {
   const SpeedCase& s = speed_case(int(state.range(0)));
   trabecular_density(s.ph.ct, s.ph.labels, 22, s.c);
