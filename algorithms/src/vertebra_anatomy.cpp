@@ -269,6 +269,7 @@ struct PreparedVertebra {
   LabelCrop crop;                                                  // on the analysis grid
   Index3 native_dims{};                                            // the crop of the mask's own grid
   int reach_cells = 3;                                             // VertebraRegionVoxels::vertex_reach_cells
+  double native_coarsest_mm = 0.0;                                 // the mask's coarsest spacing
   // Thickness is measured on the label closed by one voxel of the mask: an inscribed ball shrinks at every
   // dent of the boundary (and grows at no bump), so boundary noise would bias every thickness down.
   std::vector<std::uint8_t> thick_src;
@@ -361,6 +362,8 @@ struct PreparedVertebra {
     return c == last_centroid_ && o.body_ball_fraction == l.body_ball_fraction &&
            o.rim_fraction == l.rim_fraction && o.frame_spacing_mm == l.frame_spacing_mm &&
            o.max_closing_voxels == l.max_closing_voxels &&
+           o.projection_min_run_voxels == l.projection_min_run_voxels &&
+           o.min_canal_radius_fraction == l.min_canal_radius_fraction &&
            o.canal_front_percentile == l.canal_front_percentile &&
            o.body_height_percentile == l.body_height_percentile;
   }
@@ -398,6 +401,7 @@ std::shared_ptr<const PreparedVertebra> prepare_vertebra(const LabelVolume& labe
   p->crop = crop_label(labels, label, box);
   p->native_dims = p->crop.grid.dims();
   const Vec3 native_spacing = p->crop.grid.spacing();
+  p->native_coarsest_mm = native_spacing.maxCoeff();
   if (options.analysis_spacing_mm > 0.0) {
     const double h = std::min(options.analysis_spacing_mm, native_spacing.minCoeff());
     p->crop = analysis_crop(p->crop, h, options.analysis_smoothing_vox, options.parallel);
@@ -444,6 +448,8 @@ VertebraRegionVoxels vertebra_region_voxels(const LabelVolume& labels, int label
     throw InvalidInput(who + "frame_spacing_mm must be finite and >= 0");
   if (o.max_closing_voxels < 0 || o.max_closing_voxels > 5)
     throw InvalidInput(who + "max_closing_voxels must be in [0, 5]");
+  if (!(o.projection_min_run_voxels >= 0.0 && o.projection_min_run_voxels <= 3.0))
+    throw InvalidInput(who + "projection_min_run_voxels must be in [0, 3]");
   if (!(o.min_canal_radius_fraction >= 0.0 && o.min_canal_radius_fraction <= 1.0))
     throw InvalidInput(who + "min_canal_radius_fraction must be in [0, 1]");
   if (!(o.canal_front_percentile >= 0.0 && o.canal_front_percentile <= 50.0))
@@ -626,48 +632,76 @@ VertebraRegionVoxels region_voxels(const PreparedVertebra& prep, const Vec3& cen
 
   // --- canal: the largest midline hole of the bone's projection along e_si, closing gaps if needed --------
   const Slice2D sl{fd[0], fd[1]};
-  std::vector<std::uint8_t> proj(std::size_t(sl.size()), 0);
-  for (std::int64_t k = 0; k < fd[2]; ++k)
-    for (std::int64_t p = 0; p < sl.size(); ++p)
-      proj[std::size_t(p)] |= fbone[std::size_t(p + sl.size() * k)];
+  // The projection: a cell of the (u, v) plane is bone when its column holds a run of at least `min_run`
+  // consecutive bone cells along e_si.
+  auto project = [&](int min_run) {
+    std::vector<std::uint8_t> proj(std::size_t(sl.size()), 0);
+    for (std::int64_t p = 0; p < sl.size(); ++p) {
+      int run = 0;
+      for (std::int64_t k = 0; k < fd[2] && !proj[std::size_t(p)]; ++k) {
+        run = fbone[std::size_t(p + sl.size() * k)] ? run + 1 : 0;
+        if (run >= min_run) proj[std::size_t(p)] = 1;
+      }
+    }
+    return proj;
+  };
   // Every closing level is searched and the largest candidate of all kept (the lowest closing on a tie).
   // Stopping at the first level with a candidate let a small hole of the processes be the canal whenever
   // the ring itself was open: measured, boundary noise at p = 0.5 opened the phantom L1's ring at 1.5 mm
   // and a hole behind it became the canal (front 42.4 instead of 16.9 mm). A closing only adds bone, so the
   // canal found without one is never beaten by its own closed copy: masks whose ring is closed keep their
-  // regions.
+  // regions. A hole too small to hold the dural sac is not the canal (a hole of the processes with the ring
+  // open).
   std::vector<std::uint8_t> foot;  // the canal's cells of the projection
   double foot_cells = 0.0;
-  for (int closing = 0; closing <= o.max_closing_voxels; ++closing) {
-    const std::vector<std::uint8_t> holes = holes_2d(closing > 0 ? close_2d(proj, sl, closing) : proj, sl);
-    std::vector<int> hc;
-    const int nh = internal::connected_components(holes, {fd[0], fd[1], 1}, false, hc);
-    std::vector<double> cnt(std::size_t(nh) + 1, 0.0), su(cnt.size(), 0.0), sv(cnt.size(), 0.0);
-    for (std::int64_t j = 0; j < fd[1]; ++j)
-      for (std::int64_t i = 0; i < fd[0]; ++i) {
-        const int c = hc[std::size_t(i + fd[0] * j)];
-        if (!c) continue;
-        const Vec3 f = fg.cell_frame(i, j, 0);
-        cnt[std::size_t(c)] += 1.0;
-        su[std::size_t(c)] += f[0];
-        sv[std::size_t(c)] += f[1];
+  auto search = [&](const std::vector<std::uint8_t>& proj) {
+    foot.clear();
+    foot_cells = 0.0;
+    for (int closing = 0; closing <= o.max_closing_voxels; ++closing) {
+      const std::vector<std::uint8_t> holes = holes_2d(closing > 0 ? close_2d(proj, sl, closing) : proj, sl);
+      std::vector<int> hc;
+      const int nh = internal::connected_components(holes, {fd[0], fd[1], 1}, false, hc);
+      std::vector<double> cnt(std::size_t(nh) + 1, 0.0), su(cnt.size(), 0.0), sv(cnt.size(), 0.0);
+      for (std::int64_t j = 0; j < fd[1]; ++j)
+        for (std::int64_t i = 0; i < fd[0]; ++i) {
+          const int c = hc[std::size_t(i + fd[0] * j)];
+          if (!c) continue;
+          const Vec3 f = fg.cell_frame(i, j, 0);
+          cnt[std::size_t(c)] += 1.0;
+          su[std::size_t(c)] += f[0];
+          sv[std::size_t(c)] += f[1];
+        }
+      int best = 0;
+      for (int c = 1; c <= nh; ++c) {
+        const double u = su[std::size_t(c)] / cnt[std::size_t(c)],
+                     v = sv[std::size_t(c)] / cnt[std::size_t(c)];
+        if (!(v > 0.0) || std::abs(u) > L.body_radius_mm) continue;
+        if (best == 0 || cnt[std::size_t(c)] > cnt[std::size_t(best)]) best = c;
       }
-    int best = 0;
-    for (int c = 1; c <= nh; ++c) {
-      const double u = su[std::size_t(c)] / cnt[std::size_t(c)], v = sv[std::size_t(c)] / cnt[std::size_t(c)];
-      if (!(v > 0.0) || std::abs(u) > L.body_radius_mm) continue;
-      if (best == 0 || cnt[std::size_t(c)] > cnt[std::size_t(best)]) best = c;
+      if (best != 0 && cnt[std::size_t(best)] > foot_cells) {
+        foot_cells = cnt[std::size_t(best)];
+        foot.assign(proj.size(), 0);
+        for (std::size_t p = 0; p < foot.size(); ++p) foot[p] = hc[p] == best;
+        L.closing_voxels = closing;
+      }
     }
-    if (best != 0 && cnt[std::size_t(best)] > foot_cells) {
-      foot_cells = cnt[std::size_t(best)];
-      foot.assign(proj.size(), 0);
-      for (std::size_t p = 0; p < foot.size(); ++p) foot[p] = hc[p] == best;
-      L.closing_voxels = closing;
-    }
+    return !foot.empty() &&
+           std::sqrt(foot_cells * fg.s * fg.s / M_PI) >= o.min_canal_radius_fraction * L.body_radius_mm;
+  };
+  // First the structure's projection: runs longer than projection_min_run_voxels voxels of the mask (a
+  // one-voxel bump of the boundary into the canal, in any slice, no longer shrinks the footprint); where it
+  // has no canal (a ring closed only by bridges that thin), every bone cell.
+  const int structure_run =
+      o.projection_min_run_voxels > 0.0
+          ? int(std::floor(o.projection_min_run_voxels * prep.native_coarsest_mm / fg.s + 1e-9)) + 1
+          : 1;
+  L.projection_run_cells = structure_run;
+  bool found = search(project(structure_run));
+  if (!found && structure_run > 1) {
+    L.projection_run_cells = 1;
+    found = search(project(1));
   }
-  // A hole too small to hold the dural sac is not the canal (a hole of the processes with the ring open).
-  if (foot.empty() ||
-      std::sqrt(foot_cells * fg.s * fg.s / M_PI) < o.min_canal_radius_fraction * L.body_radius_mm) {
+  if (!found) {
     out.status = VertebraRegionsStatus::NoCanal;
     return out;
   }

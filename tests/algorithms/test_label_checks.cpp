@@ -244,7 +244,7 @@ TEST_CASE("label checks: the real total_mr mask and the TPTBox crop (real data)"
     CHECK(touches[105] > 100);
     const osteomap::ImageVolume img(m.grid);
     // With the expert subregions as the reference (spine --reference): C6 meets the bar (>= 85 %;
-    // bench/README: 90.0 %), and the cut C5 / C7 get a figure only where they have regions.
+    // bench/README: 90.1 %), and the cut C5 / C7 get a figure only where they have regions.
     osteomap::SpineOptions o;
     o.stability = false;
     const std::string sub = osteomap::test::shared_file("tptbox_mri/sub-mri_seg-subreg_label-6_msk.nii.gz");

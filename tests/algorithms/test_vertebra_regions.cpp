@@ -391,6 +391,11 @@ TEST_CASE("canal regions: bad input throws", "[spine][canal]") {
   o.min_canal_radius_fraction = 1.5;
   CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
   o = {};
+  o.projection_min_run_voxels = -0.5;
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  o.projection_min_run_voxels = 3.5;
+  CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
+  o = {};
   o.analysis_spacing_mm = -0.5;
   CHECK_THROWS_AS(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o), InvalidInput);
   CHECK_THROWS_AS(prepare_vertebra(p.ph.labels, vt.label, o), InvalidInput);
@@ -426,4 +431,91 @@ TEST_CASE("canal regions: tptbox_mri C6 against its expert subregions (>= 85 %)"
   REQUIRE(r.status == VertebraRegionsStatus::Ok);
   CHECK(a.agreement >= 0.85);
   CHECK(a.unmatched_area_mm2 == 0.0);
+}
+
+TEST_CASE("canal regions: one-voxel bumps into the canal, in different slices, do not shrink its footprint",
+          "[spine][canal]") {
+  // Regression: the projection along e_si counted a cell of the (u, v) plane as bone when any cell of its
+  // column was, so one-voxel bumps of a noisy boundary into the canal, each in its own slice and sector,
+  // added up to a footprint shrunk all round (TotalSegmentator's 3 mm L1 lost a third of its canal's area
+  // at boundary noise p = 0.5). Now a column is bone when it holds a run of bone longer than one voxel of
+  // the mask. Oracle: the clean phantom L3's canal. Bumps: in every slice of the arch's height, the canal's
+  // background voxels that touch the wall in that slice, in one 45° sector around the canal's centre that
+  // turns from slice to slice.
+  const Phantom1mm& p = phantom();
+  const auto& vt = p.ph.vertebrae.at(2);
+  const VertebraRegionVoxels clean = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm);
+  REQUIRE(clean.status == VertebraRegionsStatus::Ok);
+  const VertebraLandmarks& L = clean.landmarks;
+  const Vec3 cc = L.axes * (L.canal_centre_mm - L.centroid_mm);
+  const double canal_radius = std::sqrt(L.canal_area_mm2 / M_PI);
+  LabelVolume lab = p.ph.labels;
+  const Grid& g = lab.grid;
+  std::int64_t bumps = 0;
+  for (std::int64_t k = 1; k + 1 < g.nz(); ++k)
+    for (std::int64_t j = 1; j + 1 < g.ny(); ++j)
+      for (std::int64_t i = 1; i + 1 < g.nx(); ++i) {
+        if (p.ph.labels.at(i, j, k) != 0) continue;
+        const Vec3 f = L.axes * (g.to_world(i, j, k) - L.centroid_mm);
+        const double du = f.x() - cc.x(), dv = f.y() - cc.y();
+        if (std::hypot(du, dv) > canal_radius + 2.0 || f.z() < L.arch_w_lo_mm || f.z() > L.arch_w_hi_mm)
+          continue;
+        const bool touches =
+            p.ph.labels.at(i - 1, j, k) == vt.label || p.ph.labels.at(i + 1, j, k) == vt.label ||
+            p.ph.labels.at(i, j - 1, k) == vt.label || p.ph.labels.at(i, j + 1, k) == vt.label;
+        const int sector = int(std::floor((std::atan2(dv, du) + M_PI) / (M_PI / 4.0))) % 8;
+        if (touches && sector == int(k % 8)) {
+          lab.at(i, j, k) = vt.label;
+          ++bumps;
+        }
+      }
+  REQUIRE(bumps > 50);
+  const VertebraRegionVoxels bumped = vertebra_region_voxels(lab, vt.label, vt.body_centroid_mm);
+  VertebraRegionsOptions any_cell;
+  any_cell.projection_min_run_voxels = 0.0;
+  const VertebraRegionVoxels before = vertebra_region_voxels(lab, vt.label, vt.body_centroid_mm, any_cell);
+  REQUIRE(bumped.status == VertebraRegionsStatus::Ok);
+  REQUIRE(before.status == VertebraRegionsStatus::Ok);
+  INFO("canal area: clean " << L.canal_area_mm2 << ", bumped " << bumped.landmarks.canal_area_mm2
+                            << ", bumped with any cell of a column " << before.landmarks.canal_area_mm2
+                            << " mm^2; front " << L.canal_front_mm << " / " << bumped.landmarks.canal_front_mm
+                            << " / " << before.landmarks.canal_front_mm << " mm; " << bumps << " bumps");
+  // Measured: clean 271 mm², bumped 255 mm² (on the 1 mm mask a bump smoothed onto the 0.75 mm grid can
+  // still span the 2 cells the rule asks for), 247 mm² with any cell of a column; the front 16.69, 16.68
+  // and 17.43 mm.
+  CHECK(bumped.landmarks.projection_run_cells == 2);  // longer than one 1 mm voxel: 2 cells of 0.75 mm
+  CHECK(std::abs(bumped.landmarks.canal_front_mm - L.canal_front_mm) < 0.25);
+  CHECK(std::abs(before.landmarks.canal_front_mm - L.canal_front_mm) >
+        std::abs(bumped.landmarks.canal_front_mm - L.canal_front_mm) + 0.25);
+  CHECK(bumped.landmarks.canal_area_mm2 > 1.02 * before.landmarks.canal_area_mm2);
+  CHECK(bumped.landmarks.canal_area_mm2 > 0.9 * L.canal_area_mm2);
+  CHECK(before.landmarks.projection_run_cells == 1);
+}
+
+TEST_CASE("canal regions: a prepared vertebra does not hand back a run made with other canal options",
+          "[spine][canal]") {
+  // Regression: the prepared vertebra's memory of its last run compared the centroid and some options, not
+  // min_canal_radius_fraction (nor projection_min_run_voxels): a second run that differed only there got
+  // the first run's result. Oracle: the same runs without a prepared vertebra.
+  const Phantom1mm& p = phantom();
+  const auto& vt = p.ph.vertebrae.at(2);
+  VertebraRegionsOptions o;
+  o.prepared = prepare_vertebra(p.ph.labels, vt.label, o);
+  const VertebraRegionVoxels a = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o);
+  REQUIRE(a.status == VertebraRegionsStatus::Ok);
+  o.min_canal_radius_fraction = 1.0;  // no canal is that large
+  CHECK(vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o).status ==
+        VertebraRegionsStatus::NoCanal);
+  VertebraRegionsOptions plain;
+  plain.projection_min_run_voxels = 0.0;
+  o = plain;
+  o.prepared = prepare_vertebra(p.ph.labels, vt.label, o);
+  vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o);
+  o.projection_min_run_voxels = 1.0;
+  CHECK(
+      vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o).landmarks.projection_run_cells ==
+      vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm).landmarks.projection_run_cells);
+  CHECK(
+      vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm, o).landmarks.projection_run_cells ==
+      2);
 }

@@ -26,14 +26,18 @@
 //!    v > 0 is posterior of the centroid.
 //! 2. **Canal.** The label is resampled (nearest analysis cell) on a grid aligned with the frame (spacing s =
 //!    `frame_spacing_mm`, default the analysis grid's spacing) and projected along e_si (a cell of
-//!    the (u, v) plane is bone when any cell of its column is): a ring closed at any height, even in a
-//!    tilted or noisy slice, is closed in the projection. Its holes (background not 4-connected to the
-//!    border) whose centre lies posterior of the centroid (v > 0) and on the midline (|u| ≤ R_b, see 3) are
-//!    candidates. The search is repeated with the ring's gaps closed (2-D morphological closing by a disc
-//!    of 1, 2, … `max_closing_voxels` cells), and the canal's footprint F is the largest candidate over
-//!    every closing level (the lowest closing on a tie: a closing only adds bone, so a ring closed without
-//!    one keeps its canal, and a small hole of the processes does not win over a ring with a gap). F is no
-//!    canal when its equivalent radius
+//!    the (u, v) plane is bone when its column holds a run of bone longer than `projection_min_run_voxels`
+//!    voxels of the mask's coarsest spacing): a ring closed at any height, even in a tilted slice, is
+//!    closed in the projection, and a one-voxel bump of a noisy boundary into the canal, in whatever slice,
+//!    does not shrink it (with "any cell of the column", the bumps of every slice added up:
+//!    TotalSegmentator's 3 mm L1 lost a third of its canal's area at boundary noise p = 0.5). Where that
+//!    projection holds no canal (a ring closed only by bridges one voxel high) the search is repeated with
+//!    any cell of a column. Its holes (background not 4-connected to the border) whose centre lies posterior
+//!    of the centroid (v > 0) and on the midline (|u| ≤ R_b, see 3) are candidates. The search is repeated
+//!    with the ring's gaps closed (2-D morphological closing by a disc of 1, 2, … `max_closing_voxels`
+//!    cells), and the canal's footprint F is the largest candidate over every closing level (the lowest
+//!    closing on a tie: a closing only adds bone, so a ring closed without one keeps its canal, and a small
+//!    hole of the processes does not win over a ring with a gap). F is no canal when its equivalent radius
 //!    √(area/π) is below `min_canal_radius_fraction` × R_b: measured 0.49–0.99 × R_b on 16 real vertebrae
 //!    (C6, T9–L5; CT and MRI masks; the phantom 0.77), so 0.25 is half the smallest. At R_b = 13 mm it is
 //!    34 mm², under the ~75 mm² of an absolutely stenosed lumbar dural sac, which lies inside the bony canal.
@@ -108,6 +112,10 @@ struct VertebraRegionsOptions {
   double analysis_smoothing_vox = 0.7;  //!< step 0: Gaussian σ in voxels of the mask's grid, in [0, 3]
   double frame_spacing_mm = 0.0;  //!< cell of the frame-aligned grid, mm; 0 = the analysis grid's finest
   int max_closing_voxels = 2;     //!< in [0, 5]: largest gap of the ring (cells) closed to find the canal
+  //! In [0, 3], voxels of the mask's coarsest spacing (step 2): a cell of the projection is bone when its
+  //! column holds a run of bone cells along e_si longer than this; where that projection has no canal, any
+  //! bone cell counts. 0 = any bone cell at once (the method before).
+  double projection_min_run_voxels = 1.0;
   //! In [0, 1]: the canal's equivalent radius √(area/π) must reach this × R_b (step 2), else no_canal.
   double min_canal_radius_fraction = 0.25;
   double canal_front_percentile = 5.0;  //!< in [0, 50]: percentile of v over the canal's cells = its front
@@ -137,7 +145,10 @@ struct VertebraLandmarks {
   std::int64_t ring_rays = 0;  //!< rays that measured t
   double arch_w_lo_mm = 0.0;   //!< w range of the arch (the body's height)
   double arch_w_hi_mm = 0.0;
-  int closing_voxels = 0;         //!< gap closing that was needed to find the canal (0 = none)
+  int closing_voxels = 0;  //!< gap closing that was needed to find the canal (0 = none)
+  //! Cells of the shortest run of bone along e_si that made a cell of the canal's projection bone (step 2):
+  //! more than one voxel of the mask, or 1 where that projection had no canal.
+  int projection_run_cells = 1;
   double frame_spacing_mm = 0.0;  //!< cell of the frame grid used
 };
 
