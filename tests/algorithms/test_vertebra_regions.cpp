@@ -72,6 +72,14 @@ Mesh surface(const LabelVolume& lab, int label) {
   return *extract_surfaces(lab, eo).surfaces.at(0).mesh;
 }
 
+//! The 1 mm phantom's L3 classified at its true centroid (the clean reference of the perturbation tests).
+VertebraRegionVoxels clean_l3(const Phantom1mm& p) {
+  const auto& vt = p.ph.vertebrae.at(2);
+  VertebraRegionVoxels clean = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm);
+  REQUIRE(clean.status == VertebraRegionsStatus::Ok);
+  return clean;
+}
+
 }  // namespace
 
 TEST_CASE("canal regions: the spine phantom's true regions and landmarks", "[spine][canal]") {
@@ -290,8 +298,7 @@ TEST_CASE("canal regions: a ring opened by a gap is still the canal, not a hole 
   // through the bone on the midline behind the canal.
   const Phantom1mm& p = phantom();
   const auto& vt = p.ph.vertebrae.at(2);
-  const VertebraRegionVoxels clean = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm);
-  REQUIRE(clean.status == VertebraRegionsStatus::Ok);
+  const VertebraRegionVoxels clean = clean_l3(p);
   REQUIRE(clean.landmarks.closing_voxels == 0);
   const VertebraLandmarks& L = clean.landmarks;
   const Vec3 cc = L.axes * (L.canal_centre_mm - L.centroid_mm);  // the canal's centre, frame mm
@@ -444,8 +451,7 @@ TEST_CASE("canal regions: one-voxel bumps into the canal, in different slices, d
   // turns from slice to slice.
   const Phantom1mm& p = phantom();
   const auto& vt = p.ph.vertebrae.at(2);
-  const VertebraRegionVoxels clean = vertebra_region_voxels(p.ph.labels, vt.label, vt.body_centroid_mm);
-  REQUIRE(clean.status == VertebraRegionsStatus::Ok);
+  const VertebraRegionVoxels clean = clean_l3(p);
   const VertebraLandmarks& L = clean.landmarks;
   const Vec3 cc = L.axes * (L.canal_centre_mm - L.centroid_mm);
   const double canal_radius = std::sqrt(L.canal_area_mm2 / M_PI);
