@@ -498,7 +498,6 @@ BodyRegionCentroid body_region_centroid(const LabelVolume& labels, int label, co
   out.centroid_mm = g.to_world(sum / double(n));
   out.refined = true;
   out.body_cells = n;
-  out.shift_mm = (out.centroid_mm - seed_mm).norm();
   return out;
 }
 

@@ -48,6 +48,20 @@ const SpinePhantom& phantom(const Vec3& spacing, const std::vector<std::string>&
   return *cache.back().second;
 }
 
+//! How far one-voxel boundary flips of `label` (p = 0.5, seeds 1 and 2) move its estimate from `clean`
+//! (the estimate on the clean mask), mm: one entry per seed appended to `out`.
+void moves_under_noise(const LabelVolume& mask, int label, const BodyCentroidOptions& o, const Vec3& clean,
+                       std::vector<double>& out) {
+  for (std::uint64_t seed = 1; seed <= 2; ++seed) {
+    osteomap::MaskNoiseOptions no;
+    no.level = 0.5;
+    no.seed = seed;
+    no.labels = {label};
+    const LabelVolume noisy = osteomap::perturb_mask(mask, no).mask;
+    out.push_back((osteomap::estimate_body_centroid(noisy, label, o).centroid_mm - clean).norm());
+  }
+}
+
 }  // namespace
 
 TEST_CASE("body centroid: exact distance transform equals brute force (anisotropic)", "[spine]") {
@@ -225,17 +239,8 @@ TEST_CASE(
       err_refined += (r.centroid_mm - v.body_centroid_mm).norm();
       err_core += (c.centroid_mm - v.body_centroid_mm).norm();
       if (h > 2.0) continue;
-      for (std::uint64_t seed = 1; seed <= 2; ++seed) {
-        osteomap::MaskNoiseOptions no;
-        no.level = 0.5;
-        no.seed = seed;
-        no.labels = {v.label};
-        const LabelVolume noisy = osteomap::perturb_mask(ph.labels, no).mask;
-        moved_refined.push_back(
-            (osteomap::estimate_body_centroid(noisy, v.label).centroid_mm - r.centroid_mm).norm());
-        moved_core.push_back(
-            (osteomap::estimate_body_centroid(noisy, v.label, core_only).centroid_mm - c.centroid_mm).norm());
-      }
+      moves_under_noise(ph.labels, v.label, BodyCentroidOptions{}, r.centroid_mm, moved_refined);
+      moves_under_noise(ph.labels, v.label, core_only, c.centroid_mm, moved_core);
     }
     INFO(h << " mm: mean error refined " << err_refined / 5 << " mm, core " << err_core / 5 << " mm");
     CHECK(err_refined < err_core);
@@ -279,17 +284,8 @@ TEST_CASE(
     const BodyCentroidResult r = osteomap::estimate_body_centroid(mask, label);
     const BodyCentroidResult c = osteomap::estimate_body_centroid(mask, label, core_only);
     REQUIRE(r.refined);
-    for (std::uint64_t seed = 1; seed <= 2; ++seed) {
-      osteomap::MaskNoiseOptions no;
-      no.level = 0.5;
-      no.seed = seed;
-      no.labels = {label};
-      const LabelVolume noisy = osteomap::perturb_mask(mask, no).mask;
-      moved_refined.push_back(
-          (osteomap::estimate_body_centroid(noisy, label).centroid_mm - r.centroid_mm).norm());
-      moved_core.push_back(
-          (osteomap::estimate_body_centroid(noisy, label, core_only).centroid_mm - c.centroid_mm).norm());
-    }
+    moves_under_noise(mask, label, BodyCentroidOptions{}, r.centroid_mm, moved_refined);
+    moves_under_noise(mask, label, core_only, c.centroid_mm, moved_core);
   }
   std::sort(moved_refined.begin(), moved_refined.end());
   std::sort(moved_core.begin(), moved_core.end());

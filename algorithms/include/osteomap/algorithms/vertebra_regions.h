@@ -206,9 +206,8 @@ struct BodyRegionCentroid {
   bool refined = false;             //!< false: the canal method gave no body (status != ok), seed kept
   VertebraRegionsStatus status = VertebraRegionsStatus::Ok;  //!< the canal method's, at the seed
   std::int64_t body_cells = 0;                               //!< analysis cells of the body region
-  double shift_mm = 0.0;                                     //!< |centroid − seed|
 };
-//! 	hrow InvalidInput as vertebra_region_voxels.
+//! \throw InvalidInput as vertebra_region_voxels.
 BodyRegionCentroid body_region_centroid(const LabelVolume& labels, int label, const Vec3& seed_mm,
                                         const VertebraRegionsOptions& options = {});
 
